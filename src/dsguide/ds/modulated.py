@@ -1,0 +1,342 @@
+"""Locally modulated DS (LMDS) reshaped by Gaussian-process regression (SPEC 3, eqs. 2-5)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+
+import numpy as np
+import scipy.linalg as sla
+
+from .. import defaults
+from ..demos import Demonstration
+from ..gp import GaussianProcess
+from .linear import LinearDS, as_points
+from .rotations import rotate, rotation_dim, rotation_targets
+
+__all__ = ["ModulatedDS", "truncate_weights"]
+
+
+def truncate_weights(W: np.ndarray, cut: float = defaults.WEIGHT_CUT, ramp: float = defaults.WEIGHT_RAMP) -> np.ndarray:
+    """Truncate GP weights for exact locality (SPEC 3, reference implementation).
+
+    ``|w| < cut`` -> 0; ``cut <= |w| < cut + ramp`` -> ``w * (1 - cos(pi (|w| - cut) / ramp)) / 2``
+    (a smooth half-sine ramp from 0 to ``w``); larger weights are kept. Any shape.
+    """
+    a = np.abs(W)
+    out = np.where(a >= cut + ramp, W, 0.0)
+    mid = (a >= cut) & (a < cut + ramp)
+    if mid.any():
+        out[mid] = W[mid] * 0.5 * (1.0 - np.cos(np.pi * (a[mid] - cut) / ramp))
+    return out
+
+
+class ModulatedDS:
+    """A base DS reshaped by a learned modulation ``f_r(x) = (1 + kappa(x)) R(x) f_o(x)`` (eqs. 2-4).
+
+    Build it with :meth:`fit`. Training targets per demonstration point ``(x, v)`` with
+    ``f = f_o(x)``: the speed scaling ``kappa = |v|/|f| - 1`` and the rotation taking
+    ``f`` to ``v`` (a signed angle in 2-D, a rotation vector in 3-D), each regressed by
+    one GP output sharing inputs and kernel (eq. 5).
+
+    Prediction (SPEC 3): GP weights ``w = (K + sn2 I)^-1 k(x)`` are truncated
+    (:func:`truncate_weights`), so that far from the data the modulation is *exactly*
+    the identity; ``1 + kappa`` is clamped to ``[speed_scale_min, speed_scale_max]``
+    (never zero: no spurious attractor); the output speed is capped at ``max_speed``.
+
+    Parameters
+    ----------
+    base : LinearDS or callable
+        The original dynamics ``f_o``, batch-capable (``(k, n) -> (k, n)``). Must have an
+        ``attractor`` attribute or one must be given.
+    gp : GaussianProcess
+        The (unfitted or fitted) regressor; its hyperparameters are used.
+    attractor : array_like, shape (n,), optional
+        The global attractor (default: ``base.attractor``).
+    r_goal : float
+        Training points closer than this to the attractor are dropped [m] (SPEC 2).
+    max_speed : float, optional
+        Output speed cap [m/s]; default ``base.max_speed`` (or :data:`defaults.MAX_SPEED`).
+    speed_scale_min, speed_scale_max : float
+        Clamps of ``1 + kappa``.
+    weight_cut, weight_ramp : float
+        Truncation of the GP weights (locality).
+    min_speed : float
+        Points with ``|f_o|`` or ``|v|`` below this [m/s] are skipped (no direction).
+    """
+
+    def __init__(
+        self,
+        base: Callable,
+        gp: GaussianProcess | None = None,
+        *,
+        attractor=None,
+        r_goal: float = defaults.GOAL_RADIUS,
+        max_speed: float | None = None,
+        speed_scale_min: float = defaults.SPEED_SCALE_MIN,
+        speed_scale_max: float = defaults.SPEED_SCALE_MAX,
+        weight_cut: float = defaults.WEIGHT_CUT,
+        weight_ramp: float = defaults.WEIGHT_RAMP,
+        min_speed: float = defaults.MIN_TARGET_SPEED,
+    ):
+        if attractor is None:
+            attractor = getattr(base, "attractor", None)
+            if attractor is None:
+                raise ValueError("ModulatedDS: the base DS has no 'attractor'; pass attractor=...")
+        self.attractor = np.asarray(attractor, dtype=float)
+        self.dim = self.attractor.size
+        self._n_rot = rotation_dim(self.dim)
+        if not callable(base):
+            raise TypeError("ModulatedDS: base must be callable (x -> xdot)")
+        self.base = base
+        self.gp = gp if gp is not None else GaussianProcess()
+        if not 0 < speed_scale_min <= 1 <= speed_scale_max:
+            raise ValueError("ModulatedDS: need 0 < speed_scale_min <= 1 <= speed_scale_max")
+        if max_speed is None:
+            max_speed = getattr(base, "max_speed", defaults.MAX_SPEED)
+        self.max_speed = math.inf if max_speed is None else float(max_speed)
+        self.r_goal = float(r_goal)
+        self.speed_scale_min = float(speed_scale_min)
+        self.speed_scale_max = float(speed_scale_max)
+        self.weight_cut = float(weight_cut)
+        self.weight_ramp = float(weight_ramp)
+        self.min_speed = float(min_speed)
+        self._base_one = base._one if isinstance(base, LinearDS) else (lambda x: np.asarray(base(x), dtype=float))
+        self._straight_radius: float | None = None
+
+    # ------------------------------------------------------------------ learning
+    @classmethod
+    def fit(
+        cls,
+        demos: Demonstration | Iterable[Demonstration],
+        base: Callable | None = None,
+        *,
+        gp: GaussianProcess | None = None,
+        attractor=None,
+        optimize: bool = False,
+        **kwargs,
+    ) -> ModulatedDS:
+        """Learn the modulation from demonstrations.
+
+        Parameters
+        ----------
+        demos : Demonstration or iterable of Demonstration
+            Used as given (call :meth:`Demonstration.preprocess` first); velocities are
+            estimated by finite differences when absent.
+        base : callable, optional
+            The original DS; default ``LinearDS(attractor)`` with SPEC 1 defaults.
+        gp : GaussianProcess, optional
+            Regressor with the hyperparameters to use (default: SPEC 4 values).
+        attractor : array_like, optional
+            Needed when ``base`` is not given and has no attractor; default: the mean
+            of the demonstrations' last positions.
+        optimize : bool
+            Fit the GP hyperparameters by marginal likelihood (for data of other scales).
+        **kwargs
+            Further :class:`ModulatedDS` parameters (``r_goal``, clamps, ...).
+
+        Raises
+        ------
+        ValueError
+            If a demonstration has the wrong dimension, or no training point remains.
+        """
+        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        if not demos:
+            raise ValueError("ModulatedDS.fit: no demonstrations given")
+        for d in demos:
+            if not isinstance(d, Demonstration):
+                raise TypeError(f"ModulatedDS.fit: expected Demonstration objects, got {type(d).__name__}")
+        if base is None:
+            if attractor is None:
+                attractor = np.mean([d.positions[-1] for d in demos], axis=0)
+            base = LinearDS(attractor)
+        model = cls(base, gp, attractor=attractor, **kwargs)
+        for d in demos:
+            if d.dim != model.dim:
+                raise ValueError(f"demonstration {d.name!r}: has dimension {d.dim}, the DS has dimension {model.dim}")
+        X = np.concatenate([d.positions for d in demos])
+        V = np.concatenate([d.velocity_estimate() for d in demos])
+        Xt, Yt = model.training_targets(X, V)
+        if Xt.shape[0] == 0:
+            raise ValueError(
+                "ModulatedDS.fit: no training point remains after dropping points within "
+                f"r_goal = {model.r_goal} m of the attractor and points without a direction"
+            )
+        model.gp.fit(Xt, Yt, optimize=optimize)
+        model._straight_radius = None
+        return model
+
+    def training_targets(self, X, V) -> tuple[np.ndarray, np.ndarray]:
+        """Inputs and targets ``[rotation..., kappa]`` for position-velocity pairs.
+
+        Points within ``r_goal`` of the attractor, and points where ``|f_o|`` or ``|v|``
+        is below ``min_speed``, are dropped.
+
+        Parameters
+        ----------
+        X, V : array_like, shape (k, n)
+
+        Returns
+        -------
+        X_kept : ndarray, shape (m, n)
+        targets : ndarray, shape (m, 2) in 2-D (phi, kappa) or (m, 4) in 3-D (rotvec, kappa)
+        """
+        X, _ = as_points(X, self.dim, "ModulatedDS")
+        V, _ = as_points(V, self.dim, "ModulatedDS")
+        if X.shape != V.shape:
+            raise ValueError(f"ModulatedDS: positions {X.shape} and velocities {V.shape} differ in shape")
+        if not (np.isfinite(X).all() and np.isfinite(V).all()):
+            raise ValueError("ModulatedDS: positions and velocities must be finite")
+        F = np.asarray(self.base(X), dtype=float).reshape(X.shape)
+        sf, sv = np.linalg.norm(F, axis=1), np.linalg.norm(V, axis=1)
+        keep = (np.linalg.norm(X - self.attractor, axis=1) >= self.r_goal) & (sf >= self.min_speed) & (sv >= self.min_speed)
+        X, F, V, sf, sv = X[keep], F[keep], V[keep], sf[keep], sv[keep]
+        targets = np.empty((X.shape[0], self._n_rot + 1))
+        targets[:, : self._n_rot] = rotation_targets(F, V)
+        targets[:, -1] = sv / sf - 1.0
+        return X, targets
+
+    def add(self, X, V) -> ModulatedDS:
+        """Add position-velocity pairs to the model (incremental learning, SPEC 9)."""
+        Xt, Yt = self.training_targets(X, V)
+        if Xt.shape[0]:
+            self.gp.add(Xt, Yt)
+            self._straight_radius = None
+        return self
+
+    def remove(self, indices) -> ModulatedDS:
+        """Remove training points by index into :attr:`X`."""
+        self.gp.remove(indices)
+        self._straight_radius = None
+        return self
+
+    @property
+    def X(self) -> np.ndarray:
+        """Training inputs, shape (M, n) (empty when untrained)."""
+        return self.gp.X if self.gp.n_points else np.empty((0, self.dim))
+
+    @property
+    def targets(self) -> np.ndarray:
+        """Training targets ``[rotation..., kappa]``, shape (M, 2) or (M, 4)."""
+        return self.gp.Y if self.gp.n_points else np.empty((0, self._n_rot + 1))
+
+    @property
+    def n_points(self) -> int:
+        return self.gp.n_points
+
+    # ------------------------------------------------------------------ evaluation
+    def __call__(self, x) -> np.ndarray:
+        """Velocity ``f_r(x)`` [m/s] (eq. 4); ``x`` of shape ``(n,)`` or ``(k, n)``."""
+        X, single = as_points(x, self.dim, "ModulatedDS")
+        if single:
+            return self._one(X[0])
+        return self._batch(X)
+
+    def _one(self, x: np.ndarray) -> np.ndarray:
+        """One validated point, no checks."""
+        f = self._base_one(x)
+        if self.gp.n_points == 0:
+            return f
+        w, _ = self.gp._weights_one(x)
+        a = np.abs(w)
+        if a.max() < self.weight_cut:
+            return f  # exactly the base DS: locality
+        w = truncate_weights(w, self.weight_cut, self.weight_ramp)
+        params = w @ self.gp._Y
+        scale = min(max(1.0 + params[-1], self.speed_scale_min), self.speed_scale_max)
+        if self.dim == 2:
+            c, s = math.cos(params[0]), math.sin(params[0])
+            v = np.array([c * f[0] - s * f[1], s * f[0] + c * f[1]])
+        else:
+            v = rotate(f[None, :], params[None, :3])[0]
+        v *= scale
+        speed = math.sqrt(v @ v)
+        if speed > self.max_speed:
+            v *= self.max_speed / speed
+        return v
+
+    def _batch(self, X: np.ndarray) -> np.ndarray:
+        F = np.asarray(self.base(X), dtype=float).reshape(X.shape)
+        if self.gp.n_points == 0:
+            return F
+        params, active = self._modulation(X)
+        if not active.any():
+            return F
+        out = F.copy()
+        P = params[active]
+        scale = np.clip(1.0 + P[:, -1], self.speed_scale_min, self.speed_scale_max)
+        V = rotate(F[active], P[:, :-1]) * scale[:, None]
+        speed = np.linalg.norm(V, axis=1)
+        over = speed > self.max_speed
+        V[over] *= (self.max_speed / speed[over])[:, None]
+        out[active] = V
+        return out
+
+    def _modulation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        W = self.gp.weights(X)
+        active = (np.abs(W) >= self.weight_cut).any(axis=1)
+        params = np.zeros((X.shape[0], self._n_rot + 1))
+        if active.any():
+            params[active] = truncate_weights(W[active], self.weight_cut, self.weight_ramp) @ self.gp._Y
+        return params, active
+
+    def modulation(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted modulation parameters after truncation, before clamping.
+
+        Returns
+        -------
+        rotation : ndarray, shape (k, 1) in 2-D (angle [rad]) or (k, 3) in 3-D (rotation vector)
+        kappa : ndarray, shape (k,)
+        """
+        X, _ = as_points(x, self.dim, "ModulatedDS")
+        if self.gp.n_points == 0:
+            return np.zeros((X.shape[0], self._n_rot)), np.zeros(X.shape[0])
+        params, _ = self._modulation(X)
+        return params[:, :-1], params[:, -1]
+
+    def variance(self, x):
+        """GP predictive variance ``sigma^2(x)`` in ``[0, sf]`` (SPEC 4); float or shape (k,)."""
+        X, single = as_points(x, self.dim, "ModulatedDS")
+        if self.gp.n_points == 0:
+            return self.gp.sf if single else np.full(X.shape[0], self.gp.sf)
+        return self.gp.variance(X[0] if single else X)
+
+    # ------------------------------------------------------------------ structure
+    @property
+    def straight_radius(self) -> float:
+        """Radius around the attractor inside which the integral curves are straight [m].
+
+        Inside it every truncated GP weight is provably zero, so the model is exactly
+        the base DS; with an isotropic linear base its integral curves are the straight
+        segments to the attractor (SPEC 5, efficiency note). 0 when the base is not an
+        isotropic :class:`LinearDS`.
+
+        The bound: for ``|x - x*| <= r``, ``|w_i(x)| <= sum_j |P_ij| sf exp(-(d_j - r)^2 / (2 l))``
+        with ``P = (K + sn2 I)^-1`` and ``d_j = |X_j - x*|``; the radius is the largest
+        ``r`` keeping this below ``weight_cut`` (bisection). Cached until the data change.
+        """
+        if not (isinstance(self.base, LinearDS) and self.base.isotropic):
+            return 0.0
+        if self.gp.n_points == 0:
+            return math.inf
+        if self._straight_radius is None:
+            gp = self.gp
+            P = np.abs(sla.cho_solve((gp._L, True), np.eye(gp.n_points), check_finite=False))
+            d = np.linalg.norm(gp._X - self.attractor, axis=1)
+
+            def bound(r: float) -> float:
+                gap = np.maximum(d - r, 0.0)
+                return float(np.max(P @ (gp.sf * np.exp(-0.5 * gap * gap / gp.l))))
+
+            lo, hi = 0.0, float(d.min())
+            if bound(lo) >= self.weight_cut:
+                self._straight_radius = 0.0
+            else:
+                for _ in range(50):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if bound(mid) < self.weight_cut else (lo, mid)
+                self._straight_radius = lo
+        return self._straight_radius
+
+    def __repr__(self) -> str:
+        return f"ModulatedDS(dim={self.dim}, M={self.n_points}, base={self.base!r}, gp={self.gp!r})"
