@@ -133,7 +133,7 @@ class Demonstration:
     def preprocess(
         self,
         *,
-        filter: bool = True,  # noqa: A002 - the SPEC's word
+        filter: bool = True,
         cutoff: float = defaults.FILTER_CUTOFF_HZ,
         order: int = defaults.FILTER_ORDER,
         segment: bool = True,
@@ -246,7 +246,7 @@ class Demonstration:
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix == ".csv":
-            return cls.from_csv(path.read_text(), name=name or path.stem, source=str(path))
+            return cls.from_csv(path.read_text(), name=name, source=str(path), default_name=path.stem)
         if suffix == ".npz":
             try:
                 with np.load(path, allow_pickle=False) as data:
@@ -263,17 +263,23 @@ class Demonstration:
         raise ValueError(f"{path}: unknown demonstration file type {suffix!r} (use .csv or .npz)")
 
     @classmethod
-    def from_csv(cls, text: str, name: str = "demo", source: str = "<csv>") -> Demonstration:
-        """Parse CSV text of the documented format (see the module docstring)."""
+    def from_csv(cls, text: str, name: str | None = None, source: str = "<csv>", default_name: str = "demo") -> Demonstration:
+        """Parse CSV text of the documented format (see the module docstring).
+
+        ``name`` overrides the file's ``# name:`` comment; without either the
+        demonstration is called ``default_name``.
+        """
         lines = text.splitlines()
         body: list[tuple[int, str]] = []
+        stored = None
         for lineno, line in enumerate(lines, start=1):
             stripped = line.strip()
             if not stripped:
                 continue
             if stripped.startswith("#"):
-                if stripped[1:].strip().startswith("name:") and name == "demo":
-                    name = stripped[1:].strip()[5:].strip() or name
+                comment = stripped[1:].strip()
+                if comment.startswith("name:") and stored is None:
+                    stored = comment[5:].strip() or None
                 continue
             body.append((lineno, stripped))
         if not body:
@@ -304,11 +310,24 @@ class Demonstration:
             raise ValueError(f"{source}: no samples after the header")
         data = np.array(rows)
         vel = data[:, 1 + n :] if vs else None
-        return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name)
+        try:
+            return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name or stored or default_name)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from exc
 
 
 def load_demonstrations(paths) -> list[Demonstration]:
-    """Load several demonstration files (CSV or NPZ); a directory loads all of them, sorted."""
+    """Load several demonstration files (CSV or NPZ).
+
+    Parameters
+    ----------
+    paths : str, Path or iterable of them
+        Files, or folders whose ``*.csv`` and ``*.npz`` files are all loaded (sorted by name).
+
+    Returns
+    -------
+    list of Demonstration
+    """
     if isinstance(paths, (str, Path)):
         paths = [paths]
     out = []

@@ -29,6 +29,8 @@ __all__ = ["GaussianProcess"]
 
 _BATCH_CHUNK = 4096
 """Query points processed at once by the batch predictor (bounds the memory)."""
+_HEADROOM = 1.25
+"""Capacity of the factor's buffers relative to M when they are (re)allocated."""
 
 
 def _check_positive(name: str, value: float) -> float:
@@ -71,14 +73,18 @@ class GaussianProcess:
     True
     """
 
-    def __init__(self, sf: float = defaults.GP_SF, l: float = defaults.GP_L, sn2: float = defaults.GP_SN2):  # noqa: E741
+    def __init__(self, sf: float = defaults.GP_SF, l: float = defaults.GP_L, sn2: float = defaults.GP_SN2):
         self.sf = _check_positive("sf", sf)
         self.l = _check_positive("l", l)
         self.sn2 = _check_positive("sn2", sn2)
         self._X: np.ndarray | None = None
         self._Y: np.ndarray | None = None
-        self._L: np.ndarray | None = None
+        self._L: np.ndarray | None = None  # a Fortran-contiguous view into one of _buffers
+        self._buffers: list[np.ndarray] = []  # two flat buffers: updates copy from one to the other
+        self._active = 0
         self._alpha: np.ndarray | None = None
+        self._precision: np.ndarray | None = None
+        self._z: np.ndarray | None = None  # L^-1 Y: mean = (L^-1 k) . z, updated in O(M p) by add
         self._y_was_1d = False
         self._bias: np.ndarray | None = None  # log(sf) - |X_i - c|^2/(2l), for the one-point kernel
         self._center: np.ndarray | None = None
@@ -148,11 +154,39 @@ class GaussianProcess:
         s -= (xc @ xc) * (0.5 / self.l)
         return np.exp(s, out=s)
 
+    def _refresh_z(self) -> None:
+        self._z = sla.solve_triangular(self._L, self._Y, lower=True, check_finite=False)
+
     def _refresh_bias(self) -> None:
         # centring the data keeps the expansion's cancellation error small
         self._center = self._X.mean(axis=0)
         self._Xc = self._X - self._center
         self._bias = math.log(self.sf) - np.einsum("ij,ij->i", self._Xc, self._Xc) * (0.5 / self.l)
+
+    def _extend_bias(self, X: np.ndarray) -> None:
+        """Append the cached kernel terms of new rows (the centre stays where the fit put it)."""
+        Xc = X - self._center
+        self._Xc = np.concatenate([self._Xc, Xc])
+        self._bias = np.concatenate([self._bias, math.log(self.sf) - np.einsum("ij,ij->i", Xc, Xc) * (0.5 / self.l)])
+
+    def _next_factor(self, M: int) -> np.ndarray:
+        """An uninitialised (M, M) Fortran-contiguous array in the inactive buffer.
+
+        The factor lives in one of two pre-allocated flat buffers; an update writes
+        the new factor into the other one and swaps. This keeps the factor contiguous
+        (as BLAS wants it) without touching fresh memory on every update: a new
+        allocation of a few MB costs more in page faults than the update itself.
+        """
+        if not self._buffers or self._buffers[0].size < M * M:
+            cap = int(M * _HEADROOM) + 8
+            old = self._L
+            self._buffers = [np.zeros(cap * cap), np.zeros(cap * cap)]
+            self._active = 1
+            if old is not None:  # keep the current factor readable in buffer 1
+                self._L = self._buffers[1][: old.size].reshape(old.shape, order="F")
+                self._L[...] = old
+        self._active ^= 1
+        return self._buffers[self._active][: M * M].reshape((M, M), order="F")
 
     # ------------------------------------------------------------------ validation
     def _require_fitted(self) -> None:
@@ -170,9 +204,7 @@ class GaussianProcess:
         if Y.ndim == 1:
             Y = Y[:, None] if Y.shape[0] == X.shape[0] else Y[None, :]
         if Y.ndim != 2 or Y.shape[0] != X.shape[0]:
-            raise ValueError(
-                f"GaussianProcess.{where}: Y must have shape (M,) or (M, p) with M = {X.shape[0]}, got {Y.shape}"
-            )
+            raise ValueError(f"GaussianProcess.{where}: Y must have shape (M,) or (M, p) with M = {X.shape[0]}, got {Y.shape}")
         if not (np.isfinite(X).all() and np.isfinite(Y).all()):
             raise ValueError(f"GaussianProcess.{where}: X and Y must be finite (found NaN or inf)")
         return np.ascontiguousarray(X), np.ascontiguousarray(Y), y1d
@@ -219,8 +251,12 @@ class GaussianProcess:
     def _factorise(self) -> None:
         K = self.kernel(self._X, self._X)
         K[np.diag_indices_from(K)] += self.sn2
-        self._L = np.asfortranarray(sla.cholesky(K, lower=True, check_finite=False))
-        self._alpha = None
+        self._buffers = []
+        L = self._next_factor(K.shape[0])
+        L[...] = sla.cholesky(K, lower=True, check_finite=False)
+        self._L = L
+        self._alpha = self._precision = None
+        self._refresh_z()
         self._refresh_bias()
 
     def add(self, X, Y) -> GaussianProcess:
@@ -248,21 +284,31 @@ class GaussianProcess:
                 f"got {X.shape[1]} and {Y.shape[1]}"
             )
         M, k = self.n_points, X.shape[0]
-        K12 = self.kernel(self._X, X)  # (M, k)
-        V = sla.solve_triangular(self._L, K12, lower=True, check_finite=False)  # (M, k)
-        S = self.kernel(X, X)
-        S[np.diag_indices_from(S)] += self.sn2
-        S -= V.T @ V
-        L22 = sla.cholesky(S, lower=True, check_finite=False)
-        L = np.zeros((M + k, M + k), order="F")
+        if k == 1:  # the common case of incremental learning: no LAPACK call for a 1 x 1 block
+            k12 = self._k_one(X[0])
+            v = dtrsv(self._L, k12, lower=1)
+            s = self.sf + self.sn2 - float(v @ v)
+            V, L22 = v[:, None], np.array([[math.sqrt(max(s, self.sn2 * 1e-12))]])
+        else:
+            K12 = self.kernel(self._X, X)  # (M, k)
+            V = sla.solve_triangular(self._L, K12, lower=True, check_finite=False)  # (M, k)
+            S = self.kernel(X, X)
+            S[np.diag_indices_from(S)] += self.sn2
+            S -= V.T @ V
+            L22 = sla.cholesky(S, lower=True, check_finite=False)
+        L = self._next_factor(M + k)
         L[:M, :M] = self._L
+        L[:M, M:] = 0.0
         L[M:, :M] = V.T
         L[M:, M:] = L22
+        r = Y - V.T @ self._z
+        z2 = r / L22[0, 0] if k == 1 else sla.solve_triangular(L22, r, lower=True, check_finite=False)
         self._L = L
+        self._z = np.concatenate([self._z, z2])
         self._X = np.concatenate([self._X, X])
         self._Y = np.concatenate([self._Y, Y])
-        self._alpha = None
-        self._refresh_bias()
+        self._alpha = self._precision = None
+        self._extend_bias(X)
         return self
 
     def remove(self, indices: int | Sequence[int] | np.ndarray) -> GaussianProcess:
@@ -286,7 +332,8 @@ class GaussianProcess:
             raise IndexError(f"GaussianProcess.remove: index out of range for {M} training points")
         idx = np.unique(np.where(idx < 0, idx + M, idx))
         if idx.size == M:
-            self._X = self._Y = self._L = self._alpha = self._bias = None
+            self._X = self._Y = self._L = self._z = self._alpha = self._precision = self._bias = None
+            self._buffers = []
             return self
         R = np.ascontiguousarray(self._L.T)
         Q = np.eye(M)
@@ -298,13 +345,17 @@ class GaussianProcess:
         signs = np.sign(np.diag(R))
         signs[signs == 0] = 1.0
         R *= signs[:, None]
-        self._L = np.asfortranarray(R.T)
+        L = self._next_factor(R.shape[0])
+        L[...] = R.T
+        self._L = L
         keep = np.ones(M, dtype=bool)
         keep[idx] = False
         self._X = np.ascontiguousarray(self._X[keep])
         self._Y = np.ascontiguousarray(self._Y[keep])
-        self._alpha = None
-        self._refresh_bias()
+        self._Xc = np.ascontiguousarray(self._Xc[keep])
+        self._bias = self._bias[keep]
+        self._alpha = self._precision = None
+        self._refresh_z()
         return self
 
     # ------------------------------------------------------------------ prediction
@@ -326,23 +377,24 @@ class GaussianProcess:
             ``sf - k(x)^T (K + sn2 I)^-1 k(x)``, in ``[0, sf]``.
         """
         Xq, single = self._check_query(X)
-        alpha = self.alpha
         if single:
             k = self._k_one(Xq[0])
-            mean = k @ alpha
-            mean = mean[0] if self._y_was_1d else mean
             if not return_var:
-                return mean
-            v = dtrsv(self._L, k, lower=1)
+                mean = k @ self.alpha
+                return mean[0] if self._y_was_1d else mean
+            v = dtrsv(self._L, k, lower=1)  # mean = k^T L^-T L^-1 Y = v . z, var = sf - v . v
+            mean = v @ self._z
             var = min(max(self.sf - float(v @ v), 0.0), self.sf)
-            return mean, var
+            return (mean[0] if self._y_was_1d else mean), var
         means, variances = [], []
         for start in range(0, Xq.shape[0], _BATCH_CHUNK):
             Ks = self.kernel(Xq[start : start + _BATCH_CHUNK], self._X)
-            means.append(Ks @ alpha)
             if return_var:
                 V = sla.solve_triangular(self._L, Ks.T, lower=True, check_finite=False)
+                means.append(V.T @ self._z)
                 variances.append(np.clip(self.sf - np.einsum("ij,ij->j", V, V), 0.0, self.sf))
+            else:
+                means.append(Ks @ self.alpha)
         mean = np.concatenate(means) if means else np.empty((0, self._Y.shape[1]))
         if self._y_was_1d:
             mean = mean[:, 0]
@@ -370,8 +422,19 @@ class GaussianProcess:
         Xq, single = self._check_query(X)
         if single:
             return self._weights_one(Xq[0])[0]
-        Ks = self.kernel(Xq, self._X)
-        return sla.cho_solve((self._L, True), Ks.T, check_finite=False).T
+        return self.kernel(Xq, self._X) @ self.precision
+
+    @property
+    def precision(self) -> np.ndarray:
+        """``(K + sn2 I)^-1``, shape (M, M); computed from ``L`` on first use after a change.
+
+        Used by batch calls (a matrix product is far cheaper than a triangular solve per
+        call); the one-point path solves with ``L`` instead.
+        """
+        self._require_fitted()
+        if self._precision is None:
+            self._precision = sla.cho_solve((self._L, True), np.eye(self.n_points), check_finite=False)
+        return self._precision
 
     def _weights_one(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weights and the kernel vector for one validated point; no checks."""
@@ -397,7 +460,7 @@ class GaussianProcess:
             Only if ``eval_gradient``.
         """
         self._require_fitted()
-        sf, l, sn2 = (self.sf, self.l, self.sn2) if params is None else map(float, params)  # noqa: E741
+        sf, l, sn2 = (self.sf, self.l, self.sn2) if params is None else map(float, params)
         X, Y = self._X, self._Y
         M, p = Y.shape
         D2 = cdist(X, X, "sqeuclidean")

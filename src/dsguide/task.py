@@ -11,12 +11,12 @@ import numpy as np
 
 __all__ = [
     "ATTRACTOR",
-    "DEFAULT_START",
-    "FAR_START",
-    "DEMO_WAYPOINTS",
     "BOXES",
-    "WORKSPACE",
+    "DEFAULT_START",
+    "DEMO_WAYPOINTS",
+    "FAR_START",
     "GOAL_TOLERANCE",
+    "WORKSPACE",
 ]
 
 ATTRACTOR = np.array([0.40, 0.10])

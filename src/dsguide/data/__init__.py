@@ -2,7 +2,8 @@
 
 ``default_demo.csv`` is a synthetic expert demonstration over the box's left wall,
 recorded at 500 Hz in the documented CSV format (positions only, as a haptic device
-logs them, with a rest before and after the motion and 0.2 mm of low-pass hand tremor).
+logs them, with a rest before and after the motion, 0.1 mm of physiological tremor in
+the 8-12 Hz band and 10 um quantisation).
 It is made by :func:`synthesize_default_demonstration` (deterministic, seeded); the
 test suite checks that the shipped file is that function's output.
 """
@@ -17,14 +18,14 @@ from scipy import interpolate, signal
 from ..demos import Demonstration
 from ..task import DEMO_WAYPOINTS
 
-__all__ = ["default_demonstration", "synthesize_default_demonstration", "DEFAULT_DEMO_FILE"]
+__all__ = ["DEFAULT_DEMO_FILE", "default_demonstration", "synthesize_default_demonstration"]
 
 DEFAULT_DEMO_FILE = "default_demo.csv"
 _RATE_HZ = 500.0
 _DURATION_S = 8.0
 _REST_S = 0.4
-_TREMOR_M = 2e-4
-_TREMOR_HZ = 2.0
+_TREMOR_M = 1e-4
+_TREMOR_BAND_HZ = (8.0, 12.0)
 _RESOLUTION_M = 1e-5
 
 
@@ -40,7 +41,8 @@ def synthesize_default_demonstration(seed: int = 7) -> Demonstration:
     A shape-preserving (PCHIP) curve through :data:`dsguide.task.DEMO_WAYPOINTS`,
     parameterised by chord length, is traversed with a minimum-jerk time law in
     ``_DURATION_S`` seconds, with rests of ``_REST_S`` before and after, plus
-    low-pass filtered Gaussian tremor and device quantisation.
+    band-pass filtered Gaussian tremor (physiological tremor, 8-12 Hz) and device
+    quantisation.
     """
     W = DEMO_WAYPOINTS
     chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
@@ -48,14 +50,14 @@ def synthesize_default_demonstration(seed: int = 7) -> Demonstration:
     dense_s = np.linspace(0.0, chord[-1], 20_000)
     dense = curve(dense_s)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-    n_move = int(round(_DURATION_S * _RATE_HZ)) + 1
-    n_rest = int(round(_REST_S * _RATE_HZ))
+    n_move = round(_DURATION_S * _RATE_HZ) + 1
+    n_rest = round(_REST_S * _RATE_HZ)
     tau = np.linspace(0.0, 1.0, n_move)
     progress = arc[-1] * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
     moving = curve(np.interp(progress, arc, dense_s))
     positions = np.vstack([np.repeat(W[:1], n_rest, axis=0), moving, np.repeat(W[-1:], n_rest, axis=0)])
     rng = np.random.default_rng(seed)
-    b, a = signal.butter(2, _TREMOR_HZ, fs=_RATE_HZ)
+    b, a = signal.butter(2, _TREMOR_BAND_HZ, btype="bandpass", fs=_RATE_HZ)
     tremor = signal.filtfilt(b, a, rng.standard_normal(positions.shape), axis=0)
     tremor *= _TREMOR_M / tremor.std()
     positions = np.round((positions + tremor) / _RESOLUTION_M) * _RESOLUTION_M

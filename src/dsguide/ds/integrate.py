@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["ConvergenceError", "integrate", "converges", "velocity_grid"]
+__all__ = ["ConvergenceError", "converges", "integrate", "velocity_grid"]
 
 _METHODS = ("euler", "rk4")
 
@@ -26,8 +26,10 @@ def _resolve(ds: Callable, attractor, who: str) -> tuple[np.ndarray, Callable]:
     attractor = np.asarray(attractor, dtype=float)
     one = getattr(ds, "_one", None)
     if one is None:
+
         def one(x):
             return np.asarray(ds(x), dtype=float)
+
     return attractor, one
 
 
@@ -131,7 +133,7 @@ def converges(
     X0,
     *,
     attractor=None,
-    dt: float = 0.01,
+    dt: float = 0.02,
     tol: float = 1e-3,
     max_steps: int = 20_000,
     method: str = "rk4",
@@ -148,7 +150,7 @@ def converges(
     X0 : array_like, shape (k, n)
         Starts [m].
     dt, tol, max_steps, method
-        As in :func:`integrate` (defaults are coarser: RK4, 0.01 s, 1 mm).
+        As in :func:`integrate` (defaults are coarser: RK4, 0.02 s, 1 mm).
 
     Returns
     -------

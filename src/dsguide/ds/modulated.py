@@ -6,7 +6,6 @@ import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
-import scipy.linalg as sla
 
 from .. import defaults
 from ..demos import Demonstration
@@ -321,7 +320,7 @@ class ModulatedDS:
             return math.inf
         if self._straight_radius is None:
             gp = self.gp
-            P = np.abs(sla.cho_solve((gp._L, True), np.eye(gp.n_points), check_finite=False))
+            P = np.abs(gp.precision)
             d = np.linalg.norm(gp._X - self.attractor, axis=1)
 
             def bound(r: float) -> float:

@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["rotation_dim", "rotation_targets", "rotate"]
+__all__ = ["rotate", "rotation_dim", "rotation_targets"]
 
 
 def rotation_dim(n: int) -> int:

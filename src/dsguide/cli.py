@@ -1,0 +1,199 @@
+"""The ``dsguide`` command line.
+
+``dsguide demo``
+    The main job on the paper's default task: learn the reshaped DS from the built-in
+    demonstration and write the figures, ``metrics.json`` and ``report.html``.
+``dsguide learn``
+    Learn from your own demonstration files (CSV/NPZ, see :mod:`dsguide.demos`) and
+    write the figures and a JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, task
+from ._progress import Progress
+from .demos import load_demonstrations
+
+__all__ = ["main"]
+
+DEFAULT_OUT = "dsguide-out"
+
+
+def _use_agg() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
+def _write_motion_figures(result, out: Path, bounds, boxes, starts) -> list[tuple[str, str]]:
+    from . import plot
+
+    model, demos = result.model, result.demos
+    figures = []
+    ax = plot.plot_streamlines(model, bounds, demos, starts=starts, boxes=boxes)
+    plot.save_figure(ax, out / "streamlines.png")
+    figures.append(
+        (
+            "streamlines.png",
+            "Streamlines of the reshaped DS f_r with the demonstration (blue), integral curves (red) "
+            "and the attractor (paper Fig. 2, left).",
+        )
+    )
+    ax = plot.plot_variance(model, bounds, demos, boxes=boxes)
+    plot.save_figure(ax, out / "variance.png")
+    figures.append(
+        (
+            "variance.png",
+            "GP predictive variance: low (dark) near the demonstration, sf far from it; it sets the guidance stiffness.",
+        )
+    )
+    return figures
+
+
+def _summary_rows(summary: dict, fit_time: float) -> list[tuple[str, object]]:
+    rows = [
+        ("training points M", summary["n_training_points"]),
+        ("GP sf, l [m^2], sn2", f"{summary['gp']['sf']:g}, {summary['gp']['l']:g}, {summary['gp']['sn2']:g}"),
+        ("fit time [s]", fit_time),
+    ]
+    for d in summary["demonstrations"]:
+        rows.append(
+            (
+                f"{d['name']}: reproduction vs demonstration, max distance [m]",
+                max(d["curve_to_demo_max_m"], d["demo_to_curve_max_m"]),
+            )
+        )
+        rows.append((f"{d['name']}: median velocity error [m/s]", d["velocity_error_median_m_s"]))
+    if "grid_convergence" in summary:
+        rows.append(
+            (f"grid starts reaching the attractor ({summary['grid_starts']})", f"{100 * summary['grid_convergence']:.1f} %")
+        )
+    return rows
+
+
+def _run_learning(args, demos, attractor, bounds, boxes, starts, progress: Progress):
+    from .workflow import learn, motion_summary
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with progress.stage("learning the reshaped DS (SPEC 2-4)"):
+        result = learn(demos, attractor=attractor, n_points=args.n_points, optimize=getattr(args, "optimize", False))
+    with progress.stage("checking reproduction and convergence"):
+        summary = motion_summary(result.model, result.demos, bounds)
+        summary["fit_time_s"] = result.fit_time_s
+    with progress.stage("drawing figures"):
+        figures = _write_motion_figures(result, out, bounds, boxes, starts)
+    return out, result, summary, figures
+
+
+def _print_table(rows) -> None:
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        v = f"{v:.4g}" if isinstance(v, float) else v
+        print(f"  {k:<{width}}  {v}")
+
+
+def cmd_demo(args) -> int:
+    _use_agg()
+    from .report import write_report
+
+    progress = Progress(4, quiet=args.quiet)
+    starts = np.array([task.DEFAULT_START, task.FAR_START])
+    out, result, summary, figures = _run_learning(args, None, task.ATTRACTOR, task.WORKSPACE, task.BOXES, starts, progress)
+    with progress.stage("writing report"):
+        metrics = {"dsguide_version": __version__, "task": "default (paper, SPEC 13)", "motion": summary}
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        rows = _summary_rows(summary, result.fit_time_s)
+        write_report(
+            out / "report.html",
+            "dsguide demo: the paper's box-reaching task",
+            [
+                {
+                    "heading": "Motion generation (SPEC 1-5)",
+                    "text": "A linear DS f_o = -0.4 (x - x*) reshaped by GP regression of rotation angle and speed "
+                    "scaling, learned from the built-in demonstration over the box's left wall.",
+                    "table": rows,
+                    "figures": figures,
+                }
+            ],
+        )
+    print(f"dsguide demo: wrote {out / 'report.html'} and {out / 'metrics.json'} in {progress.elapsed:.1f} s")
+    _print_table(rows)
+    return 0
+
+
+def cmd_learn(args) -> int:
+    _use_agg()
+    demos = load_demonstrations(args.demos)
+    dims = {d.dim for d in demos}
+    if len(dims) != 1:
+        raise ValueError(f"all demonstrations must have the same dimension, got {sorted(dims)}")
+    attractor = np.array(args.attractor, dtype=float) if args.attractor else None
+    if attractor is not None and attractor.size != demos[0].dim:
+        raise ValueError(f"--attractor has {attractor.size} values, the demonstrations have dimension {demos[0].dim}")
+    allpos = np.concatenate([d.positions for d in demos])
+    lo, hi = allpos.min(axis=0), allpos.max(axis=0)
+    pad = 0.15 * (hi - lo).max()
+    bounds = (lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad) if demos[0].dim == 2 else None
+    progress = Progress(3 if bounds else 2, quiet=args.quiet)
+    from .workflow import learn, motion_summary
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with progress.stage("learning the reshaped DS"):
+        result = learn(demos, attractor=attractor, n_points=args.n_points, optimize=args.optimize)
+    with progress.stage("checking reproduction"):
+        summary = motion_summary(result.model, result.demos, bounds or task.WORKSPACE)
+        summary["fit_time_s"] = result.fit_time_s
+    if bounds:
+        with progress.stage("drawing figures"):
+            starts = np.array([d.positions[0] for d in result.demos])
+            _write_motion_figures(result, out, bounds, None, starts)
+    (out / "learn.json").write_text(json.dumps(summary, indent=2))
+    print(f"dsguide learn: wrote {out}")
+    _print_table(_summary_rows(summary, result.fit_time_s))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dsguide", description="Haptic shared control with learned dynamical systems.")
+    parser.add_argument("--version", action="version", version=f"dsguide {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("demo", help="run the main job on the paper's default task and write a report")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
+    p.add_argument("--n-points", type=int, default=200, help="samples per demonstration after preprocessing")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("learn", help="learn a reshaped DS from demonstration files (CSV/NPZ)")
+    p.add_argument("demos", nargs="+", help="demonstration files or folders of them")
+    p.add_argument("--attractor", nargs="+", type=float, help="global attractor (default: mean of the demonstrations' ends)")
+    p.add_argument("--n-points", type=int, default=200, help="samples per demonstration after preprocessing")
+    p.add_argument("--optimize", action="store_true", help="fit the GP hyperparameters by marginal likelihood")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_learn)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``dsguide`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, OSError) as exc:
+        print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

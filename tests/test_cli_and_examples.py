@@ -1,0 +1,61 @@
+"""Smoke tests of every CLI command and every example."""
+
+from __future__ import annotations
+
+import json
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dsguide import Demonstration
+from dsguide.cli import main
+
+EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
+
+
+def test_demo_writes_report_metrics_and_figures(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["demo", "--out", str(out), "--quiet"]) == 0
+    for name in ("report.html", "metrics.json", "streamlines.png", "variance.png"):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    motion = metrics["motion"]
+    assert motion["grid_convergence"] == 1.0
+    assert motion["demonstrations"][0]["curve_to_demo_max_m"] < 0.015
+    assert "streamlines.png" in (out / "report.html").read_text()
+    assert "training points" in capsys.readouterr().out
+
+
+def test_learn_from_files(tmp_path):
+    t = np.linspace(0, 4, 400)
+    s = 0.5 - 0.5 * np.cos(np.pi * t / 4)
+    pos = np.column_stack([0.4 * s, 0.1 * np.sin(np.pi * s)])
+    Demonstration(t, pos, name="mine").save(tmp_path / "mine.csv")
+    out = tmp_path / "out"
+    assert main(["learn", str(tmp_path / "mine.csv"), "--attractor", "0.4", "0.0", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "learn.json").read_text())
+    assert summary["n_training_points"] > 50
+    assert (out / "streamlines.png").exists()
+
+
+def test_cli_errors_are_clear_and_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x0,x1\n0,0,0\n1,nan,0\n")
+    assert main(["learn", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "NaN" in capsys.readouterr().err
+    assert main(["learn", str(tmp_path / "missing.csv"), "--quiet"]) == 2
+
+
+def test_console_script_runs():
+    res = subprocess.run([sys.executable, "-m", "dsguide", "--version"], capture_output=True, text=True, check=True)
+    assert res.stdout.startswith("dsguide ")
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_example_runs(path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(path), run_name="__main__")

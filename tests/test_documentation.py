@@ -1,0 +1,34 @@
+"""Meta-tests: every paper constant is documented, every public name has a docstring."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+from pathlib import Path
+
+import dsguide
+from dsguide import defaults
+
+
+def test_every_default_constant_has_a_docstring():
+    tree = ast.parse(Path(defaults.__file__).read_text())
+    body = tree.body
+    names = []
+    for i, node in enumerate(body):
+        if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name) and node.targets[0].id.isupper():
+            names.append(node.targets[0].id)
+            nxt = body[i + 1] if i + 1 < len(body) else None
+            documented = isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)
+            assert documented, f"defaults.{node.targets[0].id} has no docstring"
+    assert len(names) >= 15
+
+
+def test_public_api_is_documented_with_parameters():
+    for name in dsguide.__all__:
+        obj = getattr(dsguide, name)
+        if inspect.ismodule(obj):
+            continue
+        doc = inspect.getdoc(obj) or ""
+        assert len(doc) > 40, f"dsguide.{name} lacks a docstring"
+        if (inspect.isclass(obj) and not issubclass(obj, Exception)) or inspect.isfunction(obj):
+            assert "Parameters" in doc or "Returns" in doc, f"dsguide.{name}: numpydoc sections missing"
