@@ -99,6 +99,8 @@ def test_straight_radius_is_a_region_of_the_exact_linear_ds(learned):
     d = rng.normal(size=(3000, 2))
     pts = model.attractor + d / np.linalg.norm(d, axis=1, keepdims=True) * r * np.sqrt(rng.uniform(0, 1, (3000, 1)))
     np.testing.assert_array_equal(model(pts), model.base(pts))
+    for x in pts[:100]:
+        np.testing.assert_array_equal(model(x), model.base(x))
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)

@@ -82,6 +82,7 @@ class GaussianProcess:
         self._L: np.ndarray | None = None  # a Fortran-contiguous view into one of _buffers
         self._buffers: list[np.ndarray] = []  # two flat buffers: updates copy from one to the other
         self._active = 0
+        self.version = 0  # incremented whenever the data or hyperparameters change (for caches)
         self._alpha: np.ndarray | None = None
         self._precision: np.ndarray | None = None
         self._z: np.ndarray | None = None  # L^-1 Y: mean = (L^-1 k) . z, updated in O(M p) by add
@@ -258,6 +259,7 @@ class GaussianProcess:
         self._alpha = self._precision = None
         self._refresh_z()
         self._refresh_bias()
+        self.version += 1
 
     def add(self, X, Y) -> GaussianProcess:
         """Append training points, extending the Cholesky factor in ``O(M^2)`` per point.
@@ -309,6 +311,7 @@ class GaussianProcess:
         self._Y = np.concatenate([self._Y, Y])
         self._alpha = self._precision = None
         self._extend_bias(X)
+        self.version += 1
         return self
 
     def remove(self, indices: int | Sequence[int] | np.ndarray) -> GaussianProcess:
@@ -334,6 +337,7 @@ class GaussianProcess:
         if idx.size == M:
             self._X = self._Y = self._L = self._z = self._alpha = self._precision = self._bias = None
             self._buffers = []
+            self.version += 1
             return self
         R = np.ascontiguousarray(self._L.T)
         Q = np.eye(M)
@@ -356,6 +360,7 @@ class GaussianProcess:
         self._bias = self._bias[keep]
         self._alpha = self._precision = None
         self._refresh_z()
+        self.version += 1
         return self
 
     # ------------------------------------------------------------------ prediction

@@ -22,12 +22,17 @@ def truncate_weights(W: np.ndarray, cut: float = defaults.WEIGHT_CUT, ramp: floa
     ``|w| < cut`` -> 0; ``cut <= |w| < cut + ramp`` -> ``w * (1 - cos(pi (|w| - cut) / ramp)) / 2``
     (a smooth half-sine ramp from 0 to ``w``); larger weights are kept. Any shape.
     """
-    a = np.abs(W)
-    out = np.where(a >= cut + ramp, W, 0.0)
-    mid = (a >= cut) & (a < cut + ramp)
-    if mid.any():
-        out[mid] = W[mid] * 0.5 * (1.0 - np.cos(np.pi * (a[mid] - cut) / ramp))
-    return out
+    t = np.abs(W)
+    t -= cut
+    t *= 1.0 / ramp
+    np.clip(t, 0.0, 1.0, out=t)
+    # 0.5 - 0.5 cos(pi t) is exactly 0 at t = 0 and exactly 1 at t = 1 in floating point
+    t *= np.pi
+    np.cos(t, out=t)
+    t *= -0.5
+    t += 0.5
+    t *= W
+    return t
 
 
 class ModulatedDS:
@@ -101,7 +106,16 @@ class ModulatedDS:
         self.weight_ramp = float(weight_ramp)
         self.min_speed = float(min_speed)
         self._base_one = base._one if isinstance(base, LinearDS) else (lambda x: np.asarray(base(x), dtype=float))
-        self._straight_radius: float | None = None
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Recompute the caches of the evaluation path after the training data changed."""
+        gp = self.gp
+        self._version = gp.version
+        self._precision = gp.precision if gp.n_points else None
+        # the region where the model provably equals the base DS (whatever the base)
+        r = self._exact_radius() if gp.n_points else 0.0
+        self._linear_r2 = r * r
 
     # ------------------------------------------------------------------ learning
     @classmethod
@@ -162,7 +176,7 @@ class ModulatedDS:
                 f"r_goal = {model.r_goal} m of the attractor and points without a direction"
             )
         model.gp.fit(Xt, Yt, optimize=optimize)
-        model._straight_radius = None
+        model._refresh()
         return model
 
     def training_targets(self, X, V) -> tuple[np.ndarray, np.ndarray]:
@@ -200,13 +214,13 @@ class ModulatedDS:
         Xt, Yt = self.training_targets(X, V)
         if Xt.shape[0]:
             self.gp.add(Xt, Yt)
-            self._straight_radius = None
+            self._refresh()
         return self
 
     def remove(self, indices) -> ModulatedDS:
         """Remove training points by index into :attr:`X`."""
         self.gp.remove(indices)
-        self._straight_radius = None
+        self._refresh()
         return self
 
     @property
@@ -234,14 +248,19 @@ class ModulatedDS:
     def _one(self, x: np.ndarray) -> np.ndarray:
         """One validated point, no checks."""
         f = self._base_one(x)
-        if self.gp.n_points == 0:
+        gp = self.gp
+        if gp.version != self._version:
+            self._refresh()
+        if gp.n_points == 0:
             return f
-        w, _ = self.gp._weights_one(x)
-        a = np.abs(w)
-        if a.max() < self.weight_cut:
+        e = x - self.attractor
+        if e @ e < self._linear_r2:
+            return f  # inside the proven linear region around the attractor
+        w = self._precision @ gp._k_one(x)
+        if np.abs(w).max() < self.weight_cut:
             return f  # exactly the base DS: locality
         w = truncate_weights(w, self.weight_cut, self.weight_ramp)
-        params = w @ self.gp._Y
+        params = w @ gp._Y
         scale = min(max(1.0 + params[-1], self.speed_scale_min), self.speed_scale_max)
         if self.dim == 2:
             c, s = math.cos(params[0]), math.sin(params[0])
@@ -301,41 +320,45 @@ class ModulatedDS:
         return self.gp.variance(X[0] if single else X)
 
     # ------------------------------------------------------------------ structure
+    def _exact_radius(self) -> float:
+        """Radius around the attractor inside which every truncated GP weight is zero [m].
+
+        For ``|x - x*| <= r``, ``|w_i(x)| <= sum_j |P_ij| sf exp(-(d_j - r)^2 / (2 l))`` with
+        ``P = (K + sn2 I)^-1`` and ``d_j = |X_j - x*|``; the radius is the largest ``r``
+        keeping this bound below ``weight_cut`` (bisection, 50 halvings).
+        """
+        gp = self.gp
+        P = np.abs(gp.precision)
+        d = np.linalg.norm(gp._X - self.attractor, axis=1)
+
+        def bound(r: float) -> float:
+            gap = np.maximum(d - r, 0.0)
+            return float(np.max(P @ (gp.sf * np.exp(-0.5 * gap * gap / gp.l))))
+
+        lo, hi = 0.0, float(d.min())
+        if bound(lo) >= self.weight_cut:
+            return 0.0
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if bound(mid) < self.weight_cut else (lo, mid)
+        return lo
+
     @property
     def straight_radius(self) -> float:
         """Radius around the attractor inside which the integral curves are straight [m].
 
-        Inside it every truncated GP weight is provably zero, so the model is exactly
-        the base DS; with an isotropic linear base its integral curves are the straight
-        segments to the attractor (SPEC 5, efficiency note). 0 when the base is not an
-        isotropic :class:`LinearDS`.
-
-        The bound: for ``|x - x*| <= r``, ``|w_i(x)| <= sum_j |P_ij| sf exp(-(d_j - r)^2 / (2 l))``
-        with ``P = (K + sn2 I)^-1`` and ``d_j = |X_j - x*|``; the radius is the largest
-        ``r`` keeping this below ``weight_cut`` (bisection). Cached until the data change.
+        Inside it the model is provably exactly the base DS (:meth:`_exact_radius`); with
+        an isotropic linear base its integral curves are then the straight segments to
+        the attractor (SPEC 5, efficiency note). 0 when the base is not an isotropic
+        :class:`LinearDS`; infinite without training data.
         """
         if not (isinstance(self.base, LinearDS) and self.base.isotropic):
             return 0.0
         if self.gp.n_points == 0:
             return math.inf
-        if self._straight_radius is None:
-            gp = self.gp
-            P = np.abs(gp.precision)
-            d = np.linalg.norm(gp._X - self.attractor, axis=1)
-
-            def bound(r: float) -> float:
-                gap = np.maximum(d - r, 0.0)
-                return float(np.max(P @ (gp.sf * np.exp(-0.5 * gap * gap / gp.l))))
-
-            lo, hi = 0.0, float(d.min())
-            if bound(lo) >= self.weight_cut:
-                self._straight_radius = 0.0
-            else:
-                for _ in range(50):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if bound(mid) < self.weight_cut else (lo, mid)
-                self._straight_radius = lo
-        return self._straight_radius
+        if self.gp.version != self._version:
+            self._refresh()
+        return math.sqrt(self._linear_r2)
 
     def __repr__(self) -> str:
         return f"ModulatedDS(dim={self.dim}, M={self.n_points}, base={self.base!r}, gp={self.gp!r})"
