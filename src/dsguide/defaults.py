@@ -54,4 +54,78 @@ INTEGRATION_TOL = 1e-5
 INTEGRATION_MAX_STEPS = 200_000
 """Step cap of an integration: a non-converging DS raises instead of hanging."""
 
+# --- SPEC 5-6: VSDS reference path and guidance force, eqs. 6, 8-10 ----------------
+PATH_SPACING = 0.04
+"""``dl``: arc length between consecutive VSDS attractors, remote frame [m] (paper section 3.1)."""
+PATH_DT = 0.04
+"""Step of the RK4 integration of the reference path [s]: attractors within 0.5 mm of a 0.001 s
+RK4 integration, as close as the reference implementation's Euler at 0.002 s."""
+KERNEL_WIDTH_SCALE = 1.0
+"""``s_eps``: kernel width ``eps_i = s_eps |x_i - x_{i-1}|``."""
+START_FRACTION = 0.1
+"""Start activation acts within ``d_a = START_FRACTION * L`` of the start (L: path length)."""
+START_FLOOR = 0.6
+"""``b``: start activation at the start point (reference implementation)."""
+TERMINAL_WIDTH_SCALE = 1.0
+"""Width of the terminal blend toward ``x*``, in units of the last kernel width (dsguide addition:
+eq. 10 alone comes to rest about half a spacing before ``x*``; see ``VSDS``)."""
+VSDS_DAMPING = (20.0, 30.0)
+"""Damping along / perpendicular to the stiffness force [N s/m] (reference implementation)."""
+DAMPING_BLEND_FORCE = 0.1
+"""Below this stiffness force [N] the VSDS damping blends smoothly to isotropic (perpendicular value)."""
+MAPPING_SCALE = 1.0 / 3.0
+"""``beta`` of eq. 6: master displacement = beta * remote displacement."""
+MAX_FORCE = 12.0
+"""Force saturation of the master device [N] (Omega.3)."""
+
+# --- SPEC 7: variance-based stiffness, eqs. 11-12 ---------------------------------
+K_ALONG = 250.0
+"""Stiffness along the path ``k_{i,1}`` [N/m] (fixed)."""
+STIFFNESS_A1 = 1100.0
+"""``a1`` of eq. 12 [N/m]."""
+STIFFNESS_A2 = 700.0
+"""``a2`` of eq. 12 [N/m]: ``k_perp`` runs from ``a1 + a2 = 1800`` to ``a1 - a2 = 400``."""
+STIFFNESS_S2_LOW = 0.0
+"""``sigma_l^2`` of eq. 12."""
+STIFFNESS_S2_HIGH = 0.85
+"""``sigma_u^2`` of eq. 12."""
+CONSTANT_K_PERP = 1800.0
+"""Perpendicular stiffness of the constant profile (user study: VS and OL share it) [N/m]."""
+
+# --- SPEC 8: tunnel, eq. 13 ----------------------------------------------------------
+TUNNEL_B1 = 0.5
+"""``b1`` of eq. 13."""
+TUNNEL_B2 = 0.2
+"""``b2`` of eq. 13: the threshold lies in ``[b1 - b2, b1 + b2] = [0.3, 0.7]``."""
+TUNNEL_S2_LOW = 0.0
+"""``sigma_l^2`` of eq. 13."""
+TUNNEL_S2_HIGH = 1.0
+"""``sigma_u^2`` of eq. 13."""
+
+# --- SPEC 10: baseline controllers ----------------------------------------------------
+FLOW_GAINS = (45.0, 20.0)
+"""Flow controller gains along / perpendicular to the desired velocity [N s/m]."""
+IMPEDANCE_STIFFNESS = (250.0, 1800.0)
+"""Open-loop impedance stiffness along / perpendicular to the reference velocity [N/m]."""
+IMPEDANCE_DAMPING = (18.0, 46.47)
+"""Open-loop impedance damping along / perpendicular [N s/m] (critically damped for 0.3 kg)."""
+
+# --- SPEC 11: master device, eq. 7 ------------------------------------------------------
+DEVICE_MASS = 0.3
+"""Effective isotropic mass of the master device [kg] (Omega.3-like)."""
+DEVICE_FRICTION = 0.5
+"""Viscous friction of the master device [N s/m] ("small"; a dsguide choice)."""
+DEVICE_WORKSPACE = (0.16, 0.11, 0.11)
+"""Extent of the master workspace per axis [m] (about 160 x 110 mm for the task plane)."""
+CONTROL_RATE = 1000.0
+"""Control and simulation rate [Hz] (reference implementation: 500 Hz; both work)."""
+
+# --- SPEC 12: energy tank (beyond the paper; dsguide's choices) -------------------------
+TANK_MAX = 1.0
+"""Upper bound ``s_max`` of the tank energy [J]."""
+TANK_INITIAL = 0.5
+"""Initial tank energy [J]."""
+TANK_LOW = 0.02
+"""Below this level [J] the tank fades the energy-injecting force smoothly to zero."""
+
 __all__ = [name for name in dir() if name.isupper()]

@@ -150,9 +150,8 @@ class GaussianProcess:
         """
         xc = x - self._center
         s = self._Xc @ xc
-        s *= 1.0 / self.l
-        s += self._bias
-        s -= (xc @ xc) * (0.5 / self.l)
+        s *= self._inv_l
+        s += self._bias - float(xc @ xc) * self._half_inv_l
         return np.exp(s, out=s)
 
     def _refresh_z(self) -> None:
@@ -160,6 +159,7 @@ class GaussianProcess:
 
     def _refresh_bias(self) -> None:
         # centring the data keeps the expansion's cancellation error small
+        self._inv_l, self._half_inv_l = 1.0 / self.l, 0.5 / self.l
         self._center = self._X.mean(axis=0)
         self._Xc = self._X - self._center
         self._bias = math.log(self.sf) - np.einsum("ij,ij->i", self._Xc, self._Xc) * (0.5 / self.l)

@@ -25,7 +25,8 @@ def truncate_weights(W: np.ndarray, cut: float = defaults.WEIGHT_CUT, ramp: floa
     t = np.abs(W)
     t -= cut
     t *= 1.0 / ramp
-    np.clip(t, 0.0, 1.0, out=t)
+    np.maximum(t, 0.0, out=t)  # np.clip's wrapper costs more than two ufunc calls
+    np.minimum(t, 1.0, out=t)
     # 0.5 - 0.5 cos(pi t) is exactly 0 at t = 0 and exactly 1 at t = 1 in floating point
     t *= np.pi
     np.cos(t, out=t)

@@ -1,0 +1,153 @@
+"""The master-side controller interface: reset once per trial, then one cheap tick per control cycle."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import defaults
+
+__all__ = ["FAULT_INPUT", "FAULT_NONE", "FAULT_OUTPUT", "Command", "Controller", "FreeMode"]
+
+FAULT_NONE = 0
+"""No fault."""
+FAULT_INPUT = 1
+"""The tick's time, position or velocity was NaN/inf: the force is zero."""
+FAULT_OUTPUT = 2
+"""The computed force was NaN/inf (should not happen): the force is zero."""
+
+
+@dataclass
+class Command:
+    """What a controller tick returns: the force and what a log or a plot wants.
+
+    Attributes
+    ----------
+    force : ndarray, shape (n,)
+        Force on the master device [N], finite and within the force limit.
+    active : bool
+        Whether guidance is applied (False in free mode and outside the VSDS tunnel).
+    closeness : float
+        VSDS: ``omega_max`` (eq. 13, unnormalised kernels) in ``[0, 1]``; 0 for other controllers.
+    stiffness : float
+        Perpendicular stiffness in use [N/m] (weighted over the VSDS attractors); 0 if none.
+    fault : int
+        :data:`FAULT_NONE`, :data:`FAULT_INPUT` or :data:`FAULT_OUTPUT`.
+    saturated : bool
+        The force was scaled down to the limit.
+    tank : float
+        Energy-tank level [J]; NaN without a tank.
+    """
+
+    force: np.ndarray
+    active: bool = True
+    closeness: float = 0.0
+    stiffness: float = 0.0
+    fault: int = FAULT_NONE
+    saturated: bool = False
+    tank: float = math.nan
+
+    def copy(self) -> Command:
+        """An independent copy (a controller reuses its command object between ticks)."""
+        return Command(self.force.copy(), self.active, self.closeness, self.stiffness, self.fault, self.saturated, self.tank)
+
+
+class Controller:
+    """Base class of master-side guidance controllers.
+
+    Use: :meth:`reset` at the trial's start with the master's initial position, then
+    :meth:`tick` once per control cycle. ``tick`` validates its input (a non-finite
+    time, position or velocity gives zero force and a fault), calls the subclass's
+    ``_compute`` and saturates the force to ``max_force``. The returned
+    :class:`Command` is the controller's own object, updated in place every tick:
+    :meth:`Command.copy` it to keep it.
+
+    Parameters
+    ----------
+    dim : int
+        Task dimension.
+    max_force : float
+        Force saturation [N] (SPEC 6: Omega.3, 12 N).
+    """
+
+    def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
+        if not (max_force > 0 and math.isfinite(max_force)):
+            raise ValueError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
+        self.dim = int(dim)
+        self.max_force = float(max_force)
+        self._max_force2 = self.max_force**2
+        self._cmd = Command(np.zeros(self.dim))
+        self._t0 = 0.0
+
+    def reset(self, x_m0, t0: float = 0.0) -> None:
+        """Start a trial at master position ``x_m0`` [m] and time ``t0`` [s]."""
+        x = np.asarray(x_m0, dtype=float)
+        if x.shape != (self.dim,) or not np.isfinite(x).all():
+            raise ValueError(f"{type(self).__name__}.reset: x_m0 must be a finite vector of shape ({self.dim},), got {x_m0!r}")
+        if not math.isfinite(t0):
+            raise ValueError(f"{type(self).__name__}.reset: t0 must be finite")
+        self._t0 = float(t0)
+        cmd = self._cmd
+        cmd.force[:] = 0.0
+        cmd.active, cmd.fault, cmd.saturated = True, FAULT_NONE, False
+        self._reset(x, float(t0))
+
+    def _reset(self, x_m0: np.ndarray, t0: float) -> None:
+        """Subclass hook for :meth:`reset`."""
+
+    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
+        """One control cycle.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x_m, xdot_m : ndarray, shape (n,)
+            Master position [m] and velocity [m/s].
+
+        Returns
+        -------
+        Command
+            The updated command (reused between ticks).
+        """
+        cmd = self._cmd
+        f = cmd.force
+        probe = t + float(x_m @ x_m) + float(xdot_m @ xdot_m)
+        if not math.isfinite(probe):
+            f[:] = 0.0
+            cmd.fault, cmd.active, cmd.saturated = FAULT_INPUT, False, False
+            return cmd
+        cmd.fault = FAULT_NONE
+        self._compute(t, x_m, xdot_m, cmd)
+        n2 = float(f @ f)
+        if not math.isfinite(n2):
+            f[:] = 0.0
+            cmd.fault, cmd.saturated = FAULT_OUTPUT, False
+        elif n2 > self._max_force2:
+            f *= self.max_force / math.sqrt(n2)
+            cmd.saturated = True
+        else:
+            cmd.saturated = False
+        return cmd
+
+    def _compute(self, t: float, x: np.ndarray, v: np.ndarray, cmd: Command) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class FreeMode(Controller):
+    """No guidance: ``u_c = 0`` (SPEC 10, the user study's free mode).
+
+    Parameters
+    ----------
+    dim : int
+        Task dimension.
+    """
+
+    def __init__(self, dim: int = 2):
+        super().__init__(dim)
+
+    def _compute(self, t, x, v, cmd):
+        cmd.force[:] = 0.0
+        cmd.active = False

@@ -1,0 +1,101 @@
+"""Passivity for VSDS by an energy tank (SPEC 12; beyond the paper, after Kronander & Billard 2016)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import defaults
+from .base import Command, Controller
+from .vsds import VSDS
+
+__all__ = ["EnergyTank"]
+
+
+class EnergyTank(Controller):
+    """A VSDS whose energy-injecting part is paid from a bounded tank (SPEC 12).
+
+    The VSDS force splits into the stiffness term ``f_s = alpha sum_i w_i K_i (x_i - x)``
+    (not conservative: the blended springs have no potential) and the damping
+    ``f_d = -D xdot`` (dissipative). The command is ``u_c = gamma f_s + f_d``: the
+    stiffness term is scaled by ``gamma`` in ``[0, 1]``, which is 1 while it absorbs
+    energy (``f_s . xdot <= 0``) or the tank is above ``2 low``, fades smoothly to 0 as
+    the tank drains to ``low``, and is capped so that one tick cannot overdraw it.
+
+    Bookkeeping is exact in discrete time: at every tick the tank is debited by the
+    work the previously applied command did over the measured displacement,
+    ``s <- s - u_c,prev . (x - x_prev)``, then clipped to ``[0, s_max]`` (clipping at the
+    top only throws energy away). Hence the energy the controller has injected,
+    ``sum u_c . dx``, never exceeds the initial level, whatever the human does.
+
+    Parameters
+    ----------
+    vsds : VSDS
+        The wrapped controller (its tunnel, saturation and start activation apply).
+    initial, maximum, low : float
+        Tank levels [J].
+    """
+
+    def __init__(
+        self,
+        vsds: VSDS,
+        *,
+        initial: float = defaults.TANK_INITIAL,
+        maximum: float = defaults.TANK_MAX,
+        low: float = defaults.TANK_LOW,
+    ):
+        if not isinstance(vsds, VSDS):
+            raise TypeError("EnergyTank wraps a VSDS controller")
+        if not (0 < low and 0 <= initial <= maximum and 2 * low <= maximum):
+            raise ValueError(
+                f"EnergyTank: need 0 < low, 2 low <= maximum and 0 <= initial <= maximum; got {low}, {maximum}, {initial}"
+            )
+        super().__init__(vsds.dim, vsds.max_force)
+        self.vsds = vsds
+        self.initial, self.maximum, self.low = float(initial), float(maximum), float(low)
+        self.level = self.initial
+        self.injected = 0.0  # sum of u_c . dx so far [J]
+        self._prev_x = np.zeros(self.dim)
+        self._prev_f = np.zeros(self.dim)
+        self._prev_t = math.nan
+        self.gamma = 1.0  # scale of the stiffness term in the last tick
+
+    def _reset(self, x_m0, t0) -> None:
+        self.vsds.reset(x_m0, t0)
+        self.level = self.initial
+        self.injected = 0.0
+        self._prev_x[:] = x_m0
+        self._prev_f[:] = 0.0
+        self._prev_t = t0
+
+    @property
+    def threshold(self) -> float:
+        return self.vsds.threshold
+
+    def _compute(self, t, x, v, cmd: Command) -> None:
+        work = float(self._prev_f @ (x - self._prev_x))  # what the last command did
+        self.injected += work
+        self.level = min(max(self.level - work, 0.0), self.maximum)
+        dt = t - self._prev_t if math.isfinite(self._prev_t) else 0.0
+        self._prev_x[:] = x
+        self._prev_t = t
+        inner = self.vsds.tick(t, x, v)
+        cmd.active, cmd.closeness, cmd.stiffness, cmd.fault = inner.active, inner.closeness, inner.stiffness, inner.fault
+        spring, damp = self.vsds._spring, self.vsds._damp
+        power = float(spring @ v)
+        gamma = 1.0
+        if power > 0.0:
+            ramp = min(max((self.level - self.low) / self.low, 0.0), 1.0)
+            gamma = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: C1 switch-off
+            if dt > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
+                gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / (2.0 * power * dt))
+        f = cmd.force
+        np.multiply(spring, gamma, out=f)
+        f += damp
+        n2 = float(f @ f)
+        if n2 > self._max_force2:  # saturate here, so that the bookkeeping sees the applied force
+            f *= self.max_force / math.sqrt(n2)
+        self._prev_f[:] = f
+        cmd.tank = self.level
+        self.gamma = gamma

@@ -1,0 +1,5 @@
+"""Teleoperation: the master device model (more to come: scenes, operators, trials)."""
+
+from .device import MasterDevice
+
+__all__ = ["MasterDevice"]

@@ -1,0 +1,91 @@
+"""The master haptic device (eq. 7, SPEC 11): ``M xddot + C xdot = u_c + u_h``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import defaults
+
+__all__ = ["MasterDevice"]
+
+
+class MasterDevice:
+    """A gravity-compensated point-mass haptic device simulated at a fixed rate.
+
+    Semi-implicit Euler (velocity first, then position: stable for the stiff VSDS
+    springs at 500 Hz and above). The controller force is saturated to ``max_force``
+    (the human's is not); at a workspace limit the position is held and the velocity
+    component into the limit is zeroed.
+
+    Parameters
+    ----------
+    dim : int
+        Number of translational axes.
+    mass : float
+        Effective isotropic mass [kg] (Omega.3-like: 0.3).
+    friction : float
+        Viscous friction ``C`` [N s/m].
+    max_force : float
+        Saturation of the controller force [N].
+    rate : float
+        Simulation rate [Hz] (1 kHz default; 500 Hz works).
+    center : array_like, shape (dim,), optional
+        Centre of the workspace [m] (default the origin).
+    workspace : array_like, shape (dim,), optional
+        Extent per axis [m] (default :data:`~dsguide.defaults.DEVICE_WORKSPACE`); ``None``
+        entries or ``inf`` mean unbounded.
+    """
+
+    def __init__(
+        self,
+        dim: int = 2,
+        *,
+        mass: float = defaults.DEVICE_MASS,
+        friction: float = defaults.DEVICE_FRICTION,
+        max_force: float = defaults.MAX_FORCE,
+        rate: float = defaults.CONTROL_RATE,
+        center=None,
+        workspace=None,
+    ):
+        for name, value in (("mass", mass), ("rate", rate), ("max_force", max_force)):
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"MasterDevice: {name} must be positive, got {value!r}")
+        if friction < 0:
+            raise ValueError(f"MasterDevice: friction must be non-negative, got {friction!r}")
+        self.dim = int(dim)
+        self.mass, self.friction, self.max_force, self.rate = float(mass), float(friction), float(max_force), float(rate)
+        self.dt = 1.0 / self.rate
+        extent = np.asarray(defaults.DEVICE_WORKSPACE[: self.dim] if workspace is None else workspace, dtype=float)
+        c = np.zeros(self.dim) if center is None else np.asarray(center, dtype=float)
+        if extent.shape != (self.dim,) or c.shape != (self.dim,):
+            raise ValueError(f"MasterDevice: workspace and center must have {self.dim} entries")
+        self.lower, self.upper = c - extent / 2, c + extent / 2
+        self.x = c.copy()
+        self.v = np.zeros(self.dim)
+        self.t = 0.0
+
+    def reset(self, x0, v0=None, t0: float = 0.0) -> None:
+        """Place the device at ``x0`` [m] (at rest unless ``v0`` is given)."""
+        self.x = np.array(x0, dtype=float)
+        self.v = np.zeros(self.dim) if v0 is None else np.array(v0, dtype=float)
+        self.t = float(t0)
+
+    def step(self, u_c: np.ndarray, u_h: np.ndarray | None = None) -> None:
+        """Advance one step ``dt`` under the controller force ``u_c`` and the human force ``u_h`` [N]."""
+        f = np.asarray(u_c, dtype=float)
+        n = math.sqrt(float(f @ f))
+        if n > self.max_force:
+            f = f * (self.max_force / n)
+        total = f - self.friction * self.v
+        if u_h is not None:
+            total = total + u_h
+        self.v = self.v + (self.dt / self.mass) * total
+        x = self.x + self.dt * self.v
+        low, high = x < self.lower, x > self.upper
+        if low.any() or high.any():
+            x = np.clip(x, self.lower, self.upper)
+            self.v[(low & (self.v < 0)) | (high & (self.v > 0))] = 0.0
+        self.x = x
+        self.t += self.dt
