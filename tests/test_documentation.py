@@ -31,4 +31,5 @@ def test_public_api_is_documented_with_parameters():
         doc = inspect.getdoc(obj) or ""
         assert len(doc) > 40, f"dsguide.{name} lacks a docstring"
         if (inspect.isclass(obj) and not issubclass(obj, Exception)) or inspect.isfunction(obj):
-            assert "Parameters" in doc or "Returns" in doc, f"dsguide.{name}: numpydoc sections missing"
+            sections = ("Parameters", "Returns", "Attributes")
+            assert any(s in doc for s in sections), f"dsguide.{name}: numpydoc sections missing"

@@ -339,11 +339,13 @@ class VSDS(Controller):
             b = np.exp(self._neg_half_inv_t2 * np.einsum("ij,ij->i", eg, eg))[:, None]
             F = (1.0 - b) * F + b * (eg @ self.stiffness[-1].T)
         dist = np.linalg.norm(X - self.start, axis=1)
-        alpha = np.where(
-            dist < self._start_radius, self.start_floor + np.sin(self._asin * np.minimum(dist / self._start_radius, 1.0)), 1.0
-        )
+        ramp = self.start_floor + np.sin(self._asin * np.minimum(dist / self._start_radius, 1.0))
+        alpha = np.where(dist < self._start_radius, ramp, 1.0)
         F *= alpha[:, None]
         return F[0] if np.ndim(x) == 1 else F
 
     def __repr__(self) -> str:
-        return f"VSDS(N={self.n_attractors}, dim={self.dim}, threshold={self.threshold:.3f}, tunnel={self.tunnel_enabled}, profile={self.profile!r})"
+        return (
+            f"VSDS(N={self.n_attractors}, dim={self.dim}, threshold={self.threshold:.3f}, "
+            f"tunnel={self.tunnel_enabled}, profile={self.profile!r})"
+        )
