@@ -154,7 +154,7 @@ class ImpedanceController(Controller):
         """Reference master position ``x_d(t)`` [m] (linear between samples, held at the end)."""
         k = (t - self._t0) * self.rate
         last = len(self.reference) - 1
-        if k <= 0:
+        if not k > 0:  # also NaN
             return self.reference[0]
         if k >= last:
             return self.reference[last]
@@ -163,7 +163,7 @@ class ImpedanceController(Controller):
         return (1.0 - a) * self.reference[i] + a * self.reference[i + 1]
 
     def _compute(self, t, x, v, cmd: Command) -> None:
-        k = min(max(int((t - self._t0) * self.rate), 0), len(self._dirs) - 1)
+        k = int(min(max((t - self._t0) * self.rate, 0.0), len(self._dirs) - 1.0))
         u = self._dirs[k]
         e = self.desired(t) - x
         (ka, kp), (da, dp) = self.stiffness_gains, self.damping_gains

@@ -88,8 +88,9 @@ class EnergyTank(Controller):
         if power > 0.0:
             ramp = min(max((self.level - self.low) / self.low, 0.0), 1.0)
             gamma = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: C1 switch-off
-            if dt > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
-                gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / (2.0 * power * dt))
+            planned = 2.0 * power * dt
+            if planned > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
+                gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / planned)
         f = cmd.force
         np.multiply(spring, gamma, out=f)
         f += damp
