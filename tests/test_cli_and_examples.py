@@ -20,14 +20,31 @@ EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
 def test_demo_writes_report_metrics_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["demo", "--out", str(out), "--quiet"]) == 0
-    for name in ("report.html", "metrics.json", "streamlines.png", "variance.png"):
+    figures = (
+        "streamlines.png",
+        "variance.png",
+        "vsds_streamlines.png",
+        "stiffness_profile.png",
+        "stiffness_ellipses.png",
+        "tunnel.png",
+    )
+    for name in ("report.html", "metrics.json", *figures):
         assert (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
     motion = metrics["motion"]
     assert motion["grid_convergence"] == 1.0
     assert motion["demonstrations"][0]["curve_to_demo_max_m"] < 0.015
+    guidance = metrics["guidance"]
+    assert guidance["release_rest_distance_to_goal_m"] < 0.01
+    assert 0.3 <= guidance["tunnel_threshold"] <= 0.7
     assert "streamlines.png" in (out / "report.html").read_text()
     assert "training points" in capsys.readouterr().out
+
+
+def test_guidance_command(tmp_path):
+    assert main(["guidance", "--out", str(tmp_path), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "guidance.json").read_text())
+    assert summary["n_attractors"] >= 15 and (tmp_path / "tunnel.png").exists()
 
 
 def test_learn_from_files(tmp_path):

@@ -3,6 +3,8 @@
 ``dsguide demo``
     The main job on the paper's default task: learn the reshaped DS from the built-in
     demonstration and write the figures, ``metrics.json`` and ``report.html``.
+``dsguide guidance``
+    The VSDS guidance figures of the default task (streamlines, stiffness, tunnel).
 ``dsguide learn``
     Learn from your own demonstration files (CSV/NPZ, see :mod:`dsguide.demos`) and
     write the figures and a JSON summary.
@@ -57,6 +59,79 @@ def _write_motion_figures(result, out: Path, bounds, boxes, starts) -> list[tupl
     return figures
 
 
+GUIDANCE_STARTS = ((0.0, 0.45), (0.15, 0.25))
+"""Extra starts whose paths the stiffness-ellipse figure shows beside the demonstration's (remote, m)."""
+TUNNEL_THRESHOLDS = (0.3, 0.7)
+"""The wide and the narrow tunnel of the tunnel figure (the ends of eq. 13's range)."""
+
+
+def _guidance(model, demos, out: Path, bounds, boxes, start):
+    """Build the VSDS of the default start, write the four guidance figures, return (figures, summary)."""
+    import time
+
+    import matplotlib.pyplot as plt
+
+    from . import plot
+    from .control import VSDS, WorkspaceMapping
+    from .workflow import guidance_summary
+
+    mapping = WorkspaceMapping(x_r0=start, x_m0=np.zeros(model.dim))
+    t0 = time.perf_counter()
+    vsds = VSDS(model, start, mapping)
+    build = time.perf_counter() - t0
+    summary = guidance_summary(vsds, build)
+    figures = []
+    ax = plot.plot_vsds_streamlines(vsds, bounds, boxes=boxes)
+    plot.save_figure(ax, out / "vsds_streamlines.png")
+    figures.append(
+        (
+            "vsds_streamlines.png",
+            "VSDS stiffness-force streamlines: symmetric attraction to the reference path (blue) "
+            "with its equidistant local attractors (red) (paper Fig. 2, right).",
+        )
+    )
+    ax = plot.plot_stiffness_profile(vsds.profile)
+    plot.save_figure(ax, out / "stiffness_profile.png")
+    figures.append(
+        (
+            "stiffness_profile.png",
+            "Perpendicular stiffness against GP variance, eq. 12: 1800 N/m where the model is certain, "
+            "400 N/m where it is not (paper Fig. 3, left).",
+        )
+    )
+    paths = [vsds] + [VSDS(model, np.array(s), mapping) for s in GUIDANCE_STARTS]
+    labels = ["demonstration start"] + [f"start ({s[0]:.2f}, {s[1]:.2f})" for s in GUIDANCE_STARTS]
+    ax = plot.plot_stiffness_ellipses(paths, bounds, demos, boxes=boxes, labels=labels)
+    plot.save_figure(ax, out / "stiffness_ellipses.png")
+    figures.append(
+        (
+            "stiffness_ellipses.png",
+            "Stiffness ellipses along paths from three starts (wide = stiff): stiff on the demonstration, "
+            "soft where a path runs far from it (paper Fig. 3, right).",
+        )
+    )
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
+    for ax, th in zip(axs, TUNNEL_THRESHOLDS, strict=True):
+        plot.plot_tunnel(
+            vsds,
+            bounds,
+            th,
+            boxes=boxes,
+            ax=ax,
+            title=rf"tunnel $\omega_{{th}} = {th}$" + (" (wide)" if th < 0.5 else " (narrow)"),
+        )
+    fig.savefig(out / "tunnel.png", dpi=150)
+    plt.close(fig)
+    figures.append(
+        (
+            "tunnel.png",
+            "The tunnel (yellow) where VSDS attracts, for a wide and a narrow threshold; outside it the "
+            "operator moves freely along f_r (paper Fig. 4).",
+        )
+    )
+    return figures, summary
+
+
 def _summary_rows(summary: dict, fit_time: float) -> list[tuple[str, object]]:
     rows = [
         ("training points M", summary["n_training_points"]),
@@ -100,17 +175,30 @@ def _print_table(rows) -> None:
         print(f"  {k:<{width}}  {v}")
 
 
+def _guidance_rows(g: dict) -> list[tuple[str, object]]:
+    return [
+        ("VSDS attractors N (path length [m])", f"{g['n_attractors']} ({g['path_length_m']:.3f})"),
+        ("k_perp range [N/m]", f"{g['k_perp_min_N_m']:.0f} .. {g['k_perp_max_N_m']:.0f}"),
+        ("tunnel threshold (mean variance)", f"{g['tunnel_threshold']:.3f} ({g['mean_variance']:.3f})"),
+        ("VSDS build time [s]", g["build_time_s"]),
+        ("released master: rest distance to goal [m]", g["release_rest_distance_to_goal_m"]),
+    ]
+
+
 def cmd_demo(args) -> int:
     _use_agg()
     from .report import write_report
 
-    progress = Progress(4, quiet=args.quiet)
+    progress = Progress(5, quiet=args.quiet)
     starts = np.array([task.DEFAULT_START, task.FAR_START])
     out, result, summary, figures = _run_learning(args, None, task.ATTRACTOR, task.WORKSPACE, task.BOXES, starts, progress)
+    with progress.stage("building VSDS guidance and its figures (SPEC 5-8)"):
+        g_figures, g_summary = _guidance(result.model, result.demos, out, task.WORKSPACE, task.BOXES, task.DEFAULT_START)
     with progress.stage("writing report"):
-        metrics = {"dsguide_version": __version__, "task": "default (paper, SPEC 13)", "motion": summary}
+        metrics = {"dsguide_version": __version__, "task": "default (paper, SPEC 13)", "motion": summary, "guidance": g_summary}
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
         rows = _summary_rows(summary, result.fit_time_s)
+        g_rows = _guidance_rows(g_summary)
         write_report(
             out / "report.html",
             "dsguide demo: the paper's box-reaching task",
@@ -121,11 +209,36 @@ def cmd_demo(args) -> int:
                     "scaling, learned from the built-in demonstration over the box's left wall.",
                     "table": rows,
                     "figures": figures,
-                }
+                },
+                {
+                    "heading": "Haptic guidance: VSDS (SPEC 5-8)",
+                    "text": "Springs toward equidistant attractors along the integral curve from the default start, "
+                    "blended by Gaussian kernels, mapped to the master with beta = 1/3; the perpendicular stiffness "
+                    "follows the GP variance and the tunnel threshold the mean variance along the path.",
+                    "table": g_rows,
+                    "figures": g_figures,
+                },
             ],
         )
     print(f"dsguide demo: wrote {out / 'report.html'} and {out / 'metrics.json'} in {progress.elapsed:.1f} s")
-    _print_table(rows)
+    _print_table(rows + g_rows)
+    return 0
+
+
+def cmd_guidance(args) -> int:
+    _use_agg()
+    from .workflow import learn
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = Progress(2, quiet=args.quiet)
+    with progress.stage("learning the reshaped DS"):
+        result = learn()
+    with progress.stage("building VSDS guidance and its figures"):
+        _, summary = _guidance(result.model, result.demos, out, task.WORKSPACE, task.BOXES, task.DEFAULT_START)
+    (out / "guidance.json").write_text(json.dumps(summary, indent=2))
+    print(f"dsguide guidance: wrote the figures and guidance.json to {out}")
+    _print_table(_guidance_rows(summary))
     return 0
 
 
@@ -172,6 +285,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-points", type=int, default=200, help="samples per demonstration after preprocessing")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("guidance", help="the VSDS guidance figures of the default task (paper Figs. 2 right, 3, 4)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_guidance)
 
     p = sub.add_parser("learn", help="learn a reshaped DS from demonstration files (CSV/NPZ)")
     p.add_argument("demos", nargs="+", help="demonstration files or folders of them")

@@ -1,4 +1,4 @@
-"""Figures: streamlines of a DS with its demonstrations (paper Fig. 2, left) and the GP variance.
+"""Figures of the paper: DS and VSDS streamlines (Fig. 2), stiffness (Fig. 3), the tunnel (Fig. 4), trajectories.
 
 All functions draw on a given Matplotlib ``Axes`` (or a new figure) and return the
 ``Axes``; they never call ``show``. Importing this module is cheap: Matplotlib loads on
@@ -166,3 +166,159 @@ def save_figure(ax, path) -> None:
     fig = ax.figure
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------- guidance figures
+ATTRACTOR_COLOR = "tab:red"
+PATH_COLORS = ("tab:green", "tab:blue", "tab:red", "tab:purple", "tab:orange")
+
+
+def _remote_grid(bounds, resolution):
+    xs = np.linspace(bounds[0], bounds[1], resolution)
+    ys = np.linspace(bounds[2], bounds[3], resolution)
+    gx, gy = np.meshgrid(xs, ys)
+    return xs, ys, np.column_stack([gx.ravel(), gy.ravel()]), gx.shape
+
+
+def plot_vsds_streamlines(vsds, bounds, *, boxes=None, resolution=80, ax=None, title="VSDS force field"):
+    """Streamlines of the VSDS stiffness force around its reference path (paper Fig. 2, right).
+
+    Drawn in the remote frame: the field is evaluated at the mapped master positions
+    (the mapping is a uniform scaling, so directions carry over). The reference path is
+    blue, the local attractors red.
+    """
+    _require_2d(vsds, "plot_vsds_streamlines")
+    ax = _axes(ax)
+    draw_boxes(ax, boxes)
+    xs, ys, G, shape = _remote_grid(bounds, resolution)
+    F = vsds.spring_force(vsds.mapping.to_master(G))
+    ax.streamplot(
+        xs,
+        ys,
+        F[:, 0].reshape(shape),
+        F[:, 1].reshape(shape),
+        color=STREAM_COLOR,
+        density=1.4,
+        linewidth=0.7,
+        arrowsize=0.8,
+        zorder=2,
+    )
+    ax.plot(vsds.curve_remote[:, 0], vsds.curve_remote[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=4, label="reference path")
+    ax.plot(
+        vsds.path_remote[1:, 0],
+        vsds.path_remote[1:, 1],
+        "o",
+        color=ATTRACTOR_COLOR,
+        ms=4,
+        zorder=5,
+        label=f"local attractors (N = {vsds.n_attractors})",
+    )
+    _finish(ax, bounds, vsds.ds.attractor)
+    if title:
+        ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    return ax
+
+
+def plot_stiffness_profile(profile=None, *, s2_max: float = 1.0, ax=None, title="Stiffness from variance (eq. 12)"):
+    """Perpendicular stiffness against GP variance (paper Fig. 3, left)."""
+    from .control.stiffness import VarianceStiffness
+
+    profile = profile or VarianceStiffness()
+    ax = _axes(ax)
+    s2 = np.linspace(0.0, s2_max, 400)
+    ax.plot(s2, profile(s2), color="tab:blue", lw=2)
+    for s in (getattr(profile, "s2_low", None), getattr(profile, "s2_high", None)):
+        if s is not None:
+            ax.axvline(s, color="0.6", ls="--", lw=1)
+    ax.set_xlabel(r"GP variance $\sigma^2$")
+    ax.set_ylabel(r"$k_{\perp}$ [N/m]")
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_stiffness_ellipses(
+    controllers, bounds, demos=None, *, boxes=None, labels=None, ax=None, title="Stiffness along the paths"
+):
+    """Stiffness ellipses at the attractors of several VSDS paths (paper Fig. 3, right).
+
+    Each ellipse has half-axes proportional to ``k_along`` (along the path) and
+    ``k_perp`` (across it): a wide ellipse is a stiff attractor.
+    """
+    from matplotlib.patches import Ellipse
+
+    ax = _axes(ax)
+    draw_boxes(ax, boxes)
+    if demos is not None:
+        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        for d in demos:
+            ax.plot(d.positions[:, 0], d.positions[:, 1], ".", color="0.6", ms=2, zorder=2)
+    kmax = max(float(np.max(c.k_perp)) for c in controllers)
+    for j, c in enumerate(controllers):
+        color = PATH_COLORS[j % len(PATH_COLORS)]
+        ax.plot(
+            c.curve_remote[:, 0], c.curve_remote[:, 1], "-", color=color, lw=1.2, zorder=3, label=(labels[j] if labels else None)
+        )
+        scale = 0.45 * c.spacing / kmax
+        for p, d, kp in zip(c.path_remote[1:], c.directions, c.k_perp, strict=True):
+            angle = np.degrees(np.arctan2(d[1], d[0]))
+            ax.add_patch(
+                Ellipse(
+                    p, 2 * scale * c.k_along, 2 * scale * kp, angle=angle, facecolor=color, edgecolor=color, alpha=0.35, zorder=4
+                )
+            )
+    _finish(ax, bounds, controllers[0].ds.attractor)
+    if title:
+        ax.set_title(title)
+    if labels:
+        ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    return ax
+
+
+def plot_tunnel(vsds, bounds, threshold=None, *, boxes=None, resolution=160, ax=None, title=None):
+    """The tunnel: where VSDS attraction is active, ``omega_max >= omega_th`` (paper Fig. 4).
+
+    The highlighted band is the tunnel; outside it the streamlines are those of the DS
+    ``f_r`` (the operator moves freely there and may demonstrate a new path).
+    """
+    _require_2d(vsds, "plot_tunnel")
+    th = vsds.threshold if threshold is None else float(threshold)
+    ax = _axes(ax)
+    xs, ys, G, shape = _remote_grid(bounds, resolution)
+    inside = (vsds.closeness(vsds.mapping.to_master(G)) >= th).reshape(shape)
+    ax.contourf(xs, ys, inside.astype(float), levels=[-0.5, 0.5, 1.5], colors=["#d9d2e9", "#ffe599"], zorder=0)
+    draw_boxes(ax, boxes)
+    gx, gy, U, V = velocity_grid(vsds.ds, bounds, 60)
+    ax.streamplot(gx, gy, U, V, color=STREAM_COLOR, density=1.2, linewidth=0.6, arrowsize=0.7, zorder=2)
+    ax.plot(vsds.curve_remote[:, 0], vsds.curve_remote[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=4)
+    _finish(ax, bounds, vsds.ds.attractor)
+    ax.set_title(title or rf"Tunnel, $\omega_{{th}} = {th:.2f}$")
+    return ax
+
+
+def plot_trajectory(positions, bounds, *, reference=None, border=None, boxes=None, ax=None, title=None, label="robot motion"):
+    """A remote trajectory with its reference path and tunnel borders (paper Figs. 5-6).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (T, 2)
+        Remote positions [m].
+    reference : ndarray, shape (K, 2), optional
+        Reference path (red dotted).
+    border : list of ndarray, optional
+        Tunnel border polylines (pink dotted).
+    """
+    ax = _axes(ax)
+    draw_boxes(ax, boxes)
+    if reference is not None:
+        ax.plot(reference[:, 0], reference[:, 1], ":", color="tab:red", lw=2, zorder=3, label="reference")
+    for i, b in enumerate(border or []):
+        ax.plot(b[:, 0], b[:, 1], ":", color="tab:pink", lw=1.5, zorder=3, label="tunnel border" if i == 0 else None)
+    ax.plot(positions[:, 0], positions[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=4, label=label)
+    _finish(ax, bounds, None)
+    if title:
+        ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    return ax

@@ -107,3 +107,70 @@ def motion_summary(model: ModulatedDS, demos: list[Demonstration], bounds=task.W
         out["grid_convergence"] = float(ok.mean())
         out["grid_starts"] = int(ok.size)
     return out
+
+
+def release(controller, x0, seconds: float, *, device=None) -> tuple[np.ndarray, float]:
+    """Let the master go at ``x0`` with no human force; returns its positions and the injected energy.
+
+    Parameters
+    ----------
+    controller : Controller
+        Reset beforehand.
+    x0 : array_like, shape (n,)
+        Master start [m].
+    seconds : float
+        Simulated time [s].
+    device : MasterDevice, optional
+        Default: the SPEC 11 device with an unbounded workspace.
+
+    Returns
+    -------
+    positions : ndarray, shape (T, n)
+    injected : float
+        ``sum u_c . dx`` [J].
+    """
+    from .teleop import MasterDevice
+
+    x0 = np.asarray(x0, dtype=float)
+    dev = device or MasterDevice(x0.size, workspace=[np.inf] * x0.size)
+    dev.reset(x0)
+    out = np.empty((int(seconds * dev.rate), x0.size))
+    injected = 0.0
+    for k in range(out.shape[0]):
+        f = controller.tick(dev.t, dev.x, dev.v).force.copy()
+        before = dev.x
+        dev.step(f)
+        injected += float(f @ (dev.x - before))
+        out[k] = dev.x
+    return out, injected
+
+
+def guidance_summary(vsds, build_time_s: float) -> dict:
+    """Numbers describing a VSDS controller: size, stiffness range, tunnel, and a release test.
+
+    The release test lets the simulated master (SPEC 11) go half a spacing off the
+    path's first quarter with no human force and reports where it comes to rest.
+    """
+    from .control import VSDS
+
+    i = max(1, vsds.n_attractors // 4)
+    t = vsds.directions[i]
+    offset = np.zeros(vsds.dim)
+    offset[:2] = [-t[1], t[0]] if vsds.dim == 2 else [0.0, 0.0]
+    x0 = vsds.attractors[i] + 0.5 * vsds.widths[i] * offset
+    vsds.reset(vsds.mapping.x_m0)
+    free = VSDS(vsds.ds, vsds.x_r0, vsds.mapping, tunnel=False, variance=vsds.variance_fn)
+    free.reset(vsds.mapping.x_m0)
+    positions, injected = release(free, x0, 25.0)
+    rest = float(np.linalg.norm(positions[-1] - free.goal) / vsds.mapping.beta)
+    return {
+        "n_attractors": vsds.n_attractors,
+        "path_length_m": vsds.length_remote,
+        "k_perp_min_N_m": float(vsds.k_perp.min()),
+        "k_perp_max_N_m": float(vsds.k_perp.max()),
+        "mean_variance": vsds.mean_variance,
+        "tunnel_threshold": vsds.threshold,
+        "build_time_s": build_time_s,
+        "release_rest_distance_to_goal_m": rest,
+        "release_injected_energy_J": injected,
+    }

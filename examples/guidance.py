@@ -1,0 +1,49 @@
+"""Haptic guidance on the paper's task: a VSDS controller on a simulated Omega.3-like device.
+
+Run: ``python examples/guidance.py`` (writes ``vsds_streamlines.png`` and ``tunnel.png`` here).
+Builds the VSDS from the learned DS, shows its inspectable arrays, lets the master go
+near the path with no human force (it is pulled along the path to the goal), and shows
+the tunnel switching guidance off when the operator pushes out of it.
+"""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+
+import dsguide  # noqa: E402
+from dsguide import plot, task  # noqa: E402
+from dsguide.teleop import MasterDevice  # noqa: E402
+from dsguide.workflow import learn  # noqa: E402
+
+model = learn().model  # the LMDS of the built-in demonstration
+beta = 1 / 3
+# place the master's start so that the task (demonstration box) is centred in the device's workspace
+center_r = np.array([0.5 * (task.DEFAULT_START[0] + task.ATTRACTOR[0]), 0.25])
+x_m0 = beta * (task.DEFAULT_START - center_r)
+mapping = dsguide.WorkspaceMapping(beta=beta, x_r0=task.DEFAULT_START, x_m0=x_m0)
+vsds = dsguide.VSDS(model, task.DEFAULT_START, mapping)
+vsds.reset(x_m0)
+print(
+    f"{vsds.n_attractors} attractors; k_perp {vsds.k_perp.min():.0f}..{vsds.k_perp.max():.0f} N/m; tunnel threshold {vsds.threshold:.2f}"
+)
+
+device = MasterDevice(2)  # 0.3 kg, 1 kHz, 12 N, 160 x 110 mm around the origin
+device.reset(vsds.attractors[3] + [0.002, -0.002])
+for _ in range(20_000):  # 20 s, no human force
+    cmd = vsds.tick(device.t, device.x, device.v)
+    device.step(cmd.force)
+print(f"released near the path: rests {np.linalg.norm(mapping.to_remote(device.x) - task.ATTRACTOR) * 1e3:.2f} mm from the goal")
+
+vsds.reset(x_m0)
+device.reset(vsds.attractors[5])
+for _ in range(3000):  # the operator pushes 15 N down, off the path (more than the 12 N the device can resist)
+    cmd = vsds.tick(device.t, device.x, device.v)
+    device.step(cmd.force, np.array([0.0, -15.0]))
+    if not cmd.active:
+        print(f"left the tunnel after {device.t:.3f} s (closeness {cmd.closeness:.2f} < {vsds.threshold:.2f}): guidance off")
+        break
+
+plot.save_figure(plot.plot_vsds_streamlines(vsds, task.WORKSPACE, boxes=task.BOXES), "vsds_streamlines.png")
+plot.save_figure(plot.plot_tunnel(vsds, task.WORKSPACE, boxes=task.BOXES), "tunnel.png")
