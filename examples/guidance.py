@@ -10,12 +10,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import dsguide  # noqa: E402
-from dsguide import plot, task  # noqa: E402
-from dsguide.teleop import MasterDevice  # noqa: E402
-from dsguide.workflow import learn  # noqa: E402
+import dsguide
+from dsguide import plot, task
+from dsguide.teleop import MasterDevice
+from dsguide.workflow import learn
 
 model = learn().model  # the LMDS of the built-in demonstration
 beta = 1 / 3
