@@ -25,9 +25,8 @@ x_m0 = beta * (task.DEFAULT_START - center_r)
 mapping = dsguide.WorkspaceMapping(beta=beta, x_r0=task.DEFAULT_START, x_m0=x_m0)
 vsds = dsguide.VSDS(model, task.DEFAULT_START, mapping)
 vsds.reset(x_m0)
-print(
-    f"{vsds.n_attractors} attractors; k_perp {vsds.k_perp.min():.0f}..{vsds.k_perp.max():.0f} N/m; tunnel threshold {vsds.threshold:.2f}"
-)
+k_lo, k_hi = vsds.k_perp.min(), vsds.k_perp.max()
+print(f"{vsds.n_attractors} attractors; k_perp {k_lo:.0f}..{k_hi:.0f} N/m; tunnel threshold {vsds.threshold:.2f}")
 
 device = MasterDevice(2)  # 0.3 kg, 1 kHz, 12 N, 160 x 110 mm around the origin
 device.reset(vsds.attractors[3] + [0.002, -0.002])
