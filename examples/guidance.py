@@ -1,6 +1,7 @@
 """Haptic guidance on the paper's task: a VSDS controller on a simulated Omega.3-like device.
 
-Run: ``python examples/guidance.py`` (writes ``vsds_streamlines.png`` and ``tunnel.png`` here).
+Run: ``python examples/guidance.py`` (writes the four guidance figures of the paper here:
+``vsds_streamlines.png``, ``stiffness_profile.png``, ``stiffness_ellipses.png``, ``tunnel.png``).
 Builds the VSDS from the learned DS, shows its inspectable arrays, lets the master go
 near the path with no human force (it is pulled along the path to the goal), and shows
 the tunnel switching guidance off when the operator pushes out of it.
@@ -44,5 +45,11 @@ for _ in range(3000):  # the operator pushes 15 N down, off the path (more than 
         print(f"left the tunnel after {device.t:.3f} s (closeness {cmd.closeness:.2f} < {vsds.threshold:.2f}): guidance off")
         break
 
-plot.save_figure(plot.plot_vsds_streamlines(vsds, task.WORKSPACE, boxes=task.BOXES), "vsds_streamlines.png")
-plot.save_figure(plot.plot_tunnel(vsds, task.WORKSPACE, boxes=task.BOXES), "tunnel.png")
+plot.save_figure(plot.plot_vsds_streamlines(vsds, task.WORKSPACE, boxes=task.BOXES), "vsds_streamlines.png")  # Fig. 2 right
+plot.save_figure(plot.plot_stiffness_profile(vsds.profile), "stiffness_profile.png")  # Fig. 3 left
+others = [dsguide.VSDS(model, np.array(s), mapping) for s in ((0.0, 0.45), (0.15, 0.25))]
+ax = plot.plot_stiffness_ellipses(
+    [vsds, *others], task.WORKSPACE, boxes=task.BOXES, labels=["demonstration", "(0, 0.45)", "(0.15, 0.25)"]
+)
+plot.save_figure(ax, "stiffness_ellipses.png")  # Fig. 3 right
+plot.save_figure(plot.plot_tunnel(vsds, task.WORKSPACE, 0.7, boxes=task.BOXES), "tunnel.png")  # Fig. 4, the narrow tunnel
