@@ -54,6 +54,14 @@ INTEGRATION_TOL = 1e-5
 INTEGRATION_MAX_STEPS = 200_000
 """Step cap of an integration: a non-converging DS raises instead of hanging."""
 
+# --- SPEC 9: incremental learning, Algorithm 1 ---------------------------------------
+KNOWLEDGE_RADIUS = 0.08
+"""``r_th``: old GP points within this of a new point are removed [m]."""
+SPEED_ERROR_THRESHOLD = 0.02
+"""``Delta1``: a new point is added if the predicted speed is off by more than this (relative, 2 %)."""
+ANGLE_ERROR_THRESHOLD = 0.015 * 3.141592653589793
+"""``Delta2``: a new point is added if the predicted direction is off by more than this [rad]."""
+
 # --- SPEC 5-6: VSDS reference path and guidance force, eqs. 6, 8-10 ----------------
 PATH_SPACING = 0.04
 """``dl``: arc length between consecutive VSDS attractors, remote frame [m] (paper section 3.1)."""

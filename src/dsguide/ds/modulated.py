@@ -110,13 +110,25 @@ class ModulatedDS:
         self._refresh()
 
     def _refresh(self) -> None:
-        """Recompute the caches of the evaluation path after the training data changed."""
-        gp = self.gp
-        self._version = gp.version
-        self._precision = gp.precision if gp.n_points else None
-        # the region where the model provably equals the base DS (whatever the base)
-        r = self._exact_radius() if gp.n_points else 0.0
-        self._linear_r2 = r * r
+        """Drop the caches of the evaluation path after the training data changed (O(1)).
+
+        The precision matrix and the exact-linear radius cost O(M^3); they are rebuilt by
+        :meth:`_prepare` (called by :attr:`straight_radius`, hence by every integration),
+        not after every incremental update. Until then the one-point path solves with
+        the Cholesky factor in O(M^2).
+        """
+        self._version = self.gp.version
+        self._precision = None
+        self._linear_r2 = 0.0
+
+    def _prepare(self) -> None:
+        """Build the O(M^3) caches: precision matrix and the exact-linear radius."""
+        if self.gp.version != self._version:
+            self._refresh()
+        if self._precision is None and self.gp.n_points:
+            self._precision = self.gp.precision
+            r = self._exact_radius()  # the region where the model provably equals the base DS
+            self._linear_r2 = r * r
 
     # ------------------------------------------------------------------ learning
     @classmethod
@@ -177,7 +189,7 @@ class ModulatedDS:
                 f"r_goal = {model.r_goal} m of the attractor and points without a direction"
             )
         model.gp.fit(Xt, Yt, optimize=optimize)
-        model._refresh()
+        model._prepare()
         return model
 
     def training_targets(self, X, V) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +269,8 @@ class ModulatedDS:
         e = x - self.attractor
         if e @ e < self._linear_r2:
             return f  # inside the proven linear region around the attractor
-        w = self._precision @ gp._k_one(x)
+        P = self._precision
+        w = P @ gp._k_one(x) if P is not None else gp._weights_one(x)[0]
         if np.abs(w).max() < self.weight_cut:
             return f  # exactly the base DS: locality
         w = truncate_weights(w, self.weight_cut, self.weight_ramp)
@@ -357,8 +370,7 @@ class ModulatedDS:
             return 0.0
         if self.gp.n_points == 0:
             return math.inf
-        if self.gp.version != self._version:
-            self._refresh()
+        self._prepare()
         return math.sqrt(self._linear_r2)
 
     def __repr__(self) -> str:

@@ -1,0 +1,280 @@
+"""Simulated human operators of the master device (documented models, seeded).
+
+Every operator couples to the device through a *hand impedance*: the force on the device is
+
+    u_h = K_h (x_int - x_m) - B_h xdot_m + n(t)
+
+where ``x_int`` is the hand's intended position. The intention comes from the operator's
+own plan of the path (in the robot frame, mapped to the master), pursued at a preferred
+speed but never more than ``lead`` ahead of where the operator *perceives* the device
+(perception is delayed by ``delay``): the operator waits for the device and does not run
+on a clock. An operator who *yields* moves the intention along with the guidance force
+they feel: ``x_int += yield_ * u_c(t - delay) / K_h``. ``n(t)`` is motor noise: Gaussian,
+low-pass filtered (1st-order, ``noise_cutoff``), standard deviation ``noise`` per axis.
+
+Typical human values (the defaults below lie in these ranges):
+
+* hand/arm endpoint stiffness while holding a stylus: 100-1000 N/m (Mussa-Ivaldi, Hogan &
+  Bizzi 1985, J. Neurosci. 5: 300-1000 N/m for the arm in posture; lower for a relaxed
+  grasp of a haptic handle);
+* endpoint damping: 5-20 N s/m (Tsuji, Morasso, Goto & Ito 1995, Biol. Cybern. 72);
+* reaction time to haptic and visual cues: 150-250 ms (e.g. Jeka & Lackner; the classic
+  visual simple reaction time ~200 ms);
+* hand path speeds in reaching: 0.1-0.5 m/s with bell-shaped profiles (Flash & Hogan 1985);
+* motor noise grows with force (Harris & Wolpert 1998); here a constant 0.1-0.5 N band-limited
+  noise, a deliberate simplification.
+
+Models: :class:`Expert` (accurate plan, stiff hand, no noise: demonstrates),
+:class:`Novice` (perturbed plan and timing, compliant hand, noise, delay, partial yielding),
+:class:`Escaper` (sees where the guidance leads; if the reference path collides, pushes out
+of the tunnel and demonstrates their own collision-free path).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import interpolate, signal
+
+from .planner import plan_path
+from .scene import Scene
+
+__all__ = ["HandParameters", "Operator", "Expert", "Novice", "Escaper", "waypoint_path"]
+
+
+@dataclass
+class HandParameters:
+    """Parameters of the hand model (see the module docstring for sources).
+
+    Attributes
+    ----------
+    stiffness : float
+        ``K_h`` [N/m] (master side).
+    damping : float
+        ``B_h`` [N s/m].
+    speed : float
+        Preferred path speed on the robot side [m/s].
+    lead : float
+        How far ahead of the perceived device position the intention may run, robot side [m].
+    delay : float
+        Perception (reaction) delay [s].
+    noise : float
+        Motor noise, standard deviation per axis [N].
+    noise_cutoff : float
+        Cut-off of the motor-noise low-pass filter [Hz].
+    yield_ : float
+        Share of the felt guidance force the intention follows (0: ignore, 1: go with it).
+    """
+
+    stiffness: float = 250.0
+    damping: float = 6.0
+    speed: float = 0.12
+    lead: float = 0.04
+    delay: float = 0.15
+    noise: float = 0.3
+    noise_cutoff: float = 2.0
+    yield_: float = 0.5
+
+
+def waypoint_path(waypoints: np.ndarray, spacing: float = 0.002) -> np.ndarray:
+    """A dense shape-preserving (PCHIP) curve through waypoints, chord-length parameterised."""
+    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
+    curve = interpolate.PchipInterpolator(chord, waypoints, axis=0)
+    return curve(np.linspace(0.0, chord[-1], max(10, math.ceil(chord[-1] / spacing))))
+
+
+class Operator:
+    """Base class: a hand pursuing a plan (module docstring). Subclasses choose the plan and the hand.
+
+    Use: :meth:`reset` at the trial's start (the runner passes the scene, the mapping, the
+    rate, the trial length, the controller and a seeded generator), then :meth:`force`
+    every tick.
+    """
+
+    name = "operator"
+
+    def __init__(self, hand: HandParameters | None = None):
+        self.hand = hand or HandParameters()
+        self.plan_remote: np.ndarray | None = None
+
+    # --------------------------------------------------------------- plan
+    def make_plan(self, scene: Scene, start: np.ndarray, rng: np.random.Generator, controller) -> np.ndarray:
+        """The operator's intended path, robot frame, from ``start`` to the goal."""
+        raise NotImplementedError
+
+    def preview_plan(self, scene: Scene, start, seed: int = 0, controller=None) -> np.ndarray:
+        """The plan the operator would make (for centring the master workspace before a trial)."""
+        return self.make_plan(scene, np.asarray(start, dtype=float), np.random.default_rng(seed), controller)
+
+    # --------------------------------------------------------------- trial
+    def reset(self, scene: Scene, mapping, rate: float, n_ticks: int, controller, rng: np.random.Generator, start=None) -> None:
+        start = mapping.x_r0 if start is None else np.asarray(start, dtype=float)
+        self.scene, self.mapping, self.controller = scene, mapping, controller
+        self.plan_remote = self.make_plan(scene, start, rng, controller)
+        self._plan = mapping.to_master(self.plan_remote)
+        seg = np.linalg.norm(np.diff(self._plan, axis=0), axis=1)
+        self._s = np.concatenate([[0.0], np.cumsum(seg)])
+        self._length = float(self._s[-1])
+        self._dt = 1.0 / rate
+        h = self.hand
+        self._speed = mapping.beta * h.speed
+        self._lead = mapping.beta * h.lead
+        self._delay_ticks = max(0, round(h.delay * rate))
+        self._hist_x = np.zeros((n_ticks + 2, scene.dim))
+        self._hist_u = np.zeros((n_ticks + 2, scene.dim))
+        self._k = 0
+        self._s_int = 0.0
+        self._seg = 0
+        if h.noise > 0:
+            b, a = signal.butter(1, min(h.noise_cutoff, 0.45 * rate), fs=rate)
+            white = rng.standard_normal((n_ticks + 50, scene.dim))
+            colored = signal.lfilter(b, a, white, axis=0)[49:]
+            colored *= h.noise / max(float(colored.std()), 1e-12)
+            self._noise = colored
+        else:
+            self._noise = np.zeros((n_ticks + 2, scene.dim))
+        self._extra_reset(rng)
+
+    def _extra_reset(self, rng) -> None:
+        """Subclass hook."""
+
+    def _project(self, x: np.ndarray) -> float:
+        """Arc length of the plan point nearest to ``x`` (searching forward from the last one)."""
+        lo = max(self._seg - 20, 0)
+        hi = min(self._seg + 200, len(self._plan))
+        d = self._plan[lo:hi] - x
+        j = lo + int(np.argmin(np.einsum("ij,ij->i", d, d)))
+        self._seg = j
+        return float(self._s[j])
+
+    def _point(self, s: float) -> np.ndarray:
+        j = int(np.searchsorted(self._s, s))
+        if j <= 0:
+            return self._plan[0]
+        if j >= len(self._s):
+            return self._plan[-1]
+        a = (s - self._s[j - 1]) / max(self._s[j] - self._s[j - 1], 1e-15)
+        return (1 - a) * self._plan[j - 1] + a * self._plan[j]
+
+    def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray) -> np.ndarray:
+        """The human force on the device this tick [N]."""
+        k = self._k
+        self._hist_x[k] = x
+        self._hist_u[k] = u_c
+        kd = max(k - self._delay_ticks, 0)
+        seen_x, felt_u = self._hist_x[kd], self._hist_u[kd]
+        self._k = k + 1
+        return self._hand_force(k, x, v, seen_x, felt_u)
+
+    def _hand_force(self, k, x, v, seen_x, felt_u) -> np.ndarray:
+        h = self.hand
+        s_seen = self._project(seen_x)
+        # the intention advances at the preferred speed (slowing near the ends), but waits for the device
+        ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
+        self._s_int = min(self._s_int + ramp * self._speed * self._dt, s_seen + self._lead, self._length)
+        target = self._point(self._s_int)
+        if h.yield_:
+            target = target + (h.yield_ / h.stiffness) * felt_u
+        return h.stiffness * (target - x) - h.damping * v + self._noise[k]
+
+
+class Expert(Operator):
+    """Demonstrates a safe path: the scene's demonstration waypoints (or a planned path), stiff hand, no noise.
+
+    Parameters
+    ----------
+    hand : HandParameters, optional
+        Default: 400 N/m, 15 N s/m, 0.1 m/s, 150 ms delay, no noise, no yielding.
+    use_waypoints : bool
+        Follow the scene's demonstration waypoints when starting at the default start.
+    """
+
+    name = "expert"
+
+    def __init__(self, hand: HandParameters | None = None, use_waypoints: bool = True):
+        super().__init__(hand or HandParameters(stiffness=400.0, damping=15.0, speed=0.1, lead=0.03, noise=0.0, yield_=0.0))
+        self.use_waypoints = use_waypoints
+
+    def make_plan(self, scene, start, rng, controller):
+        if self.use_waypoints and np.allclose(start, scene.waypoints[0]):
+            return waypoint_path(scene.waypoints)
+        return plan_path(scene, start)
+
+
+class Novice(Operator):
+    """An inexperienced operator: an imperfect plan and timing, a compliant noisy hand, partial yielding.
+
+    The plan is the path they were shown — the scene's demonstration when starting at its
+    start, else a collision-free path (``plan_path``) — remembered imperfectly: pulled
+    toward the straight line from start to goal by a random share ``c ~ U(0, corner_cut)``
+    (novices underestimate detours: this is what makes free-mode trials hit the wall) and
+    bent by a smooth random offset ``sum_k a_k sin(k pi s)`` per axis with
+    ``a_k ~ N(0, (plan_error / k)^2)``, k = 1..3, zero at both ends. The preferred speed is
+    scaled by a random factor in ``speed_spread``.
+
+    Parameters
+    ----------
+    hand : HandParameters, optional
+        Default: 250 N/m, 6 N s/m, 0.12 m/s, 150 ms delay, 0.3 N noise at 2 Hz, yield 0.5.
+    plan_error : float
+        Scale of the plan's random bend [m] (robot side).
+    corner_cut : float
+        Largest share of the pull toward the straight line.
+    speed_spread : (float, float)
+        Range of the random speed factor.
+    """
+
+    name = "novice"
+
+    def __init__(self, hand: HandParameters | None = None, plan_error: float = 0.02, corner_cut: float = 0.6, speed_spread=(0.7, 1.3)):
+        super().__init__(hand)
+        self.plan_error = float(plan_error)
+        self.corner_cut = float(corner_cut)
+        self.speed_spread = speed_spread
+
+    def make_plan(self, scene, start, rng, controller):
+        shown = np.allclose(start, scene.waypoints[0])
+        path = waypoint_path(scene.waypoints) if shown else plan_path(scene, start)
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        u = s / s[-1]
+        c = rng.uniform(0.0, self.corner_cut)
+        path = (1.0 - c) * path + c * (path[0] + np.outer(u, path[-1] - path[0]))
+        offset = np.zeros_like(path)
+        for k in range(1, 4):
+            offset += np.outer(np.sin(k * np.pi * u), rng.normal(0.0, self.plan_error / k, scene.dim))
+        return path + offset
+
+    def _extra_reset(self, rng):
+        self._speed *= rng.uniform(*self.speed_spread)
+
+
+class Escaper(Operator):
+    """An operator who checks where the guidance leads and overrules it when it would collide.
+
+    At the start they look at the controller's reference path (``controller.curve_remote``
+    for VSDS). If it touches a wall or an obstacle, they plan their own collision-free path
+    (``plan_path``) and pursue it with a stiffer hand that does not yield: the guidance
+    holds them back until they leave its tunnel, where it lets go; from there they
+    demonstrate their path to the goal. If the reference is safe they follow it like a
+    yielding novice would, without noise.
+
+    Parameters
+    ----------
+    hand : HandParameters, optional
+        Default: 600 N/m, 12 N s/m, 0.1 m/s, 200 ms delay, 0.1 N noise, no yielding.
+    """
+
+    name = "escaper"
+
+    def __init__(self, hand: HandParameters | None = None):
+        super().__init__(hand or HandParameters(stiffness=600.0, damping=12.0, speed=0.1, lead=0.05, delay=0.2, noise=0.1, yield_=0.0))
+        self.overrules = False
+
+    def make_plan(self, scene, start, rng, controller):
+        reference = getattr(controller, "curve_remote", None)
+        self.overrules = reference is not None and scene.path_collides(reference)
+        if reference is None or self.overrules:
+            return plan_path(scene, start)
+        return reference

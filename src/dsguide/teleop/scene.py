@@ -1,0 +1,300 @@
+"""Scenes: the task's geometry, starts, demonstration, mapping and device (TOML; SPEC 13).
+
+The format is documented in ``docs/scenes.md``; the paper's task is the embedded
+default (``dsguide/data/default_scene.toml``). Every error names the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .. import defaults
+
+__all__ = ["Box", "Scene", "SceneError", "default_scene", "BOX_KINDS"]
+
+BOX_KINDS = ("wall", "ground", "obstacle", "target")
+"""Box kinds; touching a ``target`` box is not a collision (the goal sits on it)."""
+COLLISION_SAMPLE = 0.002
+"""Spacing of the samples a path collision check takes along each segment [m]."""
+
+
+class SceneError(ValueError):
+    """A malformed scene; the message names the source and the field."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``[lo, hi]`` [m]."""
+
+    name: str
+    kind: str
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def distance(self, P: np.ndarray) -> np.ndarray:
+        """Euclidean distance of points ``(k, n)`` to the box (0 inside)."""
+        d = np.maximum(np.maximum(self.lo - P, P - self.hi), 0.0)
+        return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+
+@dataclass
+class Scene:
+    """A teleoperation task in the remote frame.
+
+    Attributes
+    ----------
+    name : str
+    axes : list of str
+        Axis names (``["y", "z"]`` for the paper's plane).
+    boxes : list of Box
+        Walls, ground, obstacles and the target.
+    goal : ndarray, shape (n,)
+        The DS attractor [m]; reached within ``goal_tolerance``.
+    starts : dict of str -> ndarray
+        Named start positions (``default`` is required).
+    waypoints : ndarray, shape (k, n)
+        The initial demonstration passes through these (first = default start).
+    demo_duration : float
+        Duration of the expert's demonstration [s].
+    end_effector_radius : float
+        The end-effector is a sphere of this radius [m].
+    time_limit : float
+        Trial time limit [s].
+    beta : float
+        Workspace mapping scale (eq. 6).
+    device : dict
+        ``mass, friction, max_force, rate, workspace`` of the master (SPEC 11).
+    plot_bounds : tuple
+        Figure extent ``(xmin, xmax, ymin, ymax)`` [m] (2-D).
+    scenario_obstacles : list of Box
+        Boxes added in refinement case 2.
+    """
+
+    name: str
+    axes: list[str]
+    boxes: list[Box]
+    goal: np.ndarray
+    goal_tolerance: float
+    starts: dict[str, np.ndarray]
+    waypoints: np.ndarray
+    demo_duration: float
+    end_effector_radius: float
+    time_limit: float
+    beta: float
+    device: dict = field(default_factory=dict)
+    plot_bounds: tuple = ()
+    scenario_obstacles: list[Box] = field(default_factory=list)
+    source: str = "<scene>"
+
+    @property
+    def dim(self) -> int:
+        return self.goal.size
+
+    @property
+    def colliders(self) -> list[Box]:
+        """The boxes the end-effector must not touch (all but targets)."""
+        return [b for b in self.boxes if b.kind != "target"]
+
+    def with_obstacles(self, extra: list[Box]) -> Scene:
+        """A copy with more boxes (refinement case 2)."""
+        return replace(self, boxes=[*self.boxes, *extra])
+
+    def clearance(self, P) -> np.ndarray:
+        """Distance from the end-effector sphere to the nearest collider for points ``(k, n)`` (negative: overlap)."""
+        P = np.atleast_2d(np.asarray(P, dtype=float))
+        if not self.colliders:
+            return np.full(P.shape[0], np.inf)
+        return np.min([b.distance(P) for b in self.colliders], axis=0) - self.end_effector_radius
+
+    def collides(self, p) -> bool:
+        """Whether the end-effector at ``p`` touches a wall, the ground or an obstacle."""
+        return bool(self.clearance(p)[0] <= 0.0)
+
+    def first_collision(self, path) -> int | None:
+        """Index of the first segment of a polyline along which the end-effector touches a collider, or None.
+
+        Segments are sampled every :data:`COLLISION_SAMPLE` metres.
+        """
+        path = np.atleast_2d(np.asarray(path, dtype=float))
+        if self.clearance(path[:1])[0] <= 0.0:
+            return 0
+        for i in range(len(path) - 1):
+            a, b = path[i], path[i + 1]
+            k = max(1, math.ceil(np.linalg.norm(b - a) / COLLISION_SAMPLE))
+            pts = a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a)
+            if (self.clearance(pts) <= 0.0).any():
+                return i
+        return None
+
+    def path_collides(self, path) -> bool:
+        """Whether the end-effector moving along the polyline touches a collider."""
+        return self.first_collision(path) is not None
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Read a scene TOML file (see ``docs/scenes.md``)."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise SceneError(f"{path}: cannot read the scene file ({exc.strerror or exc})") from exc
+        return cls.from_toml(text, source=str(path))
+
+    @classmethod
+    def from_toml(cls, text: str, source: str = "<scene>") -> Scene:
+        """Parse scene TOML text."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{source}: not valid TOML: {exc}") from exc
+        return _parse(data, source)
+
+
+def _fail(source: str, field: str, problem: str) -> SceneError:
+    return SceneError(f"{source}: field '{field}': {problem}")
+
+
+def _table(data: dict, key: str, source: str, required: bool = True) -> dict:
+    value = data.get(key)
+    if value is None:
+        if required:
+            raise _fail(source, key, "missing table")
+        return {}
+    if not isinstance(value, dict):
+        raise _fail(source, key, "must be a table")
+    return value
+
+
+def _number(table: dict, key: str, where: str, source: str, *, default=None, positive: bool = True) -> float:
+    value = table.get(key, default)
+    if value is None:
+        raise _fail(source, f"{where}.{key}", "missing")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _fail(source, f"{where}.{key}", f"must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise _fail(source, f"{where}.{key}", f"must be positive, got {value!r}")
+    return float(value)
+
+
+def _vector(value, field: str, source: str, n: int | None) -> np.ndarray:
+    if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise _fail(source, field, f"must be a list of numbers, got {value!r}")
+    arr = np.array(value, dtype=float)
+    if not np.isfinite(arr).all():
+        raise _fail(source, field, "must be finite")
+    if n is not None and arr.size != n:
+        raise _fail(source, field, f"must have {n} entries (the scene's dimension), got {arr.size}")
+    return arr
+
+
+def _box(entry, field: str, source: str, n: int) -> Box:
+    if not isinstance(entry, dict):
+        raise _fail(source, field, "must be a table with name, kind, min and max")
+    unknown = set(entry) - {"name", "kind", "min", "max"}
+    if unknown:
+        raise _fail(source, field, f"unknown key(s) {sorted(unknown)}")
+    name = entry.get("name", field)
+    kind = entry.get("kind", "obstacle")
+    if kind not in BOX_KINDS:
+        raise _fail(source, f"{field}.kind", f"must be one of {list(BOX_KINDS)}, got {kind!r}")
+    if "min" not in entry or "max" not in entry:
+        raise _fail(source, field, "needs 'min' and 'max'")
+    lo, hi = _vector(entry["min"], f"{field}.min", source, n), _vector(entry["max"], f"{field}.max", source, n)
+    if not (lo < hi).all():
+        raise _fail(source, field, f"min must be below max on every axis, got min={lo.tolist()} max={hi.tolist()}")
+    return Box(str(name), kind, lo, hi)
+
+
+_TOP = {"scene", "goal", "starts", "boxes", "demonstration", "mapping", "device", "plot", "scenarios"}
+
+
+def _parse(data: dict, source: str) -> Scene:
+    unknown = set(data) - _TOP
+    if unknown:
+        raise _fail(source, sorted(unknown)[0], f"unknown table; expected one of {sorted(_TOP)}")
+    scene = _table(data, "scene", source)
+    goal_t = _table(data, "goal", source)
+    if "position" not in goal_t:
+        raise _fail(source, "goal.position", "missing")
+    goal = _vector(goal_t["position"], "goal.position", source, None)
+    n = goal.size
+    if n not in (2, 3):
+        raise _fail(source, "goal.position", f"scenes are 2-D or 3-D, got {n} entries")
+    axes = scene.get("axes", ["x", "y", "z"][:n] if n == 3 else ["y", "z"])
+    if not (isinstance(axes, list) and len(axes) == n and all(isinstance(a, str) for a in axes)):
+        raise _fail(source, "scene.axes", f"must be {n} axis names")
+    starts_t = _table(data, "starts", source)
+    if "default" not in starts_t:
+        raise _fail(source, "starts.default", "missing (every scene needs a default start)")
+    starts = {str(k): _vector(v, f"starts.{k}", source, n) for k, v in starts_t.items()}
+    boxes_raw = data.get("boxes", [])
+    if not isinstance(boxes_raw, list):
+        raise _fail(source, "boxes", "must be an array of tables ([[boxes]])")
+    boxes = [_box(b, f"boxes[{i}]", source, n) for i, b in enumerate(boxes_raw)]
+    demo = _table(data, "demonstration", source)
+    if "waypoints" not in demo:
+        raise _fail(source, "demonstration.waypoints", "missing")
+    wps = demo["waypoints"]
+    if not isinstance(wps, list) or len(wps) < 2:
+        raise _fail(source, "demonstration.waypoints", "must be a list of at least 2 points")
+    waypoints = np.array([_vector(w, f"demonstration.waypoints[{i}]", source, n) for i, w in enumerate(wps)])
+    mapping = _table(data, "mapping", source, required=False)
+    device_t = _table(data, "device", source, required=False)
+    device = {
+        "mass": _number(device_t, "mass", "device", source, default=defaults.DEVICE_MASS),
+        "friction": _number(device_t, "friction", "device", source, default=defaults.DEVICE_FRICTION, positive=False),
+        "max_force": _number(device_t, "max_force", "device", source, default=defaults.MAX_FORCE),
+        "rate": _number(device_t, "rate", "device", source, default=defaults.CONTROL_RATE),
+        "workspace": _vector(device_t.get("workspace", list(defaults.DEVICE_WORKSPACE[:n])), "device.workspace", source, n),
+    }
+    if device["friction"] < 0:
+        raise _fail(source, "device.friction", "must be non-negative")
+    if (device["workspace"] <= 0).any():
+        raise _fail(source, "device.workspace", "extents must be positive")
+    plot_t = _table(data, "plot", source, required=False)
+    if "bounds" in plot_t:
+        bounds = tuple(_vector(plot_t["bounds"], "plot.bounds", source, 2 * n if n == 2 else None).tolist())
+    else:
+        pts = np.vstack([waypoints, goal, *starts.values()])
+        lo, hi = pts.min(0) - 0.1, pts.max(0) + 0.1
+        bounds = (lo[0], hi[0], lo[1], hi[1])
+    scen = _table(data, "scenarios", source, required=False)
+    obstacles_raw = scen.get("obstacles", [])
+    if not isinstance(obstacles_raw, list):
+        raise _fail(source, "scenarios.obstacles", "must be an array of tables")
+    obstacles = [_box(b, f"scenarios.obstacles[{i}]", source, n) for i, b in enumerate(obstacles_raw)]
+    out = Scene(
+        name=str(scene.get("name", "scene")),
+        axes=axes,
+        boxes=boxes,
+        goal=goal,
+        goal_tolerance=_number(goal_t, "tolerance", "goal", source, default=0.01),
+        starts=starts,
+        waypoints=waypoints,
+        demo_duration=_number(demo, "duration", "demonstration", source, default=8.0),
+        end_effector_radius=_number(scene, "end_effector_radius", "scene", source, default=0.01),
+        time_limit=_number(scene, "time_limit", "scene", source, default=40.0),
+        beta=_number(mapping, "beta", "mapping", source, default=defaults.MAPPING_SCALE),
+        device=device,
+        plot_bounds=bounds,
+        scenario_obstacles=obstacles,
+        source=source,
+    )
+    for name, p in out.starts.items():
+        if out.collides(p):
+            raise _fail(source, f"starts.{name}", f"the end-effector at {p.tolist()} touches a box")
+    if out.collides(goal):
+        raise _fail(source, "goal.position", "the end-effector at the goal touches a wall, the ground or an obstacle")
+    return out
+
+
+def default_scene() -> Scene:
+    """The paper's task (SPEC 13), embedded in the package."""
+    text = resources.files("dsguide.data").joinpath("default_scene.toml").read_text()
+    return Scene.from_toml(text, source="default_scene.toml")
