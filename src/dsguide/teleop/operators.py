@@ -9,7 +9,10 @@ own plan of the path (in the robot frame, mapped to the master), pursued at a pr
 speed but never more than ``lead`` ahead of where the operator *perceives* the device
 (perception is delayed by ``delay``): the operator waits for the device and does not run
 on a clock. An operator who *yields* moves the intention along with the guidance force
-they feel: ``x_int += yield_ * u_c(t - delay) / K_h``. ``n(t)`` is motor noise: Gaussian,
+they feel: ``x_int <- (1 - y) x_int + y (x_m + u_c(t - delay) / K_h)`` — at ``y = 1`` the hand
+simply goes with the guidance — where ``y`` starts at ``yield_`` (scaled down for felt forces
+below ``YIELD_FORCE``) and grows toward 1 (time constant ``adapt_time``) for as long as they
+push against the guidance. ``n(t)`` is motor noise: Gaussian,
 low-pass filtered (1st-order, ``noise_cutoff``), standard deviation ``noise`` per axis.
 
 Typical human values (the defaults below lie in these ranges):
@@ -41,7 +44,12 @@ from scipy import interpolate, signal
 from .planner import plan_path
 from .scene import Scene
 
-__all__ = ["HandParameters", "Operator", "Expert", "Novice", "Escaper", "waypoint_path"]
+__all__ = ["HandParameters", "Operator", "Expert", "Novice", "Escaper", "waypoint_path", "YIELD_FORCE"]
+
+EXIT_MARGIN = 0.7
+"""An escaping operator aims this far below the tunnel threshold (a clear exit)."""
+YIELD_FORCE = 1.0
+"""Guidance forces below this [N] are yielded to proportionally less (none in free mode)."""
 
 
 @dataclass
@@ -66,6 +74,9 @@ class HandParameters:
         Cut-off of the motor-noise low-pass filter [Hz].
     yield_ : float
         Share of the felt guidance force the intention follows (0: ignore, 1: go with it).
+    adapt_time : float
+        While the operator pushes against the guidance, their yield grows toward 1 with this
+        time constant [s] (they give in to a guidance they keep fighting); ``inf``: never.
     """
 
     stiffness: float = 250.0
@@ -76,6 +87,7 @@ class HandParameters:
     noise: float = 0.3
     noise_cutoff: float = 2.0
     yield_: float = 0.5
+    adapt_time: float = 3.0
 
 
 def waypoint_path(waypoints: np.ndarray, spacing: float = 0.002) -> np.ndarray:
@@ -125,6 +137,7 @@ class Operator:
         self._hist_x = np.zeros((n_ticks + 2, scene.dim))
         self._hist_u = np.zeros((n_ticks + 2, scene.dim))
         self._k = 0
+        self._opposed = 0.0  # accumulated time spent pushing against the guidance [s]
         self._s_int = 0.0
         self._seg = 0
         if h.noise > 0:
@@ -175,8 +188,16 @@ class Operator:
         ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
         self._s_int = min(self._s_int + ramp * self._speed * self._dt, s_seen + self._lead, self._length)
         target = self._point(self._s_int)
-        if h.yield_:
-            target = target + (h.yield_ / h.stiffness) * felt_u
+        pull = target - x
+        if float(felt_u @ pull) < 0.0:
+            self._opposed += self._dt
+        y = h.yield_
+        if math.isfinite(h.adapt_time) and self._opposed > 0.0:
+            y = 1.0 - (1.0 - y) * math.exp(-self._opposed / h.adapt_time)
+        if y:
+            felt = math.sqrt(float(felt_u @ felt_u))
+            y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
+            target = (1.0 - y) * target + y * (x + felt_u / h.stiffness)
         return h.stiffness * (target - x) - h.damping * v + self._noise[k]
 
 
@@ -194,7 +215,9 @@ class Expert(Operator):
     name = "expert"
 
     def __init__(self, hand: HandParameters | None = None, use_waypoints: bool = True):
-        super().__init__(hand or HandParameters(stiffness=400.0, damping=15.0, speed=0.1, lead=0.03, noise=0.0, yield_=0.0))
+        super().__init__(
+            hand or HandParameters(stiffness=400.0, damping=15.0, speed=0.1, lead=0.03, noise=0.0, yield_=0.0, adapt_time=math.inf)
+        )
         self.use_waypoints = use_waypoints
 
     def make_plan(self, scene, start, rng, controller):
@@ -217,7 +240,8 @@ class Novice(Operator):
     Parameters
     ----------
     hand : HandParameters, optional
-        Default: 250 N/m, 6 N s/m, 0.12 m/s, 150 ms delay, 0.3 N noise at 2 Hz, yield 0.5.
+        Default: 250 N/m, 6 N s/m, 0.12 m/s, 150 ms delay, 0.3 N noise at 2 Hz, yield 0.5
+        growing toward 1 over ~3 s of fighting the guidance.
     plan_error : float
         Scale of the plan's random bend [m] (robot side).
     corner_cut : float
@@ -254,27 +278,67 @@ class Escaper(Operator):
     """An operator who checks where the guidance leads and overrules it when it would collide.
 
     At the start they look at the controller's reference path (``controller.curve_remote``
-    for VSDS). If it touches a wall or an obstacle, they plan their own collision-free path
-    (``plan_path``) and pursue it with a stiffer hand that does not yield: the guidance
-    holds them back until they leave its tunnel, where it lets go; from there they
-    demonstrate their path to the goal. If the reference is safe they follow it like a
+    for VSDS). If it touches a wall or an obstacle, they push straight out of the tunnel —
+    sideways from the reference, toward the side of their own collision-free path
+    (``plan_path``), to a point where the closeness is ``EXIT_MARGIN`` times the threshold —
+    and from there follow their own planned path to the goal, with a stiffer hand that does
+    not yield. The guidance holds them back until they leave its tunnel, where it lets go;
+    the rest is their demonstration. If the reference is safe they follow it like a
     yielding novice would, without noise.
 
     Parameters
     ----------
     hand : HandParameters, optional
-        Default: 600 N/m, 12 N s/m, 0.1 m/s, 200 ms delay, 0.1 N noise, no yielding.
+        Default: 1500 N/m (a stiffened, co-contracted arm that means to overrule: co-contraction
+        raises endpoint stiffness several-fold, Gomi & Osu 1998, J. Neurosci. 18), 15 N s/m,
+        0.1 m/s, may run 0.1 m ahead, 200 ms delay, 0.1 N noise, no yielding, no giving in.
     """
 
     name = "escaper"
 
     def __init__(self, hand: HandParameters | None = None):
-        super().__init__(hand or HandParameters(stiffness=600.0, damping=12.0, speed=0.1, lead=0.05, delay=0.2, noise=0.1, yield_=0.0))
+        super().__init__(
+            hand
+            or HandParameters(stiffness=1500.0, damping=15.0, speed=0.1, lead=0.10, delay=0.2, noise=0.1, yield_=0.0, adapt_time=math.inf)
+        )
         self.overrules = False
 
     def make_plan(self, scene, start, rng, controller):
         reference = getattr(controller, "curve_remote", None)
         self.overrules = reference is not None and scene.path_collides(reference)
-        if reference is None or self.overrules:
+        if reference is None:
             return plan_path(scene, start)
-        return reference
+        if not self.overrules:
+            return reference
+        own = plan_path(scene, start)
+        # push straight out of the tunnel first, sideways from the reference toward the own path
+        exit_point = self._exit_point(scene, start, reference, own, controller)
+        if exit_point is None:
+            return own
+        rest = plan_path(scene, exit_point)
+        leg = start + np.linspace(0.0, 1.0, 30)[:, None] * (exit_point - start)
+        return np.vstack([leg[:-1], rest])
+
+    def _exit_point(self, scene, start, reference, own, controller):
+        """A point just outside the tunnel, reached sideways from the start (None if it would collide)."""
+        closeness = getattr(controller, "closeness", None)
+        threshold = getattr(controller, "threshold", None)
+        mapping = getattr(controller, "mapping", None)
+        if closeness is None or threshold is None or mapping is None:
+            return None
+        k = min(len(reference) - 1, max(1, len(reference) // 20))
+        d = reference[k] - reference[0]
+        d /= np.linalg.norm(d) + 1e-12
+        side = own[min(len(own) - 1, len(own) // 4)] - start
+        normal = side - (side @ d) * d
+        if np.linalg.norm(normal) < 1e-9:
+            return None
+        normal /= np.linalg.norm(normal)
+        for step in np.arange(0.01, 0.3, 0.005):
+            q = start + step * normal
+            if scene.collides(q):
+                return None
+            # closeness is evaluated at the master image of q under the controller's current anchor
+            if closeness(mapping.to_master(q)) < EXIT_MARGIN * threshold:
+                return q
+        return None
