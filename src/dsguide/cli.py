@@ -185,28 +185,148 @@ def _guidance_rows(g: dict) -> list[tuple[str, object]]:
     ]
 
 
+def _scene_boxes(scene) -> dict:
+    return {b.name: tuple(zip(b.lo, b.hi, strict=True)) for b in scene.boxes}
+
+
+def _scenario_figures(results: dict, scene, out: Path) -> list[tuple[str, str]]:
+    import matplotlib.pyplot as plt
+
+    from . import plot
+
+    figures = []
+    normal = [k for k in ("normal", "normal_second") if k in results]
+    if normal:
+        fig, axs = plt.subplots(1, len(normal), figsize=(5.6 * len(normal), 4.3), constrained_layout=True, squeeze=False)
+        for ax, key in zip(axs[0], normal, strict=True):
+            r = results[key]
+            plot.plot_execution(
+                r.trials["trial"],
+                r.controllers["vsds"],
+                scene,
+                ax=ax,
+                title=f"{key.replace('_', ' ')}: start {r.summary['start']}",
+            )
+        fig.savefig(out / "executions.png", dpi=130)
+        plt.close(fig)
+        figures.append(
+            (
+                "executions.png",
+                "Normal execution: a simulated novice guided by VSDS (blue), the reference (red dotted) and the "
+                "tunnel borders (pink dotted), from the default and a second start (paper Fig. 5).",
+            )
+        )
+    for key, label in (("refine_far_start", "case 1 (far start)"), ("refine_obstacle", "case 2 (new obstacle)")):
+        if key not in results:
+            continue
+        r = results[key]
+        sc = scene.with_obstacles(scene.scenario_obstacles) if key == "refine_obstacle" else scene
+        fig, axs = plt.subplots(1, 3, figsize=(16, 4.3), constrained_layout=True)
+        plot.plot_execution(r.trials["before"], r.controllers["before"], sc, ax=axs[0], title=f"{label}: before refinement")
+        plot.plot_execution(r.trials["escape"], r.controllers["before"], sc, ax=axs[1], title=f"{label}: escaping and teaching")
+        if "after" in r.trials:
+            plot.plot_execution(r.trials["after"], r.controllers["after"], sc, ax=axs[2], title=f"{label}: after refinement")
+        fig.savefig(out / f"{key}.png", dpi=130)
+        plt.close(fig)
+        figures.append(
+            (
+                f"{key}.png",
+                f"Refinement {label}: the guided novice before, the operator who escapes the tunnel and "
+                "demonstrates (x: tunnel exit), the guided novice after Algorithm 1 (paper Fig. 6a-d).",
+            )
+        )
+    escapes = {
+        label: results[k].trials["escape"]
+        for k, label in (("refine_far_start", "case 1"), ("refine_obstacle", "case 2"))
+        if k in results
+    }
+    if escapes:
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+        key = "refine_obstacle" if "refine_obstacle" in results else "refine_far_start"
+        plot.plot_escape_trajectory(results[key].trials["escape"], results[key].controllers["before"], ax=axs[0])
+        plot.plot_escape(escapes, ax=axs[1])
+        fig.savefig(out / "escape.png", dpi=130)
+        plt.close(fig)
+        figures.append(
+            (
+                "escape.png",
+                "Left: robot coordinates against time while escaping the tunnel, with the reference (paper Fig. 6e). "
+                "Right: the operator's force until the exit (dashed) in both cases (paper Fig. 6f).",
+            )
+        )
+    return figures
+
+
+def _scenario_rows(metrics: dict) -> list[tuple[str, object]]:
+    rows = []
+    for key in ("normal", "normal_second"):
+        if key in metrics:
+            m = metrics[key]
+            rows.append((f"{key}: success (time [s])", f"{m['success']} ({m['time_s']:.2f})"))
+    for key in ("refine_far_start", "refine_obstacle"):
+        if key in metrics:
+            m = metrics[key]
+            rows.append(
+                (
+                    f"{key}: reference collides before / after",
+                    f"{m['before']['reference_collides']} / {m['after']['reference_collides']}",
+                )
+            )
+            rows.append((f"{key}: guided novice succeeds before / after", f"{m['before']['success']} / {m['after']['success']}"))
+            rows.append((f"{key}: escape force peak [N]", m["escape_force_peak_N"]))
+            rows.append(
+                (
+                    f"{key}: points removed / added (rounds)",
+                    f"{m['points_removed']} / {m['points_added']} ({len(m.get('rounds', []))})",
+                )
+            )
+    return rows
+
+
 def cmd_demo(args) -> int:
     _use_agg()
     from .report import write_report
+    from .teleop.scene import Scene, default_scene
+    from .workflow import expert_demonstration, run_scenarios
 
-    progress = Progress(5, quiet=args.quiet)
-    starts = np.array([task.DEFAULT_START, task.FAR_START])
-    out, result, summary, figures = _run_learning(args, None, task.ATTRACTOR, task.WORKSPACE, task.BOXES, starts, progress)
+    scene = Scene.load(args.scene) if args.scene else default_scene()
+    if scene.dim != 2:
+        raise ValueError(f"{scene.source}: dsguide demo draws 2-D figures; this scene is {scene.dim}-D")
+    progress = Progress(9 if args.scene else 8, quiet=args.quiet)
+    boxes = _scene_boxes(scene)
+    demos = None
+    if args.scene:
+        with progress.stage("the simulated expert demonstrates the scene's waypoints"):
+            demos = [expert_demonstration(scene)]
+    starts = np.array(list(scene.starts.values()))
+    out, result, summary, figures = _run_learning(args, demos, scene.goal, scene.plot_bounds, boxes, starts, progress)
     with progress.stage("building VSDS guidance and its figures (SPEC 5-8)"):
-        g_figures, g_summary = _guidance(result.model, result.demos, out, task.WORKSPACE, task.BOXES, task.DEFAULT_START)
-    with progress.stage("writing report"):
-        metrics = {"dsguide_version": __version__, "task": "default (paper, SPEC 13)", "motion": summary, "guidance": g_summary}
+        g_figures, g_summary = _guidance(result.model, result.demos, out, scene.plot_bounds, boxes, scene.starts["default"])
+    scen_metrics, scen_results = run_scenarios(scene, result.model, progress)
+    with progress.stage("writing logs, figures, metrics and report"):
+        logs = out / "logs"
+        logs.mkdir(exist_ok=True)
+        for key, res in scen_results.items():
+            for name, trial in res.trials.items():
+                trial.log.save(logs / f"{key}_{name}.csv")
+        s_figures = _scenario_figures(scen_results, scene, out)
+        metrics = {
+            "dsguide_version": __version__,
+            "scene": scene.name,
+            "motion": summary,
+            "guidance": g_summary,
+            "scenarios": scen_metrics,
+        }
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-        rows = _summary_rows(summary, result.fit_time_s)
-        g_rows = _guidance_rows(g_summary)
+        rows, g_rows, s_rows = _summary_rows(summary, result.fit_time_s), _guidance_rows(g_summary), _scenario_rows(scen_metrics)
         write_report(
             out / "report.html",
-            "dsguide demo: the paper's box-reaching task",
+            f"dsguide demo: {scene.name}",
             [
                 {
                     "heading": "Motion generation (SPEC 1-5)",
                     "text": "A linear DS f_o = -0.4 (x - x*) reshaped by GP regression of rotation angle and speed "
-                    "scaling, learned from the built-in demonstration over the box's left wall.",
+                    "scaling, learned from the expert's demonstration.",
                     "table": rows,
                     "figures": figures,
                 },
@@ -218,10 +338,17 @@ def cmd_demo(args) -> int:
                     "table": g_rows,
                     "figures": g_figures,
                 },
+                {
+                    "heading": "Teleoperation scenarios (SPEC 9, 11, 13; paper section 3.1-3.2)",
+                    "text": "Simulated operators on a simulated 0.3 kg master at 1 kHz; the robot follows ideally. Outcomes "
+                    "emerge from the simulation. Trial logs are in logs/ (CSV, columns in docs/scenes.md).",
+                    "table": s_rows,
+                    "figures": s_figures,
+                },
             ],
         )
     print(f"dsguide demo: wrote {out / 'report.html'} and {out / 'metrics.json'} in {progress.elapsed:.1f} s")
-    _print_table(rows + g_rows)
+    _print_table(rows + g_rows + s_rows)
     return 0
 
 
@@ -281,6 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("demo", help="run the main job on the paper's default task and write a report")
+    p.add_argument("--scene", help="a scene TOML file (default: the paper's task; format in docs/scenes.md)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
     p.add_argument("--n-points", type=int, default=200, help="samples per demonstration after preprocessing")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -25,7 +25,12 @@ class LearningReport:
     n_points: int
 
     def as_dict(self) -> dict:
-        return {"points_removed": self.removed, "points_added": self.added, "points_considered": self.considered, "n_points": self.n_points}
+        return {
+            "points_removed": self.removed,
+            "points_added": self.added,
+            "points_considered": self.considered,
+            "n_points": self.n_points,
+        }
 
 
 def incremental_update(

@@ -14,7 +14,20 @@ import numpy as np
 from .demos import Demonstration
 from .ds.integrate import integrate, velocity_grid
 
-__all__ = ["draw_boxes", "plot_streamlines", "plot_variance", "save_figure"]
+__all__ = [
+    "draw_boxes",
+    "plot_escape",
+    "plot_escape_trajectory",
+    "plot_execution",
+    "plot_stiffness_ellipses",
+    "plot_stiffness_profile",
+    "plot_streamlines",
+    "plot_trajectory",
+    "plot_tunnel",
+    "plot_variance",
+    "plot_vsds_streamlines",
+    "save_figure",
+]
 
 DEMO_COLOR = "tab:blue"
 CURVE_COLOR = "tab:red"
@@ -321,4 +334,74 @@ def plot_trajectory(positions, bounds, *, reference=None, border=None, boxes=Non
     if title:
         ax.set_title(title)
     ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    return ax
+
+
+def plot_execution(trial, vsds, scene, *, ax=None, title=None, bounds=None):
+    """A trial's robot motion with the VSDS reference path and the tunnel borders (paper Figs. 5, 6a-d)."""
+    ax = _axes(ax)
+    bounds = bounds or scene.plot_bounds
+    draw_boxes(ax, {b.name: tuple(zip(b.lo, b.hi, strict=True)) for b in scene.boxes})
+    if vsds is not None:
+        xs, ys, G, shape = _remote_grid(bounds, 160)
+        close = vsds.closeness(vsds.mapping.to_master(G)).reshape(shape)
+        ax.contour(xs, ys, close, levels=[vsds.threshold], colors=["tab:pink"], linestyles=":", linewidths=1.5, zorder=3)
+        ax.plot(vsds.curve_remote[:, 0], vsds.curve_remote[:, 1], ":", color="tab:red", lw=2, zorder=4, label="reference")
+    xr = trial.log.xr
+    ax.plot(xr[:, 0], xr[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=5, label=f"robot motion ({trial.outcome})")
+    if trial.escaped_at is not None:
+        k = round(trial.escaped_at * trial.log.meta.get("rate_hz", 1000.0))
+        ax.plot(*xr[min(k, len(xr) - 1)], "x", color="black", ms=8, mew=2, zorder=6, label="left the tunnel")
+    _finish(ax, bounds, scene.goal)
+    if title:
+        ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+    return ax
+
+
+def plot_escape(trials: dict, *, ax=None, title="Escaping force"):
+    """Human force magnitude until the tunnel exit, for several trials (paper Fig. 6f)."""
+    ax = _axes(ax)
+    for (label, trial), color in zip(trials.items(), ("tab:red", "tab:blue", "tab:green"), strict=False):
+        log = trial.log
+        end = (
+            len(log)
+            if trial.escaped_at is None
+            else min(len(log), round(trial.escaped_at * log.meta.get("rate_hz", 1000.0)) + 200)
+        )
+        ax.plot(
+            log.t[:end],
+            np.linalg.norm(log.uh[:end], axis=1),
+            color=color,
+            lw=1.5,
+            label=f"{label} (peak {trial.escape_force_peak:.1f} N)",
+        )
+        if trial.escaped_at is not None:
+            ax.axvline(trial.escaped_at, color=color, ls="--", lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"$|u_h|$ [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_escape_trajectory(trial, vsds, *, ax=None, title="Escaping the tunnel"):
+    """Robot coordinates against time with the reference, until the tunnel exit (paper Fig. 6e)."""
+    ax = _axes(ax)
+    log = trial.log
+    rate = log.meta.get("rate_hz", 1000.0)
+    end = len(log) if trial.escaped_at is None else min(len(log), round(trial.escaped_at * rate) + 1)
+    ref = vsds.curve_remote
+    t_ref = np.linspace(0, log.t[end - 1], len(ref))
+    for j, (name, color) in enumerate(zip(("y", "z"), ("tab:blue", "tab:green"), strict=True)):
+        ax.plot(log.t[:end], log.xr[:end, j], color=color, lw=2, label=f"{name} (robot)")
+        ax.plot(t_ref, ref[:, j], ":", color="tab:red", lw=1.5, label="reference" if j == 0 else None)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
     return ax

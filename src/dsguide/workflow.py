@@ -174,3 +174,53 @@ def guidance_summary(vsds, build_time_s: float) -> dict:
         "release_rest_distance_to_goal_m": rest,
         "release_injected_energy_J": injected,
     }
+
+
+def expert_demonstration(scene, seed: int = 0):
+    """The expert demonstrates the scene's waypoints in free mode; returns the robot's recorded motion.
+
+    For the embedded default scene :func:`learn` uses the built-in demonstration file
+    instead (the same kind of data, fixed for reproducibility).
+    """
+    from .control import FreeMode
+    from .demos import Demonstration
+    from .teleop.operators import Expert
+    from .teleop.trial import run_trial
+
+    start = scene.waypoints[0]
+    trial = run_trial(scene, FreeMode(scene.dim), Expert(), start=start, seed=seed, record=False)
+    if not trial.success:
+        raise ValueError(f"{scene.source}: the expert's demonstration through the waypoints ended in a {trial.outcome}")
+    return Demonstration(trial.log.t, trial.log.xr, name="expert")
+
+
+def run_scenarios(scene, model, progress=None, seed: int = 0) -> tuple[dict, dict]:
+    """The paper's experiments on a scene (section 3.1-3.2).
+
+    Returns
+    -------
+    metrics : dict
+        ``{"normal": ..., "normal_second": ..., "refine_far_start": ..., "refine_obstacle": ...}``
+        (the last two only when the scene has a ``far`` start / scenario obstacles).
+    results : dict
+        The :class:`~dsguide.teleop.scenarios.ScenarioResult` objects, same keys.
+    """
+    from contextlib import nullcontext
+
+    from .teleop.scenarios import normal_execution, refinement
+
+    stage = progress.stage if progress is not None else (lambda label: nullcontext())
+    results = {}
+    with stage("normal execution (paper Fig. 5)"):
+        results["normal"] = normal_execution(scene, model, "default", seed)
+        if "second" in scene.starts:
+            results["normal_second"] = normal_execution(scene, model, "second", seed)
+    if "far" in scene.starts:
+        with stage("refinement case 1: far start (Fig. 6a-b)"):
+            results["refine_far_start"] = refinement(scene, model, scene.starts["far"], seed=seed)
+    if scene.scenario_obstacles:
+        with stage("refinement case 2: new obstacle (Fig. 6c-e)"):
+            results["refine_obstacle"] = refinement(
+                scene, model, scene.starts["default"], obstacles=scene.scenario_obstacles, seed=seed
+            )
+    return {k: v.summary for k, v in results.items()}, results

@@ -44,7 +44,7 @@ from scipy import interpolate, signal
 from .planner import plan_path
 from .scene import Scene
 
-__all__ = ["HandParameters", "Operator", "Expert", "Novice", "Escaper", "waypoint_path", "YIELD_FORCE"]
+__all__ = ["YIELD_FORCE", "Escaper", "Expert", "HandParameters", "Novice", "Operator", "waypoint_path"]
 
 EXIT_MARGIN = 0.7
 """An escaping operator aims this far below the tunnel threshold (a clear exit)."""
@@ -216,7 +216,8 @@ class Expert(Operator):
 
     def __init__(self, hand: HandParameters | None = None, use_waypoints: bool = True):
         super().__init__(
-            hand or HandParameters(stiffness=400.0, damping=15.0, speed=0.1, lead=0.03, noise=0.0, yield_=0.0, adapt_time=math.inf)
+            hand
+            or HandParameters(stiffness=400.0, damping=15.0, speed=0.1, lead=0.03, noise=0.0, yield_=0.0, adapt_time=math.inf)
         )
         self.use_waypoints = use_waypoints
 
@@ -252,7 +253,9 @@ class Novice(Operator):
 
     name = "novice"
 
-    def __init__(self, hand: HandParameters | None = None, plan_error: float = 0.02, corner_cut: float = 0.6, speed_spread=(0.7, 1.3)):
+    def __init__(
+        self, hand: HandParameters | None = None, plan_error: float = 0.02, corner_cut: float = 0.6, speed_spread=(0.7, 1.3)
+    ):
         super().__init__(hand)
         self.plan_error = float(plan_error)
         self.corner_cut = float(corner_cut)
@@ -299,7 +302,9 @@ class Escaper(Operator):
     def __init__(self, hand: HandParameters | None = None):
         super().__init__(
             hand
-            or HandParameters(stiffness=1500.0, damping=15.0, speed=0.1, lead=0.10, delay=0.2, noise=0.1, yield_=0.0, adapt_time=math.inf)
+            or HandParameters(
+                stiffness=1500.0, damping=15.0, speed=0.1, lead=0.10, delay=0.2, noise=0.1, yield_=0.0, adapt_time=math.inf
+            )
         )
         self.overrules = False
 

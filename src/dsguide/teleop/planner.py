@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .scene import Scene
 
-__all__ = ["plan_path", "smooth_path", "PLAN_CLEARANCE", "PLAN_RESOLUTION"]
+__all__ = ["PLAN_CLEARANCE", "PLAN_RESOLUTION", "plan_path", "smooth_path"]
 
 PLAN_CLEARANCE = 0.03
 """Margin an operator keeps between the end-effector sphere and any box [m]."""
@@ -28,7 +28,9 @@ def _grid(scene: Scene, start, goal, resolution):
     return axes, mesh
 
 
-def plan_path(scene: Scene, start, goal=None, *, clearance: float = PLAN_CLEARANCE, resolution: float | None = None) -> np.ndarray:
+def plan_path(
+    scene: Scene, start, goal=None, *, clearance: float = PLAN_CLEARANCE, resolution: float | None = None
+) -> np.ndarray:
     """The shortest path on a grid keeping ``clearance`` from every collider, then smoothed.
 
     Dijkstra (:func:`scipy.sparse.csgraph.dijkstra`) on the free cells of a regular grid with
@@ -57,7 +59,7 @@ def plan_path(scene: Scene, start, goal=None, *, clearance: float = PLAN_CLEARAN
     start = np.asarray(start, dtype=float)
     goal = scene.goal if goal is None else np.asarray(goal, dtype=float)
     res = resolution or (PLAN_RESOLUTION if scene.dim == 2 else 2 * PLAN_RESOLUTION)
-    axes, mesh = _grid(scene, start, goal, res)
+    _, mesh = _grid(scene, start, goal, res)
     shape = mesh.shape[:-1]
     flat = mesh.reshape(-1, scene.dim)
     clear = scene.clearance(flat)
@@ -80,7 +82,9 @@ def plan_path(scene: Scene, start, goal=None, *, clearance: float = PLAN_CLEARAN
     g_idx = int(np.argmin(np.where(free.ravel(), np.linalg.norm(flat - goal, axis=1), np.inf)))
     dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
     if not math.isfinite(dist[g_idx]):
-        raise ValueError(f"plan_path: no path from {start.tolist()} to {goal.tolist()} keeping {clearance} m clearance in {scene.name!r}")
+        raise ValueError(
+            f"plan_path: no path from {start.tolist()} to {goal.tolist()} keeping {clearance} m clearance in {scene.name!r}"
+        )
     chain = [g_idx]
     while chain[-1] != s_idx:
         chain.append(int(pred[chain[-1]]))
@@ -115,6 +119,9 @@ def smooth_path(scene: Scene, raw: np.ndarray, clearance: float) -> np.ndarray:
     dense = curve(np.linspace(0.0, chord[-1], max(10, math.ceil(chord[-1] / 0.002))))
     if (scene.clearance(dense[5:-5]) <= 0.0).any():  # the rounding cut a corner: keep the polyline
         seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
-        parts = [corners[k] + np.linspace(0, 1, max(2, math.ceil(s / 0.002)))[:-1, None] * (corners[k + 1] - corners[k]) for k, s in enumerate(seg)]
+        parts = [
+            corners[k] + np.linspace(0, 1, max(2, math.ceil(s / 0.002)))[:-1, None] * (corners[k + 1] - corners[k])
+            for k, s in enumerate(seg)
+        ]
         dense = np.vstack([*parts, corners[-1]])
     return dense

@@ -14,7 +14,7 @@ from .operators import Escaper, Novice
 from .scene import Scene
 from .trial import TrialResult, run_trial
 
-__all__ = ["ScenarioResult", "normal_execution", "refinement", "RECORDING_RATE"]
+__all__ = ["RECORDING_RATE", "ScenarioResult", "normal_execution", "refinement"]
 
 RECORDING_RATE = 25.0
 """Samples per second of a recorded demonstration after preprocessing (200 over the 8 s expert demonstration)."""
@@ -75,8 +75,13 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     summary = {
         "start": start.tolist(),
         "obstacles": [b.name for b in obstacles],
-        "before": {"reference_collides": before_ref, "success": before.success, "outcome": before.outcome, "k_perp_mean_N_m": float(vsds.k_perp.mean()),
-                   "tunnel_threshold": vsds.threshold},
+        "before": {
+            "reference_collides": before_ref,
+            "success": before.success,
+            "outcome": before.outcome,
+            "k_perp_mean_N_m": float(vsds.k_perp.mean()),
+            "tunnel_threshold": vsds.threshold,
+        },
         "escape_force_peak_N": escape.escape_force_peak,
         "escaped_at_s": escape.escaped_at,
         "escape_outcome": escape.outcome,
@@ -96,8 +101,14 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
         summary["points_added"] += report.added
         vsds.regenerate()
         after_ref = sc.path_collides(vsds.curve_remote)
-        rounds.append({"escape_force_peak_N": escape.escape_force_peak, "escaped_at_s": escape.escaped_at, **report.as_dict(),
-                       "reference_collides": after_ref})
+        rounds.append(
+            {
+                "escape_force_peak_N": escape.escape_force_peak,
+                "escaped_at_s": escape.escaped_at,
+                **report.as_dict(),
+                "reference_collides": after_ref,
+            }
+        )
         if not after_ref or len(rounds) >= max_rounds:
             break
         escape = run_trial(sc, vsds, Escaper(), start=start, seed=seed + len(rounds))
@@ -107,8 +118,13 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     summary["rounds"] = rounds
     after = run_trial(sc, vsds, Novice(), start=start, seed=seed)
     trials["after"] = after
-    summary["after"] = {"reference_collides": after_ref, "success": after.success, "outcome": after.outcome, "k_perp_mean_N_m": float(vsds.k_perp.mean()),
-                        "tunnel_threshold": vsds.threshold}
+    summary["after"] = {
+        "reference_collides": after_ref,
+        "success": after.success,
+        "outcome": after.outcome,
+        "k_perp_mean_N_m": float(vsds.k_perp.mean()),
+        "tunnel_threshold": vsds.threshold,
+    }
     summary["before_path_length_m"] = float(np.sum(np.linalg.norm(np.diff(before_path, axis=0), axis=1)))
     controllers["after"] = vsds
     return ScenarioResult(summary, trials, controllers, model)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["Box", "Scene", "SceneError", "default_scene", "BOX_KINDS"]
+__all__ = ["BOX_KINDS", "Box", "Scene", "SceneError", "default_scene"]
 
 BOX_KINDS = ("wall", "ground", "obstacle", "target")
 """Box kinds; touching a ``target`` box is not a collision (the goal sits on it)."""
@@ -183,7 +183,11 @@ def _number(table: dict, key: str, where: str, source: str, *, default=None, pos
 
 
 def _vector(value, field: str, source: str, n: int | None) -> np.ndarray:
-    if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
         raise _fail(source, field, f"must be a list of numbers, got {value!r}")
     arr = np.array(value, dtype=float)
     if not np.isfinite(arr).all():

@@ -19,7 +19,7 @@ from .device import MasterDevice
 from .operators import Operator
 from .scene import Scene
 
-__all__ = ["Follower", "IdealFollower", "TrialLog", "TrialResult", "run_trial", "centred_mapping"]
+__all__ = ["Follower", "IdealFollower", "TrialLog", "TrialResult", "centred_mapping", "run_trial"]
 
 
 class Follower:
@@ -96,7 +96,14 @@ class TrialLog:
 
     def to_csv(self) -> str:
         data = np.column_stack(
-            [self.t, *(getattr(self, f) for f in _FIELDS), self.active.astype(float), self.closeness, self.stiffness, self.fault.astype(float)]
+            [
+                self.t,
+                *(getattr(self, f) for f in _FIELDS),
+                self.active.astype(float),
+                self.closeness,
+                self.stiffness,
+                self.fault.astype(float),
+            ]
         )
         buf = io.StringIO()
         buf.write(f"# meta: {json.dumps(self.meta, sort_keys=True)}\n")
@@ -130,7 +137,9 @@ class TrialLog:
         expected = log.header()
         if header != expected:
             missing = [h for h in expected if h not in header]
-            raise ValueError(f"{path}: columns must be {expected}; missing {missing}" if missing else f"{path}: unexpected columns {header}")
+            raise ValueError(
+                f"{path}: columns must be {expected}; missing {missing}" if missing else f"{path}: unexpected columns {header}"
+            )
         try:
             data = np.loadtxt(body[1:], delimiter=",", ndmin=2) if len(body) > 1 else np.zeros((0, len(header)))
         except ValueError as exc:
@@ -155,7 +164,15 @@ class TrialLog:
         return cls(np.zeros(T), z(), z(), z(), z(), z(), z(), np.zeros(T, bool), np.zeros(T), np.zeros(T), np.zeros(T, int))
 
     def truncated(self, T: int) -> TrialLog:
-        return TrialLog(self.t[:T], *(getattr(self, f)[:T] for f in _FIELDS), self.active[:T], self.closeness[:T], self.stiffness[:T], self.fault[:T], dict(self.meta))
+        return TrialLog(
+            self.t[:T],
+            *(getattr(self, f)[:T] for f in _FIELDS),
+            self.active[:T],
+            self.closeness[:T],
+            self.stiffness[:T],
+            self.fault[:T],
+            dict(self.meta),
+        )
 
 
 @dataclass
@@ -240,7 +257,9 @@ def run_trial(
     limit = float(time_limit or scene.time_limit)
     rng = np.random.default_rng(seed)
     if mapping is None:
-        mapping = centred_mapping(scene, start, operator.preview_plan(scene, start, seed, controller), controller_path(controller))
+        mapping = centred_mapping(
+            scene, start, operator.preview_plan(scene, start, seed, controller), controller_path(controller)
+        )
     follower = follower or IdealFollower()
     dev = MasterDevice(
         scene.dim,
@@ -312,5 +331,9 @@ def run_trial(
     }
     recording = None
     if record and rec_from is not None and outcome == "goal" and T - rec_from > 10:
-        recording = Demonstration(log.t[rec_from:T] - log.t[rec_from], log.xr[rec_from:T].copy(), name=f"recording-{operator.name}-{seed}")
-    return TrialResult(log, outcome == "goal", outcome, float(log.t[-1]), escaped_at, peak if escaped_at is not None else 0.0, recording)
+        recording = Demonstration(
+            log.t[rec_from:T] - log.t[rec_from], log.xr[rec_from:T].copy(), name=f"recording-{operator.name}-{seed}"
+        )
+    return TrialResult(
+        log, outcome == "goal", outcome, float(log.t[-1]), escaped_at, peak if escaped_at is not None else 0.0, recording
+    )
