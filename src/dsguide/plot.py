@@ -394,10 +394,12 @@ def plot_escape_trajectory(trial, vsds, *, ax=None, title="Escaping the tunnel")
     rate = log.meta.get("rate_hz", 1000.0)
     end = len(log) if trial.escaped_at is None else min(len(log), round(trial.escaped_at * rate) + 1)
     ref = vsds.curve_remote
-    t_ref = np.linspace(0, log.t[end - 1], len(ref))
+    # the reference at each instant: the point of the reference path nearest to the robot
+    xr = log.xr[:end]
+    nearest = ref[np.argmin(((xr[:, None, :] - ref[None, ::5, :]) ** 2).sum(-1), axis=1) * 5]
     for j, (name, color) in enumerate(zip(("y", "z"), ("tab:blue", "tab:green"), strict=True)):
-        ax.plot(log.t[:end], log.xr[:end, j], color=color, lw=2, label=f"{name} (robot)")
-        ax.plot(t_ref, ref[:, j], ":", color="tab:red", lw=1.5, label="reference" if j == 0 else None)
+        ax.plot(log.t[:end], xr[:, j], color=color, lw=2, label=f"{name} (robot)")
+        ax.plot(log.t[:end], nearest[:, j], ":", color="tab:red", lw=1.5, label="nearest reference point" if j == 0 else None)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position [m]")
     ax.grid(alpha=0.3)
