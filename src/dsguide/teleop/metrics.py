@@ -10,7 +10,7 @@ from scipy import signal
 from .. import defaults
 from .trial import TrialLog
 
-__all__ = ["trial_metrics", "jerk_rms", "FAILED_TRIAL_SHARE"]
+__all__ = ["FAILED_TRIAL_SHARE", "jerk_rms", "trial_metrics"]
 
 FAILED_TRIAL_SHARE = 0.8
 """A failed trial's jerk is computed over its first 80 % (reference implementation)."""
