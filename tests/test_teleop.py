@@ -42,35 +42,18 @@ def test_default_scene_is_the_papers_task(scene):
     assert not scene.path_collides(scene.waypoints)
 
 
+HEAD = "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n"
+DEMO = "[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n"
 BAD_SCENES = [
     ("[scene]\n[goal]\nposition=[0.4]\n[starts]\ndefault=[0]\n[demonstration]\nwaypoints=[[0],[1]]\n", "goal.position"),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\nother=[0, 0.2]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n",
-        "starts.default",
-    ),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2, 1]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n",
-        "starts.default",
-    ),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n"
-        "[[boxes]]\nname='w'\nkind='fence'\nmin=[0,0]\nmax=[1,1]\n",
-        "boxes[0].kind",
-    ),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n"
-        "[[boxes]]\nmin=[0.5,0]\nmax=[0.4,1]\n",
-        "boxes[0]",
-    ),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n[device]\nmass=-1\n",
-        "device.mass",
-    ),
-    ("[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n", "demonstration"),
-    (
-        "[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2]\n[demonstration]\nwaypoints=[[0,0.2],[0.4,0.1]]\n[extra]\n",
-        "extra",
-    ),
+    ("[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\nother=[0, 0.2]\n" + DEMO, "starts.default"),
+    ("[scene]\n[goal]\nposition=[0.4, 0.1]\n[starts]\ndefault=[0, 0.2, 1]\n" + DEMO, "starts.default"),
+    (HEAD + DEMO + "[[boxes]]\nname='w'\nkind='fence'\nmin=[0,0]\nmax=[1,1]\n", "boxes[0].kind"),
+    (HEAD + DEMO + "[[boxes]]\nmin=[0.5,0]\nmax=[0.4,1]\n", "boxes[0]"),
+    (HEAD + DEMO + "[[boxes]]\nmin=[-1,0.1]\nmax=[1,0.3]\n", "starts.default"),  # the start is inside a box
+    (HEAD + DEMO + "[device]\nmass=-1\n", "device.mass"),
+    (HEAD, "demonstration"),
+    (HEAD + DEMO + "[extra]\n", "extra"),
     ("[scene\n", "not valid TOML"),
 ]
 
