@@ -62,30 +62,53 @@ class MasterDevice:
         if extent.shape != (self.dim,) or c.shape != (self.dim,):
             raise ValueError(f"MasterDevice: workspace and center must have {self.dim} entries")
         self.lower, self.upper = c - extent / 2, c + extent / 2
-        self.x = c.copy()
-        self.v = np.zeros(self.dim)
+        self._lo, self._hi = self.lower.tolist(), self.upper.tolist()
+        self._x = c.tolist()  # the state is kept as Python floats: cheaper than numpy for 2-3 axes
+        self._v = [0.0] * self.dim
         self.t = 0.0
+
+    @property
+    def x(self) -> np.ndarray:
+        """Position [m], shape (dim,) (a new array)."""
+        return np.array(self._x)
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocity [m/s], shape (dim,) (a new array)."""
+        return np.array(self._v)
 
     def reset(self, x0, v0=None, t0: float = 0.0) -> None:
         """Place the device at ``x0`` [m] (at rest unless ``v0`` is given)."""
-        self.x = np.array(x0, dtype=float)
-        self.v = np.zeros(self.dim) if v0 is None else np.array(v0, dtype=float)
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (self.dim,) or not np.isfinite(x0).all():
+            raise ValueError(f"MasterDevice.reset: x0 must be a finite vector of shape ({self.dim},), got {x0!r}")
+        self._x = x0.tolist()
+        self._v = [0.0] * self.dim if v0 is None else np.asarray(v0, dtype=float).tolist()
         self.t = float(t0)
 
-    def step(self, u_c: np.ndarray, u_h: np.ndarray | None = None) -> None:
-        """Advance one step ``dt`` under the controller force ``u_c`` and the human force ``u_h`` [N]."""
-        f = np.asarray(u_c, dtype=float)
-        n = math.sqrt(float(f @ f))
+    def step(self, u_c, u_h=None) -> None:
+        """Advance one step ``dt`` under the controller force ``u_c`` and the human force ``u_h`` [N].
+
+        Forces may be arrays or sequences of floats.
+        """
+        fc = u_c.tolist() if isinstance(u_c, np.ndarray) else list(u_c)
+        n = math.sqrt(sum(f * f for f in fc))
         if n > self.max_force:
-            f = f * (self.max_force / n)
-        total = f - self.friction * self.v
+            s = self.max_force / n
+            fc = [f * s for f in fc]
         if u_h is not None:
-            total = total + u_h
-        self.v = self.v + (self.dt / self.mass) * total
-        x = self.x + self.dt * self.v
-        low, high = x < self.lower, x > self.upper
-        if low.any() or high.any():
-            x = np.clip(x, self.lower, self.upper)
-            self.v[(low & (self.v < 0)) | (high & (self.v > 0))] = 0.0
-        self.x = x
-        self.t += self.dt
+            fh = u_h.tolist() if isinstance(u_h, np.ndarray) else list(u_h)
+            fc = [a + b for a, b in zip(fc, fh, strict=True)]
+        k, c, dt = self.dt / self.mass, self.friction, self.dt
+        x, v, lo, hi = self._x, self._v, self._lo, self._hi
+        for j in range(self.dim):
+            vj = v[j] + k * (fc[j] - c * v[j])
+            xj = x[j] + dt * vj
+            if xj < lo[j]:
+                xj = lo[j]
+                vj = max(vj, 0.0)
+            elif xj > hi[j]:
+                xj = hi[j]
+                vj = min(vj, 0.0)
+            v[j], x[j] = vj, xj
+        self.t += dt

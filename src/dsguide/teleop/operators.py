@@ -35,6 +35,7 @@ of the tunnel and demonstrates their own collision-free path).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -125,17 +126,18 @@ class Operator:
         start = mapping.x_r0 if start is None else np.asarray(start, dtype=float)
         self.scene, self.mapping, self.controller = scene, mapping, controller
         self.plan_remote = self.make_plan(scene, start, rng, controller)
-        self._plan = mapping.to_master(self.plan_remote)
-        seg = np.linalg.norm(np.diff(self._plan, axis=0), axis=1)
-        self._s = np.concatenate([[0.0], np.cumsum(seg)])
-        self._length = float(self._s[-1])
+        plan = mapping.to_master(self.plan_remote)
+        seg = np.linalg.norm(np.diff(plan, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        self._plan_list, self._s_list = plan.tolist(), s.tolist()
+        self._length = float(s[-1])
         self._dt = 1.0 / rate
         h = self.hand
         self._speed = mapping.beta * h.speed
         self._lead = mapping.beta * h.lead
         self._delay_ticks = max(0, round(h.delay * rate))
-        self._hist_x = np.zeros((n_ticks + 2, scene.dim))
-        self._hist_u = np.zeros((n_ticks + 2, scene.dim))
+        self._hist_x: list = []  # perceived positions and felt forces, for the reaction delay
+        self._hist_u: list = []
         self._k = 0
         self._opposed = 0.0  # accumulated time spent pushing against the guidance [s]
         self._s_int = 0.0
@@ -145,60 +147,73 @@ class Operator:
             white = rng.standard_normal((n_ticks + 50, scene.dim))
             colored = signal.lfilter(b, a, white, axis=0)[49:]
             colored *= h.noise / max(float(colored.std()), 1e-12)
-            self._noise = colored
+            self._noise = colored.tolist()
         else:
-            self._noise = np.zeros((n_ticks + 2, scene.dim))
+            self._noise = [[0.0] * scene.dim] * (n_ticks + 2)
         self._extra_reset(rng)
 
     def _extra_reset(self, rng) -> None:
         """Subclass hook."""
 
-    def _project(self, x: np.ndarray) -> float:
-        """Arc length of the plan point nearest to ``x`` (searching forward from the last one)."""
-        lo = max(self._seg - 20, 0)
-        hi = min(self._seg + 200, len(self._plan))
-        d = self._plan[lo:hi] - x
-        j = lo + int(np.argmin(np.einsum("ij,ij->i", d, d)))
-        self._seg = j
-        return float(self._s[j])
+    def _project(self, x: list) -> float:
+        """Arc length of the plan point nearest to ``x``: a local search from the last one (plans are dense)."""
+        P, j = self._plan_list, self._seg
+        n = len(P) - 1
 
-    def _point(self, s: float) -> np.ndarray:
-        j = int(np.searchsorted(self._s, s))
+        def d2(i):
+            p = P[i]
+            return sum((p[m] - x[m]) ** 2 for m in range(len(x)))
+
+        best = d2(j)
+        while j < n and d2(j + 1) <= best:
+            j += 1
+            best = d2(j)
+        while j > 0 and d2(j - 1) < best:
+            j -= 1
+            best = d2(j)
+        self._seg = j
+        return self._s_list[j]
+
+    def _point(self, s: float) -> list:
+        S, P = self._s_list, self._plan_list
+        j = bisect.bisect_left(S, s)
         if j <= 0:
-            return self._plan[0]
-        if j >= len(self._s):
-            return self._plan[-1]
-        a = (s - self._s[j - 1]) / max(self._s[j] - self._s[j - 1], 1e-15)
-        return (1 - a) * self._plan[j - 1] + a * self._plan[j]
+            return list(P[0])
+        if j >= len(S):
+            return list(P[-1])
+        a = (s - S[j - 1]) / max(S[j] - S[j - 1], 1e-15)
+        p, q = P[j - 1], P[j]
+        return [(1 - a) * p[m] + a * q[m] for m in range(len(p))]
 
     def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray) -> np.ndarray:
         """The human force on the device this tick [N]."""
         k = self._k
-        self._hist_x[k] = x
-        self._hist_u[k] = u_c
+        xs, us = x.tolist(), u_c.tolist()
+        self._hist_x.append(xs)
+        self._hist_u.append(us)
         kd = max(k - self._delay_ticks, 0)
-        seen_x, felt_u = self._hist_x[kd], self._hist_u[kd]
         self._k = k + 1
-        return self._hand_force(k, x, v, seen_x, felt_u)
+        return np.array(self._hand_force(k, xs, v.tolist(), self._hist_x[kd], self._hist_u[kd]))
 
-    def _hand_force(self, k, x, v, seen_x, felt_u) -> np.ndarray:
+    def _hand_force(self, k, x, v, seen_x, felt_u) -> list:
         h = self.hand
+        n = len(x)
         s_seen = self._project(seen_x)
         # the intention advances at the preferred speed (slowing near the ends), but waits for the device
         ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
         self._s_int = min(self._s_int + ramp * self._speed * self._dt, s_seen + self._lead, self._length)
         target = self._point(self._s_int)
-        pull = target - x
-        if float(felt_u @ pull) < 0.0:
+        if sum(felt_u[m] * (target[m] - x[m]) for m in range(n)) < 0.0:
             self._opposed += self._dt
         y = h.yield_
         if math.isfinite(h.adapt_time) and self._opposed > 0.0:
             y = 1.0 - (1.0 - y) * math.exp(-self._opposed / h.adapt_time)
         if y:
-            felt = math.sqrt(float(felt_u @ felt_u))
+            felt = math.sqrt(sum(u * u for u in felt_u))
             y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
-            target = (1.0 - y) * target + y * (x + felt_u / h.stiffness)
-        return h.stiffness * (target - x) - h.damping * v + self._noise[k]
+            target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / h.stiffness) for m in range(n)]
+        noise = self._noise[k]
+        return [h.stiffness * (target[m] - x[m]) - h.damping * v[m] + noise[m] for m in range(n)]
 
 
 class Expert(Operator):

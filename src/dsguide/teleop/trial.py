@@ -275,51 +275,70 @@ def run_trial(
     controller.reset(x_m0, 0.0)
     operator.reset(scene, mapping, rate, n_ticks, controller, np.random.default_rng(rng.integers(2**63)), start=start)
     follower.reset(start)
-    log = TrialLog.empty(scene.dim, n_ticks + 1)
-    LO = np.array([b.lo for b in scene.colliders]).reshape(-1, scene.dim)
-    HI = np.array([b.hi for b in scene.colliders]).reshape(-1, scene.dim)
+    n = scene.dim
+    width = 1 + 6 * n + 4
+    buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, stiffness, fault
+    boxes = [(b.lo.tolist(), b.hi.tolist()) for b in scene.colliders]
     r2 = scene.end_effector_radius**2
     tol2 = scene.goal_tolerance**2
-    goal = scene.goal
-    beta, xr0 = mapping.beta, mapping.x_r0
+    goal = scene.goal.tolist()
+    inv_beta, xr0, xm0 = 1.0 / mapping.beta, mapping.x_r0.tolist(), np.asarray(x_m0, dtype=float).tolist()
+    ideal = type(follower) is IdealFollower
     dt = 1.0 / rate
-    x_r = start.copy()
+    x_r = start.tolist()
     outcome = "timeout"
     escaped_at = None
     peak = 0.0
     rec_from = None
-    zero = np.zeros(scene.dim)
-    u_prev = zero
+    tunnel = getattr(controller, "tunnel_enabled", False)
+    u_prev = np.zeros(n)
+    xm, vm = dev._x, dev._v  # the device's state lists, updated in place by step()
     k = 0
     for k in range(n_ticks + 1):
         t = k * dt
-        x, v = dev.x, dev.v
+        x, v = np.array(xm), np.array(vm)
         u_h = operator.force(t, x, v, u_prev)
         cmd = controller.tick(t, x, v)
         u_c = cmd.force
-        x_r_new = follower.step((x - x_m0) / beta + xr0, dt)
-        v_r = (x_r_new - x_r) * rate if k else zero
-        x_r = x_r_new
-        log.t[k] = t
-        log.xm[k], log.vm[k], log.xr[k], log.vr[k], log.uc[k], log.uh[k] = x, v, x_r, v_r, u_c, u_h
-        log.active[k], log.closeness[k], log.stiffness[k], log.fault[k] = cmd.active, cmd.closeness, cmd.stiffness, cmd.fault
+        cmd_r = [(xm[j] - xm0[j]) * inv_beta + xr0[j] for j in range(n)]
+        new = cmd_r if ideal else follower.step(np.array(cmd_r), dt).tolist()
+        v_r = [(new[j] - x_r[j]) * rate for j in range(n)] if k else [0.0] * n
+        x_r = new
+        uc, uh = u_c.tolist(), u_h.tolist()
+        buf[k] = [t, *xm, *vm, *x_r, *v_r, *uc, *uh, cmd.active, cmd.closeness, cmd.stiffness, cmd.fault]
         if escaped_at is None:
-            nh = math.sqrt(float(u_h @ u_h))
-            peak = max(peak, nh)
-            if not cmd.active and getattr(controller, "tunnel_enabled", False):
+            peak = max(peak, math.sqrt(sum(f * f for f in uh)))
+            if tunnel and not cmd.active:
                 escaped_at, rec_from = t, k
-        dd = np.maximum(np.maximum(LO - x_r, x_r - HI), 0.0)
-        if LO.size and float(np.min(np.einsum("ij,ij->i", dd, dd))) <= r2:
+        hit = False
+        for lo, hi in boxes:
+            d2 = 0.0
+            for j in range(n):
+                g = lo[j] - x_r[j] if x_r[j] < lo[j] else (x_r[j] - hi[j] if x_r[j] > hi[j] else 0.0)
+                d2 += g * g
+            if d2 <= r2:
+                hit = True
+                break
+        if hit:
             outcome = "collision"
             break
-        e = x_r - goal
-        if float(e @ e) <= tol2:
+        if sum((x_r[j] - goal[j]) ** 2 for j in range(n)) <= tol2:
             outcome = "goal"
             break
         u_prev = u_c.copy()
-        dev.step(u_c, u_h)
+        dev.step(uc, uh)
     T = k + 1
-    log = log.truncated(T)
+    rows = buf[:T]
+    cols = iter(range(1, 1 + 6 * n))
+    fields = {f: np.ascontiguousarray(rows[:, [next(cols) for _ in range(n)]]) for f in _FIELDS}
+    log = TrialLog(
+        rows[:, 0].copy(),
+        **fields,
+        active=rows[:, -4].astype(bool),
+        closeness=rows[:, -3].copy(),
+        stiffness=rows[:, -2].copy(),
+        fault=rows[:, -1].astype(int),
+    )
     log.meta = {
         "controller": type(controller).__name__,
         "operator": operator.name,
