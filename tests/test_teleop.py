@@ -160,7 +160,7 @@ def test_algorithm_1_removes_points_in_the_knowledge_region_and_adds_informative
     assert report.removed == int((cdist(old, pos) <= 0.08).any(axis=1).sum()) > 0
     assert 0 < report.added <= 30 and model.n_points == M0 - report.removed + report.added
     # a repeated demonstration of what the model already predicts adds (almost) nothing
-    near = [*pos, 0.0, 0.002]
+    near = pos + np.array([0.0, 0.002])
     again = incremental_update(model, Demonstration(t, near, model(near), name="same"), knowledge_radius=1e-4)
     assert again.added <= 2 and again.removed == 0
 
