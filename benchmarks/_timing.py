@@ -75,8 +75,10 @@ def summarise(samples: list[float]) -> dict:
 
 
 def save(name: str, payload: dict) -> Path:
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{name}.json"
+    """Write ``name.json`` to ``benchmarks/results`` (or ``$DSGUIDE_BENCH_OUT`` when set, e.g. by the smoke test)."""
+    out = Path(os.environ.get("DSGUIDE_BENCH_OUT", RESULTS))
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.json"
     path.write_text(json.dumps(payload, indent=2))
     return path
 
