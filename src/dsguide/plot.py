@@ -396,7 +396,7 @@ def plot_escape_trajectory(trial, vsds, *, ax=None, title="Escaping the tunnel")
     ref = vsds.curve_remote
     # the reference at each instant: the point of the reference path nearest to the robot
     xr = log.xr[:end]
-    nearest = ref[np.argmin(((xr[:, None, :] - ref[None, ::5, :]) ** 2).sum(-1), axis=1) * 5]
+    nearest = ref[np.argmin(((xr[:, None, :] - ref[None, :, :]) ** 2).sum(-1), axis=1)]
     for j, (name, color) in enumerate(zip(("y", "z"), ("tab:blue", "tab:green"), strict=True)):
         ax.plot(log.t[:end], xr[:, j], color=color, lw=2, label=f"{name} (robot)")
         ax.plot(log.t[:end], nearest[:, j], ":", color="tab:red", lw=1.5, label="nearest reference point" if j == 0 else None)
