@@ -88,3 +88,21 @@ def test_benchmark_runs_in_quick_mode(path, tmp_path):
     subprocess.run([sys.executable, str(path), "--quick"], cwd=path.parent, env=env, check=True, capture_output=True, timeout=600)
     payload = json.loads((tmp_path / f"{path.stem}.json").read_text())
     assert "machine" in payload and "goals" in payload
+
+
+def test_demo_with_a_scene_file(tmp_path):
+    scene = Path(__file__).parent.parent / "examples" / "scenes" / "lower_wall.toml"
+    out = tmp_path / "out"
+    assert main(["demo", "--scene", str(scene), "--out", str(out), "--quiet"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scene"] == "lower wall"
+    case = metrics["scenarios"]["refine_far_start"]
+    assert case["before"]["reference_collides"] and not case["after"]["reference_collides"]
+    assert (out / "logs" / "normal_trial.csv").exists()
+
+
+def test_demo_rejects_a_malformed_scene(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scene]\n[goal]\nposition = [0.4, 0.1]\n[starts]\n")
+    assert main(["demo", "--scene", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "starts.default" in capsys.readouterr().err
