@@ -402,6 +402,160 @@ def cmd_learn(args) -> int:
     return 0
 
 
+def _stats_report(stats: dict, out: Path, title: str, intro: str) -> None:
+    from .report import write_report
+    from .study.figures import plot_study
+
+    plot_study(stats, out / "study.png")
+    conds = stats["conditions"]
+    rows = [
+        (
+            "success rate [%] (share of trials)",
+            "  ".join(f"{c} {100 * stats['success_rate'][c]['share_of_trials']:.0f}" for c in conds),
+        )
+    ]
+    groups = list(stats["metrics"].items()) + list(stats.get("questionnaires", {}).items())
+    for name, r in groups:
+        cells = "  ".join(f"{c} {r['means'][c]:.3g} ({r['sds'][c]:.2g})" for c in r["conditions"])
+        test = f"{r['test']} p={r['p']:.3g}{r.get('mark', '')}" if r.get("test") else r.get("reason", "")
+        rows.append((f"{name}: mean (SD); {test}", cells))
+    if "preferences" in stats:
+        rows.append(("preferred", "  ".join(f"{c} {100 * v:.0f}%" for c, v in stats["preferences"].items())))
+    write_report(
+        out / "report.html",
+        title,
+        [
+            {
+                "heading": "Results (paper Fig. 7)",
+                "text": intro,
+                "table": rows,
+                "figures": [
+                    ("study.png", "Means with standard deviations; brackets: Bonferroni post hoc, ** p<0.01, * p<0.05, + p<0.1.")
+                ],
+            }
+        ],
+    )
+    _print_table(rows)
+
+
+def cmd_study(args) -> int:
+    _use_agg()
+    import time
+
+    from .study.protocol import Population, eta, run_study, schedule
+    from .study.stats import analyze
+
+    out = Path(args.out)
+    population = Population.load(args.operators) if args.operators else Population()
+    total = len(schedule(args.subjects, args.trials, args.seed))
+    t0 = time.perf_counter()
+    first = [None]
+
+    tty = sys.stderr.isatty()
+
+    def progress(done, n):
+        if first[0] is None:
+            first[0] = done - 1
+        if args.quiet:
+            return
+        if tty:
+            print(f"\r[study] {eta(t0, done, n, first[0])}   ", end="", file=sys.stderr, flush=True)
+        elif done == n or done % max(1, n // 10) == 0:  # a log file gets a line every 10 %
+            print(f"[study] {eta(t0, done, n, first[0])}", file=sys.stderr, flush=True)
+
+    path = run_study(
+        out,
+        subjects=args.subjects,
+        trials=args.trials,
+        seed=args.seed,
+        scene_path=args.scene,
+        population=population,
+        jobs=args.jobs,
+        resume=args.resume,
+        progress=progress,
+    )
+    if not args.quiet and tty:
+        print(file=sys.stderr)
+    stats = analyze(path, failed_time_rule=args.failed_time)
+    stats["protocol"] = {
+        "subjects": args.subjects,
+        "trials_per_condition": args.trials,
+        "seed": args.seed,
+        "total_trials": total,
+        "familiarisation_per_condition": 1,
+        "wall_time_s": time.perf_counter() - t0,
+    }
+    (out / "stats.json").write_text(json.dumps(stats, indent=2))
+    _stats_report(
+        stats,
+        out,
+        "dsguide study: simulated participants",
+        f"{args.subjects} simulated novices, {args.trials} trials per condition after one familiarisation trial each; "
+        "VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
+        f"{args.failed_time} rule.",
+    )
+    print(f"dsguide study: wrote {path}, {out / 'stats.json'} and {out / 'report.html'}")
+    return 0
+
+
+def cmd_metrics(args) -> int:
+    import csv
+
+    from .teleop.metrics import trial_metrics
+    from .teleop.trial import TrialLog
+
+    logdir = Path(args.logdir)
+    files = sorted(logdir.glob("*.csv"))
+    if not files:
+        raise ValueError(f"{logdir}: no trial logs (*.csv)")
+    out = Path(args.out)
+    cols = [
+        "subject",
+        "condition",
+        "trial",
+        "success",
+        "time_s",
+        "jerk",
+        "log_dimensionless_jerk",
+        "effort",
+        "opposition",
+        "file",
+    ]
+    with out.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for i, f in enumerate(files, start=1):
+            log = TrialLog.load(f)
+            m = trial_metrics(log)
+            meta = log.meta
+            row = {
+                "subject": meta.get("subject", "1"),
+                "condition": meta.get("condition", meta.get("controller", "")),
+                "trial": meta.get("trial", i),
+                "file": f.name,
+                **m,
+                "success": int(m["success"]),
+            }
+            w.writerow(["" if isinstance(row[c], float) and not np.isfinite(row[c]) else row[c] for c in cols])
+    print(f"dsguide metrics: {len(files)} trials -> {out}")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    _use_agg()
+    from .study.stats import analyze
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stats = analyze(args.trials, args.questionnaires, args.preferences, failed_time_rule=args.failed_time)
+    (out / "stats.json").write_text(json.dumps(stats, indent=2))
+    _stats_report(
+        stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {args.trials}."
+    )
+    print(f"dsguide analyze: wrote {out / 'stats.json'} and {out / 'report.html'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dsguide", description="Haptic shared control with learned dynamical systems.")
     parser.add_argument("--version", action="version", version=f"dsguide {__version__}")
@@ -418,6 +572,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_guidance)
+
+    p = sub.add_parser("study", help="the paper's user study with simulated participants (trials.csv, stats.json, report)")
+    p.add_argument("--subjects", type=int, default=12, help="participants (default 12)")
+    p.add_argument("--trials", type=int, default=3, help="trials per condition after the familiarisation trial (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the population, the orders and the trials")
+    p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
+    p.add_argument("--operators", help="a TOML file with the participant population ([population] name = {mean, cv})")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted study in --out")
+    p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
+    p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("metrics", help="per-trial metrics (SPEC 14) from a folder of trial logs")
+    p.add_argument("logdir", help="folder of trial log CSVs (docs/scenes.md)")
+    p.add_argument("--out", default="trials.csv", help="output CSV (default trials.csv)")
+    p.set_defaults(func=cmd_metrics)
+
+    p = sub.add_parser("analyze", help="the paper's statistics on tidy trials / questionnaires / preferences CSVs")
+    p.add_argument("trials", help="trials CSV: subject, condition, trial, success, metric columns")
+    p.add_argument("--questionnaires", help="CSV: subject, condition, tlx (or sub-scales), q1, q2, q3")
+    p.add_argument("--preferences", help="CSV: subject, preferred")
+    p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
+    p.add_argument("--out", default="dsguide-analysis", help="output folder (default: dsguide-analysis/)")
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("learn", help="learn a reshaped DS from demonstration files (CSV/NPZ)")
     p.add_argument("demos", nargs="+", help="demonstration files or folders of them")
@@ -436,7 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ImportError) as exc:
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,71 @@
+"""The user-study figure (paper Fig. 7): bars of means with standard deviations and significance marks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["plot_study"]
+
+LABELS = {
+    "success": "success rate [%]",
+    "time_s": "execution time [s]",
+    "jerk": "jerk [m/s$^3$]",
+    "effort": r"effort $\int |u_h|^2 dt$ [N$^2$s]",
+    "opposition": r"opposition [N$^2$s]",
+    "log_dimensionless_jerk": "log dimensionless jerk",
+    "tlx": "NASA-TLX",
+}
+COLORS = {"VS": "tab:blue", "FL": "tab:orange", "OL": "tab:green", "FR": "tab:gray"}
+
+
+def _bars(ax, result: dict, label: str, scale: float = 1.0):
+    conds = result["conditions"]
+    means = [result["means"][c] * scale for c in conds]
+    sds = [result["sds"][c] * scale if math.isfinite(result["sds"][c]) else 0.0 for c in conds]
+    x = np.arange(len(conds))
+    ax.bar(x, means, yerr=sds, capsize=4, color=[COLORS.get(c, "tab:purple") for c in conds], alpha=0.85)
+    ax.set_xticks(x, conds)
+    ax.set_ylabel(label)
+    top = max((m + s for m, s in zip(means, sds, strict=True)), default=1.0) or 1.0
+    level = top * 1.05
+    for pair in result.get("posthoc", []):
+        if not pair["mark"]:
+            continue
+        i, j = conds.index(pair["A"]), conds.index(pair["B"])
+        ax.plot([i, i, j, j], [level, level * 1.02, level * 1.02, level], color="black", lw=0.8)
+        ax.text((i + j) / 2, level * 1.025, pair["mark"], ha="center", va="bottom", fontsize=9)
+        level *= 1.09
+    test = result.get("test")
+    if test:
+        ax.set_title(f"{test.replace('_', ' ')}: p = {result['p']:.3g} {result.get('mark', '')}", fontsize=9)
+    ax.set_ylim(0 if min(means, default=0) >= 0 else None, level * 1.05 if level > 0 else None)
+
+
+def plot_study(stats: dict, path) -> None:
+    """Write the figure: success rate, then every analysed metric and questionnaire."""
+    import matplotlib.pyplot as plt
+
+    panels = [("success", None)] + [(m, r) for m, r in stats["metrics"].items() if m != "log_dimensionless_jerk"]
+    panels += [(q, r) for q, r in stats.get("questionnaires", {}).items()]
+    n = len(panels)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), constrained_layout=True, squeeze=False)
+    for ax, (name, result) in zip(axs.ravel(), panels, strict=False):
+        if name == "success":
+            conds = stats["conditions"]
+            rates = stats["success_rate"]
+            result = {
+                "conditions": conds,
+                "means": {c: rates[c]["subject_mean"] for c in conds},
+                "sds": {c: rates[c]["subject_sd"] for c in conds},
+            }
+            _bars(ax, result, LABELS["success"], scale=100.0)
+        else:
+            _bars(ax, result, LABELS.get(name, name))
+    for ax in axs.ravel()[n:]:
+        ax.axis("off")
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

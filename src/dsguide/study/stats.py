@@ -1,0 +1,198 @@
+"""The paper's statistical pipeline (section 3.4, SPEC 14) on tidy study data, with pingouin.
+
+Per metric: per-subject means per condition; Shapiro-Wilk per condition; if every condition
+is normal, a repeated-measures ANOVA with Mauchly's test (Greenhouse-Geisser corrected p
+where sphericity fails), else Friedman; Bonferroni-corrected pairwise post-hoc tests
+(paired t after the ANOVA, Wilcoxon after Friedman). alpha = 0.05; p < 0.1 is a tendency.
+Marks: ``**`` p < 0.01, ``*`` p < 0.05, ``+`` p < 0.1.
+
+pingouin is an optional extra (``pip install "dsguide[study]"``).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import defaultdict
+
+from .tables import CONDITIONS, read_preferences, read_questionnaires, read_trials
+
+__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "mark", "subject_means", "test_metric"]
+
+ALPHA = 0.05
+"""Significance level."""
+TENDENCY = 0.1
+"""p below this (and not below ALPHA) is reported as a tendency."""
+FAILED_TIME_RULES = ("longest", "successful")
+"""How a failed trial's execution time counts: the longest time of the same subject and
+condition (or of the condition when all of the subject's trials failed; the reference
+implementation), or not at all (successful trials only)."""
+
+
+def _pingouin():
+    try:
+        import pingouin
+    except ImportError as exc:  # pragma: no cover - exercised without the extra
+        raise ImportError("the statistics need pingouin: pip install 'dsguide[study]'") from exc
+    return pingouin
+
+
+def _col(row, *names):
+    for n in names:  # pingouin renamed its columns in 0.7 (p-unc -> p_unc, ...)
+        if n in row:
+            return row[n]
+    raise KeyError(names)
+
+
+def mark(p) -> str:
+    """``**`` p < 0.01, ``*`` p < 0.05, ``+`` p < 0.1, else empty."""
+    if p is None or not math.isfinite(p):
+        return ""
+    return "**" if p < 0.01 else "*" if p < ALPHA else "+" if p < TENDENCY else ""
+
+
+def subject_means(trials: list[dict], metric: str, failed_time_rule: str = "longest") -> dict:
+    """Per-subject means per condition: ``{subject: {condition: mean}}`` (NaN where undefined)."""
+    if failed_time_rule not in FAILED_TIME_RULES:
+        raise ValueError(f"failed_time_rule must be one of {FAILED_TIME_RULES}, got {failed_time_rule!r}")
+    groups = defaultdict(list)
+    for r in trials:
+        groups[(r["subject"], r["condition"])].append(r)
+    by_condition = defaultdict(list)
+    for r in trials:
+        if metric == "time_s" and r["success"] and math.isfinite(r[metric]):
+            by_condition[r["condition"]].append(r[metric])
+    out = defaultdict(dict)
+    for (s, c), rows in groups.items():
+        if metric == "success":
+            out[s][c] = sum(r["success"] for r in rows) / len(rows)
+            continue
+        vals = [r[metric] for r in rows if math.isfinite(r[metric]) and (metric != "time_s" or r["success"])]
+        if metric == "time_s" and failed_time_rule == "longest":
+            longest = max(vals) if vals else (max(by_condition[c]) if by_condition[c] else math.nan)
+            vals = vals + [longest] * sum(1 for r in rows if not r["success"])
+        out[s][c] = statistics.fmean(vals) if vals else math.nan
+    return dict(out)
+
+
+def test_metric(means: dict, conditions) -> dict:
+    """Normality, omnibus test and post hoc for per-subject means ``{subject: {condition: value}}``.
+
+    Subjects with a missing condition are left out (complete cases, as repeated measures need).
+    """
+    import pandas as pd
+    from scipy import stats
+
+    pg = _pingouin()
+    conditions = list(conditions)
+    complete = {s: v for s, v in means.items() if all(c in v and math.isfinite(v[c]) for c in conditions)}
+    result = {
+        "conditions": conditions,
+        "n_subjects": len(complete),
+        "means": {c: statistics.fmean(v[c] for v in complete.values()) if complete else math.nan for c in conditions},
+        "sds": {c: statistics.stdev(v[c] for v in complete.values()) if len(complete) > 1 else math.nan for c in conditions},
+    }
+    if len(complete) < 3:
+        result.update(test=None, reason=f"needs at least 3 complete subjects, got {len(complete)}")
+        return result
+    df = pd.DataFrame([{"subject": s, "condition": c, "value": v[c]} for s, v in complete.items() for c in conditions])
+    normality = {}
+    for c in conditions:
+        x = df.loc[df.condition == c, "value"].to_numpy()
+        if float(x.max() - x.min()) == 0.0:
+            normality[c] = {"W": math.nan, "p": math.nan, "normal": False}  # constant: not testable
+            continue
+        w, p = stats.shapiro(x)  # what pingouin.normality calls, without its n > 3 assertion
+        normality[c] = {"W": float(w), "p": float(p), "normal": bool(p > ALPHA)}
+    result["normality"] = normality
+    parametric = all(n["normal"] for n in normality.values())
+    if parametric:
+        aov = pg.rm_anova(df, dv="value", within="condition", subject="subject", correction=True, detailed=False).iloc[0]
+        spher = bool(aov.get("sphericity", True))
+        p_unc = float(_col(aov, "p_unc", "p-unc"))
+        p_gg = float(_col(aov, "p_GG_corr", "p-GG-corr")) if "p_GG_corr" in aov or "p-GG-corr" in aov else p_unc
+        result.update(
+            test="rm_anova",
+            statistic=float(aov["F"]),
+            df=[float(aov["ddof1"]), float(aov["ddof2"])],
+            p_uncorrected=p_unc,
+            sphericity={"W": float(_col(aov, "W_spher", "W-spher")), "p": float(_col(aov, "p_spher", "p-spher")), "holds": spher},
+            epsilon_gg=float(aov["eps"]),
+            p=p_unc if spher else p_gg,
+            corrected=not spher,
+        )
+    else:
+        fr = pg.friedman(df, dv="value", within="condition", subject="subject").iloc[0]
+        result.update(
+            test="friedman",
+            statistic=float(fr["Q"]),
+            df=[float(fr["ddof1"])],
+            p=float(_col(fr, "p_unc", "p-unc")),
+            corrected=False,
+        )
+    post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=parametric)
+    pairs = []
+    for _, row in post.iterrows():
+        p_corr = float(_col(row, "p_corr", "p-corr"))
+        stat = float(row["T"]) if parametric else float(_col(row, "W_val", "W-val"))
+        pairs.append(
+            {
+                "A": row["A"],
+                "B": row["B"],
+                "test": "paired t" if parametric else "wilcoxon",
+                "statistic": stat,
+                "p_uncorrected": float(_col(row, "p_unc", "p-unc")),
+                "p": p_corr,
+                "mark": mark(p_corr),
+            }
+        )
+    result["posthoc"] = pairs
+    result["mark"] = mark(result["p"])
+    return result
+
+
+def analyze(
+    trials_path, questionnaires_path=None, preferences_path=None, *, failed_time_rule: str = "longest", conditions=CONDITIONS
+) -> dict:
+    """Run the whole pipeline on tidy CSV files; returns the ``stats.json`` content (schema in ``docs/study.md``)."""
+    trials, metrics = read_trials(trials_path, conditions)
+    present = [c for c in conditions if any(r["condition"] == c for r in trials)]
+    subjects = sorted({r["subject"] for r in trials})
+    out = {
+        "conditions": present,
+        "n_subjects": len(subjects),
+        "n_trials": len(trials),
+        "failed_time_rule": failed_time_rule,
+        "alpha": ALPHA,
+        "tendency": TENDENCY,
+    }
+    rates = subject_means(trials, "success")
+    out["success_rate"] = {
+        c: {
+            "share_of_trials": statistics.fmean(r["success"] for r in trials if r["condition"] == c),
+            "subject_mean": statistics.fmean(v[c] for v in rates.values() if c in v),
+            "subject_sd": statistics.stdev(v[c] for v in rates.values() if c in v) if len(rates) > 1 else math.nan,
+        }
+        for c in present
+    }
+    out["metrics"] = {m: test_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
+    if questionnaires_path:
+        q = read_questionnaires(questionnaires_path, conditions)
+        qs = {"tlx": test_metric(_by_subject(q, "tlx"), present)}
+        guided = [c for c in present if c != "FR"]  # GQ judges the guidance: free mode excluded
+        for name in ("q1", "q2", "q3"):
+            if any(name in r for r in q):
+                qs[name] = test_metric(_by_subject(q, name), guided)
+        out["questionnaires"] = qs
+    if preferences_path:
+        prefs = read_preferences(preferences_path, conditions)
+        out["preferences"] = {c: sum(p["preferred"] == c for p in prefs) / len(prefs) for c in conditions}
+    return out
+
+
+def _by_subject(rows, key) -> dict:
+    out = defaultdict(dict)
+    for r in rows:
+        if key in r:
+            out[r["subject"]][r["condition"]] = r[key]
+    return dict(out)
