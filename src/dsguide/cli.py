@@ -498,6 +498,10 @@ def cmd_study(args) -> int:
     return 0
 
 
+CONTROLLER_CONDITIONS = {"VSDS": "VS", "EnergyTank": "VS", "FlowController": "FL", "ImpedanceController": "OL", "FreeMode": "FR"}
+"""Study condition of a log whose ``# meta:`` has no ``condition`` (by its controller)."""
+
+
 def cmd_metrics(args) -> int:
     import csv
 
@@ -530,7 +534,9 @@ def cmd_metrics(args) -> int:
             meta = log.meta
             row = {
                 "subject": meta.get("subject", "1"),
-                "condition": meta.get("condition", meta.get("controller", "")),
+                "condition": meta.get(
+                    "condition", CONTROLLER_CONDITIONS.get(meta.get("controller", ""), meta.get("controller", ""))
+                ),
                 "trial": meta.get("trial", i),
                 "file": f.name,
                 **m,

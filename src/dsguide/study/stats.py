@@ -17,7 +17,7 @@ from collections import defaultdict
 
 from .tables import CONDITIONS, read_preferences, read_questionnaires, read_trials
 
-__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "mark", "subject_means", "test_metric"]
+__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "subject_means"]
 
 ALPHA = 0.05
 """Significance level."""
@@ -75,7 +75,7 @@ def subject_means(trials: list[dict], metric: str, failed_time_rule: str = "long
     return dict(out)
 
 
-def test_metric(means: dict, conditions) -> dict:
+def analyze_metric(means: dict, conditions) -> dict:
     """Normality, omnibus test and post hoc for per-subject means ``{subject: {condition: value}}``.
 
     Subjects with a missing condition are left out (complete cases, as repeated measures need).
@@ -175,14 +175,14 @@ def analyze(
         }
         for c in present
     }
-    out["metrics"] = {m: test_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
+    out["metrics"] = {m: analyze_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
     if questionnaires_path:
         q = read_questionnaires(questionnaires_path, conditions)
-        qs = {"tlx": test_metric(_by_subject(q, "tlx"), present)}
+        qs = {"tlx": analyze_metric(_by_subject(q, "tlx"), present)}
         guided = [c for c in present if c != "FR"]  # GQ judges the guidance: free mode excluded
         for name in ("q1", "q2", "q3"):
             if any(name in r for r in q):
-                qs[name] = test_metric(_by_subject(q, name), guided)
+                qs[name] = analyze_metric(_by_subject(q, name), guided)
         out["questionnaires"] = qs
     if preferences_path:
         prefs = read_preferences(preferences_path, conditions)

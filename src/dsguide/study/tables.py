@@ -23,7 +23,7 @@ from pathlib import Path
 
 __all__ = ["CONDITIONS", "TableError", "read_preferences", "read_questionnaires", "read_trials"]
 
-PROVENANCE = ("kind", "order", "seed", "outcome")
+PROVENANCE = ("kind", "order", "seed", "outcome", "file")
 """Optional non-metric columns (``dsguide study`` writes them): not analysed."""
 CONDITIONS = ("VS", "FL", "OL", "FR")
 """The paper's conditions: VSDS, flow controller, open-loop impedance, free mode."""

@@ -1,0 +1,254 @@
+"""The user study (SPEC 14): statistics against scipy/pingouin, TLX, tables, protocol and resume."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+pg = pytest.importorskip("pingouin")
+pd = pytest.importorskip("pandas")
+from scipy import stats as sps  # noqa: E402
+
+from dsguide.cli import main  # noqa: E402
+from dsguide.study import TableError, read_preferences, read_questionnaires, read_trials, run_study, schedule, score_tlx  # noqa: E402
+from dsguide.study.questionnaires import TLX_PAIRS  # noqa: E402
+from dsguide.study.stats import analyze, analyze_metric, mark, subject_means  # noqa: E402
+
+CONDS = ["VS", "FL", "OL", "FR"]
+
+
+def write_trials(path, values, *, success=None):
+    """values[subject][condition] -> list of per-trial metric values."""
+    lines = ["subject,condition,trial,success,time_s"]
+    for s, per in values.items():
+        for c, vals in per.items():
+            for t, v in enumerate(vals, start=1):
+                ok = 1 if success is None else success[s][c][t - 1]
+                lines.append(f"{s},{c},{t},{ok},{'' if v is None else v}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def normal_fixture(seed=0, n=12):
+    rng = np.random.default_rng(seed)
+    return {
+        f"s{i}": {c: [float(10 + off + rng.normal(0, 1))] for c, off in zip(CONDS, [0, 1, 1.5, 3], strict=True)} for i in range(n)
+    }
+
+
+def frame(values):
+    return pd.DataFrame(
+        [{"subject": s, "condition": c, "value": float(np.mean(v))} for s, per in values.items() for c, v in per.items()]
+    )
+
+
+# ---------------------------------------------------------------- statistics vs the libraries
+def test_normal_data_gives_rm_anova_equal_to_pingouin(tmp_path):
+    values = normal_fixture()
+    out = analyze(write_trials(tmp_path / "t.csv", values))["metrics"]["time_s"]
+    df = frame(values)
+    ref = pg.rm_anova(df, dv="value", within="condition", subject="subject", correction=True, detailed=False).iloc[0]
+    assert out["test"] == "rm_anova"
+    assert out["statistic"] == pytest.approx(ref["F"], rel=1e-12)
+    assert out["p"] == pytest.approx(ref["p_unc"] if ref["sphericity"] else ref["p_GG_corr"], rel=1e-12)
+    for c in CONDS:
+        _, p = sps.shapiro(df.loc[df.condition == c, "value"])
+        assert out["normality"][c]["p"] == pytest.approx(p, rel=1e-12)
+    post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=True)
+    for mine, (_, theirs) in zip(out["posthoc"], post.iterrows(), strict=True):
+        assert (mine["A"], mine["B"]) == (theirs["A"], theirs["B"])
+        assert mine["p"] == pytest.approx(theirs["p_corr"], rel=1e-12)
+        # independent check of one pair: a paired t-test, Bonferroni over 6 pairs
+        a = df[df.condition == mine["A"]].sort_values("subject")["value"].to_numpy()
+        b = df[df.condition == mine["B"]].sort_values("subject")["value"].to_numpy()
+        assert mine["p"] == pytest.approx(min(1.0, 6 * sps.ttest_rel(a, b).pvalue), rel=1e-9)
+
+
+def test_sphericity_violation_uses_the_greenhouse_geisser_p(tmp_path):
+    rng = np.random.default_rng(3)
+    values = {}
+    for i in range(12):
+        base = rng.normal(0, 1)
+        spread = rng.normal(0, 6)  # one condition with a huge, subject-specific swing: sphericity fails
+        values[f"s{i}"] = {
+            "VS": [base + rng.normal(0, 0.1)],
+            "FL": [base + 1 + rng.normal(0, 0.1)],
+            "OL": [base + 0.5 + spread],
+            "FR": [base + 2 + rng.normal(0, 0.1)],
+        }
+    df = frame(values)
+    ref = pg.rm_anova(df, dv="value", within="condition", subject="subject", correction=True, detailed=False).iloc[0]
+    out = analyze_metric({s: {c: v[0] for c, v in per.items()} for s, per in values.items()}, CONDS)
+    if out["test"] != "rm_anova":
+        pytest.skip("fixture not normal on this platform")  # pragma: no cover
+    assert not ref["sphericity"] and not out["sphericity"]["holds"]
+    assert out["corrected"] and out["p"] == pytest.approx(ref["p_GG_corr"], rel=1e-12)
+    assert out["p"] != pytest.approx(ref["p_unc"], rel=1e-3)
+
+
+def test_non_normal_data_gives_friedman_and_wilcoxon(tmp_path):
+    rng = np.random.default_rng(5)
+    values = {
+        f"s{i}": {c: [float(rng.exponential(1.0) ** 3 + off)] for c, off in zip(CONDS, [0, 0.5, 1, 2], strict=True)}
+        for i in range(12)
+    }
+    out = analyze(write_trials(tmp_path / "t.csv", values))["metrics"]["time_s"]
+    df = frame(values)
+    assert out["test"] == "friedman"
+    ref = pg.friedman(df, dv="value", within="condition", subject="subject").iloc[0]
+    assert out["statistic"] == pytest.approx(ref["Q"], rel=1e-12) and out["p"] == pytest.approx(ref["p_unc"], rel=1e-12)
+    wide = df.pivot(index="subject", columns="condition", values="value")
+    assert out["statistic"] == pytest.approx(sps.friedmanchisquare(*(wide[c] for c in CONDS)).statistic, rel=1e-9)
+    post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=False)
+    assert [p["p"] for p in out["posthoc"]] == pytest.approx(post["p_corr"].tolist(), rel=1e-12)
+    assert all(p["test"] == "wilcoxon" for p in out["posthoc"])
+
+
+def test_marks():
+    assert [mark(p) for p in (0.001, 0.02, 0.07, 0.2, math.nan)] == ["**", "*", "+", "", ""]
+
+
+def test_failed_trial_time_rules():
+    trials = [
+        {"subject": "a", "condition": "VS", "trial": "1", "success": True, "time_s": 4.0},
+        {"subject": "a", "condition": "VS", "trial": "2", "success": True, "time_s": 6.0},
+        {"subject": "a", "condition": "VS", "trial": "3", "success": False, "time_s": math.nan},
+        {"subject": "b", "condition": "VS", "trial": "1", "success": False, "time_s": math.nan},
+        {"subject": "c", "condition": "VS", "trial": "1", "success": True, "time_s": 9.0},
+    ]
+    longest = subject_means(trials, "time_s", "longest")
+    assert longest["a"]["VS"] == pytest.approx((4 + 6 + 6) / 3)  # the failed trial counts as the subject's longest
+    assert longest["b"]["VS"] == 9.0  # all failed: the condition's longest
+    ok = subject_means(trials, "time_s", "successful")
+    assert ok["a"]["VS"] == 5.0 and math.isnan(ok["b"]["VS"])
+    assert subject_means(trials, "success")["a"]["VS"] == pytest.approx(2 / 3)
+
+
+# ---------------------------------------------------------------- questionnaires and tables
+def test_tlx_scoring_by_hand():
+    ratings = {"mental": 70, "physical": 20, "temporal": 50, "performance": 30, "effort": 60, "frustration": 40}
+    assert score_tlx(ratings) == pytest.approx(270 / 6)
+    # choices: mental wins all 5 of its pairs, effort 4, temporal 3, frustration 2, performance 1, physical 0
+    rank = {"mental": 5, "effort": 4, "temporal": 3, "frustration": 2, "performance": 1, "physical": 0}
+    choices = [a if rank[a] > rank[b] else b for a, b in TLX_PAIRS]
+    expected = (5 * 70 + 4 * 60 + 3 * 50 + 2 * 40 + 1 * 30 + 0 * 20) / 15  # = 56.666...
+    assert score_tlx(ratings, choices) == pytest.approx(expected)
+    with pytest.raises(ValueError, match="pair_01"):
+        score_tlx(ratings, ["effort", *choices[1:]])
+    with pytest.raises(ValueError, match="15"):
+        score_tlx(ratings, choices[:-1])
+    with pytest.raises(ValueError, match=r"\[0, 100\]"):
+        score_tlx({**ratings, "effort": 120})
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("subject,condition,trial\n1,VS,1\n", "missing column"),
+        ("subject,condition,trial,success\n1,XX,1,1\n", "unknown condition 'XX'"),
+        ("subject,condition,trial,success\n1,VS,1,1\n1,VS,1,0\n", "duplicate trial"),
+        ("subject,condition,trial,success\n1,VS,1,yes\n", "success"),
+        ("subject,condition,trial,success,time_s\n1,VS,1,1,fast\n", "not a number"),
+        ("subject,condition,trial,success\n1,VS,1\n", "line 2: expected 4 values"),
+        ("", "empty"),
+    ],
+)
+def test_malformed_trials(tmp_path, text, match):
+    (tmp_path / "t.csv").write_text(text)
+    with pytest.raises(TableError, match=match):
+        read_trials(tmp_path / "t.csv")
+
+
+def test_questionnaires_and_preferences(tmp_path):
+    q = tmp_path / "q.csv"
+    q.write_text("subject,condition,tlx,q1,q2,q3\n1,VS,30,5,0,3.75\n1,FL,50,2.5,2.5,2.5\n")
+    rows = read_questionnaires(q)
+    assert rows[0]["tlx"] == 30 and rows[0]["q3"] == 3.75
+    q.write_text("subject,condition,tlx,q1\n1,VS,30,4\n")
+    with pytest.raises(TableError, match="GQ scale"):
+        read_questionnaires(q)
+    q.write_text("subject,condition,tlx\n1,VS,30\n1,VS,40\n")
+    with pytest.raises(TableError, match="duplicate"):
+        read_questionnaires(q)
+    p = tmp_path / "p.csv"
+    p.write_text("subject,preferred\n1,VS\n2,VS\n3,FL\n")
+    assert [r["preferred"] for r in read_preferences(p)] == ["VS", "VS", "FL"]
+    p.write_text("subject,preferred\n1,VS\n1,FL\n")
+    with pytest.raises(TableError, match="duplicate subject"):
+        read_preferences(p)
+
+
+def test_analyze_with_questionnaires_excludes_free_mode_from_gq(tmp_path):
+    values = normal_fixture(seed=1)
+    trials = write_trials(tmp_path / "t.csv", values)
+    rng = np.random.default_rng(2)
+    lines = ["subject,condition,tlx,q1,q2,q3"]
+    for s in values:
+        for c in CONDS:
+            q1, q2, q3 = rng.choice([0, 1.25, 2.5, 3.75, 5]), rng.choice([0, 2.5, 5]), rng.choice([1.25, 3.75])
+            lines.append(f"{s},{c},{rng.uniform(10, 90):.1f},{q1},{q2},{q3}")
+    (tmp_path / "q.csv").write_text("\n".join(lines) + "\n")
+    (tmp_path / "p.csv").write_text(
+        "subject,preferred\n" + "\n".join(f"{s},{'VS' if i % 4 else 'FL'}" for i, s in enumerate(values)) + "\n"
+    )
+    out = analyze(trials, tmp_path / "q.csv", tmp_path / "p.csv")
+    assert out["questionnaires"]["q1"]["conditions"] == ["VS", "FL", "OL"]
+    assert out["questionnaires"]["tlx"]["conditions"] == CONDS
+    assert out["preferences"]["VS"] == pytest.approx(9 / 12)
+
+
+# ---------------------------------------------------------------- protocol
+def test_schedule_randomises_condition_order_per_subject():
+    plan = schedule(6, 3, seed=0)
+    assert len(plan) == 6 * 4 * 4
+    orders = set()
+    for s in range(1, 7):
+        mine = [p for p in plan if p.subject == s]
+        assert [p.kind for p in mine[:4]] == ["familiarisation"] * 4
+        assert sorted(p.condition for p in mine[:4]) == sorted(CONDS)
+        orders.add(tuple(p.condition for p in mine[:4]))
+    assert len(orders) > 1
+    assert schedule(6, 3, seed=0) == plan  # deterministic
+
+
+def test_interrupted_and_resumed_study_equals_an_uninterrupted_one(tmp_path):
+    full = run_study(tmp_path / "full", subjects=2, trials=1, seed=4)
+    part = tmp_path / "part"
+    run_study(part, subjects=2, trials=1, seed=4, max_trials=5)  # interrupted after 5 trials
+    with (part / "trials.csv").open("a") as fh:
+        fh.write("2,VS,1,main,7,123")  # a torn line, as a kill mid-write leaves
+    with pytest.raises(ValueError, match="--resume"):
+        run_study(part, subjects=2, trials=1, seed=4)
+    run_study(part, subjects=2, trials=1, seed=4, resume=True, jobs=2)
+    assert (part / "trials.csv").read_text() == full.read_text()
+
+
+def test_study_and_analyze_commands(tmp_path):
+    out = tmp_path / "study"
+    assert main(["study", "--subjects", "3", "--trials", "1", "--seed", "2", "--out", str(out), "--quiet"]) == 0
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["n_subjects"] == 3 and set(stats["success_rate"]) == set(CONDS)
+    assert (out / "study.png").exists() and (out / "report.html").exists()
+    assert main(["analyze", str(out / "trials.csv"), "--out", str(tmp_path / "an")]) == 0
+    assert json.loads((tmp_path / "an" / "stats.json").read_text())["metrics"].keys() == stats["metrics"].keys()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("subject,condition,trial,success\n1,ZZ,1,1\n")
+    assert main(["analyze", str(bad), "--out", str(tmp_path / "x")]) == 2
+
+
+def test_metrics_command_reads_trial_logs(tmp_path, learned):
+    from dsguide import FreeMode
+    from dsguide.teleop.operators import Novice
+    from dsguide.teleop.scene import default_scene
+    from dsguide.teleop.trial import run_trial
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for seed in range(2):
+        run_trial(default_scene(), FreeMode(2), Novice(), seed=seed).log.save(logs / f"t{seed}.csv")
+    assert main(["metrics", str(logs), "--out", str(tmp_path / "trials.csv")]) == 0
+    rows, metrics = read_trials(tmp_path / "trials.csv")
+    assert len(rows) == 2 and "jerk" in metrics and {r["condition"] for r in rows} == {"FR"}
