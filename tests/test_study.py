@@ -252,3 +252,22 @@ def test_metrics_command_reads_trial_logs(tmp_path, learned):
     assert main(["metrics", str(logs), "--out", str(tmp_path / "trials.csv")]) == 0
     rows, metrics = read_trials(tmp_path / "trials.csv")
     assert len(rows) == 2 and "jerk" in metrics and {r["condition"] for r in rows} == {"FR"}
+
+
+def test_population_file_and_draws(tmp_path):
+    from dsguide.study import Population
+
+    f = tmp_path / "ops.toml"
+    f.write_text("[population]\nstiffness = {mean = 300, cv = 0}\nspeed = {mean = 0.1, cv = 0.5}\n")
+    pop = Population.load(f)
+    draws = [pop.draw(np.random.default_rng(i)) for i in range(400)]
+    assert all(d["stiffness"] == 300 for d in draws)
+    speeds = np.array([d["speed"] for d in draws])
+    assert np.mean(speeds) == pytest.approx(0.1, rel=0.1) and np.std(speeds) / np.mean(speeds) == pytest.approx(0.5, rel=0.2)
+    assert all(0 <= d["yield_"] <= 1 for d in draws)
+    f.write_text("[population]\nstrength = {mean = 1, cv = 0}\n")
+    with pytest.raises(ValueError, match="population.strength"):
+        Population.load(f)
+    f.write_text("[population]\nspeed = 0.1\n")
+    with pytest.raises(ValueError, match="mean"):
+        Population.load(f)
