@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from .stats import TENDENCY
+
 __all__ = ["plot_study"]
 
 LABELS = {
@@ -30,7 +32,8 @@ def _bars(ax, result: dict, label: str, scale: float = 1.0):
     ax.set_ylabel(label)
     top = max((m + s for m, s in zip(means, sds, strict=True)), default=1.0) or 1.0
     level = top * 1.05
-    for pair in result.get("posthoc", []):
+    omnibus = result.get("p")
+    for pair in result.get("posthoc", []) if omnibus is not None and omnibus < TENDENCY else []:  # post hoc only after an effect
         if not pair["mark"]:
             continue
         i, j = conds.index(pair["A"]), conds.index(pair["B"])
