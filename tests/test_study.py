@@ -266,7 +266,7 @@ def test_population_file_and_draws(tmp_path):
     assert np.mean(speeds) == pytest.approx(0.1, rel=0.1) and np.std(speeds) / np.mean(speeds) == pytest.approx(0.5, rel=0.2)
     assert all(0 <= d["yield_"] <= 1 for d in draws)
     f.write_text("[population]\nstrength = {mean = 1, cv = 0}\n")
-    with pytest.raises(ValueError, match="population.strength"):
+    with pytest.raises(ValueError, match=r"population\.strength"):
         Population.load(f)
     f.write_text("[population]\nspeed = 0.1\n")
     with pytest.raises(ValueError, match="mean"):
