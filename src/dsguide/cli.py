@@ -562,6 +562,30 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def cmd_lasa(args) -> int:
+    _use_agg()
+    import time
+
+    from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
+
+    lasa_directory()  # a clear message when the extra is missing
+    shapes = args.shapes.split(",") if args.shapes else list(SHAPES)
+    methods = args.methods.split(",") if args.methods else list(METHODS)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown}; expected some of {list(METHODS)}")
+    t0 = time.perf_counter()
+
+    def progress(k, n, shape):
+        if not args.quiet:
+            print(f"[lasa] {k}/{n} {shape} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+
+    results = run_benchmark(shapes, methods, args.out, progress=progress)
+    print((Path(args.out) / "results.md").read_text())
+    print(f"dsguide lasa: {len(shapes)} shapes x {len(methods)} methods in {results['run_time_s']:.0f} s -> {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dsguide", description="Haptic shared control with learned dynamical systems.")
     parser.add_argument("--version", action="version", version=f"dsguide {__version__}")
@@ -604,6 +628,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
     p.add_argument("--out", default="dsguide-analysis", help="output folder (default: dsguide-analysis/)")
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("lasa", help="benchmark the motion generator on the LASA handwriting data (extra: dsguide[lasa])")
+    p.add_argument("--shapes", help="comma-separated shapes (default: the 26 single-pattern shapes)")
+    p.add_argument("--methods", help="comma-separated methods among lmds, linear, gp, gmr (default: all)")
+    p.add_argument("--out", default="dsguide-lasa", help="output folder (default: dsguide-lasa/)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_lasa)
 
     p = sub.add_parser("learn", help="learn a reshaped DS from demonstration files (CSV/NPZ)")
     p.add_argument("demos", nargs="+", help="demonstration files or folders of them")

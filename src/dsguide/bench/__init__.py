@@ -1,0 +1,1 @@
+"""Benchmarks of the motion generator on public data (the LASA handwriting data set)."""
