@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..teleop.operators import HandParameters, Novice
+from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from .tables import CONDITIONS
 
 __all__ = ["TRIAL_COLUMNS", "Population", "TrialSpec", "build_controller", "run_study", "schedule"]
@@ -59,14 +59,14 @@ class Population:
     speed and reaction time (~20 %). ``yield_`` is clipped to [0, 1].
     """
 
-    stiffness: tuple[float, float] = (250.0, 0.3)
-    damping: tuple[float, float] = (6.0, 0.3)
-    speed: tuple[float, float] = (0.12, 0.2)
-    delay: tuple[float, float] = (0.15, 0.2)
-    noise: tuple[float, float] = (0.3, 0.3)
-    yield_: tuple[float, float] = (0.5, 0.3)
-    plan_error: tuple[float, float] = (0.02, 0.3)
-    corner_cut: tuple[float, float] = (0.6, 0.2)
+    stiffness: tuple[float, float] = (HandParameters.stiffness, 0.3)
+    damping: tuple[float, float] = (HandParameters.damping, 0.3)
+    speed: tuple[float, float] = (HandParameters.speed, 0.2)
+    delay: tuple[float, float] = (HandParameters.delay, 0.2)
+    noise: tuple[float, float] = (HandParameters.noise, 0.3)
+    yield_: tuple[float, float] = (HandParameters.yield_, 0.3)
+    plan_error: tuple[float, float] = (NOVICE_PLAN_ERROR, 0.3)
+    corner_cut: tuple[float, float] = (NOVICE_CORNER_CUT, 0.2)
     extra: dict = field(default_factory=dict)
 
     @classmethod

@@ -47,6 +47,10 @@ from .scene import Scene
 
 __all__ = ["YIELD_FORCE", "Escaper", "Expert", "HandParameters", "Novice", "Operator", "waypoint_path"]
 
+NOVICE_PLAN_ERROR = 0.02
+"""Scale of the random bend of a novice's remembered path [m] (robot side)."""
+NOVICE_CORNER_CUT = 0.6
+"""Largest share by which a novice's remembered path is pulled toward the straight line."""
 EXIT_MARGIN = 0.7
 """An escaping operator aims this far below the tunnel threshold (a clear exit)."""
 YIELD_FORCE = 1.0
@@ -269,7 +273,11 @@ class Novice(Operator):
     name = "novice"
 
     def __init__(
-        self, hand: HandParameters | None = None, plan_error: float = 0.02, corner_cut: float = 0.6, speed_spread=(0.7, 1.3)
+        self,
+        hand: HandParameters | None = None,
+        plan_error: float = NOVICE_PLAN_ERROR,
+        corner_cut: float = NOVICE_CORNER_CUT,
+        speed_spread=(0.7, 1.3),
     ):
         super().__init__(hand)
         self.plan_error = float(plan_error)
