@@ -185,10 +185,6 @@ def _guidance_rows(g: dict) -> list[tuple[str, object]]:
     ]
 
 
-def _scene_boxes(scene) -> dict:
-    return {b.name: tuple(zip(b.lo, b.hi, strict=True)) for b in scene.boxes}
-
-
 def _scenario_figures(results: dict, scene, out: Path) -> list[tuple[str, str]]:
     import matplotlib.pyplot as plt
 
@@ -293,7 +289,7 @@ def cmd_demo(args) -> int:
     if scene.dim != 2:
         raise ValueError(f"{scene.source}: dsguide demo draws 2-D figures; this scene is {scene.dim}-D")
     progress = Progress(9 if args.scene else 8, quiet=args.quiet)
-    boxes = _scene_boxes(scene)
+    boxes = scene.box_extents()
     demos = None
     if args.scene:
         with progress.stage("the simulated expert demonstrates the scene's waypoints"):

@@ -341,7 +341,7 @@ def plot_execution(trial, vsds, scene, *, ax=None, title=None, bounds=None):
     """A trial's robot motion with the VSDS reference path and the tunnel borders (paper Figs. 5, 6a-d)."""
     ax = _axes(ax)
     bounds = bounds or scene.plot_bounds
-    draw_boxes(ax, {b.name: tuple(zip(b.lo, b.hi, strict=True)) for b in scene.boxes})
+    draw_boxes(ax, scene.box_extents())
     if vsds is not None:
         xs, ys, G, shape = _remote_grid(bounds, 160)
         close = vsds.closeness(vsds.mapping.to_master(G)).reshape(shape)

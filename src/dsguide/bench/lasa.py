@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
 from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
@@ -362,8 +361,3 @@ def _figure(shape, demos, rolls, methods, path):
         ax.set_aspect("equal")
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-def closest_distance(a, b) -> float:
-    """Largest distance from a point of ``a`` to the nearest point of ``b`` (a one-sided Hausdorff distance)."""
-    return float(cdist(a, b).min(axis=1).max())

@@ -16,7 +16,6 @@ import numpy as np
 from scipy import interpolate, signal
 
 from ..demos import Demonstration
-from ..task import DEMO_WAYPOINTS
 
 __all__ = ["DEFAULT_DEMO_FILE", "default_demonstration", "synthesize_default_demonstration"]
 
@@ -38,13 +37,15 @@ def default_demonstration() -> Demonstration:
 def synthesize_default_demonstration(seed: int = 7) -> Demonstration:
     """Regenerate the built-in demonstration.
 
-    A shape-preserving (PCHIP) curve through :data:`dsguide.task.DEMO_WAYPOINTS`,
+    A shape-preserving (PCHIP) curve through the embedded scene's demonstration waypoints,
     parameterised by chord length, is traversed with a minimum-jerk time law in
     ``_DURATION_S`` seconds, with rests of ``_REST_S`` before and after, plus
     band-pass filtered Gaussian tremor (physiological tremor, 8-12 Hz) and device
     quantisation.
     """
-    W = DEMO_WAYPOINTS
+    from ..teleop.scene import default_scene  # here, not at import: the scene file lives in this package
+
+    W = default_scene().waypoints
     chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
     curve = interpolate.PchipInterpolator(chord, W, axis=0)
     dense_s = np.linspace(0.0, chord[-1], 20_000)

@@ -21,7 +21,7 @@ import os
 import time
 import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +67,6 @@ class Population:
     yield_: tuple[float, float] = (HandParameters.yield_, 0.3)
     plan_error: tuple[float, float] = (NOVICE_PLAN_ERROR, 0.3)
     corner_cut: tuple[float, float] = (NOVICE_CORNER_CUT, 0.2)
-    extra: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -80,7 +79,7 @@ class Population:
         table = data.get("population")
         if not isinstance(table, dict):
             raise ValueError(f"{path}: needs a [population] table")
-        names = {f.name for f in fields(cls) if f.name != "extra"}
+        names = {f.name for f in fields(cls)}
         kwargs = {}
         for k, v in table.items():
             if k not in names:
@@ -98,8 +97,6 @@ class Population:
         """One participant's parameters."""
         out = {}
         for f in fields(self):
-            if f.name == "extra":
-                continue
             mean, cv = getattr(self, f.name)
             sigma = math.sqrt(math.log(1 + cv * cv))
             out[f.name] = mean * float(rng.lognormal(-0.5 * sigma * sigma, sigma)) if cv > 0 else mean

@@ -101,6 +101,10 @@ class Scene:
         """The boxes the end-effector must not touch (all but targets)."""
         return [b for b in self.boxes if b.kind != "target"]
 
+    def box_extents(self) -> dict:
+        """``{name: ((xmin, xmax), (ymin, ymax), ...)}`` of every box (what the figures draw)."""
+        return {b.name: tuple(zip(b.lo.tolist(), b.hi.tolist(), strict=True)) for b in self.boxes}
+
     def with_obstacles(self, extra: list[Box]) -> Scene:
         """A copy with more boxes (refinement case 2)."""
         return replace(self, boxes=[*self.boxes, *extra])
