@@ -204,3 +204,32 @@ def test_fit_rejects_wrong_dimension_and_empty_training_sets():
         ModulatedDS.fit([], LinearDS([0.0, 0.0]))
     with pytest.raises(ValueError, match="2-D and 3-D"):
         ModulatedDS(LinearDS([0.0] * 4))
+
+
+def test_unit_angle_encoding_averages_across_the_wrap():
+    # two neighbouring demonstrated velocities nearly opposite to f_o, on both sides of +-pi:
+    # a plain angle average is ~0 (pointing along f_o); the unit encoding keeps ~pi
+    base = LinearDS([0.0, 0.0], max_speed=None)
+    x = np.array([[0.5, 0.0], [0.5, 0.001]])
+    f = base(x)
+    v = np.array([[-f[0, 0], 0.02], [-f[1, 0], -0.02]])  # angle ~ +pi - e and -pi + e
+    out = {}
+    for enc in ("angle", "unit"):
+        model = ModulatedDS(base, GaussianProcess(l=0.01, sn2=1e-6), angle_encoding=enc)
+        model.gp.fit(*model.training_targets(x, v))
+        out[enc] = model(np.array([0.5, 0.0005]))
+    assert out["angle"][0] < 0  # points toward the attractor: the wrong way
+    assert out["unit"][0] > 0  # points away from it, as demonstrated
+    far = np.array([3.0, 3.0])
+    np.testing.assert_array_equal(model(far), base(far))  # locality unchanged
+    with pytest.raises(ValueError, match="2-D"):
+        ModulatedDS(LinearDS(np.zeros(3)), angle_encoding="unit")
+
+
+def test_unit_encoding_reproduces_a_single_point_exactly():
+    base = LinearDS([0.0, 0.0], max_speed=None)
+    x, v = np.array([[0.5, 0.2]]), np.array([[0.1, -0.3]])
+    model = ModulatedDS(base, GaussianProcess(sf=1.0, l=0.001, sn2=1e-12), angle_encoding="unit")
+    model.gp.fit(*model.training_targets(x, v))
+    np.testing.assert_allclose(model(x[0]), v[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(model(x), v, rtol=0, atol=1e-9)

@@ -67,8 +67,9 @@ SHAPES = (
     "Zshape",
 )
 """The 26 single-pattern shapes (the four ``Multi_Models_*`` are left out: several patterns each)."""
-METHODS = ("lmds", "linear", "gp", "gmr")
-"""LMDS (dsguide), the plain linear DS, GP regression of the velocity, Gaussian mixture regression."""
+METHODS = ("lmds", "lmds_unit", "linear", "gp", "gmr")
+"""LMDS (SPEC 3 angle targets), LMDS with the wrap-free unit-vector angle encoding, the plain
+linear DS, GP regression of the velocity, Gaussian mixture regression."""
 POINTS_PER_DEMO = 50
 """Training samples per demonstration (each of the 7 is resampled in time; 1000 raw samples)."""
 GRID = 10
@@ -188,7 +189,7 @@ def fit_method(method: str, demos: list[Demonstration], *, points: int = POINTS_
     t0 = time.perf_counter()
     if method == "linear":
         ds = LinearDS(attractor, gain=1.0, max_speed=None)
-    elif method == "lmds":
+    elif method in ("lmds", "lmds_unit"):
         gp = GaussianProcess(sf=1.0, l=(LENGTH_SCALE_SHARE * extent) ** 2, sn2=0.01)
         r = np.linalg.norm(X, axis=1)
         far = r > GOAL_SHARE * extent
@@ -201,6 +202,7 @@ def fit_method(method: str, demos: list[Demonstration], *, points: int = POINTS_
             optimize=optimize,
             r_goal=GOAL_SHARE * extent,
             max_speed=2.0 * speed,
+            angle_encoding="unit" if method == "lmds_unit" else "angle",
         )
     elif method == "gp":
         gp = GaussianProcess(sf=float(np.var(V)), l=(LENGTH_SCALE_SHARE * extent) ** 2, sn2=0.01 * float(np.var(V))).fit(X, V)

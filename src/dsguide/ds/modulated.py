@@ -68,6 +68,12 @@ class ModulatedDS:
         Truncation of the GP weights (locality).
     min_speed : float
         Points with ``|f_o|`` or ``|v|`` below this [m/s] are skipped (no direction).
+    angle_encoding : {"angle", "unit"}
+        2-D rotation targets. ``"angle"`` (SPEC 3): the signed angle ``phi`` is regressed.
+        ``"unit"`` (a dsguide option): ``(cos phi - 1, sin phi)`` is regressed and the angle
+        recovered with ``atan2``; averaging across the +-pi wrap then stays correct (a
+        plain angle average of pi - e and -pi + e is ~0, the opposite direction). Zero
+        targets are still the identity, so locality is unchanged.
     """
 
     def __init__(
@@ -83,6 +89,7 @@ class ModulatedDS:
         weight_cut: float = defaults.WEIGHT_CUT,
         weight_ramp: float = defaults.WEIGHT_RAMP,
         min_speed: float = defaults.MIN_TARGET_SPEED,
+        angle_encoding: str = "angle",
     ):
         if attractor is None:
             attractor = getattr(base, "attractor", None)
@@ -91,6 +98,14 @@ class ModulatedDS:
         self.attractor = np.asarray(attractor, dtype=float)
         self.dim = self.attractor.size
         self._n_rot = rotation_dim(self.dim)
+        if angle_encoding not in ("angle", "unit"):
+            raise ValueError(f"ModulatedDS: angle_encoding must be 'angle' or 'unit', got {angle_encoding!r}")
+        if angle_encoding == "unit" and self.dim != 2:
+            raise ValueError("ModulatedDS: angle_encoding='unit' is for 2-D tasks (3-D uses rotation vectors)")
+        self.angle_encoding = angle_encoding
+        self._unit = angle_encoding == "unit"
+        if self._unit:
+            self._n_rot = 2
         if not callable(base):
             raise TypeError("ModulatedDS: base must be callable (x -> xdot)")
         self.base = base
@@ -205,7 +220,8 @@ class ModulatedDS:
         Returns
         -------
         X_kept : ndarray, shape (m, n)
-        targets : ndarray, shape (m, 2) in 2-D (phi, kappa) or (m, 4) in 3-D (rotvec, kappa)
+        targets : ndarray, shape (m, 2) in 2-D (phi, kappa), (m, 3) with ``angle_encoding="unit"``
+            (cos phi - 1, sin phi, kappa), or (m, 4) in 3-D (rotvec, kappa)
         """
         X, _ = as_points(X, self.dim, "ModulatedDS")
         V, _ = as_points(V, self.dim, "ModulatedDS")
@@ -218,7 +234,11 @@ class ModulatedDS:
         keep = (np.linalg.norm(X - self.attractor, axis=1) >= self.r_goal) & (sf >= self.min_speed) & (sv >= self.min_speed)
         X, F, V, sf, sv = X[keep], F[keep], V[keep], sf[keep], sv[keep]
         targets = np.empty((X.shape[0], self._n_rot + 1))
-        targets[:, : self._n_rot] = rotation_targets(F, V)
+        rot = rotation_targets(F, V)
+        if self._unit:
+            targets[:, 0], targets[:, 1] = np.cos(rot[:, 0]) - 1.0, np.sin(rot[:, 0])
+        else:
+            targets[:, : self._n_rot] = rot
         targets[:, -1] = sv / sf - 1.0
         return X, targets
 
@@ -277,7 +297,8 @@ class ModulatedDS:
         params = w @ gp._Y
         scale = min(max(1.0 + params[-1], self.speed_scale_min), self.speed_scale_max)
         if self.dim == 2:
-            c, s = math.cos(params[0]), math.sin(params[0])
+            phi = math.atan2(params[1], 1.0 + params[0]) if self._unit else params[0]
+            c, s = math.cos(phi), math.sin(phi)
             v = np.array([c * f[0] - s * f[1], s * f[0] + c * f[1]])
         else:
             v = rotate(f[None, :], params[None, :3])[0]
@@ -297,12 +318,16 @@ class ModulatedDS:
         out = F.copy()
         P = params[active]
         scale = np.clip(1.0 + P[:, -1], self.speed_scale_min, self.speed_scale_max)
-        V = rotate(F[active], P[:, :-1]) * scale[:, None]
+        V = rotate(F[active], self._rotation(P[:, :-1])) * scale[:, None]
         speed = np.linalg.norm(V, axis=1)
         over = speed > self.max_speed
         V[over] *= (self.max_speed / speed[over])[:, None]
         out[active] = V
         return out
+
+    def _rotation(self, P: np.ndarray) -> np.ndarray:
+        """Regressed rotation outputs to rotation parameters: angles (k, 1) in 2-D, rotation vectors in 3-D."""
+        return np.arctan2(P[:, 1], 1.0 + P[:, 0])[:, None] if self._unit else P
 
     def _modulation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         W = self.gp.weights(X)
@@ -322,9 +347,9 @@ class ModulatedDS:
         """
         X, _ = as_points(x, self.dim, "ModulatedDS")
         if self.gp.n_points == 0:
-            return np.zeros((X.shape[0], self._n_rot)), np.zeros(X.shape[0])
+            return np.zeros((X.shape[0], rotation_dim(self.dim))), np.zeros(X.shape[0])
         params, _ = self._modulation(X)
-        return params[:, :-1], params[:, -1]
+        return self._rotation(params[:, :-1]), params[:, -1]
 
     def variance(self, x):
         """GP predictive variance ``sigma^2(x)`` in ``[0, sf]`` (SPEC 4); float or shape (k,)."""
