@@ -33,3 +33,15 @@ def test_public_api_is_documented_with_parameters():
         if (inspect.isclass(obj) and not issubclass(obj, Exception)) or inspect.isfunction(obj):
             sections = ("Parameters", "Returns", "Attributes")
             assert any(s in doc for s in sections), f"dsguide.{name}: numpydoc sections missing"
+
+
+def test_readme_python_snippets_run(tmp_path, monkeypatch):
+    import re
+
+    text = (Path(__file__).parent.parent / "README.md").read_text()
+    code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
+    assert code, "the README has Python examples"
+    monkeypatch.chdir(tmp_path)  # the snippets write trial.csv
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    assert namespace["result"].outcome in ("goal", "collision", "timeout")
