@@ -45,3 +45,19 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch):
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["result"].outcome in ("goal", "collision", "timeout")
+
+
+def test_every_parameter_of_the_public_api_is_documented():
+    missing = []
+    for name in dsguide.__all__:
+        obj = getattr(dsguide, name)
+        if inspect.ismodule(obj):
+            continue
+        doc = inspect.getdoc(obj) or ""
+        for target in [obj] + ([obj.__init__] if inspect.isclass(obj) else []):
+            try:
+                params = inspect.signature(target).parameters
+            except (TypeError, ValueError):
+                continue
+            missing += [f"{name}({p})" for p in params if p not in ("self", "args", "kwargs") and p not in doc]
+    assert not missing, f"undocumented parameters: {missing}"

@@ -49,6 +49,8 @@ class Demonstration:
         Velocities [m/s]; estimated by finite differences where needed when absent.
     name : str
         Used in error messages and file names.
+    metadata : dict
+        Free-form information carried along (not saved to files).
 
     Raises
     ------
