@@ -1,13 +1,19 @@
 """The ``dsguide`` command line.
 
 ``dsguide demo``
-    The main job on the paper's default task: learn the reshaped DS from the built-in
-    demonstration and write the figures, ``metrics.json`` and ``report.html``.
+    The main job on the paper's task (or ``--scene``): learn the reshaped DS, build the VSDS
+    guidance, run the paper's scenarios; write the figures, trial logs, ``metrics.json``
+    and ``report.html``.
 ``dsguide guidance``
     The VSDS guidance figures of the default task (streamlines, stiffness, tunnel).
 ``dsguide learn``
     Learn from your own demonstration files (CSV/NPZ, see :mod:`dsguide.demos`) and
     write the figures and a JSON summary.
+``dsguide study`` / ``dsguide metrics`` / ``dsguide analyze``
+    The user study with simulated participants; metrics from trial logs; the paper's
+    statistics on tidy CSVs (``docs/study.md``).
+``dsguide lasa``
+    The LASA handwriting benchmark (``docs/lasa.md``).
 """
 
 from __future__ import annotations
