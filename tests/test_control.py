@@ -21,6 +21,7 @@ from dsguide import (
     WorkspaceMapping,
     integrate,
     task,
+    workflow,
 )
 from dsguide.control import FAULT_INPUT, resample_by_arc_length, tunnel_threshold
 from dsguide.teleop import MasterDevice
@@ -44,17 +45,7 @@ def vsds(learned, mapping):
 
 def release(ctrl, x0, seconds, *, friction=0.5, rate=1000.0, dim=2):
     """Simulate the master with no human force; returns positions and the injected energy over time."""
-    dev = MasterDevice(dim, friction=friction, rate=rate, workspace=[1.0] * dim)
-    dev.reset(x0)
-    xs, injected, total = [], [], 0.0
-    for _ in range(int(seconds * rate)):
-        f = ctrl.tick(dev.t, dev.x, dev.v).force.copy()
-        before = dev.x.copy()
-        dev.step(f)
-        total += float(f @ (dev.x - before))
-        xs.append(dev.x.copy())
-        injected.append(total)
-    return np.array(xs), np.array(injected)
+    return workflow.release(ctrl, x0, seconds, device=MasterDevice(dim, friction=friction, rate=rate, workspace=[1.0] * dim))
 
 
 # ---------------------------------------------------------------- mapping and arrays

@@ -78,6 +78,11 @@ def test_two_and_three_d_targets_have_the_documented_columns():
     model = single_point_model(np.array([0.5, 0.0]), np.array([0.0, 0.1]), np.zeros(2))
     phi, kappa = model.targets[0]  # f_o = (-0.2, 0) turned to +y: a clockwise quarter turn
     assert phi == pytest.approx(-np.pi / 2, abs=1e-15) and kappa == pytest.approx(0.1 / 0.2 - 1, abs=1e-15)
+    # 3-D: rotation vector (axis times angle), then kappa; f_o = (-0.2, 0, 0) turned to +z
+    model = single_point_model(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.1]), np.zeros(3))
+    rx, ry, rz, kappa = model.targets[0]
+    np.testing.assert_allclose([rx, ry, rz], [0.0, np.pi / 2, 0.0], atol=1e-15)  # -x -> +z: +90 deg about +y
+    assert kappa == pytest.approx(0.1 / 0.2 - 1, abs=1e-15)
 
 
 # ---------------------------------------------------------------- locality and clamps

@@ -40,27 +40,35 @@ def _use_agg() -> None:
     matplotlib.use("Agg")
 
 
+def _save(figures: list, obj, path: Path, caption: str, dpi: int = 150) -> None:
+    """Save a figure (or the figure of an Axes), close it, and record ``(file name, caption)`` for the report."""
+    import matplotlib.pyplot as plt
+
+    fig = obj if isinstance(obj, plt.Figure) else obj.figure
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    figures.append((path.name, caption))
+
+
 def _write_motion_figures(result, out: Path, bounds, boxes, starts) -> list[tuple[str, str]]:
     from . import plot
 
     model, demos = result.model, result.demos
     figures = []
     ax = plot.plot_streamlines(model, bounds, demos, starts=starts, boxes=boxes)
-    plot.save_figure(ax, out / "streamlines.png")
-    figures.append(
-        (
-            "streamlines.png",
-            "Streamlines of the reshaped DS f_r with the demonstration (blue), integral curves (red) "
-            "and the attractor (paper Fig. 2, left).",
-        )
+    _save(
+        figures,
+        ax,
+        out / "streamlines.png",
+        "Streamlines of the reshaped DS f_r with the demonstration (blue), integral curves (red) "
+        "and the attractor (paper Fig. 2, left).",
     )
     ax = plot.plot_variance(model, bounds, demos, boxes=boxes)
-    plot.save_figure(ax, out / "variance.png")
-    figures.append(
-        (
-            "variance.png",
-            "GP predictive variance: low (dark) near the demonstration, sf far from it; it sets the guidance stiffness.",
-        )
+    _save(
+        figures,
+        ax,
+        out / "variance.png",
+        "GP predictive variance: low (dark) near the demonstration, sf far from it; it sets the guidance stiffness.",
     )
     return figures
 
@@ -88,33 +96,30 @@ def _guidance(model, demos, out: Path, bounds, boxes, start):
     summary = guidance_summary(vsds, build)
     figures = []
     ax = plot.plot_vsds_streamlines(vsds, bounds, boxes=boxes)
-    plot.save_figure(ax, out / "vsds_streamlines.png")
-    figures.append(
-        (
-            "vsds_streamlines.png",
-            "VSDS stiffness-force streamlines: symmetric attraction to the reference path (blue) "
-            "with its equidistant local attractors (red) (paper Fig. 2, right).",
-        )
+    _save(
+        figures,
+        ax,
+        out / "vsds_streamlines.png",
+        "VSDS stiffness-force streamlines: symmetric attraction to the reference path (blue) "
+        "with its equidistant local attractors (red) (paper Fig. 2, right).",
     )
     ax = plot.plot_stiffness_profile(vsds.profile)
-    plot.save_figure(ax, out / "stiffness_profile.png")
-    figures.append(
-        (
-            "stiffness_profile.png",
-            "Perpendicular stiffness against GP variance, eq. 12: 1800 N/m where the model is certain, "
-            "400 N/m where it is not (paper Fig. 3, left).",
-        )
+    _save(
+        figures,
+        ax,
+        out / "stiffness_profile.png",
+        "Perpendicular stiffness against GP variance, eq. 12: 1800 N/m where the model is certain, "
+        "400 N/m where it is not (paper Fig. 3, left).",
     )
     paths = [vsds] + [VSDS(model, np.array(s), mapping) for s in GUIDANCE_STARTS]
     labels = ["demonstration start"] + [f"start ({s[0]:.2f}, {s[1]:.2f})" for s in GUIDANCE_STARTS]
     ax = plot.plot_stiffness_ellipses(paths, bounds, demos, boxes=boxes, labels=labels)
-    plot.save_figure(ax, out / "stiffness_ellipses.png")
-    figures.append(
-        (
-            "stiffness_ellipses.png",
-            "Stiffness ellipses along paths from three starts (wide = stiff): stiff on the demonstration, "
-            "soft where a path runs far from it (paper Fig. 3, right).",
-        )
+    _save(
+        figures,
+        ax,
+        out / "stiffness_ellipses.png",
+        "Stiffness ellipses along paths from three starts (wide = stiff): stiff on the demonstration, "
+        "soft where a path runs far from it (paper Fig. 3, right).",
     )
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
     for ax, th in zip(axs, TUNNEL_THRESHOLDS, strict=True):
@@ -126,14 +131,13 @@ def _guidance(model, demos, out: Path, bounds, boxes, start):
             ax=ax,
             title=rf"tunnel $\omega_{{th}} = {th}$" + (" (wide)" if th < 0.5 else " (narrow)"),
         )
-    fig.savefig(out / "tunnel.png", dpi=150)
-    plt.close(fig)
-    figures.append(
-        (
-            "tunnel.png",
-            "The tunnel (yellow) where VSDS attracts, for a wide and a narrow threshold; outside it the "
-            "operator moves freely along f_r (paper Fig. 4).",
-        )
+    _save(
+        figures,
+        fig,
+        out / "tunnel.png",
+        "The tunnel (yellow) where VSDS attracts, for a wide and a narrow threshold; outside it the "
+        "operator moves freely along f_r (paper Fig. 4).",
+        dpi=150,
     )
     return figures, summary
 
@@ -160,6 +164,7 @@ def _summary_rows(summary: dict, fit_time: float) -> list[tuple[str, object]]:
 
 
 def _run_learning(args, demos, attractor, bounds, boxes, starts, progress: Progress):
+    """Learn, check and (for 2-D, ``bounds`` given) draw; ``starts=None``: the demonstrations' starts."""
     from .workflow import learn, motion_summary
 
     out = Path(args.out)
@@ -167,10 +172,14 @@ def _run_learning(args, demos, attractor, bounds, boxes, starts, progress: Progr
     with progress.stage("learning the reshaped DS (SPEC 2-4)"):
         result = learn(demos, attractor=attractor, n_points=args.n_points, optimize=getattr(args, "optimize", False))
     with progress.stage("checking reproduction and convergence"):
-        summary = motion_summary(result.model, result.demos, bounds)
+        summary = motion_summary(result.model, result.demos, bounds or task.WORKSPACE)
         summary["fit_time_s"] = result.fit_time_s
-    with progress.stage("drawing figures"):
-        figures = _write_motion_figures(result, out, bounds, boxes, starts)
+    figures = []
+    if bounds is not None:
+        with progress.stage("drawing figures"):
+            if starts is None:
+                starts = np.array([d.positions[0] for d in result.demos])
+            figures = _write_motion_figures(result, out, bounds, boxes, starts)
     return out, result, summary, figures
 
 
@@ -209,14 +218,13 @@ def _scenario_figures(results: dict, scene, out: Path) -> list[tuple[str, str]]:
                 ax=ax,
                 title=f"{key.replace('_', ' ')}: start {r.summary['start']}",
             )
-        fig.savefig(out / "executions.png", dpi=130)
-        plt.close(fig)
-        figures.append(
-            (
-                "executions.png",
-                "Normal execution: a simulated novice guided by VSDS (blue), the reference (red dotted) and the "
-                "tunnel borders (pink dotted), from the default and a second start (paper Fig. 5).",
-            )
+        _save(
+            figures,
+            fig,
+            out / "executions.png",
+            "Normal execution: a simulated novice guided by VSDS (blue), the reference (red dotted) and the "
+            "tunnel borders (pink dotted), from the default and a second start (paper Fig. 5).",
+            dpi=130,
         )
     for key, label in (("refine_far_start", "case 1 (far start)"), ("refine_obstacle", "case 2 (new obstacle)")):
         if key not in results:
@@ -228,14 +236,13 @@ def _scenario_figures(results: dict, scene, out: Path) -> list[tuple[str, str]]:
         plot.plot_execution(r.trials["escape"], r.controllers["before"], sc, ax=axs[1], title=f"{label}: escaping and teaching")
         if "after" in r.trials:
             plot.plot_execution(r.trials["after"], r.controllers["after"], sc, ax=axs[2], title=f"{label}: after refinement")
-        fig.savefig(out / f"{key}.png", dpi=130)
-        plt.close(fig)
-        figures.append(
-            (
-                f"{key}.png",
-                f"Refinement {label}: the guided novice before, the operator who escapes the tunnel and "
-                "demonstrates (x: tunnel exit), the guided novice after Algorithm 1 (paper Fig. 6a-d).",
-            )
+        _save(
+            figures,
+            fig,
+            out / f"{key}.png",
+            f"Refinement {label}: the guided novice before, the operator who escapes the tunnel and "
+            "demonstrates (x: tunnel exit), the guided novice after Algorithm 1 (paper Fig. 6a-d).",
+            dpi=130,
         )
     escapes = {
         label: results[k].trials["escape"]
@@ -247,14 +254,13 @@ def _scenario_figures(results: dict, scene, out: Path) -> list[tuple[str, str]]:
         key = "refine_obstacle" if "refine_obstacle" in results else "refine_far_start"
         plot.plot_escape_trajectory(results[key].trials["escape"], results[key].controllers["before"], ax=axs[0])
         plot.plot_escape(escapes, ax=axs[1])
-        fig.savefig(out / "escape.png", dpi=130)
-        plt.close(fig)
-        figures.append(
-            (
-                "escape.png",
-                "Left: robot coordinates against time while escaping the tunnel, with the reference (paper Fig. 6e). "
-                "Right: the operator's force until the exit (dashed) in both cases (paper Fig. 6f).",
-            )
+        _save(
+            figures,
+            fig,
+            out / "escape.png",
+            "Left: robot coordinates against time while escaping the tunnel, with the reference (paper Fig. 6e). "
+            "Right: the operator's force until the exit (dashed) in both cases (paper Fig. 6f).",
+            dpi=130,
         )
     return figures
 
@@ -385,19 +391,7 @@ def cmd_learn(args) -> int:
     pad = 0.15 * (hi - lo).max()
     bounds = (lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad) if demos[0].dim == 2 else None
     progress = Progress(3 if bounds else 2, quiet=args.quiet)
-    from .workflow import learn, motion_summary
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with progress.stage("learning the reshaped DS"):
-        result = learn(demos, attractor=attractor, n_points=args.n_points, optimize=args.optimize)
-    with progress.stage("checking reproduction"):
-        summary = motion_summary(result.model, result.demos, bounds or task.WORKSPACE)
-        summary["fit_time_s"] = result.fit_time_s
-    if bounds:
-        with progress.stage("drawing figures"):
-            starts = np.array([d.positions[0] for d in result.demos])
-            _write_motion_figures(result, out, bounds, None, starts)
+    out, result, summary, _ = _run_learning(args, demos, attractor, bounds, None, None, progress)
     (out / "learn.json").write_text(json.dumps(summary, indent=2))
     print(f"dsguide learn: wrote {out}")
     _print_table(_summary_rows(summary, result.fit_time_s))

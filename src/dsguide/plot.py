@@ -22,7 +22,6 @@ __all__ = [
     "plot_stiffness_ellipses",
     "plot_stiffness_profile",
     "plot_streamlines",
-    "plot_trajectory",
     "plot_tunnel",
     "plot_variance",
     "plot_vsds_streamlines",
@@ -308,32 +307,6 @@ def plot_tunnel(vsds, bounds, threshold=None, *, boxes=None, resolution=160, ax=
     ax.plot(vsds.curve_remote[:, 0], vsds.curve_remote[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=4)
     _finish(ax, bounds, vsds.ds.attractor)
     ax.set_title(title or rf"Tunnel, $\omega_{{th}} = {th:.2f}$")
-    return ax
-
-
-def plot_trajectory(positions, bounds, *, reference=None, border=None, boxes=None, ax=None, title=None, label="robot motion"):
-    """A remote trajectory with its reference path and tunnel borders (paper Figs. 5-6).
-
-    Parameters
-    ----------
-    positions : ndarray, shape (T, 2)
-        Remote positions [m].
-    reference : ndarray, shape (K, 2), optional
-        Reference path (red dotted).
-    border : list of ndarray, optional
-        Tunnel border polylines (pink dotted).
-    """
-    ax = _axes(ax)
-    draw_boxes(ax, boxes)
-    if reference is not None:
-        ax.plot(reference[:, 0], reference[:, 1], ":", color="tab:red", lw=2, zorder=3, label="reference")
-    for i, b in enumerate(border or []):
-        ax.plot(b[:, 0], b[:, 1], ":", color="tab:pink", lw=1.5, zorder=3, label="tunnel border" if i == 0 else None)
-    ax.plot(positions[:, 0], positions[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=4, label=label)
-    _finish(ax, bounds, None)
-    if title:
-        ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
     return ax
 
 

@@ -24,6 +24,10 @@ DEFAULT_N_POINTS = 200
 """Samples per demonstration after preprocessing (reference implementation: 200)."""
 GRID_POINTS = 20
 """Starts per axis of the convergence grid over the workspace."""
+RELEASE_SECONDS = 25.0
+"""Simulated time of the release test in :func:`guidance_summary` [s]."""
+RELEASE_OFFSET = 0.5
+"""The release test starts this many kernel widths off the path."""
 
 
 @dataclass
@@ -109,8 +113,8 @@ def motion_summary(model: ModulatedDS, demos: list[Demonstration], bounds=task.W
     return out
 
 
-def release(controller, x0, seconds: float, *, device=None) -> tuple[np.ndarray, float]:
-    """Let the master go at ``x0`` with no human force; returns its positions and the injected energy.
+def release(controller, x0, seconds: float, *, device=None) -> tuple[np.ndarray, np.ndarray]:
+    """Let the master go at ``x0`` with no human force; returns its positions and the injected energy over time.
 
     Parameters
     ----------
@@ -126,8 +130,8 @@ def release(controller, x0, seconds: float, *, device=None) -> tuple[np.ndarray,
     Returns
     -------
     positions : ndarray, shape (T, n)
-    injected : float
-        ``sum u_c . dx`` [J].
+    injected : ndarray, shape (T,)
+        ``sum u_c . dx`` up to each step [J].
     """
     from .teleop import MasterDevice
 
@@ -135,13 +139,14 @@ def release(controller, x0, seconds: float, *, device=None) -> tuple[np.ndarray,
     dev = device or MasterDevice(x0.size, workspace=[np.inf] * x0.size)
     dev.reset(x0)
     out = np.empty((int(seconds * dev.rate), x0.size))
-    injected = 0.0
+    injected = np.empty(out.shape[0])
+    total = 0.0
     for k in range(out.shape[0]):
         f = controller.tick(dev.t, dev.x, dev.v).force.copy()
         before = dev.x
         dev.step(f)
-        injected += float(f @ (dev.x - before))
-        out[k] = dev.x
+        total += float(f @ (dev.x - before))
+        out[k], injected[k] = dev.x, total
     return out, injected
 
 
@@ -157,11 +162,11 @@ def guidance_summary(vsds, build_time_s: float) -> dict:
     t = vsds.directions[i]
     offset = np.zeros(vsds.dim)
     offset[:2] = [-t[1], t[0]] if vsds.dim == 2 else [0.0, 0.0]
-    x0 = vsds.attractors[i] + 0.5 * vsds.widths[i] * offset
+    x0 = vsds.attractors[i] + RELEASE_OFFSET * vsds.widths[i] * offset
     vsds.reset(vsds.mapping.x_m0)
     free = VSDS(vsds.ds, vsds.x_r0, vsds.mapping, tunnel=False, variance=vsds.variance_fn)
     free.reset(vsds.mapping.x_m0)
-    positions, injected = release(free, x0, 25.0)
+    positions, injected = release(free, x0, RELEASE_SECONDS)
     rest = float(np.linalg.norm(positions[-1] - free.goal) / vsds.mapping.beta)
     return {
         "n_attractors": vsds.n_attractors,
@@ -172,7 +177,7 @@ def guidance_summary(vsds, build_time_s: float) -> dict:
         "tunnel_threshold": vsds.threshold,
         "build_time_s": build_time_s,
         "release_rest_distance_to_goal_m": rest,
-        "release_injected_energy_J": injected,
+        "release_injected_energy_J": float(injected[-1]),
     }
 
 

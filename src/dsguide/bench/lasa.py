@@ -19,6 +19,7 @@ import numpy as np
 
 from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
+from ..ds.integrate import rk4_step
 from ..gp import GaussianProcess
 from .metrics import cosine_error, dtw_distance, frechet_distance, swept_error_area, velocity_rmse
 
@@ -177,12 +178,12 @@ class _GMR:
 
 def _training(demos, points: int):
     sub = [d.preprocess(filter=False, segment=False, n_points=points) for d in demos]
-    return np.vstack([d.positions for d in sub]), np.vstack([d.velocities for d in sub]), sub
+    return np.vstack([d.positions for d in sub]), np.vstack([d.velocities for d in sub])
 
 
 def fit_method(method: str, demos: list[Demonstration], *, points: int = POINTS_PER_DEMO, optimize: bool = False) -> Fitted:
     """Fit one method to a shape's demonstrations (attractor: the origin, as in LASA)."""
-    X, V, _ = _training(demos, points)
+    X, V = _training(demos, points)
     attractor = np.zeros(X.shape[1])
     extent = float(np.ptp(np.vstack([d.positions for d in demos]), axis=0).max())
     speed = float(np.percentile(np.linalg.norm(V, axis=1), 99))
@@ -222,11 +223,7 @@ def _rollout(ds, starts: np.ndarray, dt: float, steps: int) -> np.ndarray:
     out[0] = X
     with np.errstate(all="ignore"):
         for s in range(steps):
-            k1 = ds(X)
-            k2 = ds(X + 0.5 * dt * k1)
-            k3 = ds(X + 0.5 * dt * k2)
-            k4 = ds(X + dt * k3)
-            X = X + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            X = rk4_step(ds, X, dt)
             X = np.where(np.isfinite(X), X, 1e9)
             out[s + 1] = X
     return out

@@ -8,15 +8,12 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
+from ..ds.integrate import point_function
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
 from .path import open_loop_reference
 
 __all__ = ["FlowController", "ImpedanceController"]
-
-
-def _one(ds: Callable) -> Callable:
-    return getattr(ds, "_one", None) or (lambda x: np.asarray(ds(x), dtype=float))
 
 
 class FlowController(Controller):
@@ -48,7 +45,7 @@ class FlowController(Controller):
         self.ds = ds
         self.mapping = mapping
         self.gains = (float(gains[0]), float(gains[1]))
-        self._f = _one(ds)
+        self._f = point_function(ds)
         self._u = np.eye(self.dim)[0]
         self.desired = np.zeros(self.dim)  # v_d of the last tick [m/s], master frame
 

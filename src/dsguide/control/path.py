@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from ..ds.integrate import integrate
+from ..ds.integrate import integrate, point_function
 
 __all__ = ["open_loop_reference", "reference_path", "resample_by_arc_length"]
 
@@ -77,7 +77,7 @@ def open_loop_reference(ds: Callable, x0, *, rate: float, max_duration: float, t
         attractor = getattr(ds, "attractor", None)
     if attractor is None:
         raise ValueError("open_loop_reference: the DS has no 'attractor'; pass attractor=...")
-    f = getattr(ds, "_one", None) or (lambda x: np.asarray(ds(x), dtype=float))
+    f = point_function(ds)
     xstar = np.asarray(attractor, dtype=float)
     dt = 1.0 / rate
     x = np.array(x0, dtype=float)

@@ -183,6 +183,7 @@ class VSDS(Controller):
         self.start_fraction = float(start_fraction)
         self.start_floor = float(start_floor)
         self.damping = (float(damping[0]), float(damping[1]))
+        self._blend_force = defaults.DAMPING_BLEND_FORCE
         self.tunnel_enabled = bool(tunnel)
         self.terminal_blend = bool(terminal_blend)
         self.terminal_width_scale = float(terminal_width_scale)
@@ -314,7 +315,7 @@ class VSDS(Controller):
         fs2 = sum(s * s for s in spring)
         coef = 0.0
         if fs2 > 0.0:
-            blend = min(1.0, math.sqrt(fs2) / defaults.DAMPING_BLEND_FORCE)
+            blend = min(1.0, math.sqrt(fs2) / self._blend_force)
             coef = blend * (d_along - d_perp) * sum(s * u for s, u in zip(spring, vs, strict=True)) / fs2
         damp = [-d_perp * u - coef * s for s, u in zip(spring, vs, strict=True)]
         self._spring[:] = spring

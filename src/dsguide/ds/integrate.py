@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["ConvergenceError", "converges", "integrate", "velocity_grid"]
+__all__ = ["ConvergenceError", "converges", "integrate", "point_function", "rk4_step", "velocity_grid"]
 
 _METHODS = ("euler", "rk4")
 
@@ -18,19 +18,37 @@ class ConvergenceError(RuntimeError):
     """An integral curve did not reach the attractor within the step cap."""
 
 
+def point_function(ds: Callable) -> Callable:
+    """The cheapest one-point evaluator of a DS: its unchecked ``_one`` when it has one.
+
+    dsguide's DS classes expose ``_one(x)`` for a validated ``(n,)`` point (no shape
+    checks, used in integration and control loops); any other callable is wrapped.
+    """
+    one = getattr(ds, "_one", None)
+    if one is not None:
+        return one
+
+    def one(x):
+        return np.asarray(ds(x), dtype=float)
+
+    return one
+
+
+def rk4_step(f: Callable, x: np.ndarray, dt: float) -> np.ndarray:
+    """One classical Runge-Kutta step of ``xdot = f(x)``; ``x`` may be one point or a batch."""
+    k1 = f(x)
+    k2 = f(x + (0.5 * dt) * k1)
+    k3 = f(x + (0.5 * dt) * k2)
+    k4 = f(x + dt * k3)
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 def _resolve(ds: Callable, attractor, who: str) -> tuple[np.ndarray, Callable]:
     if attractor is None:
         attractor = getattr(ds, "attractor", None)
         if attractor is None:
             raise ValueError(f"{who}: the DS has no 'attractor' attribute; pass attractor=...")
-    attractor = np.asarray(attractor, dtype=float)
-    one = getattr(ds, "_one", None)
-    if one is None:
-
-        def one(x):
-            return np.asarray(ds(x), dtype=float)
-
-    return attractor, one
+    return np.asarray(attractor, dtype=float), point_function(ds)
 
 
 def _check_common(dt: float, tol: float, max_steps: int, method: str, who: str) -> None:
@@ -101,21 +119,13 @@ def integrate(
     stop2 = stop * stop
     path = [x.copy()]
     rk4 = method == "rk4"
-    h2, h6 = 0.5 * dt, dt / 6.0
     for step in range(int(max_steps)):
         e = x - xstar
         if e @ e <= stop2:
             if e @ e > 0.0:
                 path.append(xstar.copy())
             return np.array(path)
-        if rk4:
-            k1 = f(x)
-            k2 = f(x + h2 * k1)
-            k3 = f(x + h2 * k2)
-            k4 = f(x + dt * k3)
-            x = x + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        else:
-            x = x + dt * f(x)
+        x = rk4_step(f, x, dt) if rk4 else x + dt * f(x)
         if not np.isfinite(x).all():
             raise ConvergenceError(f"{who}: the state became non-finite after {step + 1} steps from {path[0].tolist()}")
         path.append(x)
@@ -171,14 +181,7 @@ def converges(
         if not live.any():
             break
         Z = X[live]
-        if method == "rk4":
-            k1 = ds(Z)
-            k2 = ds(Z + 0.5 * dt * k1)
-            k3 = ds(Z + 0.5 * dt * k2)
-            k4 = ds(Z + dt * k3)
-            X[live] = Z + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        else:
-            X[live] = Z + dt * ds(Z)
+        X[live] = rk4_step(ds, Z, dt) if method == "rk4" else Z + dt * ds(Z)
     return done
 
 

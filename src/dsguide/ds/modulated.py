@@ -10,6 +10,7 @@ import numpy as np
 from .. import defaults
 from ..demos import Demonstration
 from ..gp import GaussianProcess
+from .integrate import point_function
 from .linear import LinearDS, as_points
 from .rotations import rotate, rotation_dim, rotation_targets
 
@@ -121,7 +122,7 @@ class ModulatedDS:
         self.weight_cut = float(weight_cut)
         self.weight_ramp = float(weight_ramp)
         self.min_speed = float(min_speed)
-        self._base_one = base._one if isinstance(base, LinearDS) else (lambda x: np.asarray(base(x), dtype=float))
+        self._base_one = point_function(base)
         self._refresh()
 
     def _refresh(self) -> None:

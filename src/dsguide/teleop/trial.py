@@ -163,17 +163,6 @@ class TrialLog:
         z = lambda: np.zeros((T, n))  # noqa: E731
         return cls(np.zeros(T), z(), z(), z(), z(), z(), z(), np.zeros(T, bool), np.zeros(T), np.zeros(T), np.zeros(T, int))
 
-    def truncated(self, T: int) -> TrialLog:
-        return TrialLog(
-            self.t[:T],
-            *(getattr(self, f)[:T] for f in _FIELDS),
-            self.active[:T],
-            self.closeness[:T],
-            self.stiffness[:T],
-            self.fault[:T],
-            dict(self.meta),
-        )
-
 
 @dataclass
 class TrialResult:
