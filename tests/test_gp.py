@@ -215,3 +215,73 @@ def test_bad_data_and_queries():
         gp.add(np.zeros(3), np.zeros(1))
     with pytest.raises(ValueError, match="unknown bound"):
         gp.optimize(bounds={"length": (1, 2)})
+
+
+# ---------------------------------------------------------------- hyperparameters are never stale (issue 9)
+@pytest.mark.parametrize("name, value", [("l", 0.004), ("sf", 2.0), ("sn2", 0.1)])
+def test_setting_a_hyperparameter_refactorises(name, value):
+    X, Y = data(21, M=30)
+    gp = GaussianProcess().fit(X, Y)
+    version = gp.version
+    setattr(gp, name, value)
+    assert gp.version > version, "caches keyed on version must see the change"
+    ref = GaussianProcess(**{name: value}).fit(X, Y)
+    Xq = np.random.default_rng(3).uniform(0, 0.3, (20, 2))
+    for a, b in zip(gp.predict(Xq), ref.predict(Xq), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=TOL)
+    np.testing.assert_allclose(gp.predict(Xq[0])[0], ref.predict(Xq[0])[0], rtol=0, atol=TOL)
+    np.testing.assert_allclose(gp.weight_vector(Xq[0]), ref.weights(Xq[0]), rtol=0, atol=TOL)
+
+
+def test_a_model_sees_a_changed_hyperparameter(learned):
+    import copy
+
+    model = copy.deepcopy(learned.model)
+    x = model.X[5] + 0.005
+    before = model(x).copy()
+    model.gp.l = 4 * model.gp.l
+    ref = type(model)(model.base, GaussianProcess(sf=model.gp.sf, l=model.gp.l, sn2=model.gp.sn2))
+    ref.gp.fit(model.X, model.targets)
+    np.testing.assert_allclose(model(x), ref(x), rtol=0, atol=TOL)
+    assert np.abs(model(x) - before).max() > 1e-4
+
+
+def test_pickle_round_trip_predicts_the_same():
+    import pickle
+
+    X, Y = data(5, M=25)
+    gp = GaussianProcess(l=0.003).fit(X, Y)
+    back = pickle.loads(pickle.dumps(gp))
+    Xq = np.random.default_rng(4).uniform(0, 0.3, (10, 2))
+    np.testing.assert_allclose(back.predict(Xq)[0], gp.predict(Xq)[0], rtol=0, atol=TOL)
+    assert len(pickle.dumps(gp)) < 4 * X.nbytes + 4 * Y.nbytes + 2000, "the factor is not pickled"
+
+
+# ---------------------------------------------------------------- remove by index (issue 9, 14)
+@pytest.mark.parametrize("idx", [-1, -2, [-1, 0], [-3, -1]])
+def test_remove_with_negative_indices_equals_refit(idx):
+    X, Y = data(8, M=12)
+    inc = GaussianProcess().fit(X, Y).remove(idx)
+    keep = np.setdiff1d(np.arange(12), np.arange(12)[idx])
+    ref = GaussianProcess().fit(X[keep], Y[keep])
+    np.testing.assert_array_equal(inc.X, X[keep])
+    Xq = np.random.default_rng(2).uniform(0, 0.3, (10, 2))
+    np.testing.assert_allclose(inc.predict(Xq)[0], ref.predict(Xq)[0], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("bad", [1.5, [0, 2.5], np.array([1.0])])
+def test_remove_refuses_non_integer_indices(bad):
+    X, Y = data(9, M=6)
+    gp = GaussianProcess().fit(X, Y)
+    with pytest.raises(TypeError, match="integers"):
+        gp.remove(bad)
+    assert gp.n_points == 6
+
+
+def test_remove_out_of_range():
+    X, Y = data(9, M=6)
+    gp = GaussianProcess().fit(X, Y)
+    with pytest.raises(IndexError, match="out of range"):
+        gp.remove(-7)
+    with pytest.raises(IndexError, match="out of range"):
+        gp.remove(6)

@@ -238,3 +238,16 @@ def test_unit_encoding_reproduces_a_single_point_exactly():
     model.gp.fit(*model.training_targets(x, v))
     np.testing.assert_allclose(model(x[0]), v[0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(model(x), v, rtol=0, atol=1e-9)
+
+
+# ---------------------------------------------------------------- the speed cap holds everywhere (issue 9)
+def test_speed_cap_applies_where_the_modulation_is_inactive(learned):
+    cap = 0.05
+    model = ModulatedDS.fit(learned.demos, LinearDS(task.ATTRACTOR), max_speed=cap)
+    far = np.array([[1.2, -0.6], [-0.8, 0.9], [2.0, 2.0]])  # far from the data: f_o alone is 0.165-0.9 m/s
+    assert (np.linalg.norm(model.base(far), axis=1) > cap).all()
+    np.testing.assert_allclose(np.linalg.norm(model(far), axis=1), cap, rtol=1e-12)
+    for x in far:
+        assert abs(np.linalg.norm(model(x)) - cap) < 1e-12
+    on_data = model(model.X)
+    assert np.linalg.norm(on_data, axis=1).max() <= cap + 1e-12

@@ -74,9 +74,9 @@ class GaussianProcess:
     """
 
     def __init__(self, sf: float = defaults.GP_SF, l: float = defaults.GP_L, sn2: float = defaults.GP_SN2):
-        self.sf = _check_positive("sf", sf)
-        self.l = _check_positive("l", l)
-        self.sn2 = _check_positive("sn2", sn2)
+        self._sf = _check_positive("sf", sf)
+        self._l = _check_positive("l", l)
+        self._sn2 = _check_positive("sn2", sn2)
         self._X: np.ndarray | None = None
         self._Y: np.ndarray | None = None
         self._L: np.ndarray | None = None  # a Fortran-contiguous view into one of _buffers
@@ -90,6 +90,64 @@ class GaussianProcess:
         self._bias: np.ndarray | None = None  # log(sf) - |X_i - c|^2/(2l), for the one-point kernel
         self._center: np.ndarray | None = None
         self._Xc: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ hyperparameters
+    @property
+    def sf(self) -> float:
+        """Signal variance ``sf``; setting it refactorises a fitted process (and bumps :attr:`version`)."""
+        return self._sf
+
+    @sf.setter
+    def sf(self, value: float) -> None:
+        self.set_params(sf=value)
+
+    @property
+    def l(self) -> float:
+        """Squared length ``l`` [input units^2]; setting it refactorises a fitted process."""
+        return self._l
+
+    @l.setter
+    def l(self, value: float) -> None:
+        self.set_params(l=value)
+
+    @property
+    def sn2(self) -> float:
+        """Noise variance ``sn2``; setting it refactorises a fitted process."""
+        return self._sn2
+
+    @sn2.setter
+    def sn2(self, value: float) -> None:
+        self.set_params(sn2=value)
+
+    def set_params(self, *, sf: float | None = None, l: float | None = None, sn2: float | None = None) -> GaussianProcess:
+        """Change hyperparameters; a fitted process is refactorised at once (``O(M^3)``).
+
+        The cached factor, mean weights and kernel terms are never stale: the predictions
+        after ``set_params`` equal those of a new process fitted with the new values.
+        """
+        new = (
+            self._sf if sf is None else _check_positive("sf", sf),
+            self._l if l is None else _check_positive("l", l),
+            self._sn2 if sn2 is None else _check_positive("sn2", sn2),
+        )
+        if new == (self._sf, self._l, self._sn2):
+            return self
+        self._sf, self._l, self._sn2 = new
+        if self._X is not None:
+            self._factorise()
+        else:
+            self.version += 1
+        return self
+
+    def __getstate__(self) -> dict:
+        """Pickle the data and hyperparameters only; the factor is rebuilt on load (compact for worker processes)."""
+        return {"sf": self._sf, "l": self._l, "sn2": self._sn2, "X": self._X, "Y": self._Y, "y1d": self._y_was_1d}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["sf"], state["l"], state["sn2"])
+        if state["X"] is not None:
+            self._X, self._Y, self._y_was_1d = state["X"], state["Y"], state["y1d"]
+            self._factorise()
 
     # ------------------------------------------------------------------ properties
     @property
@@ -113,6 +171,14 @@ class GaussianProcess:
     def Y(self) -> np.ndarray:
         self._require_fitted()
         view = (self._Y[:, 0] if self._y_was_1d else self._Y).view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Training outputs as an ``(M, p)`` array, whatever shape they were given in (read-only view)."""
+        self._require_fitted()
+        view = self._Y.view()
         view.flags.writeable = False
         return view
 
@@ -142,10 +208,11 @@ class GaussianProcess:
         d2 *= self.sf
         return d2
 
-    def _k_one(self, x: np.ndarray) -> np.ndarray:
-        """Kernel vector against the training inputs for one point, shape (M,).
+    def kernel_vector(self, x: np.ndarray) -> np.ndarray:
+        """Kernel vector ``k(x) = [k(x, X_i)]`` for one point, shape (M,): a fast path without checks.
 
-        Uses ``|X_i - x|^2 = |X_i|^2 - 2 X_i.x + |x|^2`` with the first term cached;
+        ``x`` must be a float array of shape ``(n,)`` and the process fitted; for
+        validated or batch input use :meth:`kernel`. Uses ``|X_i - x|^2 = |X_i|^2 - 2 X_i.x + |x|^2`` with the first term cached;
         tested against :meth:`kernel` (relative error ~1e-12 for data of the task's scale).
         """
         xc = x - self._center
@@ -287,7 +354,7 @@ class GaussianProcess:
             )
         M, k = self.n_points, X.shape[0]
         if k == 1:  # the common case of incremental learning: no LAPACK call for a 1 x 1 block
-            k12 = self._k_one(X[0])
+            k12 = self.kernel_vector(X[0])
             v = dtrsv(self._L, k12, lower=1)
             s = self.sf + self.sn2 - float(v @ v)
             V, L22 = v[:, None], np.array([[math.sqrt(max(s, self.sn2 * 1e-12))]])
@@ -328,7 +395,14 @@ class GaussianProcess:
         """
         self._require_fitted()
         M = self.n_points
-        idx = np.unique(np.atleast_1d(np.asarray(indices, dtype=int)))
+        raw = np.atleast_1d(np.asarray(indices))
+        if raw.size and not (np.issubdtype(raw.dtype, np.integer) or raw.dtype == bool):
+            raise TypeError(f"GaussianProcess.remove: indices must be integers, got {raw.dtype} values {raw.tolist()[:5]}")
+        if raw.dtype == bool:
+            if raw.shape != (M,):
+                raise IndexError(f"GaussianProcess.remove: a boolean mask must have {M} entries, got {raw.shape}")
+            raw = np.flatnonzero(raw)
+        idx = np.unique(raw.astype(np.int64))
         if idx.size == 0:
             return self
         if idx.min() < -M or idx.max() >= M:
@@ -383,7 +457,7 @@ class GaussianProcess:
         """
         Xq, single = self._check_query(X)
         if single:
-            k = self._k_one(Xq[0])
+            k = self.kernel_vector(Xq[0])
             if not return_var:
                 mean = k @ self.alpha
                 return mean[0] if self._y_was_1d else mean
@@ -411,7 +485,7 @@ class GaussianProcess:
         """Predictive variance only, ``sf - k^T (K + sn2 I)^-1 k``; float or shape (k,)."""
         Xq, single = self._check_query(X)
         if single:
-            v = dtrsv(self._L, self._k_one(Xq[0]), lower=1)
+            v = dtrsv(self._L, self.kernel_vector(Xq[0]), lower=1)
             return min(max(self.sf - float(v @ v), 0.0), self.sf)
         return self.predict(Xq)[1]
 
@@ -441,9 +515,17 @@ class GaussianProcess:
             self._precision = sla.cho_solve((self._L, True), np.eye(self.n_points), check_finite=False)
         return self._precision
 
+    def weight_vector(self, x: np.ndarray) -> np.ndarray:
+        """GP weights ``w = (K + sn2 I)^-1 k(x)`` for one point, shape (M,): a fast path without checks.
+
+        Two triangular solves with the cached factor (``O(M^2)``); ``x`` as in
+        :meth:`kernel_vector`. :meth:`weights` is the validated, batch-capable version.
+        """
+        return self._weights_one(x)[0]
+
     def _weights_one(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weights and the kernel vector for one validated point; no checks."""
-        k = self._k_one(x)
+        k = self.kernel_vector(x)
         v = dtrsv(self._L, k, lower=1)
         return dtrsv(self._L, v, lower=1, trans=1), k
 
@@ -538,7 +620,7 @@ class GaussianProcess:
             res = sopt.minimize(objective, theta0, jac=True, method="L-BFGS-B", bounds=log_bounds)
             if best is None or res.fun < best.fun:
                 best = res
-        self.sf, self.l, self.sn2 = (float(v) for v in np.exp(best.x))
+        self._sf, self._l, self._sn2 = (float(v) for v in np.exp(best.x))
         self._factorise()
         return self
 

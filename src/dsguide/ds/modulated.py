@@ -48,7 +48,8 @@ class ModulatedDS:
     Prediction (SPEC 3): GP weights ``w = (K + sn2 I)^-1 k(x)`` are truncated
     (:func:`truncate_weights`), so that far from the data the modulation is *exactly*
     the identity; ``1 + kappa`` is clamped to ``[speed_scale_min, speed_scale_max]``
-    (never zero: no spurious attractor); the output speed is capped at ``max_speed``.
+    (never zero: no spurious attractor); the output speed is capped at ``max_speed``
+    everywhere, also where the modulation is inactive (there ``f_r = f_o`` capped).
 
     Parameters
     ----------
@@ -123,6 +124,10 @@ class ModulatedDS:
         self.weight_ramp = float(weight_ramp)
         self.min_speed = float(min_speed)
         self._base_one = point_function(base)
+        # the base's own cap already bounds f_o where the modulation is inactive: re-capping
+        # at the same value could change the last bit, so only a tighter cap is applied there
+        base_cap = getattr(base, "max_speed", None)
+        self._cap_base = not (base_cap is not None and float(base_cap) <= self.max_speed)
         self._refresh()
 
     def _refresh(self) -> None:
@@ -136,6 +141,7 @@ class ModulatedDS:
         self._version = self.gp.version
         self._precision = None
         self._linear_r2 = 0.0
+        self._outputs = self.gp.outputs if self.gp.n_points else None
 
     def _prepare(self) -> None:
         """Build the O(M^3) caches: precision matrix and the exact-linear radius."""
@@ -279,6 +285,15 @@ class ModulatedDS:
             return self._one(X[0])
         return self._batch(X)
 
+    def _base_capped(self, f: np.ndarray) -> np.ndarray:
+        return self._capped(f) if self._cap_base else f
+
+    def _capped(self, v: np.ndarray) -> np.ndarray:
+        speed = math.sqrt(v @ v)
+        if speed > self.max_speed:
+            v *= self.max_speed / speed
+        return v
+
     def _one(self, x: np.ndarray) -> np.ndarray:
         """One validated point, no checks."""
         f = self._base_one(x)
@@ -286,16 +301,16 @@ class ModulatedDS:
         if gp.version != self._version:
             self._refresh()
         if gp.n_points == 0:
-            return f
+            return self._capped(f)
         e = x - self.attractor
         if e @ e < self._linear_r2:
-            return f  # inside the proven linear region around the attractor
+            return self._base_capped(f)  # inside the proven linear region around the attractor
         P = self._precision
-        w = P @ gp._k_one(x) if P is not None else gp._weights_one(x)[0]
+        w = P @ gp.kernel_vector(x) if P is not None else gp.weight_vector(x)
         if np.abs(w).max() < self.weight_cut:
-            return f  # exactly the base DS: locality
+            return self._base_capped(f)  # exactly the base DS (locality), with this model's speed cap
         w = truncate_weights(w, self.weight_cut, self.weight_ramp)
-        params = w @ gp._Y
+        params = w @ self._outputs
         scale = min(max(1.0 + params[-1], self.speed_scale_min), self.speed_scale_max)
         if self.dim == 2:
             phi = math.atan2(params[1], 1.0 + params[0]) if self._unit else params[0]
@@ -304,26 +319,22 @@ class ModulatedDS:
         else:
             v = rotate(f[None, :], params[None, :3])[0]
         v *= scale
-        speed = math.sqrt(v @ v)
-        if speed > self.max_speed:
-            v *= self.max_speed / speed
-        return v
+        return self._capped(v)
 
     def _batch(self, X: np.ndarray) -> np.ndarray:
-        F = np.asarray(self.base(X), dtype=float).reshape(X.shape)
-        if self.gp.n_points == 0:
-            return F
-        params, active = self._modulation(X)
-        if not active.any():
-            return F
-        out = F.copy()
-        P = params[active]
-        scale = np.clip(1.0 + P[:, -1], self.speed_scale_min, self.speed_scale_max)
-        V = rotate(F[active], self._rotation(P[:, :-1])) * scale[:, None]
-        speed = np.linalg.norm(V, axis=1)
+        out = np.array(self.base(X), dtype=float).reshape(X.shape)
+        active = np.zeros(X.shape[0], dtype=bool)
+        if self.gp.n_points:
+            params, active = self._modulation(X)
+            if active.any():
+                P = params[active]
+                scale = np.clip(1.0 + P[:, -1], self.speed_scale_min, self.speed_scale_max)
+                out[active] = rotate(out[active], self._rotation(P[:, :-1])) * scale[:, None]
+        speed = np.linalg.norm(out, axis=1)
         over = speed > self.max_speed
-        V[over] *= (self.max_speed / speed[over])[:, None]
-        out[active] = V
+        if not self._cap_base:
+            over &= active
+        out[over] *= (self.max_speed / speed[over])[:, None]
         return out
 
     def _rotation(self, P: np.ndarray) -> np.ndarray:
@@ -335,7 +346,7 @@ class ModulatedDS:
         active = (np.abs(W) >= self.weight_cut).any(axis=1)
         params = np.zeros((X.shape[0], self._n_rot + 1))
         if active.any():
-            params[active] = truncate_weights(W[active], self.weight_cut, self.weight_ramp) @ self.gp._Y
+            params[active] = truncate_weights(W[active], self.weight_cut, self.weight_ramp) @ self.gp.outputs
         return params, active
 
     def modulation(self, x) -> tuple[np.ndarray, np.ndarray]:
@@ -369,7 +380,7 @@ class ModulatedDS:
         """
         gp = self.gp
         P = np.abs(gp.precision)
-        d = np.linalg.norm(gp._X - self.attractor, axis=1)
+        d = np.linalg.norm(gp.X - self.attractor, axis=1)
 
         def bound(r: float) -> float:
             gap = np.maximum(d - r, 0.0)
