@@ -23,15 +23,15 @@ import sys
 import numpy as np
 
 from _timing import fmt, machine_info, measure, save
-from dsguide import VSDS, FlowController, LinearDS, ModulatedDS, WorkspaceMapping, integrate, task
+from dsguide import VSDS, FlowController, LinearDS, ModulatedDS, Tunnel, WorkspaceMapping, integrate, task
 from dsguide.control import resample_by_arc_length
 from dsguide.data import default_demonstration
 
 
 def numpy_eq10(ctrl):
     """A plain numpy evaluation of eq. 10 with the controller's arrays (the peer)."""
-    C, W2, K, A = ctrl.centers, ctrl.widths**2, ctrl.stiffness, ctrl.attractors
-    d_along, d_perp = ctrl.damping
+    C, W2, K, A = ctrl.centers, ctrl.widths**2, ctrl.stiffness_matrices, ctrl.attractors
+    d_along, d_perp = ctrl.damping.along, ctrl.damping.perp
 
     def force(x, v):
         logk = -np.sum((x - C) ** 2, axis=1) / (2 * W2)
@@ -51,7 +51,7 @@ def vsds_with(n_attractors: int, dim: int) -> VSDS:
     start = np.zeros(dim)
     start[0] = 0.04 * n_attractors - 0.01
     spacing = float(np.linalg.norm(start - goal)) / n_attractors * 1.0001
-    ctrl = VSDS(LinearDS(goal), start, WorkspaceMapping(1 / 3, start, np.zeros(dim)), spacing=spacing, tunnel=False)
+    ctrl = VSDS(LinearDS(goal), WorkspaceMapping(1 / 3, start, np.zeros(dim)), spacing=spacing, tunnel=Tunnel(enabled=False))
     ctrl.reset(np.zeros(dim))
     assert ctrl.n_attractors == n_attractors
     return ctrl
@@ -152,7 +152,7 @@ def main(argv=None) -> int:
 
     record(
         "VSDS build",
-        measure(lambda: VSDS(model, task.DEFAULT_START, mapping), repeat=max(3, rep // 2)),
+        measure(lambda: VSDS(model, mapping), repeat=max(3, rep // 2)),
         measure(reference_build, repeat=3),
         "reference_recipe",
         M=model.n_points,

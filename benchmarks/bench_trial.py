@@ -19,11 +19,11 @@ import time
 import numpy as np
 
 from _timing import machine_info, save
-from dsguide import VSDS, FlowController, FreeMode, ImpedanceController, WorkspaceMapping
+from dsguide import VSDS, FlowController, FreeMode, ImpedanceController, Tunnel, WorkspaceMapping
+from dsguide.learning import learn
+from dsguide.scene import default_scene
 from dsguide.teleop.operators import Novice
-from dsguide.teleop.scene import default_scene
 from dsguide.teleop.trial import run_trial
-from dsguide.workflow import learn
 
 
 def main(argv=None) -> int:
@@ -36,9 +36,9 @@ def main(argv=None) -> int:
     start = scene.starts["default"]
     mapping = WorkspaceMapping(scene.beta, start, np.zeros(2))
     makers = {
-        "VSDS": lambda: VSDS(model, start, mapping, tunnel=False),
+        "VSDS": lambda: VSDS(model, mapping, tunnel=Tunnel(enabled=False)),
         "flow": lambda: FlowController(model, mapping),
-        "impedance": lambda: ImpedanceController(model, start, mapping),
+        "impedance": lambda: ImpedanceController(model, mapping),
         "free": lambda: FreeMode(2),
     }
     results = {"machine": machine_info(), "rate_hz": scene.device["rate"], "controllers": {}}

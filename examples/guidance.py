@@ -15,8 +15,8 @@ import numpy as np
 
 import dsguide
 from dsguide import plot, task
+from dsguide.learning import learn
 from dsguide.teleop import MasterDevice
-from dsguide.workflow import learn
 
 model = learn().model  # the LMDS of the built-in demonstration
 beta = 1 / 3
@@ -24,7 +24,7 @@ beta = 1 / 3
 center_r = np.array([0.5 * (task.DEFAULT_START[0] + task.ATTRACTOR[0]), 0.25])
 x_m0 = beta * (task.DEFAULT_START - center_r)
 mapping = dsguide.WorkspaceMapping(beta=beta, x_r0=task.DEFAULT_START, x_m0=x_m0)
-vsds = dsguide.VSDS(model, task.DEFAULT_START, mapping)
+vsds = dsguide.VSDS(model, mapping)
 vsds.reset(x_m0)
 k_lo, k_hi = vsds.k_perp.min(), vsds.k_perp.max()
 print(f"{vsds.n_attractors} attractors; k_perp {k_lo:.0f}..{k_hi:.0f} N/m; tunnel threshold {vsds.threshold:.2f}")
@@ -47,7 +47,7 @@ for _ in range(3000):  # the operator pushes 15 N down, off the path (more than 
 
 plot.save_figure(plot.plot_vsds_streamlines(vsds, task.WORKSPACE, boxes=task.BOXES), "vsds_streamlines.png")  # Fig. 2 right
 plot.save_figure(plot.plot_stiffness_profile(vsds.profile), "stiffness_profile.png")  # Fig. 3 left
-others = [dsguide.VSDS(model, np.array(s), mapping) for s in ((0.0, 0.45), (0.15, 0.25))]
+others = [dsguide.VSDS(model, mapping.anchored(x_r0=np.array(s))) for s in ((0.0, 0.45), (0.15, 0.25))]
 ax = plot.plot_stiffness_ellipses(
     [vsds, *others], task.WORKSPACE, boxes=task.BOXES, labels=["demonstration", "(0, 0.45)", "(0.15, 0.25)"]
 )

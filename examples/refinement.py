@@ -6,19 +6,16 @@ VSDS tunnel and demonstrates a path over the wall; Algorithm 1 updates the model
 regenerated guidance now leads a novice safely to the goal.
 """
 
-import numpy as np
-
 import dsguide
-from dsguide.learning import incremental_update
+from dsguide.learning import incremental_update, learn
+from dsguide.scene import default_scene
 from dsguide.teleop.operators import Escaper, Novice
-from dsguide.teleop.scene import default_scene
 from dsguide.teleop.trial import run_trial
-from dsguide.workflow import learn
 
 scene = default_scene()
 model = learn().model
 start = scene.starts["far"]
-vsds = dsguide.VSDS(model, start, dsguide.WorkspaceMapping(scene.beta, start, np.zeros(2)))
+vsds = dsguide.VSDS(model, scene.mapping(start))
 print(
     f"before: reference collides = {scene.path_collides(vsds.curve_remote)}, mean k_perp = {vsds.k_perp.mean():.0f} N/m, "
     f"tunnel threshold = {vsds.threshold:.2f}"

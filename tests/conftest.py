@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dsguide import Demonstration, LinearDS, ModulatedDS, task
-from dsguide.workflow import learn
+from dsguide.learning import learn
 
 ATTRACTOR_3D = np.array([0.0, 0.40, 0.10])
 BUMP_3D = 0.06

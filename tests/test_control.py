@@ -21,10 +21,10 @@ from dsguide import (
     WorkspaceMapping,
     integrate,
     task,
-    workflow,
 )
-from dsguide.control import FAULT_INPUT, resample_by_arc_length, tunnel_threshold
+from dsguide.control import FAULT_INPUT, StartActivation, TerminalBlend, Tunnel, resample_by_arc_length
 from dsguide.teleop import MasterDevice
+from dsguide.teleop import release as release_master
 
 BETA = 1.0 / 3.0
 X_M0 = np.zeros(2)
@@ -38,14 +38,14 @@ def mapping():
 
 @pytest.fixture(scope="module")
 def vsds(learned, mapping):
-    ctrl = VSDS(learned.model, task.DEFAULT_START, mapping)
+    ctrl = VSDS(learned.model, mapping)
     ctrl.reset(X_M0)
     return ctrl
 
 
 def release(ctrl, x0, seconds, *, friction=0.5, rate=1000.0, dim=2):
     """Simulate the master with no human force; returns positions and the injected energy over time."""
-    return workflow.release(ctrl, x0, seconds, device=MasterDevice(dim, friction=friction, rate=rate, workspace=[1.0] * dim))
+    return release_master(ctrl, x0, seconds, device=MasterDevice(dim, friction=friction, rate=rate, workspace=[1.0] * dim))
 
 
 # ---------------------------------------------------------------- mapping and arrays
@@ -72,9 +72,9 @@ def test_vsds_arrays_are_the_mapped_resampled_path(vsds, mapping, learned):
     np.testing.assert_allclose(vsds.widths, BETA * seg, rtol=1e-12)
     # stiffness: k_along along the chord, k_perp across, not rescaled by the mapping
     d = np.diff(path, axis=0) / seg[:, None]
-    along = np.einsum("ij,ijk,ik->i", d, vsds.stiffness, d)
+    along = np.einsum("ij,ijk,ik->i", d, vsds.stiffness_matrices, d)
     perp_dir = np.column_stack([-d[:, 1], d[:, 0]])
-    across = np.einsum("ij,ijk,ik->i", perp_dir, vsds.stiffness, perp_dir)
+    across = np.einsum("ij,ijk,ik->i", perp_dir, vsds.stiffness_matrices, perp_dir)
     np.testing.assert_allclose(along, 250.0, rtol=1e-12)
     np.testing.assert_allclose(across, vsds.k_perp, rtol=1e-12)
     np.testing.assert_allclose(vsds.variances, learned.model.variance(path[1:]), atol=1e-12)
@@ -84,7 +84,7 @@ def test_vsds_arrays_are_the_mapped_resampled_path(vsds, mapping, learned):
 def test_path_step_matches_the_reference_integration(learned):
     model = learned.model
     for x0 in (task.DEFAULT_START, np.array([0.0, 0.45]), task.FAR_START):
-        ctrl = VSDS(model, x0)
+        ctrl = VSDS(model, WorkspaceMapping.identity(x0))
         reference = resample_by_arc_length(integrate(model, x0, method="euler", dt=0.002), 0.04)
         fine = resample_by_arc_length(integrate(model, x0, method="rk4", dt=0.001), 0.04)
         assert ctrl.path_remote.shape == fine.shape
@@ -98,7 +98,7 @@ def eq10_by_hand(ctrl, x, v):
     N = ctrl.n_attractors
     omega = np.array([math.exp(-np.sum((x - ctrl.centers[i]) ** 2) / (2 * ctrl.widths[i] ** 2)) for i in range(N)])
     w = omega / omega.sum()
-    spring = sum(w[i] * ctrl.stiffness[i] @ (ctrl.attractors[i] - x) for i in range(N))
+    spring = sum(w[i] * ctrl.stiffness_matrices[i] @ (ctrl.attractors[i] - x) for i in range(N))
     L = BETA * np.sum(np.linalg.norm(np.diff(ctrl.path_remote, axis=0), axis=1))
     dist, d_a, b = np.linalg.norm(x - ctrl.start), 0.1 * L, 0.6
     alpha = 1.0 if dist >= d_a else b + math.sin(math.asin(1 - b) * dist / d_a)
@@ -110,7 +110,7 @@ def eq10_by_hand(ctrl, x, v):
 
 
 def test_force_equals_an_independent_computation_of_eq_10(learned, mapping):
-    ctrl = VSDS(learned.model, task.DEFAULT_START, mapping, terminal_blend=False, tunnel=False)
+    ctrl = VSDS(learned.model, mapping, terminal=TerminalBlend(enabled=False), tunnel=Tunnel(enabled=False))
     ctrl.reset(X_M0)
     rng = np.random.default_rng(4)
     for i in rng.choice(ctrl.n_attractors - 1, 8, replace=False):
@@ -119,13 +119,19 @@ def test_force_equals_an_independent_computation_of_eq_10(learned, mapping):
         expected = eq10_by_hand(ctrl, x, v)
         if np.linalg.norm(expected) < ctrl.max_force and np.linalg.norm(ctrl.spring_force(x)) > 0.1:
             np.testing.assert_allclose(ctrl.tick(0.0, x, v).force, expected, rtol=1e-10, atol=1e-10)
-            np.testing.assert_allclose(ctrl.spring_force(x), ctrl._spring, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(ctrl.spring_force(x), ctrl.spring_term, rtol=1e-10, atol=1e-12)
 
 
 def test_start_activation_reference_values(learned, mapping):
-    ctrl = VSDS(learned.model, task.DEFAULT_START, mapping, terminal_blend=False, tunnel=False)
+    ctrl = VSDS(learned.model, mapping, terminal=TerminalBlend(enabled=False), tunnel=Tunnel(enabled=False))
     ctrl.reset(X_M0)
-    full = VSDS(learned.model, task.DEFAULT_START, mapping, terminal_blend=False, tunnel=False, start_floor=1.0)
+    full = VSDS(
+        learned.model,
+        mapping,
+        terminal=TerminalBlend(enabled=False),
+        tunnel=Tunnel(enabled=False),
+        activation=StartActivation(floor=1.0),
+    )
     full.reset(X_M0)
     x = ctrl.start.copy()  # at the start: alpha = b = 0.6
     np.testing.assert_allclose(ctrl.spring_force(x), 0.6 * full.spring_force(x), rtol=1e-12)
@@ -151,7 +157,7 @@ def test_small_perpendicular_displacement_gives_k_perp_restoring_force(vsds):
 def test_restoring_force_grows_with_lower_variance(learned, mapping):
     responses = []
     for s2 in (0.05, 0.4, 0.8):
-        ctrl = VSDS(learned.model, task.DEFAULT_START, mapping, variance=lambda X, s2=s2: np.full(len(X), s2))
+        ctrl = VSDS(learned.model, mapping, variance=lambda X, s2=s2: np.full(len(X), s2))
         ctrl.reset(X_M0)
         responses.append(-perpendicular_response(ctrl, ctrl.n_attractors // 2, 1e-4)[0])
     assert responses[0] > responses[1] > responses[2] > 0
@@ -175,7 +181,7 @@ def vsds_reset(ctrl):
 def test_released_master_converges_to_the_goal_3d(learned_3d):
     model, demo = learned_3d
     start = demo.positions[0]
-    ctrl = VSDS(model, start, WorkspaceMapping(BETA, start, np.zeros(3)))
+    ctrl = VSDS(model, WorkspaceMapping(BETA, start, np.zeros(3)))
     ctrl.reset(np.zeros(3))
     rng = np.random.default_rng(9)
     for _ in range(2):
@@ -191,7 +197,7 @@ def vsds_reset3(ctrl):
 
 def test_plain_eq_10_rests_before_the_goal(learned, mapping):
     # documents why the terminal blend exists: without it the rest point is ~half a spacing short
-    ctrl = VSDS(learned.model, task.DEFAULT_START, mapping, terminal_blend=False)
+    ctrl = VSDS(learned.model, mapping, terminal=TerminalBlend(enabled=False))
     ctrl.reset(X_M0)
     xs, _ = release(ctrl, ctrl.attractors[-3].copy(), 20.0)
     short = np.linalg.norm(xs[-1] - ctrl.goal) / BETA
@@ -220,16 +226,16 @@ def test_variance_stiffness_reference_values_and_continuity():
 
 def test_tunnel_threshold_range_and_direction():
     s2 = np.linspace(-1, 2, 3001)
-    th = np.array([tunnel_threshold(s) for s in s2])
+    th = np.array([Tunnel().threshold(s) for s in s2])
     assert th.min() == pytest.approx(0.3) and th.max() == pytest.approx(0.7)
     assert np.all(np.diff(th) >= -1e-15)
-    assert tunnel_threshold(0.5) == pytest.approx(0.5, abs=1e-12)
+    assert Tunnel().threshold(0.5) == pytest.approx(0.5, abs=1e-12)
 
 
 def test_higher_variance_gives_a_narrower_tunnel(learned, mapping):
     areas = []
     for s2 in (0.0, 0.9):
-        ctrl = VSDS(learned.model, task.DEFAULT_START, mapping, variance=lambda X, s2=s2: np.full(len(X), s2))
+        ctrl = VSDS(learned.model, mapping, variance=lambda X, s2=s2: np.full(len(X), s2))
         ctrl.reset(X_M0)
         lo, hi = ctrl.attractors.min(0) - 0.03, ctrl.attractors.max(0) + 0.03
         g = np.stack(np.meshgrid(*[np.linspace(lo[j], hi[j], 120) for j in range(2)]), -1).reshape(-1, 2)
@@ -239,7 +245,7 @@ def test_higher_variance_gives_a_narrower_tunnel(learned, mapping):
 
 
 def test_leaving_the_tunnel_latches_guidance_off_until_reset(learned, mapping):
-    ctrl = VSDS(learned.model, task.DEFAULT_START, mapping)
+    ctrl = VSDS(learned.model, mapping)
     ctrl.reset(X_M0)
     inside, outside = ctrl.attractors[5], ctrl.attractors[5] + np.array([0.0, 0.05])
     v = np.zeros(2)
@@ -250,7 +256,7 @@ def test_leaving_the_tunnel_latches_guidance_off_until_reset(learned, mapping):
     assert not cmd.active and np.all(cmd.force == 0.0)  # latched
     ctrl.reset(X_M0)
     assert ctrl.tick(0.0, inside, v).active
-    free = VSDS(learned.model, task.DEFAULT_START, mapping, tunnel=False)
+    free = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
     free.reset(X_M0)
     cmd = free.tick(0.0, outside, v)
     assert cmd.active and np.linalg.norm(cmd.force) > 0
@@ -260,7 +266,7 @@ def test_regenerate_follows_a_new_start_and_a_changed_model(learned, mapping):
     from dsguide import ModulatedDS
 
     model = ModulatedDS.fit(learned.demos, LinearDS(task.ATTRACTOR))
-    ctrl = VSDS(model, task.DEFAULT_START, mapping)
+    ctrl = VSDS(model, mapping)
     before = ctrl.path_remote.copy()
     ctrl.regenerate(task.FAR_START)
     np.testing.assert_array_equal(ctrl.path_remote[0], task.FAR_START)
@@ -282,7 +288,7 @@ def test_flow_controller_tracks_velocity_and_does_not_pull_back(learned, mapping
     vd = BETA * learned.model(mapping.to_remote(x))
     cmd = flow.tick(0.0, x, vd)
     np.testing.assert_allclose(cmd.force, 0.0, atol=1e-12)
-    np.testing.assert_allclose(flow.desired, vd, atol=1e-15)
+    np.testing.assert_allclose(flow.desired_velocity, vd, atol=1e-15)
     # VSDS at the same state pulls back toward the path; the flow controller did not
     spring = vsds_reset(vsds).tick(0.0, x, vd).force
     assert float(spring @ np.array([-t[1], t[0]])) < -1.0
@@ -292,7 +298,7 @@ def test_flow_controller_tracks_velocity_and_does_not_pull_back(learned, mapping
 
 
 def test_impedance_force_depends_on_time(learned, mapping):
-    imp = ImpedanceController(learned.model, task.DEFAULT_START, mapping)
+    imp = ImpedanceController(learned.model, mapping)
     imp.reset(X_M0, t0=0.0)
     x, v = imp.reference[0].copy(), np.zeros(2)
     f0 = imp.tick(0.0, x, v).force.copy()
@@ -300,7 +306,7 @@ def test_impedance_force_depends_on_time(learned, mapping):
     assert np.linalg.norm(f0) < 1e-9
     assert np.linalg.norm(f1) > 1.0
     # the reference is the open-loop integration at the control rate, held at its end
-    np.testing.assert_allclose(imp.desired(1e6), imp.reference[-1])
+    np.testing.assert_allclose(imp.desired_position(1e6), imp.reference[-1])
     assert np.linalg.norm(mapping.to_remote(imp.reference[-1]) - task.ATTRACTOR) < 1e-3
     # on the reference point at rest there is no spring force; the damping acts on the
     # master's absolute velocity (SPEC 10: - D_o xdot_m), not on the tracking error
@@ -321,13 +327,13 @@ def test_free_mode_is_zero():
 @pytest.fixture(scope="module")
 def all_controllers(learned, mapping):
     ctrls = {
-        "vsds": VSDS(learned.model, task.DEFAULT_START, mapping),
-        "vsds-no-tunnel": VSDS(learned.model, task.DEFAULT_START, mapping, tunnel=False, stiffness=ConstantStiffness()),
+        "vsds": VSDS(learned.model, mapping),
+        "vsds-no-tunnel": VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False), profile=ConstantStiffness()),
         "flow": FlowController(learned.model, mapping),
-        "impedance": ImpedanceController(learned.model, task.DEFAULT_START, mapping),
+        "impedance": ImpedanceController(learned.model, mapping),
         "free": FreeMode(2),
     }
-    ctrls["tank"] = EnergyTank(VSDS(learned.model, task.DEFAULT_START, mapping, tunnel=False))
+    ctrls["tank"] = EnergyTank(VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False)))
     return ctrls
 
 
@@ -364,9 +370,9 @@ def test_any_input_gives_a_finite_bounded_force_and_bad_input_a_fault(all_contro
 def test_energy_tank_bounds_the_injected_energy_where_plain_vsds_does_not(learned, mapping):
     x0 = np.array([0.002, 0.0])
     initial = 0.01
-    plain = vsds_reset(VSDS(learned.model, task.DEFAULT_START, mapping))
+    plain = vsds_reset(VSDS(learned.model, mapping))
     _, injected_plain = release(plain, x0, 12.0, friction=3.0)
-    tank = EnergyTank(VSDS(learned.model, task.DEFAULT_START, mapping), initial=initial, maximum=0.05, low=0.005)
+    tank = EnergyTank(VSDS(learned.model, mapping), initial=initial, maximum=0.05, low=0.005)
     tank.reset(X_M0)
     _, injected_tank = release(tank, x0, 12.0, friction=3.0)
     assert injected_plain.max() > 2 * initial  # a lossy device: plain VSDS keeps injecting
@@ -375,7 +381,7 @@ def test_energy_tank_bounds_the_injected_energy_where_plain_vsds_does_not(learne
 
 
 def test_energy_tank_with_a_full_tank_still_guides_to_the_goal(learned, mapping):
-    tank = EnergyTank(VSDS(learned.model, task.DEFAULT_START, mapping))
+    tank = EnergyTank(VSDS(learned.model, mapping))
     tank.reset(X_M0)
     xs, injected = release(tank, np.array([0.002, 0.0]), 25.0)
     assert np.linalg.norm(xs[-1] - tank.vsds.goal) / BETA < GOAL_TOLERANCE

@@ -241,8 +241,8 @@ def test_study_and_analyze_commands(tmp_path):
 
 def test_metrics_command_reads_trial_logs(tmp_path, learned):
     from dsguide import FreeMode
+    from dsguide.scene import default_scene
     from dsguide.teleop.operators import Novice
-    from dsguide.teleop.scene import default_scene
     from dsguide.teleop.trial import run_trial
 
     logs = tmp_path / "logs"

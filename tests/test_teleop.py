@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from dsguide import VSDS, Demonstration, FreeMode, LinearDS, ModulatedDS, WorkspaceMapping
+from dsguide import VSDS, Demonstration, FreeMode, LinearDS, ModulatedDS
 from dsguide.learning import incremental_update
+from dsguide.scene import Scene, SceneError, default_scene
 from dsguide.teleop.metrics import jerk_rms, trial_metrics
 from dsguide.teleop.operators import Expert, Novice
 from dsguide.teleop.planner import plan_path
 from dsguide.teleop.scenarios import normal_execution, refinement
-from dsguide.teleop.scene import Scene, SceneError, default_scene
 from dsguide.teleop.trial import TrialLog, run_trial
 
 
@@ -78,13 +78,11 @@ def test_planner_finds_a_clear_path(scene):
 # ---------------------------------------------------------------- trials and logs
 def test_trial_log_round_trips_through_csv(scene, learned, tmp_path):
     start = scene.starts["default"]
-    res = run_trial(
-        scene, VSDS(learned.model, start, WorkspaceMapping(scene.beta, start, np.zeros(2))), Novice(), seed=1, time_limit=3.0
-    )
+    res = run_trial(scene, VSDS(learned.model, scene.mapping(start)), Novice(), seed=1, time_limit=3.0)
     path = res.log.save(tmp_path / "trial.csv")
     back = TrialLog.load(path)
     assert back.meta == res.log.meta
-    for name in ("t", "xm", "vm", "xr", "vr", "uc", "uh", "active", "closeness", "stiffness", "fault"):
+    for name in ("t", "xm", "vm", "xr", "vr", "uc", "uh", "active", "closeness", "k_perp", "fault"):
         np.testing.assert_array_equal(getattr(back, name), getattr(res.log, name), err_msg=name)
     (tmp_path / "bad.csv").write_text("t,xm0\n0,1\n")
     with pytest.raises(ValueError, match="columns"):
@@ -112,9 +110,7 @@ def test_the_expert_demonstrates_the_waypoints_safely(scene):
 
 def test_the_simulation_runs_at_500_hz(scene, learned):
     start = scene.starts["default"]
-    res = run_trial(
-        scene, VSDS(learned.model, start, WorkspaceMapping(scene.beta, start, np.zeros(2))), Novice(), seed=0, rate=500.0
-    )
+    res = run_trial(scene, VSDS(learned.model, scene.mapping(start)), Novice(), seed=0, rate=500.0)
     assert res.success and res.log.meta["rate_hz"] == 500.0
 
 
@@ -201,7 +197,9 @@ def test_trial_metrics_by_hand():
     log.uc[:, 0] = -1.0  # the human pushes against the guidance
     log.meta = {"outcome": "goal"}
     m = trial_metrics(log)
-    assert m["success"] and m["time_s"] == pytest.approx(2.0)
+    # onset: the first sample farther than 2 mm from the start, 0.1 t > 0.002 -> t = 0.021 s (1 ms samples)
+    assert m["onset_s"] == pytest.approx(0.021, abs=1e-12)
+    assert m["success"] and m["time_s"] == pytest.approx(2.0 - 0.021, abs=1e-12)
     assert m["effort"] == pytest.approx(4.0 * 2.0, rel=1e-3)
     assert m["opposition"] == pytest.approx(2.0 * 2.0, rel=1e-3)
     log.meta = {"outcome": "collision"}

@@ -4,27 +4,33 @@ Motion generation: a linear DS locally reshaped by Gaussian-process regression (
 learned from demonstrations, in 2-D and 3-D. Haptic guidance: the VSDS controller with
 variance-based stiffness and a tunnel, the flow and open-loop impedance baselines, free
 mode and an energy tank. After Xue, Michel & Lee, "A shared control approach based on first-order dynamical systems and
-closed-loop variable stiffness control". See ``SPEC.md`` for the algorithms.
+closed-loop variable stiffness control". The algorithms, with the paper's equation numbers
+and every default, are described in ``docs/algorithms.md``.
 """
 
 from . import defaults
+from ._version import __version__
 from .control import (
     VSDS,
     Command,
     ConstantStiffness,
     Controller,
+    Damping,
     EnergyTank,
     FlowController,
     FreeMode,
     ImpedanceController,
+    StartActivation,
+    TerminalBlend,
+    Tunnel,
     VarianceStiffness,
     WorkspaceMapping,
 )
 from .demos import Demonstration, load_demonstrations
 from .ds import ConvergenceError, LinearDS, ModulatedDS, converges, integrate, velocity_grid
 from .gp import GaussianProcess
-
-__version__ = "0.1.0"
+from .learning import incremental_update, learn
+from .scene import Scene, default_scene
 
 __all__ = [
     "VSDS",
@@ -32,6 +38,7 @@ __all__ = [
     "ConstantStiffness",
     "Controller",
     "ConvergenceError",
+    "Damping",
     "Demonstration",
     "EnergyTank",
     "FlowController",
@@ -40,11 +47,19 @@ __all__ = [
     "ImpedanceController",
     "LinearDS",
     "ModulatedDS",
+    "Scene",
+    "StartActivation",
+    "TerminalBlend",
+    "Tunnel",
     "VarianceStiffness",
     "WorkspaceMapping",
+    "__version__",
     "converges",
+    "default_scene",
     "defaults",
+    "incremental_update",
     "integrate",
+    "learn",
     "load_demonstrations",
     "velocity_grid",
 ]

@@ -1,4 +1,10 @@
-"""A small progress reporter for the command line (stages with timings, and counted loops)."""
+"""Progress on the command line: numbered stages with their wall time, and counters inside long stages.
+
+Every stage that can take more than a couple of seconds reports: a stage prints its label
+when it starts and its duration when it ends; a counted loop inside it (the convergence
+grid, the study's trials, the LASA shapes) calls :meth:`Progress.update`, which redraws
+one line on a terminal and prints a line every 10 % into a log file.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +12,11 @@ import sys
 import time
 from contextlib import contextmanager
 
+__all__ = ["Progress"]
+
 
 class Progress:
-    """Print numbered stages with their wall time to a stream (stderr by default).
+    """Print numbered stages with their wall time, and counts within them, to a stream (stderr by default).
 
     Parameters
     ----------
@@ -26,21 +34,54 @@ class Progress:
         self.quiet = quiet
         self._i = 0
         self._t0 = time.perf_counter()
+        self._stage_t0 = self._t0
+        self._label = ""
+        self._last_decile = -1
+        self._counting = False
+
+    @property
+    def _out(self):
+        return self.stream or sys.stderr
 
     def _write(self, text: str) -> None:
         if not self.quiet:
-            out = self.stream or sys.stderr
-            out.write(text)
-            out.flush()
+            self._out.write(text)
+            self._out.flush()
+
+    @property
+    def _tty(self) -> bool:
+        isatty = getattr(self._out, "isatty", None)
+        return bool(isatty and isatty())
 
     @contextmanager
     def stage(self, label: str):
         """Context manager for one stage: prints the label, then its duration."""
         self._i += 1
-        self._write(f"[{self._i}/{self.total}] {label} ... ")
-        t = time.perf_counter()
-        yield
-        self._write(f"{time.perf_counter() - t:.2f} s\n")
+        self._label = f"[{self._i}/{self.total}] {label}"
+        self._last_decile, self._counting = -1, False
+        self._write(f"{self._label} ... ")
+        self._stage_t0 = time.perf_counter()
+        yield self
+        if self._counting:
+            self._write(f"\n{self._label}: done")
+        self._write(f" {time.perf_counter() - self._stage_t0:.2f} s\n")
+
+    def update(self, done: int, total: int, what: str = "") -> None:
+        """Report ``done`` of ``total`` items of the current stage (with the time left, estimated)."""
+        if self.quiet or total <= 0:
+            return
+        elapsed = time.perf_counter() - self._stage_t0
+        left = f", ~{elapsed * (total - done) / done:.0f} s left" if done else ""
+        text = f"{done}/{total}{' ' + what if what else ''} ({elapsed:.0f} s{left})"
+        if self._tty:
+            self._write(f"\r{self._label} ... {text}   ")
+            self._counting = True
+            return
+        decile = 10 * done // total
+        if decile > self._last_decile:
+            self._last_decile = decile
+            self._write(f"\n  {text}")
+            self._counting = True
 
     @property
     def elapsed(self) -> float:

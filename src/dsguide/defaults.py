@@ -54,11 +54,22 @@ INTEGRATION_TOL = 1e-5
 INTEGRATION_MAX_STEPS = 200_000
 """Step cap of an integration: a non-converging DS raises instead of hanging."""
 
+CONVERGENCE_DT = 0.02
+"""Step of the vectorised convergence check :func:`~dsguide.converges` [s] (RK4; coarser than a path)."""
+CONVERGENCE_TOL = 1e-3
+"""A start converges when its curve comes this close to the attractor [m]."""
+CONVERGENCE_MAX_STEPS = 20_000
+"""Steps of the convergence check (400 s of simulated time at the default step)."""
+
 # --- SPEC 9: incremental learning, Algorithm 1 ---------------------------------------
 KNOWLEDGE_RADIUS = 0.08
 """``r_th``: old GP points within this of a new point are removed [m]."""
 SPEED_ERROR_THRESHOLD = 0.02
-"""``Delta1``: a new point is added if the predicted speed is off by more than this (relative, 2 %)."""
+"""``Delta1`` of the reference implementation: a new point is added if the predicted speed is off by
+more than this share of the demonstrated speed (relative, 2 %; ``speed_test="relative"``)."""
+SPEED_DIFFERENCE_THRESHOLD = 0.02
+"""``Delta1`` of the paper's Algorithm 1 (``speed_test="difference"``): a new point is added if the
+demonstrated speed exceeds the predicted one by more than this [m/s]."""
 ANGLE_ERROR_THRESHOLD = 0.015 * 3.141592653589793
 """``Delta2``: a new point is added if the predicted direction is off by more than this [rad]."""
 
@@ -98,7 +109,8 @@ STIFFNESS_S2_LOW = 0.0
 STIFFNESS_S2_HIGH = 0.85
 """``sigma_u^2`` of eq. 12."""
 CONSTANT_K_PERP = 1800.0
-"""Perpendicular stiffness of the constant profile (user study: VS and OL share it) [N/m]."""
+"""Perpendicular stiffness of the constant profile [N/m] (user study: VS and OL share it; with
+:data:`K_ALONG` it is the open-loop impedance stiffness ``K_o = Q diag(250, 1800) Q^T`` of SPEC 10)."""
 
 # --- SPEC 8: tunnel, eq. 13 ----------------------------------------------------------
 TUNNEL_B1 = 0.5
@@ -113,8 +125,10 @@ TUNNEL_S2_HIGH = 1.0
 # --- SPEC 10: baseline controllers ----------------------------------------------------
 FLOW_GAINS = (45.0, 20.0)
 """Flow controller gains along / perpendicular to the desired velocity [N s/m]."""
-IMPEDANCE_STIFFNESS = (250.0, 1800.0)
-"""Open-loop impedance stiffness along / perpendicular to the reference velocity [N/m]."""
+IMPEDANCE_TOLERANCE = 1e-4
+"""The open-loop impedance reference stops (and is held) within this distance of the attractor [m]."""
+IMPEDANCE_MAX_DURATION = 120.0
+"""Longest open-loop impedance reference [s] (a DS that never arrives is cut there)."""
 IMPEDANCE_DAMPING = (18.0, 46.47)
 """Open-loop impedance damping along / perpendicular [N s/m] (critically damped for 0.3 kg)."""
 

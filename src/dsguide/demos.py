@@ -21,9 +21,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy import interpolate, signal
+from scipy import interpolate
 
 from . import defaults
+from .filtering import zero_phase_lowpass
+from .io import atomic_write_bytes, atomic_write_text, read_text
 
 __all__ = ["Demonstration", "load_demonstrations"]
 
@@ -148,9 +150,9 @@ class Demonstration:
         Steps (each optional):
 
         1. zero-phase low-pass filter of the positions: Butterworth of ``order`` with
-           ``cutoff`` [Hz], forward and backward (:func:`scipy.signal.filtfilt`) at the
-           demonstration's sample rate. Non-uniformly sampled data are first resampled
-           to a uniform grid at the median interval (cubic spline);
+           ``cutoff`` [Hz], forward and backward at the demonstration's sample rate
+           (:func:`dsguide.filtering.zero_phase_lowpass`, MATLAB ``filtfilt`` padding).
+           Non-uniformly sampled data are first resampled to a uniform grid at the median interval (cubic spline);
         2. velocities by finite differences when not given, filtered the same way;
         3. segmentation: from the first sample whose speed exceeds ``min_speed`` [m/s]
            to the last such sample (the motion has stopped after it);
@@ -176,13 +178,10 @@ class Demonstration:
                 v = None if v is None else interpolate.CubicSpline(t, v, axis=0)(t_u)
                 t = t_u
             fs = 1.0 / float(np.median(np.diff(t)))
-            if not 0 < cutoff < fs / 2:
-                raise _fail(self.name, f"filter cut-off {cutoff} Hz must lie in (0, {fs / 2:g}) Hz (half the sample rate)")
-            b, a = signal.butter(order, cutoff, fs=fs)
-            padlen = min(3 * max(len(a), len(b)), p.shape[0] - 1)
-            p = signal.filtfilt(b, a, p, axis=0, padlen=padlen)
+            who = f"demonstration {self.name!r}"
+            p = zero_phase_lowpass(p, fs, cutoff, order, who=who)
             if v is None:
-                v = signal.filtfilt(b, a, np.gradient(p, t, axis=0), axis=0, padlen=padlen)
+                v = zero_phase_lowpass(np.gradient(p, t, axis=0), fs, cutoff, order, who=who)
         if v is None:
             v = np.gradient(p, t, axis=0)
         if segment:
@@ -210,12 +209,14 @@ class Demonstration:
         """Write to ``.csv`` or ``.npz`` (chosen by the suffix); returns the path."""
         path = Path(path)
         if path.suffix.lower() == ".csv":
-            path.write_text(self.to_csv())
+            atomic_write_text(path, self.to_csv())
         elif path.suffix.lower() == ".npz":
             arrays = {"times": self.times, "positions": self.positions, "name": np.array(self.name)}
             if self.velocities is not None:
                 arrays["velocities"] = self.velocities
-            np.savez(path, **arrays)
+            buf = io.BytesIO()
+            np.savez(buf, **arrays)
+            atomic_write_bytes(path, buf.getvalue())
         else:
             raise ValueError(f"Demonstration.save: unknown file type {path.suffix!r} (use .csv or .npz)")
         return path
@@ -248,21 +249,45 @@ class Demonstration:
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix == ".csv":
-            return cls.from_csv(path.read_text(), name=name, source=str(path), default_name=path.stem)
+            return cls.from_csv(read_text(path, "demonstration file"), name=name, source=str(path), default_name=path.stem)
         if suffix == ".npz":
-            try:
-                with np.load(path, allow_pickle=False) as data:
-                    missing = {"times", "positions"} - set(data.files)
-                    if missing:
-                        raise ValueError(f"{path}: missing array(s) {sorted(missing)}")
-                    vel = data["velocities"] if "velocities" in data.files else None
-                    stored = str(data["name"]) if "name" in data.files else path.stem
-                    return cls(data["times"], data["positions"], vel, name=name or stored)
-            except (OSError, ValueError) as exc:
-                if isinstance(exc, ValueError) and str(path) in str(exc):
-                    raise
-                raise ValueError(f"{path}: cannot read demonstration: {exc}") from exc
+            return cls._load_npz(path, name)
         raise ValueError(f"{path}: unknown demonstration file type {suffix!r} (use .csv or .npz)")
+
+    @classmethod
+    def _load_npz(cls, path: Path, name: str | None) -> Demonstration:
+        import zipfile
+
+        try:
+            head = path.read_bytes()[:4]
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read the demonstration file ({exc.strerror or exc})") from exc
+        if head[:2] != b"PK":
+            raise ValueError(f"{path}: not an NPZ archive (a .npz file is a zip of .npy arrays, as numpy.savez writes it)")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = {"times", "positions"} - set(data.files)
+                if missing:
+                    raise ValueError(f"{path}: missing array(s) {sorted(missing)}; expected times, positions[, velocities, name]")
+                arrays = {}
+                for key in ("times", "positions", "velocities", "name"):
+                    if key in data.files:
+                        try:
+                            arrays[key] = data[key]
+                        except ValueError as exc:  # object arrays need pickle: refused, never suggested
+                            raise ValueError(
+                                f"{path}: array '{key}' is not plain numeric data (object arrays are refused)"
+                            ) from exc
+        except (zipfile.BadZipFile, EOFError, OSError) as exc:
+            raise ValueError(f"{path}: corrupt NPZ archive ({exc})") from exc
+        for key in ("times", "positions", "velocities"):
+            if key in arrays and not np.issubdtype(arrays[key].dtype, np.number):
+                raise ValueError(f"{path}: array '{key}' must be numeric, got dtype {arrays[key].dtype}")
+        stored = str(arrays["name"]) if "name" in arrays else path.stem
+        try:
+            return cls(arrays["times"], arrays["positions"], arrays.get("velocities"), name=name or stored)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
 
     @classmethod
     def from_csv(cls, text: str, name: str | None = None, source: str = "<csv>", default_name: str = "demo") -> Demonstration:
@@ -305,9 +330,14 @@ class Demonstration:
             if len(fields) != len(header):
                 raise ValueError(f"{source}, line {lineno}: expected {len(header)} values, got {len(fields)}")
             try:
-                rows.append([float(f) for f in fields])
-            except ValueError as exc:
-                raise ValueError(f"{source}, line {lineno}: not a number ({exc})") from exc
+                values = [float(f) for f in fields]
+            except ValueError:
+                bad = next(f for f in fields if not _is_number(f))
+                raise ValueError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
+            if not all(math.isfinite(x) for x in values):
+                col = header[next(i for i, x in enumerate(values) if not math.isfinite(x))]
+                raise ValueError(f"{source}, line {lineno}: column '{col}' is NaN or infinite")
+            rows.append(values)
         if not rows:
             raise ValueError(f"{source}: no samples after the header")
         data = np.array(rows)
@@ -316,6 +346,14 @@ class Demonstration:
             return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name or stored or default_name)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from exc
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def load_demonstrations(paths) -> list[Demonstration]:

@@ -1,18 +1,74 @@
-"""Incremental learning with a sparsity criterion (Algorithm 1, SPEC 9)."""
+"""Learning from demonstrations: the batch fit (SPEC 2-4) and incremental learning (Algorithm 1, SPEC 9)."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.distance import cdist
 
 from . import defaults
+from .data import default_demonstration
 from .demos import Demonstration
+from .ds.linear import LinearDS
 from .ds.modulated import ModulatedDS
+from .gp import GaussianProcess
+from .task import ATTRACTOR
 
-__all__ = ["LearningReport", "incremental_update"]
+__all__ = ["DEFAULT_N_POINTS", "LearnResult", "LearningReport", "incremental_update", "learn"]
+
+DEFAULT_N_POINTS = 200
+"""Samples per demonstration after preprocessing (reference implementation: 200)."""
+
+
+@dataclass
+class LearnResult:
+    """What :func:`learn` produced: the model, the preprocessed and raw demonstrations, timings [s]."""
+
+    model: ModulatedDS
+    demos: list[Demonstration]
+    raw: list[Demonstration]
+    fit_time_s: float
+    timings: dict = field(default_factory=dict)
+
+
+def learn(
+    demos: list[Demonstration] | None = None,
+    *,
+    attractor=None,
+    n_points: int = DEFAULT_N_POINTS,
+    gp: GaussianProcess | None = None,
+    optimize: bool = False,
+) -> LearnResult:
+    """Preprocess demonstrations (SPEC 2) and fit a :class:`ModulatedDS` (SPEC 3).
+
+    Parameters
+    ----------
+    demos : list of Demonstration, optional
+        Raw demonstrations; default: the built-in demonstration of the paper's task.
+    attractor : array_like, optional
+        Global attractor; default: the task's goal for the built-in demonstration,
+        otherwise the mean of the demonstrations' last positions.
+    n_points : int
+        Samples per demonstration after resampling.
+    gp, optimize
+        Passed to :meth:`ModulatedDS.fit`.
+    """
+    if not (isinstance(n_points, int) and n_points >= 2):
+        raise ValueError(f"learn: n_points must be an integer of at least 2, got {n_points!r}")
+    raw = [default_demonstration()] if demos is None else list(demos)
+    if not raw:
+        raise ValueError("learn: no demonstrations given")
+    if attractor is None:
+        attractor = ATTRACTOR if demos is None else np.mean([d.positions[-1] for d in raw], axis=0)
+    t0 = time.perf_counter()
+    processed = [d.preprocess(n_points=n_points) for d in raw]
+    t1 = time.perf_counter()
+    model = ModulatedDS.fit(processed, LinearDS(attractor), gp=gp, optimize=optimize)
+    t2 = time.perf_counter()
+    return LearnResult(model, processed, raw, t2 - t1, {"preprocess_s": t1 - t0, "fit_s": t2 - t1})
 
 
 @dataclass
@@ -38,7 +94,7 @@ def incremental_update(
     demo: Demonstration,
     *,
     knowledge_radius: float = defaults.KNOWLEDGE_RADIUS,
-    speed_threshold: float = defaults.SPEED_ERROR_THRESHOLD,
+    speed_threshold: float | None = None,
     angle_threshold: float = defaults.ANGLE_ERROR_THRESHOLD,
     speed_test: str = "relative",
 ) -> LearningReport:
@@ -59,9 +115,11 @@ def incremental_update(
         Preprocessed (velocities are estimated when absent).
     knowledge_radius : float
         ``r_th`` [m].
-    speed_threshold : float
-        ``Delta1``: relative speed error ``| |v| - |v*| | / |v|`` (``speed_test="relative"``, the
-        reference implementation) or the paper's ``|v| - |v*|`` in m/s (``"difference"``).
+    speed_threshold : float, optional
+        ``Delta1``: for ``speed_test="relative"`` (the reference implementation) a share of the
+        demonstrated speed, ``| |v| - |v*| | / |v|`` (default
+        :data:`~dsguide.defaults.SPEED_ERROR_THRESHOLD`); for ``"difference"`` (the paper's
+        Algorithm 1) ``|v| - |v*|`` in m/s (default :data:`~dsguide.defaults.SPEED_DIFFERENCE_THRESHOLD`).
     angle_threshold : float
         ``Delta2`` [rad].
     speed_test : {"relative", "difference"}
@@ -72,6 +130,8 @@ def incremental_update(
     """
     if speed_test not in ("relative", "difference"):
         raise ValueError(f"incremental_update: speed_test must be 'relative' or 'difference', got {speed_test!r}")
+    if speed_threshold is None:
+        speed_threshold = defaults.SPEED_ERROR_THRESHOLD if speed_test == "relative" else defaults.SPEED_DIFFERENCE_THRESHOLD
     if demo.dim != model.dim:
         raise ValueError(f"demonstration {demo.name!r}: has dimension {demo.dim}, the model has {model.dim}")
     X = demo.positions

@@ -9,7 +9,7 @@ place the numbers are written.
 
 from __future__ import annotations
 
-from .teleop.scene import default_scene
+from .scene import default_scene
 
 __all__ = ["ATTRACTOR", "BOXES", "DEFAULT_START", "DEMO_WAYPOINTS", "FAR_START", "GOAL_TOLERANCE", "WORKSPACE"]
 

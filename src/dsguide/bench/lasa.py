@@ -9,6 +9,7 @@ without network access; the data are not redistributed with dsguide.
 from __future__ import annotations
 
 import importlib.util
+import io
 import json
 import math
 import time
@@ -21,6 +22,7 @@ from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
 from ..gp import GaussianProcess
+from ..io import atomic_write_bytes, atomic_write_text, read_text
 from .metrics import cosine_error, dtw_distance, frechet_distance, swept_error_area, velocity_rmse
 
 __all__ = [
@@ -286,10 +288,22 @@ METRIC_NAMES = (
 )
 
 
-def run_benchmark(shapes, methods, out_dir, *, load=load_shape, progress=None, figures: bool = True) -> dict:
-    """Run the benchmark; writes ``results.json``, ``results.md`` and a figure per shape."""
+def run_benchmark(
+    shapes, methods, out_dir, *, load=load_shape, progress=None, figures: bool = True, resume: bool = False
+) -> dict:
+    """Run the benchmark; writes ``results.json``, ``results.md`` and a figure per shape.
+
+    Each shape's results are saved as ``shapes/<shape>.json`` (atomically) as soon as it is
+    done. With ``resume`` the shapes already there are kept when they were computed with
+    the same methods and protocol (else the run is refused); without it an existing
+    ``shapes/`` folder is an error, so nothing is mixed or overwritten by accident.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    per_shape = out_dir / "shapes"
+    if per_shape.exists() and any(per_shape.glob("*.json")) and not resume:
+        raise ValueError(f"{per_shape} holds results of an earlier run: pass --resume to continue it, or choose another --out")
+    per_shape.mkdir(exist_ok=True)
     results = {
         "protocol": {
             "points_per_demo": POINTS_PER_DEMO,
@@ -304,21 +318,30 @@ def run_benchmark(shapes, methods, out_dir, *, load=load_shape, progress=None, f
     }
     t0 = time.perf_counter()
     for k, shape in enumerate(shapes, start=1):
-        demos = load(shape)
-        per = {}
-        rolls = {}
-        for m in methods:
-            r = evaluate_shape(shape, demos, m)
-            rolls[m] = r.pop("_rollouts")
-            per[m] = r
-        results["shapes"][shape] = per
-        if figures:
-            _figure(shape, demos, rolls, methods, out_dir / f"{shape}.png")
+        done = per_shape / f"{shape}.json"
+        if done.exists():
+            stored = json.loads(read_text(done, "LASA result file"))
+            if stored.get("protocol") != results["protocol"] or stored.get("methods") != list(methods):
+                raise ValueError(f"{done}: computed with other methods or protocol; use another --out")
+            results["shapes"][shape] = stored["results"]
+        else:
+            demos = load(shape)
+            per = {}
+            rolls = {}
+            for m in methods:
+                r = evaluate_shape(shape, demos, m)
+                rolls[m] = r.pop("_rollouts")
+                per[m] = r
+            results["shapes"][shape] = per
+            if figures:
+                _figure(shape, demos, rolls, methods, out_dir / f"{shape}.png")
+            record = {"protocol": results["protocol"], "methods": list(methods), "results": per}
+            atomic_write_text(done, json.dumps(record, indent=2))
         if progress:
             progress(k, len(shapes), shape)
     results["run_time_s"] = time.perf_counter() - t0
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
-    (out_dir / "results.md").write_text(summary_table(results, methods))
+    atomic_write_text(out_dir / "results.json", json.dumps(results, indent=2))
+    atomic_write_text(out_dir / "results.md", summary_table(results, methods))
     return results
 
 
@@ -341,7 +364,8 @@ def summary_table(results: dict, methods) -> str:
 
 
 def _figure(shape, demos, rolls, methods, path):
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # pyplot only when drawing: importing it picks a GUI backend
+    from matplotlib.lines import Line2D
 
     fig, axs = plt.subplots(1, len(methods), figsize=(3.6 * len(methods), 3.4), constrained_layout=True, squeeze=False)
     allpos = np.vstack([d.positions for d in demos])
@@ -357,6 +381,16 @@ def _figure(shape, demos, rolls, methods, path):
         ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
         ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
         ax.set_title(f"{shape}: {m}", fontsize=9)
+        ax.set_xlabel("$x_1$ [mm]")
         ax.set_aspect("equal")
-    fig.savefig(path, dpi=100)
+    axs[0][0].set_ylabel("$x_2$ [mm]")
+    handles = [
+        Line2D([], [], color="0.6", lw=1, label="demonstrations"),
+        Line2D([], [], color="tab:red", lw=1, label="reproduction from each start"),
+        Line2D([], [], color="k", marker="D", ls="", ms=5, label="attractor"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, format="png")
     plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())

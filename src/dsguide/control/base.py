@@ -31,7 +31,7 @@ class Command:
         Whether guidance is applied (False in free mode and outside the VSDS tunnel).
     closeness : float
         VSDS: ``omega_max`` (eq. 13, unnormalised kernels) in ``[0, 1]``; 0 for other controllers.
-    stiffness : float
+    k_perp : float
         Perpendicular stiffness in use [N/m] (weighted over the VSDS attractors); 0 if none.
     fault : int
         :data:`FAULT_NONE`, :data:`FAULT_INPUT` or :data:`FAULT_OUTPUT`.
@@ -44,14 +44,14 @@ class Command:
     force: np.ndarray
     active: bool = True
     closeness: float = 0.0
-    stiffness: float = 0.0
+    k_perp: float = 0.0
     fault: int = FAULT_NONE
     saturated: bool = False
     tank: float = math.nan
 
     def copy(self) -> Command:
         """An independent copy (a controller reuses its command object between ticks)."""
-        return Command(self.force.copy(), self.active, self.closeness, self.stiffness, self.fault, self.saturated, self.tank)
+        return Command(self.force.copy(), self.active, self.closeness, self.k_perp, self.fault, self.saturated, self.tank)
 
 
 class Controller:
@@ -64,6 +64,11 @@ class Controller:
     :class:`Command` is the controller's own object, updated in place every tick:
     :meth:`Command.copy` it to keep it.
 
+    Every controller that guides along a model is built the same way,
+    ``Controller(ds, mapping, **parameters)``: the mapping (eq. 6) owns the frames, and
+    its ``x_r0`` is the robot's start. :attr:`mapping` is ``None`` for controllers that
+    need no frame (free mode). The table of controllers is in ``docs/guidance.md``.
+
     Parameters
     ----------
     dim : int
@@ -71,6 +76,9 @@ class Controller:
     max_force : float
         Force saturation [N] (SPEC 6: Omega.3, 12 N).
     """
+
+    mapping = None
+    """The controller's :class:`~dsguide.control.WorkspaceMapping` (``None``: frame-free)."""
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
         if not (max_force > 0 and math.isfinite(max_force)):
@@ -96,6 +104,31 @@ class Controller:
 
     def _reset(self, x_m0: np.ndarray, t0: float) -> None:
         """Subclass hook for :meth:`reset`."""
+
+    @property
+    def tunnel_enabled(self) -> bool:
+        """Whether the controller switches itself off outside a tunnel (VSDS with a tunnel)."""
+        return False
+
+    def check_frame(self, mapping, who: str = "run") -> None:
+        """Raise a ``ValueError`` unless ``mapping`` has the controller's ``beta`` and robot start.
+
+        The master anchor ``x_m0`` may differ (:meth:`reset` moves it); a different scale
+        or start would make the controller guide in another frame than the trial's.
+        """
+        own = self.mapping
+        if own is None or mapping is None:
+            return
+        if abs(own.beta - mapping.beta) > 1e-12 * max(1.0, own.beta):
+            raise ValueError(
+                f"{who}: {type(self).__name__} was built for a mapping with beta = {own.beta:g}, but the trial uses "
+                f"beta = {mapping.beta:g} (the scene's); build it with scene.mapping(start) or a WorkspaceMapping of that beta"
+            )
+        if own.x_r0.shape != mapping.x_r0.shape or not np.allclose(own.x_r0, mapping.x_r0, rtol=0, atol=1e-9):
+            raise ValueError(
+                f"{who}: {type(self).__name__} was built for the robot start {own.x_r0.tolist()}, but the trial starts at "
+                f"{mapping.x_r0.tolist()}; build the controller for that start (or regenerate it)"
+            )
 
     def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
         """One control cycle.
@@ -137,7 +170,7 @@ class Controller:
 
 
 class FreeMode(Controller):
-    """No guidance: ``u_c = 0`` (SPEC 10, the user study's free mode).
+    """No guidance: ``u_c = 0`` (SPEC 10, the user study's free mode); frame-free.
 
     Parameters
     ----------
@@ -146,6 +179,8 @@ class FreeMode(Controller):
     """
 
     def __init__(self, dim: int = 2):
+        if not (isinstance(dim, int) and dim >= 1):
+            raise ValueError(f"FreeMode: dim must be a positive integer, got {dim!r}")
         super().__init__(dim)
 
     def _compute(self, t, x, v, cmd):

@@ -11,9 +11,18 @@ from .. import defaults
 from ..ds.integrate import point_function
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
+from .params import Damping
 from .path import open_loop_reference
+from .stiffness import ConstantStiffness
 
 __all__ = ["FlowController", "ImpedanceController"]
+
+
+def _check_mapping(who: str, mapping) -> None:
+    if not isinstance(mapping, WorkspaceMapping):
+        raise TypeError(
+            f"{who}: mapping must be a WorkspaceMapping (its x_r0 is the robot's start), got {type(mapping).__name__}"
+        )
 
 
 class FlowController(Controller):
@@ -30,24 +39,36 @@ class FlowController(Controller):
         First-order DS in the remote frame.
     mapping : WorkspaceMapping
         Remote-to-master mapping; its ``x_m0`` is replaced at :meth:`reset`.
-    gains : (float, float)
-        Feedback gains along / perpendicular to ``v_d`` [N s/m] (paper: limited to 45 and 20).
+    damping : Damping
+        Feedback gains on the velocity error along / perpendicular to ``v_d`` [N s/m]
+        (paper: limited to 45 and 20).
     max_force : float
         Saturation [N].
+
+    Attributes
+    ----------
+    desired_velocity : ndarray, shape (n,)
+        ``v_d`` of the last tick, master frame [m/s].
     """
 
     def __init__(
-        self, ds: Callable, mapping: WorkspaceMapping, *, gains=defaults.FLOW_GAINS, max_force: float = defaults.MAX_FORCE
+        self,
+        ds: Callable,
+        mapping: WorkspaceMapping,
+        *,
+        damping: Damping = Damping(*defaults.FLOW_GAINS),
+        max_force: float = defaults.MAX_FORCE,
     ):
+        _check_mapping("FlowController", mapping)
         super().__init__(mapping.dim, max_force)
-        if len(gains) != 2 or min(gains) < 0:
-            raise ValueError(f"FlowController: gains must be two non-negative values, got {gains!r}")
+        if not isinstance(damping, Damping):
+            raise TypeError(f"FlowController: damping must be a Damping, got {damping!r}")
         self.ds = ds
         self.mapping = mapping
-        self.gains = (float(gains[0]), float(gains[1]))
+        self.damping = damping
         self._f = point_function(ds)
         self._u = np.eye(self.dim)[0]
-        self.desired = np.zeros(self.dim)  # v_d of the last tick [m/s], master frame
+        self.desired_velocity = np.zeros(self.dim)
 
     def _reset(self, x_m0, t0) -> None:
         self.mapping = self.mapping.anchored(x_m0=x_m0)
@@ -57,17 +78,17 @@ class FlowController(Controller):
         m = self.mapping
         vd = self._f((x - m.x_m0) / m.beta + m.x_r0)
         vd *= m.beta
-        self.desired[:] = vd
+        self.desired_velocity[:] = vd
         speed = math.sqrt(float(vd @ vd))
         if speed > 1e-9:
             self._u = vd / speed
         err = v - vd
-        g_along, g_perp = self.gains
+        g_along, g_perp = self.damping.along, self.damping.perp
         u = self._u
         f = cmd.force
         np.multiply(err, -g_perp, out=f)
         f -= ((g_along - g_perp) * float(u @ err)) * u
-        cmd.active, cmd.closeness, cmd.stiffness = True, 0.0, 0.0
+        cmd.active, cmd.closeness, cmd.k_perp = True, 0.0, 0.0
 
 
 class ImpedanceController(Controller):
@@ -85,15 +106,17 @@ class ImpedanceController(Controller):
     ----------
     ds : callable
         First-order DS in the remote frame.
-    x_r0 : array_like, shape (n,)
-        Robot start [m].
     mapping : WorkspaceMapping
-        Remote-to-master mapping; its ``x_m0`` is replaced at :meth:`reset`.
+        Remote-to-master mapping; ``mapping.x_r0`` is the robot's start, its ``x_m0`` is
+        replaced at :meth:`reset`.
+    profile : ConstantStiffness
+        ``k_along`` / ``k_perp`` along / perpendicular to the reference velocity [N/m]
+        (the user study shares one object with the VS condition).
+    damping : Damping
+        Along / perpendicular to the reference velocity [N s/m] (critically damped for 0.3 kg).
     rate : float
         Rate of the reference samples [Hz] (the control rate).
-    stiffness, damping : (float, float)
-        Along / perpendicular to the reference velocity [N/m], [N s/m].
-    tol : float
+    tolerance : float
         The reference stops (and is held) within this distance of the attractor [m].
     max_duration : float
         Longest reference [s].
@@ -104,25 +127,32 @@ class ImpedanceController(Controller):
     def __init__(
         self,
         ds: Callable,
-        x_r0,
         mapping: WorkspaceMapping,
         *,
+        profile: ConstantStiffness | None = None,
+        damping: Damping = Damping(*defaults.IMPEDANCE_DAMPING),
         rate: float = defaults.CONTROL_RATE,
-        stiffness=defaults.IMPEDANCE_STIFFNESS,
-        damping=defaults.IMPEDANCE_DAMPING,
-        tol: float = 1e-4,
-        max_duration: float = 120.0,
+        tolerance: float = defaults.IMPEDANCE_TOLERANCE,
+        max_duration: float = defaults.IMPEDANCE_MAX_DURATION,
         max_force: float = defaults.MAX_FORCE,
     ):
+        _check_mapping("ImpedanceController", mapping)
         super().__init__(mapping.dim, max_force)
-        if not (rate > 0 and math.isfinite(rate)):
-            raise ValueError(f"ImpedanceController: rate must be positive, got {rate!r}")
+        for name, value in (("rate", rate), ("tolerance", tolerance), ("max_duration", max_duration)):
+            if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
+                raise ValueError(f"ImpedanceController: {name} must be positive, got {value!r}")
+        profile = profile if profile is not None else ConstantStiffness()
+        if not isinstance(profile, ConstantStiffness):
+            raise TypeError(f"ImpedanceController: profile must be a ConstantStiffness, got {profile!r}")
+        if not isinstance(damping, Damping):
+            raise TypeError(f"ImpedanceController: damping must be a Damping, got {damping!r}")
         self.ds = ds
         self.rate = float(rate)
-        self.stiffness_gains = (float(stiffness[0]), float(stiffness[1]))
-        self.damping_gains = (float(damping[0]), float(damping[1]))
-        self.mapping = mapping.anchored(x_r0=np.asarray(x_r0, dtype=float))
-        self.reference_remote = open_loop_reference(ds, x_r0, rate=rate, max_duration=max_duration, tol=tol)
+        self.profile = profile
+        self.damping = damping
+        self.mapping = mapping
+        x_r0 = mapping.x_r0
+        self.reference_remote = open_loop_reference(ds, x_r0, rate=rate, max_duration=max_duration, tol=tolerance)
         vel = np.diff(self.reference_remote, axis=0)
         speed = np.linalg.norm(vel, axis=1)
         dirs = np.zeros_like(self.reference_remote)
@@ -147,7 +177,7 @@ class ImpedanceController(Controller):
         self.mapping = self.mapping.anchored(x_m0=x_m0)
         self._map()
 
-    def desired(self, t: float) -> np.ndarray:
+    def desired_position(self, t: float) -> np.ndarray:
         """Reference master position ``x_d(t)`` [m] (linear between samples, held at the end)."""
         k = (t - self._t0) * self.rate
         last = len(self.reference) - 1
@@ -162,11 +192,12 @@ class ImpedanceController(Controller):
     def _compute(self, t, x, v, cmd: Command) -> None:
         k = int(min(max((t - self._t0) * self.rate, 0.0), len(self._dirs) - 1.0))
         u = self._dirs[k]
-        e = self.desired(t) - x
-        (ka, kp), (da, dp) = self.stiffness_gains, self.damping_gains
+        e = self.desired_position(t) - x
+        ka, kp = self.profile.k_along, self.profile.k_perp
+        da, dp = self.damping.along, self.damping.perp
         f = cmd.force
         np.multiply(e, kp, out=f)
         f += ((ka - kp) * float(u @ e)) * u
         f -= dp * v
         f -= ((da - dp) * float(u @ v)) * u
-        cmd.active, cmd.closeness, cmd.stiffness = True, 0.0, kp
+        cmd.active, cmd.closeness, cmd.k_perp = True, 0.0, kp

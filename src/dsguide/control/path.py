@@ -51,6 +51,20 @@ def reference_path(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The VSDS reference path: the integral curve of ``ds`` from ``x0``, resampled.
 
+    Parameters
+    ----------
+    ds : callable
+        First-order DS with an ``attractor`` (or pass ``attractor``).
+    x0 : array_like, shape (n,)
+        Start [m].
+    spacing : float
+        ``dl``: arc length between resampled points [m].
+    dt : float
+        Integration step [s].
+    method : {"rk4", "euler"}
+    attractor : array_like, shape (n,), optional
+        Default ``ds.attractor``.
+
     Returns
     -------
     points : ndarray, shape (N + 1, n)
@@ -68,6 +82,21 @@ def open_loop_reference(ds: Callable, x0, *, rate: float, max_duration: float, t
     Sample ``k`` is the state at ``t0 + k / rate``; the integration stops once the state
     is within ``tol`` of the attractor (the reference is then held) or after
     ``max_duration`` seconds.
+
+    Parameters
+    ----------
+    ds : callable
+        First-order DS.
+    x0 : array_like, shape (n,)
+        Start [m].
+    rate : float
+        Samples per second [Hz].
+    max_duration : float
+        Longest reference [s].
+    tol : float
+        Stop within this distance of the attractor [m].
+    attractor : array_like, shape (n,), optional
+        Default ``ds.attractor``.
 
     Returns
     -------

@@ -73,6 +73,14 @@ class EnergyTank(Controller):
     def threshold(self) -> float:
         return self.vsds.threshold
 
+    @property
+    def mapping(self):  # the wrapped VSDS owns the frame
+        return self.vsds.mapping
+
+    @property
+    def tunnel_enabled(self) -> bool:
+        return self.vsds.tunnel_enabled
+
     def _compute(self, t, x, v, cmd: Command) -> None:
         work = float(self._prev_f @ (x - self._prev_x))  # what the last command did
         self.injected += work
@@ -81,8 +89,8 @@ class EnergyTank(Controller):
         self._prev_x[:] = x
         self._prev_t = t
         inner = self.vsds.tick(t, x, v)
-        cmd.active, cmd.closeness, cmd.stiffness, cmd.fault = inner.active, inner.closeness, inner.stiffness, inner.fault
-        spring, damp = self.vsds._spring, self.vsds._damp
+        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault = inner.active, inner.closeness, inner.k_perp, inner.fault
+        spring, damp = self.vsds.spring_term, self.vsds.damping_term
         power = float(spring @ v)
         gamma = 1.0
         if power > 0.0:

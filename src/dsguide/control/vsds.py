@@ -10,8 +10,9 @@ import numpy as np
 from .. import defaults
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
+from .params import Damping, StartActivation, TerminalBlend, Tunnel
 from .path import reference_path
-from .stiffness import ConstantStiffness, VarianceStiffness, tunnel_threshold
+from .stiffness import StiffnessProfile, VarianceStiffness
 
 __all__ = ["VSDS", "stiffness_matrices"]
 
@@ -43,8 +44,9 @@ def stiffness_matrices(directions: np.ndarray, k_along, k_perp) -> np.ndarray:
 class VSDS(Controller):
     """VSDS guidance along the integral curve of a first-order DS (SPEC 5-8).
 
-    Built from a DS and a start in the remote frame. The reference path is the DS's
-    integral curve from the start, resampled into ``N`` equal segments of about
+    Built from a DS in the remote frame and the remote-to-master mapping, whose
+    ``x_r0`` is the start of the reference path. The reference path is the DS's
+    integral curve from ``x_r0``, resampled into ``N`` equal segments of about
     ``spacing`` (SPEC 5); segment ``i`` contributes a spring toward its end point
     ``x_i`` with stiffness ``K_i`` (eq. 8; along the chord ``k_along``, across it
     ``k_perp_i`` from the stiffness profile and the GP variance at ``x_i``, eqs. 11-12),
@@ -56,52 +58,42 @@ class VSDS(Controller):
     with the start activation ``alpha`` and the damping ``D`` of SPEC 6, saturated to
     ``max_force``. Guidance is active inside the tunnel ``omega_max >= omega_th``
     (eq. 13, SPEC 8); on leaving it the controller switches to gravity compensation
-    (zero force) and stays off until :meth:`reset`.
+    (zero force) and stays off until :meth:`reset`. See ``docs/algorithms.md``.
 
     Everything is computed in the remote frame when the controller is built and
-    mapped to the master at :meth:`reset` (eq. 6: positions and widths scale by
-    ``beta``; stiffness values are master-side N/m and are not rescaled).
+    mapped to the master with the mapping (eq. 6: positions and widths scale by
+    ``beta``; stiffness values are master-side N/m and are not rescaled). The mapping
+    owns the frame: :meth:`reset` may move the master anchor ``x_m0`` but a trial run
+    with another ``beta`` or another robot start is refused (:func:`~dsguide.teleop.run_trial`).
 
     Parameters
     ----------
     ds : callable
         First-order DS in the remote frame (:class:`~dsguide.ModulatedDS`,
         :class:`~dsguide.LinearDS` or any callable with an ``attractor``).
-    x_r0 : array_like, shape (n,)
-        Start of the reference path (the remote robot's initial position) [m].
-    mapping : WorkspaceMapping, optional
-        Remote-to-master mapping; default the identity (master = remote). Its
-        ``x_m0`` is replaced by the position given to :meth:`reset`.
-    stiffness : VarianceStiffness or ConstantStiffness, optional
-        Profile of ``k_perp`` (default :class:`VarianceStiffness`).
+    mapping : WorkspaceMapping
+        Remote-to-master mapping; ``mapping.x_r0`` is the path's start [m] (use
+        ``WorkspaceMapping.identity(x_r0)`` for master = remote, or ``scene.mapping(x_r0)``).
+    profile : StiffnessProfile, optional
+        ``k_along`` and ``k_perp(s2)`` (default :class:`VarianceStiffness`).
     variance : callable, optional
         GP variance ``s2(x)`` in the remote frame; default ``ds.variance`` when the DS
         has one, else zero (maximal stiffness everywhere).
-    k_along : float
-        Stiffness along the path [N/m].
     spacing : float
         ``dl``, remote frame [m].
     width_scale : float
         ``s_eps``: kernel widths ``eps_i = s_eps |x_i - x_{i-1}|``.
-    start_fraction, start_floor : float
-        Start activation: ``alpha = b + sin(asin(1 - b) d / d_a)`` within
-        ``d_a = start_fraction * L`` of the start, ``b = start_floor``.
-    damping : (float, float)
-        Damping along / perpendicular to the stiffness force [N s/m].
+    activation : StartActivation
+        The start activation ``alpha``.
+    damping : Damping
+        Along / perpendicular to the stiffness force [N s/m], isotropic below ``blend_force``.
+    tunnel : Tunnel
+        Eq. 13; ``Tunnel(enabled=False)`` attracts everywhere (user-study mode).
+    terminal : TerminalBlend
+        dsguide's blend into the last spring so that ``x*`` is the rest point;
+        ``TerminalBlend(enabled=False)`` gives eq. 10 exactly.
     max_force : float
         Saturation [N].
-    tunnel : bool
-        False disables the tunnel (user-study mode: attraction everywhere).
-    tunnel_b1, tunnel_b2, tunnel_s2_low, tunnel_s2_high : float
-        Eq. 13 parameters.
-    terminal_blend : bool
-        dsguide addition (not in the paper): blend the stiffness term into the last
-        attractor's spring ``K_N (x* - x)`` with weight ``beta(x) = exp(-|x - x*|^2 / (2 (s_t eps_N)^2))``,
-        so that ``x*`` is the rest point. Eq. 10 alone comes to rest where the springs of
-        segments ``N`` and ``N - 1`` balance, about half a spacing before ``x*`` (about
-        20 mm on the robot with the paper's values). ``False`` gives eq. 10 exactly.
-    terminal_width_scale : float
-        ``s_t``.
     goal_radius : float, optional
         Attractors this close to the DS's attractor get the maximal stiffness and are
         left out of the tunnel's mean variance; default ``ds.r_goal`` or
@@ -115,7 +107,7 @@ class VSDS(Controller):
         Local attractors ``x_1..x_N`` and kernel centres, master frame [m].
     widths : ndarray, shape (N,)
         Kernel widths ``eps_i``, master frame [m].
-    stiffness : ndarray, shape (N, n, n)
+    stiffness_matrices : ndarray, shape (N, n, n)
         ``K_i`` [N/m].
     variances : ndarray, shape (N,)
         GP variance at each attractor.
@@ -125,74 +117,85 @@ class VSDS(Controller):
         Tunnel threshold ``omega_th``.
     path_remote : ndarray, shape (N + 1, n)
         The resampled path ``x_0..x_N`` in the remote frame; ``curve_remote`` is the dense one.
+    spring_term, damping_term : ndarray, shape (n,)
+        The last tick's stiffness term ``alpha sum_i w_i K_i (x_i - x)`` and damping
+        ``-D xdot`` [N] (before saturation; zero outside the tunnel). Read-only views.
     """
 
     def __init__(
         self,
         ds: Callable,
-        x_r0,
-        mapping: WorkspaceMapping | None = None,
+        mapping: WorkspaceMapping,
         *,
-        stiffness: VarianceStiffness | ConstantStiffness | None = None,
+        profile: StiffnessProfile | None = None,
         variance: Callable | None = None,
-        k_along: float = defaults.K_ALONG,
         spacing: float = defaults.PATH_SPACING,
         width_scale: float = defaults.KERNEL_WIDTH_SCALE,
-        start_fraction: float = defaults.START_FRACTION,
-        start_floor: float = defaults.START_FLOOR,
-        damping: tuple[float, float] = defaults.VSDS_DAMPING,
+        activation: StartActivation = StartActivation(),
+        damping: Damping = Damping(*defaults.VSDS_DAMPING),
+        tunnel: Tunnel = Tunnel(),
+        terminal: TerminalBlend = TerminalBlend(),
         max_force: float = defaults.MAX_FORCE,
-        tunnel: bool = True,
-        tunnel_b1: float = defaults.TUNNEL_B1,
-        tunnel_b2: float = defaults.TUNNEL_B2,
-        tunnel_s2_low: float = defaults.TUNNEL_S2_LOW,
-        tunnel_s2_high: float = defaults.TUNNEL_S2_HIGH,
-        terminal_blend: bool = True,
-        terminal_width_scale: float = defaults.TERMINAL_WIDTH_SCALE,
         goal_radius: float | None = None,
         path_dt: float = defaults.PATH_DT,
     ):
-        x_r0 = np.asarray(x_r0, dtype=float)
+        if not isinstance(mapping, WorkspaceMapping):
+            raise TypeError(
+                f"VSDS: mapping must be a WorkspaceMapping (its x_r0 is the path's start), got {type(mapping).__name__}; "
+                "use WorkspaceMapping.identity(x_r0) for master = remote"
+            )
         attractor = getattr(ds, "attractor", None)
         if attractor is None:
             raise ValueError("VSDS: the DS needs an 'attractor' attribute")
-        if x_r0.shape != np.shape(attractor) or not np.isfinite(x_r0).all():
-            raise ValueError(f"VSDS: x_r0 must be a finite vector of shape {np.shape(attractor)}, got {x_r0!r}")
-        super().__init__(x_r0.size, max_force)
-        for name, value in (
-            ("k_along", k_along),
-            ("spacing", spacing),
-            ("width_scale", width_scale),
-            ("start_fraction", start_fraction),
-        ):
-            if not (value > 0 and math.isfinite(value)):
+        if mapping.x_r0.shape != np.shape(attractor):
+            raise ValueError(f"VSDS: the mapping is {mapping.dim}-D, the DS is {np.size(attractor)}-D")
+        super().__init__(mapping.dim, max_force)
+        for name, value in (("spacing", spacing), ("width_scale", width_scale), ("path_dt", path_dt)):
+            if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
                 raise ValueError(f"VSDS: {name} must be positive, got {value!r}")
-        if not 0 <= start_floor <= 1:
-            raise ValueError(f"VSDS: start_floor must lie in [0, 1], got {start_floor!r}")
-        if len(damping) != 2 or min(damping) < 0:
-            raise ValueError(f"VSDS: damping must be two non-negative values (along, perpendicular), got {damping!r}")
+        for name, value, kind in (
+            ("activation", activation, StartActivation),
+            ("damping", damping, Damping),
+            ("tunnel", tunnel, Tunnel),
+            ("terminal", terminal, TerminalBlend),
+        ):
+            if not isinstance(value, kind):
+                raise TypeError(f"VSDS: {name} must be a {kind.__name__}, got {value!r}")
         self.ds = ds
-        self.mapping = mapping if mapping is not None else WorkspaceMapping.identity(x_r0)
-        if self.mapping.dim != self.dim:
-            raise ValueError(f"VSDS: the mapping is {self.mapping.dim}-D, the DS is {self.dim}-D")
-        self.profile = stiffness if stiffness is not None else VarianceStiffness()
+        self.mapping = mapping
+        self.profile = profile if profile is not None else VarianceStiffness()
+        if not isinstance(self.profile, StiffnessProfile):
+            raise TypeError(f"VSDS: profile must be a stiffness profile (VarianceStiffness, ConstantStiffness), got {profile!r}")
         self.variance_fn = variance if variance is not None else getattr(ds, "variance", None)
-        self.k_along = float(k_along)
         self.spacing = float(spacing)
         self.width_scale = float(width_scale)
-        self.start_fraction = float(start_fraction)
-        self.start_floor = float(start_floor)
-        self.damping = (float(damping[0]), float(damping[1]))
-        self._blend_force = defaults.DAMPING_BLEND_FORCE
-        self.tunnel_enabled = bool(tunnel)
-        self.terminal_blend = bool(terminal_blend)
-        self.terminal_width_scale = float(terminal_width_scale)
-        self._tunnel_params = (tunnel_b1, tunnel_b2, tunnel_s2_low, tunnel_s2_high)
+        self.activation = activation
+        self.damping = damping
+        self.tunnel = tunnel
+        self.terminal = terminal
         self.goal_radius = float(goal_radius if goal_radius is not None else getattr(ds, "r_goal", defaults.GOAL_RADIUS))
         self.path_dt = float(path_dt)
         self._spring = np.zeros(self.dim)  # alpha * sum w_i K_i (x_i - x), last tick
         self._damp = np.zeros(self.dim)  # -D xdot, last tick
-        self.regenerate(x_r0)
+        self.spring_term = self._spring.view()
+        self.spring_term.flags.writeable = False
+        self.damping_term = self._damp.view()
+        self.damping_term.flags.writeable = False
+        self.regenerate()
+
+    @property
+    def x_r0(self) -> np.ndarray:
+        """Start of the reference path, remote frame [m] (``mapping.x_r0``)."""
+        return self.mapping.x_r0
+
+    @property
+    def tunnel_enabled(self) -> bool:
+        return self.tunnel.enabled
+
+    @property
+    def k_along(self) -> float:
+        """Stiffness along the path [N/m] (the profile's)."""
+        return self.profile.k_along
 
     # ------------------------------------------------------------------ building
     def regenerate(self, x_r0=None) -> VSDS:
@@ -204,7 +207,6 @@ class VSDS(Controller):
             x_r0 = np.asarray(x_r0, dtype=float)
             if x_r0.shape != (self.dim,) or not np.isfinite(x_r0).all():
                 raise ValueError(f"VSDS.regenerate: x_r0 must be a finite vector of shape ({self.dim},)")
-            self.x_r0 = x_r0
             self.mapping = self.mapping.anchored(x_r0=x_r0)
         points, curve = reference_path(self.ds, self.x_r0, spacing=self.spacing, dt=self.path_dt)
         self.path_remote, self.curve_remote = points, curve
@@ -229,10 +231,10 @@ class VSDS(Controller):
         self.k_perp = k_perp
         self.in_goal_region = in_goal
         self.directions = directions
-        self.stiffness = stiffness_matrices(directions, self.k_along, k_perp)
+        self.stiffness_matrices = stiffness_matrices(directions, self.k_along, k_perp)
         s2_mean = float(variances[~in_goal].mean()) if (~in_goal).any() else 0.0
         self.mean_variance = s2_mean
-        self.threshold = tunnel_threshold(s2_mean, *self._tunnel_params)
+        self.threshold = self.tunnel.threshold(s2_mean)
         self._map(self.mapping.x_m0)
         return self
 
@@ -246,17 +248,22 @@ class VSDS(Controller):
         self.widths = m.beta * self._widths_r
         self.start = m.to_master(self.x_r0)
         self._neg_half_inv_w2 = -0.5 / self.widths**2
-        self._start_radius = self.start_fraction * m.beta * self.length_remote
-        self._asin = math.asin(1.0 - self.start_floor)
+        self._start_radius = self.activation.fraction * m.beta * self.length_remote
+        self._start_floor = self.activation.floor
+        self._asin = math.asin(1.0 - self._start_floor)
         # one matrix-vector product gives sum w_i K_i x_i, sum w_i K_i and sum w_i k_perp_i
-        B = np.einsum("ijk,ik->ij", self.stiffness, self.attractors)
+        B = np.einsum("ijk,ik->ij", self.stiffness_matrices, self.attractors)
         ones = np.ones((self.n_attractors, 1))
-        self._G = np.ascontiguousarray(np.hstack([B, self.stiffness.reshape(-1, n * n), self.k_perp[:, None], ones]))
+        self._G = np.ascontiguousarray(np.hstack([B, self.stiffness_matrices.reshape(-1, n * n), self.k_perp[:, None], ones]))
         self._start_list = self.start.tolist()
         self.goal = m.to_master(np.asarray(self.ds.attractor, dtype=float))
         self._goal_list = self.goal.tolist()
-        self._terminal_K = self.stiffness[-1].tolist()
-        self._neg_half_inv_t2 = -0.5 / (self.terminal_width_scale * self.widths[-1]) ** 2 if self.terminal_blend else 0.0
+        self._terminal_K = self.stiffness_matrices[-1].tolist()
+        self._terminal_on = self.terminal.enabled
+        self._neg_half_inv_t2 = -0.5 / (self.terminal.width_scale * self.widths[-1]) ** 2 if self._terminal_on else 0.0
+        self._damping = (self.damping.along, self.damping.perp)
+        self._blend_force = self.damping.blend_force
+        self._tunnel_on = self.tunnel.enabled
         self._latched_off = False
 
     def _reset(self, x_m0, t0) -> None:
@@ -286,12 +293,12 @@ class VSDS(Controller):
         logk *= self._neg_half_inv_w2
         m = float(logk.max())
         cmd.closeness = math.exp(m)
-        if self._latched_off or (self.tunnel_enabled and cmd.closeness < self.threshold):
+        if self._latched_off or (self._tunnel_on and cmd.closeness < self.threshold):
             self._latched_off = True  # gravity compensation until reset (SPEC 8)
             cmd.force[:] = 0.0
             self._spring[:] = 0.0
             self._damp[:] = 0.0
-            cmd.active, cmd.stiffness = False, 0.0
+            cmd.active, cmd.k_perp = False, 0.0
             return
         logk -= m  # log-space normalisation: no 0/0 far from the path
         g = (np.exp(logk, out=logk) @ self._G).tolist()
@@ -300,7 +307,7 @@ class VSDS(Controller):
         inv = 1.0 / g[-1]
         xs, vs, x0 = x.tolist(), v.tolist(), self._start_list
         spring = [(g[j] - sum(g[n + j * n + k] * xs[k] for k in range(n))) * inv for j in range(n)]
-        if self.terminal_blend:
+        if self._terminal_on:
             eg = [self._goal_list[j] - xs[j] for j in range(n)]
             b = math.exp(self._neg_half_inv_t2 * sum(e * e for e in eg))
             if b > 1e-12:
@@ -308,10 +315,10 @@ class VSDS(Controller):
                 spring = [(1.0 - b) * spring[j] + b * sum(K[j][k] * eg[k] for k in range(n)) for j in range(n)]
         dist = math.sqrt(sum((xs[j] - x0[j]) ** 2 for j in range(n)))
         if dist < self._start_radius:
-            a = self.start_floor + math.sin(self._asin * dist / self._start_radius)
+            a = self._start_floor + math.sin(self._asin * dist / self._start_radius)
             spring = [a * s for s in spring]
         # damping: d_along along the stiffness force, d_perp across; isotropic as the force vanishes
-        d_along, d_perp = self.damping
+        d_along, d_perp = self._damping
         fs2 = sum(s * s for s in spring)
         coef = 0.0
         if fs2 > 0.0:
@@ -321,7 +328,7 @@ class VSDS(Controller):
         self._spring[:] = spring
         self._damp[:] = damp
         cmd.force[:] = [s + q for s, q in zip(spring, damp, strict=True)]
-        cmd.active, cmd.stiffness = True, g[-2] * inv
+        cmd.active, cmd.k_perp = True, g[-2] * inv
 
     def spring_force(self, x) -> np.ndarray:
         """The stiffness term ``alpha(x) sum_i w_i K_i (x_i - x)`` for master positions ``(k, n)`` (eq. 10 without damping).
@@ -334,13 +341,13 @@ class VSDS(Controller):
         logk -= logk.max(axis=1, keepdims=True)
         W = np.exp(logk)
         W /= W.sum(axis=1, keepdims=True)
-        F = np.einsum("ki,ijl,kil->kj", W, self.stiffness, self.attractors[None] - X[:, None, :])
-        if self.terminal_blend:
+        F = np.einsum("ki,ijl,kil->kj", W, self.stiffness_matrices, self.attractors[None] - X[:, None, :])
+        if self._terminal_on:
             eg = self.goal - X
             b = np.exp(self._neg_half_inv_t2 * np.einsum("ij,ij->i", eg, eg))[:, None]
-            F = (1.0 - b) * F + b * (eg @ self.stiffness[-1].T)
+            F = (1.0 - b) * F + b * (eg @ self.stiffness_matrices[-1].T)
         dist = np.linalg.norm(X - self.start, axis=1)
-        ramp = self.start_floor + np.sin(self._asin * np.minimum(dist / self._start_radius, 1.0))
+        ramp = self._start_floor + np.sin(self._asin * np.minimum(dist / self._start_radius, 1.0))
         alpha = np.where(dist < self._start_radius, ramp, 1.0)
         F *= alpha[:, None]
         return F[0] if np.ndim(x) == 1 else F
@@ -348,5 +355,5 @@ class VSDS(Controller):
     def __repr__(self) -> str:
         return (
             f"VSDS(N={self.n_attractors}, dim={self.dim}, threshold={self.threshold:.3f}, "
-            f"tunnel={self.tunnel_enabled}, profile={self.profile!r})"
+            f"tunnel={self.tunnel.enabled}, profile={self.profile!r})"
         )

@@ -13,15 +13,15 @@ from __future__ import annotations
 from importlib import resources
 
 import numpy as np
-from scipy import interpolate, signal
+from scipy import signal
 
 from ..demos import Demonstration
+from ..scene import chord_pchip, default_scene
 
 __all__ = ["DEFAULT_DEMO_FILE", "default_demonstration", "synthesize_default_demonstration"]
 
 DEFAULT_DEMO_FILE = "default_demo.csv"
 _RATE_HZ = 500.0
-_DURATION_S = 8.0
 _REST_S = 0.4
 _TREMOR_M = 1e-4
 _TREMOR_BAND_HZ = (8.0, 12.0)
@@ -43,15 +43,13 @@ def synthesize_default_demonstration(seed: int = 7) -> Demonstration:
     band-pass filtered Gaussian tremor (physiological tremor, 8-12 Hz) and device
     quantisation.
     """
-    from ..teleop.scene import default_scene  # here, not at import: the scene file lives in this package
-
-    W = default_scene().waypoints
-    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
-    curve = interpolate.PchipInterpolator(chord, W, axis=0)
-    dense_s = np.linspace(0.0, chord[-1], 20_000)
+    scene = default_scene()
+    W = scene.waypoints
+    curve, length = chord_pchip(W)
+    dense_s = np.linspace(0.0, length, 20_000)
     dense = curve(dense_s)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-    n_move = round(_DURATION_S * _RATE_HZ) + 1
+    n_move = round(scene.demo_duration * _RATE_HZ) + 1
     n_rest = round(_REST_S * _RATE_HZ)
     tau = np.linspace(0.0, 1.0, n_move)
     progress = arc[-1] * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)

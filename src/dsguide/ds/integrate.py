@@ -117,6 +117,13 @@ def integrate(
         raise ValueError(f"{who}: x0 must be finite, got {x!r}")
     stop = max(tol, float(getattr(ds, "straight_radius", 0.0)) if shortcut else tol)
     stop2 = stop * stop
+    cap = float(getattr(ds, "max_speed", math.inf) or math.inf)
+    reach = float(np.linalg.norm(x - xstar)) - stop
+    if reach > cap * dt * int(max_steps):  # fail fast: no curve under the speed cap can arrive in time
+        raise ConvergenceError(
+            f"{who}: the start {x.tolist()} is {reach + stop:.3g} m from the attractor; at the speed cap {cap:g} m/s "
+            f"that takes at least {reach / cap:.3g} s, more than max_steps * dt = {int(max_steps) * dt:.3g} s"
+        )
     path = [x.copy()]
     rk4 = method == "rk4"
     for step in range(int(max_steps)):
@@ -143,9 +150,9 @@ def converges(
     X0,
     *,
     attractor=None,
-    dt: float = 0.02,
-    tol: float = 1e-3,
-    max_steps: int = 20_000,
+    dt: float = defaults.CONVERGENCE_DT,
+    tol: float = defaults.CONVERGENCE_TOL,
+    max_steps: int = defaults.CONVERGENCE_MAX_STEPS,
     method: str = "rk4",
 ) -> np.ndarray:
     """Whether the integral curves from many starts reach the attractor (vectorised).
@@ -159,6 +166,8 @@ def converges(
         Batch-capable DS ``(k, n) -> (k, n)``.
     X0 : array_like, shape (k, n)
         Starts [m].
+    attractor : array_like, shape (n,), optional
+        Default ``ds.attractor``.
     dt, tol, max_steps, method
         As in :func:`integrate` (defaults are coarser: RK4, 0.02 s, 1 mm).
 

@@ -143,6 +143,18 @@ class ModulatedDS:
         self._linear_r2 = 0.0
         self._outputs = self.gp.outputs if self.gp.n_points else None
 
+    def __getstate__(self) -> dict:
+        """Pickle without the O(M^2) caches (rebuilt on load): compact for worker processes."""
+        state = self.__dict__.copy()
+        for key in ("_precision", "_outputs", "_linear_r2", "_version"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._refresh()
+        self._prepare()
+
     def _prepare(self) -> None:
         """Build the O(M^3) caches: precision matrix and the exact-linear radius."""
         if self.gp.version != self._version:

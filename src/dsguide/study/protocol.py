@@ -8,28 +8,59 @@ VS and OL share the constant stiffness (250 N/m along, 1800 N/m across).
 
 Trials are independent and seeded by ``(seed, subject, condition, trial)``, so the results
 do not depend on the order in which they run or on ``jobs``. Each finished trial is
-appended to ``trials.csv`` at once; ``resume`` reads what is there and runs only what is
-missing; at the end the file is rewritten in a canonical order, so an interrupted and
-resumed study gives the same file as an uninterrupted one.
+appended to ``trials.csv`` at once, in the plan's order; ``resume`` keeps what is there and
+runs only what follows, so an interrupted and resumed study gives the same file as an
+uninterrupted one. The run's parameters are stored in ``study.json`` and a resume with other
+parameters is refused.
 """
 
 from __future__ import annotations
 
+import collections
 import csv
+import hashlib
+import itertools
+import json
 import math
+import multiprocessing
 import os
+import signal
 import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from .. import __version__
+from .._threads import single_blas_thread
+from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
+from ..ds import ModulatedDS
+from ..io import atomic_write_text, check_writable_dir, read_text
+from ..learning import learn
+from ..scene import Scene, default_scene
+from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
+from ..teleop.scenarios import expert_demonstration
+from ..teleop.trial import run_trial
 from .tables import CONDITIONS
 
-__all__ = ["TRIAL_COLUMNS", "Population", "TrialSpec", "build_controller", "run_study", "schedule"]
+__all__ = [
+    "PARAMETERS_FILE",
+    "STUDY_PROFILE",
+    "TRIAL_COLUMNS",
+    "Population",
+    "StudyContext",
+    "TrialSpec",
+    "blocks",
+    "build_controller",
+    "iter_schedule",
+    "n_trials",
+    "run_study",
+    "schedule",
+    "study_parameters",
+]
 
 TRIAL_COLUMNS = (
     "subject",
@@ -124,15 +155,31 @@ class TrialSpec:
         return (str(self.subject), self.condition, str(self.trial))
 
 
+def n_trials(subjects: int, trials: int, conditions=CONDITIONS) -> int:
+    """Number of trials of the protocol, familiarisation included."""
+    _check_size(subjects, trials)
+    return subjects * len(conditions) * (1 + trials)
+
+
+def _check_size(subjects, trials) -> None:
+    for name, value in (("subjects", subjects), ("trials", trials)):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"a study needs at least 1 subject and 1 trial per condition; got {name} = {value!r}")
+
+
 def schedule(subjects: int, trials: int, seed: int, conditions=CONDITIONS) -> list[TrialSpec]:
     """The protocol: per subject one familiarisation trial per condition, then ``trials`` per condition.
 
     The conditions are in a random order per subject (the same order for the
-    familiarisation and the main block), drawn from ``seed``.
+    familiarisation and the main block), drawn from ``seed``. :func:`iter_schedule`
+    generates the same plan lazily.
     """
-    if subjects < 1 or trials < 1:
-        raise ValueError("a study needs at least 1 subject and 1 trial per condition")
-    out = []
+    return list(iter_schedule(subjects, trials, seed, conditions))
+
+
+def iter_schedule(subjects: int, trials: int, seed: int, conditions=CONDITIONS) -> Iterator[TrialSpec]:
+    """:func:`schedule` as a generator (a large study's plan is never held in memory)."""
+    _check_size(subjects, trials)
     for s in range(1, subjects + 1):
         rng = np.random.default_rng([seed, s, 0])
         order = [conditions[i] for i in rng.permutation(len(conditions))]
@@ -141,65 +188,75 @@ def schedule(subjects: int, trials: int, seed: int, conditions=CONDITIONS) -> li
             for c in order:
                 for t in numbers:
                     trial_seed = int(np.random.SeedSequence([seed, s, conditions.index(c), t]).generate_state(1)[0])
-                    out.append(TrialSpec(s, c, t, kind, k, trial_seed))
+                    yield TrialSpec(s, c, t, kind, k, trial_seed)
                     k += 1
-    return out
 
 
-# ---------------------------------------------------------------- workers
-_WORKER: dict = {}
+# ---------------------------------------------------------------- controllers and workers
+STUDY_PROFILE = ConstantStiffness()
+"""The constant stiffness VS and OL share in the study (250 N/m along, 1800 N/m across)."""
+PARAMETERS_FILE = "study.json"
+"""The run's parameters, stored beside ``trials.csv``; a resume with other parameters is refused."""
+WINDOW_PER_JOB = 4
+"""Blocks of trials in flight per worker process (bounds the memory of a large study)."""
 
 
 def build_controller(condition: str, model, scene, start):
     """The controller of a study condition (SPEC 10; tunnel off and constant stiffness for VS)."""
-    from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, WorkspaceMapping
-
-    mapping = WorkspaceMapping(scene.beta, start, np.zeros(scene.dim))
+    mapping = scene.mapping(start)
     if condition == "VS":
-        return VSDS(model, start, mapping, tunnel=False, stiffness=ConstantStiffness())
+        return VSDS(model, mapping, tunnel=Tunnel(enabled=False), profile=STUDY_PROFILE)
     if condition == "FL":
         return FlowController(model, mapping)
     if condition == "OL":
-        return ImpedanceController(model, start, mapping, rate=scene.device["rate"])
+        return ImpedanceController(model, mapping, profile=STUDY_PROFILE, rate=scene.device["rate"])
     if condition == "FR":
         return FreeMode(scene.dim)
     raise ValueError(f"unknown condition {condition!r}; expected one of {list(CONDITIONS)}")
 
 
-def _init_worker(scene_path, population: Population, seed: int) -> None:
-    from ..teleop.scene import Scene, default_scene
-    from ..workflow import expert_demonstration, learn
+@dataclass
+class StudyContext:
+    """What every trial of a study needs, sent once per block of trials to a worker (picklable)."""
 
-    scene = Scene.load(scene_path) if scene_path else default_scene()
-    demos = [expert_demonstration(scene)] if scene_path else None
-    model = learn(demos, attractor=scene.goal).model
-    _WORKER.update(scene=scene, model=model, population=population, seed=seed, controllers={})
+    scene: Scene
+    model: ModulatedDS
+    population: Population
+    seed: int
+
+    def run_block(self, specs: list[TrialSpec]) -> list[dict]:
+        """Run consecutive trials of one subject and condition with one controller; rows in order."""
+        start = self.scene.starts["default"]
+        ctrl = build_controller(specs[0].condition, self.model, self.scene, start)
+        params = self.population.draw(np.random.default_rng([self.seed, specs[0].subject, 1]))
+        rows = []
+        for spec in specs:
+            result = run_trial(self.scene, ctrl, self.population.operator(params), start=start, seed=spec.seed, record=False)
+            m = trial_metrics(result.log)
+            rows.append(
+                {
+                    "subject": spec.subject,
+                    "condition": spec.condition,
+                    "trial": spec.trial,
+                    "kind": spec.kind,
+                    "order": spec.order,
+                    "seed": spec.seed,
+                    "success": int(m["success"]),
+                    "outcome": result.outcome,
+                    **{k: m[k] for k in ("time_s", "jerk", "log_dimensionless_jerk", "effort", "opposition")},
+                }
+            )
+        return rows
 
 
-def _run_one(spec: TrialSpec) -> dict:
-    from ..teleop.metrics import trial_metrics
-    from ..teleop.trial import run_trial
+def _worker_init() -> None:
+    """Worker processes: leave Ctrl-C to the parent (which terminates them) and use one BLAS thread."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_blas_thread()
 
-    w = _WORKER
-    scene = w["scene"]
-    start = scene.starts["default"]
-    ctrl = w["controllers"].get(spec.condition)
-    if ctrl is None:
-        ctrl = w["controllers"][spec.condition] = build_controller(spec.condition, w["model"], scene, start)
-    params = w["population"].draw(np.random.default_rng([w["seed"], spec.subject, 1]))
-    result = run_trial(scene, ctrl, w["population"].operator(params), start=start, seed=spec.seed, record=False)
-    m = trial_metrics(result.log)
-    return {
-        "subject": spec.subject,
-        "condition": spec.condition,
-        "trial": spec.trial,
-        "kind": spec.kind,
-        "order": spec.order,
-        "seed": spec.seed,
-        "success": int(m["success"]),
-        "outcome": result.outcome,
-        **{k: m[k] for k in ("time_s", "jerk", "log_dimensionless_jerk", "effort", "opposition")},
-    }
+
+def _run_block(context: StudyContext, specs: list[TrialSpec]) -> list[dict]:
+    return context.run_block(specs)
 
 
 def _format(row: dict) -> list[str]:
@@ -210,20 +267,65 @@ def _format(row: dict) -> list[str]:
     return out
 
 
-def _read_done(path: Path) -> dict:
-    """Rows already in ``trials.csv`` (a torn last line from an interruption is dropped)."""
+def _read_done(path: Path) -> list[list[str]]:
+    """The complete rows already in ``trials.csv`` (a torn last line from an interruption is dropped)."""
     if not path.exists():
-        return {}
-    text = path.read_text()
-    lines = text.splitlines(keepends=True)
+        return []
+    lines = read_text(path, "study file").splitlines(keepends=True)
     if lines and not lines[-1].endswith("\n"):
         lines = lines[:-1]
     rows = list(csv.reader([ln for ln in lines if ln.strip()]))
     if not rows:
-        return {}
+        return []
     if tuple(rows[0]) != TRIAL_COLUMNS:
         raise ValueError(f"{path}: not a dsguide study file (header {rows[0]}); use another --out or remove it")
-    return {(r[0], r[1], r[2]): r for r in rows[1:] if len(r) == len(TRIAL_COLUMNS)}
+    return [r for r in rows[1:] if len(r) == len(TRIAL_COLUMNS)]
+
+
+def blocks(plan) -> Iterator[list[TrialSpec]]:
+    """Consecutive trials of the plan with the same subject and condition (one controller each)."""
+    block: list[TrialSpec] = []
+    for spec in plan:
+        if block and (spec.subject, spec.condition) != (block[0].subject, block[0].condition):
+            yield block
+            block = []
+        block.append(spec)
+    if block:
+        yield block
+
+
+def study_parameters(subjects, trials, seed, scene_text, population) -> dict:
+    """The parameters that define a study's results (stored in :data:`PARAMETERS_FILE`)."""
+    return {
+        "dsguide_version": __version__,
+        "subjects": int(subjects),
+        "trials": int(trials),
+        "seed": int(seed),
+        "scene_sha256": hashlib.sha256(scene_text.encode()).hexdigest(),
+        "population": {f.name: list(getattr(population, f.name)) for f in fields(population)},
+    }
+
+
+def _check_parameters(out_dir: Path, params: dict, resume: bool) -> None:
+    path = out_dir / PARAMETERS_FILE
+    if not resume or not (out_dir / "trials.csv").exists():
+        atomic_write_text(path, json.dumps(params, indent=2, sort_keys=True) + "\n")
+        return
+    if not path.exists():
+        raise ValueError(f"{out_dir}: trials.csv has no {PARAMETERS_FILE} beside it, so a resume cannot check its parameters")
+    try:
+        stored = json.loads(read_text(path, "study parameters file"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not JSON ({exc.msg})") from exc
+    differ = [k for k in params if stored.get(k) != params[k]]
+    if differ:
+        details = "; ".join(f"{k}: {_short(stored.get(k))} in the study, {_short(params[k])} now" for k in differ)
+        raise ValueError(f"{out_dir}: cannot resume with other parameters ({details}); use the study's or another --out")
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def run_study(
@@ -241,69 +343,97 @@ def run_study(
 ) -> Path:
     """Run (or resume) the protocol; returns the path of ``trials.csv``.
 
+    Trials run in blocks (one subject, one condition, one controller) and are written
+    in the plan's order as they finish, each row flushed and fsync'ed; so the file is
+    always a prefix of the complete study, a resume runs only what follows it, and an
+    interrupted and resumed study is byte-identical to an uninterrupted one. Memory is
+    bounded: the plan is generated lazily and at most ``WINDOW_PER_JOB * jobs`` blocks
+    are in flight. On Ctrl-C the worker processes are terminated at once and the
+    ``KeyboardInterrupt`` propagates; finished rows stay on disk.
+
     Parameters
     ----------
     out_dir : path
-        Output folder; ``trials.csv`` is appended to as trials finish.
-    subjects, trials, seed, scene_path, population, jobs
+        Output folder: ``trials.csv`` and the run's parameters ``study.json``.
+    subjects, trials, seed, scene_path, population
         See ``dsguide study --help``.
+    jobs : int
+        Worker processes (1: in this process).
     resume : bool
-        Keep the trials already in ``trials.csv`` and run only the missing ones. Without
-        it an existing file is an error (nothing is overwritten by accident).
+        Keep the trials already in ``trials.csv`` and run only the missing ones; refused
+        when the parameters differ from the stored ones. Without it an existing file is
+        an error (nothing is overwritten by accident).
     progress : callable, optional
         Called with ``(done, total)`` after each trial.
     max_trials : int, optional
         Stop after this many new trials (used to test interruptions).
     """
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_writable_dir(out_dir)
     path = out_dir / "trials.csv"
     population = population or Population()
-    plan = schedule(subjects, trials, seed)
+    total = n_trials(subjects, trials)
     if path.exists() and not resume:
         raise ValueError(f"{path} exists: pass --resume to continue that study, or choose another --out")
-    done = _read_done(path) if resume else {}
-    todo = [s for s in plan if s.key not in done]
-    if max_trials is not None:
-        todo = todo[:max_trials]
+    scene = Scene.load(scene_path) if scene_path else default_scene()
+    scene_text = read_text(scene_path, "scene file") if scene_path else "default"
+    _check_parameters(out_dir, study_parameters(subjects, trials, seed, scene_text, population), resume)
+    done = _read_done(path) if resume else []
+    plan = iter_schedule(subjects, trials, seed)
+    for k, row in enumerate(done):
+        spec = next(plan, None)
+        if spec is None or tuple(row[:3]) != spec.key:
+            raise ValueError(f"{path}, line {k + 2}: row {row[:3]} is not trial {k + 1} of this study's plan; use another --out")
     with path.open("w", newline="") as fh:  # rewrite the complete rows we keep (drops a torn line)
         w = csv.writer(fh)
         w.writerow(TRIAL_COLUMNS)
-        for row in done.values():
-            w.writerow(row)
-    total, count = len(plan), len(done)
+        w.writerows(done)
+        fh.flush()
+        os.fsync(fh.fileno())
+    count = len(done)
+    if count == total:
+        return path
+    with single_blas_thread():  # as in the workers: the same floating-point results in every process
+        demos = [expert_demonstration(scene)] if scene_path else None
+        context = StudyContext(scene, learn(demos, attractor=scene.goal).model, population, seed)
+    todo = blocks(itertools.islice(plan, max_trials) if max_trials is not None else plan)
     with path.open("a", newline="") as fh:
         writer = csv.writer(fh)
-
-        def finished(row):
-            nonlocal count
-            writer.writerow(_format(row))
-            fh.flush()
-            os.fsync(fh.fileno())
-            count += 1
-            if progress:
-                progress(count, total)
-
-        if jobs <= 1 or len(todo) <= 1:
-            _init_worker(scene_path, population, seed)
-            for spec in todo:
-                finished(_run_one(spec))
-        else:
-            with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(scene_path, population, seed)) as pool:
-                for fut in as_completed([pool.submit(_run_one, s) for s in todo]):
-                    finished(fut.result())
-    if count == total:
-        _canonicalise(path, plan)
+        for rows in _execute(context, todo, jobs):
+            for row in rows:
+                writer.writerow(_format(row))
+                fh.flush()
+                os.fsync(fh.fileno())
+                count += 1
+                if progress:
+                    progress(count, total)
     return path
 
 
-def _canonicalise(path: Path, plan: list[TrialSpec]) -> None:
-    rows = _read_done(path)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TRIAL_COLUMNS)
-        for spec in plan:
-            w.writerow(rows[spec.key])
+def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int) -> Iterator[list[dict]]:
+    """Rows of each block, in the plan's order; serial, or on a bounded window of worker processes."""
+    if jobs == 1:
+        with single_blas_thread():
+            for block in todo:
+                yield context.run_block(block)
+        return
+    pool = multiprocessing.get_context().Pool(jobs, initializer=_worker_init)
+    try:
+        window: collections.deque = collections.deque()
+        for block in todo:
+            window.append(pool.apply_async(_run_block, (context, block)))
+            if len(window) >= WINDOW_PER_JOB * jobs:
+                yield window.popleft().get()
+        while window:
+            yield window.popleft().get()
+        pool.close()
+    except BaseException:
+        pool.terminate()  # Ctrl-C or an error: stop the workers now, not after their blocks
+        raise
+    finally:
+        pool.join()
 
 
 def eta(start_time: float, done: int, total: int, first: int) -> str:

@@ -17,7 +17,9 @@ class MasterDevice:
     Semi-implicit Euler (velocity first, then position: stable for the stiff VSDS
     springs at 500 Hz and above). The controller force is saturated to ``max_force``
     (the human's is not); at a workspace limit the position is held and the velocity
-    component into the limit is zeroed.
+    component into the limit is zeroed. A non-finite force (NaN/inf from a faulty
+    controller or operator model) is replaced by zero and counted in :attr:`faults`, so
+    the state never becomes NaN.
 
     Parameters
     ----------
@@ -66,6 +68,22 @@ class MasterDevice:
         self._x = c.tolist()  # the state is kept as Python floats: cheaper than numpy for 2-3 axes
         self._v = [0.0] * self.dim
         self.t = 0.0
+        self.faults = 0
+        """Steps in which a non-finite force was replaced by zero."""
+
+    @property
+    def x_live(self) -> list[float]:
+        """Position [m] as the device's own list, updated in place by :meth:`step` (a fast path: do not modify)."""
+        return self._x
+
+    @property
+    def v_live(self) -> list[float]:
+        """Velocity [m/s] as the device's own list, updated in place by :meth:`step` (do not modify)."""
+        return self._v
+
+    def read(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(t, x, v)``: time [s], position [m] and velocity [m/s] (new arrays)."""
+        return self.t, np.array(self._x), np.array(self._v)
 
     @property
     def x(self) -> np.ndarray:
@@ -82,8 +100,13 @@ class MasterDevice:
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (self.dim,) or not np.isfinite(x0).all():
             raise ValueError(f"MasterDevice.reset: x0 must be a finite vector of shape ({self.dim},), got {x0!r}")
-        self._x = x0.tolist()
-        self._v = [0.0] * self.dim if v0 is None else np.asarray(v0, dtype=float).tolist()
+        v0 = np.zeros(self.dim) if v0 is None else np.asarray(v0, dtype=float)
+        if v0.shape != (self.dim,) or not np.isfinite(v0).all():
+            raise ValueError(f"MasterDevice.reset: v0 must be a finite vector of shape ({self.dim},), got {v0!r}")
+        if not math.isfinite(t0):
+            raise ValueError(f"MasterDevice.reset: t0 must be finite, got {t0!r}")
+        self._x[:] = x0.tolist()  # in place: x_live / v_live stay valid
+        self._v[:] = v0.tolist()
         self.t = float(t0)
 
     def step(self, u_c, u_h=None) -> None:
@@ -92,12 +115,18 @@ class MasterDevice:
         Forces may be arrays or sequences of floats.
         """
         fc = u_c.tolist() if isinstance(u_c, np.ndarray) else list(u_c)
-        n = math.sqrt(sum(f * f for f in fc))
-        if n > self.max_force:
-            s = self.max_force / n
+        n2 = sum(f * f for f in fc)
+        if not math.isfinite(n2):
+            fc, n2 = [0.0] * self.dim, 0.0
+            self.faults += 1
+        if n2 > self.max_force * self.max_force:
+            s = self.max_force / math.sqrt(n2)
             fc = [f * s for f in fc]
         if u_h is not None:
             fh = u_h.tolist() if isinstance(u_h, np.ndarray) else list(u_h)
+            if not math.isfinite(sum(f * f for f in fh)):
+                fh = [0.0] * self.dim
+                self.faults += 1
             fc = [a + b for a, b in zip(fc, fh, strict=True)]
         k, c, dt = self.dt / self.mass, self.friction, self.dt
         x, v, lo, hi = self._x, self._v, self._lo, self._hi

@@ -1,44 +1,93 @@
-"""Per-trial metrics of the user study (SPEC 14), computed from a trial log."""
+"""Per-trial metrics of the user study (SPEC 14), computed from a trial log.
+
+Definitions (``docs/algorithms.md``, section 14):
+
+* **motion onset**: the first sample at which the robot is farther than
+  :data:`ONSET_DISTANCE` from where the trial started (:class:`OnsetRule`). A speed
+  threshold on one-sample differences fires on sensor noise in real logs (within the
+  first 20 ms) while the device moves its first millimetre after ~0.3 s; a distance
+  is robust to noise below it.
+* **execution time** ``time_s``: onset to the goal (successful trials; NaN otherwise).
+  Scenario summaries report the whole trial as ``duration_s`` instead.
+* **jerk**: zero-phase filter of the robot positions (SPEC 2, MATLAB padding),
+  differentiate, filter again, up to the third derivative; RMS of the magnitude from
+  onset to the end (for a failed trial, to :data:`FAILED_TRIAL_SHARE` of the log).
+* **effort** ``int |u_h|^2 dt`` and **opposition** ``int max(0, -u_h . u_c) dt``.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
-from .. import defaults
-from .trial import TrialLog
+from ..filtering import zero_phase_lowpass
+from ..scene import Scene
+from .trial import OUTCOMES, TrialLog
 
-__all__ = ["FAILED_TRIAL_SHARE", "jerk_rms", "trial_metrics"]
+__all__ = ["FAILED_TRIAL_SHARE", "MIN_JERK_SAMPLES", "ONSET_DISTANCE", "OnsetRule", "jerk_rms", "scene_outcome", "trial_metrics"]
 
 FAILED_TRIAL_SHARE = 0.8
 """A failed trial's jerk is computed over its first 80 % (reference implementation)."""
+ONSET_DISTANCE = 0.002
+"""Motion onset: the robot is this far from its starting position [m] (robot side; 0.67 mm on the
+master with beta = 1/3, above the 0.02-0.66 mm jitter of the real study's logs at rest)."""
+MIN_JERK_SAMPLES = 8
+"""Fewer samples than this give no jerk (NaN): three filtered derivatives need a few points."""
 
 
-def _filtered(x: np.ndarray, fs: float) -> np.ndarray:
-    b, a = signal.butter(defaults.FILTER_ORDER, min(defaults.FILTER_CUTOFF_HZ, 0.45 * fs), fs=fs)
-    return signal.filtfilt(b, a, x, axis=0, padlen=min(3 * max(len(a), len(b)), x.shape[0] - 1))
+@dataclass(frozen=True)
+class OnsetRule:
+    """Motion onset by distance from the start (robust to sensor noise below ``distance``).
+
+    Parameters
+    ----------
+    distance : float
+        [m], robot side.
+    """
+
+    distance: float = ONSET_DISTANCE
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.distance) and self.distance > 0):
+            raise ValueError(f"OnsetRule: distance must be a positive number of metres, got {self.distance!r}")
+
+    def index(self, positions: np.ndarray) -> int:
+        """Index of the first sample farther than ``distance`` from the first one (0 if it never moves that far)."""
+        if positions.shape[0] == 0:
+            return 0
+        d = np.linalg.norm(positions - positions[0], axis=1)
+        moved = np.flatnonzero(d > self.distance)
+        return int(moved[0]) if moved.size else 0
 
 
 def jerk_rms(t: np.ndarray, positions: np.ndarray) -> tuple[float, float]:
     """RMS jerk magnitude [m/s^3] and the log dimensionless jerk of a motion (SPEC 14).
 
     As the reference implementation: filter the positions (zero-phase Butterworth,
-    SPEC 2), differentiate, filter again, up to the third derivative.
+    SPEC 2, MATLAB's padding), differentiate, filter again, up to the third derivative.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Times [s], uniformly sampled.
+    positions : ndarray, shape (T, n)
+        [m].
 
     Returns
     -------
     rms : float
+        NaN for fewer than :data:`MIN_JERK_SAMPLES` samples.
     log_dimensionless : float
         ``-log(T^5 / L^2 * int |jerk|^2 dt)`` with duration ``T`` and path length ``L``.
     """
-    if len(t) < 8:
+    if len(t) < MIN_JERK_SAMPLES:
         return math.nan, math.nan
     fs = 1.0 / float(np.median(np.diff(t)))
-    d = _filtered(positions, fs)
+    d = zero_phase_lowpass(positions, fs, who="jerk")
     for _ in range(3):
-        d = _filtered(np.gradient(d, t, axis=0), fs)
+        d = zero_phase_lowpass(np.gradient(d, t, axis=0), fs, who="jerk")
     mag2 = np.einsum("ij,ij->i", d, d)
     T = float(t[-1] - t[0])
     L = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
@@ -47,32 +96,83 @@ def jerk_rms(t: np.ndarray, positions: np.ndarray) -> tuple[float, float]:
     return math.sqrt(float(mag2.mean())), ldj
 
 
-def trial_metrics(log: TrialLog, onset_speed: float = defaults.MOTION_ONSET_SPEED) -> dict:
+def scene_outcome(log: TrialLog, scene: Scene) -> tuple[str, int]:
+    """Score a log against a scene: ``(outcome, last index)``.
+
+    The first sample at which the end-effector touches a collider gives ``"collision"``,
+    the first within the goal tolerance ``"goal"``; after the scene's time limit the
+    trial is a ``"timeout"``; a log that ends before any of these was ``"stopped"``.
+    """
+    if log.dim != scene.dim:
+        raise ValueError(f"the log is {log.dim}-D, the scene {scene.source} is {scene.dim}-D")
+    touches = scene.collision_check()
+    tol2 = scene.goal_tolerance**2
+    t0 = float(log.t[0]) if len(log) else 0.0
+    for k, x in enumerate(log.xr.tolist()):
+        if log.t[k] - t0 > scene.time_limit:
+            return "timeout", k
+        if touches(x):
+            return "collision", k
+        if sum((a - b) ** 2 for a, b in zip(x, scene.goal.tolist(), strict=True)) <= tol2:
+            return "goal", k
+    return "stopped", len(log) - 1
+
+
+def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule = OnsetRule()) -> dict:
     """The SPEC 14 metrics of one trial.
+
+    Parameters
+    ----------
+    log : TrialLog
+    scene : Scene, optional
+        Score the log against this scene's boxes, goal and time limit
+        (:func:`scene_outcome`); the log is cut at the event. Without it the outcome is
+        the log's ``meta["outcome"]``, which must then be present.
+    onset : OnsetRule
 
     Returns
     -------
     dict
-        ``success`` (bool, from ``log.meta["outcome"]``), ``time_s`` (motion onset — the
-        first robot speed above ``onset_speed`` — to the goal; NaN for a failed trial),
-        ``jerk`` (RMS jerk of the robot [m/s^3]; first 80 % of a failed trial),
-        ``log_dimensionless_jerk``, ``effort`` (``int |u_h|^2 dt`` [N^2 s]) and
-        ``opposition`` (``int max(0, -u_h . u_c) dt`` [N^2 s]: fighting the guidance).
+        ``success`` (bool), ``outcome`` (one of :data:`~dsguide.teleop.trial.OUTCOMES`),
+        ``onset_s`` (onset time from the log's start [s]), ``time_s`` (onset to the goal
+        [s]; NaN for a failed trial), ``jerk`` (RMS jerk of the robot [m/s^3]; first 80 %
+        of a failed trial), ``log_dimensionless_jerk``, ``effort`` (``int |u_h|^2 dt``
+        [N^2 s]) and ``opposition`` (``int max(0, -u_h . u_c) dt`` [N^2 s]).
+
+    Raises
+    ------
+    ValueError
+        If the log has no outcome and no scene is given, or is empty.
     """
-    success = log.meta.get("outcome") == "goal"
-    t = log.t
-    speed = np.linalg.norm(log.vr, axis=1)
-    moving = np.flatnonzero(speed > onset_speed)
-    onset = float(t[moving[0]]) if moving.size else float(t[0])
-    end = len(t) if success else max(8, int(FAILED_TRIAL_SHARE * len(t)))
-    sl = slice(int(np.searchsorted(t, onset)), end)
-    jerk, ldj = jerk_rms(t[sl], log.xr[sl])
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    effort = float(np.sum(np.einsum("ij,ij->i", log.uh, log.uh)) * dt)
-    opposition = float(np.sum(np.maximum(0.0, -np.einsum("ij,ij->i", log.uh, log.uc))) * dt)
+    if len(log) == 0:
+        raise ValueError("the trial log has no samples")
+    if scene is not None:
+        outcome, last = scene_outcome(log, scene)
+        T = last + 1
+    else:
+        outcome = log.meta.get("outcome")
+        if outcome is None:
+            raise ValueError(
+                "the trial log has no outcome (its '# meta:' line is missing or has no 'outcome'); "
+                "score it against a scene instead (dsguide metrics --scene FILE)"
+            )
+        if outcome not in OUTCOMES:
+            raise ValueError(f"unknown outcome {outcome!r}; expected one of {list(OUTCOMES)}")
+        T = len(log)
+    success = outcome == "goal"
+    t, xr = log.t[:T], log.xr[:T]
+    i0 = onset.index(xr)
+    end = T if success else max(MIN_JERK_SAMPLES, int(FAILED_TRIAL_SHARE * T))
+    jerk, ldj = jerk_rms(t[i0:end], xr[i0:end])
+    dt = float(np.median(np.diff(t))) if T > 1 else 0.0
+    uh, uc = log.uh[:T], log.uc[:T]
+    effort = float(np.sum(np.einsum("ij,ij->i", uh, uh)) * dt)
+    opposition = float(np.sum(np.maximum(0.0, -np.einsum("ij,ij->i", uh, uc))) * dt)
     return {
         "success": success,
-        "time_s": float(t[-1] - onset) if success else math.nan,
+        "outcome": outcome,
+        "onset_s": float(t[i0] - t[0]),
+        "time_s": float(t[-1] - t[i0]) if success else math.nan,
         "jerk": jerk,
         "log_dimensionless_jerk": ldj,
         "effort": effort,

@@ -40,10 +40,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import interpolate, signal
+from scipy import signal
 
+from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
-from .scene import Scene
 
 __all__ = ["YIELD_FORCE", "Escaper", "Expert", "HandParameters", "Novice", "Operator", "waypoint_path"]
 
@@ -95,11 +95,9 @@ class HandParameters:
     adapt_time: float = 3.0
 
 
-def waypoint_path(waypoints: np.ndarray, spacing: float = 0.002) -> np.ndarray:
-    """A dense shape-preserving (PCHIP) curve through waypoints, chord-length parameterised."""
-    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
-    curve = interpolate.PchipInterpolator(chord, waypoints, axis=0)
-    return curve(np.linspace(0.0, chord[-1], max(10, math.ceil(chord[-1] / spacing))))
+def waypoint_path(waypoints: np.ndarray, spacing: float = PATH_SAMPLE) -> np.ndarray:
+    """A dense PCHIP curve through waypoints, chord-length parameterised (:func:`~dsguide.scene.dense_curve`)."""
+    return dense_curve(waypoints, spacing)
 
 
 class Operator:
@@ -108,6 +106,11 @@ class Operator:
     Use: :meth:`reset` at the trial's start (the runner passes the scene, the mapping, the
     rate, the trial length, the controller and a seeded generator), then :meth:`force`
     every tick.
+
+    Parameters
+    ----------
+    hand : HandParameters, optional
+        The hand model (default :class:`HandParameters`).
     """
 
     name = "operator"

@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import interpolate
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .scene import Scene
+from ..scene import PATH_SAMPLE, Scene, dense_curve
 
 __all__ = ["PLAN_CLEARANCE", "PLAN_RESOLUTION", "plan_path", "smooth_path"]
 
@@ -113,14 +112,13 @@ def smooth_path(scene: Scene, raw: np.ndarray, clearance: float) -> np.ndarray:
     keep = np.concatenate([[True], np.diff(chord) > 1e-9])
     corners, chord = corners[keep], chord[keep]
     if len(corners) < 3:
-        dense = corners[0] + np.linspace(0, 1, max(2, math.ceil(chord[-1] / 0.002)))[:, None] * (corners[-1] - corners[0])
+        dense = corners[0] + np.linspace(0, 1, max(2, math.ceil(chord[-1] / PATH_SAMPLE)))[:, None] * (corners[-1] - corners[0])
         return dense
-    curve = interpolate.PchipInterpolator(chord, corners, axis=0)
-    dense = curve(np.linspace(0.0, chord[-1], max(10, math.ceil(chord[-1] / 0.002))))
+    dense = dense_curve(corners, PATH_SAMPLE)
     if (scene.clearance(dense[5:-5]) <= 0.0).any():  # the rounding cut a corner: keep the polyline
         seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
         parts = [
-            corners[k] + np.linspace(0, 1, max(2, math.ceil(s / 0.002)))[:-1, None] * (corners[k + 1] - corners[k])
+            corners[k] + np.linspace(0, 1, max(2, math.ceil(s / PATH_SAMPLE)))[:-1, None] * (corners[k + 1] - corners[k])
             for k, s in enumerate(seg)
         ]
         dense = np.vstack([*parts, corners[-1]])

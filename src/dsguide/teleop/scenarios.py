@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control import VSDS, WorkspaceMapping
+from ..control import VSDS, FreeMode
+from ..demos import Demonstration
 from ..ds import ModulatedDS
 from ..learning import incremental_update
-from .operators import Escaper, Novice
-from .scene import Scene
+from ..scene import Scene, dense_curve
+from .operators import Escaper, Expert, Novice
 from .trial import TrialResult, run_trial
 
-__all__ = ["RECORDING_RATE", "ScenarioResult", "normal_execution", "refinement"]
+__all__ = ["RECORDING_RATE", "ScenarioResult", "expert_demonstration", "normal_execution", "refinement", "run_scenarios"]
 
 RECORDING_RATE = 25.0
 """Samples per second of a recorded demonstration after preprocessing (200 over the 8 s expert demonstration)."""
@@ -22,7 +25,17 @@ RECORDING_RATE = 25.0
 
 @dataclass
 class ScenarioResult:
-    """What a scenario produced: JSON-ready numbers, the trials and the controllers for the figures."""
+    """What a scenario produced: JSON-ready numbers, the trials and the controllers for the figures.
+
+    Attributes
+    ----------
+    summary : dict
+        JSON-ready numbers (``metrics.json``).
+    trials : dict of str -> TrialResult
+    controllers : dict of str -> VSDS
+    model : ModulatedDS, optional
+        The (refined) model.
+    """
 
     summary: dict
     trials: dict[str, TrialResult] = field(default_factory=dict)
@@ -31,11 +44,21 @@ class ScenarioResult:
 
 
 def _vsds(model, scene: Scene, start) -> VSDS:
-    return VSDS(model, start, WorkspaceMapping(scene.beta, start, np.zeros(scene.dim)))
+    return VSDS(model, scene.mapping(start))
 
 
 def normal_execution(scene: Scene, model: ModulatedDS, start_name: str = "default", seed: int = 0) -> ScenarioResult:
-    """A novice guided by VSDS (tunnel on) from a named start (paper Fig. 5)."""
+    """A novice guided by VSDS (tunnel on) from a named start (paper Fig. 5).
+
+    Parameters
+    ----------
+    scene : Scene
+    model : ModulatedDS
+    start_name : str
+        A key of ``scene.starts``.
+    seed : int
+        Seeds the novice.
+    """
     start = scene.starts[start_name]
     vsds = _vsds(model, scene, start)
     trial = run_trial(scene, vsds, Novice(), start=start, seed=seed)
@@ -44,7 +67,7 @@ def normal_execution(scene: Scene, model: ModulatedDS, start_name: str = "defaul
         "reference_collides": scene.path_collides(vsds.curve_remote),
         "success": trial.success,
         "outcome": trial.outcome,
-        "time_s": trial.duration,
+        "duration_s": trial.duration,
         "left_tunnel": trial.escaped_at is not None,
         "tunnel_threshold": vsds.threshold,
     }
@@ -63,6 +86,19 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
        the VSDS is regenerated. While the regenerated reference still collides, the
        operator repeats 2-3, up to ``max_rounds`` rounds in all (the number is reported).
     4. *after*: the same checks with the refined model.
+
+    Parameters
+    ----------
+    scene : Scene
+    model : ModulatedDS
+        Not modified: the refinement works on a copy.
+    start : array_like, shape (n,)
+        Robot start [m].
+    obstacles : sequence of Box
+        Boxes added to the scene (case 2).
+    seed : int
+    max_rounds : int
+        Most escape-and-teach rounds.
     """
     sc = scene.with_obstacles(list(obstacles)) if obstacles else scene
     start = np.asarray(start, dtype=float)
@@ -128,3 +164,67 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     summary["before_path_length_m"] = float(np.sum(np.linalg.norm(np.diff(before_path, axis=0), axis=1)))
     controllers["after"] = vsds
     return ScenarioResult(summary, trials, controllers, model)
+
+
+def expert_demonstration(scene: Scene, seed: int = 0) -> Demonstration:
+    """The expert demonstrates the scene's waypoints in free mode; returns the robot's recorded motion.
+
+    The expert's preferred speed is the waypoint path's length over the scene's
+    demonstration duration (``[demonstration] duration``). For the embedded default scene
+    :func:`~dsguide.learning.learn` uses the built-in demonstration file instead (the same
+    kind of data, fixed for reproducibility).
+
+    Parameters
+    ----------
+    scene : Scene
+    seed : int
+        Seeds the trial.
+
+    Raises
+    ------
+    ValueError
+        If the demonstration ends in a collision or a timeout (naming the scene).
+    """
+    expert = Expert()
+    length = float(np.sum(np.linalg.norm(np.diff(dense_curve(scene.waypoints), axis=0), axis=1)))
+    expert.hand = replace(expert.hand, speed=length / scene.demo_duration)
+    start = scene.waypoints[0]
+    trial = run_trial(scene, FreeMode(scene.dim), expert, start=start, seed=seed, record=False)
+    if not trial.success:
+        raise ValueError(f"{scene.source}: the expert's demonstration through the waypoints ended in a {trial.outcome}")
+    return Demonstration(trial.log.t, trial.log.xr, name="expert")
+
+
+def run_scenarios(
+    scene: Scene, model: ModulatedDS, stage: Callable | None = None, seed: int = 0
+) -> tuple[dict, dict[str, ScenarioResult]]:
+    """The paper's experiments on a scene (section 3.1-3.2).
+
+    Parameters
+    ----------
+    stage : callable, optional
+        ``stage(label)`` returning a context manager around each experiment (progress display).
+
+    Returns
+    -------
+    metrics : dict
+        ``{"normal": ..., "normal_second": ..., "refine_far_start": ..., "refine_obstacle": ...}``
+        (the last two only when the scene has a ``far`` start / scenario obstacles).
+    results : dict
+        The :class:`ScenarioResult` objects, same keys.
+    """
+    stage = stage or (lambda label: contextlib.nullcontext())
+    results = {}
+    with stage("normal execution (paper Fig. 5)"):
+        results["normal"] = normal_execution(scene, model, "default", seed)
+        if "second" in scene.starts:
+            results["normal_second"] = normal_execution(scene, model, "second", seed)
+    if "far" in scene.starts:
+        with stage("refinement case 1: far start (Fig. 6a-b)"):
+            results["refine_far_start"] = refinement(scene, model, scene.starts["far"], seed=seed)
+    if scene.scenario_obstacles:
+        with stage("refinement case 2: new obstacle (Fig. 6c-e)"):
+            results["refine_obstacle"] = refinement(
+                scene, model, scene.starts["default"], obstacles=scene.scenario_obstacles, seed=seed
+            )
+    return {k: v.summary for k, v in results.items()}, results

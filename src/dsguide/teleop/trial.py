@@ -15,15 +15,33 @@ import numpy as np
 
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
+from ..io import atomic_write_text, read_text
+from ..scene import Scene
 from .device import MasterDevice
 from .operators import Operator
-from .scene import Scene
 
-__all__ = ["Follower", "IdealFollower", "TrialLog", "TrialResult", "centred_mapping", "run_trial"]
+__all__ = [
+    "OUTCOMES",
+    "Follower",
+    "IdealFollower",
+    "TrialLog",
+    "TrialResult",
+    "centred_mapping",
+    "controller_path",
+    "release",
+    "run_trial",
+]
 
 
 class Follower:
-    """The remote robot: turns the mapped master position into a robot position each tick."""
+    """The remote robot: turns the mapped master position into a robot position each tick.
+
+    Subclasses implement :meth:`step` (and :meth:`reset` when they have state).
+
+    Attributes
+    ----------
+    None beyond the subclass's; the trial passes the commanded position and the tick length.
+    """
 
     def reset(self, x_r0: np.ndarray) -> None:
         """Place the robot at ``x_r0`` [m]."""
@@ -34,14 +52,24 @@ class Follower:
 
 
 class IdealFollower(Follower):
-    """Ideal stiff position control: the robot is where it is commanded (the paper's setting)."""
+    """Ideal stiff position control: the robot is where it is commanded (the paper's setting).
+
+    Returns
+    -------
+    :meth:`step` returns the commanded position unchanged.
+    """
 
     def step(self, x_cmd, dt):
         return x_cmd
 
 
 _FIELDS = ("xm", "vm", "xr", "vr", "uc", "uh")
-_SCALARS = ("active", "closeness", "stiffness", "fault")
+_SCALARS = ("active", "closeness", "k_perp", "fault")
+_LEGACY = {"stiffness": "k_perp"}
+"""Column names of earlier logs, read as their current names."""
+OUTCOMES = ("goal", "collision", "timeout", "stopped")
+"""Trial outcomes: the goal reached, a collision, the time limit, or stopped by the operator (real devices)."""
+META_PREFIX = "# meta:"
 
 
 @dataclass
@@ -60,14 +88,16 @@ class TrialLog:
         Controller and human force on the master [N].
     active : ndarray of bool, shape (T,)
         Guidance on (inside the tunnel).
-    closeness, stiffness : ndarray, shape (T,)
-        ``omega_max`` and the perpendicular stiffness in use [N/m].
+    closeness, k_perp : ndarray, shape (T,)
+        ``omega_max`` and the perpendicular stiffness in use [N/m] (NaN where not recorded).
     fault : ndarray of int, shape (T,)
     meta : dict
         Controller, operator, seed, outcome, ... (JSON-able).
+    extra : dict of str -> ndarray, shape (T,)
+        Further columns a device or experiment recorded (kept on load and save).
 
-    CSV columns: ``t, xm0.., vm0.., xr0.., vr0.., uc0.., uh0.., active, closeness, stiffness, fault``;
-    a first line ``# meta: {json}``.
+    CSV columns: ``t, xm0.., vm0.., xr0.., vr0.., uc0.., uh0.., active, closeness, k_perp, fault``
+    and any extra columns after them; a first line ``# meta: {json}`` (``docs/scenes.md``).
     """
 
     t: np.ndarray
@@ -79,9 +109,10 @@ class TrialLog:
     uh: np.ndarray
     active: np.ndarray
     closeness: np.ndarray
-    stiffness: np.ndarray
+    k_perp: np.ndarray
     fault: np.ndarray
     meta: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
 
     @property
     def dim(self) -> int:
@@ -90,9 +121,13 @@ class TrialLog:
     def __len__(self) -> int:
         return self.t.size
 
-    def header(self) -> list[str]:
-        n = self.dim
+    @staticmethod
+    def columns(n: int) -> list[str]:
+        """The required columns of an ``n``-D log, in order."""
         return ["t"] + [f"{f}{i}" for f in _FIELDS for i in range(n)] + list(_SCALARS)
+
+    def header(self) -> list[str]:
+        return self.columns(self.dim) + list(self.extra)
 
     def to_csv(self) -> str:
         data = np.column_stack(
@@ -101,61 +136,90 @@ class TrialLog:
                 *(getattr(self, f) for f in _FIELDS),
                 self.active.astype(float),
                 self.closeness,
-                self.stiffness,
+                self.k_perp,
                 self.fault.astype(float),
+                *(np.asarray(v, dtype=float) for v in self.extra.values()),
             ]
         )
         buf = io.StringIO()
-        buf.write(f"# meta: {json.dumps(self.meta, sort_keys=True)}\n")
+        buf.write(f"{META_PREFIX} {json.dumps(self.meta, sort_keys=True)}\n")
         buf.write(",".join(self.header()) + "\n")
         np.savetxt(buf, data, delimiter=",", fmt="%.17g")
         return buf.getvalue()
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.write_text(self.to_csv())
-        return path
+        """Write the CSV atomically (never half a log on disk)."""
+        return atomic_write_text(path, self.to_csv())
 
     @classmethod
     def load(cls, path: str | Path) -> TrialLog:
-        """Read a trial log CSV; errors name the file and what is wrong."""
+        """Read a trial log CSV; errors name the file, the line and what is wrong.
+
+        Columns named as in earlier versions (``stiffness`` for ``k_perp``) are accepted;
+        columns beyond the required ones are kept in :attr:`extra`. A log without a
+        ``# meta:`` line gets an empty :attr:`meta` (callers that need the outcome say so).
+        """
         path = Path(path)
-        lines = path.read_text().splitlines()
+        lines = read_text(path, "trial log").splitlines()
         meta: dict = {}
-        body = [ln for ln in lines if ln.strip()]
-        if body and body[0].startswith("# meta:"):
+        numbered = [(i, ln) for i, ln in enumerate(lines, start=1) if ln.strip()]
+        if numbered and numbered[0][1].startswith(META_PREFIX):
+            lineno, text = numbered.pop(0)
             try:
-                meta = json.loads(body[0][len("# meta:") :])
+                meta = json.loads(text[len(META_PREFIX) :])
             except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}: the '# meta:' line is not JSON ({exc})") from exc
-            body = body[1:]
-        if not body:
-            raise ValueError(f"{path}: empty trial log")
-        header = [h.strip() for h in body[0].split(",")]
-        n = sum(1 for h in header if h.startswith("xm"))
-        log = cls.empty(n, 0)
-        expected = log.header()
-        if header != expected:
-            missing = [h for h in expected if h not in header]
-            raise ValueError(
-                f"{path}: columns must be {expected}; missing {missing}" if missing else f"{path}: unexpected columns {header}"
-            )
-        try:
-            data = np.loadtxt(body[1:], delimiter=",", ndmin=2) if len(body) > 1 else np.zeros((0, len(header)))
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
-        if data.shape[1] != len(header):
-            raise ValueError(f"{path}: rows must have {len(header)} values")
-        cols = iter(range(1, len(header)))
-        out = {f: data[:, [next(cols) for _ in range(n)]] for f in _FIELDS}
+                raise ValueError(f"{path}, line {lineno}: the '# meta:' line is not JSON ({exc.msg})") from exc
+            if not isinstance(meta, dict):
+                raise ValueError(f"{path}, line {lineno}: the '# meta:' line must hold a JSON object")
+        numbered = [(i, ln) for i, ln in numbered if not ln.lstrip().startswith("#")]
+        if not numbered:
+            raise ValueError(f"{path}: empty trial log (no header line)")
+        head_line, head = numbered[0]
+        header = [_LEGACY.get(h.strip(), h.strip()) for h in head.split(",")]
+        n = sum(1 for h in header if h.startswith("xm") and h[2:].isdigit())
+        if n == 0:
+            raise ValueError(f"{path}, line {head_line}: no position columns xm0..; the header is {header[:6]}...")
+        expected = cls.columns(n)
+        missing = [h for h in expected if h not in header]
+        if missing:
+            raise ValueError(f"{path}, line {head_line}: missing column(s) {missing}")
+        if len(set(header)) != len(header):
+            dup = sorted({h for h in header if header.count(h) > 1})
+            raise ValueError(f"{path}, line {head_line}: duplicate column(s) {dup}")
+        width = len(header)
+        data = np.empty((len(numbered) - 1, width))
+        for r, (lineno, ln) in enumerate(numbered[1:]):
+            fields = ln.split(",")
+            if len(fields) != width:
+                raise ValueError(f"{path}, line {lineno}: expected {width} values (the header's), got {len(fields)}")
+            try:
+                data[r] = [float(f) for f in fields]
+            except ValueError:
+                bad = next(f for f in fields if not _is_float(f))
+                raise ValueError(f"{path}, line {lineno}: not a number: {bad.strip()!r}") from None
+        col = {h: data[:, i] for i, h in enumerate(header)}
+        for name in ("t", *(f"{f}{i}" for f in _FIELDS for i in range(n))):
+            bad = ~np.isfinite(col[name])
+            if bad.any():
+                lineno = numbered[1 + int(np.argmax(bad))][0]
+                raise ValueError(f"{path}, line {lineno}: column '{name}' is NaN or infinite")
+        t = col["t"]
+        if t.size > 1 and (np.diff(t) <= 0).any():
+            lineno = numbered[2 + int(np.argmax(np.diff(t) <= 0))][0]
+            raise ValueError(f"{path}, line {lineno}: time must increase strictly")
+        fields = {f: np.column_stack([col[f"{f}{i}"] for i in range(n)]) if t.size else np.zeros((0, n)) for f in _FIELDS}
+        outcome = meta.get("outcome")
+        if outcome is not None and outcome not in OUTCOMES:
+            raise ValueError(f"{path}: meta 'outcome' must be one of {list(OUTCOMES)}, got {outcome!r}")
         return cls(
-            t=data[:, 0],
-            **out,
-            active=data[:, -4].astype(bool),
-            closeness=data[:, -3],
-            stiffness=data[:, -2],
-            fault=data[:, -1].astype(int),
+            t=t,
+            **fields,
+            active=np.nan_to_num(col["active"]).astype(bool),
+            closeness=col["closeness"],
+            k_perp=col["k_perp"],
+            fault=np.nan_to_num(col["fault"]).astype(int),
             meta=meta,
+            extra={h: col[h] for h in header if h not in expected},
         )
 
     @classmethod
@@ -164,13 +228,38 @@ class TrialLog:
         return cls(np.zeros(T), z(), z(), z(), z(), z(), z(), np.zeros(T, bool), np.zeros(T), np.zeros(T), np.zeros(T, int))
 
 
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 @dataclass
 class TrialResult:
-    """Outcome of :func:`run_trial`."""
+    """Outcome of :func:`run_trial`.
+
+    Attributes
+    ----------
+    log : TrialLog
+    success : bool
+        The goal was reached.
+    outcome : str
+        One of :data:`OUTCOMES`.
+    duration : float
+        Length of the trial [s].
+    escaped_at : float, optional
+        When the operator left the tunnel [s].
+    escape_force_peak : float
+        Largest operator force until then [N].
+    recording : Demonstration, optional
+        The robot's motion after the tunnel exit (a new demonstration).
+    """
 
     log: TrialLog
     success: bool
-    outcome: str  # "goal", "collision" or "timeout"
+    outcome: str  # one of OUTCOMES
     duration: float
     escaped_at: float | None = None
     escape_force_peak: float = 0.0
@@ -193,6 +282,14 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
     The region is the bounding box of the start, the goal and the given robot-frame paths
     (the operator's plan, the controller's reference). Where it is larger than the device's
     workspace (scaled by ``1 / beta``), the device's limits bite, as on real hardware.
+
+    Parameters
+    ----------
+    scene : Scene
+    start : array_like, shape (n,)
+        Robot start [m].
+    *paths : ndarray, shape (k, n)
+        Robot-frame paths to include.
     """
     start = np.asarray(start, dtype=float)
     pts = [start[None], scene.goal[None]] + [np.asarray(p) for p in paths if p is not None]
@@ -225,8 +322,9 @@ def run_trial(
     start : array_like, optional
         Robot start [m]; default ``scene.starts["default"]``.
     mapping : WorkspaceMapping, optional
-        Default :func:`centred_mapping` around the operator's plan. The controller's own
-        mapping is re-anchored to it by ``reset``.
+        Default :func:`centred_mapping` around the operator's plan, with the scene's ``beta``.
+        The controller's master anchor is moved to it by ``reset``; a controller built for
+        another ``beta`` or robot start is refused (``ValueError``): the mapping owns the frame.
     follower : Follower, optional
         Default :class:`IdealFollower`.
     seed : int
@@ -240,10 +338,26 @@ def run_trial(
     Returns
     -------
     TrialResult
+
+    Raises
+    ------
+    ValueError
+        If the controller's frame (``beta``, robot start) is not the trial's, or the
+        dimensions disagree.
     """
     start = np.asarray(scene.starts["default"] if start is None else start, dtype=float)
+    if start.shape != (scene.dim,) or not np.isfinite(start).all():
+        raise ValueError(f"run_trial: start must be a finite vector of shape ({scene.dim},), got {start!r}")
+    if controller.dim != scene.dim:
+        raise ValueError(f"run_trial: the controller is {controller.dim}-D, the scene is {scene.dim}-D")
     rate = float(rate or scene.device["rate"])
     limit = float(time_limit or scene.time_limit)
+    if mapping is not None:
+        if abs(mapping.beta - scene.beta) > 1e-12 * max(1.0, scene.beta):
+            raise ValueError(f"run_trial: the mapping has beta = {mapping.beta:g}, the scene {scene.beta:g}")
+        if not np.allclose(mapping.x_r0, start, rtol=0, atol=1e-9):
+            raise ValueError(f"run_trial: the mapping starts the robot at {mapping.x_r0.tolist()}, the trial at {start.tolist()}")
+    controller.check_frame(mapping or scene.mapping(start), "run_trial")
     rng = np.random.default_rng(seed)
     if mapping is None:
         mapping = centred_mapping(
@@ -266,9 +380,8 @@ def run_trial(
     follower.reset(start)
     n = scene.dim
     width = 1 + 6 * n + 4
-    buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, stiffness, fault
-    boxes = [(b.lo.tolist(), b.hi.tolist()) for b in scene.colliders]
-    r2 = scene.end_effector_radius**2
+    buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, k_perp, fault
+    touches = scene.collision_check()
     tol2 = scene.goal_tolerance**2
     goal = scene.goal.tolist()
     inv_beta, xr0, xm0 = 1.0 / mapping.beta, mapping.x_r0.tolist(), np.asarray(x_m0, dtype=float).tolist()
@@ -281,7 +394,7 @@ def run_trial(
     rec_from = None
     tunnel = getattr(controller, "tunnel_enabled", False)
     u_prev = np.zeros(n)
-    xm, vm = dev._x, dev._v  # the device's state lists, updated in place by step()
+    xm, vm = dev.x_live, dev.v_live  # the device's state lists, updated in place by step()
     k = 0
     for k in range(n_ticks + 1):
         t = k * dt
@@ -294,21 +407,12 @@ def run_trial(
         v_r = [(new[j] - x_r[j]) * rate for j in range(n)] if k else [0.0] * n
         x_r = new
         uc, uh = u_c.tolist(), u_h.tolist()
-        buf[k] = [t, *xm, *vm, *x_r, *v_r, *uc, *uh, cmd.active, cmd.closeness, cmd.stiffness, cmd.fault]
+        buf[k] = [t, *xm, *vm, *x_r, *v_r, *uc, *uh, cmd.active, cmd.closeness, cmd.k_perp, cmd.fault]
         if escaped_at is None:
             peak = max(peak, math.sqrt(sum(f * f for f in uh)))
             if tunnel and not cmd.active:
                 escaped_at, rec_from = t, k
-        hit = False
-        for lo, hi in boxes:
-            d2 = 0.0
-            for j in range(n):
-                g = lo[j] - x_r[j] if x_r[j] < lo[j] else (x_r[j] - hi[j] if x_r[j] > hi[j] else 0.0)
-                d2 += g * g
-            if d2 <= r2:
-                hit = True
-                break
-        if hit:
+        if touches(x_r):
             outcome = "collision"
             break
         if sum((x_r[j] - goal[j]) ** 2 for j in range(n)) <= tol2:
@@ -325,7 +429,7 @@ def run_trial(
         **fields,
         active=rows[:, -4].astype(bool),
         closeness=rows[:, -3].copy(),
-        stiffness=rows[:, -2].copy(),
+        k_perp=rows[:, -2].copy(),
         fault=rows[:, -1].astype(int),
     )
     log.meta = {
@@ -345,3 +449,38 @@ def run_trial(
     return TrialResult(
         log, outcome == "goal", outcome, float(log.t[-1]), escaped_at, peak if escaped_at is not None else 0.0, recording
     )
+
+
+def release(controller: Controller, x0, seconds: float, *, device: MasterDevice | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Let the master go at ``x0`` with no human force; returns its positions and the injected energy over time.
+
+    Parameters
+    ----------
+    controller : Controller
+        Reset beforehand.
+    x0 : array_like, shape (n,)
+        Master start [m].
+    seconds : float
+        Simulated time [s].
+    device : MasterDevice, optional
+        Default: the SPEC 11 device with an unbounded workspace.
+
+    Returns
+    -------
+    positions : ndarray, shape (T, n)
+    injected : ndarray, shape (T,)
+        ``sum u_c . dx`` up to each step [J].
+    """
+    x0 = np.asarray(x0, dtype=float)
+    dev = device or MasterDevice(x0.size, workspace=[np.inf] * x0.size)
+    dev.reset(x0)
+    out = np.empty((int(seconds * dev.rate), x0.size))
+    injected = np.empty(out.shape[0])
+    total = 0.0
+    for k in range(out.shape[0]):
+        t, x, v = dev.read()
+        f = controller.tick(t, x, v).force.copy()
+        dev.step(f)
+        total += float(f @ (dev.x - x))
+        out[k], injected[k] = dev.x, total
+    return out, injected

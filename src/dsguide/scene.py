@@ -6,6 +6,7 @@ default (``dsguide/data/default_scene.toml``). Every error names the file and th
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -13,15 +14,50 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from scipy import interpolate
 
-from .. import defaults
+from . import defaults
 
-__all__ = ["BOX_KINDS", "Box", "Scene", "SceneError", "default_scene"]
+__all__ = ["BOX_KINDS", "PATH_SAMPLE", "Box", "Scene", "SceneError", "chord_pchip", "default_scene", "dense_curve"]
+
+SCENE_DEFAULTS = {
+    "goal_tolerance": 0.01,
+    "demo_duration": 8.0,
+    "end_effector_radius": 0.01,
+    "time_limit": 40.0,
+}
+"""Values of the optional scene fields (SPEC 13), in one place: tolerance [m], demonstration
+duration [s], end-effector radius [m], trial time limit [s]."""
+PLOT_MARGIN = 0.1
+"""Margin around the waypoints, goal and starts of the default plot bounds [m]."""
 
 BOX_KINDS = ("wall", "ground", "obstacle", "target")
 """Box kinds; touching a ``target`` box is not a collision (the goal sits on it)."""
 COLLISION_SAMPLE = 0.002
 """Spacing of the samples a path collision check takes along each segment [m]."""
+
+
+PATH_SAMPLE = 0.002
+"""Spacing of the dense curves drawn through waypoints (operators' plans) [m]."""
+
+
+def chord_pchip(points: np.ndarray):
+    """The shape-preserving (PCHIP) curve through ``points`` ``(k, n)``, parameterised by chord length.
+
+    Returns ``(curve, length)``: a callable of the chord parameter in ``[0, length]`` and the
+    total chord length [m]. Repeated points are dropped. Used by the operators' plans and the
+    built-in demonstration.
+    """
+    points = np.asarray(points, dtype=float)
+    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    keep = np.concatenate([[True], np.diff(chord) > 1e-12])
+    return interpolate.PchipInterpolator(chord[keep], points[keep], axis=0), float(chord[-1])
+
+
+def dense_curve(points: np.ndarray, spacing: float = PATH_SAMPLE) -> np.ndarray:
+    """:func:`chord_pchip` sampled about every ``spacing`` metres (at least 10 samples), shape (K, n)."""
+    curve, length = chord_pchip(points)
+    return curve(np.linspace(0.0, length, max(10, math.ceil(length / spacing))))
 
 
 class SceneError(ValueError):
@@ -30,7 +66,16 @@ class SceneError(ValueError):
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box ``[lo, hi]`` [m]."""
+    """An axis-aligned box ``[lo, hi]`` [m].
+
+    Attributes
+    ----------
+    name : str
+    kind : str
+        One of :data:`BOX_KINDS`.
+    lo, hi : ndarray, shape (n,)
+        Lower and upper corners [m].
+    """
 
     name: str
     kind: str
@@ -55,11 +100,13 @@ class Scene:
     boxes : list of Box
         Walls, ground, obstacles and the target.
     goal : ndarray, shape (n,)
-        The DS attractor [m]; reached within ``goal_tolerance``.
+        The DS attractor [m].
+    goal_tolerance : float
+        The goal is reached within this distance [m].
     starts : dict of str -> ndarray
         Named start positions (``default`` is required).
     waypoints : ndarray, shape (k, n)
-        The initial demonstration passes through these (first = default start).
+        The initial demonstration passes through these (first = default start, last = goal).
     demo_duration : float
         Duration of the expert's demonstration [s].
     end_effector_radius : float
@@ -74,6 +121,8 @@ class Scene:
         Figure extent ``(xmin, xmax, ymin, ymax)`` [m] (2-D).
     scenario_obstacles : list of Box
         Boxes added in refinement case 2.
+    source : str
+        Where the scene was read from (named in every error).
     """
 
     name: str
@@ -101,6 +150,17 @@ class Scene:
         """The boxes the end-effector must not touch (all but targets)."""
         return [b for b in self.boxes if b.kind != "target"]
 
+    def mapping(self, start=None, x_m0=None):
+        """The scene's remote-to-master mapping (eq. 6) for a robot start (default: the default start).
+
+        ``x_m0`` defaults to the origin; :func:`~dsguide.teleop.run_trial` moves it to centre
+        the trial in the device workspace.
+        """
+        from .control.mapping import WorkspaceMapping
+
+        start = self.starts["default"] if start is None else np.asarray(start, dtype=float)
+        return WorkspaceMapping(self.beta, start, np.zeros(self.dim) if x_m0 is None else x_m0)
+
     def box_extents(self) -> dict:
         """``{name: ((xmin, xmax), (ymin, ymax), ...)}`` of every box (what the figures draw)."""
         return {b.name: tuple(zip(b.lo.tolist(), b.hi.tolist(), strict=True)) for b in self.boxes}
@@ -119,6 +179,29 @@ class Scene:
     def collides(self, p) -> bool:
         """Whether the end-effector at ``p`` touches a wall, the ground or an obstacle."""
         return bool(self.clearance(p)[0] <= 0.0)
+
+    def collision_check(self):
+        """A fast scalar test ``touches(p) -> bool`` for one position given as a list of floats.
+
+        The trial loop's per-tick check (Python floats: no numpy call per tick); the same
+        test as :meth:`collides` (``clearance <= 0``), tested equal.
+        """
+        boxes = [(b.lo.tolist(), b.hi.tolist()) for b in self.colliders]
+        r2 = self.end_effector_radius**2
+        n = self.dim
+
+        def touches(p) -> bool:
+            for lo, hi in boxes:
+                d2 = 0.0
+                for j in range(n):
+                    x = p[j]
+                    g = lo[j] - x if x < lo[j] else (x - hi[j] if x > hi[j] else 0.0)
+                    d2 += g * g
+                if d2 <= r2:
+                    return True
+            return False
+
+        return touches
 
     def first_collision(self, path) -> int | None:
         """Index of the first segment of a polyline along which the end-effector touches a collider, or None.
@@ -143,11 +226,13 @@ class Scene:
     @classmethod
     def load(cls, path: str | Path) -> Scene:
         """Read a scene TOML file (see ``docs/scenes.md``)."""
+        from .io import read_text
+
         path = Path(path)
         try:
-            text = path.read_text()
-        except OSError as exc:
-            raise SceneError(f"{path}: cannot read the scene file ({exc.strerror or exc})") from exc
+            text = read_text(path, what="scene file")
+        except ValueError as exc:
+            raise SceneError(str(exc)) from exc
         return cls.from_toml(text, source=str(path))
 
     @classmethod
@@ -162,6 +247,15 @@ class Scene:
 
 def _fail(source: str, field: str, problem: str) -> SceneError:
     return SceneError(f"{source}: field '{field}': {problem}")
+
+
+def _known(table: dict, allowed, where: str, source: str) -> None:
+    """Refuse unknown keys, naming the nearest valid one (a misspelt key must not be ignored)."""
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(key, list(allowed), n=1)
+            hint = f"; did you mean '{near[0]}'?" if near else f"; expected one of {sorted(allowed)}"
+            raise _fail(source, f"{where}.{key}" if where else key, f"unknown key{hint}")
 
 
 def _table(data: dict, key: str, source: str, required: bool = True) -> dict:
@@ -222,10 +316,22 @@ def _box(entry, field: str, source: str, n: int) -> Box:
 _TOP = {"scene", "goal", "starts", "boxes", "demonstration", "mapping", "device", "plot", "scenarios"}
 
 
+_KEYS = {
+    "scene": {"name", "axes", "end_effector_radius", "time_limit"},
+    "goal": {"position", "tolerance"},
+    "demonstration": {"waypoints", "duration"},
+    "mapping": {"beta"},
+    "device": {"mass", "friction", "max_force", "rate", "workspace"},
+    "plot": {"bounds"},
+    "scenarios": {"obstacles"},
+}
+
+
 def _parse(data: dict, source: str) -> Scene:
-    unknown = set(data) - _TOP
-    if unknown:
-        raise _fail(source, sorted(unknown)[0], f"unknown table; expected one of {sorted(_TOP)}")
+    _known(data, _TOP, "", source)
+    for key, allowed in _KEYS.items():
+        if isinstance(data.get(key), dict):
+            _known(data[key], allowed, key, source)
     scene = _table(data, "scene", source)
     goal_t = _table(data, "goal", source)
     if "position" not in goal_t:
@@ -270,7 +376,7 @@ def _parse(data: dict, source: str) -> Scene:
         bounds = tuple(_vector(plot_t["bounds"], "plot.bounds", source, 2 * n if n == 2 else None).tolist())
     else:
         pts = np.vstack([waypoints, goal, *starts.values()])
-        lo, hi = pts.min(0) - 0.1, pts.max(0) + 0.1
+        lo, hi = pts.min(0) - PLOT_MARGIN, pts.max(0) + PLOT_MARGIN
         bounds = (lo[0], hi[0], lo[1], hi[1])
     scen = _table(data, "scenarios", source, required=False)
     obstacles_raw = scen.get("obstacles", [])
@@ -282,12 +388,12 @@ def _parse(data: dict, source: str) -> Scene:
         axes=axes,
         boxes=boxes,
         goal=goal,
-        goal_tolerance=_number(goal_t, "tolerance", "goal", source, default=0.01),
+        goal_tolerance=_number(goal_t, "tolerance", "goal", source, default=SCENE_DEFAULTS["goal_tolerance"]),
         starts=starts,
         waypoints=waypoints,
-        demo_duration=_number(demo, "duration", "demonstration", source, default=8.0),
-        end_effector_radius=_number(scene, "end_effector_radius", "scene", source, default=0.01),
-        time_limit=_number(scene, "time_limit", "scene", source, default=40.0),
+        demo_duration=_number(demo, "duration", "demonstration", source, default=SCENE_DEFAULTS["demo_duration"]),
+        end_effector_radius=_number(scene, "end_effector_radius", "scene", source, default=SCENE_DEFAULTS["end_effector_radius"]),
+        time_limit=_number(scene, "time_limit", "scene", source, default=SCENE_DEFAULTS["time_limit"]),
         beta=_number(mapping, "beta", "mapping", source, default=defaults.MAPPING_SCALE),
         device=device,
         plot_bounds=bounds,
@@ -299,10 +405,53 @@ def _parse(data: dict, source: str) -> Scene:
             raise _fail(source, f"starts.{name}", f"the end-effector at {p.tolist()} touches a box")
     if out.collides(goal):
         raise _fail(source, "goal.position", "the end-effector at the goal touches a wall, the ground or an obstacle")
+    if not np.allclose(waypoints[0], starts["default"], rtol=0, atol=1e-9):
+        raise _fail(
+            source,
+            "demonstration.waypoints[0]",
+            f"the demonstration must begin at the default start {starts['default'].tolist()}, got {waypoints[0].tolist()}",
+        )
+    if not np.allclose(waypoints[-1], goal, rtol=0, atol=goal_t.get("tolerance", SCENE_DEFAULTS["goal_tolerance"])):
+        raise _fail(
+            source, "demonstration.waypoints", f"the last waypoint {waypoints[-1].tolist()} must be the goal {goal.tolist()}"
+        )
+    for i, w in enumerate(waypoints[1:-1], start=1):
+        if out.collides(w):
+            raise _fail(source, f"demonstration.waypoints[{i}]", f"the end-effector at {w.tolist()} touches a box")
+    _check_reachable(out, source)
     return out
 
 
+def _check_reachable(scene: Scene, source: str) -> None:
+    """Every start, the goal and the waypoints must fit into the device workspace together (eq. 6).
+
+    The master's workspace, scaled by ``1 / beta``, bounds the region one trial can reach
+    on the robot; a start metres away from the goal cannot be teleoperated.
+    """
+    reach = scene.device["workspace"] / scene.beta
+    for name, p in scene.starts.items():
+        pts = np.vstack([p[None], scene.goal[None]])
+        if name == "default":
+            pts = np.vstack([pts, scene.waypoints])
+        extent = pts.max(0) - pts.min(0)
+        if (extent > reach).any():
+            axis = int(np.argmax(extent - reach))
+            raise _fail(
+                source,
+                f"starts.{name}",
+                f"{p.tolist()} is out of reach: the trial spans {extent[axis]:.3g} m along axis '{scene.axes[axis]}', "
+                f"but the device workspace ({scene.device['workspace'][axis]:g} m) covers {reach[axis]:.3g} m on the robot "
+                f"with beta = {scene.beta:g}",
+            )
+
+
 def default_scene() -> Scene:
-    """The paper's task (SPEC 13), embedded in the package."""
+    """The paper's task (SPEC 13), embedded in the package.
+
+    Returns
+    -------
+    Scene
+        Parsed from ``dsguide/data/default_scene.toml``.
+    """
     text = resources.files("dsguide.data").joinpath("default_scene.toml").read_text()
     return Scene.from_toml(text, source="default_scene.toml")

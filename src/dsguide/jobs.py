@@ -1,0 +1,917 @@
+"""dsguide's jobs: what each command does, callable and testable from Python.
+
+The command line (:mod:`dsguide.cli`) only parses arguments, calls one of these and prints
+what it returns. Each job checks its outputs can be written before any long work, writes
+its files atomically, shows progress for every stage and returns a :class:`JobResult`.
+
+==========================  ===========================================================
+:func:`demo`                the paper's task (or a scene): learn, guide, scenarios, report
+:func:`guidance`            the VSDS guidance figures of a scene
+:func:`learn_files`         learn from demonstration files; figures and a summary
+:func:`study`               the user study with simulated participants
+:func:`metrics`             per-trial metrics from a folder of trial logs
+:func:`analyze`             the paper's statistics on tidy tables
+:func:`lasa`                the LASA handwriting benchmark
+==========================  ===========================================================
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from ._progress import Progress
+from ._threads import single_blas_thread
+from ._version import __version__
+from .control import VSDS, Tunnel
+from .demos import Demonstration, load_demonstrations
+from .ds import LinearDS, ModulatedDS, converges, integrate
+from .io import atomic_write_bytes, atomic_write_text, check_new_output, check_writable_dir
+from .learning import DEFAULT_N_POINTS, LearnResult, learn
+from .report import write_report
+from .scene import Scene, default_scene
+from .teleop.metrics import trial_metrics
+from .teleop.scenarios import expert_demonstration, run_scenarios
+from .teleop.trial import TrialLog, release
+
+__all__ = [
+    "CONTROLLER_CONDITIONS",
+    "GRID_POINTS",
+    "METRICS_COLUMNS",
+    "RELEASE_OFFSET",
+    "RELEASE_SECONDS",
+    "TUNNEL_THRESHOLDS",
+    "JobResult",
+    "analyze",
+    "demo",
+    "guidance",
+    "guidance_summary",
+    "lasa",
+    "learn_files",
+    "load_scene",
+    "metrics",
+    "motion_summary",
+    "study",
+]
+
+GRID_POINTS = 20
+"""Starts per axis of the convergence grid over the workspace."""
+GRID_CHUNK = 40
+"""Starts checked at once by the convergence stage (between two progress updates)."""
+RELEASE_SECONDS = 25.0
+"""Simulated time of the release test in :func:`guidance_summary` [s]."""
+RELEASE_OFFSET = 0.5
+"""The release test starts this many kernel widths off the path."""
+TUNNEL_THRESHOLDS = (0.3, 0.7)
+"""The wide and the narrow tunnel of the tunnel figure (the ends of eq. 13's range)."""
+REPRODUCTION_DT = 0.01
+"""RK4 step of the reproduction check of :func:`motion_summary` [s]."""
+CONTROLLER_CONDITIONS = {"VSDS": "VS", "EnergyTank": "VS", "FlowController": "FL", "ImpedanceController": "OL", "FreeMode": "FR"}
+"""Study condition of a log whose ``# meta:`` has no ``condition`` (by its controller)."""
+METRICS_COLUMNS = (
+    "subject",
+    "condition",
+    "trial",
+    "success",
+    "outcome",
+    "onset_s",
+    "time_s",
+    "jerk",
+    "log_dimensionless_jerk",
+    "effort",
+    "opposition",
+    "file",
+)
+"""Columns of the table :func:`metrics` writes (the tidy trials format ``analyze`` reads)."""
+DEFAULT_SUBJECT = "1"
+"""Subject of a log whose ``# meta:`` names none (:func:`metrics` says how many it gave it)."""
+
+
+@dataclass
+class JobResult:
+    """What a job wrote and the numbers it reports.
+
+    Attributes
+    ----------
+    outputs : list of Path
+        Files written (the report first, when there is one).
+    rows : list of (label, value)
+        The summary table the command prints.
+    summary : dict
+        JSON-ready numbers (what ``metrics.json`` / ``stats.json`` hold).
+    notes : list of str
+        What the user should know (defaults used, files skipped).
+    """
+
+    outputs: list[Path] = field(default_factory=list)
+    rows: list[tuple] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def load_scene(path=None) -> Scene:
+    """A scene file, or the paper's task when ``path`` is None.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+    """
+    return Scene.load(path) if path else default_scene()
+
+
+def _use_agg() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
+def _save(figures: list, obj, path: Path, caption: str, dpi: int = 150) -> None:
+    """Save a figure (or the figure of an Axes) atomically, close it, and record ``(file name, caption)`` for the report."""
+    import matplotlib.pyplot as plt
+
+    fig = obj if isinstance(obj, plt.Figure) else obj.figure
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    figures.append((path.name, caption))
+
+
+def _write_json(path: Path, data: dict) -> Path:
+    return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+
+
+# ---------------------------------------------------------------- summaries
+def motion_summary(model: ModulatedDS, demos: list[Demonstration], bounds, grid: int = GRID_POINTS, progress=None) -> dict:
+    """Numbers that say how good a learned DS is on its demonstrations.
+
+    Returns a JSON-ready dict: training-set size and hyperparameters; per demonstration
+    the largest distance of the reproduced integral curve from the demonstration (and
+    back), and the median velocity error on the demonstration points outside the goal
+    region; the share of starts on a ``grid x grid`` grid over ``bounds`` (2-D only)
+    whose integral curves reach the attractor.
+
+    Parameters
+    ----------
+    model : ModulatedDS
+    demos : list of Demonstration
+        Preprocessed (with velocities).
+    bounds : tuple
+        ``(xmin, xmax, ymin, ymax)`` of the grid [m].
+    grid : int
+        Starts per axis.
+    progress : Progress, optional
+    """
+    out = {
+        "dimension": model.dim,
+        "n_training_points": model.n_points,
+        "gp": {"sf": model.gp.sf, "l": model.gp.l, "sn2": model.gp.sn2},
+        "straight_radius_m": model.straight_radius,
+        "demonstrations": [],
+    }
+    for d in demos:
+        curve = integrate(model, d.positions[0], method="rk4", dt=REPRODUCTION_DT)
+        D = cdist(curve, d.positions)
+        outside = np.linalg.norm(d.positions - model.attractor, axis=1) >= model.r_goal
+        err = np.linalg.norm(model(d.positions[outside]) - d.velocities[outside], axis=1)
+        out["demonstrations"].append(
+            {
+                "name": d.name,
+                "curve_to_demo_max_m": float(D.min(axis=1).max()),
+                "demo_to_curve_max_m": float(D.min(axis=0).max()),
+                "velocity_error_median_m_s": float(np.median(err)) if err.size else 0.0,
+            }
+        )
+    if model.dim == 2:
+        xs = np.linspace(bounds[0], bounds[1], grid)
+        ys = np.linspace(bounds[2], bounds[3], grid)
+        starts = np.array([[x, y] for x in xs for y in ys])
+        ok = np.zeros(len(starts), dtype=bool)
+        for i in range(0, len(starts), GRID_CHUNK):
+            ok[i : i + GRID_CHUNK] = converges(model, starts[i : i + GRID_CHUNK])
+            if progress is not None:
+                progress.update(min(i + GRID_CHUNK, len(starts)), len(starts), "starts")
+        out["grid_convergence"] = float(ok.mean())
+        out["grid_starts"] = int(ok.size)
+    return out
+
+
+def guidance_summary(vsds: VSDS, build_time_s: float) -> dict:
+    """Numbers describing a VSDS controller: size, stiffness range, tunnel, and a release test.
+
+    The release test lets the simulated master (SPEC 11) go half a kernel width off the
+    path's first quarter with no human force (tunnel off) and reports where it comes to rest.
+
+    Parameters
+    ----------
+    vsds : VSDS
+    build_time_s : float
+        Reported as measured [s].
+    """
+    i = max(1, vsds.n_attractors // 4)
+    t = vsds.directions[i]
+    offset = np.zeros(vsds.dim)
+    offset[:2] = [-t[1], t[0]] if vsds.dim == 2 else [0.0, 0.0]
+    x0 = vsds.attractors[i] + RELEASE_OFFSET * vsds.widths[i] * offset
+    free = VSDS(vsds.ds, vsds.mapping, profile=vsds.profile, tunnel=Tunnel(enabled=False), variance=vsds.variance_fn)
+    free.reset(vsds.mapping.x_m0)
+    positions, injected = release(free, x0, RELEASE_SECONDS)
+    rest = float(np.linalg.norm(positions[-1] - free.goal) / vsds.mapping.beta)
+    return {
+        "n_attractors": vsds.n_attractors,
+        "path_length_m": vsds.length_remote,
+        "k_perp_min_N_m": float(vsds.k_perp.min()),
+        "k_perp_max_N_m": float(vsds.k_perp.max()),
+        "mean_variance": vsds.mean_variance,
+        "tunnel_threshold": vsds.threshold,
+        "beta": vsds.mapping.beta,
+        "build_time_s": build_time_s,
+        "release_rest_distance_to_goal_m": rest,
+        "release_injected_energy_J": float(injected[-1]),
+    }
+
+
+def _motion_rows(summary: dict, fit_time: float) -> list[tuple[str, object]]:
+    rows = [
+        ("training points M", summary["n_training_points"]),
+        ("GP sf, l [m^2], sn2", f"{summary['gp']['sf']:g}, {summary['gp']['l']:g}, {summary['gp']['sn2']:g}"),
+        ("fit time [s]", fit_time),
+    ]
+    for d in summary["demonstrations"]:
+        rows.append(
+            (
+                f"{d['name']}: reproduction vs demonstration, max distance [m]",
+                max(d["curve_to_demo_max_m"], d["demo_to_curve_max_m"]),
+            )
+        )
+        rows.append((f"{d['name']}: median velocity error [m/s]", d["velocity_error_median_m_s"]))
+    if "grid_convergence" in summary:
+        rows.append(
+            (f"grid starts reaching the attractor ({summary['grid_starts']})", f"{100 * summary['grid_convergence']:.1f} %")
+        )
+    return rows
+
+
+def _guidance_rows(g: dict) -> list[tuple[str, object]]:
+    return [
+        ("VSDS attractors N (path length [m])", f"{g['n_attractors']} ({g['path_length_m']:.3f})"),
+        ("k_perp range [N/m]", f"{g['k_perp_min_N_m']:.0f} .. {g['k_perp_max_N_m']:.0f}"),
+        ("tunnel threshold (mean variance)", f"{g['tunnel_threshold']:.3f} ({g['mean_variance']:.3f})"),
+        ("VSDS build time [s]", g["build_time_s"]),
+        ("released master: rest distance to goal [m]", g["release_rest_distance_to_goal_m"]),
+    ]
+
+
+def _scenario_rows(metrics: dict) -> list[tuple[str, object]]:
+    rows = []
+    for key in ("normal", "normal_second"):
+        if key in metrics:
+            m = metrics[key]
+            rows.append((f"{key}: success (trial duration [s])", f"{m['success']} ({m['duration_s']:.2f})"))
+    for key in ("refine_far_start", "refine_obstacle"):
+        if key in metrics:
+            m = metrics[key]
+            rows.append(
+                (
+                    f"{key}: reference collides before / after",
+                    f"{m['before']['reference_collides']} / {m['after']['reference_collides']}",
+                )
+            )
+            rows.append((f"{key}: guided novice succeeds before / after", f"{m['before']['success']} / {m['after']['success']}"))
+            rows.append((f"{key}: escape force peak [N]", m["escape_force_peak_N"]))
+            rows.append(
+                (
+                    f"{key}: points removed / added (rounds)",
+                    f"{m['points_removed']} / {m['points_added']} ({len(m.get('rounds', []))})",
+                )
+            )
+    return rows
+
+
+# ---------------------------------------------------------------- figures
+def _motion_figures(result: LearnResult, out: Path, bounds, boxes, starts) -> list[tuple[str, str]]:
+    from . import plot
+
+    model, demos = result.model, result.demos
+    figures: list = []
+    ax = plot.plot_streamlines(model, bounds, demos, starts=starts, boxes=boxes)
+    _save(
+        figures,
+        ax,
+        out / "streamlines.png",
+        "Streamlines of the reshaped DS f_r with the demonstration (blue), integral curves (red) "
+        "and the attractor (paper Fig. 2, left).",
+    )
+    ax = plot.plot_variance(model, bounds, demos, boxes=boxes)
+    _save(
+        figures,
+        ax,
+        out / "variance.png",
+        "GP predictive variance: low (dark) near the demonstration, sf far from it; it sets the guidance stiffness.",
+    )
+    return figures
+
+
+def _guidance_figures(model, demos, out: Path, scene: Scene):
+    """Build the VSDS of the scene's default start, write the four guidance figures, return (figures, summary)."""
+    import matplotlib.pyplot as plt
+
+    from . import plot
+
+    bounds, boxes, start = scene.plot_bounds, scene.box_extents(), scene.starts["default"]
+    t0 = time.perf_counter()
+    vsds = VSDS(model, scene.mapping(start))
+    summary = guidance_summary(vsds, time.perf_counter() - t0)
+    p = vsds.profile
+    figures: list = []
+    ax = plot.plot_vsds_streamlines(vsds, bounds, boxes=boxes)
+    _save(
+        figures,
+        ax,
+        out / "vsds_streamlines.png",
+        "VSDS stiffness-force streamlines: symmetric attraction to the reference path (blue) "
+        "with its equidistant local attractors (red) (paper Fig. 2, right).",
+    )
+    ax = plot.plot_stiffness_profile(p)
+    lo, hi = float(np.min(p([0.0, 10.0]))), float(p.maximum)
+    _save(
+        figures,
+        ax,
+        out / "stiffness_profile.png",
+        f"Perpendicular stiffness against GP variance, eq. 12: {hi:.0f} N/m where the model is certain, "
+        f"{lo:.0f} N/m where it is not (paper Fig. 3, left).",
+    )
+    others = {k: v for k, v in scene.starts.items() if k != "default"}
+    paths = [vsds] + [VSDS(model, scene.mapping(s)) for s in others.values()]
+    labels = ["default start"] + [f"start '{k}' ({s[0]:.2f}, {s[1]:.2f})" for k, s in others.items()]
+    ax = plot.plot_stiffness_ellipses(paths, bounds, demos, boxes=boxes, labels=labels)
+    _save(
+        figures,
+        ax,
+        out / "stiffness_ellipses.png",
+        "Stiffness ellipses along paths from several starts (wide = stiff): stiff on the demonstration, "
+        "soft where a path runs far from it (paper Fig. 3, right).",
+    )
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
+    for ax, th in zip(axs, TUNNEL_THRESHOLDS, strict=True):
+        plot.plot_tunnel(
+            vsds,
+            bounds,
+            th,
+            boxes=boxes,
+            ax=ax,
+            title=rf"tunnel $\omega_{{th}} = {th}$" + (" (wide)" if th < 0.5 else " (narrow)"),
+        )
+    _save(
+        figures,
+        fig,
+        out / "tunnel.png",
+        "The tunnel (yellow) where VSDS attracts, for a wide and a narrow threshold; outside it the "
+        "operator moves freely along f_r (paper Fig. 4).",
+    )
+    return figures, summary
+
+
+def _scenario_figures(results: dict, scene: Scene, out: Path) -> list[tuple[str, str]]:
+    import matplotlib.pyplot as plt
+
+    from . import plot
+
+    figures: list = []
+    normal = [k for k in ("normal", "normal_second") if k in results]
+    if normal:
+        fig, axs = plt.subplots(1, len(normal), figsize=(5.6 * len(normal), 4.3), constrained_layout=True, squeeze=False)
+        for ax, key in zip(axs[0], normal, strict=True):
+            r = results[key]
+            start = ", ".join(f"{v:.3f}" for v in r.summary["start"])
+            plot.plot_execution(
+                r.trials["trial"], r.controllers["vsds"], scene, ax=ax, title=f"{key.replace('_', ' ')}: start ({start})"
+            )
+        _save(
+            figures,
+            fig,
+            out / "executions.png",
+            "Normal execution: a simulated novice guided by VSDS (blue), the reference (red dotted) and the "
+            "tunnel borders (pink dotted), from the default and a second start (paper Fig. 5).",
+            dpi=130,
+        )
+    for key, label in (("refine_far_start", "case 1 (far start)"), ("refine_obstacle", "case 2 (new obstacle)")):
+        if key not in results:
+            continue
+        r = results[key]
+        sc = scene.with_obstacles(scene.scenario_obstacles) if key == "refine_obstacle" else scene
+        fig, axs = plt.subplots(1, 3, figsize=(16, 4.6), constrained_layout=True)
+        plot.plot_execution(r.trials["before"], r.controllers["before"], sc, ax=axs[0], title=f"{label}: before refinement")
+        plot.plot_execution(r.trials["escape"], r.controllers["before"], sc, ax=axs[1], title=f"{label}: escaping and teaching")
+        if "after" in r.trials:
+            plot.plot_execution(r.trials["after"], r.controllers["after"], sc, ax=axs[2], title=f"{label}: after refinement")
+        else:
+            axs[2].set_axis_off()
+            axs[2].text(0.5, 0.5, "no new demonstration was recorded:\nnothing to refine", ha="center", va="center")
+        _save(
+            figures,
+            fig,
+            out / f"{key}.png",
+            f"Refinement {label}: the guided novice before, the operator who escapes the tunnel and "
+            "demonstrates (x: tunnel exit), the guided novice after Algorithm 1 (paper Fig. 6a-d).",
+            dpi=130,
+        )
+    escapes = {
+        label: results[k].trials["escape"]
+        for k, label in (("refine_far_start", "case 1"), ("refine_obstacle", "case 2"))
+        if k in results
+    }
+    if escapes:
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+        key = "refine_obstacle" if "refine_obstacle" in results else "refine_far_start"
+        plot.plot_escape_trajectory(results[key].trials["escape"], results[key].controllers["before"], ax=axs[0])
+        plot.plot_escape(escapes, ax=axs[1])
+        _save(
+            figures,
+            fig,
+            out / "escape.png",
+            "Left: robot coordinates against time while escaping the tunnel, with the reference (paper Fig. 6e). "
+            "Right: the operator's force until the exit (dashed) in both cases (paper Fig. 6f).",
+            dpi=130,
+        )
+    return figures
+
+
+# ---------------------------------------------------------------- jobs
+def _learn_stage(demos, attractor, n_points, optimize, progress: Progress, bounds):
+    with progress.stage("learning the reshaped DS (SPEC 2-4)"):
+        result = learn(demos, attractor=attractor, n_points=n_points, optimize=optimize)
+    with progress.stage("checking reproduction and convergence"):
+        summary = motion_summary(result.model, result.demos, bounds, progress=progress)
+        summary["fit_time_s"] = result.fit_time_s
+    return result, summary
+
+
+def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Progress | None = None) -> JobResult:
+    """The main job: learn the reshaped DS, build the VSDS guidance, run the paper's scenarios, write the report.
+
+    Writes into ``out``: ``report.html``, ``metrics.json``, the figures and ``logs/`` (one
+    trial log per trial). Everything that depends on the task (numbers in the report's
+    text, starts, the mapping, the device) comes from the scene.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (checked writable first).
+    scene_path : str or Path, optional
+        A scene TOML file (default: the paper's task).
+    n_points : int
+        Samples per demonstration after preprocessing.
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    _use_agg()
+    scene = load_scene(scene_path)
+    if scene.dim != 2:
+        raise ValueError(f"{scene.source}: dsguide demo draws 2-D figures; this scene is {scene.dim}-D")
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 8 + (1 if scene_path else 0)
+    demos = None
+    with single_blas_thread():
+        if scene_path:
+            with progress.stage("the simulated expert demonstrates the scene's waypoints"):
+                demos = [expert_demonstration(scene)]
+        result, summary = _learn_stage(demos, scene.goal, n_points, False, progress, scene.plot_bounds)
+        with progress.stage("drawing the motion figures"):
+            figures = _motion_figures(result, out, scene.plot_bounds, scene.box_extents(), np.array(list(scene.starts.values())))
+        with progress.stage("building VSDS guidance and its figures (SPEC 5-8)"):
+            g_figures, g_summary = _guidance_figures(result.model, result.demos, out, scene)
+        scen_metrics, scen_results = run_scenarios(scene, result.model, progress.stage)
+        with progress.stage("writing logs, figures, metrics and report"):
+            logs = out / "logs"
+            logs.mkdir(exist_ok=True)
+            for key, res in scen_results.items():
+                for name, trial in res.trials.items():
+                    trial.log.save(logs / f"{key}_{name}.csv")
+            s_figures = _scenario_figures(scen_results, scene, out)
+    metrics_doc = {
+        "dsguide_version": __version__,
+        "scene": scene.name,
+        "motion": summary,
+        "guidance": g_summary,
+        "scenarios": scen_metrics,
+    }
+    _write_json(out / "metrics.json", metrics_doc)
+    rows, g_rows, s_rows = _motion_rows(summary, result.fit_time_s), _guidance_rows(g_summary), _scenario_rows(scen_metrics)
+    base = result.model.base
+    gain = f"{base.A[0, 0]:g}" if isinstance(base, LinearDS) and base.isotropic else "A"
+    dev = scene.device
+    report = write_report(
+        out / "report.html",
+        f"dsguide demo: {scene.name}",
+        [
+            {
+                "heading": "Motion generation (SPEC 1-5)",
+                "text": f"A linear DS f_o = -{gain} (x - x*) reshaped by GP regression of rotation angle and speed "
+                f"scaling, learned from the expert's demonstration ({result.model.n_points} training points).",
+                "table": rows,
+                "figures": figures,
+            },
+            {
+                "heading": "Haptic guidance: VSDS (SPEC 5-8)",
+                "text": "Springs toward equidistant attractors along the integral curve from the default start, "
+                f"blended by Gaussian kernels, mapped to the master with beta = {scene.beta:.4g}; the perpendicular "
+                "stiffness follows the GP variance and the tunnel threshold the mean variance along the path.",
+                "table": g_rows,
+                "figures": g_figures,
+            },
+            {
+                "heading": "Teleoperation scenarios (SPEC 9, 11, 13; paper section 3.1-3.2)",
+                "text": f"Simulated operators on a simulated {dev['mass']:g} kg master at {dev['rate']:g} Hz (at most "
+                f"{dev['max_force']:g} N); the robot follows ideally. Outcomes emerge from the simulation. Trial logs are "
+                "in logs/ (CSV, columns in docs/scenes.md).",
+                "table": s_rows,
+                "figures": s_figures,
+            },
+        ],
+    )
+    return JobResult([report, out / "metrics.json"], rows + g_rows + s_rows, metrics_doc)
+
+
+def guidance(out, *, scene_path=None, progress: Progress | None = None) -> JobResult:
+    """The VSDS guidance figures of a scene (paper Figs. 2 right, 3, 4) and ``guidance.json``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    scene_path : str or Path, optional
+        A scene TOML file (default: the paper's task).
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    _use_agg()
+    scene = load_scene(scene_path)
+    if scene.dim != 2:
+        raise ValueError(f"{scene.source}: dsguide guidance draws 2-D figures; this scene is {scene.dim}-D")
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2 + (1 if scene_path else 0)
+    demos = None
+    with single_blas_thread():
+        if scene_path:
+            with progress.stage("the simulated expert demonstrates the scene's waypoints"):
+                demos = [expert_demonstration(scene)]
+        with progress.stage("learning the reshaped DS"):
+            result = learn(demos, attractor=scene.goal)
+        with progress.stage("building VSDS guidance and its figures"):
+            _, summary = _guidance_figures(result.model, result.demos, out, scene)
+    path = _write_json(out / "guidance.json", summary)
+    return JobResult([path], _guidance_rows(summary), summary)
+
+
+def learn_files(
+    paths,
+    out,
+    *,
+    attractor=None,
+    n_points: int = DEFAULT_N_POINTS,
+    optimize: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Learn from demonstration files (CSV/NPZ, ``docs/formats.md``); writes ``learn.json`` and, in 2-D, figures.
+
+    Parameters
+    ----------
+    paths : str, Path or list of them
+        Files or folders of demonstrations.
+    out : str or Path
+        Output folder.
+    attractor : array_like, optional
+        Default: the mean of the demonstrations' last positions.
+    n_points : int
+        Samples per demonstration after preprocessing.
+    optimize : bool
+        Fit the GP hyperparameters by marginal likelihood.
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    _use_agg()
+    demos = load_demonstrations(paths)
+    dims = {d.dim for d in demos}
+    if len(dims) != 1:
+        raise ValueError(f"all demonstrations must have the same dimension, got {sorted(dims)}")
+    if attractor is not None:
+        attractor = np.asarray(attractor, dtype=float)
+        if attractor.size != demos[0].dim:
+            raise ValueError(f"the attractor has {attractor.size} values, the demonstrations have dimension {demos[0].dim}")
+    out = check_writable_dir(out)
+    allpos = np.concatenate([d.positions for d in demos])
+    lo, hi = allpos.min(axis=0), allpos.max(axis=0)
+    pad = 0.15 * (hi - lo).max()
+    bounds = (lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad) if demos[0].dim == 2 else None
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 3 if bounds else 2
+    with single_blas_thread():
+        result, summary = _learn_stage(demos, attractor, n_points, optimize, progress, bounds)
+        outputs = []
+        if bounds is not None:
+            with progress.stage("drawing figures"):
+                starts = np.array([d.positions[0] for d in result.demos])
+                figures = _motion_figures(result, out, bounds, None, starts)
+                outputs = [out / name for name, _ in figures]
+    outputs.insert(0, _write_json(out / "learn.json", summary))
+    return JobResult(outputs, _motion_rows(summary, result.fit_time_s), summary)
+
+
+def _stats_report(stats: dict, out: Path, title: str, intro: str) -> tuple[Path, list]:
+    from .study.figures import plot_study
+
+    plot_study(stats, out / "study.png")
+    conds = stats["conditions"]
+    header = ("measure", *conds, "test")
+    rows = [
+        (
+            "success rate [%] (share of trials)",
+            *(f"{100 * stats['success_rate'][c]['share_of_trials']:.0f}" for c in conds),
+            "",
+        )
+    ]
+    groups = list(stats["metrics"].items()) + list(stats.get("questionnaires", {}).items())
+    for name, r in groups:
+        cells = [f"{r['means'][c]:.3g} ({r['sds'][c]:.2g})" if c in r["conditions"] else "" for c in conds]
+        test = f"{r['test']} p={r['p']:.3g}{r.get('mark', '')}" if r.get("test") else r.get("reason", "")
+        rows.append((f"{name}: mean (SD)", *cells, test))
+    if "preferences" in stats:
+        rows.append(("preferred [%]", *(f"{100 * stats['preferences'].get(c, 0.0):.0f}" for c in conds), ""))
+    report = write_report(
+        out / "report.html",
+        title,
+        [
+            {
+                "heading": "Results (paper Fig. 7)",
+                "text": intro,
+                "columns": header,
+                "table": rows,
+                "figures": [
+                    (
+                        "study.png",
+                        "Means with standard deviations (success: 95 % Wilson interval of the share of trials); "
+                        "brackets: Bonferroni post hoc after an omnibus effect, ** p<0.01, * p<0.05, + p<0.1.",
+                    )
+                ],
+            }
+        ],
+    )
+    return report, [
+        (r[0], "  ".join(f"{c} {v}" for c, v in zip(conds, r[1:-1], strict=True)) + (f"  [{r[-1]}]" if r[-1] else ""))
+        for r in rows
+    ]
+
+
+def study(
+    out,
+    *,
+    subjects: int = 12,
+    trials: int = 3,
+    seed: int = 0,
+    scene_path=None,
+    population_path=None,
+    jobs: int = 1,
+    resume: bool = False,
+    failed_time: str = "longest",
+    progress: Progress | None = None,
+) -> JobResult:
+    """The paper's user study with simulated participants: ``trials.csv``, ``stats.json``, ``report.html``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (``trials.csv`` grows there as trials finish).
+    subjects, trials, seed : int
+        Participants, trials per condition after the familiarisation trial, seed.
+    scene_path : str or Path, optional
+    population_path : str or Path, optional
+        A population TOML file (default: the built-in population).
+    jobs : int
+        Worker processes.
+    resume : bool
+        Continue an interrupted study with the same parameters.
+    failed_time : {"longest", "successful"}
+        The failed-trial time rule (SPEC 14).
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    from .study.protocol import Population, n_trials, run_study
+    from .study.stats import analyze as analyze_tables
+
+    _use_agg()
+    out = check_writable_dir(out)
+    population = Population.load(population_path) if population_path else Population()
+    total = n_trials(subjects, trials)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    t0 = time.perf_counter()
+    with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {jobs} process(es))"):
+        path = run_study(
+            out,
+            subjects=subjects,
+            trials=trials,
+            seed=seed,
+            scene_path=scene_path,
+            population=population,
+            jobs=jobs,
+            resume=resume,
+            progress=lambda done, n: progress.update(done, n, "trials"),
+        )
+    with progress.stage("statistics and report"):
+        stats = analyze_tables(path, failed_time_rule=failed_time)
+        stats["protocol"] = {
+            "subjects": subjects,
+            "trials_per_condition": trials,
+            "seed": seed,
+            "total_trials": total,
+            "familiarisation_per_condition": 1,
+            "wall_time_s": time.perf_counter() - t0,
+        }
+        _write_json(out / "stats.json", stats)
+        report, rows = _stats_report(
+            stats,
+            out,
+            "dsguide study: simulated participants",
+            f"{subjects} simulated novices, {trials} trials per condition after one familiarisation trial each; "
+            "VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
+            f"{failed_time} rule.",
+        )
+    return JobResult([path, out / "stats.json", report], rows, stats)
+
+
+def metrics(
+    logdir,
+    out,
+    *,
+    scene_path=None,
+    condition: str | None = None,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Per-trial metrics (SPEC 14) of every ``*.csv`` trial log in ``logdir``, written to ``out`` atomically.
+
+    The subject, condition and trial come from each log's ``# meta:`` line; a log without
+    a condition takes it from its controller, or from ``condition``; a log without a
+    subject gets :data:`DEFAULT_SUBJECT`, and one without a trial number its position in
+    the folder (the notes say how many). With ``scene_path`` every log is scored against
+    that scene's boxes, goal and time limit; otherwise the log's own outcome is used.
+    Every log is read before anything is written: a bad log leaves no partial table.
+
+    Parameters
+    ----------
+    logdir : str or Path
+        Folder of trial logs.
+    out : str or Path
+        Output CSV; never replaced unless ``overwrite``.
+    scene_path : str or Path, optional
+    condition : str, optional
+        For logs that name none.
+    overwrite : bool
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    logdir = Path(logdir)
+    if not logdir.is_dir():
+        raise ValueError(f"{logdir}: not a folder of trial logs")
+    files = sorted(logdir.glob("*.csv"))
+    if not files:
+        raise ValueError(f"{logdir}: no trial logs (*.csv)")
+    out = Path(out)
+    if out.resolve().parent == logdir.resolve() and out.suffix == ".csv":
+        raise ValueError(f"{out}: the output would be read as a trial log next time; write it outside {logdir}")
+    check_new_output(out, overwrite)
+    scene = Scene.load(scene_path) if scene_path else None
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 1
+    defaults_used = {"subject": 0, "trial": 0, "condition": 0}
+    rows = []
+    with progress.stage(f"scoring {len(files)} trial logs" + (f" against {scene_path}" if scene_path else "")):
+        for i, f in enumerate(files, start=1):
+            log = TrialLog.load(f)
+            try:
+                m = trial_metrics(log, scene=scene)
+            except ValueError as exc:
+                raise ValueError(f"{f}: {exc}") from exc
+            meta = log.meta
+            cond = meta.get("condition") or CONTROLLER_CONDITIONS.get(meta.get("controller", "")) or condition
+            if cond is None:
+                raise ValueError(f"{f}: no condition in the '# meta:' line and no known controller; pass --condition")
+            if "condition" not in meta:
+                defaults_used["condition"] += 1
+            for key in ("subject", "trial"):
+                if key not in meta:
+                    defaults_used[key] += 1
+            rows.append(
+                {
+                    "subject": meta.get("subject", DEFAULT_SUBJECT),
+                    "condition": cond,
+                    "trial": meta.get("trial", i),
+                    "file": f.name,
+                    **m,
+                    "success": int(m["success"]),
+                }
+            )
+            progress.update(i, len(files), "logs")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(METRICS_COLUMNS)
+    for row in rows:
+        w.writerow(["" if isinstance(row[c], float) and not math.isfinite(row[c]) else row[c] for c in METRICS_COLUMNS])
+    atomic_write_text(out, buf.getvalue())
+    notes = []
+    if defaults_used["subject"]:
+        notes.append(f"{defaults_used['subject']} log(s) name no subject: given subject {DEFAULT_SUBJECT!r}")
+    if defaults_used["trial"]:
+        notes.append(f"{defaults_used['trial']} log(s) have no trial number: numbered by their position in the folder")
+    if defaults_used["condition"]:
+        notes.append(f"{defaults_used['condition']} log(s) name no condition: taken from the controller or --condition")
+    n_ok = sum(r["success"] for r in rows)
+    summary = {"n_logs": len(rows), "n_success": n_ok, "scored_against": scene.source if scene else "the logs' outcomes"}
+    return JobResult([out], [("trial logs", len(rows)), ("successful", n_ok)], summary, notes)
+
+
+def analyze(
+    trials_path,
+    out,
+    *,
+    questionnaires=None,
+    preferences=None,
+    failed_time: str = "longest",
+    progress: Progress | None = None,
+) -> JobResult:
+    """The paper's statistics (SPEC 14) on tidy CSV tables: ``stats.json``, ``study.png``, ``report.html``.
+
+    Parameters
+    ----------
+    trials_path : str or Path
+        The trials table.
+    out : str or Path
+        Output folder.
+    questionnaires, preferences : str or Path, optional
+        The questionnaire and preference tables.
+    failed_time : {"longest", "successful"}
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    from .study.stats import analyze as analyze_tables
+
+    _use_agg()
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):
+        stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time)
+    with progress.stage("writing stats.json, the figure and the report"):
+        _write_json(out / "stats.json", stats)
+        report, rows = _stats_report(
+            stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {trials_path}."
+        )
+    return JobResult([out / "stats.json", report], rows, stats)
+
+
+def lasa(out, *, shapes=None, methods=None, resume: bool = False, progress: Progress | None = None) -> JobResult:
+    """The LASA handwriting benchmark (``docs/lasa.md``); results per shape are kept, so a run can resume.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    shapes, methods : list of str, optional
+        Default: every single-pattern shape and every method.
+    resume : bool
+        Keep the shapes already finished in ``out``.
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
+
+    _use_agg()
+    lasa_directory()  # a clear message when the extra is missing
+    shapes = list(shapes) if shapes else list(SHAPES)
+    methods = list(methods) if methods else list(METHODS)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown method(s) {unknown}; expected some of {list(METHODS)}")
+    bad = [s for s in shapes if s not in SHAPES]
+    if bad:
+        raise ValueError(f"unknown shape(s) {bad}; expected some of {list(SHAPES)}")
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 1
+    with progress.stage(f"{len(shapes)} shapes x {len(methods)} methods"), single_blas_thread():
+        results = run_benchmark(
+            shapes, methods, out, resume=resume, progress=lambda k, n, shape: progress.update(k, n, f"shapes ({shape})")
+        )
+    table = (out / "results.md").read_text()
+    return JobResult([out / "results.md", out / "results.json"], [], {"results": results, "table": table})
