@@ -113,13 +113,17 @@ def test_force_equals_an_independent_computation_of_eq_10(learned, mapping):
     ctrl = VSDS(learned.model, mapping, terminal=TerminalBlend(enabled=False), tunnel=Tunnel(enabled=False))
     ctrl.reset(X_M0)
     rng = np.random.default_rng(4)
-    for i in rng.choice(ctrl.n_attractors - 1, 8, replace=False):
+    checked = 0
+    for i in rng.choice(ctrl.n_attractors - 1, 12, replace=False):
         x = 0.5 * (ctrl.attractors[i] + ctrl.centers[i]) + rng.normal(0, 0.004, 2)  # off the attractors
         v = rng.normal(0, 0.05, 2)
         expected = eq10_by_hand(ctrl, x, v)
+        # compare where neither saturation nor the isotropic-damping blend (spring force < 0.1 N) applies
         if np.linalg.norm(expected) < ctrl.max_force and np.linalg.norm(ctrl.spring_force(x)) > 0.1:
             np.testing.assert_allclose(ctrl.tick(0.0, x, v).force, expected, rtol=1e-10, atol=1e-10)
             np.testing.assert_allclose(ctrl.spring_force(x), ctrl.spring_term, rtol=1e-10, atol=1e-12)
+            checked += 1
+    assert checked >= 8, f"only {checked} of 12 states were comparable: the test would be vacuous"
 
 
 def test_start_activation_reference_values(learned, mapping):

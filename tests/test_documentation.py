@@ -6,6 +6,8 @@ import ast
 import inspect
 from pathlib import Path
 
+import numpy as np
+
 import dsguide
 from dsguide import defaults
 
@@ -83,7 +85,10 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the snippets write trial.csv
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
-    assert namespace["result"].outcome in ("goal", "collision", "timeout")
+    # what the snippets promise: the released master rests at the goal, the guided novice reaches it
+    assert np.linalg.norm(namespace["rest"] - namespace["task"].ATTRACTOR) < 0.01
+    assert namespace["result"].outcome == "goal"
+    assert (tmp_path / "trial.csv").exists()
 
 
 def test_every_parameter_of_the_public_api_is_documented():

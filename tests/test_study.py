@@ -82,8 +82,7 @@ def test_sphericity_violation_uses_the_greenhouse_geisser_p(tmp_path):
     df = frame(values)
     ref = pg.rm_anova(df, dv="value", within="condition", subject="subject", correction=True, detailed=False).iloc[0]
     out = analyze_metric({s: {c: v[0] for c, v in per.items()} for s, per in values.items()}, CONDS)
-    if out["test"] != "rm_anova":
-        pytest.skip("fixture not normal on this platform")  # pragma: no cover
+    assert out["test"] == "rm_anova", "the fixture must be normal in every condition (else the test is vacuous)"
     assert not ref["sphericity"] and not out["sphericity"]["holds"]
     assert out["corrected"] and out["p"] == pytest.approx(ref["p_GG_corr"], rel=1e-12)
     assert out["p"] != pytest.approx(ref["p_unc"], rel=1e-3)

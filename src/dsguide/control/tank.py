@@ -21,7 +21,10 @@ class EnergyTank(Controller):
     ``f_d = -D xdot`` (dissipative). The command is ``u_c = gamma f_s + f_d``: the
     stiffness term is scaled by ``gamma`` in ``[0, 1]``, which is 1 while it absorbs
     energy (``f_s . xdot <= 0``) or the tank is above ``2 low``, fades smoothly to 0 as
-    the tank drains to ``low``, and is capped so that one tick cannot overdraw it.
+    the tank drains to ``low``, and is capped so that one tick cannot overdraw it: the
+    work planned for the next tick, ``f_s . xdot dt + |f_s|^2 dt^2 / (2 m)`` (the second
+    term is what the force does by accelerating a device of mass ``m`` from rest), is
+    kept below half of what the tank holds above ``low / 2``.
 
     Bookkeeping is exact in discrete time: at every tick the tank is debited by the
     work the previously applied command did over the measured displacement,
@@ -35,6 +38,10 @@ class EnergyTank(Controller):
         The wrapped controller (its tunnel, saturation and start activation apply).
     initial, maximum, low : float
         Tank levels [J].
+    mass : float
+        Effective mass of the device [kg], for the planned work of a tick.
+    rate : float
+        Control rate [Hz], the tick length before two ticks have been seen.
     """
 
     def __init__(
@@ -44,6 +51,8 @@ class EnergyTank(Controller):
         initial: float = defaults.TANK_INITIAL,
         maximum: float = defaults.TANK_MAX,
         low: float = defaults.TANK_LOW,
+        mass: float = defaults.DEVICE_MASS,
+        rate: float = defaults.CONTROL_RATE,
     ):
         if not isinstance(vsds, VSDS):
             raise TypeError("EnergyTank wraps a VSDS controller")
@@ -51,7 +60,12 @@ class EnergyTank(Controller):
             raise ValueError(
                 f"EnergyTank: need 0 < low, 2 low <= maximum and 0 <= initial <= maximum; got {low}, {maximum}, {initial}"
             )
+        for name, value in (("mass", mass), ("rate", rate)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"EnergyTank: {name} must be positive, got {value!r}")
         super().__init__(vsds.dim, vsds.max_force)
+        self._half_inv_mass = 0.5 / float(mass)
+        self._default_dt = 1.0 / float(rate)
         self.vsds = vsds
         self.initial, self.maximum, self.low = float(initial), float(maximum), float(low)
         self.level = self.initial
@@ -86,6 +100,8 @@ class EnergyTank(Controller):
         self.injected += work
         self.level = min(max(self.level - work, 0.0), self.maximum)
         dt = t - self._prev_t if math.isfinite(self._prev_t) else 0.0
+        if not dt > 0.0:
+            dt = self._default_dt
         self._prev_x[:] = x
         self._prev_t = t
         inner = self.vsds.tick(t, x, v)
@@ -96,9 +112,9 @@ class EnergyTank(Controller):
         if power > 0.0:
             ramp = min(max((self.level - self.low) / self.low, 0.0), 1.0)
             gamma = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: C1 switch-off
-            planned = 2.0 * power * dt
-            if planned > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
-                gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / planned)
+        planned = 2.0 * (max(power, 0.0) * dt + float(spring @ spring) * dt * dt * self._half_inv_mass)
+        if planned > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
+            gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / planned)
         f = cmd.force
         np.multiply(spring, gamma, out=f)
         f += damp
