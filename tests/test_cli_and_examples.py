@@ -17,6 +17,7 @@ from dsguide.cli import main
 EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
 
 
+@pytest.mark.slow
 def test_demo_writes_report_metrics_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["demo", "--out", str(out), "--quiet"]) == 0
@@ -41,12 +42,14 @@ def test_demo_writes_report_metrics_and_figures(tmp_path, capsys):
     assert "training points" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_guidance_command(tmp_path):
     assert main(["guidance", "--out", str(tmp_path), "--quiet"]) == 0
     summary = json.loads((tmp_path / "guidance.json").read_text())
     assert summary["n_attractors"] >= 15 and (tmp_path / "tunnel.png").exists()
 
 
+@pytest.mark.slow
 def test_learn_from_files(tmp_path):
     t = np.linspace(0, 4, 400)
     s = 0.5 - 0.5 * np.cos(np.pi * t / 4)
@@ -72,6 +75,7 @@ def test_console_script_runs():
     assert res.stdout.startswith("dsguide ")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_example_runs(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -81,6 +85,7 @@ def test_example_runs(path, tmp_path, monkeypatch):
 BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.py"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", BENCHMARKS, ids=[p.name for p in BENCHMARKS])
 def test_benchmark_runs_in_quick_mode(path, tmp_path):
     # a smoke test that the script runs and writes its JSON; the numbers are not checked here
@@ -90,6 +95,7 @@ def test_benchmark_runs_in_quick_mode(path, tmp_path):
     assert "machine" in payload and "goals" in payload
 
 
+@pytest.mark.slow
 def test_demo_with_a_scene_file(tmp_path):
     scene = Path(__file__).parent.parent / "examples" / "scenes" / "lower_wall.toml"
     out = tmp_path / "out"

@@ -81,6 +81,7 @@ def test_vsds_arrays_are_the_mapped_resampled_path(vsds, mapping, learned):
     assert np.all(vsds.k_perp[vsds.in_goal_region] == 1800.0)
 
 
+@pytest.mark.slow
 def test_path_step_matches_the_reference_integration(learned):
     model = learned.model
     for x0 in (task.DEFAULT_START, np.array([0.0, 0.45]), task.FAR_START):
@@ -139,6 +140,14 @@ def test_start_activation_reference_values(learned, mapping):
     full.reset(X_M0)
     x = ctrl.start.copy()  # at the start: alpha = b = 0.6
     np.testing.assert_allclose(ctrl.spring_force(x), 0.6 * full.spring_force(x), rtol=1e-12)
+    # half-way to d_a = 0.1 L: alpha = 0.6 + sin(asin(0.4) / 2) = 0.80412...
+    d_a = 0.1 * BETA * ctrl.length_remote
+    x = ctrl.start + 0.5 * d_a * ctrl.directions[0]  # along the first chord: the force stays below the limit
+    alpha = 0.6 + math.sin(math.asin(0.4) * 0.5)
+    np.testing.assert_allclose(ctrl.spring_force(x), alpha * full.spring_force(x), rtol=1e-12)
+    ctrl.reset(X_M0)
+    full.reset(X_M0)
+    np.testing.assert_allclose(ctrl.tick(0.0, x, np.zeros(2)).force, alpha * full.tick(0.0, x, np.zeros(2)).force, rtol=1e-9)
 
 
 # ---------------------------------------------------------------- symmetric attraction

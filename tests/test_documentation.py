@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-import dsguide
 from dsguide import defaults
 
 
@@ -63,7 +62,10 @@ def documented_parameters(doc: str, sections=("Parameters", "Other Parameters"))
 
 
 def test_documented_parameters_parser():
-    doc = "Summary.\n\nParameters\n----------\nx, y : float\n    Text mentioning l and t.\nflag\n    On.\n\nReturns\n-------\nz : int\n"
+    doc = (
+        "Summary.\n\nParameters\n----------\nx, y : float\n    Text mentioning l and t.\nflag\n    On.\n\n"
+        "Returns\n-------\nz : int\n"
+    )
     assert documented_parameters(doc) == {"x", "y", "flag"}
 
 
@@ -110,5 +112,9 @@ def test_every_parameter_of_the_public_api_is_documented():
                 params = inspect.signature(target).parameters
             except (TypeError, ValueError):
                 continue
-            missing += [f"{name}({p})" for p, v in params.items() if p != "self" and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD) and p not in listed]
+            missing += [
+                f"{name}({p})"
+                for p, v in params.items()
+                if p != "self" and v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD) and p not in listed
+            ]
     assert not missing, f"undocumented parameters: {missing}"

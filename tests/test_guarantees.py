@@ -23,7 +23,6 @@ from dsguide import (
     ModulatedDS,
     Tunnel,
     WorkspaceMapping,
-    task,
 )
 from dsguide.filtering import matlab_padlen, zero_phase_lowpass
 from dsguide.learning import incremental_update
@@ -54,6 +53,7 @@ def test_the_scene_mapping_guides_a_novice_home(learned):
     assert result.log.active.mean() == 1.0  # inside the tunnel throughout
 
 
+@pytest.mark.slow
 def test_guidance_job_uses_the_scene_beta(tmp_path):
     from dsguide import jobs
 
@@ -231,7 +231,7 @@ def test_a_log_without_an_outcome_needs_a_scene(tmp_path):
     t = np.arange(0, 2.0, 0.01)
     log = _log(t, np.column_stack([0.1 * t, 0 * t]))
     log.meta = {}
-    with pytest.raises(ValueError, match="no outcome.*--scene"):
+    with pytest.raises(ValueError, match=r"no outcome.*--scene"):
         trial_metrics(log)
 
 
@@ -346,7 +346,12 @@ def test_rm_anova_and_greenhouse_geisser_against_the_textbook_formulas():
     Y = np.empty((12, 4))
     for i in range(12):
         base = rng.normal(0, 1)
-        Y[i] = [base + rng.normal(0, 0.1), base + 1 + rng.normal(0, 0.1), base + 0.5 + rng.normal(0, 6), base + 2 + rng.normal(0, 0.1)]
+        Y[i] = [
+            base + rng.normal(0, 0.1),
+            base + 1 + rng.normal(0, 0.1),
+            base + 0.5 + rng.normal(0, 6),
+            base + 2 + rng.normal(0, 0.1),
+        ]
     out = analyze_metric({f"s{i}": dict(zip(conds, Y[i], strict=True)) for i in range(12)}, conds)
     F, p, eps, p_gg = _rm_anova_by_hand(Y)
     assert out["test"] == "rm_anova"

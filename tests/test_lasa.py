@@ -76,6 +76,7 @@ def synthetic_shape(name="synthC", seed=0):
     return demos
 
 
+@pytest.mark.slow
 def test_runner_end_to_end_on_synthetic_data(tmp_path):
     results = lasa.run_benchmark(["synthC"], lasa.METHODS, tmp_path, load=lambda name: synthetic_shape(name))
     saved = json.loads((tmp_path / "results.json").read_text())
@@ -95,6 +96,7 @@ def test_missing_extra_gives_a_clear_message(monkeypatch):
         lasa.lasa_directory()
 
 
+@pytest.mark.slow
 def test_two_real_shapes_when_the_data_are_installed(tmp_path):
     try:
         lasa.lasa_directory()

@@ -162,6 +162,7 @@ def test_every_start_on_the_workspace_grid_reaches_the_attractor_2d(learned, wor
     assert ok.all(), workspace_grid[~ok]
 
 
+@pytest.mark.slow
 def test_every_start_on_a_grid_reaches_the_attractor_3d(learned_3d, workspace_grid):
     model, _ = learned_3d
     for x_plane in (0.0, 0.05):  # the plane of the attractor, and through the bump of the demonstration

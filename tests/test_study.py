@@ -180,6 +180,7 @@ def test_questionnaires_and_preferences(tmp_path):
         read_preferences(p)
 
 
+@pytest.mark.slow
 def test_analyze_with_questionnaires_excludes_free_mode_from_gq(tmp_path):
     values = normal_fixture(seed=1)
     trials = write_trials(tmp_path / "t.csv", values)
@@ -213,6 +214,7 @@ def test_schedule_randomises_condition_order_per_subject():
     assert schedule(6, 3, seed=0) == plan  # deterministic
 
 
+@pytest.mark.slow
 def test_interrupted_and_resumed_study_equals_an_uninterrupted_one(tmp_path):
     full = run_study(tmp_path / "full", subjects=2, trials=1, seed=4)
     part = tmp_path / "part"
@@ -225,6 +227,7 @@ def test_interrupted_and_resumed_study_equals_an_uninterrupted_one(tmp_path):
     assert (part / "trials.csv").read_text() == full.read_text()
 
 
+@pytest.mark.slow
 def test_study_and_analyze_commands(tmp_path):
     out = tmp_path / "study"
     assert main(["study", "--subjects", "3", "--trials", "1", "--seed", "2", "--out", str(out), "--quiet"]) == 0

@@ -85,7 +85,7 @@ def test_trial_log_round_trips_through_csv(scene, learned, tmp_path):
     for name in ("t", "xm", "vm", "xr", "vr", "uc", "uh", "active", "closeness", "k_perp", "fault"):
         np.testing.assert_array_equal(getattr(back, name), getattr(res.log, name), err_msg=name)
     (tmp_path / "bad.csv").write_text("t,xm0\n0,1\n")
-    with pytest.raises(ValueError, match="columns"):
+    with pytest.raises(ValueError, match="missing column"):
         TrialLog.load(tmp_path / "bad.csv")
 
 
@@ -95,6 +95,7 @@ def test_a_novice_guided_by_vsds_reaches_the_goal(scene, learned):
         assert summary["success"], (seed, summary)
 
 
+@pytest.mark.slow
 def test_free_mode_novices_sometimes_fail_and_sometimes_succeed(scene):
     outcomes = [run_trial(scene, FreeMode(2), Novice(), seed=s).outcome for s in range(16)]
     assert "goal" in outcomes and "collision" in outcomes, outcomes
