@@ -61,7 +61,11 @@ class Progress:
         self._last_decile, self._counting = -1, False
         self._write(f"{self._label} ... ")
         self._stage_t0 = time.perf_counter()
-        yield self
+        try:
+            yield self
+        except BaseException:
+            self._write("stopped\n")
+            raise
         if self._counting:
             self._write(f"\n{self._label}: done")
         self._write(f" {time.perf_counter() - self._stage_t0:.2f} s\n")

@@ -15,7 +15,9 @@ import math
 import statistics
 from collections import defaultdict
 
-from .tables import CONDITIONS, read_preferences, read_questionnaires, read_trials
+import numpy as np
+
+from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
 __all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "subject_means"]
 
@@ -94,6 +96,11 @@ def analyze_metric(means: dict, conditions) -> dict:
     }
     if len(complete) < 3:
         result.update(test=None, reason=f"needs at least 3 complete subjects, got {len(complete)}")
+        return result
+    Y = np.array([[v[c] for c in conditions] for v in complete.values()])
+    residual = Y - Y.mean(axis=1, keepdims=True) - Y.mean(axis=0, keepdims=True) + Y.mean()
+    if float(np.abs(residual).max()) <= 1e-12 * max(1.0, float(np.abs(Y).max())):
+        result.update(test=None, reason="no variation beyond the subject and condition means: the tests are undefined")
         return result
     df = pd.DataFrame([{"subject": s, "condition": c, "value": v[c]} for s, v in complete.items() for c in conditions])
     normality = {}
@@ -175,19 +182,32 @@ def analyze(
         }
         for c in present
     }
-    out["metrics"] = {m: analyze_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
-    if questionnaires_path:
+    q = prefs = None
+    if questionnaires_path:  # every table is read and checked before any statistics
         q = read_questionnaires(questionnaires_path, conditions)
+        _same_subjects(q, subjects, questionnaires_path, trials_path)
+    if preferences_path:
+        prefs = read_preferences(preferences_path, conditions)
+        _same_subjects(prefs, subjects, preferences_path, trials_path)
+    out["metrics"] = {m: analyze_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
+    if q is not None:
         qs = {"tlx": analyze_metric(_by_subject(q, "tlx"), present)}
         guided = [c for c in present if c != "FR"]  # GQ judges the guidance: free mode excluded
         for name in ("q1", "q2", "q3"):
             if any(name in r for r in q):
                 qs[name] = analyze_metric(_by_subject(q, name), guided)
         out["questionnaires"] = qs
-    if preferences_path:
-        prefs = read_preferences(preferences_path, conditions)
+    if prefs is not None:
         out["preferences"] = {c: sum(p["preferred"] == c for p in prefs) / len(prefs) for c in conditions}
     return out
+
+
+def _same_subjects(rows: list[dict], subjects: list[str], path, trials_path) -> None:
+    """Every subject of a questionnaire or preference table must have trials (cross-table consistency)."""
+    unknown = sorted({r["subject"] for r in rows} - set(subjects))
+    if unknown:
+        shown = ", ".join(repr(u) for u in unknown[:5]) + (" ..." if len(unknown) > 5 else "")
+        raise TableError(f"{path}: subject(s) {shown} have no trials in {trials_path} ({len(subjects)} subjects there)")
 
 
 def _by_subject(rows, key) -> dict:

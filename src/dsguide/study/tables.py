@@ -21,12 +21,28 @@ import csv
 import math
 from pathlib import Path
 
-__all__ = ["CONDITIONS", "TableError", "read_preferences", "read_questionnaires", "read_trials"]
+from ..io import read_text
 
-PROVENANCE = ("kind", "order", "seed", "outcome", "file")
+__all__ = ["CONDITIONS", "METRIC_RANGES", "TableError", "read_preferences", "read_questionnaires", "read_trials"]
+
+PROVENANCE = ("kind", "order", "seed", "outcome", "file", "onset_s")
 """Optional non-metric columns (``dsguide study`` writes them): not analysed."""
 CONDITIONS = ("VS", "FL", "OL", "FR")
 """The paper's conditions: VSDS, flow controller, open-loop impedance, free mode."""
+
+
+METRIC_RANGES = {
+    "time_s": (0.0, 1e5),
+    "onset_s": (0.0, 1e5),
+    "jerk": (0.0, 1e9),
+    "effort": (0.0, 1e12),
+    "opposition": (0.0, 1e12),
+    "log_dimensionless_jerk": (-1e3, 1e3),
+}
+"""Plausible ranges of the metrics [SI units]: generous physical bounds (a day-long trial, a jerk of
+1e9 m/s^3); a value outside is a unit or export error, and would make the statistics overflow."""
+OTHER_METRIC_BOUND = 1e100
+"""Other metric columns must be finite with a magnitude below this (their squares must not overflow)."""
 
 
 class TableError(ValueError):
@@ -34,18 +50,23 @@ class TableError(ValueError):
 
 
 def _read(path) -> tuple[list[str], list[tuple[int, dict]]]:
+    """Header and rows with the file's own line numbers (comments and blank lines count)."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise TableError(f"{path}: cannot read ({exc.strerror or exc})") from exc
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
+        text = read_text(path, "table")
+    except ValueError as exc:
+        raise TableError(str(exc)) from exc
+    numbered = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1) if ln.strip() and not ln.lstrip().startswith("#")]
+    if not numbered:
         raise TableError(f"{path}: empty file")
-    reader = csv.reader(lines)
-    header = [h.strip() for h in next(reader)]
+    head_line, head = numbered[0]
+    header = [h.strip() for h in next(csv.reader([head]))]
+    if len(set(header)) != len(header):
+        dup = sorted({h for h in header if header.count(h) > 1})
+        raise TableError(f"{path}, line {head_line}: duplicate column(s) {dup}")
     rows = []
-    for i, fields in enumerate(reader, start=2):
+    for i, line in numbered[1:]:
+        fields = next(csv.reader([line]))
         if len(fields) != len(header):
             raise TableError(f"{path}, line {i}: expected {len(header)} values, got {len(fields)}")
         rows.append((i, {h: f.strip() for h, f in zip(header, fields, strict=True)}))
@@ -69,6 +90,18 @@ def _number(path, line, column, value, *, allow_empty=False) -> float:
         raise TableError(f"{path}, line {line}: column '{column}' is not a number: {value!r}") from exc
     if math.isinf(x):
         raise TableError(f"{path}, line {line}: column '{column}' is infinite")
+    if math.isnan(x) and not allow_empty:
+        raise TableError(f"{path}, line {line}: column '{column}' is NaN")
+    return x
+
+
+def _metric(path, line, column, value) -> float:
+    x = _number(path, line, column, value, allow_empty=True)
+    if math.isnan(x):
+        return x
+    lo, hi = METRIC_RANGES.get(column, (-OTHER_METRIC_BOUND, OTHER_METRIC_BOUND))
+    if not lo <= x <= hi:
+        raise TableError(f"{path}, line {line}: column '{column}' = {value} is outside the plausible range [{lo:g}, {hi:g}]")
     return x
 
 
@@ -110,7 +143,7 @@ def read_trials(path, conditions=CONDITIONS) -> tuple[list[dict], list[str]]:
             "success": r["success"] in ("1", "1.0", "True", "true"),
         }
         for m in metrics:
-            row[m] = _number(path, line, m, r[m], allow_empty=True)
+            row[m] = _metric(path, line, m, r[m])
         out.append(row)
     if not out:
         raise TableError(f"{path}: no trials")
