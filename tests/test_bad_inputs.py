@@ -93,7 +93,11 @@ def test_no_traceback_from_the_console_script(tmp_path):
     """The installed entry point, in a fresh process, for one case of each category."""
     bad = tmp_path / "d.csv"
     bad.write_text("t,x0\n0,nan\n1,1\n")
-    for argv in (["learn", str(bad), "--out", str(tmp_path / "o")], ["study", "--jobs", "0"], ["metrics", str(tmp_path / "none")]):
+    for argv in (
+        ["learn", str(bad), "--out", str(tmp_path / "o")],
+        ["study", "--jobs", "0"],
+        ["metrics", str(tmp_path / "none")],
+    ):
         proc = subprocess.run([sys.executable, "-m", "dsguide", *argv], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 2, proc.stderr
         assert "Traceback" not in proc.stderr and proc.stderr.startswith(("dsguide", "usage")), proc.stderr
@@ -138,13 +142,28 @@ def test_device_with_a_nan_force_stays_finite():
         (lambda: Tunnel(b1=0.1, b2=0.2), ValueError, r"Tunnel: the threshold range"),
         (lambda: Tunnel(enabled="no"), TypeError, "Tunnel: enabled must be True or False"),
         (lambda: WorkspaceMapping(0.0, [0.0, 0.0]), ValueError, "beta must be positive"),
-        (lambda: Demonstration([0.0, 1.0, 2.0], [[0, 0], [np.nan, 1], [1, 1]], name="mine"), ValueError,
-         r"demonstration 'mine': positions contain NaN or inf \(first at sample 1\)"),
-        (lambda: Scene.from_toml(SCENE.replace("beta = 0.3333333333333333", "beta = -1")), SceneError, "mapping.beta': must be positive"),
+        (
+            lambda: Demonstration([0.0, 1.0, 2.0], [[0, 0], [np.nan, 1], [1, 1]], name="mine"),
+            ValueError,
+            r"demonstration 'mine': positions contain NaN or inf \(first at sample 1\)",
+        ),
+        (
+            lambda: Scene.from_toml(SCENE.replace("beta = 0.3333333333333333", "beta = -1")),
+            SceneError,
+            "mapping.beta': must be positive",
+        ),
         (lambda: MasterDevice(2).reset([0.0, np.inf]), ValueError, "x0 must be a finite vector"),
     ],
-    ids=["vsds-without-mapping", "negative-damping", "tunnel-range", "tunnel-flag", "mapping-beta", "demo-nan", "scene-beta",
-         "device-reset"],
+    ids=[
+        "vsds-without-mapping",
+        "negative-damping",
+        "tunnel-range",
+        "tunnel-flag",
+        "mapping-beta",
+        "demo-nan",
+        "scene-beta",
+        "device-reset",
+    ],
 )
 def test_api_errors(make_bad, error, pattern):
     with pytest.raises(error, match=pattern):

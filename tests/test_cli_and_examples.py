@@ -80,6 +80,8 @@ def test_console_script_runs():
 def test_example_runs(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     runpy.run_path(str(path), run_name="__main__")
+    if path.name == "user_study.py":  # run twice: it continues its own study instead of failing
+        runpy.run_path(str(path), run_name="__main__")
 
 
 BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.py"))
