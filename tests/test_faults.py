@@ -157,6 +157,7 @@ def test_ctrl_c_during_lasa_then_resume(tmp_path):
     if code == 0:  # it finished first: nothing to test on this machine
         pytest.skip("the run ended before the interrupt")
     assert code == 130 and "--resume" in err and "Traceback" not in err, err
+    assert took < STOP_WITHIN_S
     assert all(complete(p) for p in (out / "shapes").glob("*.json"))
     proc = subprocess.run([sys.executable, "-m", "dsguide", *argv, "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 2 and "--resume" in proc.stderr  # no silent mixing
