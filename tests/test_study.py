@@ -273,3 +273,12 @@ def test_population_file_and_draws(tmp_path):
     f.write_text("[population]\nspeed = 0.1\n")
     with pytest.raises(ValueError, match="mean"):
         Population.load(f)
+
+
+def test_wilson_interval_reference_values():
+    from dsguide.study.figures import wilson_interval
+
+    # 8 of 10: the textbook 95 % Wilson interval is (0.4902, 0.9433)
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0  # never beyond [0, 1]

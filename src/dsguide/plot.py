@@ -57,6 +57,14 @@ def draw_boxes(ax, boxes: Mapping[str, tuple] | None, color: str = BOX_COLOR):
     return ax
 
 
+def _legend(ax, fontsize: int = 8) -> None:
+    """The legend below the axes, where it hides no data (curve starts, the tunnel-exit mark)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ncol = min(3, len(handles))
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=ncol, fontsize=fontsize, frameon=False)
+
+
 def _finish(ax, bounds, attractor, labels=("$x_y$ [m]", "$x_z$ [m]")):
     if attractor is not None:
         ax.scatter(
@@ -129,7 +137,7 @@ def plot_streamlines(
     _finish(ax, bounds, getattr(ds, "attractor", None))
     if title:
         ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    _legend(ax)
     return ax
 
 
@@ -316,9 +324,13 @@ def plot_execution(trial, vsds, scene, *, ax=None, title=None, bounds=None):
     bounds = bounds or scene.plot_bounds
     draw_boxes(ax, scene.box_extents())
     if vsds is not None:
-        xs, ys, G, shape = _remote_grid(bounds, 160)
+        pad = 0.05 * max(bounds[1] - bounds[0], bounds[3] - bounds[2])  # beyond the axes: the border is not cut short
+        wide = (bounds[0] - pad, bounds[1] + pad, bounds[2] - pad, bounds[3] + pad)
+        xs, ys, G, shape = _remote_grid(wide, 180)
         close = vsds.closeness(vsds.mapping.to_master(G)).reshape(shape)
-        ax.contour(xs, ys, close, levels=[vsds.threshold], colors=["tab:pink"], linestyles=":", linewidths=1.5, zorder=3)
+        if vsds.tunnel_enabled:
+            ax.contour(xs, ys, close, levels=[vsds.threshold], colors=["tab:pink"], linestyles=":", linewidths=1.5, zorder=3)
+            ax.plot([], [], ":", color="tab:pink", lw=1.5, label="tunnel border")
         ax.plot(vsds.curve_remote[:, 0], vsds.curve_remote[:, 1], ":", color="tab:red", lw=2, zorder=4, label="reference")
     xr = trial.log.xr
     ax.plot(xr[:, 0], xr[:, 1], "-", color=DEMO_COLOR, lw=2, zorder=5, label=f"robot motion ({trial.outcome})")
@@ -328,7 +340,7 @@ def plot_execution(trial, vsds, scene, *, ax=None, title=None, bounds=None):
     _finish(ax, bounds, scene.goal)
     if title:
         ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
+    _legend(ax, fontsize=7)
     return ax
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from .stats import TENDENCY
 
-__all__ = ["plot_study"]
+__all__ = ["WILSON_Z", "plot_study", "wilson_interval"]
 
 LABELS = {
     "success": "success rate [%]",
@@ -20,14 +20,36 @@ LABELS = {
     "tlx": "NASA-TLX",
 }
 COLORS = {"VS": "tab:blue", "FL": "tab:orange", "OL": "tab:green", "FR": "tab:gray"}
+WILSON_Z = 1.959963984540054
+"""z of the 95 % Wilson interval drawn on the success rates."""
 
 
-def _bars(ax, result: dict, label: str, scale: float = 1.0):
+def wilson_interval(successes: float, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (within [0, 1], unlike mean +- SD)."""
+    if n <= 0:
+        return math.nan, math.nan
+    if successes >= n:  # the closed forms, without rounding: (n / (n + z^2), 1) and (0, z^2 / (n + z^2))
+        return n / (n + z * z), 1.0
+    if successes <= 0:
+        return 0.0, z * z / (n + z * z)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _bars(ax, result: dict, label: str, scale: float = 1.0, errors=None):
     conds = result["conditions"]
     means = [result["means"][c] * scale for c in conds]
-    sds = [result["sds"][c] * scale if math.isfinite(result["sds"][c]) else 0.0 for c in conds]
+    if errors is None:
+        sds = [result["sds"][c] * scale if math.isfinite(result["sds"][c]) else 0.0 for c in conds]
+        yerr = sds
+    else:  # asymmetric (lower, upper) intervals
+        yerr = np.array([[m - lo * scale, hi * scale - m] for m, (lo, hi) in zip(means, errors, strict=True)]).T
+        sds = list(yerr[1])
     x = np.arange(len(conds))
-    ax.bar(x, means, yerr=sds, capsize=4, color=[COLORS.get(c, "tab:purple") for c in conds], alpha=0.85)
+    ax.bar(x, means, yerr=yerr, capsize=4, color=[COLORS.get(c, "tab:purple") for c in conds], alpha=0.85)
     ax.set_xticks(x, conds)
     ax.set_ylabel(label)
     top = max((m + s for m, s in zip(means, sds, strict=True)), default=1.0) or 1.0
@@ -50,7 +72,7 @@ def plot_study(stats: dict, path) -> None:
     """Write the figure: success rate, then every analysed metric and questionnaire."""
     import matplotlib.pyplot as plt
 
-    panels = [("success", None)] + [(m, r) for m, r in stats["metrics"].items() if m != "log_dimensionless_jerk"]
+    panels = [("success", None)] + list(stats["metrics"].items())
     panels += [(q, r) for q, r in stats.get("questionnaires", {}).items()]
     n = len(panels)
     cols = min(3, n)
@@ -62,10 +84,14 @@ def plot_study(stats: dict, path) -> None:
             rates = stats["success_rate"]
             result = {
                 "conditions": conds,
-                "means": {c: rates[c]["subject_mean"] for c in conds},
-                "sds": {c: rates[c]["subject_sd"] for c in conds},
+                "means": {c: rates[c]["share_of_trials"] for c in conds},
+                "sds": {c: 0.0 for c in conds},
             }
-            _bars(ax, result, LABELS["success"], scale=100.0)
+            intervals = []
+            for c in conds:
+                n, share = rates[c].get("n_trials", 0), rates[c]["share_of_trials"]
+                intervals.append(wilson_interval(share * n, n) if n else (share, share))
+            _bars(ax, result, LABELS["success"] + " (95 % Wilson)", scale=100.0, errors=intervals)
         else:
             _bars(ax, result, LABELS.get(name, name))
     for ax in axs.ravel()[n:]:

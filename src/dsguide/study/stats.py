@@ -177,6 +177,7 @@ def analyze(
     out["success_rate"] = {
         c: {
             "share_of_trials": statistics.fmean(r["success"] for r in trials if r["condition"] == c),
+            "n_trials": sum(1 for r in trials if r["condition"] == c),
             "subject_mean": statistics.fmean(v[c] for v in rates.values() if c in v),
             "subject_sd": statistics.stdev(v[c] for v in rates.values() if c in v) if len(rates) > 1 else math.nan,
         }
