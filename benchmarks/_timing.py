@@ -12,8 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import scipy
+from threadpoolctl import threadpool_limits
 
 RESULTS = Path(__file__).parent / "results"
+BLAS_THREADS = 1
+"""Both dsguide and its peers are timed with one BLAS thread: small matrices, a shared noisy machine."""
+_LIMITS = threadpool_limits(limits=BLAS_THREADS)  # for the whole benchmark process, peers included
 
 
 def machine_info() -> dict:
@@ -33,6 +37,7 @@ def machine_info() -> dict:
         "scipy": scipy.__version__,
         "platform": platform.platform(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "blas_threads": BLAS_THREADS,
     }
     try:
         import sklearn

@@ -92,7 +92,7 @@ BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.
 def test_benchmark_runs_in_quick_mode(path, tmp_path):
     # a smoke test that the script runs and writes its JSON; the numbers are not checked here
     env = {**__import__("os").environ, "DSGUIDE_BENCH_OUT": str(tmp_path), "MPLBACKEND": "Agg"}
-    subprocess.run([sys.executable, str(path), "--quick"], cwd=path.parent, env=env, check=True, capture_output=True, timeout=600)
+    subprocess.run([sys.executable, str(path), "--quick"], cwd=path.parent, env=env, check=True, capture_output=True, timeout=240)
     payload = json.loads((tmp_path / f"{path.stem}.json").read_text())
     assert "machine" in payload and "goals" in payload
 

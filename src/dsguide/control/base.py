@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import defaults
+from .mapping import WorkspaceMapping
 
 __all__ = ["FAULT_INPUT", "FAULT_NONE", "FAULT_OUTPUT", "Command", "Controller", "FreeMode"]
 
@@ -77,7 +78,7 @@ class Controller:
         Force saturation [N] (SPEC 6: Omega.3, 12 N).
     """
 
-    mapping = None
+    mapping: WorkspaceMapping | None = None
     """The controller's :class:`~dsguide.control.WorkspaceMapping` (``None``: frame-free)."""
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):

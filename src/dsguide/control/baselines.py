@@ -51,6 +51,8 @@ class FlowController(Controller):
         ``v_d`` of the last tick, master frame [m/s].
     """
 
+    mapping: WorkspaceMapping
+
     def __init__(
         self,
         ds: Callable,
@@ -123,6 +125,8 @@ class ImpedanceController(Controller):
     max_force : float
         Saturation [N].
     """
+
+    mapping: WorkspaceMapping
 
     def __init__(
         self,

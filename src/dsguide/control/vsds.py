@@ -122,6 +122,8 @@ class VSDS(Controller):
         ``-D xdot`` [N] (before saturation; zero outside the tunnel). Read-only views.
     """
 
+    mapping: WorkspaceMapping
+
     def __init__(
         self,
         ds: Callable,
@@ -153,15 +155,17 @@ class VSDS(Controller):
         for name, value in (("spacing", spacing), ("width_scale", width_scale), ("path_dt", path_dt)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
                 raise ValueError(f"VSDS: {name} must be positive, got {value!r}")
-        for name, value, kind in (
+        checks: tuple[tuple[str, object, type], ...] = (
             ("activation", activation, StartActivation),
             ("damping", damping, Damping),
             ("tunnel", tunnel, Tunnel),
             ("terminal", terminal, TerminalBlend),
-        ):
-            if not isinstance(value, kind):
-                raise TypeError(f"VSDS: {name} must be a {kind.__name__}, got {value!r}")
+        )
+        for name, obj, kind in checks:
+            if not isinstance(obj, kind):
+                raise TypeError(f"VSDS: {name} must be a {kind.__name__}, got {obj!r}")
         self.ds = ds
+        self._ds_attractor = np.asarray(attractor, dtype=float)
         self.mapping = mapping
         self.profile = profile if profile is not None else VarianceStiffness()
         if not isinstance(self.profile, StiffnessProfile):
@@ -224,7 +228,7 @@ class VSDS(Controller):
             variances = np.zeros(N)
         else:
             variances = np.asarray(self.variance_fn(self._attractors_r), dtype=float).reshape(N)
-        in_goal = np.linalg.norm(self._attractors_r - np.asarray(self.ds.attractor, dtype=float), axis=1) < self.goal_radius
+        in_goal = np.linalg.norm(self._attractors_r - self._ds_attractor, axis=1) < self.goal_radius
         k_perp = np.asarray(self.profile(variances), dtype=float).reshape(N)
         k_perp = np.where(in_goal, self.profile.maximum, k_perp)
         self.variances = variances
@@ -256,7 +260,7 @@ class VSDS(Controller):
         ones = np.ones((self.n_attractors, 1))
         self._G = np.ascontiguousarray(np.hstack([B, self.stiffness_matrices.reshape(-1, n * n), self.k_perp[:, None], ones]))
         self._start_list = self.start.tolist()
-        self.goal = m.to_master(np.asarray(self.ds.attractor, dtype=float))
+        self.goal = m.to_master(self._ds_attractor)
         self._goal_list = self.goal.tolist()
         self._terminal_K = self.stiffness_matrices[-1].tolist()
         self._terminal_on = self.terminal.enabled
