@@ -236,7 +236,7 @@ def plot_vsds_streamlines(vsds, bounds, *, boxes=None, resolution=80, ax=None, t
     _finish(ax, bounds, vsds.ds.attractor)
     if title:
         ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    _legend(ax, fontsize=8)
     return ax
 
 
@@ -293,7 +293,7 @@ def plot_stiffness_ellipses(
     if title:
         ax.set_title(title)
     if labels:
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+        _legend(ax, fontsize=8)
     return ax
 
 

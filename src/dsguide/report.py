@@ -1,7 +1,7 @@
 """A self-contained HTML report: figures (PNGs beside it, each linked to its full-size image) and tables.
 
-Figures are shown at the full width of the page (multi-panel figures need it to stay
-legible) and link to the full-resolution file; tables have a header row when a section
+Figures are shown at their natural size up to the full width of the page (multi-panel figures
+need it to stay legible; nothing is squeezed into a column) and link to the full-resolution file; tables have a header row when a section
 gives ``columns``. The file is written atomically.
 """
 
@@ -18,7 +18,7 @@ _STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em; color: #222; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.2em; margin-top: 1.8em; }
 figure { display: block; margin: 1em 0; }
-figure img { width: 100%; height: auto; border: 1px solid #ddd; } figcaption { font-size: 0.9em; color: #555; }
+figure img { max-width: 100%; height: auto; border: 1px solid #ddd; } figcaption { font-size: 0.9em; color: #555; }
 table { border-collapse: collapse; margin: 0.5em 0; } td, th { border: 1px solid #ccc; padding: 0.25em 0.6em; }
 th { background: #f3f3f3; text-align: left; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
 """
