@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -256,8 +257,6 @@ class Demonstration:
 
     @classmethod
     def _load_npz(cls, path: Path, name: str | None) -> Demonstration:
-        import zipfile
-
         try:
             head = path.read_bytes()[:4]
         except OSError as exc:

@@ -28,9 +28,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from . import plot
 from ._progress import Progress
 from ._threads import single_blas_thread
 from ._version import __version__
+from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
 from .control import VSDS, Tunnel
 from .demos import Demonstration, load_demonstrations
 from .ds import LinearDS, ModulatedDS, converges, integrate
@@ -38,6 +40,9 @@ from .io import atomic_write_bytes, atomic_write_text, check_new_output, check_w
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
 from .scene import Scene, default_scene
+from .study.figures import plot_study
+from .study.protocol import Population, n_trials, run_study
+from .study.stats import analyze as analyze_tables
 from .teleop.metrics import trial_metrics
 from .teleop.scenarios import expert_demonstration, run_scenarios
 from .teleop.trial import TrialLog, release
@@ -298,8 +303,6 @@ def _scenario_rows(metrics: dict) -> list[tuple[str, object]]:
 
 # ---------------------------------------------------------------- figures
 def _motion_figures(result: LearnResult, out: Path, bounds, boxes, starts) -> list[tuple[str, str]]:
-    from . import plot
-
     model, demos = result.model, result.demos
     figures: list = []
     ax = plot.plot_streamlines(model, bounds, demos, starts=starts, boxes=boxes)
@@ -323,8 +326,6 @@ def _motion_figures(result: LearnResult, out: Path, bounds, boxes, starts) -> li
 def _guidance_figures(model, demos, out: Path, scene: Scene):
     """Build the VSDS of the scene's default start, write the four guidance figures, return (figures, summary)."""
     import matplotlib.pyplot as plt
-
-    from . import plot
 
     bounds, boxes, start = scene.plot_bounds, scene.box_extents(), scene.starts["default"]
     t0 = time.perf_counter()
@@ -382,8 +383,6 @@ def _guidance_figures(model, demos, out: Path, scene: Scene):
 
 def _scenario_figures(results: dict, scene: Scene, out: Path) -> list[tuple[str, str]]:
     import matplotlib.pyplot as plt
-
-    from . import plot
 
     figures: list = []
     normal = [k for k in ("normal", "normal_second") if k in results]
@@ -629,8 +628,6 @@ def learn_files(
 
 
 def _stats_report(stats: dict, out: Path, title: str, intro: str) -> tuple[Path, list]:
-    from .study.figures import plot_study
-
     plot_study(stats, out / "study.png")
     conds = stats["conditions"]
     header = ("measure", *conds, "test")
@@ -706,9 +703,6 @@ def study(
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    from .study.protocol import Population, n_trials, run_study
-    from .study.stats import analyze as analyze_tables
-
     _use_agg()
     out = check_writable_dir(out)
     population = Population.load(population_path) if population_path else Population()
@@ -864,8 +858,6 @@ def analyze(
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    from .study.stats import analyze as analyze_tables
-
     _use_agg()
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
@@ -894,8 +886,6 @@ def lasa(out, *, shapes=None, methods=None, resume: bool = False, progress: Prog
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
-
     _use_agg()
     lasa_directory()  # a clear message when the extra is missing
     shapes = list(shapes) if shapes else list(SHAPES)

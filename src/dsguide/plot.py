@@ -11,6 +11,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from .control.stiffness import VarianceStiffness
 from .demos import Demonstration
 from .ds.integrate import integrate, velocity_grid
 
@@ -242,8 +243,6 @@ def plot_vsds_streamlines(vsds, bounds, *, boxes=None, resolution=80, ax=None, t
 
 def plot_stiffness_profile(profile=None, *, s2_max: float = 1.0, ax=None, title="Stiffness from variance (eq. 12)"):
     """Perpendicular stiffness against GP variance (paper Fig. 3, left)."""
-    from .control.stiffness import VarianceStiffness
-
     profile = profile or VarianceStiffness()
     ax = _axes(ax)
     s2 = np.linspace(0.0, s2_max, 400)

@@ -1,8 +1,8 @@
 """A self-contained HTML report: figures (PNGs beside it, each linked to its full-size image) and tables.
 
 Figures are shown at their natural size up to the full width of the page (multi-panel figures
-need it to stay legible; nothing is squeezed into a column) and link to the full-resolution file; tables have a header row when a section
-gives ``columns``. The file is written atomically.
+need it to stay legible; nothing is squeezed into a column) and link to the full-resolution
+file; tables have a header row when a section gives ``columns``. The file is written atomically.
 """
 
 from __future__ import annotations

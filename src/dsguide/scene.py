@@ -17,6 +17,8 @@ import numpy as np
 from scipy import interpolate
 
 from . import defaults
+from .control.mapping import WorkspaceMapping
+from .io import read_text
 
 __all__ = ["BOX_KINDS", "PATH_SAMPLE", "Box", "Scene", "SceneError", "chord_pchip", "default_scene", "dense_curve"]
 
@@ -156,8 +158,6 @@ class Scene:
         ``x_m0`` defaults to the origin; :func:`~dsguide.teleop.run_trial` moves it to centre
         the trial in the device workspace.
         """
-        from .control.mapping import WorkspaceMapping
-
         start = self.starts["default"] if start is None else np.asarray(start, dtype=float)
         return WorkspaceMapping(self.beta, start, np.zeros(self.dim) if x_m0 is None else x_m0)
 
@@ -226,8 +226,6 @@ class Scene:
     @classmethod
     def load(cls, path: str | Path) -> Scene:
         """Read a scene TOML file (see ``docs/scenes.md``)."""
-        from .io import read_text
-
         path = Path(path)
         try:
             text = read_text(path, what="scene file")

@@ -16,6 +16,7 @@ import statistics
 from collections import defaultdict
 
 import numpy as np
+from scipy import stats
 
 from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
@@ -82,8 +83,7 @@ def analyze_metric(means: dict, conditions) -> dict:
 
     Subjects with a missing condition are left out (complete cases, as repeated measures need).
     """
-    import pandas as pd
-    from scipy import stats
+    import pandas as pd  # the study extra, with pingouin
 
     pg = _pingouin()
     conditions = list(conditions)

@@ -22,6 +22,7 @@ import math
 from pathlib import Path
 
 from ..io import read_text
+from .questionnaires import TLX_SCALES, score_tlx
 
 __all__ = ["CONDITIONS", "METRIC_RANGES", "TableError", "read_preferences", "read_questionnaires", "read_trials"]
 
@@ -152,8 +153,6 @@ def read_trials(path, conditions=CONDITIONS) -> tuple[list[dict], list[str]]:
 
 def read_questionnaires(path, conditions=CONDITIONS) -> list[dict]:
     """Read a questionnaires table; TLX is scored from sub-scales when ``tlx`` is absent."""
-    from .questionnaires import TLX_SCALES, score_tlx
-
     header, rows = _read(path)
     _require(path, header, ["subject", "condition"])
     has_scales = all(s in header for s in TLX_SCALES)
