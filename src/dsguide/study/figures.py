@@ -52,20 +52,23 @@ def _bars(ax, result: dict, label: str, scale: float = 1.0, errors=None):
     ax.bar(x, means, yerr=yerr, capsize=4, color=[COLORS.get(c, "tab:purple") for c in conds], alpha=0.85)
     ax.set_xticks(x, conds)
     ax.set_ylabel(label)
-    top = max((m + s for m, s in zip(means, sds, strict=True)), default=1.0) or 1.0
-    level = top * 1.05
+    finite = [(m, s) for m, s in zip(means, sds, strict=True) if math.isfinite(m)]
+    span = max((abs(m) + s for m, s in finite), default=1.0) or 1.0  # brackets in units of the data's span
+    level = max(max((m + s for m, s in finite), default=0.0), 0.0) + 0.05 * span
     omnibus = result.get("p")
     for pair in result.get("posthoc", []) if omnibus is not None and omnibus < TENDENCY else []:  # post hoc only after an effect
         if not pair["mark"]:
             continue
         i, j = conds.index(pair["A"]), conds.index(pair["B"])
-        ax.plot([i, i, j, j], [level, level * 1.02, level * 1.02, level], color="black", lw=0.8)
-        ax.text((i + j) / 2, level * 1.025, pair["mark"], ha="center", va="bottom", fontsize=9)
-        level *= 1.09
+        tick = 0.02 * span
+        ax.plot([i, i, j, j], [level, level + tick, level + tick, level], color="black", lw=0.8)
+        ax.text((i + j) / 2, level + 1.2 * tick, pair["mark"], ha="center", va="bottom", fontsize=9)
+        level += 0.09 * span
     test = result.get("test")
     if test:
         ax.set_title(f"{test.replace('_', ' ')}: p = {result['p']:.3g} {result.get('mark', '')}", fontsize=9)
-    ax.set_ylim(0 if min(means, default=0) >= 0 else None, level * 1.05 if level > 0 else None)
+    low = min((m - s for m, s in finite), default=0.0)
+    ax.set_ylim(min(0.0, low - 0.05 * span), level + 0.05 * span)
 
 
 def plot_study(stats: dict, path) -> None:
