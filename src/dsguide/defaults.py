@@ -1,7 +1,7 @@
-"""The paper's constants, each with one name and one default (SPEC sections 1-5).
+"""The paper's constants, each with one name and one default (SPEC sections 1-14).
 
 Every default value that dsguide uses for the motion generator lives here, with the
-section of ``SPEC.md`` (and the equation of the paper, Xue, Michel & Lee) it comes
+section of ``docs/algorithms.md`` (and the equation of the paper, Xue, Michel & Lee) it comes
 from. Classes take these as keyword defaults; nothing else in the code base writes
 the numbers again. Units are SI (m, s, rad).
 """

@@ -36,7 +36,7 @@ from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
 from .control import VSDS, Tunnel
 from .demos import Demonstration, load_demonstrations
 from .ds import LinearDS, ModulatedDS, converges, integrate
-from .io import atomic_write_bytes, atomic_write_text, check_new_output, check_writable_dir
+from .io import atomic_write_text, check_new_output, check_writable_dir
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
 from .scene import Scene, default_scene
@@ -139,14 +139,8 @@ def _use_agg() -> None:
 
 
 def _save(figures: list, obj, path: Path, caption: str, dpi: int = 150) -> None:
-    """Save a figure (or the figure of an Axes) atomically, close it, and record ``(file name, caption)`` for the report."""
-    import matplotlib.pyplot as plt
-
-    fig = obj if isinstance(obj, plt.Figure) else obj.figure
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    """Save a figure (:func:`dsguide.plot.save_figure`) and record ``(file name, caption)`` for the report."""
+    plot.save_figure(obj, path, dpi)
     figures.append((path.name, caption))
 
 

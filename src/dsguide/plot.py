@@ -14,6 +14,7 @@ import numpy as np
 from .control.stiffness import VarianceStiffness
 from .demos import Demonstration
 from .ds.integrate import integrate, velocity_grid
+from .io import atomic_write_bytes
 
 __all__ = [
     "draw_boxes",
@@ -180,13 +181,28 @@ def plot_variance(
     return ax
 
 
-def save_figure(ax, path) -> None:
-    """Save the figure of ``ax`` to ``path`` (PNG at 150 dpi) and close it."""
+def save_figure(obj, path, dpi: int = 150):
+    """Save a figure (or the figure of an Axes) to ``path`` as PNG, atomically, and close it.
+
+    Parameters
+    ----------
+    obj : matplotlib Figure or Axes
+    path : str or Path
+    dpi : int
+
+    Returns
+    -------
+    Path
+    """
+    import io
+
     import matplotlib.pyplot as plt
 
-    fig = ax.figure
-    fig.savefig(path, dpi=150)
+    fig = obj if isinstance(obj, plt.Figure) else obj.figure
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
     plt.close(fig)
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 # ---------------------------------------------------------------------- guidance figures

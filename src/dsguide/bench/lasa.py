@@ -9,7 +9,6 @@ without network access; the data are not redistributed with dsguide.
 from __future__ import annotations
 
 import importlib.util
-import io
 import json
 import math
 import time
@@ -22,7 +21,8 @@ from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
 from ..gp import GaussianProcess
-from ..io import atomic_write_bytes, atomic_write_text, read_text
+from ..io import atomic_write_text, read_text
+from ..plot import save_figure
 from .metrics import cosine_error, dtw_distance, frechet_distance, swept_error_area, velocity_rmse
 
 __all__ = [
@@ -390,7 +390,4 @@ def _figure(shape, demos, rolls, methods, path):
         Line2D([], [], color="k", marker="D", ls="", ms=5, label="attractor"),
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=100, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path, dpi=100)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from ..ds.integrate import integrate, point_function
+from ..ds.integrate import ds_attractor, integrate, point_function
 
 __all__ = ["open_loop_reference", "reference_path", "resample_by_arc_length"]
 
@@ -102,12 +102,8 @@ def open_loop_reference(ds: Callable, x0, *, rate: float, max_duration: float, t
     -------
     ndarray, shape (K, n)
     """
-    if attractor is None:
-        attractor = getattr(ds, "attractor", None)
-    if attractor is None:
-        raise ValueError("open_loop_reference: the DS has no 'attractor'; pass attractor=...")
+    xstar = ds_attractor(ds, attractor, "open_loop_reference")
     f = point_function(ds)
-    xstar = np.asarray(attractor, dtype=float)
     dt = 1.0 / rate
     x = np.array(x0, dtype=float)
     out = [x.copy()]

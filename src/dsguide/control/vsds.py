@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
+from ..ds.integrate import ds_attractor
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
 from .params import Damping, StartActivation, TerminalBlend, Tunnel
@@ -146,9 +147,7 @@ class VSDS(Controller):
                 f"VSDS: mapping must be a WorkspaceMapping (its x_r0 is the path's start), got {type(mapping).__name__}; "
                 "use WorkspaceMapping.identity(x_r0) for master = remote"
             )
-        attractor = getattr(ds, "attractor", None)
-        if attractor is None:
-            raise ValueError("VSDS: the DS needs an 'attractor' attribute")
+        attractor = ds_attractor(ds, None, "VSDS")
         if mapping.x_r0.shape != np.shape(attractor):
             raise ValueError(f"VSDS: the mapping is {mapping.dim}-D, the DS is {np.size(attractor)}-D")
         super().__init__(mapping.dim, max_force)

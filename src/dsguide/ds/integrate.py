@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["ConvergenceError", "converges", "integrate", "point_function", "rk4_step", "velocity_grid"]
+__all__ = ["ConvergenceError", "converges", "ds_attractor", "integrate", "point_function", "rk4_step", "velocity_grid"]
 
 _METHODS = ("euler", "rk4")
 
@@ -43,12 +43,30 @@ def rk4_step(f: Callable, x: np.ndarray, dt: float) -> np.ndarray:
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def _resolve(ds: Callable, attractor, who: str) -> tuple[np.ndarray, Callable]:
+def ds_attractor(ds: Callable, attractor=None, who: str = "dsguide") -> np.ndarray:
+    """The attractor of a DS: ``attractor`` when given, else ``ds.attractor``; a ``ValueError`` when neither exists.
+
+    Parameters
+    ----------
+    ds : callable
+        The DS.
+    attractor : array_like, optional
+        Overrides ``ds.attractor``.
+    who : str
+        Named in the error message.
+    """
     if attractor is None:
         attractor = getattr(ds, "attractor", None)
         if attractor is None:
             raise ValueError(f"{who}: the DS has no 'attractor' attribute; pass attractor=...")
-    return np.asarray(attractor, dtype=float), point_function(ds)
+    out = np.asarray(attractor, dtype=float)
+    if out.ndim != 1 or not np.isfinite(out).all():
+        raise ValueError(f"{who}: the attractor must be a finite vector, got {attractor!r}")
+    return out
+
+
+def _resolve(ds: Callable, attractor, who: str) -> tuple[np.ndarray, Callable]:
+    return ds_attractor(ds, attractor, who), point_function(ds)
 
 
 def _check_common(dt: float, tol: float, max_steps: int, method: str, who: str) -> None:

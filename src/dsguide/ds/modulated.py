@@ -10,7 +10,7 @@ import numpy as np
 from .. import defaults
 from ..demos import Demonstration
 from ..gp import GaussianProcess
-from .integrate import point_function
+from .integrate import ds_attractor, point_function
 from .linear import LinearDS, as_points
 from .rotations import rotate, rotation_dim, rotation_targets
 
@@ -93,11 +93,7 @@ class ModulatedDS:
         min_speed: float = defaults.MIN_TARGET_SPEED,
         angle_encoding: str = "angle",
     ):
-        if attractor is None:
-            attractor = getattr(base, "attractor", None)
-            if attractor is None:
-                raise ValueError("ModulatedDS: the base DS has no 'attractor'; pass attractor=...")
-        self.attractor = np.asarray(attractor, dtype=float)
+        self.attractor = ds_attractor(base, attractor, "ModulatedDS")
         self.dim = self.attractor.size
         self._n_rot = rotation_dim(self.dim)
         if angle_encoding not in ("angle", "unit"):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ..plot import save_figure
 from .stats import TENDENCY
 
 __all__ = ["WILSON_Z", "plot_study", "wilson_interval"]
@@ -99,5 +100,4 @@ def plot_study(stats: dict, path) -> None:
             _bars(ax, result, LABELS.get(name, name))
     for ax in axs.ravel()[n:]:
         ax.axis("off")
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path, dpi=130)
