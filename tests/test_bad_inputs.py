@@ -178,3 +178,34 @@ def test_data_without_within_subject_variation_give_a_reason_not_a_crash(tmp_pat
 
     stats = json.loads((tmp_path / "o" / "stats.json").read_text())
     assert stats["metrics"]["time_s"]["test"] is None and "undefined" in stats["metrics"]["time_s"]["reason"]
+
+
+def test_a_huge_study_streams_its_plan(tmp_path):
+    """--subjects 100000 --trials 100: the plan (40 million trials) is never built in memory."""
+    import tracemalloc
+
+    from dsguide.study.protocol import iter_schedule, n_trials
+
+    assert n_trials(100_000, 100) == 100_000 * 4 * 101
+    tracemalloc.start()
+    first = [s for _, s in zip(range(5), iter_schedule(100_000, 100, 0), strict=False)]
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(first) == 5 and peak < 5e6  # bytes: a lazy generator, not 40 M specs
+
+
+def test_blas_runs_one_thread_inside_dsguide_jobs():
+    from threadpoolctl import threadpool_info
+
+    from dsguide._threads import single_blas_thread
+
+    with single_blas_thread():
+        assert all(p["num_threads"] == 1 for p in threadpool_info() if p["user_api"] == "blas")
+
+
+def test_long_commands_report_progress(tmp_path, capsys):
+    (tmp_path / "t.csv").write_text(trials(good_trials()))
+    code, err = run_cli(["analyze", str(tmp_path / "t.csv"), "--out", str(tmp_path / "o")], capsys)
+    assert code == 0 and "[1/2]" in err and "[2/2]" in err
+    code, err = run_cli(["analyze", str(tmp_path / "t.csv"), "--out", str(tmp_path / "o2"), "--quiet"], capsys)
+    assert code == 0 and err == ""
