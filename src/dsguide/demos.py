@@ -26,7 +26,7 @@ from scipy import interpolate
 
 from . import defaults
 from .filtering import zero_phase_lowpass
-from .io import atomic_write_bytes, atomic_write_text, read_text
+from .io import atomic_write_bytes, atomic_write_text, is_number, read_text
 
 __all__ = ["Demonstration", "load_demonstrations"]
 
@@ -331,7 +331,7 @@ class Demonstration:
             try:
                 values = [float(f) for f in fields]
             except ValueError:
-                bad = next(f for f in fields if not _is_number(f))
+                bad = next(f for f in fields if not is_number(f))
                 raise ValueError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
             if not all(math.isfinite(x) for x in values):
                 col = header[next(i for i, x in enumerate(values) if not math.isfinite(x))]
@@ -345,14 +345,6 @@ class Demonstration:
             return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name or stored or default_name)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from exc
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def load_demonstrations(paths) -> list[Demonstration]:

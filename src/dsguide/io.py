@@ -15,7 +15,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "check_new_output", "check_writable_dir", "read_text"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "check_new_output", "check_writable_dir", "is_number", "read_text"]
 
 
 def read_text(path: str | Path, what: str = "file") -> str:
@@ -44,6 +44,20 @@ def read_text(path: str | Path, what: str = "file") -> str:
             f"{path}, line {line}: the {what} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r}); "
             "save it as UTF-8 (CSV/TOML)"
         ) from exc
+
+
+def is_number(text: str) -> bool:
+    """Whether ``float(text)`` succeeds (to name the offending field of a row that does not parse).
+
+    Parameters
+    ----------
+    text : str
+    """
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:

@@ -448,6 +448,26 @@ def _learn_stage(demos, attractor, n_points, optimize, progress: Progress, bound
     return result, summary
 
 
+def _start_figures(command: str, scene_path, out, progress: Progress | None, stages: int):
+    """Read the scene (2-D: the jobs draw figures), check the output folder, count the stages."""
+    _use_agg()
+    scene = load_scene(scene_path)
+    if scene.dim != 2:
+        raise ValueError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = stages + (1 if scene_path else 0)
+    return scene, out, progress
+
+
+def _expert_demonstrations(scene: Scene, scene_path, progress: Progress) -> list[Demonstration] | None:
+    """The expert's demonstration of a scene file's waypoints; None (the built-in one) for the default task."""
+    if not scene_path:
+        return None
+    with progress.stage("the simulated expert demonstrates the scene's waypoints"):
+        return [expert_demonstration(scene)]
+
+
 def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Progress | None = None) -> JobResult:
     """The main job: learn the reshaped DS, build the VSDS guidance, run the paper's scenarios, write the report.
 
@@ -466,18 +486,9 @@ def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Pr
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    _use_agg()
-    scene = load_scene(scene_path)
-    if scene.dim != 2:
-        raise ValueError(f"{scene.source}: dsguide demo draws 2-D figures; this scene is {scene.dim}-D")
-    out = check_writable_dir(out)
-    progress = progress or Progress(0, quiet=True)
-    progress.total = 8 + (1 if scene_path else 0)
-    demos = None
+    scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=8)
     with single_blas_thread():
-        if scene_path:
-            with progress.stage("the simulated expert demonstrates the scene's waypoints"):
-                demos = [expert_demonstration(scene)]
+        demos = _expert_demonstrations(scene, scene_path, progress)
         result, summary = _learn_stage(demos, scene.goal, n_points, False, progress, scene.plot_bounds)
         with progress.stage("drawing the motion figures"):
             figures = _motion_figures(result, out, scene.plot_bounds, scene.box_extents(), np.array(list(scene.starts.values())))
@@ -547,18 +558,9 @@ def guidance(out, *, scene_path=None, progress: Progress | None = None) -> JobRe
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    _use_agg()
-    scene = load_scene(scene_path)
-    if scene.dim != 2:
-        raise ValueError(f"{scene.source}: dsguide guidance draws 2-D figures; this scene is {scene.dim}-D")
-    out = check_writable_dir(out)
-    progress = progress or Progress(0, quiet=True)
-    progress.total = 2 + (1 if scene_path else 0)
-    demos = None
+    scene, out, progress = _start_figures("guidance", scene_path, out, progress, stages=2)
     with single_blas_thread():
-        if scene_path:
-            with progress.stage("the simulated expert demonstrates the scene's waypoints"):
-                demos = [expert_demonstration(scene)]
+        demos = _expert_demonstrations(scene, scene_path, progress)
         with progress.stage("learning the reshaped DS"):
             result = learn(demos, attractor=scene.goal)
         with progress.stage("building VSDS guidance and its figures"):

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
-from ..io import atomic_write_text, read_text
+from ..io import atomic_write_text, is_number, read_text
 from ..scene import Scene
 from .device import MasterDevice
 from .operators import Operator
@@ -195,7 +195,7 @@ class TrialLog:
             try:
                 data[r] = [float(f) for f in fields]
             except ValueError:
-                bad = next(f for f in fields if not _is_float(f))
+                bad = next(f for f in fields if not is_number(f))
                 raise ValueError(f"{path}, line {lineno}: not a number: {bad.strip()!r}") from None
         col = {h: data[:, i] for i, h in enumerate(header)}
         for name in ("t", *(f"{f}{i}" for f in _FIELDS for i in range(n))):
@@ -226,14 +226,6 @@ class TrialLog:
     def empty(cls, n: int, T: int) -> TrialLog:
         z = lambda: np.zeros((T, n))  # noqa: E731
         return cls(np.zeros(T), z(), z(), z(), z(), z(), z(), np.zeros(T, bool), np.zeros(T), np.zeros(T), np.zeros(T, int))
-
-
-def _is_float(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 @dataclass
