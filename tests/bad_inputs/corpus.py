@@ -367,7 +367,7 @@ CLI_CASES = [
         {"ops.toml": "[population]\nspeeed = {mean = 1, cv = 0}\n"},
         ["study", "--operators", "{dir}/ops.toml", "--out", "{dir}/s"],
         2,
-        r"ops\.toml: field 'population\.speeed': unknown parameter",
+        r"ops\.toml: field 'population\.speeed': unknown parameter; did you mean 'speed'\?",
     ),
 ]
 

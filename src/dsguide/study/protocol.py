@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import csv
+import difflib
 import hashlib
 import itertools
 import json
@@ -103,10 +104,11 @@ class Population:
     def load(cls, path) -> Population:
         """Read ``[population]`` entries ``name = {mean = ..., cv = ...}`` from a TOML file."""
         path = Path(path)
+        text = read_text(path, "operators file")
         try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"{path}: cannot read the operators file ({exc})") from exc
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
         table = data.get("population")
         if not isinstance(table, dict):
             raise ValueError(f"{path}: needs a [population] table")
@@ -114,7 +116,9 @@ class Population:
         kwargs = {}
         for k, v in table.items():
             if k not in names:
-                raise ValueError(f"{path}: field 'population.{k}': unknown parameter; expected one of {sorted(names)}")
+                near = difflib.get_close_matches(k, sorted(names), n=1)
+                hint = f"did you mean '{near[0]}'?" if near else f"expected one of {sorted(names)}"
+                raise ValueError(f"{path}: field 'population.{k}': unknown parameter; {hint}")
             if not (
                 isinstance(v, dict) and {"mean", "cv"} <= set(v) and all(isinstance(v[x], (int, float)) for x in ("mean", "cv"))
             ):
