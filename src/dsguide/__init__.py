@@ -9,6 +9,7 @@ and every default, are described in ``docs/algorithms.md``.
 """
 
 from . import defaults
+from ._backend import backend
 from ._version import __version__
 from .control import (
     VSDS,
@@ -54,6 +55,7 @@ __all__ = [
     "VarianceStiffness",
     "WorkspaceMapping",
     "__version__",
+    "backend",
     "converges",
     "default_scene",
     "defaults",

@@ -26,6 +26,7 @@ import argparse
 import sys
 
 from . import jobs
+from ._backend import backend
 from ._progress import Progress
 from ._version import __version__
 from .bench.lasa import METHODS
@@ -68,6 +69,12 @@ def _done(command: str, result: jobs.JobResult) -> int:
         print(f"dsguide {command}: note: {note}", file=sys.stderr)
     print(f"dsguide {command}: wrote " + ", ".join(str(p) for p in result.outputs))
     _print_rows(result.rows)
+    return 0
+
+
+def cmd_info(args) -> int:
+    for label, value in jobs.info().items():
+        print(f"{label:<16} {value}")
     return 0
 
 
@@ -158,8 +165,11 @@ RESUME_HINTS = {
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dsguide", description="Haptic shared control with learned dynamical systems.")
-    parser.add_argument("--version", action="version", version=f"dsguide {__version__}")
+    parser.add_argument("--version", action="version", version=f"dsguide {__version__} ({backend()} backend)")
     sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="versions, the active backend (native core or Python) and the machine")
+    p.set_defaults(func=cmd_info)
 
     def quiet(p):
         p.add_argument("--quiet", action="store_true", help="no progress output")

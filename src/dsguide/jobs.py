@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from . import plot
+from ._backend import ENV_VAR, backend, native_core
 from ._progress import Progress
 from ._threads import single_blas_thread
 from ._version import __version__
@@ -59,6 +60,7 @@ __all__ = [
     "demo",
     "guidance",
     "guidance_summary",
+    "info",
     "lasa",
     "learn_files",
     "load_scene",
@@ -120,6 +122,32 @@ class JobResult:
     rows: list[tuple] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+
+
+def info() -> dict:
+    """Versions, the active backend and the machine (``dsguide info``).
+
+    Returns
+    -------
+    dict
+        ``dsguide, backend, native core, python, numpy, scipy, platform, cpus``.
+    """
+    import os
+    import platform
+
+    import scipy
+
+    core = native_core()
+    return {
+        "dsguide": __version__,
+        "backend": backend() + ("" if core else f" (the native core is not built, or {ENV_VAR}=python)"),
+        "native core": core.__file__ if core else "-",
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+    }
 
 
 def load_scene(path=None) -> Scene:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
+from .._backend import backend, native_core
 from ..ds.integrate import ds_attractor
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
@@ -101,6 +102,9 @@ class VSDS(Controller):
         :data:`~dsguide.defaults.GOAL_RADIUS`.
     path_dt : float
         Step of the RK4 path integration [s].
+    native : bool, optional
+        Tick in the native core (default: when the native backend is active, see
+        :func:`dsguide.backend`); ``False`` runs the Python reference implementation.
 
     Attributes
     ----------
@@ -141,6 +145,7 @@ class VSDS(Controller):
         max_force: float = defaults.MAX_FORCE,
         goal_radius: float | None = None,
         path_dt: float = defaults.PATH_DT,
+        native: bool | None = None,
     ):
         if not isinstance(mapping, WorkspaceMapping):
             raise TypeError(
@@ -178,6 +183,11 @@ class VSDS(Controller):
         self.terminal = terminal
         self.goal_radius = float(goal_radius if goal_radius is not None else getattr(ds, "r_goal", defaults.GOAL_RADIUS))
         self.path_dt = float(path_dt)
+        core = native_core()
+        if native and core is None:
+            raise ImportError(f"VSDS(native=True): the native core is not available (backend: {backend()})")
+        self._core = core if (native is None or native) and core is not None and self.dim <= core.MAX_DIM else None
+        self._native = None  # the configured native tick, rebuilt by _map
         self._spring = np.zeros(self.dim)  # alpha * sum w_i K_i (x_i - x), last tick
         self._damp = np.zeros(self.dim)  # -D xdot, last tick
         self.spring_term = self._spring.view()
@@ -268,6 +278,30 @@ class VSDS(Controller):
         self._blend_force = self.damping.blend_force
         self._tunnel_on = self.tunnel.enabled
         self._latched_off = False
+        self._build_native()
+
+    def _build_native(self) -> None:
+        """Configure the native tick from the prepared arrays (nothing is computed per tick but the tick)."""
+        if self._core is not None:
+            self._native = self._core.VSDSCore(
+                np.ascontiguousarray(self.centers),
+                np.ascontiguousarray(self._neg_half_inv_w2),
+                self._G,
+                np.ascontiguousarray(self.start),
+                self._start_radius,
+                self._start_floor,
+                self._asin,
+                np.ascontiguousarray(self.goal),
+                np.ascontiguousarray(self.stiffness_matrices[-1]),
+                self._neg_half_inv_t2,
+                self._terminal_on,
+                self._damping[0],
+                self._damping[1],
+                self._blend_force,
+                self._tunnel_on,
+                float(self.threshold),
+                self.max_force,
+            )
 
     def _reset(self, x_m0, t0) -> None:
         self._map(x_m0)
@@ -277,10 +311,49 @@ class VSDS(Controller):
     def n_attractors(self) -> int:
         return self.attractors.shape[0]
 
+    def __getstate__(self) -> dict:
+        """Copy and pickle without the native objects (rebuilt, with the latch, on load)."""
+        state = self.__dict__.copy()
+        if self._native is not None:
+            state["_latched_off"] = bool(self._native.latched)
+        state["_native_wanted"] = state.pop("_core") is not None
+        state.pop("_native")
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        wanted = state.pop("_native_wanted")
+        self.__dict__.update(state)
+        self._core = native_core() if wanted else None
+        self._native = None
+        self._build_native()
+        if self._native is not None:
+            self._native.latched = self._latched_off
+
     @property
     def active(self) -> bool:
         """False once the operator has left the tunnel (until :meth:`reset`)."""
-        return not self._latched_off
+        return not (self._native.latched if self._native is not None else self._latched_off)
+
+    @property
+    def native(self) -> bool:
+        """Whether the tick runs in the native core."""
+        return self._native is not None
+
+    @property
+    def native_tick(self):
+        """The configured native tick (``dsguide._core.VSDSCore``) the real-time loop copies, or None."""
+        return self._native
+
+    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
+        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
+        nat = self._native
+        if nat is None:
+            return super().tick(t, x_m, xdot_m)
+        cmd = self._cmd
+        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(
+            t, x_m, xdot_m, cmd.force, self._spring, self._damp
+        )
+        return cmd
 
     def closeness(self, x) -> np.ndarray:
         """``omega_max(x) = max_i omega_i(x)`` (unnormalised kernels, SPEC 8) for master positions ``(k, n)`` or ``(n,)``."""

@@ -1,0 +1,212 @@
+"""The real-time haptic loop: reads the device, ticks the controller and writes the force in a native thread.
+
+A Python loop cannot hold a steady 1-4 kHz (busy-waiting to 1 kHz deadlines missed 2-40 % of them
+here, depending on load): :class:`HapticLoop` runs the whole tick — device, controller, human
+coupling, log row, timing — in a C++ thread of the native core (``dsguide._core``) that never takes
+the GIL. Python talks to it lock-free: :meth:`HapticLoop.snapshot` at display rate, :meth:`drain`
+for the log, :meth:`set_reference` to swap in a regenerated VSDS between two ticks,
+:meth:`set_hand` for the operator's virtual coupling (a spring-damper to a target, e.g. a mouse
+handle). Every tick records its lateness; a watchdog zeroes the force of a tick that overran its
+budget or read a non-finite device state, and flags it in the snapshot and the log. Stopping — by
+:meth:`stop`, leaving the ``with`` block, or an exception — leaves zero force on the device.
+
+This first version drives the simulated master (:class:`~dsguide.teleop.MasterDevice`'s model) with a
+:class:`~dsguide.VSDS` or :class:`~dsguide.FreeMode` controller; device adapters and the other
+controllers follow the same interface.
+
+Examples
+--------
+>>> from dsguide import FreeMode
+>>> from dsguide.teleop import MasterDevice
+>>> import time
+>>> with HapticLoop(FreeMode(2), MasterDevice(2), rate_hz=1000) as loop:  # doctest: +SKIP
+...     time.sleep(0.1)
+...     state = loop.snapshot()
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._backend import backend, native_core
+from .control import VSDS, FreeMode
+from .teleop.device import MasterDevice
+from .teleop.trial import TrialLog
+
+__all__ = ["DEFAULT_LOG_SECONDS", "SPIN_SECONDS", "WATCHDOG_PERIODS", "HapticLoop"]
+
+DEFAULT_LOG_SECONDS = 120.0
+"""Capacity of the loop's log ring buffer, in seconds at the loop rate (drain it more often than this)."""
+WATCHDOG_PERIODS = 0.5
+"""A tick whose computation takes longer than this share of the period has its force zeroed."""
+SPIN_SECONDS = 200e-6
+"""The loop sleeps until this long before each deadline, then spins (sleep alone wakes up late)."""
+
+
+class HapticLoop:
+    """A native real-time loop around a controller and a (simulated) device.
+
+    Parameters
+    ----------
+    controller : VSDS or FreeMode
+        Reset beforehand (its master anchor is the device's start). The loop ticks a copy of its
+        native core; call :meth:`set_reference` after :meth:`VSDS.regenerate`.
+    device : MasterDevice
+        The simulated master; its current state is the loop's initial state, its rate the default rate.
+    rate_hz : float, optional
+        Loop rate [Hz]; default the device's.
+    log_seconds : float
+        Capacity of the log ring buffer [s].
+    budget : float, optional
+        Watchdog budget of one tick's computation [s]; default :data:`WATCHDOG_PERIODS` periods.
+    spin : float
+        Busy-wait before each deadline [s].
+
+    Raises
+    ------
+    ImportError
+        When the native core is not available (the Python backend has no real-time loop).
+    TypeError
+        For controllers that are not yet in the native core.
+    """
+
+    def __init__(
+        self,
+        controller,
+        device: MasterDevice,
+        rate_hz: float | None = None,
+        *,
+        log_seconds: float = DEFAULT_LOG_SECONDS,
+        budget: float | None = None,
+        spin: float = SPIN_SECONDS,
+    ):
+        core = native_core()
+        if core is None:
+            raise ImportError(f"HapticLoop needs dsguide's native core (the active backend is {backend()!r}); see `dsguide info`")
+        if not isinstance(device, MasterDevice):
+            raise TypeError(f"HapticLoop: device must be a MasterDevice (the simulated master), got {type(device).__name__}")
+        if device.dim != controller.dim:
+            raise ValueError(f"HapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
+        rate = float(rate_hz if rate_hz is not None else device.rate)
+        if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
+            raise ValueError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
+        if not (log_seconds > 0 and math.isfinite(log_seconds)):
+            raise ValueError(f"HapticLoop: log_seconds must be positive, got {log_seconds!r}")
+        self.dim = device.dim
+        self.rate_hz = rate
+        self.controller = controller
+        native_device = core.DeviceCore(
+            device.dim,
+            device.mass,
+            device.friction,
+            device.max_force,
+            rate,
+            device.lower.astype(float),
+            device.upper.astype(float),
+        )
+        native_device.reset(device.x, device.v, device.t)
+        budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
+        self._capacity = max(16, int(log_seconds * rate))
+        self._loop = core.HapticLoop(native_device, rate, self._capacity, budget, float(spin))
+        self._rows: list[np.ndarray] = []
+        self.set_reference(controller)
+
+    # ------------------------------------------------------------------ control
+    def set_reference(self, controller) -> None:
+        """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`)."""
+        if isinstance(controller, FreeMode):
+            self._loop.set_controller(None)
+        elif isinstance(controller, VSDS):
+            if controller.native_tick is None:
+                raise TypeError("HapticLoop: the VSDS was built with native=False; build it on the native backend")
+            self._loop.set_controller(controller.native_tick)
+        else:
+            raise TypeError(f"HapticLoop: {type(controller).__name__} is not in the native core yet (VSDS and FreeMode are)")
+        self.controller = controller
+
+    def set_hand(self, target, stiffness: float, damping: float) -> None:
+        """Couple the device to ``target`` [m] with a spring-damper ``u_h = K (target - x) - B xdot`` (the operator)."""
+        target = np.ascontiguousarray(target, dtype=float)
+        if target.shape != (self.dim,) or not np.isfinite(target).all():
+            raise ValueError(f"HapticLoop.set_hand: target must be a finite vector of shape ({self.dim},), got {target!r}")
+        if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
+            raise ValueError("HapticLoop.set_hand: stiffness and damping must be finite and non-negative")
+        self._loop.set_hand(target, float(stiffness), float(damping))
+
+    def release_hand(self) -> None:
+        """No human force from the next tick on."""
+        self._loop.release_hand()
+
+    def start(self) -> HapticLoop:
+        """Start the native thread (no-op when running)."""
+        self._loop.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread; the last force written is zero."""
+        self._loop.stop()
+        self.drain()
+
+    @property
+    def running(self) -> bool:
+        return self._loop.running
+
+    def __enter__(self) -> HapticLoop:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------ reading
+    def snapshot(self) -> dict:
+        """The latest state: ``t, x, v, force, active, closeness, k_perp, fault, tank, lateness, ticks``."""
+        return self._loop.snapshot(self.dim)
+
+    def drain(self) -> int:
+        """Move the log rows written since the last call into this object (call faster than ``log_seconds``)."""
+        rows = self._loop.drain(self._capacity)
+        if len(rows):
+            self._rows.append(np.array(rows))
+        return len(rows)
+
+    def log(self) -> TrialLog:
+        """The drained rows as a :class:`~dsguide.teleop.TrialLog` (ideal follower; ``lateness_s`` as an extra column)."""
+        self.drain()
+        n = self.dim
+        data = np.vstack(self._rows) if self._rows else np.zeros((0, 1 + 4 * n + 5))
+        cols = iter(range(1, 1 + 4 * n))
+        xm, vm, uc, uh = (data[:, [next(cols) for _ in range(n)]] for _ in range(4))
+        mapping = getattr(self.controller, "mapping", None)  # the ideal follower: the robot is the mapped master
+        xr = mapping.to_remote(xm) if mapping is not None else xm.copy()
+        vr = mapping.velocity_to_remote(vm) if mapping is not None else vm.copy()
+        log = TrialLog(
+            data[:, 0].copy(),
+            xm,
+            vm,
+            xr,
+            vr,
+            uc,
+            uh,
+            data[:, -5] != 0.0,
+            data[:, -4].copy(),
+            data[:, -3].copy(),
+            data[:, -2].astype(int),
+            meta={"controller": type(self.controller).__name__, "rate_hz": self.rate_hz, "source": "dsguide.rt.HapticLoop"},
+            extra={"lateness_s": data[:, -1].copy()},
+        )
+        return log
+
+    def timing(self) -> dict:
+        """Ticks, overruns (ticks started more than a period late), watchdog trips and lateness p50/p99/max [s]."""
+        stats = dict(self._loop.stats())
+        late = np.asarray(self._loop.lateness())
+        if late.size:
+            stats.update(
+                lateness_p50_s=float(np.percentile(late, 50)),
+                lateness_p99_s=float(np.percentile(late, 99)),
+                lateness_max_s=float(late.max()),
+            )
+        stats["rate_hz"] = self.rate_hz
+        return stats

@@ -1,0 +1,50 @@
+// dsguide native core: shared definitions. The Python implementation is the reference;
+// every function here mirrors one in src/dsguide and is tested equal to it.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+namespace dsguide {
+
+constexpr int kMaxDim = 3;          // task dimensions supported by the core (2-D and 3-D)
+constexpr int kFaultNone = 0;       // control.base.FAULT_NONE
+constexpr int kFaultInput = 1;      // control.base.FAULT_INPUT: non-finite time, position or velocity
+constexpr int kFaultOutput = 2;     // control.base.FAULT_OUTPUT: the computed force was non-finite
+constexpr int kFaultOverrun = 4;    // rt: the tick overran its budget; the force was zeroed
+constexpr int kFaultDevice = 8;     // rt: the device read was not finite; the force was zeroed
+
+// What a controller tick returns (control.base.Command), plain data.
+struct Command {
+    double force[kMaxDim] = {0.0, 0.0, 0.0};
+    bool active = false;
+    double closeness = 0.0;
+    double k_perp = 0.0;
+    int fault = kFaultNone;
+    bool saturated = false;
+    double tank = NAN;
+};
+
+inline double dot(const double* a, const double* b, int n) {
+    double s = 0.0;
+    for (int j = 0; j < n; ++j) s += a[j] * b[j];
+    return s;
+}
+
+// Zero a non-finite force, saturate to max_force (control.base.Controller.tick, after _compute).
+inline void saturate(Command& cmd, int n, double max_force) {
+    double n2 = dot(cmd.force, cmd.force, n);
+    if (!std::isfinite(n2)) {
+        for (int j = 0; j < n; ++j) cmd.force[j] = 0.0;
+        cmd.fault = kFaultOutput;
+        cmd.saturated = false;
+    } else if (n2 > max_force * max_force) {
+        double s = max_force / std::sqrt(n2);
+        for (int j = 0; j < n; ++j) cmd.force[j] *= s;
+        cmd.saturated = true;
+    } else {
+        cmd.saturated = false;
+    }
+}
+
+}  // namespace dsguide

@@ -1,0 +1,220 @@
+// Python bindings of the native core (nanobind). Plain data in and out; the real-time paths
+// (HapticLoop's thread) never touch Python objects.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
+
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include "common.hpp"
+#include "device.hpp"
+#include "loop.hpp"
+#include "scene.hpp"
+#include "vsds.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using dsguide::kMaxDim;
+
+using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out1 = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+namespace {
+
+void need(bool ok, const std::string& what) {
+    if (!ok) throw std::invalid_argument("dsguide._core: " + what);
+}
+
+void need_len(const In1& a, size_t n, const char* name) {
+    need(a.shape(0) == n, std::string(name) + " must have " + std::to_string(n) + " entries");
+}
+
+dsguide::VSDSCore make_vsds(In2 centers, In1 neg_half_inv_w2, In2 G, In1 start, double start_radius, double start_floor,
+                            double asin_term, In1 goal, In2 terminal_K, double neg_half_inv_t2, bool terminal_on, double d_along,
+                            double d_perp, double blend_force, bool tunnel_on, double threshold, double max_force) {
+    dsguide::VSDSConfig c;
+    const size_t N = centers.shape(0), n = centers.shape(1);
+    need(n >= 1 && n <= kMaxDim, "the dimension must be 1 to 3");
+    need(N >= 1, "a VSDS needs at least one attractor");
+    need(G.shape(0) == N && G.shape(1) == n + n * n + 2, "G must have shape (N, n + n*n + 2)");
+    need(terminal_K.shape(0) == n && terminal_K.shape(1) == n, "terminal_K must have shape (n, n)");
+    need_len(neg_half_inv_w2, N, "neg_half_inv_w2");
+    need_len(start, n, "start");
+    need_len(goal, n, "goal");
+    c.dim = static_cast<int>(n);
+    c.n_attractors = static_cast<int>(N);
+    c.centers.assign(centers.data(), centers.data() + N * n);
+    c.neg_half_inv_w2.assign(neg_half_inv_w2.data(), neg_half_inv_w2.data() + N);
+    c.G.assign(G.data(), G.data() + G.shape(0) * G.shape(1));
+    for (size_t j = 0; j < n; ++j) {
+        c.start[j] = start.data()[j];
+        c.goal[j] = goal.data()[j];
+    }
+    std::memcpy(c.terminal_K, terminal_K.data(), n * n * sizeof(double));
+    c.start_radius = start_radius;
+    c.start_floor = start_floor;
+    c.asin_term = asin_term;
+    c.neg_half_inv_t2 = neg_half_inv_t2;
+    c.terminal_on = terminal_on;
+    c.d_along = d_along;
+    c.d_perp = d_perp;
+    c.blend_force = blend_force;
+    c.tunnel_on = tunnel_on;
+    c.threshold = threshold;
+    c.max_force = max_force;
+    return dsguide::VSDSCore(std::move(c));
+}
+
+nb::dict snapshot_dict(const dsguide::Snapshot& s, int n) {
+    nb::dict d;
+    nb::list x, v, f;
+    for (int j = 0; j < n; ++j) {
+        x.append(s.x[j]);
+        v.append(s.v[j]);
+        f.append(s.force[j]);
+    }
+    d["t"] = s.t;
+    d["x"] = x;
+    d["v"] = v;
+    d["force"] = f;
+    d["active"] = s.active != 0.0;
+    d["closeness"] = s.closeness;
+    d["k_perp"] = s.k_perp;
+    d["fault"] = static_cast<int>(s.fault);
+    d["tank"] = s.tank;
+    d["lateness"] = s.lateness;
+    d["ticks"] = static_cast<long>(s.ticks);
+    return d;
+}
+
+template <class T>
+nb::ndarray<nb::numpy, double> owned_array(std::vector<T>&& data, std::initializer_list<size_t> shape) {
+    auto* heap = new std::vector<T>(std::move(data));
+    nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+    return nb::ndarray<nb::numpy, double>(heap->data(), shape, owner);
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    m.doc() = "dsguide's native core: VSDS tick, simulated device, collision check and the real-time haptic loop";
+    m.attr("MAX_DIM") = kMaxDim;
+    m.attr("FAULT_OVERRUN") = dsguide::kFaultOverrun;
+    m.attr("FAULT_DEVICE") = dsguide::kFaultDevice;
+
+    nb::class_<dsguide::VSDSCore>(m, "VSDSCore")
+        .def(nb::new_(&make_vsds), "centers"_a, "neg_half_inv_w2"_a, "G"_a, "start"_a, "start_radius"_a, "start_floor"_a,
+             "asin_term"_a, "goal"_a, "terminal_K"_a, "neg_half_inv_t2"_a, "terminal_on"_a, "d_along"_a, "d_perp"_a,
+             "blend_force"_a, "tunnel_on"_a, "threshold"_a, "max_force"_a)
+        .def("reset", &dsguide::VSDSCore::reset)
+        .def_prop_rw("latched", &dsguide::VSDSCore::latched, &dsguide::VSDSCore::set_latched)
+        .def_prop_ro("dim", &dsguide::VSDSCore::dim)
+        .def(
+            "tick",
+            [](dsguide::VSDSCore& c, double t, In1 x, In1 v, Out1 force, Out1 spring, Out1 damp) {
+                const size_t n = static_cast<size_t>(c.dim());
+                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n && spring.shape(0) == n && damp.shape(0) == n,
+                     "x, v and the outputs must have the controller's dimension");
+                c.tick(t, x.data(), v.data());
+                const dsguide::Command& cmd = c.last();
+                for (size_t j = 0; j < n; ++j) {
+                    force.data()[j] = cmd.force[j];
+                    spring.data()[j] = c.spring()[j];
+                    damp.data()[j] = c.damping()[j];
+                }
+                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+            },
+            "t"_a, "x"_a, "v"_a, "force"_a, "spring"_a, "damping"_a,
+            "One tick: writes force, spring and damping [N]; returns (active, closeness, k_perp, fault, saturated).");
+
+    nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
+        .def(
+            "__init__",
+            [](dsguide::DeviceCore* self, int dim, double mass, double friction, double max_force, double rate, In1 lower, In1 upper) {
+                need(dim >= 1 && dim <= kMaxDim, "the dimension must be 1 to 3");
+                need(mass > 0 && rate > 0 && max_force > 0 && friction >= 0, "mass, rate and max_force must be positive");
+                need_len(lower, static_cast<size_t>(dim), "lower");
+                need_len(upper, static_cast<size_t>(dim), "upper");
+                new (self) dsguide::DeviceCore(dim, mass, friction, max_force, rate, lower.data(), upper.data());
+            },
+            "dim"_a, "mass"_a, "friction"_a, "max_force"_a, "rate"_a, "lower"_a, "upper"_a)
+        .def(
+            "reset",
+            [](dsguide::DeviceCore& d, In1 x0, In1 v0, double t0) {
+                need_len(x0, static_cast<size_t>(d.dim()), "x0");
+                need_len(v0, static_cast<size_t>(d.dim()), "v0");
+                d.reset(x0.data(), v0.data(), t0);
+            },
+            "x0"_a, "v0"_a, "t0"_a = 0.0)
+        .def(
+            "step",
+            [](dsguide::DeviceCore& d, In1 fc, In1 fh) {
+                need_len(fc, static_cast<size_t>(d.dim()), "u_c");
+                need_len(fh, static_cast<size_t>(d.dim()), "u_h");
+                d.step(fc.data(), fh.data());
+            },
+            "u_c"_a, "u_h"_a)
+        .def_prop_ro("x", [](const dsguide::DeviceCore& d) { return std::vector<double>(d.x(), d.x() + d.dim()); })
+        .def_prop_ro("v", [](const dsguide::DeviceCore& d) { return std::vector<double>(d.v(), d.v() + d.dim()); })
+        .def_prop_ro("t", &dsguide::DeviceCore::t)
+        .def_prop_ro("faults", &dsguide::DeviceCore::faults);
+
+    nb::class_<dsguide::SceneCore>(m, "SceneCore")
+        .def(
+            "__init__",
+            [](dsguide::SceneCore* self, int dim, In2 boxes, double radius) {
+                need(boxes.shape(1) == static_cast<size_t>(2 * dim), "boxes must have shape (B, 2n): lower then upper corner");
+                new (self) dsguide::SceneCore(dim, std::vector<double>(boxes.data(), boxes.data() + boxes.shape(0) * boxes.shape(1)), radius);
+            },
+            "dim"_a, "boxes"_a, "radius"_a)
+        .def(
+            "touches", [](const dsguide::SceneCore& s, In1 p) { return s.touches(p.data()); }, "p"_a);
+
+    nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
+        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double>(), "device"_a, "rate_hz"_a, "log_capacity"_a,
+             "budget_s"_a, "spin_s"_a)
+        .def(
+            "set_controller", [](dsguide::HapticLoop& l, const dsguide::VSDSCore* c) { l.set_controller(c); }, "controller"_a.none())
+        .def(
+            "set_hand",
+            [](dsguide::HapticLoop& l, In1 target, double k, double b) {
+                need(target.shape(0) >= 1 && target.shape(0) <= kMaxDim, "target must be a position");
+                l.set_hand(target.data(), k, b);
+            },
+            "target"_a, "stiffness"_a, "damping"_a)
+        .def("release_hand", &dsguide::HapticLoop::release_hand)
+        .def("start", &dsguide::HapticLoop::start)
+        .def("stop", &dsguide::HapticLoop::stop, nb::call_guard<nb::gil_scoped_release>())
+        .def_prop_ro("running", &dsguide::HapticLoop::running)
+        .def_prop_ro("width", &dsguide::HapticLoop::width)
+        .def_prop_ro("period", &dsguide::HapticLoop::period)
+        .def(
+            "snapshot", [](const dsguide::HapticLoop& l, int n) { return snapshot_dict(l.snapshot(), n); }, "dim"_a)
+        .def(
+            "drain",
+            [](dsguide::HapticLoop& l, size_t max_rows) {
+                std::vector<double> rows(max_rows * static_cast<size_t>(l.width()));
+                size_t got = l.drain(rows.data(), max_rows);
+                rows.resize(got * static_cast<size_t>(l.width()));
+                return owned_array(std::move(rows), {got, static_cast<size_t>(l.width())});
+            },
+            "max_rows"_a)
+        .def("stats",
+             [](const dsguide::HapticLoop& l) {
+                 auto s = l.stats();
+                 nb::dict d;
+                 d["ticks"] = s.ticks;
+                 d["overruns"] = s.overruns;
+                 d["watchdog_trips"] = s.watchdog_trips;
+                 d["dropped_rows"] = s.dropped_rows;
+                 return d;
+             })
+        .def("lateness", [](const dsguide::HapticLoop& l) {
+            auto v = l.lateness();
+            size_t n = v.size();
+            return owned_array(std::move(v), {n});
+        });
+}

@@ -1,0 +1,321 @@
+// The real-time haptic loop (dsguide.rt.HapticLoop): a native thread that reads the device, ticks the
+// controller and writes the force at a fixed rate, without the GIL. Python talks to it only through
+// lock-free structures: a seqlock snapshot (display rate), a single-producer ring buffer for the log,
+// an atomically swapped controller (a new reference after regenerate) and an atomically published
+// hand target (the operator's virtual coupling). Nothing in a tick allocates, locks or calls Python.
+// Every path out of the loop leaves zero force on the device.
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <utility>
+#include <thread>
+#include <vector>
+
+#include "common.hpp"
+#include "device.hpp"
+#include "vsds.hpp"
+
+namespace dsguide {
+
+// Columns of one log row: t, xm(n), vm(n), uc(n), uh(n), active, closeness, k_perp, fault, lateness.
+inline int log_width(int n) { return 1 + 4 * n + 5; }
+
+struct Snapshot {
+    double t = 0.0;
+    double x[kMaxDim] = {0, 0, 0};
+    double v[kMaxDim] = {0, 0, 0};
+    double force[kMaxDim] = {0, 0, 0};
+    double active = 0.0, closeness = 0.0, k_perp = 0.0, fault = 0.0, tank = NAN, lateness = 0.0;
+    double ticks = 0.0;
+};
+
+struct LoopStats {
+    long ticks = 0;
+    long overruns = 0;         // ticks that started later than one period after their deadline
+    long watchdog_trips = 0;   // ticks whose force was zeroed by the watchdog
+    long dropped_rows = 0;     // log rows lost because Python did not drain the ring in time
+};
+
+class HapticLoop {
+  public:
+    // The loop simulates its own copy of the device (a real device adapter replaces DeviceCore later).
+    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s)
+        : dev_(std::make_unique<DeviceCore>(device)),
+          n_(dev_->dim()),
+          period_(1.0 / rate_hz),
+          budget_(budget_s),
+          spin_(spin_s),
+          width_(log_width(n_)),
+          ring_(log_capacity * static_cast<size_t>(log_width(dev_->dim()))),
+          capacity_(log_capacity),
+          lateness_(kLatenessSamples, 0.0) {}
+
+    ~HapticLoop() { stop(); }
+
+    // The controller (a copy, owned here); nullptr is free mode (zero force). The loop swaps it in
+    // between ticks; copies the loop no longer uses are freed here, in the caller's thread, never in a tick.
+    void set_controller(const VSDSCore* ctrl) {
+        VSDSCore* raw = nullptr;
+        if (ctrl) {
+            owned_.push_back(std::make_unique<VSDSCore>(*ctrl));
+            raw = owned_.back().get();
+        }
+        if (!running_.load()) {
+            ctrl_ = raw;
+            if (ctrl_) ctrl_->reset();
+            active_.store(raw);
+        } else {
+            pending_ptr_.store(raw, std::memory_order_relaxed);
+            has_pending_.store(true, std::memory_order_release);
+        }
+        collect();
+    }
+
+    // The hand's virtual coupling: u_h = K (target - x) - B v, target published atomically.
+    void set_hand(const double* target, double stiffness, double damping) {
+        uint64_t s = hand_seq_.load(std::memory_order_relaxed);
+        hand_seq_.store(s + 1, std::memory_order_release);
+        std::atomic_thread_fence(std::memory_order_release);
+        for (int j = 0; j < n_; ++j) hand_target_[j] = target[j];
+        hand_k_ = stiffness;
+        hand_b_ = damping;
+        std::atomic_thread_fence(std::memory_order_release);
+        hand_seq_.store(s + 2, std::memory_order_release);
+        hand_on_.store(true);
+    }
+    void release_hand() { hand_on_.store(false); }
+
+    void start() {
+        if (running_.exchange(true)) return;
+        stop_requested_.store(false);
+        thread_ = std::thread([this] { run(); });
+    }
+
+    void stop() {
+        if (!running_.load()) return;
+        stop_requested_.store(true);
+        if (thread_.joinable()) thread_.join();
+        running_.store(false);
+        collect();
+    }
+
+    bool running() const { return running_.load(); }
+
+    // A consistent copy of the latest state (seqlock read; never blocks the loop).
+    Snapshot snapshot() const {
+        Snapshot out;
+        for (;;) {
+            uint64_t a = snap_seq_.load(std::memory_order_acquire);
+            if (a & 1u) continue;
+            std::atomic_thread_fence(std::memory_order_acquire);
+            out = snap_;
+            std::atomic_thread_fence(std::memory_order_acquire);
+            if (snap_seq_.load(std::memory_order_acquire) == a) return out;
+        }
+    }
+
+    // Copy the rows written since the last drain into out (capacity rows * width); returns the count.
+    size_t drain(double* out, size_t max_rows) {
+        size_t w = write_.load(std::memory_order_acquire);
+        size_t r = read_;
+        if (w - r > capacity_) {  // the writer lapped us: skip to the oldest row still in the ring
+            r = w - capacity_;
+        }
+        size_t n = std::min(w - r, max_rows);
+        for (size_t i = 0; i < n; ++i) {
+            const double* row = &ring_[((r + i) % capacity_) * width_];
+            std::copy(row, row + width_, out + i * width_);
+        }
+        read_ = r + n;
+        return n;
+    }
+
+    LoopStats stats() const {
+        LoopStats s;
+        s.ticks = ticks_.load();
+        s.overruns = overruns_.load();
+        s.watchdog_trips = trips_.load();
+        s.dropped_rows = static_cast<long>(dropped_.load());
+        return s;
+    }
+
+    // Lateness of the last min(ticks, samples) ticks [s], for percentiles (copied; call after stop()
+    // or accept a sample that straddles two writes).
+    std::vector<double> lateness() const {
+        size_t n = std::min<size_t>(static_cast<size_t>(ticks_.load()), lateness_.size());
+        return std::vector<double>(lateness_.begin(), lateness_.begin() + static_cast<long>(n));
+    }
+
+    int width() const { return width_; }
+    double period() const { return period_; }
+    static constexpr size_t kLatenessSamples = 1u << 20;
+
+  private:
+    using clock = std::chrono::steady_clock;
+
+    // Free the controller copies the loop can no longer be using (caller's thread only).
+    void collect() {
+        VSDSCore* keep_a = active_.load(std::memory_order_acquire);
+        VSDSCore* keep_b = has_pending_.load(std::memory_order_acquire) ? pending_ptr_.load(std::memory_order_relaxed) : nullptr;
+        if (running_.load()) keep_b = pending_ptr_.load(std::memory_order_relaxed);  // it may be picked up any moment
+        owned_.erase(std::remove_if(owned_.begin(), owned_.end(),
+                                    [&](const std::unique_ptr<VSDSCore>& p) { return p.get() != keep_a && p.get() != keep_b; }),
+                     owned_.end());
+    }
+
+    void run() {
+        auto t0 = clock::now();
+        auto deadline = t0;
+        const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(period_));
+        const auto spin = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(spin_));
+        Command cmd;
+        double uh[kMaxDim] = {0, 0, 0};
+        while (!stop_requested_.load(std::memory_order_relaxed)) {
+            deadline += period;
+            std::this_thread::sleep_until(deadline - spin);
+            while (clock::now() < deadline) {
+            }
+            auto started = clock::now();
+            double late = std::chrono::duration<double>(started - deadline).count();
+            if (has_pending_.exchange(false, std::memory_order_acq_rel)) {  // a new reference, between ticks
+                ctrl_ = pending_ptr_.load(std::memory_order_relaxed);
+                if (ctrl_) ctrl_->reset();
+                active_.store(ctrl_, std::memory_order_release);
+            }
+            tick(late, cmd, uh);
+            double took = std::chrono::duration<double>(clock::now() - started).count();
+            if (took > budget_) {  // the watchdog: an overrunning tick leaves no stale force behind
+                for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
+                cmd.fault |= kFaultOverrun;
+                trips_.fetch_add(1, std::memory_order_relaxed);
+            }
+            if (late > period_) overruns_.fetch_add(1, std::memory_order_relaxed);
+            dev_->step(cmd.force, uh);
+            long k = ticks_.fetch_add(1, std::memory_order_relaxed);
+            lateness_[static_cast<size_t>(k) % lateness_.size()] = late;
+            publish(cmd, uh, late, k + 1);
+            if (late > 10 * period_) deadline = clock::now();  // do not try to catch up a long stall
+        }
+        // every path out of the loop leaves zero force: the last command applied is zero
+        for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
+        Snapshot s = snap_;
+        for (int j = 0; j < n_; ++j) s.force[j] = 0.0;
+        write_snapshot(s);
+    }
+
+    void tick(double late, Command& cmd, double* uh) {
+        const double* x = dev_->x();
+        const double* v = dev_->v();
+        double t = dev_->t();
+        bool finite = std::isfinite(t + dot(x, x, n_) + dot(v, v, n_));
+        if (!finite) {  // a failed device read: no force
+            for (int j = 0; j < n_; ++j) cmd.force[j] = uh[j] = 0.0;
+            cmd.fault = kFaultDevice;
+            cmd.active = false;
+            trips_.fetch_add(1, std::memory_order_relaxed);
+            return;
+        }
+        if (ctrl_) {
+            ctrl_->tick(t, x, v, cmd);
+        } else {
+            for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
+            cmd.active = false;
+            cmd.fault = kFaultNone;
+            cmd.closeness = cmd.k_perp = 0.0;
+        }
+        hand(x, v, uh);
+        (void)late;
+    }
+
+    void hand(const double* x, const double* v, double* uh) {
+        if (!hand_on_.load(std::memory_order_relaxed)) {
+            for (int j = 0; j < n_; ++j) uh[j] = 0.0;
+            return;
+        }
+        double target[kMaxDim], k, b;
+        for (;;) {
+            uint64_t a = hand_seq_.load(std::memory_order_acquire);
+            if (a & 1u) continue;
+            std::atomic_thread_fence(std::memory_order_acquire);
+            for (int j = 0; j < n_; ++j) target[j] = hand_target_[j];
+            k = hand_k_;
+            b = hand_b_;
+            std::atomic_thread_fence(std::memory_order_acquire);
+            if (hand_seq_.load(std::memory_order_acquire) == a) break;
+        }
+        for (int j = 0; j < n_; ++j) uh[j] = k * (target[j] - x[j]) - b * v[j];
+    }
+
+    void publish(const Command& cmd, const double* uh, double late, long ticks) {
+        Snapshot s;
+        s.t = dev_->t();
+        for (int j = 0; j < n_; ++j) {
+            s.x[j] = dev_->x()[j];
+            s.v[j] = dev_->v()[j];
+            s.force[j] = cmd.force[j];
+        }
+        s.active = cmd.active ? 1.0 : 0.0;
+        s.closeness = cmd.closeness;
+        s.k_perp = cmd.k_perp;
+        s.fault = cmd.fault;
+        s.tank = cmd.tank;
+        s.lateness = late;
+        s.ticks = static_cast<double>(ticks);
+        write_snapshot(s);
+        // log row (single producer): overwrite the oldest row when Python is late, and count it
+        size_t w = write_.load(std::memory_order_relaxed);
+        double* row = &ring_[(w % capacity_) * width_];
+        int c = 0;
+        row[c++] = s.t;
+        for (int j = 0; j < n_; ++j) row[c++] = s.x[j];
+        for (int j = 0; j < n_; ++j) row[c++] = s.v[j];
+        for (int j = 0; j < n_; ++j) row[c++] = cmd.force[j];
+        for (int j = 0; j < n_; ++j) row[c++] = uh[j];
+        row[c++] = s.active;
+        row[c++] = s.closeness;
+        row[c++] = s.k_perp;
+        row[c++] = s.fault;
+        row[c++] = late;
+        if (w - read_snapshot_hint() >= capacity_) dropped_.fetch_add(1, std::memory_order_relaxed);
+        write_.store(w + 1, std::memory_order_release);
+    }
+
+    size_t read_snapshot_hint() const { return read_; }  // a racy read is fine: it only feeds a counter
+
+    void write_snapshot(const Snapshot& s) {
+        uint64_t q = snap_seq_.load(std::memory_order_relaxed);
+        snap_seq_.store(q + 1, std::memory_order_relaxed);
+        std::atomic_thread_fence(std::memory_order_release);
+        snap_ = s;
+        std::atomic_thread_fence(std::memory_order_release);
+        snap_seq_.store(q + 2, std::memory_order_release);
+    }
+
+    std::unique_ptr<DeviceCore> dev_;
+    int n_;
+    double period_, budget_, spin_;
+    int width_;
+    std::vector<double> ring_;
+    size_t capacity_;
+    std::atomic<size_t> write_{0};
+    size_t read_ = 0;
+    std::vector<double> lateness_;
+    std::vector<std::unique_ptr<VSDSCore>> owned_;  // touched by the caller's thread only
+    VSDSCore* ctrl_ = nullptr;                      // the loop's controller (the loop thread only, while running)
+    std::atomic<VSDSCore*> active_{nullptr}, pending_ptr_{nullptr};
+    std::atomic<bool> has_pending_{false};
+    std::atomic<bool> running_{false}, stop_requested_{false}, hand_on_{false};
+    std::atomic<uint64_t> hand_seq_{0};
+    double hand_target_[kMaxDim] = {0, 0, 0};
+    double hand_k_ = 0.0, hand_b_ = 0.0;
+    std::atomic<uint64_t> snap_seq_{0};
+    Snapshot snap_;
+    std::atomic<long> ticks_{0}, overruns_{0}, trips_{0};
+    std::atomic<unsigned long> dropped_{0};
+    std::thread thread_;
+};
+
+}  // namespace dsguide

@@ -1,0 +1,270 @@
+"""The native core (issue 10) against its Python reference, and the real-time loop.
+
+Equality tolerances: forces 1e-12 N (the same operations in another order: sums over attractors
+are accumulated differently); the device and the collision check are bitwise equal (same
+operations, no fused multiply-add). Timing is not asserted here beyond "the loop ran": speed is
+measured in ``benchmarks/bench_native.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dsguide import VSDS, EnergyTank, FreeMode, LinearDS, StartActivation, TerminalBlend, Tunnel, WorkspaceMapping, backend
+from dsguide.control import FAULT_INPUT
+from dsguide.scene import default_scene
+from dsguide.teleop import MasterDevice, Novice, release, run_trial, trial_metrics
+
+pytestmark = pytest.mark.skipif(backend() != "native", reason="the native core is not built (or DSGUIDE_BACKEND=python)")
+
+FORCE_TOL = 1e-12
+"""Agreement of native and Python forces [N]."""
+
+
+@pytest.fixture(scope="module")
+def pair(learned):
+    """A native and a Python VSDS on the paper's task, tunnel on."""
+    scene = default_scene()
+    mapping = scene.mapping(x_m0=np.zeros(2))
+    return VSDS(learned.model, mapping), VSDS(learned.model, mapping, native=False)
+
+
+def random_state(ctrl, rng, spread=0.01):
+    x = ctrl.attractors[rng.integers(ctrl.n_attractors)] + rng.normal(0, spread, ctrl.dim)
+    return x, rng.normal(0, 0.1, ctrl.dim)
+
+
+def same(a, b):
+    np.testing.assert_allclose(a.force, b.force, rtol=0, atol=FORCE_TOL)
+    assert (a.active, a.fault, a.saturated) == (b.active, b.fault, b.saturated)
+    assert a.closeness == pytest.approx(b.closeness, rel=1e-12, abs=1e-300)
+    assert a.k_perp == pytest.approx(b.k_perp, rel=1e-12, abs=1e-9)
+
+
+def test_backend_is_native_and_the_tick_runs_natively(pair):
+    native, python = pair
+    assert native.native and not python.native
+
+
+@pytest.mark.parametrize("options", [{}, {"terminal": TerminalBlend(enabled=False)}, {"activation": StartActivation(floor=1.0)}])
+def test_vsds_tick_equals_the_python_reference_2d(learned, options):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    a = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False), **options)
+    b = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False), native=False, **options)
+    rng = np.random.default_rng(1)
+    saturated = 0
+    for _ in range(3000):
+        x, v = random_state(a, rng, spread=rng.choice([0.001, 0.01, 0.05]))
+        ca, cb = a.tick(0.5, x, v), b.tick(0.5, x, v)
+        same(ca, cb)
+        np.testing.assert_allclose(a.spring_term, b.spring_term, rtol=0, atol=FORCE_TOL)
+        np.testing.assert_allclose(a.damping_term, b.damping_term, rtol=0, atol=FORCE_TOL)
+        saturated += ca.saturated
+    assert 0 < saturated < 3000  # both regimes were compared
+
+
+def test_vsds_tick_equals_the_python_reference_3d(learned_3d):
+    model, _ = learned_3d
+    start = np.array([0.0, -0.047, 0.151])
+    mapping = WorkspaceMapping(1 / 3, start, np.zeros(3))
+    a, b = VSDS(model, mapping), VSDS(model, mapping, native=False)
+    rng = np.random.default_rng(2)
+    for _ in range(1000):
+        a.reset(mapping.x_m0)
+        b.reset(mapping.x_m0)
+        x, v = random_state(a, rng)
+        same(a.tick(0.1, x, v), b.tick(0.1, x, v))
+
+
+def test_tunnel_latch_and_faults_match(pair):
+    a, b = pair
+    for ctrl in pair:
+        ctrl.reset(np.zeros(2))
+    inside = a.attractors[5].copy()
+    far = inside + np.array([0.2, 0.0])
+    sequence = [inside, far, inside, np.array([np.nan, 0.0]), inside]
+    for x in sequence:
+        ca, cb = a.tick(0.0, x, np.zeros(2)).copy(), b.tick(0.0, x, np.zeros(2)).copy()
+        same(ca, cb)
+    assert not a.active and not b.active  # latched off after leaving the tunnel, also when back inside
+    ca = a.tick(math.inf, inside, np.zeros(2))
+    assert ca.fault == FAULT_INPUT and not ca.force.any()
+    for ctrl in pair:
+        ctrl.reset(np.zeros(2))
+    assert a.active and b.active
+    same(a.tick(0.0, inside, np.zeros(2)), b.tick(0.0, inside, np.zeros(2)))
+
+
+def test_energy_tank_over_a_native_vsds_equals_the_python_one(learned):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    runs = []
+    for native in (True, False):
+        tank = EnergyTank(VSDS(learned.model, mapping, native=native), initial=0.02, maximum=0.05, low=0.005)
+        tank.reset(np.zeros(2))
+        runs.append(
+            release(tank, tank.vsds.attractors[4] + 0.005, 2.0, device=MasterDevice(2, workspace=[1.0, 1.0], friction=3.0))
+        )
+    np.testing.assert_allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-9)  # positions over 2,000 ticks [m]
+    np.testing.assert_allclose(runs[0][1], runs[1][1], rtol=0, atol=1e-9)  # injected energy [J]
+
+
+def test_native_device_equals_the_python_device_bitwise():
+    from dsguide._backend import native_core
+
+    core = native_core()
+    rng = np.random.default_rng(3)
+    for dim in (2, 3):
+        py = MasterDevice(dim, mass=0.3, friction=0.7, max_force=12.0, rate=1000.0)
+        nat = core.DeviceCore(dim, 0.3, 0.7, 12.0, 1000.0, py.lower, py.upper)
+        x0 = rng.uniform(-0.02, 0.02, dim)
+        py.reset(x0)
+        nat.reset(x0, np.zeros(dim), 0.0)
+        for k in range(3000):
+            fc = rng.normal(0, 10, dim)  # saturates often
+            fh = rng.normal(0, 2, dim)
+            if k % 500 == 7:
+                fc[0] = np.nan
+            py.step(fc, fh)
+            nat.step(fc, fh)
+            assert list(nat.x) == py.x.tolist() and list(nat.v) == py.v.tolist()
+        assert nat.faults == py.faults > 0
+
+
+def test_native_collision_check_equals_the_scene():
+    from dsguide._backend import native_core
+
+    scene = default_scene()
+    boxes = np.array([np.concatenate([b.lo, b.hi]) for b in scene.colliders])
+    nat = native_core().SceneCore(2, boxes, scene.end_effector_radius)
+    touches = scene.collision_check()
+    P = np.random.default_rng(4).uniform([-0.2, -0.1], [0.7, 0.5], (5000, 2))
+    assert [nat.touches(p) for p in P] == [touches(p.tolist()) for p in P]
+
+
+def test_a_simulated_trial_is_the_same_on_both_backends(learned):
+    scene = default_scene()
+    results = [run_trial(scene, VSDS(learned.model, scene.mapping(), native=n), Novice(), seed=2) for n in (True, False)]
+    a, b = (r.log for r in results)
+    k = min(len(a), len(b), 2000)
+    np.testing.assert_allclose(a.xm[:k], b.xm[:k], rtol=0, atol=1e-9)  # per tick over the first 2 s [m]
+    assert results[0].outcome == results[1].outcome == "goal"
+    ma, mb = trial_metrics(a), trial_metrics(b)
+    for key in ("time_s", "jerk", "effort", "opposition"):
+        assert ma[key] == pytest.approx(mb[key], rel=1e-6)
+
+
+# ---------------------------------------------------------------- the real-time loop
+def make_loop(ctrl, **kw):
+    from dsguide.rt import HapticLoop
+
+    dev = MasterDevice(ctrl.dim, workspace=[0.5] * ctrl.dim)
+    dev.reset(np.zeros(ctrl.dim) if isinstance(ctrl, FreeMode) else ctrl.mapping.x_m0)
+    return HapticLoop(ctrl, dev, **kw)
+
+
+def test_loop_runs_guides_logs_and_stops_with_zero_force(learned):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
+    vsds.reset(mapping.x_m0)
+    loop = make_loop(vsds, rate_hz=1000.0)
+    with loop:
+        time.sleep(0.4)
+        live = loop.snapshot()
+    assert live["active"] and live["ticks"] > 100
+    assert np.linalg.norm(live["force"]) > 0.0
+    final = loop.snapshot()
+    assert final["force"] == [0.0, 0.0], "stopping leaves zero force"
+    timing = loop.timing()
+    assert timing["ticks"] >= 100 and "lateness_p99_s" in timing
+    log = loop.log()
+    assert len(log) == timing["ticks"] - timing["dropped_rows"]
+    np.testing.assert_allclose(np.diff(log.t), 1e-3, rtol=1e-9)  # one row per simulated ms
+    assert np.isfinite(log.xm).all() and log.active.all()
+    # the guided device moved along the path: farther along than where it started
+    assert np.linalg.norm(log.xm[-1] - log.xm[0]) > 1e-3
+
+
+def test_loop_hand_coupling_and_reference_swap(learned):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    loop = make_loop(FreeMode(2), rate_hz=1000.0)
+    target = np.array([0.02, -0.01])
+    loop.set_hand(target, 200.0, 10.0)
+    with loop:
+        time.sleep(0.5)
+        moved = loop.snapshot()
+        vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
+        vsds.reset(mapping.x_m0)
+        loop.release_hand()
+        loop.set_reference(vsds)  # swapped in between two ticks
+        time.sleep(0.2)
+        guided = loop.snapshot()
+    assert np.linalg.norm(np.array(moved["x"]) - target) < 2e-3  # the hand pulled the free device to its target
+    assert not moved["active"] and guided["active"]
+
+
+def test_watchdog_zeroes_an_overrunning_tick(learned):
+    from dsguide._backend import native_core
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
+    vsds.reset(mapping.x_m0)
+    loop = make_loop(vsds, rate_hz=1000.0, budget=0.0)  # every tick is over budget
+    with loop:
+        time.sleep(0.2)
+    log = loop.log()
+    assert len(log) > 50 and not log.uc.any()
+    assert (log.fault & native_core().FAULT_OVERRUN).all()
+    assert loop.timing()["watchdog_trips"] == len(log)
+
+
+def test_loop_refuses_what_the_core_does_not_have(learned):
+    from dsguide import FlowController
+    from dsguide.rt import HapticLoop
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    with pytest.raises(TypeError, match="not in the native core yet"):
+        HapticLoop(FlowController(learned.model, mapping), MasterDevice(2))
+    with pytest.raises(TypeError, match="native=False"):
+        HapticLoop(VSDS(learned.model, mapping, native=False), MasterDevice(2))
+    with pytest.raises(ValueError, match="rate_hz"):
+        HapticLoop(FreeMode(2), MasterDevice(2), rate_hz=0.0)
+
+
+def test_python_backend_is_forced_by_the_environment():
+    env = {**os.environ, "DSGUIDE_BACKEND": "python"}
+    code = "\n".join(
+        [
+            "import dsguide",
+            "from dsguide import FreeMode",
+            "from dsguide.rt import HapticLoop",
+            "from dsguide.teleop import MasterDevice",
+            "print(dsguide.backend())",
+            "try:",
+            "    HapticLoop(FreeMode(2), MasterDevice(2))",
+            "except ImportError as e:",
+            "    print('refused:', e)",
+        ]
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120).stdout
+    assert out.startswith("python") and "refused: HapticLoop needs dsguide's native core" in out
+    version = subprocess.run([sys.executable, "-m", "dsguide", "--version"], env=env, capture_output=True, text=True).stdout
+    assert "(python backend)" in version
+
+
+def test_native_ticks_a_linear_ds_too():
+    start = np.array([0.0, 0.3])
+    a = VSDS(LinearDS([0.4, 0.1]), WorkspaceMapping.identity(start))
+    b = VSDS(LinearDS([0.4, 0.1]), WorkspaceMapping.identity(start), native=False)
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        x, v = random_state(a, rng)
+        a.reset(start)
+        b.reset(start)
+        same(a.tick(0.0, x, v), b.tick(0.0, x, v))
