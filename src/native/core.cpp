@@ -4,6 +4,8 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -129,6 +131,36 @@ NB_MODULE(_core, m) {
             },
             "t"_a, "x"_a, "v"_a, "force"_a, "spring"_a, "damping"_a,
             "One tick: writes force, spring and damping [N]; returns (active, closeness, k_perp, fault, saturated).");
+
+    m.def(
+        "time_vsds_tick",
+        [](dsguide::VSDSCore core, In1 x, In1 v, int repeats, int batches) {
+            // median seconds per tick of `batches` runs of `repeats` ticks, all in C++ (the loop's cost)
+            need(x.shape(0) == static_cast<size_t>(core.dim()) && v.shape(0) == x.shape(0), "x and v must match the controller");
+            need(repeats > 0 && batches > 0, "repeats and batches must be positive");
+            std::vector<double> per(static_cast<size_t>(batches));
+            double xs[kMaxDim], vs[kMaxDim];
+            dsguide::Command cmd;
+            double sink = 0.0;
+            for (int b = 0; b < batches; ++b) {
+                auto t0 = std::chrono::steady_clock::now();
+                for (int r = 0; r < repeats; ++r) {
+                    for (int j = 0; j < core.dim(); ++j) {
+                        xs[j] = x.data()[j] + 1e-9 * (r & 7);  // not the same input every time
+                        vs[j] = v.data()[j];
+                    }
+                    core.tick(1e-3 * r, xs, vs, cmd);
+                    sink += cmd.force[0];
+                }
+                auto t1 = std::chrono::steady_clock::now();
+                per[static_cast<size_t>(b)] = std::chrono::duration<double>(t1 - t0).count() / repeats;
+            }
+            std::sort(per.begin(), per.end());
+            if (sink == 12345.678) per[0] = 0.0;  // keep the loop from being optimised away
+            return per[per.size() / 2];
+        },
+        "core"_a, "x"_a, "v"_a, "repeats"_a = 20000, "batches"_a = 15,
+        "Median seconds per VSDS tick measured in C++ (a copy of the core is ticked).");
 
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
         .def(

@@ -1,0 +1,162 @@
+"""Benchmark of the native core (issue 10): the VSDS tick in C++, a call from Python, the Python
+reference, the scaling with the number of attractors, and the real-time loop's lateness.
+
+Run: ``python benchmarks/bench_native.py [--quick] [--seconds S]``. Prints a table and writes
+``benchmarks/results/bench_native.json`` (medians, spreads, machine) and, unless ``--quick``,
+``docs/img/native_tick_scaling.png``. Ratios are measured in the same run; the loop's lateness is
+reported at 1 kHz and 4 kHz with the simulated device (``--seconds`` each, 10 s by default; the
+issue's 60 s with ``--seconds 60``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _timing import fmt, machine_info, measure, save
+from dsguide import VSDS, LinearDS, Tunnel, WorkspaceMapping, backend
+from dsguide._backend import native_core
+from dsguide.learning import learn
+from dsguide.rt import HapticLoop
+from dsguide.scene import default_scene
+from dsguide.teleop import MasterDevice
+
+AUTHORS_CPP_TICK_US = 7.0
+"""The authors' C++ VSDS tick, measured on this machine in the issue's survey [us] (for the ratio)."""
+GOALS = {"tick_N50_in_loop_us": 1.0, "python_call_us": 2.0}
+
+
+def straight_vsds(n_attractors: int, native: bool) -> VSDS:
+    """A VSDS along a straight linear-DS path with about ``n_attractors`` attractors (scaling runs)."""
+    start, goal = np.array([0.0, 0.0]), np.array([0.4, 0.1])
+    length = float(np.linalg.norm(goal - start))
+    return VSDS(
+        LinearDS(goal),
+        WorkspaceMapping(1 / 3, start, np.zeros(2)),
+        spacing=length / n_attractors,
+        tunnel=Tunnel(enabled=False),
+        native=native,
+    )
+
+
+def tick_times(ctrl_native: VSDS, ctrl_python: VSDS, x, v, quick: bool) -> dict:
+    core = native_core()
+    in_loop = core.time_vsds_tick(ctrl_native.native_tick, x, v, 2000 if quick else 20000, 5 if quick else 15)
+    call = measure(lambda: ctrl_native.tick(0.0, x, v), repeat=7 if quick else 15, number=200 if quick else 2000)
+    ref = measure(lambda: ctrl_python.tick(0.0, x, v), repeat=7 if quick else 15, number=50 if quick else 500)
+    return {"in_loop_s": in_loop, "python_call": call, "python_reference": ref}
+
+
+def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
+    dev = MasterDevice(2, workspace=[0.5, 0.5])
+    dev.reset(vsds.mapping.x_m0)
+    vsds.reset(vsds.mapping.x_m0)
+    loop = HapticLoop(vsds, dev, rate_hz=rate, log_seconds=max(2.0 * seconds, 1.0))
+    with loop:
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            time.sleep(0.05)
+            loop.snapshot()  # a display-rate reader, as the app will be
+            loop.drain()
+    t = loop.timing()
+    return {
+        k: t[k]
+        for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows", "lateness_p50_s", "lateness_p99_s", "lateness_max_s")
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a small run (the test suite's smoke test)")
+    parser.add_argument("--seconds", type=float, default=None, help="seconds of each loop-lateness run (default 10, quick 1)")
+    args = parser.parse_args(argv)
+    if backend() != "native":
+        print("bench_native: the native core is not built (or DSGUIDE_BACKEND=python); nothing to measure", file=sys.stderr)
+        return 1
+    seconds = args.seconds if args.seconds is not None else (1.0 if args.quick else 10.0)
+    results: dict = {"machine": machine_info(), "jobs": []}
+    scene = default_scene()
+    model = learn().model
+    mapping = scene.mapping(x_m0=np.zeros(2))
+    a = VSDS(model, mapping, tunnel=Tunnel(enabled=False))
+    b = VSDS(model, mapping, tunnel=Tunnel(enabled=False), native=False)
+    i = a.n_attractors // 3
+    x = a.attractors[i] + np.array([0.002, -0.001])
+    v = np.array([0.03, 0.01])
+    t = tick_times(a, b, x, v, args.quick)
+    row = {
+        "job": "VSDS tick, paper task",
+        "N": a.n_attractors,
+        "native_in_loop_us": t["in_loop_s"] * 1e6,
+        "native_python_call_us": t["python_call"]["median_s"] * 1e6,
+        "python_reference_us": t["python_reference"]["median_s"] * 1e6,
+        "ratio_reference_to_native": t["python_reference"]["median_s"] / t["in_loop_s"],
+        "ratio_authors_cpp_to_native": AUTHORS_CPP_TICK_US * 1e-6 / t["in_loop_s"],
+    }
+    results["jobs"].append(row)
+    print(
+        f"VSDS tick (N={row['N']})  native in C++ {fmt(t['in_loop_s'])}  from Python {fmt(t['python_call']['median_s'])}  "
+        f"Python reference {fmt(t['python_reference']['median_s'])}  x {row['ratio_reference_to_native']:.0f}"
+    )
+    scaling = []
+    for N in (10, 20, 50, 100, 200, 500) if not args.quick else (10, 50):
+        na, nb = straight_vsds(N, True), straight_vsds(N, False)
+        xs = na.attractors[len(na.attractors) // 2] + np.array([0.001, 0.001])
+        tt = tick_times(na, nb, xs, v, True)
+        scaling.append(
+            {
+                "N": na.n_attractors,
+                "native_in_loop_us": tt["in_loop_s"] * 1e6,
+                "python_reference_us": tt["python_reference"]["median_s"] * 1e6,
+            }
+        )
+        print(
+            f"  N={na.n_attractors:4d}  native {tt['in_loop_s'] * 1e6:7.3f} us   Python {tt['python_reference']['median_s'] * 1e6:7.1f} us"
+        )
+    results["scaling"] = scaling
+    n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
+    loops = {}
+    for rate in (1000.0, 4000.0):
+        loops[str(int(rate))] = r = loop_lateness(VSDS(model, mapping, tunnel=Tunnel(enabled=False)), rate, seconds)
+        print(
+            f"loop {rate:6.0f} Hz for {seconds:g} s: {r['ticks']} ticks, lateness p50 {r['lateness_p50_s'] * 1e6:.1f} us, "
+            f"p99 {r['lateness_p99_s'] * 1e6:.1f} us, max {r['lateness_max_s'] * 1e6:.0f} us, overruns {r['overruns']}, "
+            f"watchdog {r['watchdog_trips']}"
+        )
+    results["loop"] = {"seconds": seconds, "rates": loops}
+    results["goals"] = {
+        "vsds_tick_N50_in_loop_under_1us": n50["native_in_loop_us"] <= GOALS["tick_N50_in_loop_us"],
+        "python_call_into_one_tick_under_2us": row["native_python_call_us"] <= GOALS["python_call_us"],
+        "no_overrun_at_1kHz": loops["1000"]["overruns"] == 0,
+        "p99_lateness_under_50us_at_4kHz": loops["4000"]["lateness_p99_s"] < 50e-6,
+    }
+    print(f"goals: {results['goals']}")
+    if not args.quick:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5.5, 3.6), constrained_layout=True)
+        Ns = [r["N"] for r in scaling]
+        ax.loglog(Ns, [r["native_in_loop_us"] for r in scaling], "o-", label="native core (in C++)")
+        ax.loglog(Ns, [r["python_reference_us"] for r in scaling], "s-", label="Python reference")
+        ax.axhline(AUTHORS_CPP_TICK_US, color="0.5", ls="--", label="the authors' C++ tick (7 us)")
+        ax.set_xlabel("attractors N")
+        ax.set_ylabel("VSDS tick [us]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        path = Path(__file__).resolve().parents[1] / "docs" / "img" / "native_tick_scaling.png"
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+        print(f"figure {path}")
+    print(f"saved {save('bench_native', results)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
