@@ -107,16 +107,9 @@ def main(argv=None) -> int:
         na, nb = straight_vsds(N, True), straight_vsds(N, False)
         xs = na.attractors[len(na.attractors) // 2] + np.array([0.001, 0.001])
         tt = tick_times(na, nb, xs, v, True)
-        scaling.append(
-            {
-                "N": na.n_attractors,
-                "native_in_loop_us": tt["in_loop_s"] * 1e6,
-                "python_reference_us": tt["python_reference"]["median_s"] * 1e6,
-            }
-        )
-        print(
-            f"  N={na.n_attractors:4d}  native {tt['in_loop_s'] * 1e6:7.3f} us   Python {tt['python_reference']['median_s'] * 1e6:7.1f} us"
-        )
+        native_us, python_us = tt["in_loop_s"] * 1e6, tt["python_reference"]["median_s"] * 1e6
+        scaling.append({"N": na.n_attractors, "native_in_loop_us": native_us, "python_reference_us": python_us})
+        print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us   Python {python_us:7.1f} us")
     results["scaling"] = scaling
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     loops = {}
