@@ -90,6 +90,10 @@ BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.
 @pytest.mark.slow
 @pytest.mark.parametrize("path", BENCHMARKS, ids=[p.name for p in BENCHMARKS])
 def test_benchmark_runs_in_quick_mode(path, tmp_path):
+    from dsguide import backend
+
+    if path.name == "bench_native.py" and backend() != "native":
+        pytest.skip("the native core is not built")
     # a smoke test that the script runs and writes its JSON; the numbers are not checked here
     env = {**__import__("os").environ, "DSGUIDE_BENCH_OUT": str(tmp_path), "MPLBACKEND": "Agg"}
     subprocess.run([sys.executable, str(path), "--quick"], cwd=path.parent, env=env, check=True, capture_output=True, timeout=240)
