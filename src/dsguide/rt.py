@@ -41,8 +41,11 @@ DEFAULT_LOG_SECONDS = 120.0
 """Capacity of the loop's log ring buffer, in seconds at the loop rate (drain it more often than this)."""
 WATCHDOG_PERIODS = 0.5
 """A tick whose computation takes longer than this share of the period has its force zeroed."""
-SPIN_SECONDS = 200e-6
-"""The loop sleeps until this long before each deadline, then spins (sleep alone wakes up late)."""
+SPIN_SECONDS = None
+"""How long before each deadline the loop stops sleeping and spins [s]; None: the whole period (the
+loop owns a core, as haptic loops do). Measured here (a virtual machine): sleeping until 200 us before
+the deadline gave a 1 kHz p99 lateness of 685 us and 42 overruns in 5 s; spinning the whole period
+0.1 us and none."""
 
 
 class HapticLoop:
@@ -61,8 +64,8 @@ class HapticLoop:
         Capacity of the log ring buffer [s].
     budget : float, optional
         Watchdog budget of one tick's computation [s]; default :data:`WATCHDOG_PERIODS` periods.
-    spin : float
-        Busy-wait before each deadline [s].
+    spin : float, optional
+        Busy-wait before each deadline [s] (default :data:`SPIN_SECONDS`: the whole period).
 
     Raises
     ------
@@ -80,7 +83,7 @@ class HapticLoop:
         *,
         log_seconds: float = DEFAULT_LOG_SECONDS,
         budget: float | None = None,
-        spin: float = SPIN_SECONDS,
+        spin: float | None = SPIN_SECONDS,
     ):
         core = native_core()
         if core is None:
@@ -109,7 +112,8 @@ class HapticLoop:
         native_device.reset(device.x, device.v, device.t)
         budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
         self._capacity = max(16, int(log_seconds * rate))
-        self._loop = core.HapticLoop(native_device, rate, self._capacity, budget, float(spin))
+        spin = 1.0 / rate if spin is None else float(spin)
+        self._loop = core.HapticLoop(native_device, rate, self._capacity, budget, spin)
         self._rows: list[np.ndarray] = []
         self.set_reference(controller)
 
