@@ -26,6 +26,6 @@ else()
   target_include_directories(_core PRIVATE src/native)
   target_link_libraries(_core PRIVATE Threads::Threads)
   # the same floating-point operations as the Python reference: no fused multiply-add contraction
-  target_compile_options(_core PRIVATE -O2 -ffp-contract=off -Wall -Wextra)
+  target_compile_options(_core PRIVATE -O3 -ffp-contract=off -Wall -Wextra)
   install(TARGETS _core LIBRARY DESTINATION dsguide)
 endif()

@@ -112,6 +112,17 @@ def main(argv=None) -> int:
         print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us   Python {python_us:7.1f} us")
     results["scaling"] = scaling
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
+    lmds = []
+    for n_points in (200,) if args.quick else (200, 420, 900):
+        mdl = learn(n_points=n_points).model
+        core = mdl.native_core()
+        xq = mdl.X[mdl.n_points // 3] + np.array([0.003, -0.002])
+        native_s = core.time_query(xq, 200 if args.quick else 2000, 5 if args.quick else 15)
+        ref = measure(lambda m=mdl, x=xq: (m(x), m.variance(x)), repeat=5 if args.quick else 15, number=50 if args.quick else 300)
+        lmds.append({"M": mdl.n_points, "native_query_us": native_s * 1e6, "python_query_us": ref["median_s"] * 1e6})
+        python_us = ref["median_s"] * 1e6
+        print(f"LMDS velocity + variance, M={mdl.n_points:4d}: native {native_s * 1e6:6.2f} us   Python {python_us:6.1f} us")
+    results["lmds_query"] = lmds
     loops = {}
     for rate in (1000.0, 4000.0):
         loops[str(int(rate))] = r = loop_lateness(VSDS(model, mapping, tunnel=Tunnel(enabled=False)), rate, seconds)
@@ -121,7 +132,9 @@ def main(argv=None) -> int:
             f"watchdog {r['watchdog_trips']}"
         )
     results["loop"] = {"seconds": seconds, "rates": loops}
+    near300 = min(lmds, key=lambda r: abs(r["M"] - 300))
     results["goals"] = {
+        "lmds_query_M300_under_3us": near300["native_query_us"] <= 3.0,
         "vsds_tick_N50_in_loop_under_1us": n50["native_in_loop_us"] <= GOALS["tick_N50_in_loop_us"],
         "python_call_into_one_tick_under_2us": row["native_python_call_us"] <= GOALS["python_call_us"],
         "no_overrun_at_1kHz": loops["1000"]["overruns"] == 0,

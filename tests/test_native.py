@@ -268,3 +268,54 @@ def test_native_ticks_a_linear_ds_too():
         a.reset(start)
         b.reset(start)
         same(a.tick(0.0, x, v), b.tick(0.0, x, v))
+
+
+# ---------------------------------------------------------------- the LMDS one-point query
+LMDS_TOL = 1e-9
+"""Agreement of native and Python LMDS velocities [m/s] and variances (seen: ~1e-12)."""
+
+
+@pytest.mark.parametrize("encoding", ["angle", "unit"])
+def test_native_lmds_query_equals_the_python_model_2d(learned, encoding):
+    from dsguide import LinearDS, ModulatedDS
+
+    model = (
+        learned.model
+        if encoding == "angle"
+        else ModulatedDS.fit(learned.demos, LinearDS(learned.model.attractor), angle_encoding="unit")
+    )
+    core = model.native_core()
+    rng = np.random.default_rng(6)
+    far = linear = 0
+    for _ in range(2000):
+        x = model.X[rng.integers(model.n_points)] + rng.normal(0, rng.choice([0.003, 0.02, 0.3]), 2)
+        v, var = core.query(x)
+        np.testing.assert_allclose(v, model(x), rtol=0, atol=LMDS_TOL)
+        assert var == pytest.approx(model.variance(x), abs=LMDS_TOL)
+        assert core.variance(x) == pytest.approx(var, abs=1e-15)
+        far += bool(np.array_equal(model(x), model.base(x)))
+    for x in model.attractor + rng.normal(0, 0.5 * model.straight_radius, (200, 2)):  # the proven linear region
+        np.testing.assert_allclose(core.velocity(x), model(x), rtol=0, atol=LMDS_TOL)
+        linear += 1
+    assert far > 100 and linear == 200  # queries away from the data and in the goal region were compared
+
+
+def test_native_lmds_query_equals_the_python_model_3d(learned_3d):
+    model, _ = learned_3d
+    core = model.native_core()
+    rng = np.random.default_rng(7)
+    for _ in range(1000):
+        x = model.X[rng.integers(model.n_points)] + rng.normal(0, 0.01, 3)
+        v, var = core.query(x)
+        np.testing.assert_allclose(v, model(x), rtol=0, atol=LMDS_TOL)
+        assert var == pytest.approx(model.variance(x), abs=LMDS_TOL)
+
+
+def test_native_lmds_caps_and_clamps(learned):
+    from dsguide import LinearDS, ModulatedDS
+
+    capped = ModulatedDS.fit(learned.demos, LinearDS(learned.model.attractor), max_speed=0.05)
+    core = capped.native_core()
+    for x in ([1.2, -0.6], [-0.8, 0.9], capped.X[10] + 0.001):
+        assert np.linalg.norm(core.velocity(np.array(x))) <= 0.05 + 1e-15
+        np.testing.assert_allclose(core.velocity(np.array(x)), capped(np.array(x)), rtol=0, atol=LMDS_TOL)

@@ -12,6 +12,7 @@
 
 #include "common.hpp"
 #include "device.hpp"
+#include "lmds.hpp"
 #include "loop.hpp"
 #include "scene.hpp"
 #include "vsds.hpp"
@@ -161,6 +162,95 @@ NB_MODULE(_core, m) {
         },
         "core"_a, "x"_a, "v"_a, "repeats"_a = 20000, "batches"_a = 15,
         "Median seconds per VSDS tick measured in C++ (a copy of the core is ticked).");
+
+    nb::class_<dsguide::LMDSCore>(m, "LMDSCore")
+        .def(
+            "__init__",
+            [](dsguide::LMDSCore* self, In2 X, In2 P, In2 Y, In1 attractor, In2 neg_AT, double base_cap, double sf, double l,
+               double cut, double ramp, double scale_min, double scale_max, double max_speed, bool cap_base, double linear_r2,
+               double min_angle, bool unit, double kernel_eps) {
+                const size_t M = X.shape(0), n = X.shape(1);
+                need(n >= 2 && n <= kMaxDim, "the LMDS is 2-D or 3-D");
+                need(P.shape(0) == M && P.shape(1) == M, "P must have shape (M, M)");
+                need(Y.shape(0) == M, "Y must have M rows");
+                need(neg_AT.shape(0) == n && neg_AT.shape(1) == n, "neg_AT must have shape (n, n)");
+                need_len(attractor, n, "attractor");
+                need(l > 0 && sf > 0 && kernel_eps > 0 && kernel_eps < 1, "sf, l and kernel_eps must be positive (kernel_eps < 1)");
+                dsguide::LMDSConfig c;
+                c.dim = static_cast<int>(n);
+                c.n_points = static_cast<int>(M);
+                c.n_out = static_cast<int>(Y.shape(1));
+                need(c.n_out == (n == 2 ? (unit ? 3 : 2) : 4), "Y must have the LMDS's target columns");
+                c.unit = unit;
+                for (size_t j = 0; j < n; ++j) c.attractor[j] = attractor.data()[j];
+                std::memcpy(c.neg_AT, neg_AT.data(), n * n * sizeof(double));
+                c.base_cap = base_cap;
+                c.X.assign(X.data(), X.data() + M * n);
+                c.P.assign(P.data(), P.data() + M * M);
+                c.Y.assign(Y.data(), Y.data() + M * Y.shape(1));
+                c.sf = sf;
+                c.half_inv_l = 0.5 / l;
+                c.cut = cut;
+                c.ramp = ramp;
+                c.scale_min = scale_min;
+                c.scale_max = scale_max;
+                c.max_speed = max_speed;
+                c.cap_base = cap_base;
+                c.linear_r2 = linear_r2;
+                c.min_angle = min_angle;
+                c.kernel_d2_cut = -2.0 * l * std::log(kernel_eps);
+                new (self) dsguide::LMDSCore(std::move(c));
+            },
+            "X"_a, "P"_a, "Y"_a, "attractor"_a, "neg_AT"_a, "base_cap"_a, "sf"_a, "l"_a, "cut"_a, "ramp"_a, "scale_min"_a,
+            "scale_max"_a, "max_speed"_a, "cap_base"_a, "linear_r2"_a, "min_angle"_a, "unit"_a, "kernel_eps"_a)
+        .def_prop_ro("dim", &dsguide::LMDSCore::dim)
+        .def_prop_ro("n_points", &dsguide::LMDSCore::n_points)
+        .def(
+            "velocity",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double out[kMaxDim];
+                c.velocity(x.data(), out);
+                return std::vector<double>(out, out + c.dim());
+            },
+            "x"_a, "f_r(x) [m/s] for one point.")
+        .def(
+            "variance",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                return c.variance(x.data());
+            },
+            "x"_a, "GP predictive variance at one point.")
+        .def(
+            "query",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double out[kMaxDim];
+                double var = c.query(x.data(), out);
+                return nb::make_tuple(std::vector<double>(out, out + c.dim()), var);
+            },
+            "x"_a, "(f_r(x), variance) of one point, sharing one pass over the near training points.")
+        .def(
+            "time_query",
+            [](dsguide::LMDSCore& c, In1 x, int repeats, int batches) {
+                // median seconds of one velocity + variance query, measured in C++
+                need(repeats > 0 && batches > 0, "repeats and batches must be positive");
+                std::vector<double> per(static_cast<size_t>(batches));
+                double xs[kMaxDim], out[kMaxDim], sink = 0.0;
+                for (int b = 0; b < batches; ++b) {
+                    auto t0 = std::chrono::steady_clock::now();
+                    for (int r = 0; r < repeats; ++r) {
+                        for (int j = 0; j < c.dim(); ++j) xs[j] = x.data()[j] + 1e-9 * (r & 7);
+                        sink += out[0] + c.query(xs, out);
+                    }
+                    per[static_cast<size_t>(b)] =
+                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats;
+                }
+                std::sort(per.begin(), per.end());
+                if (sink == 12345.678) per[0] = 0.0;
+                return per[per.size() / 2];
+            },
+            "x"_a, "repeats"_a = 2000, "batches"_a = 15);
 
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
         .def(

@@ -14,7 +14,10 @@ from .integrate import ds_attractor, point_function
 from .linear import LinearDS, as_points
 from .rotations import rotate, rotation_dim, rotation_targets
 
-__all__ = ["ModulatedDS", "truncate_weights"]
+__all__ = ["NATIVE_KERNEL_EPS", "ModulatedDS", "truncate_weights"]
+
+NATIVE_KERNEL_EPS = 1e-16
+"""The native query skips training points whose kernel value is below this share of ``sf``."""
 
 
 def truncate_weights(W: np.ndarray, cut: float = defaults.WEIGHT_CUT, ramp: float = defaults.WEIGHT_RAMP) -> np.ndarray:
@@ -377,6 +380,60 @@ class ModulatedDS:
         if self.gp.n_points == 0:
             return self.gp.sf if single else np.full(X.shape[0], self.gp.sf)
         return self.gp.variance(X[0] if single else X)
+
+    # ------------------------------------------------------------------ native core
+    def native_core(self, kernel_eps: float = NATIVE_KERNEL_EPS):
+        """The model as a native one-point evaluator (``dsguide._core.LMDSCore``: ``velocity``, ``variance``).
+
+        A snapshot of the current model (rebuild it after :meth:`add`/:meth:`remove`); tested equal to
+        :meth:`__call__` and :meth:`variance`. Training points whose kernel value is below
+        ``kernel_eps * sf`` are skipped by a query (their weights change the result by less than
+        ``M kernel_eps sf max|P|``, ~3e-12 for the paper's values).
+
+        Parameters
+        ----------
+        kernel_eps : float
+            Relative kernel value below which a training point is not visited.
+
+        Raises
+        ------
+        ImportError
+            Without the native backend.
+        TypeError
+            When the base DS is not a :class:`LinearDS` (the core knows only that one).
+        """
+        from .._backend import backend, native_core
+
+        core = native_core()
+        if core is None:
+            raise ImportError(f"ModulatedDS.native_core: the native core is not available (backend: {backend()})")
+        if not isinstance(self.base, LinearDS):
+            raise TypeError(f"ModulatedDS.native_core: the core knows LinearDS bases only, got {type(self.base).__name__}")
+        self._prepare()
+        M = self.n_points
+        X = np.ascontiguousarray(self.gp.X) if M else np.zeros((0, self.dim))
+        P = np.ascontiguousarray(self._precision) if M else np.zeros((0, 0))
+        Y = np.ascontiguousarray(self.gp.outputs) if M else np.zeros((0, self._n_rot + 1))
+        return core.LMDSCore(
+            X,
+            P,
+            Y,
+            np.ascontiguousarray(self.attractor),
+            np.ascontiguousarray(-self.base.A.T),
+            float(self.base.max_speed),
+            self.gp.sf,
+            self.gp.l,
+            self.weight_cut,
+            self.weight_ramp,
+            self.speed_scale_min,
+            self.speed_scale_max,
+            float(self.max_speed),
+            bool(self._cap_base),
+            float(self._linear_r2),
+            defaults.MIN_ROTATION_ANGLE,
+            self._unit,
+            float(kernel_eps),
+        )
 
     # ------------------------------------------------------------------ structure
     def _exact_radius(self) -> float:
