@@ -225,12 +225,12 @@ def test_watchdog_zeroes_an_overrunning_tick(learned):
 
 
 def test_loop_refuses_what_the_core_does_not_have(learned):
-    from dsguide import FlowController
+    from dsguide import ImpedanceController
     from dsguide.rt import HapticLoop
 
     mapping = default_scene().mapping(x_m0=np.zeros(2))
     with pytest.raises(TypeError, match="not in the native core yet"):
-        HapticLoop(FlowController(learned.model, mapping), MasterDevice(2))
+        HapticLoop(ImpedanceController(learned.model, mapping), MasterDevice(2))
     with pytest.raises(TypeError, match="native=False"):
         HapticLoop(VSDS(learned.model, mapping, native=False), MasterDevice(2))
     with pytest.raises(ValueError, match="rate_hz"):
@@ -319,3 +319,44 @@ def test_native_lmds_caps_and_clamps(learned):
     for x in ([1.2, -0.6], [-0.8, 0.9], capped.X[10] + 0.001):
         assert np.linalg.norm(core.velocity(np.array(x))) <= 0.05 + 1e-15
         np.testing.assert_allclose(core.velocity(np.array(x)), capped(np.array(x)), rtol=0, atol=LMDS_TOL)
+
+
+# ---------------------------------------------------------------- the flow controller
+def test_native_flow_controller_equals_the_python_one(learned, learned_3d):
+    from dsguide import FlowController
+
+    cases = [(learned.model, default_scene().mapping(x_m0=np.array([0.01, -0.02])))]
+    model3, _ = learned_3d
+    cases.append((model3, WorkspaceMapping(1 / 3, np.array([0.0, -0.047, 0.151]), np.zeros(3))))
+    cases.append((LinearDS([0.4, 0.1]), WorkspaceMapping(1 / 3, np.array([0.0, 0.3]), np.zeros(2))))
+    rng = np.random.default_rng(8)
+    for ds, mapping in cases:
+        a, b = FlowController(ds, mapping), FlowController(ds, mapping, native=False)
+        assert a.native_tick is not None and b.native_tick is None
+        for ctrl in (a, b):
+            ctrl.reset(mapping.x_m0)
+        for k in range(1500):
+            x = mapping.x_m0 + rng.normal(0, 0.05, mapping.dim)
+            v = rng.normal(0, 0.1, mapping.dim) if k % 3 else np.zeros(mapping.dim)
+            if k == 700:
+                x = x * np.nan
+            ca, cb = a.tick(0.1, x, v).copy(), b.tick(0.1, x, v).copy()
+            np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-9)
+            assert (ca.active, ca.fault, ca.saturated) == (cb.active, cb.fault, cb.saturated)
+            if ca.fault == 0:
+                np.testing.assert_allclose(a.desired_velocity, b.desired_velocity, rtol=0, atol=1e-12)
+
+
+def test_loop_runs_the_flow_controller(learned):
+    from dsguide import FlowController
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    flow = FlowController(learned.model, mapping)
+    flow.reset(mapping.x_m0)
+    loop = make_loop(flow, rate_hz=1000.0)
+    with loop:
+        time.sleep(0.3)
+    log = loop.log()
+    assert len(log) > 100 and log.active.all() and np.isfinite(log.uc).all()
+    assert np.abs(log.uc).max() > 0.0  # it pushes the resting device toward the desired velocity
+    assert loop.snapshot()["force"] == [0.0, 0.0]

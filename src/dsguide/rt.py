@@ -11,7 +11,7 @@ budget or read a non-finite device state, and flags it in the snapshot and the l
 :meth:`stop`, leaving the ``with`` block, or an exception — leaves zero force on the device.
 
 This first version drives the simulated master (:class:`~dsguide.teleop.MasterDevice`'s model) with a
-:class:`~dsguide.VSDS` or :class:`~dsguide.FreeMode` controller; device adapters and the other
+:class:`~dsguide.VSDS`, :class:`~dsguide.FlowController` or :class:`~dsguide.FreeMode` controller; device adapters and the other
 controllers follow the same interface.
 
 Examples
@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from ._backend import backend, native_core
-from .control import VSDS, FreeMode
+from .control import VSDS, FlowController, FreeMode
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
@@ -53,7 +53,7 @@ class HapticLoop:
 
     Parameters
     ----------
-    controller : VSDS or FreeMode
+    controller : VSDS, FlowController or FreeMode
         Reset beforehand (its master anchor is the device's start). The loop ticks a copy of its
         native core; call :meth:`set_reference` after :meth:`VSDS.regenerate`.
     device : MasterDevice
@@ -122,12 +122,17 @@ class HapticLoop:
         """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`)."""
         if isinstance(controller, FreeMode):
             self._loop.set_controller(None)
-        elif isinstance(controller, VSDS):
+        elif isinstance(controller, (VSDS, FlowController)):
             if controller.native_tick is None:
-                raise TypeError("HapticLoop: the VSDS was built with native=False; build it on the native backend")
+                raise TypeError(
+                    f"HapticLoop: the {type(controller).__name__} has no native tick (built with native=False, or its DS is not "
+                    "a ModulatedDS/LinearDS); build it on the native backend"
+                )
             self._loop.set_controller(controller.native_tick)
         else:
-            raise TypeError(f"HapticLoop: {type(controller).__name__} is not in the native core yet (VSDS and FreeMode are)")
+            raise TypeError(
+                f"HapticLoop: {type(controller).__name__} is not in the native core yet (VSDS, FlowController and FreeMode are)"
+            )
         self.controller = controller
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:

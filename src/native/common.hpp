@@ -31,6 +31,16 @@ inline double dot(const double* a, const double* b, int n) {
     return s;
 }
 
+// A controller the real-time loop can tick: configured once, then tick() every cycle (no allocation).
+class ControllerCore {
+  public:
+    virtual ~ControllerCore() = default;
+    virtual int dim() const = 0;
+    virtual void reset() = 0;
+    virtual void tick(double t, const double* x, const double* v, Command& cmd) = 0;
+    virtual ControllerCore* clone() const = 0;  // the loop ticks its own copy
+};
+
 // Zero a non-finite force, saturate to max_force (control.base.Controller.tick, after _compute).
 inline void saturate(Command& cmd, int n, double max_force) {
     double n2 = dot(cmd.force, cmd.force, n);

@@ -12,6 +12,7 @@
 
 #include "common.hpp"
 #include "device.hpp"
+#include "flow.hpp"
 #include "lmds.hpp"
 #include "loop.hpp"
 #include "scene.hpp"
@@ -108,13 +109,15 @@ NB_MODULE(_core, m) {
     m.attr("FAULT_OVERRUN") = dsguide::kFaultOverrun;
     m.attr("FAULT_DEVICE") = dsguide::kFaultDevice;
 
-    nb::class_<dsguide::VSDSCore>(m, "VSDSCore")
+    nb::class_<dsguide::ControllerCore>(m, "ControllerCore", "A controller the real-time loop can tick.")
+        .def_prop_ro("dim", &dsguide::ControllerCore::dim)
+        .def("reset", &dsguide::ControllerCore::reset);
+
+    nb::class_<dsguide::VSDSCore, dsguide::ControllerCore>(m, "VSDSCore")
         .def(nb::new_(&make_vsds), "centers"_a, "neg_half_inv_w2"_a, "G"_a, "start"_a, "start_radius"_a, "start_floor"_a,
              "asin_term"_a, "goal"_a, "terminal_K"_a, "neg_half_inv_t2"_a, "terminal_on"_a, "d_along"_a, "d_perp"_a,
              "blend_force"_a, "tunnel_on"_a, "threshold"_a, "max_force"_a)
-        .def("reset", &dsguide::VSDSCore::reset)
         .def_prop_rw("latched", &dsguide::VSDSCore::latched, &dsguide::VSDSCore::set_latched)
-        .def_prop_ro("dim", &dsguide::VSDSCore::dim)
         .def(
             "tick",
             [](dsguide::VSDSCore& c, double t, In1 x, In1 v, Out1 force, Out1 spring, Out1 damp) {
@@ -252,6 +255,34 @@ NB_MODULE(_core, m) {
             },
             "x"_a, "repeats"_a = 2000, "batches"_a = 15);
 
+    nb::class_<dsguide::FlowCore, dsguide::ControllerCore>(m, "FlowCore")
+        .def(
+            "__init__",
+            [](dsguide::FlowCore* self, const dsguide::LMDSCore& ds, double beta, In1 x_r0, In1 x_m0, double g_along, double g_perp,
+               double max_force) {
+                need_len(x_r0, static_cast<size_t>(ds.dim()), "x_r0");
+                need_len(x_m0, static_cast<size_t>(ds.dim()), "x_m0");
+                need(beta > 0 && max_force > 0 && g_along >= 0 && g_perp >= 0, "beta and max_force positive, gains non-negative");
+                new (self) dsguide::FlowCore(ds, beta, x_r0.data(), x_m0.data(), g_along, g_perp, max_force);
+            },
+            "ds"_a, "beta"_a, "x_r0"_a, "x_m0"_a, "g_along"_a, "g_perp"_a, "max_force"_a)
+        .def(
+            "tick",
+            [](dsguide::FlowCore& c, double t, In1 x, In1 v, Out1 force, Out1 desired) {
+                const size_t n = static_cast<size_t>(c.dim());
+                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n && desired.shape(0) == n,
+                     "x, v and the outputs must have the controller's dimension");
+                c.tick(t, x.data(), v.data());
+                const dsguide::Command& cmd = c.last();
+                for (size_t j = 0; j < n; ++j) {
+                    force.data()[j] = cmd.force[j];
+                    desired.data()[j] = c.desired_velocity()[j];
+                }
+                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+            },
+            "t"_a, "x"_a, "v"_a, "force"_a, "desired_velocity"_a,
+            "One tick: writes the force and v_d [N, m/s]; returns (active, closeness, k_perp, fault, saturated).");
+
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
         .def(
             "__init__",
@@ -299,7 +330,8 @@ NB_MODULE(_core, m) {
         .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double>(), "device"_a, "rate_hz"_a, "log_capacity"_a,
              "budget_s"_a, "spin_s"_a)
         .def(
-            "set_controller", [](dsguide::HapticLoop& l, const dsguide::VSDSCore* c) { l.set_controller(c); }, "controller"_a.none())
+            "set_controller", [](dsguide::HapticLoop& l, const dsguide::ControllerCore* c) { l.set_controller(c); },
+            "controller"_a.none())
         .def(
             "set_hand",
             [](dsguide::HapticLoop& l, In1 target, double k, double b) {

@@ -10,13 +10,14 @@
 #include <atomic>
 #include <chrono>
 #include <memory>
+#include <stdexcept>
 #include <utility>
 #include <thread>
 #include <vector>
 
 #include "common.hpp"
 #include "device.hpp"
-#include "vsds.hpp"
+#include "vsds.hpp"  // ControllerCore comes from common.hpp
 
 namespace dsguide {
 
@@ -57,10 +58,11 @@ class HapticLoop {
 
     // The controller (a copy, owned here); nullptr is free mode (zero force). The loop swaps it in
     // between ticks; copies the loop no longer uses are freed here, in the caller's thread, never in a tick.
-    void set_controller(const VSDSCore* ctrl) {
-        VSDSCore* raw = nullptr;
+    void set_controller(const ControllerCore* ctrl) {
+        ControllerCore* raw = nullptr;
         if (ctrl) {
-            owned_.push_back(std::make_unique<VSDSCore>(*ctrl));
+            need_dim(ctrl->dim());
+            owned_.push_back(std::unique_ptr<ControllerCore>(ctrl->clone()));
             raw = owned_.back().get();
         }
         if (!running_.load()) {
@@ -157,12 +159,16 @@ class HapticLoop {
     using clock = std::chrono::steady_clock;
 
     // Free the controller copies the loop can no longer be using (caller's thread only).
+    void need_dim(int d) const {
+        if (d != n_) throw std::invalid_argument("dsguide._core.HapticLoop: the controller's dimension is not the device's");
+    }
+
     void collect() {
-        VSDSCore* keep_a = active_.load(std::memory_order_acquire);
-        VSDSCore* keep_b = has_pending_.load(std::memory_order_acquire) ? pending_ptr_.load(std::memory_order_relaxed) : nullptr;
+        ControllerCore* keep_a = active_.load(std::memory_order_acquire);
+        ControllerCore* keep_b = has_pending_.load(std::memory_order_acquire) ? pending_ptr_.load(std::memory_order_relaxed) : nullptr;
         if (running_.load()) keep_b = pending_ptr_.load(std::memory_order_relaxed);  // it may be picked up any moment
         owned_.erase(std::remove_if(owned_.begin(), owned_.end(),
-                                    [&](const std::unique_ptr<VSDSCore>& p) { return p.get() != keep_a && p.get() != keep_b; }),
+                                    [&](const std::unique_ptr<ControllerCore>& p) { return p.get() != keep_a && p.get() != keep_b; }),
                      owned_.end());
     }
 
@@ -303,9 +309,9 @@ class HapticLoop {
     std::atomic<size_t> write_{0};
     size_t read_ = 0;
     std::vector<double> lateness_;
-    std::vector<std::unique_ptr<VSDSCore>> owned_;  // touched by the caller's thread only
-    VSDSCore* ctrl_ = nullptr;                      // the loop's controller (the loop thread only, while running)
-    std::atomic<VSDSCore*> active_{nullptr}, pending_ptr_{nullptr};
+    std::vector<std::unique_ptr<ControllerCore>> owned_;  // touched by the caller's thread only
+    ControllerCore* ctrl_ = nullptr;                      // the loop's controller (the loop thread only, while running)
+    std::atomic<ControllerCore*> active_{nullptr}, pending_ptr_{nullptr};
     std::atomic<bool> has_pending_{false};
     std::atomic<bool> running_{false}, stop_requested_{false}, hand_on_{false};
     std::atomic<uint64_t> hand_seq_{0};

@@ -29,18 +29,19 @@ struct VSDSConfig {
     double max_force = 12.0;
 };
 
-class VSDSCore {
+class VSDSCore : public ControllerCore {
   public:
     explicit VSDSCore(VSDSConfig cfg) : c_(std::move(cfg)), logk_(c_.n_attractors), width_(c_.dim + c_.dim * c_.dim + 2) {}
 
-    void reset() {
+    void reset() override {
         latched_ = false;
         last_ = Command();
         last_.active = true;
     }
     bool latched() const { return latched_; }
     void set_latched(bool on) { latched_ = on; }
-    int dim() const { return c_.dim; }
+    int dim() const override { return c_.dim; }
+    ControllerCore* clone() const override { return new VSDSCore(*this); }
     const double* spring() const { return spring_; }
     const double* damping() const { return damp_; }
     // The command of the last tick() without an explicit output (reused, like the Python Command).
@@ -48,7 +49,7 @@ class VSDSCore {
     void tick(double t, const double* x, const double* v) { tick(t, x, v, last_); }
 
     // One tick; writes cmd (force saturated, never NaN/inf).
-    void tick(double t, const double* x, const double* v, Command& cmd) {
+    void tick(double t, const double* x, const double* v, Command& cmd) override {
         const int n = c_.dim;
         double probe = t + dot(x, x, n) + dot(v, v, n);
         if (!std::isfinite(probe)) {

@@ -8,7 +8,10 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
+from .._backend import backend, native_core
 from ..ds.integrate import point_function
+from ..ds.linear import LinearDS
+from ..ds.modulated import NATIVE_KERNEL_EPS, ModulatedDS
 from .base import Command, Controller
 from .mapping import WorkspaceMapping
 from .params import Damping
@@ -16,6 +19,38 @@ from .path import open_loop_reference
 from .stiffness import ConstantStiffness
 
 __all__ = ["FlowController", "ImpedanceController"]
+
+
+def _native_ds(ds):
+    """The native LMDS evaluator of a ModulatedDS or LinearDS, or None (no core, or another DS)."""
+    core = native_core()
+    if core is None or getattr(ds, "dim", 0) > core.MAX_DIM:
+        return None
+    if isinstance(ds, ModulatedDS) and isinstance(ds.base, LinearDS):
+        return ds.native_core()
+    if isinstance(ds, LinearDS) and ds.dim >= 2:
+        n = ds.dim
+        return core.LMDSCore(
+            np.zeros((0, n)),
+            np.zeros((0, 0)),
+            np.zeros((0, 2 if n == 2 else 4)),
+            np.ascontiguousarray(ds.attractor),
+            np.ascontiguousarray(-ds.A.T),
+            float(ds.max_speed),
+            1.0,
+            1.0,
+            defaults.WEIGHT_CUT,
+            defaults.WEIGHT_RAMP,
+            defaults.SPEED_SCALE_MIN,
+            defaults.SPEED_SCALE_MAX,
+            float(ds.max_speed),
+            False,
+            0.0,
+            defaults.MIN_ROTATION_ANGLE,
+            False,
+            NATIVE_KERNEL_EPS,
+        )
+    return None
 
 
 def _check_mapping(who: str, mapping) -> None:
@@ -44,6 +79,9 @@ class FlowController(Controller):
         (paper: limited to 45 and 20).
     max_force : float
         Saturation [N].
+    native : bool, optional
+        Tick in the native core (default: when the native backend is active and the DS is a
+        :class:`~dsguide.ModulatedDS` or :class:`~dsguide.LinearDS`); ``False``: the Python reference.
 
     Attributes
     ----------
@@ -60,6 +98,7 @@ class FlowController(Controller):
         *,
         damping: Damping = Damping(*defaults.FLOW_GAINS),
         max_force: float = defaults.MAX_FORCE,
+        native: bool | None = None,
     ):
         _check_mapping("FlowController", mapping)
         super().__init__(mapping.dim, max_force)
@@ -71,10 +110,61 @@ class FlowController(Controller):
         self._f = point_function(ds)
         self._u = np.eye(self.dim)[0]
         self.desired_velocity = np.zeros(self.dim)
+        self._lmds = _native_ds(ds) if native is None or native else None
+        if native and self._lmds is None:
+            raise ImportError(
+                f"FlowController(native=True): needs the native core and a ModulatedDS or LinearDS (backend: {backend()})"
+            )
+        self._native = None
+        self._build_native()
+
+    def _build_native(self) -> None:
+        core = native_core()
+        if self._lmds is not None and core is not None:
+            m = self.mapping
+            self._native = core.FlowCore(
+                self._lmds,
+                m.beta,
+                np.ascontiguousarray(m.x_r0, dtype=float),
+                np.ascontiguousarray(m.x_m0, dtype=float),
+                self.damping.along,
+                self.damping.perp,
+                self.max_force,
+            )
+
+    @property
+    def native_tick(self):
+        """The configured native tick (``dsguide._core.FlowCore``) the real-time loop copies, or None."""
+        return self._native
+
+    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
+        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
+        nat = self._native
+        if nat is None:
+            return super().tick(t, x_m, xdot_m)
+        cmd = self._cmd
+        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(
+            t, x_m, xdot_m, cmd.force, self.desired_velocity
+        )
+        return cmd
 
     def _reset(self, x_m0, t0) -> None:
         self.mapping = self.mapping.anchored(x_m0=x_m0)
         self._u = np.eye(self.dim)[0]
+        self._build_native()
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_native_wanted"] = state.pop("_lmds") is not None
+        state.pop("_native")
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        wanted = state.pop("_native_wanted")
+        self.__dict__.update(state)
+        self._lmds = _native_ds(self.ds) if wanted else None
+        self._native = None
+        self._build_native()
 
     def _compute(self, t, x, v, cmd: Command) -> None:
         m = self.mapping

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from .._backend import backend
 from .._threads import single_blas_thread
 from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
 from ..ds import ModulatedDS
@@ -302,6 +303,7 @@ def study_parameters(subjects, trials, seed, scene_text, population) -> dict:
     """The parameters that define a study's results (stored in :data:`PARAMETERS_FILE`)."""
     return {
         "dsguide_version": __version__,
+        "backend": backend(),  # the native core and the Python reference agree to ~1e-9 per tick, not bitwise
         "subjects": int(subjects),
         "trials": int(trials),
         "seed": int(seed),
