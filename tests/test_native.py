@@ -225,12 +225,11 @@ def test_watchdog_zeroes_an_overrunning_tick(learned):
 
 
 def test_loop_refuses_what_the_core_does_not_have(learned):
-    from dsguide import ImpedanceController
     from dsguide.rt import HapticLoop
 
     mapping = default_scene().mapping(x_m0=np.zeros(2))
     with pytest.raises(TypeError, match="not in the native core yet"):
-        HapticLoop(ImpedanceController(learned.model, mapping), MasterDevice(2))
+        HapticLoop(EnergyTank(VSDS(learned.model, mapping)), MasterDevice(2))
     with pytest.raises(TypeError, match="native=False"):
         HapticLoop(VSDS(learned.model, mapping, native=False), MasterDevice(2))
     with pytest.raises(ValueError, match="rate_hz"):
@@ -359,4 +358,42 @@ def test_loop_runs_the_flow_controller(learned):
     log = loop.log()
     assert len(log) > 100 and log.active.all() and np.isfinite(log.uc).all()
     assert np.abs(log.uc).max() > 0.0  # it pushes the resting device toward the desired velocity
+    assert loop.snapshot()["force"] == [0.0, 0.0]
+
+
+# ---------------------------------------------------------------- open-loop impedance
+def test_native_impedance_controller_equals_the_python_one(learned):
+    from dsguide import ImpedanceController
+
+    mapping = default_scene().mapping(x_m0=np.array([0.01, 0.0]))
+    a, b = ImpedanceController(learned.model, mapping), ImpedanceController(learned.model, mapping, native=False)
+    assert a.native_tick is not None and b.native_tick is None
+    for ctrl in (a, b):
+        ctrl.reset(mapping.x_m0, t0=0.25)
+    rng = np.random.default_rng(9)
+    for k in range(2000):
+        t = rng.uniform(-1.0, a.duration + 2.0)  # before, along and after the reference
+        x = a.desired_position(t) + rng.normal(0, 0.01, 2)
+        v = rng.normal(0, 0.1, 2)
+        if k == 1000:
+            t = math.nan
+        ca, cb = a.tick(t, x, v).copy(), b.tick(t, x, v).copy()
+        np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-12)
+        assert (ca.active, ca.fault, ca.saturated, ca.k_perp) == (cb.active, cb.fault, cb.saturated, cb.k_perp)
+
+
+def test_loop_runs_the_impedance_controller(learned):
+    from dsguide import ImpedanceController
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    imp = ImpedanceController(learned.model, mapping)
+    imp.reset(mapping.x_m0)
+    loop = make_loop(imp, rate_hz=1000.0)
+    with loop:
+        time.sleep(0.5)
+    log = loop.log()
+    # the device follows the replayed reference: within a few mm of x_d(t) after the first 0.2 s
+    late = log.t > 0.2
+    err = np.linalg.norm(log.xm[late] - np.array([imp.desired_position(t) for t in log.t[late]]), axis=1)
+    assert late.sum() > 100 and err.max() < 5e-3
     assert loop.snapshot()["force"] == [0.0, 0.0]

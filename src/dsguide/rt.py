@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from ._backend import backend, native_core
-from .control import VSDS, FlowController, FreeMode
+from .control import VSDS, FlowController, FreeMode, ImpedanceController
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
@@ -53,7 +53,7 @@ class HapticLoop:
 
     Parameters
     ----------
-    controller : VSDS, FlowController or FreeMode
+    controller : VSDS, FlowController, ImpedanceController or FreeMode
         Reset beforehand (its master anchor is the device's start). The loop ticks a copy of its
         native core; call :meth:`set_reference` after :meth:`VSDS.regenerate`.
     device : MasterDevice
@@ -122,7 +122,7 @@ class HapticLoop:
         """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`)."""
         if isinstance(controller, FreeMode):
             self._loop.set_controller(None)
-        elif isinstance(controller, (VSDS, FlowController)):
+        elif isinstance(controller, (VSDS, FlowController, ImpedanceController)):
             if controller.native_tick is None:
                 raise TypeError(
                     f"HapticLoop: the {type(controller).__name__} has no native tick (built with native=False, or its DS is not "
@@ -131,7 +131,8 @@ class HapticLoop:
             self._loop.set_controller(controller.native_tick)
         else:
             raise TypeError(
-                f"HapticLoop: {type(controller).__name__} is not in the native core yet (VSDS, FlowController and FreeMode are)"
+                f"HapticLoop: {type(controller).__name__} is not in the native core yet "
+                "(VSDS, FlowController, ImpedanceController and FreeMode are)"
             )
         self.controller = controller
 

@@ -13,6 +13,7 @@
 #include "common.hpp"
 #include "device.hpp"
 #include "flow.hpp"
+#include "impedance.hpp"
 #include "lmds.hpp"
 #include "loop.hpp"
 #include "scene.hpp"
@@ -282,6 +283,32 @@ NB_MODULE(_core, m) {
             },
             "t"_a, "x"_a, "v"_a, "force"_a, "desired_velocity"_a,
             "One tick: writes the force and v_d [N, m/s]; returns (active, closeness, k_perp, fault, saturated).");
+
+    nb::class_<dsguide::ImpedanceCore, dsguide::ControllerCore>(m, "ImpedanceCore")
+        .def(
+            "__init__",
+            [](dsguide::ImpedanceCore* self, In2 reference, In2 directions, double rate, double t0, double k_along, double k_perp,
+               double d_along, double d_perp, double max_force) {
+                const size_t K = reference.shape(0), n = reference.shape(1);
+                need(n >= 1 && n <= kMaxDim && K >= 1, "reference must have shape (K, n), K >= 1, n <= 3");
+                need(directions.shape(0) == K && directions.shape(1) == n, "directions must have the shape of reference");
+                need(rate > 0 && max_force > 0, "rate and max_force must be positive");
+                new (self) dsguide::ImpedanceCore(static_cast<int>(n), std::vector<double>(reference.data(), reference.data() + K * n),
+                                                  std::vector<double>(directions.data(), directions.data() + K * n), rate, t0,
+                                                  k_along, k_perp, d_along, d_perp, max_force);
+            },
+            "reference"_a, "directions"_a, "rate"_a, "t0"_a, "k_along"_a, "k_perp"_a, "d_along"_a, "d_perp"_a, "max_force"_a)
+        .def(
+            "tick",
+            [](dsguide::ImpedanceCore& c, double t, In1 x, In1 v, Out1 force) {
+                const size_t n = static_cast<size_t>(c.dim());
+                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
+                c.tick(t, x.data(), v.data());
+                const dsguide::Command& cmd = c.last();
+                for (size_t j = 0; j < n; ++j) force.data()[j] = cmd.force[j];
+                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+            },
+            "t"_a, "x"_a, "v"_a, "force"_a, "One tick: writes the force [N]; returns (active, closeness, k_perp, fault, saturated).");
 
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
         .def(

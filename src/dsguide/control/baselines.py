@@ -214,6 +214,8 @@ class ImpedanceController(Controller):
         Longest reference [s].
     max_force : float
         Saturation [N].
+    native : bool, optional
+        Tick in the native core (default: when the native backend is active); ``False``: the Python reference.
     """
 
     mapping: WorkspaceMapping
@@ -229,8 +231,14 @@ class ImpedanceController(Controller):
         tolerance: float = defaults.IMPEDANCE_TOLERANCE,
         max_duration: float = defaults.IMPEDANCE_MAX_DURATION,
         max_force: float = defaults.MAX_FORCE,
+        native: bool | None = None,
     ):
         _check_mapping("ImpedanceController", mapping)
+        core = native_core()
+        if native and core is None:
+            raise ImportError(f"ImpedanceController(native=True): the native core is not available (backend: {backend()})")
+        self._core = core if (native is None or native) and core is not None and mapping.dim <= core.MAX_DIM else None
+        self._native = None
         super().__init__(mapping.dim, max_force)
         for name, value in (("rate", rate), ("tolerance", tolerance), ("max_duration", max_duration)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
@@ -266,9 +274,49 @@ class ImpedanceController(Controller):
 
     def _map(self) -> None:
         self.reference = self.mapping.to_master(self.reference_remote)
+        if self._core is not None:
+            p, d = self.profile, self.damping
+            self._native = self._core.ImpedanceCore(
+                np.ascontiguousarray(self.reference),
+                np.ascontiguousarray(self._dirs),
+                self.rate,
+                self._t0,
+                p.k_along,
+                p.k_perp,
+                d.along,
+                d.perp,
+                self.max_force,
+            )
 
     def _reset(self, x_m0, t0) -> None:
         self.mapping = self.mapping.anchored(x_m0=x_m0)
+        self._map()
+
+    @property
+    def native_tick(self):
+        """The configured native tick (``dsguide._core.ImpedanceCore``) the real-time loop copies, or None."""
+        return self._native
+
+    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
+        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
+        nat = self._native
+        if nat is None:
+            return super().tick(t, x_m, xdot_m)
+        cmd = self._cmd
+        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(t, x_m, xdot_m, cmd.force)
+        return cmd
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_native_wanted"] = state.pop("_core") is not None
+        state.pop("_native")
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        wanted = state.pop("_native_wanted")
+        self.__dict__.update(state)
+        self._core = native_core() if wanted else None
+        self._native = None
         self._map()
 
     def desired_position(self, t: float) -> np.ndarray:
