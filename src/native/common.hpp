@@ -41,6 +41,20 @@ class ControllerCore {
     virtual ControllerCore* clone() const = 0;  // the loop ticks its own copy
 };
 
+// The input guard of control.base.Controller.tick: a non-finite time, position or velocity gives zero
+// force and FAULT_INPUT. Returns true when the tick must stop there.
+inline bool input_fault(double t, const double* x, const double* v, int n, Command& cmd) {
+    if (std::isfinite(t + dot(x, x, n) + dot(v, v, n))) {
+        cmd.fault = kFaultNone;
+        return false;
+    }
+    for (int j = 0; j < n; ++j) cmd.force[j] = 0.0;
+    cmd.fault = kFaultInput;
+    cmd.active = false;
+    cmd.saturated = false;
+    return true;
+}
+
 // Zero a non-finite force, saturate to max_force (control.base.Controller.tick, after _compute).
 inline void saturate(Command& cmd, int n, double max_force) {
     double n2 = dot(cmd.force, cmd.force, n);

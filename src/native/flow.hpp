@@ -31,14 +31,7 @@ class FlowCore : public ControllerCore {
 
     void tick(double t, const double* x, const double* v, Command& cmd) override {
         const int n = dim();
-        if (!std::isfinite(t + dot(x, x, n) + dot(v, v, n))) {
-            for (int j = 0; j < n; ++j) cmd.force[j] = 0.0;
-            cmd.fault = kFaultInput;
-            cmd.active = false;
-            cmd.saturated = false;
-            return;
-        }
-        cmd.fault = kFaultNone;
+        if (input_fault(t, x, v, n, cmd)) return;
         double xr[kMaxDim];
         for (int j = 0; j < n; ++j) xr[j] = (x[j] - x_m0_[j]) / beta_ + x_r0_[j];
         ds_.velocity(xr, vd_);

@@ -46,14 +46,7 @@ class ImpedanceCore : public ControllerCore {
     }
 
     void tick(double t, const double* x, const double* v, Command& cmd) override {
-        if (!std::isfinite(t + dot(x, x, n_) + dot(v, v, n_))) {
-            for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
-            cmd.fault = kFaultInput;
-            cmd.active = false;
-            cmd.saturated = false;
-            return;
-        }
-        cmd.fault = kFaultNone;
+        if (input_fault(t, x, v, n_, cmd)) return;
         double kk = (t - t0_) * rate_;
         kk = kk < 0.0 ? 0.0 : kk;
         kk = kk > static_cast<double>(K_ - 1) ? static_cast<double>(K_ - 1) : kk;

@@ -51,15 +51,7 @@ class VSDSCore : public ControllerCore {
     // One tick; writes cmd (force saturated, never NaN/inf).
     void tick(double t, const double* x, const double* v, Command& cmd) override {
         const int n = c_.dim;
-        double probe = t + dot(x, x, n) + dot(v, v, n);
-        if (!std::isfinite(probe)) {
-            for (int j = 0; j < n; ++j) cmd.force[j] = 0.0;
-            cmd.fault = kFaultInput;
-            cmd.active = false;
-            cmd.saturated = false;
-            return;
-        }
-        cmd.fault = kFaultNone;
+        if (input_fault(t, x, v, n, cmd)) return;
         compute(x, v, cmd);
         saturate(cmd, n, c_.max_force);
     }

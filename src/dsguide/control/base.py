@@ -80,6 +80,8 @@ class Controller:
 
     mapping: WorkspaceMapping | None = None
     """The controller's :class:`~dsguide.control.WorkspaceMapping` (``None``: frame-free)."""
+    _native = None  # the configured native tick (dsguide._core), when the subclass has one
+    _native_outputs: tuple = ()  # arrays the native tick fills besides the force
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
         if not (max_force > 0 and math.isfinite(max_force)):
@@ -105,6 +107,11 @@ class Controller:
 
     def _reset(self, x_m0: np.ndarray, t0: float) -> None:
         """Subclass hook for :meth:`reset`."""
+
+    @property
+    def native_tick(self):
+        """The configured native tick (a ``dsguide._core.ControllerCore``) the real-time loop copies, or None."""
+        return self._native
 
     @property
     def tunnel_enabled(self) -> bool:
@@ -144,9 +151,16 @@ class Controller:
         Returns
         -------
         Command
-            The updated command (reused between ticks).
+            The updated command (reused between ticks). In the native core when the controller
+            has a native tick (:attr:`native_tick`).
         """
         cmd = self._cmd
+        nat = self._native
+        if nat is not None:  # the same guard, computation and saturation, in the native core
+            cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(
+                t, x_m, xdot_m, cmd.force, *self._native_outputs
+            )
+            return cmd
         f = cmd.force
         probe = t + float(x_m @ x_m) + float(xdot_m @ xdot_m)
         if not math.isfinite(probe):

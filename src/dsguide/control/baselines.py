@@ -110,6 +110,7 @@ class FlowController(Controller):
         self._f = point_function(ds)
         self._u = np.eye(self.dim)[0]
         self.desired_velocity = np.zeros(self.dim)
+        self._native_outputs = (self.desired_velocity,)
         self._lmds = _native_ds(ds) if native is None or native else None
         if native and self._lmds is None:
             raise ImportError(
@@ -131,22 +132,6 @@ class FlowController(Controller):
                 self.damping.perp,
                 self.max_force,
             )
-
-    @property
-    def native_tick(self):
-        """The configured native tick (``dsguide._core.FlowCore``) the real-time loop copies, or None."""
-        return self._native
-
-    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
-        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
-        nat = self._native
-        if nat is None:
-            return super().tick(t, x_m, xdot_m)
-        cmd = self._cmd
-        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(
-            t, x_m, xdot_m, cmd.force, self.desired_velocity
-        )
-        return cmd
 
     def _reset(self, x_m0, t0) -> None:
         self.mapping = self.mapping.anchored(x_m0=x_m0)
@@ -291,20 +276,6 @@ class ImpedanceController(Controller):
     def _reset(self, x_m0, t0) -> None:
         self.mapping = self.mapping.anchored(x_m0=x_m0)
         self._map()
-
-    @property
-    def native_tick(self):
-        """The configured native tick (``dsguide._core.ImpedanceCore``) the real-time loop copies, or None."""
-        return self._native
-
-    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
-        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
-        nat = self._native
-        if nat is None:
-            return super().tick(t, x_m, xdot_m)
-        cmd = self._cmd
-        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(t, x_m, xdot_m, cmd.force)
-        return cmd
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()

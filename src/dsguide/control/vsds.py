@@ -194,6 +194,7 @@ class VSDS(Controller):
         self.spring_term.flags.writeable = False
         self.damping_term = self._damp.view()
         self.damping_term.flags.writeable = False
+        self._native_outputs = (self._spring, self._damp)
         self.regenerate()
 
     @property
@@ -338,22 +339,6 @@ class VSDS(Controller):
     def native(self) -> bool:
         """Whether the tick runs in the native core."""
         return self._native is not None
-
-    @property
-    def native_tick(self):
-        """The configured native tick (``dsguide._core.VSDSCore``) the real-time loop copies, or None."""
-        return self._native
-
-    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
-        """One control cycle (see :meth:`Controller.tick`); in the native core when it is active."""
-        nat = self._native
-        if nat is None:
-            return super().tick(t, x_m, xdot_m)
-        cmd = self._cmd
-        cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated = nat.tick(
-            t, x_m, xdot_m, cmd.force, self._spring, self._damp
-        )
-        return cmd
 
     def closeness(self, x) -> np.ndarray:
         """``omega_max(x) = max_i omega_i(x)`` (unnormalised kernels, SPEC 8) for master positions ``(k, n)`` or ``(n,)``."""
