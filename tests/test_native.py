@@ -397,3 +397,21 @@ def test_loop_runs_the_impedance_controller(learned):
     err = np.linalg.norm(log.xm[late] - np.array([imp.desired_position(t) for t in log.t[late]]), axis=1)
     assert late.sum() > 100 and err.max() < 5e-3
     assert loop.snapshot()["force"] == [0.0, 0.0]
+
+
+def test_native_controllers_copy_and_pickle(learned):
+    import copy
+    import pickle
+
+    from dsguide import FlowController, ImpedanceController
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    vsds = VSDS(learned.model, mapping)
+    vsds.reset(mapping.x_m0)
+    vsds.tick(0.0, vsds.attractors[3] + 0.3, np.zeros(2))  # leave the tunnel: latched
+    for ctrl in (vsds, FlowController(learned.model, mapping), ImpedanceController(learned.model, mapping)):
+        for twin in (copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
+            assert twin.native_tick is not None and twin.native_tick is not ctrl.native_tick
+            x, v = mapping.x_m0 + 0.01, np.array([0.02, 0.0])
+            np.testing.assert_allclose(twin.tick(0.5, x, v).force, ctrl.tick(0.5, x, v).force, rtol=0, atol=0)
+    assert not copy.deepcopy(vsds).active  # the latch survives the copy

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -80,7 +82,8 @@ class Controller:
 
     mapping: WorkspaceMapping | None = None
     """The controller's :class:`~dsguide.control.WorkspaceMapping` (``None``: frame-free)."""
-    _native = None  # the configured native tick (dsguide._core), when the subclass has one
+    _native: Any = None  # the configured native tick (dsguide._core), when the subclass has one
+    _core: ModuleType | None = None  # the native module the subclass builds its tick with
     _native_outputs: tuple = ()  # arrays the native tick fills besides the force
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
@@ -107,6 +110,22 @@ class Controller:
 
     def _reset(self, x_m0: np.ndarray, t0: float) -> None:
         """Subclass hook for :meth:`reset`."""
+
+    def __getstate__(self) -> dict:
+        """Copy and pickle without the native objects; :meth:`_restore_native` rebuilds them on load."""
+        state = {k: v for k, v in self.__dict__.items() if not _is_native(v)}
+        state["_native_wanted"] = self._native is not None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        wanted = state.pop("_native_wanted", False)
+        self.__dict__.update(state)
+        self._native = None
+        if wanted:
+            self._restore_native()
+
+    def _restore_native(self) -> None:
+        """Subclass hook: rebuild the native tick after a copy or unpickling."""
 
     @property
     def native_tick(self):
@@ -182,6 +201,11 @@ class Controller:
 
     def _compute(self, t: float, x: np.ndarray, v: np.ndarray, cmd: Command) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def _is_native(value) -> bool:
+    """A native-core object or module (not copyable, not picklable: rebuilt instead)."""
+    return isinstance(value, ModuleType) or type(value).__module__.startswith("dsguide._core")
 
 
 class FreeMode(Controller):

@@ -90,6 +90,7 @@ class FlowController(Controller):
     """
 
     mapping: WorkspaceMapping
+    _lmds = None  # the native LMDS the native tick runs on
 
     def __init__(
         self,
@@ -138,17 +139,8 @@ class FlowController(Controller):
         self._u = np.eye(self.dim)[0]
         self._build_native()
 
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_native_wanted"] = state.pop("_lmds") is not None
-        state.pop("_native")
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        wanted = state.pop("_native_wanted")
-        self.__dict__.update(state)
-        self._lmds = _native_ds(self.ds) if wanted else None
-        self._native = None
+    def _restore_native(self) -> None:
+        self._lmds = _native_ds(self.ds)
         self._build_native()
 
     def _compute(self, t, x, v, cmd: Command) -> None:
@@ -277,17 +269,8 @@ class ImpedanceController(Controller):
         self.mapping = self.mapping.anchored(x_m0=x_m0)
         self._map()
 
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_native_wanted"] = state.pop("_core") is not None
-        state.pop("_native")
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        wanted = state.pop("_native_wanted")
-        self.__dict__.update(state)
-        self._core = native_core() if wanted else None
-        self._native = None
+    def _restore_native(self) -> None:
+        self._core = native_core()
         self._map()
 
     def desired_position(self, t: float) -> np.ndarray:

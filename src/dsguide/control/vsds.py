@@ -313,19 +313,14 @@ class VSDS(Controller):
         return self.attractors.shape[0]
 
     def __getstate__(self) -> dict:
-        """Copy and pickle without the native objects (rebuilt, with the latch, on load)."""
-        state = self.__dict__.copy()
+        """As :meth:`Controller.__getstate__`, keeping the tunnel latch of the native tick."""
+        state = super().__getstate__()
         if self._native is not None:
             state["_latched_off"] = bool(self._native.latched)
-        state["_native_wanted"] = state.pop("_core") is not None
-        state.pop("_native")
         return state
 
-    def __setstate__(self, state: dict) -> None:
-        wanted = state.pop("_native_wanted")
-        self.__dict__.update(state)
-        self._core = native_core() if wanted else None
-        self._native = None
+    def _restore_native(self) -> None:
+        self._core = native_core()
         self._build_native()
         if self._native is not None:
             self._native.latched = self._latched_off
