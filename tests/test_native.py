@@ -228,8 +228,10 @@ def test_loop_refuses_what_the_core_does_not_have(learned):
     from dsguide.rt import HapticLoop
 
     mapping = default_scene().mapping(x_m0=np.zeros(2))
-    with pytest.raises(TypeError, match="not in the native core yet"):
-        HapticLoop(EnergyTank(VSDS(learned.model, mapping)), MasterDevice(2))
+    from dsguide import FlowController
+
+    with pytest.raises(TypeError, match="has no native tick"):
+        HapticLoop(FlowController(lambda x: -np.asarray(x), mapping), MasterDevice(2))  # a DS the core does not know
     with pytest.raises(TypeError, match="native=False"):
         HapticLoop(VSDS(learned.model, mapping, native=False), MasterDevice(2))
     with pytest.raises(ValueError, match="rate_hz"):
@@ -415,3 +417,38 @@ def test_native_controllers_copy_and_pickle(learned):
             x, v = mapping.x_m0 + 0.01, np.array([0.02, 0.0])
             np.testing.assert_allclose(twin.tick(0.5, x, v).force, ctrl.tick(0.5, x, v).force, rtol=0, atol=0)
     assert not copy.deepcopy(vsds).active  # the latch survives the copy
+
+
+# ---------------------------------------------------------------- the energy tank
+def test_native_energy_tank_equals_the_python_one_over_a_release(learned):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    runs, tanks = [], []
+    for native in (True, False):
+        tank = EnergyTank(VSDS(learned.model, mapping, native=native), initial=2e-3, maximum=0.01, low=1e-4)
+        tank.reset(np.zeros(2))
+        assert (tank.native_tick is not None) == native
+        runs.append(
+            release(
+                tank,
+                tank.vsds.attractors[5] + np.array([0.03, -0.03]),
+                1.5,
+                device=MasterDevice(2, workspace=[1.0, 1.0], friction=5.0),
+            )
+        )
+        tanks.append(tank)
+    np.testing.assert_allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-12)  # positions [m]
+    np.testing.assert_allclose(runs[0][1], runs[1][1], rtol=0, atol=1e-12)  # injected energy [J]
+    assert tanks[0].level == pytest.approx(tanks[1].level, abs=1e-12)
+    assert tanks[0].injected == pytest.approx(tanks[1].injected, abs=1e-12)
+    assert runs[0][1].max() <= 2e-3 + 1e-12  # the guarantee, natively
+
+
+def test_loop_runs_the_energy_tank(learned):
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    tank = EnergyTank(VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False)), initial=0.05, maximum=0.1, low=0.005)
+    tank.reset(mapping.x_m0)
+    loop = make_loop(tank, rate_hz=1000.0)
+    with loop:
+        time.sleep(0.3)
+        state = loop.snapshot()
+    assert state["active"] and 0.0 < state["tank"] <= 0.1

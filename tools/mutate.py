@@ -9,12 +9,16 @@ catch it (``--all``: the whole fast subset). A mutant is *killed* when pytest fa
     python tools/mutate.py tank_half_work explicit_euler
 
 Writes ``tools/mutants.json`` (mutant, killed, seconds, the first failing test).
+
+The mutants change the Python reference implementation, so the tests run with
+``DSGUIDE_BACKEND=python``; the native core is held to the reference by ``tests/test_native.py``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -88,7 +92,7 @@ MUTANTS = (
     Mutant(
         "tank_overdraw_cap_removed",
         "control/tank.py",
-        "gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / planned)",
+        "gamma = min(gamma, max(self._level - 0.5 * self.low, 0.0) / planned)",
         "gamma = gamma",
         ("tests/test_guarantees.py", "tests/test_control.py"),
         "the energy tank's overdraw cap removed",
@@ -96,8 +100,8 @@ MUTANTS = (
     Mutant(
         "tank_debits_half_the_work",
         "control/tank.py",
-        "self.level = min(max(self.level - work, 0.0), self.maximum)",
-        "self.level = min(max(self.level - 0.5 * work, 0.0), self.maximum)",
+        "self._level = min(max(self._level - work, 0.0), self.maximum)",
+        "self._level = min(max(self._level - 0.5 * work, 0.0), self.maximum)",
         ("tests/test_guarantees.py", "tests/test_control.py"),
         "the tank debiting half the work",
     ),
@@ -170,7 +174,8 @@ def run(mutant: Mutant, everything: bool) -> dict:
     t0 = time.perf_counter()
     try:
         path.write_text(original.replace(mutant.old, mutant.new))
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+        env = {**os.environ, "DSGUIDE_BACKEND": "python"}
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800, env=env)
     finally:
         path.write_text(original)
     failed = re.findall(r"^FAILED (\S+)", proc.stdout, re.M)

@@ -11,7 +11,8 @@ budget or read a non-finite device state, and flags it in the snapshot and the l
 :meth:`stop`, leaving the ``with`` block, or an exception — leaves zero force on the device.
 
 This first version drives the simulated master (:class:`~dsguide.teleop.MasterDevice`'s model) with a
-:class:`~dsguide.VSDS`, :class:`~dsguide.FlowController` or :class:`~dsguide.FreeMode` controller; device adapters and the other
+:class:`~dsguide.VSDS`, :class:`~dsguide.FlowController`, :class:`~dsguide.ImpedanceController`,
+:class:`~dsguide.EnergyTank` or :class:`~dsguide.FreeMode` controller; device adapters and the other
 controllers follow the same interface.
 
 Examples
@@ -31,7 +32,7 @@ import math
 import numpy as np
 
 from ._backend import backend, native_core
-from .control import VSDS, FlowController, FreeMode, ImpedanceController
+from .control import FreeMode
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
@@ -53,7 +54,7 @@ class HapticLoop:
 
     Parameters
     ----------
-    controller : VSDS, FlowController, ImpedanceController or FreeMode
+    controller : VSDS, FlowController, ImpedanceController, EnergyTank or FreeMode
         Reset beforehand (its master anchor is the device's start). The loop ticks a copy of its
         native core; call :meth:`set_reference` after :meth:`VSDS.regenerate`.
     device : MasterDevice
@@ -72,7 +73,7 @@ class HapticLoop:
     ImportError
         When the native core is not available (the Python backend has no real-time loop).
     TypeError
-        For controllers that are not yet in the native core.
+        For controllers without a native tick.
     """
 
     def __init__(
@@ -122,18 +123,15 @@ class HapticLoop:
         """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`)."""
         if isinstance(controller, FreeMode):
             self._loop.set_controller(None)
-        elif isinstance(controller, (VSDS, FlowController, ImpedanceController)):
-            if controller.native_tick is None:
-                raise TypeError(
-                    f"HapticLoop: the {type(controller).__name__} has no native tick (built with native=False, or its DS is not "
-                    "a ModulatedDS/LinearDS); build it on the native backend"
-                )
-            self._loop.set_controller(controller.native_tick)
         else:
-            raise TypeError(
-                f"HapticLoop: {type(controller).__name__} is not in the native core yet "
-                "(VSDS, FlowController, ImpedanceController and FreeMode are)"
-            )
+            tick = getattr(controller, "native_tick", None)
+            if tick is None:
+                raise TypeError(
+                    f"HapticLoop: the {type(controller).__name__} has no native tick: VSDS, FlowController, ImpedanceController "
+                    "and EnergyTank have one on the native backend (not when built with native=False, or over a DS the core "
+                    "does not know: a ModulatedDS or LinearDS is needed)"
+                )
+            self._loop.set_controller(tick)
         self.controller = controller
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:

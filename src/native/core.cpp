@@ -14,6 +14,7 @@
 #include "device.hpp"
 #include "flow.hpp"
 #include "impedance.hpp"
+#include "tank.hpp"
 #include "lmds.hpp"
 #include "loop.hpp"
 #include "scene.hpp"
@@ -301,6 +302,32 @@ NB_MODULE(_core, m) {
         .def(
             "tick",
             [](dsguide::ImpedanceCore& c, double t, In1 x, In1 v, Out1 force) {
+                const size_t n = static_cast<size_t>(c.dim());
+                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
+                c.tick(t, x.data(), v.data());
+                const dsguide::Command& cmd = c.last();
+                for (size_t j = 0; j < n; ++j) force.data()[j] = cmd.force[j];
+                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+            },
+            "t"_a, "x"_a, "v"_a, "force"_a, "One tick: writes the force [N]; returns (active, closeness, k_perp, fault, saturated).");
+
+    nb::class_<dsguide::TankCore, dsguide::ControllerCore>(m, "TankCore")
+        .def(
+            "__init__",
+            [](dsguide::TankCore* self, const dsguide::VSDSCore& vsds, double initial, double maximum, double low, double mass,
+               double rate, double max_force, In1 x_m0, double t0) {
+                need_len(x_m0, static_cast<size_t>(vsds.dim()), "x_m0");
+                need(low > 0 && 2 * low <= maximum && initial >= 0 && initial <= maximum && mass > 0 && rate > 0,
+                     "need 0 < low, 2 low <= maximum, 0 <= initial <= maximum, positive mass and rate");
+                new (self) dsguide::TankCore(vsds, initial, maximum, low, mass, rate, max_force, x_m0.data(), t0);
+            },
+            "vsds"_a, "initial"_a, "maximum"_a, "low"_a, "mass"_a, "rate"_a, "max_force"_a, "x_m0"_a, "t0"_a)
+        .def_prop_ro("level", &dsguide::TankCore::level)
+        .def_prop_ro("injected", &dsguide::TankCore::injected)
+        .def_prop_ro("gamma", &dsguide::TankCore::gamma)
+        .def(
+            "tick",
+            [](dsguide::TankCore& c, double t, In1 x, In1 v, Out1 force) {
                 const size_t n = static_cast<size_t>(c.dim());
                 need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
                 c.tick(t, x.data(), v.data());

@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from .. import defaults
-from .base import Command, Controller
+from .._backend import native_core
+from .base import FAULT_INPUT, Command, Controller
 from .vsds import VSDS
 
 __all__ = ["EnergyTank"]
@@ -68,20 +69,65 @@ class EnergyTank(Controller):
         self._default_dt = 1.0 / float(rate)
         self.vsds = vsds
         self.initial, self.maximum, self.low = float(initial), float(maximum), float(low)
-        self.level = self.initial
-        self.injected = 0.0  # sum of u_c . dx so far [J]
+        self._mass, self._rate = float(mass), float(rate)
+        self._level = self.initial
+        self._injected = 0.0  # sum of u_c . dx so far [J]
         self._prev_x = np.zeros(self.dim)
         self._prev_f = np.zeros(self.dim)
         self._prev_t = math.nan
-        self.gamma = 1.0  # scale of the stiffness term in the last tick
+        self._gamma = 1.0  # scale of the stiffness term in the last tick
 
     def _reset(self, x_m0, t0) -> None:
         self.vsds.reset(x_m0, t0)
-        self.level = self.initial
-        self.injected = 0.0
+        self._level = self.initial
+        self._injected = 0.0
         self._prev_x[:] = x_m0
         self._prev_f[:] = 0.0
         self._prev_t = t0
+        self._build_native(x_m0, t0)
+
+    def _build_native(self, x_m0, t0) -> None:
+        """The native tank around the VSDS's native tick (when the VSDS has one)."""
+        inner = self.vsds.native_tick
+        core = native_core()
+        self._native = None
+        if inner is not None and core is not None:
+            self._native = core.TankCore(
+                inner,
+                self.initial,
+                self.maximum,
+                self.low,
+                self._mass,
+                self._rate,
+                self.max_force,
+                np.ascontiguousarray(x_m0, dtype=float),
+                float(t0),
+            )
+
+    def _restore_native(self) -> None:
+        self._build_native(self._prev_x, self._prev_t if math.isfinite(self._prev_t) else 0.0)
+
+    @property
+    def level(self) -> float:
+        """Tank energy [J]."""
+        return self._native.level if self._native is not None else self._level
+
+    @property
+    def injected(self) -> float:
+        """Energy the controller has injected so far, ``sum u_c . dx`` [J]."""
+        return self._native.injected if self._native is not None else self._injected
+
+    @property
+    def gamma(self) -> float:
+        """Scale of the stiffness term in the last tick, in [0, 1]."""
+        return self._native.gamma if self._native is not None else self._gamma
+
+    def tick(self, t: float, x_m: np.ndarray, xdot_m: np.ndarray) -> Command:
+        """One control cycle (:meth:`Controller.tick`); ``Command.tank`` is the tank level [J]."""
+        cmd = super().tick(t, x_m, xdot_m)
+        if self._native is not None and cmd.fault != FAULT_INPUT:
+            cmd.tank = self._native.level
+        return cmd
 
     @property
     def threshold(self) -> float:
@@ -97,8 +143,8 @@ class EnergyTank(Controller):
 
     def _compute(self, t, x, v, cmd: Command) -> None:
         work = float(self._prev_f @ (x - self._prev_x))  # what the last command did
-        self.injected += work
-        self.level = min(max(self.level - work, 0.0), self.maximum)
+        self._injected += work
+        self._level = min(max(self._level - work, 0.0), self.maximum)
         dt = t - self._prev_t if math.isfinite(self._prev_t) else 0.0
         if not dt > 0.0:
             dt = self._default_dt
@@ -110,11 +156,11 @@ class EnergyTank(Controller):
         power = float(spring @ v)
         gamma = 1.0
         if power > 0.0:
-            ramp = min(max((self.level - self.low) / self.low, 0.0), 1.0)
+            ramp = min(max((self._level - self.low) / self.low, 0.0), 1.0)
             gamma = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: C1 switch-off
         planned = 2.0 * (max(power, 0.0) * dt + float(spring @ spring) * dt * dt * self._half_inv_mass)
         if planned > 0.0:  # never plan to spend more than half of what is above low/2 in one tick
-            gamma = min(gamma, max(self.level - 0.5 * self.low, 0.0) / planned)
+            gamma = min(gamma, max(self._level - 0.5 * self.low, 0.0) / planned)
         f = cmd.force
         np.multiply(spring, gamma, out=f)
         f += damp
@@ -122,5 +168,5 @@ class EnergyTank(Controller):
         if n2 > self._max_force2:  # saturate here, so that the bookkeeping sees the applied force
             f *= self.max_force / math.sqrt(n2)
         self._prev_f[:] = f
-        cmd.tank = self.level
-        self.gamma = gamma
+        cmd.tank = self._level
+        self._gamma = gamma
