@@ -6,7 +6,6 @@ import math
 import re
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -105,10 +104,9 @@ def test_no_traceback_from_the_console_script(tmp_path):
 
 def test_an_unwritable_output_fails_before_the_work(tmp_path, capsys):
     (tmp_path / "f").write_text("x")
-    t0 = time.perf_counter()
     code, err = run_cli(["demo", "--out", str(tmp_path / "f" / "sub")], capsys)
     assert code == 2 and "cannot write" in err
-    assert time.perf_counter() - t0 < 5.0  # checked first, not after 50 s of work
+    assert "[1/" not in err, "the output is checked before the first stage starts (not after 50 s of work)"
 
 
 # ---------------------------------------------------------------- the Python API
@@ -120,10 +118,19 @@ def test_gp_remove_refuses_a_float_index():
 
 
 def test_integrate_from_far_away_fails_fast():
-    t0 = time.perf_counter()
+    base = LinearDS([0.4, 0.1], gain=np.diag([0.4, 0.5]))  # anisotropic: no straight shortcut
+    calls = []
+
+    class Counted:  # the same DS, counting its evaluations
+        attractor, max_speed = base.attractor, base.max_speed
+
+        def __call__(self, x):
+            calls.append(1)
+            return base(x)
+
     with pytest.raises(ConvergenceError, match=r"1e\+03 m from the attractor.*speed cap 0\.2"):
-        integrate(LinearDS([0.4, 0.1], gain=np.diag([0.4, 0.5])), [1000.0, 0.1])  # anisotropic: no straight shortcut
-    assert time.perf_counter() - t0 < 1.0
+        integrate(Counted(), [1000.0, 0.1])
+    assert not calls, "it fails before the first step, not after the 200,000-step cap"
 
 
 def test_device_with_a_nan_force_stays_finite():
@@ -209,3 +216,11 @@ def test_long_commands_report_progress(tmp_path, capsys):
     assert code == 0 and "[1/2]" in err and "[2/2]" in err
     code, err = run_cli(["analyze", str(tmp_path / "t.csv"), "--out", str(tmp_path / "o2"), "--quiet"], capsys)
     assert code == 0 and err == ""
+
+
+def test_a_corrupt_json_result_file_names_the_file_and_line(tmp_path):
+    from dsguide.io import read_json
+
+    (tmp_path / "r.json").write_text('{\n  "a": 1,\n  "b": \n}\n')
+    with pytest.raises(ValueError, match=r"r\.json, line 4: the results file is not JSON"):
+        read_json(tmp_path / "r.json", "results file")

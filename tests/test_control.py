@@ -144,10 +144,12 @@ def test_start_activation_reference_values(learned, mapping):
     d_a = 0.1 * BETA * ctrl.length_remote
     x = ctrl.start + 0.5 * d_a * ctrl.directions[0]  # along the first chord: the force stays below the limit
     alpha = 0.6 + math.sin(math.asin(0.4) * 0.5)
-    np.testing.assert_allclose(ctrl.spring_force(x), alpha * full.spring_force(x), rtol=1e-12)
+    np.testing.assert_allclose(ctrl.spring_force(x), alpha * full.spring_force(x), rtol=1e-12, atol=0)
     ctrl.reset(X_M0)
     full.reset(X_M0)
-    np.testing.assert_allclose(ctrl.tick(0.0, x, np.zeros(2)).force, alpha * full.tick(0.0, x, np.zeros(2)).force, rtol=1e-9)
+    np.testing.assert_allclose(
+        ctrl.tick(0.0, x, np.zeros(2)).force, alpha * full.tick(0.0, x, np.zeros(2)).force, rtol=1e-9, atol=1e-12
+    )
 
 
 # ---------------------------------------------------------------- symmetric attraction
@@ -319,7 +321,7 @@ def test_impedance_force_depends_on_time(learned, mapping):
     assert np.linalg.norm(f0) < 1e-9
     assert np.linalg.norm(f1) > 1.0
     # the reference is the open-loop integration at the control rate, held at its end
-    np.testing.assert_allclose(imp.desired_position(1e6), imp.reference[-1])
+    np.testing.assert_allclose(imp.desired_position(1e6), imp.reference[-1], rtol=0, atol=0)
     assert np.linalg.norm(mapping.to_remote(imp.reference[-1]) - task.ATTRACTOR) < 1e-3
     # on the reference point at rest there is no spring force; the damping acts on the
     # master's absolute velocity (SPEC 10: - D_o xdot_m), not on the tracking error

@@ -73,10 +73,10 @@ def test_upper_speed_scale_clamp_binds(learned):
     model = ModulatedDS(base, gp, max_speed=None)
     Xt, Yt = model.training_targets(x[None], 10.0 * f[None])  # kappa = 9: above the clamp
     gp.fit(Xt, Yt)
-    assert Yt[0, -1] == pytest.approx(9.0, rel=1e-12)
+    assert Yt[0, -1] == pytest.approx(9.0, rel=1e-12, abs=0)
     # 1 + kappa is clamped to speed_scale_max = 3 (relative tolerance 1e-12)
-    assert np.linalg.norm(model(x)) == pytest.approx(3.0 * np.linalg.norm(f), rel=1e-12)
-    assert np.linalg.norm(model(x[None])[0]) == pytest.approx(3.0 * np.linalg.norm(f), rel=1e-12)
+    assert np.linalg.norm(model(x)) == pytest.approx(3.0 * np.linalg.norm(f), rel=1e-12, abs=0)
+    assert np.linalg.norm(model(x[None])[0]) == pytest.approx(3.0 * np.linalg.norm(f), rel=1e-12, abs=0)
 
 
 # ---------------------------------------------------------------- tunnel threshold over the path only
@@ -223,7 +223,7 @@ def test_failed_trial_jerk_uses_its_first_80_percent():
     i0 = 1 + int(np.flatnonzero(np.linalg.norm(xr - xr[0], axis=1) > 0.002)[0]) - 1
     end = int(FAILED_TRIAL_SHARE * t.size)
     ref = jerk_rms(t[i0:end], xr[i0:end])[0]
-    assert m["jerk"] == pytest.approx(ref, rel=1e-12)
+    assert m["jerk"] == pytest.approx(ref, rel=1e-12, abs=0)
     assert m["jerk"] < 0.5 * jerk_rms(t[i0:], xr[i0:])[0]
 
 
@@ -355,10 +355,10 @@ def test_rm_anova_and_greenhouse_geisser_against_the_textbook_formulas():
     out = analyze_metric({f"s{i}": dict(zip(conds, Y[i], strict=True)) for i in range(12)}, conds)
     F, p, eps, p_gg = _rm_anova_by_hand(Y)
     assert out["test"] == "rm_anova"
-    assert out["statistic"] == pytest.approx(F, rel=1e-10)
-    assert out["p_uncorrected"] == pytest.approx(p, rel=1e-9)
-    assert out["epsilon_gg"] == pytest.approx(eps, rel=1e-10)
-    assert out["corrected"] and out["p"] == pytest.approx(p_gg, rel=1e-9)
+    assert out["statistic"] == pytest.approx(F, rel=1e-10, abs=0)
+    assert out["p_uncorrected"] == pytest.approx(p, rel=1e-9, abs=0)
+    assert out["epsilon_gg"] == pytest.approx(eps, rel=1e-10, abs=0)
+    assert out["corrected"] and out["p"] == pytest.approx(p_gg, rel=1e-9, abs=0)
 
 
 def test_rm_anova_textbook_example_by_hand():
@@ -372,9 +372,9 @@ def test_rm_anova_textbook_example_by_hand():
     conds = ["A", "B", "C"]
     out = analyze_metric({f"s{i}": dict(zip(conds, Y[i], strict=True)) for i in range(4)}, conds)
     assert out["test"] == "rm_anova"
-    assert out["statistic"] == pytest.approx(589 / 9, rel=1e-12)
+    assert out["statistic"] == pytest.approx(589 / 9, rel=1e-12, abs=0)
     assert out["df"] == [2.0, 6.0]
-    assert out["p_uncorrected"] == pytest.approx(stats.f.sf(589 / 9, 2, 6), rel=1e-10)
+    assert out["p_uncorrected"] == pytest.approx(stats.f.sf(589 / 9, 2, 6), rel=1e-10, abs=0)
 
 
 def test_one_non_normal_condition_is_enough_for_friedman():

@@ -247,7 +247,7 @@ def test_speed_cap_applies_where_the_modulation_is_inactive(learned):
     model = ModulatedDS.fit(learned.demos, LinearDS(task.ATTRACTOR), max_speed=cap)
     far = np.array([[1.2, -0.6], [-0.8, 0.9], [2.0, 2.0]])  # far from the data: f_o alone is 0.165-0.9 m/s
     assert (np.linalg.norm(model.base(far), axis=1) > cap).all()
-    np.testing.assert_allclose(np.linalg.norm(model(far), axis=1), cap, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(model(far), axis=1), cap, rtol=1e-12, atol=0)
     for x in far:
         assert abs(np.linalg.norm(model(x)) - cap) < 1e-12
     on_data = model(model.X)

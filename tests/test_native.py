@@ -157,7 +157,7 @@ def test_a_simulated_trial_is_the_same_on_both_backends(learned):
     assert results[0].outcome == results[1].outcome == "goal"
     ma, mb = trial_metrics(a), trial_metrics(b)
     for key in ("time_s", "jerk", "effort", "opposition"):
-        assert ma[key] == pytest.approx(mb[key], rel=1e-6)
+        assert ma[key] == pytest.approx(mb[key], rel=1e-6, abs=1e-12)
 
 
 # ---------------------------------------------------------------- the real-time loop
@@ -185,7 +185,7 @@ def test_loop_runs_guides_logs_and_stops_with_zero_force(learned):
     assert timing["ticks"] >= 100 and "lateness_p99_s" in timing
     log = loop.log()
     assert len(log) == timing["ticks"] - timing["dropped_rows"]
-    np.testing.assert_allclose(np.diff(log.t), 1e-3, rtol=1e-9)  # one row per simulated ms
+    np.testing.assert_allclose(np.diff(log.t), 1e-3, rtol=1e-9, atol=0)  # one row per simulated ms
     assert np.isfinite(log.xm).all() and log.active.all()
     # the guided device moved along the path: farther along than where it started
     assert np.linalg.norm(log.xm[-1] - log.xm[0]) > 1e-3

@@ -142,6 +142,16 @@ DEVICE_WORKSPACE = (0.16, 0.11, 0.11)
 CONTROL_RATE = 1000.0
 """Control and simulation rate [Hz] (reference implementation: 500 Hz; both work)."""
 
+# --- SPEC 13: the task's optional scene fields ------------------------------------------
+GOAL_REACHED_TOLERANCE = 0.01
+"""A scene's goal is reached within this distance [m] (``[goal] tolerance``)."""
+END_EFFECTOR_RADIUS = 0.01
+"""The end-effector is a sphere of this radius [m] (``[scene] end_effector_radius``)."""
+TRIAL_TIME_LIMIT = 40.0
+"""A trial fails when the goal is not reached within this time [s] (``[scene] time_limit``)."""
+DEMONSTRATION_DURATION = 8.0
+"""Duration of the expert's demonstration [s] (``[demonstration] duration``)."""
+
 # --- SPEC 12: energy tank (beyond the paper; dsguide's choices) -------------------------
 TANK_MAX = 1.0
 """Upper bound ``s_max`` of the tank energy [J]."""

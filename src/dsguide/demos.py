@@ -26,7 +26,7 @@ from scipy import interpolate
 
 from . import defaults
 from .filtering import zero_phase_lowpass
-from .io import atomic_write_bytes, atomic_write_text, is_number, read_text
+from .io import atomic_write_bytes, atomic_write_text, parse_numeric_rows, read_text
 
 __all__ = ["Demonstration", "load_demonstrations"]
 
@@ -323,23 +323,9 @@ class Demonstration:
         if len(header) != 1 + n + len(vs):
             extra = [h for h in header[1:] if h not in xs and h not in vs]
             raise ValueError(f"{source}, line {body[0][0]}: unknown column(s) {extra}")
-        rows = []
-        for lineno, line in body[1:]:
-            fields = line.split(",")
-            if len(fields) != len(header):
-                raise ValueError(f"{source}, line {lineno}: expected {len(header)} values, got {len(fields)}")
-            try:
-                values = [float(f) for f in fields]
-            except ValueError:
-                bad = next(f for f in fields if not is_number(f))
-                raise ValueError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
-            if not all(math.isfinite(x) for x in values):
-                col = header[next(i for i, x in enumerate(values) if not math.isfinite(x))]
-                raise ValueError(f"{source}, line {lineno}: column '{col}' is NaN or infinite")
-            rows.append(values)
-        if not rows:
+        if len(body) < 2:
             raise ValueError(f"{source}: no samples after the header")
-        data = np.array(rows)
+        data = parse_numeric_rows(body[1:], header, source)
         vel = data[:, 1 + n :] if vs else None
         try:
             return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name or stored or default_name)

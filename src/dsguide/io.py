@@ -11,11 +11,24 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "check_new_output", "check_writable_dir", "is_number", "read_text"]
+import numpy as np
+
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "check_new_output",
+    "check_writable_dir",
+    "is_number",
+    "parse_numeric_rows",
+    "read_json",
+    "read_text",
+]
 
 
 def read_text(path: str | Path, what: str = "file") -> str:
@@ -60,6 +73,39 @@ def is_number(text: str) -> bool:
     return True
 
 
+def parse_numeric_rows(rows: list[tuple[int, str]], header: list[str], source, finite: list[str] | None = None) -> np.ndarray:
+    """Comma-separated numeric rows as an array ``(len(rows), len(header))``; errors name the file's line.
+
+    Parameters
+    ----------
+    rows : list of (line number, text)
+        The data lines with their numbers in the file.
+    header : list of str
+        Column names (their count is the row width).
+    source : str or Path
+        Named in the messages.
+    finite : list of str, optional
+        Columns that must be finite (default: all); the earliest offending line is reported.
+    """
+    width = len(header)
+    data = np.empty((len(rows), width))
+    for r, (lineno, line) in enumerate(rows):
+        fields = line.split(",")
+        if len(fields) != width:
+            raise ValueError(f"{source}, line {lineno}: expected {width} values, got {len(fields)}")
+        try:
+            data[r] = [float(f) for f in fields]
+        except ValueError:
+            bad = next(f for f in fields if not is_number(f))
+            raise ValueError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
+    cols = list(range(width)) if finite is None else [header.index(c) for c in finite]
+    nonfinite = ~np.isfinite(data[:, cols])
+    if nonfinite.any():
+        r, c = np.argwhere(nonfinite)[0]
+        raise ValueError(f"{source}, line {rows[r][0]}: column '{header[cols[c]]}' is NaN or infinite")
+    return data
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename).
 
@@ -81,6 +127,34 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def read_json(path: str | Path, what: str = "JSON file"):
+    """The parsed JSON of a UTF-8 file; a ``ValueError`` naming the file and line when it is not JSON.
+
+    Parameters
+    ----------
+    path : str or Path
+    what : str
+        What the file is, for the message.
+    """
+    text = read_text(path, what)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}, line {exc.lineno}: the {what} is not JSON ({exc.msg})") from exc
+
+
+def atomic_write_json(path: str | Path, data, *, sort_keys: bool = False) -> Path:
+    """Write ``data`` as indented JSON (with a final newline) atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    data : JSON-able
+    sort_keys : bool
+    """
+    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=sort_keys) + "\n")
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

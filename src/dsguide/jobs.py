@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
 from .control import VSDS, Tunnel
 from .demos import Demonstration, load_demonstrations
 from .ds import LinearDS, ModulatedDS, converges, integrate
-from .io import atomic_write_text, check_new_output, check_writable_dir
+from .io import atomic_write_json, atomic_write_text, check_new_output, check_writable_dir
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
 from .scene import Scene, default_scene
@@ -170,10 +169,6 @@ def _save(figures: list, obj, path: Path, caption: str, dpi: int = 150) -> None:
     """Save a figure (:func:`dsguide.plot.save_figure`) and record ``(file name, caption)`` for the report."""
     plot.save_figure(obj, path, dpi)
     figures.append((path.name, caption))
-
-
-def _write_json(path: Path, data: dict) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 # ---------------------------------------------------------------- summaries
@@ -537,7 +532,7 @@ def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Pr
         "guidance": g_summary,
         "scenarios": scen_metrics,
     }
-    _write_json(out / "metrics.json", metrics_doc)
+    atomic_write_json(out / "metrics.json", metrics_doc)
     rows, g_rows, s_rows = _motion_rows(summary, result.fit_time_s), _guidance_rows(g_summary), _scenario_rows(scen_metrics)
     base = result.model.base
     gain = f"{base.A[0, 0]:g}" if isinstance(base, LinearDS) and base.isotropic else "A"
@@ -593,7 +588,7 @@ def guidance(out, *, scene_path=None, progress: Progress | None = None) -> JobRe
             result = learn(demos, attractor=scene.goal)
         with progress.stage("building VSDS guidance and its figures"):
             _, summary = _guidance_figures(result.model, result.demos, out, scene)
-    path = _write_json(out / "guidance.json", summary)
+    path = atomic_write_json(out / "guidance.json", summary)
     return JobResult([path], _guidance_rows(summary), summary)
 
 
@@ -647,7 +642,7 @@ def learn_files(
                 starts = np.array([d.positions[0] for d in result.demos])
                 figures = _motion_figures(result, out, bounds, None, starts)
                 outputs = [out / name for name, _ in figures]
-    outputs.insert(0, _write_json(out / "learn.json", summary))
+    outputs.insert(0, atomic_write_json(out / "learn.json", summary))
     return JobResult(outputs, _motion_rows(summary, result.fit_time_s), summary)
 
 
@@ -756,7 +751,7 @@ def study(
             "familiarisation_per_condition": 1,
             "wall_time_s": time.perf_counter() - t0,
         }
-        _write_json(out / "stats.json", stats)
+        atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(
             stats,
             out,
@@ -889,7 +884,7 @@ def analyze(
     with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):
         stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time)
     with progress.stage("writing stats.json, the figure and the report"):
-        _write_json(out / "stats.json", stats)
+        atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(
             stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {trials_path}."
         )

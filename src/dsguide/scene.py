@@ -22,14 +22,6 @@ from .io import read_text
 
 __all__ = ["BOX_KINDS", "PATH_SAMPLE", "Box", "Scene", "SceneError", "chord_pchip", "default_scene", "dense_curve"]
 
-SCENE_DEFAULTS = {
-    "goal_tolerance": 0.01,
-    "demo_duration": 8.0,
-    "end_effector_radius": 0.01,
-    "time_limit": 40.0,
-}
-"""Values of the optional scene fields (SPEC 13), in one place: tolerance [m], demonstration
-duration [s], end-effector radius [m], trial time limit [s]."""
 PLOT_MARGIN = 0.1
 """Margin around the waypoints, goal and starts of the default plot bounds [m]."""
 
@@ -386,12 +378,12 @@ def _parse(data: dict, source: str) -> Scene:
         axes=axes,
         boxes=boxes,
         goal=goal,
-        goal_tolerance=_number(goal_t, "tolerance", "goal", source, default=SCENE_DEFAULTS["goal_tolerance"]),
+        goal_tolerance=_number(goal_t, "tolerance", "goal", source, default=defaults.GOAL_REACHED_TOLERANCE),
         starts=starts,
         waypoints=waypoints,
-        demo_duration=_number(demo, "duration", "demonstration", source, default=SCENE_DEFAULTS["demo_duration"]),
-        end_effector_radius=_number(scene, "end_effector_radius", "scene", source, default=SCENE_DEFAULTS["end_effector_radius"]),
-        time_limit=_number(scene, "time_limit", "scene", source, default=SCENE_DEFAULTS["time_limit"]),
+        demo_duration=_number(demo, "duration", "demonstration", source, default=defaults.DEMONSTRATION_DURATION),
+        end_effector_radius=_number(scene, "end_effector_radius", "scene", source, default=defaults.END_EFFECTOR_RADIUS),
+        time_limit=_number(scene, "time_limit", "scene", source, default=defaults.TRIAL_TIME_LIMIT),
         beta=_number(mapping, "beta", "mapping", source, default=defaults.MAPPING_SCALE),
         device=device,
         plot_bounds=bounds,
@@ -409,7 +401,7 @@ def _parse(data: dict, source: str) -> Scene:
             "demonstration.waypoints[0]",
             f"the demonstration must begin at the default start {starts['default'].tolist()}, got {waypoints[0].tolist()}",
         )
-    if not np.allclose(waypoints[-1], goal, rtol=0, atol=goal_t.get("tolerance", SCENE_DEFAULTS["goal_tolerance"])):
+    if not np.allclose(waypoints[-1], goal, rtol=0, atol=out.goal_tolerance):
         raise _fail(
             source, "demonstration.waypoints", f"the last waypoint {waypoints[-1].tolist()} must be the goal {goal.tolist()}"
         )

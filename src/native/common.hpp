@@ -39,6 +39,19 @@ class ControllerCore {
     virtual void reset() = 0;
     virtual void tick(double t, const double* x, const double* v, Command& cmd) = 0;
     virtual ControllerCore* clone() const = 0;  // the loop ticks its own copy
+
+    // The controller's own command, reused between ticks like the Python Command (the bindings use it).
+    Command& last() { return last_; }
+    void tick_last(double t, const double* x, const double* v) { tick(t, x, v, last_); }
+
+  protected:
+    void reset_last() {
+        last_ = Command();
+        last_.active = true;
+    }
+
+  private:
+    Command last_;
 };
 
 // The input guard of control.base.Controller.tick: a non-finite time, position or velocity gives zero

@@ -74,6 +74,44 @@ dsguide::VSDSCore make_vsds(In2 centers, In1 neg_half_inv_w2, In2 G, In1 start, 
     return dsguide::VSDSCore(std::move(c));
 }
 
+nb::tuple flags(const dsguide::Command& cmd) {
+    return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+}
+
+// Tick a controller on its own command, write the force; return (active, closeness, k_perp, fault, saturated).
+nb::tuple tick_into(dsguide::ControllerCore& c, double t, const In1& x, const In1& v, Out1& force) {
+    const size_t n = static_cast<size_t>(c.dim());
+    need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
+    c.tick_last(t, x.data(), v.data());
+    const dsguide::Command& cmd = c.last();
+    for (size_t j = 0; j < n; ++j) force.data()[j] = cmd.force[j];
+    return flags(cmd);
+}
+
+// Copy an n-vector the controller computed into an output array of the same length.
+void copy_out(const double* src, Out1& out, size_t n, const char* name) {
+    need(out.shape(0) == n, std::string(name) + " must have the controller's dimension");
+    for (size_t j = 0; j < n; ++j) out.data()[j] = src[j];
+}
+
+// Median seconds per call of step(r) over `batches` runs of `repeats` calls, all in C++; the values
+// step returns are summed so that the compiler cannot drop the work.
+template <class Step>
+double median_seconds(int repeats, int batches, Step&& step) {
+    need(repeats > 0 && batches > 0, "repeats and batches must be positive");
+    std::vector<double> per(static_cast<size_t>(batches));
+    volatile double sink = 0.0;
+    for (int b = 0; b < batches; ++b) {
+        auto t0 = std::chrono::steady_clock::now();
+        double acc = 0.0;
+        for (int r = 0; r < repeats; ++r) acc += step(r);
+        per[static_cast<size_t>(b)] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats;
+        sink = sink + acc;
+    }
+    std::sort(per.begin(), per.end());
+    return per[per.size() / 2];
+}
+
 nb::dict snapshot_dict(const dsguide::Snapshot& s, int n) {
     nb::dict d;
     nb::list x, v, f;
@@ -123,17 +161,10 @@ NB_MODULE(_core, m) {
         .def(
             "tick",
             [](dsguide::VSDSCore& c, double t, In1 x, In1 v, Out1 force, Out1 spring, Out1 damp) {
-                const size_t n = static_cast<size_t>(c.dim());
-                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n && spring.shape(0) == n && damp.shape(0) == n,
-                     "x, v and the outputs must have the controller's dimension");
-                c.tick(t, x.data(), v.data());
-                const dsguide::Command& cmd = c.last();
-                for (size_t j = 0; j < n; ++j) {
-                    force.data()[j] = cmd.force[j];
-                    spring.data()[j] = c.spring()[j];
-                    damp.data()[j] = c.damping()[j];
-                }
-                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+                nb::tuple out = tick_into(c, t, x, v, force);
+                copy_out(c.spring(), spring, static_cast<size_t>(c.dim()), "spring");
+                copy_out(c.damping(), damp, static_cast<size_t>(c.dim()), "damping");
+                return out;
             },
             "t"_a, "x"_a, "v"_a, "force"_a, "spring"_a, "damping"_a,
             "One tick: writes force, spring and damping [N]; returns (active, closeness, k_perp, fault, saturated).");
@@ -141,29 +172,18 @@ NB_MODULE(_core, m) {
     m.def(
         "time_vsds_tick",
         [](dsguide::VSDSCore core, In1 x, In1 v, int repeats, int batches) {
-            // median seconds per tick of `batches` runs of `repeats` ticks, all in C++ (the loop's cost)
+            // median seconds per tick, all in C++ (the loop's cost); a copy of the core is ticked
             need(x.shape(0) == static_cast<size_t>(core.dim()) && v.shape(0) == x.shape(0), "x and v must match the controller");
-            need(repeats > 0 && batches > 0, "repeats and batches must be positive");
-            std::vector<double> per(static_cast<size_t>(batches));
             double xs[kMaxDim], vs[kMaxDim];
             dsguide::Command cmd;
-            double sink = 0.0;
-            for (int b = 0; b < batches; ++b) {
-                auto t0 = std::chrono::steady_clock::now();
-                for (int r = 0; r < repeats; ++r) {
-                    for (int j = 0; j < core.dim(); ++j) {
-                        xs[j] = x.data()[j] + 1e-9 * (r & 7);  // not the same input every time
-                        vs[j] = v.data()[j];
-                    }
-                    core.tick(1e-3 * r, xs, vs, cmd);
-                    sink += cmd.force[0];
+            return median_seconds(repeats, batches, [&](int r) {
+                for (int j = 0; j < core.dim(); ++j) {
+                    xs[j] = x.data()[j] + 1e-9 * (r & 7);  // not the same input every time
+                    vs[j] = v.data()[j];
                 }
-                auto t1 = std::chrono::steady_clock::now();
-                per[static_cast<size_t>(b)] = std::chrono::duration<double>(t1 - t0).count() / repeats;
-            }
-            std::sort(per.begin(), per.end());
-            if (sink == 12345.678) per[0] = 0.0;  // keep the loop from being optimised away
-            return per[per.size() / 2];
+                core.tick(1e-3 * r, xs, vs, cmd);
+                return cmd.force[0];
+            });
         },
         "core"_a, "x"_a, "v"_a, "repeats"_a = 20000, "batches"_a = 15,
         "Median seconds per VSDS tick measured in C++ (a copy of the core is ticked).");
@@ -239,21 +259,12 @@ NB_MODULE(_core, m) {
             "time_query",
             [](dsguide::LMDSCore& c, In1 x, int repeats, int batches) {
                 // median seconds of one velocity + variance query, measured in C++
-                need(repeats > 0 && batches > 0, "repeats and batches must be positive");
-                std::vector<double> per(static_cast<size_t>(batches));
-                double xs[kMaxDim], out[kMaxDim], sink = 0.0;
-                for (int b = 0; b < batches; ++b) {
-                    auto t0 = std::chrono::steady_clock::now();
-                    for (int r = 0; r < repeats; ++r) {
-                        for (int j = 0; j < c.dim(); ++j) xs[j] = x.data()[j] + 1e-9 * (r & 7);
-                        sink += out[0] + c.query(xs, out);
-                    }
-                    per[static_cast<size_t>(b)] =
-                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats;
-                }
-                std::sort(per.begin(), per.end());
-                if (sink == 12345.678) per[0] = 0.0;
-                return per[per.size() / 2];
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double xs[kMaxDim], out[kMaxDim];
+                return median_seconds(repeats, batches, [&](int r) {
+                    for (int j = 0; j < c.dim(); ++j) xs[j] = x.data()[j] + 1e-9 * (r & 7);
+                    return c.query(xs, out) + out[0];
+                });
             },
             "x"_a, "repeats"_a = 2000, "batches"_a = 15);
 
@@ -271,16 +282,9 @@ NB_MODULE(_core, m) {
         .def(
             "tick",
             [](dsguide::FlowCore& c, double t, In1 x, In1 v, Out1 force, Out1 desired) {
-                const size_t n = static_cast<size_t>(c.dim());
-                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n && desired.shape(0) == n,
-                     "x, v and the outputs must have the controller's dimension");
-                c.tick(t, x.data(), v.data());
-                const dsguide::Command& cmd = c.last();
-                for (size_t j = 0; j < n; ++j) {
-                    force.data()[j] = cmd.force[j];
-                    desired.data()[j] = c.desired_velocity()[j];
-                }
-                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
+                nb::tuple out = tick_into(c, t, x, v, force);
+                copy_out(c.desired_velocity(), desired, static_cast<size_t>(c.dim()), "desired_velocity");
+                return out;
             },
             "t"_a, "x"_a, "v"_a, "force"_a, "desired_velocity"_a,
             "One tick: writes the force and v_d [N, m/s]; returns (active, closeness, k_perp, fault, saturated).");
@@ -301,14 +305,7 @@ NB_MODULE(_core, m) {
             "reference"_a, "directions"_a, "rate"_a, "t0"_a, "k_along"_a, "k_perp"_a, "d_along"_a, "d_perp"_a, "max_force"_a)
         .def(
             "tick",
-            [](dsguide::ImpedanceCore& c, double t, In1 x, In1 v, Out1 force) {
-                const size_t n = static_cast<size_t>(c.dim());
-                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
-                c.tick(t, x.data(), v.data());
-                const dsguide::Command& cmd = c.last();
-                for (size_t j = 0; j < n; ++j) force.data()[j] = cmd.force[j];
-                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
-            },
+            [](dsguide::ImpedanceCore& c, double t, In1 x, In1 v, Out1 force) { return tick_into(c, t, x, v, force); },
             "t"_a, "x"_a, "v"_a, "force"_a, "One tick: writes the force [N]; returns (active, closeness, k_perp, fault, saturated).");
 
     nb::class_<dsguide::TankCore, dsguide::ControllerCore>(m, "TankCore")
@@ -327,14 +324,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("gamma", &dsguide::TankCore::gamma)
         .def(
             "tick",
-            [](dsguide::TankCore& c, double t, In1 x, In1 v, Out1 force) {
-                const size_t n = static_cast<size_t>(c.dim());
-                need(x.shape(0) == n && v.shape(0) == n && force.shape(0) == n, "x, v and force must have the controller's dimension");
-                c.tick(t, x.data(), v.data());
-                const dsguide::Command& cmd = c.last();
-                for (size_t j = 0; j < n; ++j) force.data()[j] = cmd.force[j];
-                return nb::make_tuple(cmd.active, cmd.closeness, cmd.k_perp, cmd.fault, cmd.saturated);
-            },
+            [](dsguide::TankCore& c, double t, In1 x, In1 v, Out1 force) { return tick_into(c, t, x, v, force); },
             "t"_a, "x"_a, "v"_a, "force"_a, "One tick: writes the force [N]; returns (active, closeness, k_perp, fault, saturated).");
 
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")

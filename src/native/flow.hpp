@@ -23,10 +23,8 @@ class FlowCore : public ControllerCore {
     ControllerCore* clone() const override { return new FlowCore(*this); }
     void reset() override {
         for (int j = 0; j < kMaxDim; ++j) u_[j] = j == 0 ? 1.0 : 0.0;  // the previous basis, until v_d is defined
-        last_ = Command();
-        last_.active = true;
+        reset_last();
     }
-    Command& last() { return last_; }
     const double* desired_velocity() const { return vd_; }
 
     void tick(double t, const double* x, const double* v, Command& cmd) override {
@@ -49,7 +47,6 @@ class FlowCore : public ControllerCore {
         cmd.k_perp = 0.0;
         saturate(cmd, n, max_force_);
     }
-    void tick(double t, const double* x, const double* v) { tick(t, x, v, last_); }
 
   private:
     LMDSCore ds_;
@@ -57,7 +54,6 @@ class FlowCore : public ControllerCore {
     double x_r0_[kMaxDim] = {0, 0, 0}, x_m0_[kMaxDim] = {0, 0, 0};
     double u_[kMaxDim] = {1, 0, 0};
     double vd_[kMaxDim] = {0, 0, 0};
-    Command last_;
 };
 
 }  // namespace dsguide

@@ -22,10 +22,8 @@ class ImpedanceCore : public ControllerCore {
     int dim() const override { return n_; }
     ControllerCore* clone() const override { return new ImpedanceCore(*this); }
     void reset() override {
-        last_ = Command();
-        last_.active = true;
+        reset_last();
     }
-    Command& last() { return last_; }
 
     // x_d(t): linear between samples, held at the ends (ImpedanceController.desired_position).
     void desired(double t, double* xd) const {
@@ -68,14 +66,12 @@ class ImpedanceCore : public ControllerCore {
         cmd.k_perp = kp_;
         saturate(cmd, n_, max_force_);
     }
-    void tick(double t, const double* x, const double* v) { tick(t, x, v, last_); }
 
   private:
     int n_;
     std::vector<double> ref_, dirs_;
     double rate_, t0_, ka_, kp_, da_, dp_, max_force_;
     long K_;
-    Command last_;
 };
 
 }  // namespace dsguide

@@ -122,7 +122,7 @@ class HapticLoop {
     // Copy the rows written since the last drain into out (capacity rows * width); returns the count.
     size_t drain(double* out, size_t max_rows) {
         size_t w = write_.load(std::memory_order_acquire);
-        size_t r = read_;
+        size_t r = read_.load(std::memory_order_relaxed);
         if (w - r > capacity_) {  // the writer lapped us: skip to the oldest row still in the ring
             r = w - capacity_;
         }
@@ -131,7 +131,7 @@ class HapticLoop {
             const double* row = &ring_[((r + i) % capacity_) * width_];
             std::copy(row, row + width_, out + i * width_);
         }
-        read_ = r + n;
+        read_.store(r + n, std::memory_order_relaxed);
         return n;
     }
 
@@ -153,7 +153,8 @@ class HapticLoop {
 
     int width() const { return width_; }
     double period() const { return period_; }
-    static constexpr size_t kLatenessSamples = 1u << 20;
+    static constexpr size_t kLatenessSamples = 1u << 20;  // the last ~4 min at 4 kHz, for percentiles
+    static constexpr double kCatchUpPeriods = 10.0;       // after a stall this long, restart the schedule from now
 
   private:
     using clock = std::chrono::steady_clock;
@@ -191,7 +192,7 @@ class HapticLoop {
                 if (ctrl_) ctrl_->reset();
                 active_.store(ctrl_, std::memory_order_release);
             }
-            tick(late, cmd, uh);
+            tick(cmd, uh);
             double took = std::chrono::duration<double>(clock::now() - started).count();
             if (took > budget_) {  // the watchdog: an overrunning tick leaves no stale force behind
                 for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
@@ -203,7 +204,7 @@ class HapticLoop {
             long k = ticks_.fetch_add(1, std::memory_order_relaxed);
             lateness_[static_cast<size_t>(k) % lateness_.size()] = late;
             publish(cmd, uh, late, k + 1);
-            if (late > 10 * period_) deadline = clock::now();  // do not try to catch up a long stall
+            if (late > kCatchUpPeriods * period_) deadline = clock::now();  // do not try to catch up a long stall
         }
         // every path out of the loop leaves zero force: the last command applied is zero
         for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
@@ -212,7 +213,7 @@ class HapticLoop {
         write_snapshot(s);
     }
 
-    void tick(double late, Command& cmd, double* uh) {
+    void tick(Command& cmd, double* uh) {
         const double* x = dev_->x();
         const double* v = dev_->v();
         double t = dev_->t();
@@ -233,7 +234,6 @@ class HapticLoop {
             cmd.closeness = cmd.k_perp = 0.0;
         }
         hand(x, v, uh);
-        (void)late;
     }
 
     void hand(const double* x, const double* v, double* uh) {
@@ -285,11 +285,9 @@ class HapticLoop {
         row[c++] = s.k_perp;
         row[c++] = s.fault;
         row[c++] = late;
-        if (w - read_snapshot_hint() >= capacity_) dropped_.fetch_add(1, std::memory_order_relaxed);
+        if (w - read_.load(std::memory_order_relaxed) >= capacity_) dropped_.fetch_add(1, std::memory_order_relaxed);
         write_.store(w + 1, std::memory_order_release);
     }
-
-    size_t read_snapshot_hint() const { return read_; }  // a racy read is fine: it only feeds a counter
 
     void write_snapshot(const Snapshot& s) {
         uint64_t q = snap_seq_.load(std::memory_order_relaxed);
@@ -307,7 +305,7 @@ class HapticLoop {
     std::vector<double> ring_;
     size_t capacity_;
     std::atomic<size_t> write_{0};
-    size_t read_ = 0;
+    std::atomic<size_t> read_{0};  // advanced by the drainer, read by the loop for the drop counter
     std::vector<double> lateness_;
     std::vector<std::unique_ptr<ControllerCore>> owned_;  // touched by the caller's thread only
     ControllerCore* ctrl_ = nullptr;                      // the loop's controller (the loop thread only, while running)

@@ -30,10 +30,8 @@ class TankCore : public ControllerCore {
             prev_f_[j] = 0.0;
         }
         prev_t_ = t0_;
-        last_ = Command();
-        last_.active = true;
+        reset_last();
     }
-    Command& last() { return last_; }
     double level() const { return level_; }
     double injected() const { return injected_; }
     double gamma() const { return gamma_; }
@@ -88,7 +86,6 @@ class TankCore : public ControllerCore {
         gamma_ = gamma;
         saturate(cmd, n, max_force_);
     }
-    void tick(double t, const double* x, const double* v) { tick(t, x, v, last_); }
 
   private:
     VSDSCore vsds_;
@@ -97,7 +94,6 @@ class TankCore : public ControllerCore {
     double level_ = 0.0, injected_ = 0.0, gamma_ = 1.0;
     double prev_x_[kMaxDim] = {0, 0, 0}, prev_f_[kMaxDim] = {0, 0, 0};
     double prev_t_ = 0.0;
-    Command last_;
 };
 
 }  // namespace dsguide

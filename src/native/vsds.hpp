@@ -35,8 +35,7 @@ class VSDSCore : public ControllerCore {
 
     void reset() override {
         latched_ = false;
-        last_ = Command();
-        last_.active = true;
+        reset_last();
     }
     bool latched() const { return latched_; }
     void set_latched(bool on) { latched_ = on; }
@@ -44,9 +43,6 @@ class VSDSCore : public ControllerCore {
     ControllerCore* clone() const override { return new VSDSCore(*this); }
     const double* spring() const { return spring_; }
     const double* damping() const { return damp_; }
-    // The command of the last tick() without an explicit output (reused, like the Python Command).
-    Command& last() { return last_; }
-    void tick(double t, const double* x, const double* v) { tick(t, x, v, last_); }
 
     // One tick; writes cmd (force saturated, never NaN/inf).
     void tick(double t, const double* x, const double* v, Command& cmd) override {
@@ -135,7 +131,6 @@ class VSDSCore : public ControllerCore {
     bool latched_ = false;
     double spring_[kMaxDim] = {0, 0, 0};
     double damp_[kMaxDim] = {0, 0, 0};
-    Command last_;
 };
 
 }  // namespace dsguide

@@ -9,7 +9,6 @@ without network access; the data are not redistributed with dsguide.
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
 from ..gp import GaussianProcess
-from ..io import atomic_write_text, read_text
+from ..io import atomic_write_json, atomic_write_text, read_json
 from ..plot import save_figure
 from .metrics import cosine_error, dtw_distance, frechet_distance, swept_error_area, velocity_rmse
 
@@ -320,7 +319,7 @@ def run_benchmark(
     for k, shape in enumerate(shapes, start=1):
         done = per_shape / f"{shape}.json"
         if done.exists():
-            stored = json.loads(read_text(done, "LASA result file"))
+            stored = read_json(done, "LASA result file")
             if stored.get("protocol") != results["protocol"] or stored.get("methods") != list(methods):
                 raise ValueError(f"{done}: computed with other methods or protocol; use another --out")
             results["shapes"][shape] = stored["results"]
@@ -336,11 +335,11 @@ def run_benchmark(
             if figures:
                 _figure(shape, demos, rolls, methods, out_dir / f"{shape}.png")
             record = {"protocol": results["protocol"], "methods": list(methods), "results": per}
-            atomic_write_text(done, json.dumps(record, indent=2))
+            atomic_write_json(done, record)
         if progress:
             progress(k, len(shapes), shape)
     results["run_time_s"] = time.perf_counter() - t0
-    atomic_write_text(out_dir / "results.json", json.dumps(results, indent=2))
+    atomic_write_json(out_dir / "results.json", results)
     atomic_write_text(out_dir / "results.md", summary_table(results, methods))
     return results
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
+from .._backend import backend, native_core
 from .mapping import WorkspaceMapping
 
 __all__ = ["FAULT_INPUT", "FAULT_NONE", "FAULT_OUTPUT", "Command", "Controller", "FreeMode"]
@@ -127,6 +128,18 @@ class Controller:
     def _restore_native(self) -> None:
         """Subclass hook: rebuild the native tick after a copy or unpickling."""
 
+    @staticmethod
+    def _select_core(native: bool | None, dim: int, who: str) -> ModuleType | None:
+        """The native module a controller builds its tick with, or None (the Python reference).
+
+        ``native=None`` follows the backend; ``True`` requires the core (``ImportError``
+        otherwise); ``False`` always gives None.
+        """
+        core = native_core()
+        if native and core is None:
+            raise ImportError(f"{who}(native=True): the native core is not available (backend: {backend()})")
+        return core if native is not False and core is not None and dim <= core.MAX_DIM else None
+
     @property
     def native_tick(self):
         """The configured native tick (a ``dsguide._core.ControllerCore``) the real-time loop copies, or None."""
@@ -146,12 +159,13 @@ class Controller:
         own = self.mapping
         if own is None or mapping is None:
             return
-        if abs(own.beta - mapping.beta) > 1e-12 * max(1.0, own.beta):
+        mismatch = own.frame_mismatch(mapping)
+        if mismatch == "beta":
             raise ValueError(
                 f"{who}: {type(self).__name__} was built for a mapping with beta = {own.beta:g}, but the trial uses "
                 f"beta = {mapping.beta:g} (the scene's); build it with scene.mapping(start) or a WorkspaceMapping of that beta"
             )
-        if own.x_r0.shape != mapping.x_r0.shape or not np.allclose(own.x_r0, mapping.x_r0, rtol=0, atol=1e-9):
+        if mismatch == "start":
             raise ValueError(
                 f"{who}: {type(self).__name__} was built for the robot start {own.x_r0.tolist()}, but the trial starts at "
                 f"{mapping.x_r0.tolist()}; build the controller for that start (or regenerate it)"
@@ -201,6 +215,22 @@ class Controller:
 
     def _compute(self, t: float, x: np.ndarray, v: np.ndarray, cmd: Command) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def check_mapping(who: str, mapping) -> None:
+    """A ``TypeError`` unless ``mapping`` is a :class:`WorkspaceMapping` (it carries the robot's start).
+
+    Parameters
+    ----------
+    who : str
+        Named in the message.
+    mapping : object
+    """
+    if not isinstance(mapping, WorkspaceMapping):
+        raise TypeError(
+            f"{who}: mapping must be a WorkspaceMapping (its x_r0 is the robot's start), got {type(mapping).__name__}; "
+            "use WorkspaceMapping.identity(x_r0) for master = remote"
+        )
 
 
 def _is_native(value) -> bool:

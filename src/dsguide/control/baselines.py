@@ -8,11 +8,11 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from .._backend import backend, native_core
+from .._backend import native_core
 from ..ds.integrate import point_function
 from ..ds.linear import LinearDS
-from ..ds.modulated import NATIVE_KERNEL_EPS, ModulatedDS
-from .base import Command, Controller
+from ..ds.modulated import ModulatedDS
+from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping
 from .path import open_loop_reference
@@ -22,42 +22,15 @@ __all__ = ["FlowController", "ImpedanceController"]
 
 
 def _native_ds(ds):
-    """The native LMDS evaluator of a ModulatedDS or LinearDS, or None (no core, or another DS)."""
+    """The native LMDS evaluator of a ModulatedDS (linear base) or of a LinearDS, or None (no core, or another DS)."""
     core = native_core()
     if core is None or getattr(ds, "dim", 0) > core.MAX_DIM:
         return None
+    if isinstance(ds, LinearDS) and ds.dim >= 2:
+        ds = ModulatedDS(ds)  # untrained: exactly the linear DS with its speed cap
     if isinstance(ds, ModulatedDS) and isinstance(ds.base, LinearDS):
         return ds.native_core()
-    if isinstance(ds, LinearDS) and ds.dim >= 2:
-        n = ds.dim
-        return core.LMDSCore(
-            np.zeros((0, n)),
-            np.zeros((0, 0)),
-            np.zeros((0, 2 if n == 2 else 4)),
-            np.ascontiguousarray(ds.attractor),
-            np.ascontiguousarray(-ds.A.T),
-            float(ds.max_speed),
-            1.0,
-            1.0,
-            defaults.WEIGHT_CUT,
-            defaults.WEIGHT_RAMP,
-            defaults.SPEED_SCALE_MIN,
-            defaults.SPEED_SCALE_MAX,
-            float(ds.max_speed),
-            False,
-            0.0,
-            defaults.MIN_ROTATION_ANGLE,
-            False,
-            NATIVE_KERNEL_EPS,
-        )
     return None
-
-
-def _check_mapping(who: str, mapping) -> None:
-    if not isinstance(mapping, WorkspaceMapping):
-        raise TypeError(
-            f"{who}: mapping must be a WorkspaceMapping (its x_r0 is the robot's start), got {type(mapping).__name__}"
-        )
 
 
 class FlowController(Controller):
@@ -101,7 +74,7 @@ class FlowController(Controller):
         max_force: float = defaults.MAX_FORCE,
         native: bool | None = None,
     ):
-        _check_mapping("FlowController", mapping)
+        check_mapping("FlowController", mapping)
         super().__init__(mapping.dim, max_force)
         if not isinstance(damping, Damping):
             raise TypeError(f"FlowController: damping must be a Damping, got {damping!r}")
@@ -112,12 +85,10 @@ class FlowController(Controller):
         self._u = np.eye(self.dim)[0]
         self.desired_velocity = np.zeros(self.dim)
         self._native_outputs = (self.desired_velocity,)
-        self._lmds = _native_ds(ds) if native is None or native else None
+        self._lmds = _native_ds(ds) if self._select_core(native, mapping.dim, "FlowController") is not None else None
         if native and self._lmds is None:
-            raise ImportError(
-                f"FlowController(native=True): needs the native core and a ModulatedDS or LinearDS (backend: {backend()})"
-            )
-        self._native = None
+            who = type(ds).__name__
+            raise ImportError(f"FlowController(native=True): the native core needs a ModulatedDS or LinearDS, got {who}")
         self._build_native()
 
     def _build_native(self) -> None:
@@ -210,12 +181,8 @@ class ImpedanceController(Controller):
         max_force: float = defaults.MAX_FORCE,
         native: bool | None = None,
     ):
-        _check_mapping("ImpedanceController", mapping)
-        core = native_core()
-        if native and core is None:
-            raise ImportError(f"ImpedanceController(native=True): the native core is not available (backend: {backend()})")
-        self._core = core if (native is None or native) and core is not None and mapping.dim <= core.MAX_DIM else None
-        self._native = None
+        check_mapping("ImpedanceController", mapping)
+        self._core = self._select_core(native, mapping.dim, "ImpedanceController")
         super().__init__(mapping.dim, max_force)
         for name, value in (("rate", rate), ("tolerance", tolerance), ("max_duration", max_duration)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):

@@ -8,7 +8,12 @@ import numpy as np
 
 from .. import defaults
 
-__all__ = ["WorkspaceMapping"]
+__all__ = ["FRAME_BETA_RTOL", "FRAME_START_ATOL", "WorkspaceMapping"]
+
+FRAME_BETA_RTOL = 1e-12
+"""Two mappings' ``beta`` agree within this relative difference."""
+FRAME_START_ATOL = 1e-9
+"""Two mappings' robot starts agree within this distance per axis [m]."""
 
 
 class WorkspaceMapping:
@@ -52,6 +57,22 @@ class WorkspaceMapping:
     def anchored(self, x_m0=None, x_r0=None) -> WorkspaceMapping:
         """The same scale with new start positions."""
         return WorkspaceMapping(self.beta, self.x_r0 if x_r0 is None else x_r0, self.x_m0 if x_m0 is None else x_m0)
+
+    def frame_mismatch(self, other: WorkspaceMapping) -> str | None:
+        """``"beta"`` or ``"start"`` when ``other`` maps another frame, else None.
+
+        Two mappings share a frame when their scale and robot start agree (``beta`` to 1e-12
+        relative, ``x_r0`` to 1e-9 m); the master anchor ``x_m0`` may differ (a trial moves it).
+
+        Parameters
+        ----------
+        other : WorkspaceMapping
+        """
+        if abs(self.beta - other.beta) > FRAME_BETA_RTOL * max(1.0, self.beta):
+            return "beta"
+        if self.x_r0.shape != other.x_r0.shape or not np.allclose(self.x_r0, other.x_r0, rtol=0, atol=FRAME_START_ATOL):
+            return "start"
+        return None
 
     def to_master(self, x_r) -> np.ndarray:
         """Remote positions ``(n,)`` or ``(k, n)`` to master positions."""

@@ -8,9 +8,9 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from .._backend import backend, native_core
+from .._backend import native_core
 from ..ds.integrate import ds_attractor
-from .base import Command, Controller
+from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping, StartActivation, TerminalBlend, Tunnel
 from .path import reference_path
@@ -147,11 +147,7 @@ class VSDS(Controller):
         path_dt: float = defaults.PATH_DT,
         native: bool | None = None,
     ):
-        if not isinstance(mapping, WorkspaceMapping):
-            raise TypeError(
-                f"VSDS: mapping must be a WorkspaceMapping (its x_r0 is the path's start), got {type(mapping).__name__}; "
-                "use WorkspaceMapping.identity(x_r0) for master = remote"
-            )
+        check_mapping("VSDS", mapping)
         attractor = ds_attractor(ds, None, "VSDS")
         if mapping.x_r0.shape != np.shape(attractor):
             raise ValueError(f"VSDS: the mapping is {mapping.dim}-D, the DS is {np.size(attractor)}-D")
@@ -169,7 +165,7 @@ class VSDS(Controller):
             if not isinstance(obj, kind):
                 raise TypeError(f"VSDS: {name} must be a {kind.__name__}, got {obj!r}")
         self.ds = ds
-        self._ds_attractor = np.asarray(attractor, dtype=float)
+        self._ds_attractor = attractor
         self.mapping = mapping
         self.profile = profile if profile is not None else VarianceStiffness()
         if not isinstance(self.profile, StiffnessProfile):
@@ -183,11 +179,7 @@ class VSDS(Controller):
         self.terminal = terminal
         self.goal_radius = float(goal_radius if goal_radius is not None else getattr(ds, "r_goal", defaults.GOAL_RADIUS))
         self.path_dt = float(path_dt)
-        core = native_core()
-        if native and core is None:
-            raise ImportError(f"VSDS(native=True): the native core is not available (backend: {backend()})")
-        self._core = core if (native is None or native) and core is not None and self.dim <= core.MAX_DIM else None
-        self._native = None  # the configured native tick, rebuilt by _map
+        self._core = self._select_core(native, self.dim, "VSDS")
         self._spring = np.zeros(self.dim)  # alpha * sum w_i K_i (x_i - x), last tick
         self._damp = np.zeros(self.dim)  # -D xdot, last tick
         self.spring_term = self._spring.view()

@@ -26,7 +26,6 @@ import math
 import multiprocessing
 import os
 import signal
-import time
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
@@ -39,7 +38,7 @@ from .._backend import backend
 from .._threads import single_blas_thread
 from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
 from ..ds import ModulatedDS
-from ..io import atomic_write_text, check_writable_dir, read_text
+from ..io import atomic_write_json, check_writable_dir, read_json, read_text
 from ..learning import learn
 from ..scene import Scene, default_scene
 from ..teleop.metrics import trial_metrics
@@ -315,14 +314,11 @@ def study_parameters(subjects, trials, seed, scene_text, population) -> dict:
 def _check_parameters(out_dir: Path, params: dict, resume: bool) -> None:
     path = out_dir / PARAMETERS_FILE
     if not resume or not (out_dir / "trials.csv").exists():
-        atomic_write_text(path, json.dumps(params, indent=2, sort_keys=True) + "\n")
+        atomic_write_json(path, params, sort_keys=True)
         return
     if not path.exists():
         raise ValueError(f"{out_dir}: trials.csv has no {PARAMETERS_FILE} beside it, so a resume cannot check its parameters")
-    try:
-        stored = json.loads(read_text(path, "study parameters file"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not JSON ({exc.msg})") from exc
+    stored = read_json(path, "study parameters file")
     differ = [k for k in params if stored.get(k) != params[k]]
     if differ:
         details = "; ".join(f"{k}: {_short(stored.get(k))} in the study, {_short(params[k])} now" for k in differ)
@@ -383,8 +379,8 @@ def run_study(
     total = n_trials(subjects, trials)
     if path.exists() and not resume:
         raise ValueError(f"{path} exists: pass --resume to continue that study, or choose another --out")
-    scene = Scene.load(scene_path) if scene_path else default_scene()
     scene_text = read_text(scene_path, "scene file") if scene_path else "default"
+    scene = Scene.from_toml(scene_text, source=str(scene_path)) if scene_path else default_scene()
     _check_parameters(out_dir, study_parameters(subjects, trials, seed, scene_text, population), resume)
     done = _read_done(path) if resume else []
     plan = iter_schedule(subjects, trials, seed)
@@ -440,13 +436,3 @@ def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int) 
         raise
     finally:
         pool.join()
-
-
-def eta(start_time: float, done: int, total: int, first: int) -> str:
-    """A short progress line: count, rate and remaining time."""
-    elapsed = time.perf_counter() - start_time
-    new = done - first
-    if new <= 0:
-        return f"{done}/{total} trials"
-    left = (total - done) * elapsed / new
-    return f"{done}/{total} trials, {elapsed:.0f} s elapsed, ~{left:.0f} s left"

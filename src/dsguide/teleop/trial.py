@@ -15,7 +15,7 @@ import numpy as np
 
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
-from ..io import atomic_write_text, is_number, read_text
+from ..io import atomic_write_text, parse_numeric_rows, read_text
 from ..scene import Scene
 from .device import MasterDevice
 from .operators import Operator
@@ -186,23 +186,9 @@ class TrialLog:
         if len(set(header)) != len(header):
             dup = sorted({h for h in header if header.count(h) > 1})
             raise ValueError(f"{path}, line {head_line}: duplicate column(s) {dup}")
-        width = len(header)
-        data = np.empty((len(numbered) - 1, width))
-        for r, (lineno, ln) in enumerate(numbered[1:]):
-            fields = ln.split(",")
-            if len(fields) != width:
-                raise ValueError(f"{path}, line {lineno}: expected {width} values (the header's), got {len(fields)}")
-            try:
-                data[r] = [float(f) for f in fields]
-            except ValueError:
-                bad = next(f for f in fields if not is_number(f))
-                raise ValueError(f"{path}, line {lineno}: not a number: {bad.strip()!r}") from None
+        vectors = ["t", *(f"{f}{i}" for f in _FIELDS for i in range(n))]  # closeness, k_perp may be NaN
+        data = parse_numeric_rows(numbered[1:], header, path, finite=vectors)
         col = {h: data[:, i] for i, h in enumerate(header)}
-        for name in ("t", *(f"{f}{i}" for f in _FIELDS for i in range(n))):
-            bad = ~np.isfinite(col[name])
-            if bad.any():
-                lineno = numbered[1 + int(np.argmax(bad))][0]
-                raise ValueError(f"{path}, line {lineno}: column '{name}' is NaN or infinite")
         t = col["t"]
         if t.size > 1 and (np.diff(t) <= 0).any():
             lineno = numbered[2 + int(np.argmax(np.diff(t) <= 0))][0]
@@ -344,12 +330,14 @@ def run_trial(
         raise ValueError(f"run_trial: the controller is {controller.dim}-D, the scene is {scene.dim}-D")
     rate = float(rate or scene.device["rate"])
     limit = float(time_limit or scene.time_limit)
+    frame = scene.mapping(start)
     if mapping is not None:
-        if abs(mapping.beta - scene.beta) > 1e-12 * max(1.0, scene.beta):
+        mismatch = frame.frame_mismatch(mapping)
+        if mismatch == "beta":
             raise ValueError(f"run_trial: the mapping has beta = {mapping.beta:g}, the scene {scene.beta:g}")
-        if not np.allclose(mapping.x_r0, start, rtol=0, atol=1e-9):
+        if mismatch == "start":
             raise ValueError(f"run_trial: the mapping starts the robot at {mapping.x_r0.tolist()}, the trial at {start.tolist()}")
-    controller.check_frame(mapping or scene.mapping(start), "run_trial")
+    controller.check_frame(mapping or frame, "run_trial")
     rng = np.random.default_rng(seed)
     if mapping is None:
         mapping = centred_mapping(
@@ -473,6 +461,7 @@ def release(controller: Controller, x0, seconds: float, *, device: MasterDevice 
         t, x, v = dev.read()
         f = controller.tick(t, x, v).force.copy()
         dev.step(f)
-        total += float(f @ (dev.x - x))
-        out[k], injected[k] = dev.x, total
+        x_new = dev.x
+        total += float(f @ (x_new - x))
+        out[k], injected[k] = x_new, total
     return out, injected
