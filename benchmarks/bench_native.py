@@ -69,6 +69,31 @@ def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
     }
 
 
+def lmds_query_times(model, quick: bool) -> dict:
+    """One-point velocity + variance: native, Python, and the dense ``P k`` product alone (numpy) as a floor."""
+    core = model.native_core()
+    xq = model.X[model.n_points // 3] + np.array([0.003, -0.002])
+    native_s = core.time_query(xq, 200 if quick else 2000, 5 if quick else 15)
+    ref = measure(lambda: (model(xq), model.variance(xq)), repeat=5 if quick else 15, number=50 if quick else 300)
+    P, k = model.gp.precision, model.gp.kernel_vector(xq)
+    matvec = measure(lambda: P @ k, repeat=5 if quick else 15, number=200 if quick else 2000)
+    # how local are the truncated weights? (queries near the data)
+    rng = np.random.default_rng(0)
+    idx = rng.integers(model.n_points, size=100)
+    Q = model.X[idx] + rng.normal(0, 0.01, (100, model.dim))
+    W = model.gp.weights(Q)
+    on = np.abs(W) >= model.weight_cut
+    reach = [np.linalg.norm(model.X[on[i]] - Q[i], axis=1).max() for i in range(len(Q)) if on[i].any()]
+    return {
+        "M": model.n_points,
+        "native_query_us": native_s * 1e6,
+        "python_query_us": ref["median_s"] * 1e6,
+        "dense_matvec_us": matvec["median_s"] * 1e6,
+        "weights_nonzero": float(on.sum(axis=1).mean()),
+        "weights_reach_m": float(np.median(reach)) if reach else 0.0,
+    }
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small run (the test suite's smoke test)")
@@ -113,15 +138,15 @@ def main(argv=None) -> int:
     results["scaling"] = scaling
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     lmds = []
-    for n_points in (200,) if args.quick else (200, 420, 900):
+    for n_points in (200,) if args.quick else (80, 200, 420, 900, 1800, 2800):
         mdl = learn(n_points=n_points).model
-        core = mdl.native_core()
-        xq = mdl.X[mdl.n_points // 3] + np.array([0.003, -0.002])
-        native_s = core.time_query(xq, 200 if args.quick else 2000, 5 if args.quick else 15)
-        ref = measure(lambda m=mdl, x=xq: (m(x), m.variance(x)), repeat=5 if args.quick else 15, number=50 if args.quick else 300)
-        lmds.append({"M": mdl.n_points, "native_query_us": native_s * 1e6, "python_query_us": ref["median_s"] * 1e6})
-        python_us = ref["median_s"] * 1e6
-        print(f"LMDS velocity + variance, M={mdl.n_points:4d}: native {native_s * 1e6:6.2f} us   Python {python_us:6.1f} us")
+        lmds.append(row := lmds_query_times(mdl, args.quick))
+        print(
+            f"LMDS velocity + variance, M={row['M']:4d}: native {row['native_query_us']:7.2f} us   "
+            f"Python {row['python_query_us']:7.1f} us   x {row['python_query_us'] / row['native_query_us']:.1f}   "
+            f"(dense P k alone {row['dense_matvec_us']:.2f} us; truncated weights non-zero {row['weights_nonzero']:.0f}, "
+            f"reach {row['weights_reach_m'] * 100:.0f} cm)"
+        )
     results["lmds_query"] = lmds
     loops = {}
     for rate in (1000.0, 4000.0):
@@ -157,6 +182,20 @@ def main(argv=None) -> int:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
         path = Path(__file__).resolve().parents[1] / "docs" / "img" / "native_tick_scaling.png"
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+        print(f"figure {path}")
+        fig, ax = plt.subplots(figsize=(5.5, 3.6), constrained_layout=True)
+        Ms = [r["M"] for r in lmds]
+        ax.loglog(Ms, [r["native_query_us"] for r in lmds], "o-", label="native core (in C++)")
+        ax.loglog(Ms, [r["python_query_us"] for r in lmds], "s-", label="Python reference")
+        ax.loglog(Ms, [r["dense_matvec_us"] for r in lmds], "^:", color="0.4", label="dense P k alone (numpy)")
+        ax.axhline(3.0, color="0.5", ls="--", label="goal at M = 300 (3 us)")
+        ax.set_xlabel("training points M")
+        ax.set_ylabel("velocity + variance [us]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        path = path.with_name("native_query_scaling.png")
         fig.savefig(path, dpi=130)
         plt.close(fig)
         print(f"figure {path}")

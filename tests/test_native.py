@@ -452,3 +452,160 @@ def test_loop_runs_the_energy_tank(learned):
         time.sleep(0.3)
         state = loop.snapshot()
     assert state["active"] and 0.0 < state["tank"] <= 0.1
+
+
+# ---------------------------------------------------------------- simulated trials in the core
+def scene_3d():
+    """The paper's task extruded 0.2 m along x (the lifted 3-D model's frame)."""
+    from dsguide.scene import Scene
+
+    base = default_scene()
+    boxes = "\n".join(
+        f'[[boxes]]\nname = "{b.name}"\nkind = "{b.kind}"\nmin = [-0.1, {b.lo[0]}, {b.lo[1]}]\nmax = [0.1, {b.hi[0]}, {b.hi[1]}]\n'
+        for b in base.boxes
+    )
+    waypoints = ", ".join(f"[0.0, {p[0]}, {p[1]}]" for p in base.waypoints)
+    text = f"""
+[scene]
+name = "box reaching, 3-D"
+[goal]
+position = [0.0, 0.40, 0.10]
+[starts]
+default = [0.0, -0.047, 0.151]
+{boxes}
+[demonstration]
+waypoints = [{waypoints}]
+[device]
+workspace = [0.16, 0.16, 0.11]
+"""
+    return Scene.from_toml(text, source="scene_3d")
+
+
+def operator_twins(scene, ctrl, op, seed, n_ticks):
+    """An operator reset for a trial and its native hand."""
+    mapping = ctrl.mapping if hasattr(ctrl, "mapping") else scene.mapping()
+    op.reset(scene, mapping, 1000.0, n_ticks, ctrl, np.random.default_rng(seed))
+    return op.native_hand()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
+    from dsguide.teleop import Novice
+    from dsguide.teleop.operators import HandParameters
+
+    scene = default_scene() if dim == 2 else scene_3d()
+    model = learned.model if dim == 2 else learned_3d[0]
+    ctrl = VSDS(model, scene.mapping(), native=False)
+    rng = np.random.default_rng(11 + dim)
+    hands = [HandParameters(), HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0), HandParameters(delay=0.0, yield_=1.0)]
+    for k, hand in enumerate(hands):
+        op = Novice(hand)
+        twin = operator_twins(scene, ctrl, op, k, 3000)
+        worst = 0.0
+        x = ctrl.mapping.x_m0.copy()
+        for tick in range(3000):  # a wandering device and random felt forces: every branch of the hand model
+            x = x + rng.normal(0, 4e-4, dim)
+            v, u = rng.normal(0, 0.05, dim), rng.normal(0, 3.0, dim) * (tick % 500 > 250)
+            a, b = op.force(tick * 1e-3, x, v, u), np.array(twin.force(x, v, u))
+            worst = max(worst, float(np.abs(a - b).max()))
+        assert worst == 0.0, f"hand {k}: native and Python forces differ by {worst:.3g} N"  # same operations: bitwise
+
+
+def test_native_free_mode_equals_the_python_one():
+    from dsguide.control import FAULT_INPUT
+
+    a, b = FreeMode(2), FreeMode(2, native=False)
+    assert a.native_tick is not None and b.native_tick is None
+    for x in (np.array([0.1, 0.2]), np.array([np.nan, 0.0])):
+        ca, cb = a.tick(0.0, x, np.zeros(2)).copy(), b.tick(0.0, x, np.zeros(2)).copy()
+        assert np.array_equal(ca.force, cb.force) and (ca.active, ca.fault) == (cb.active, cb.fault)
+    assert ca.fault == FAULT_INPUT
+
+
+def trial_pair(scene, ctrl, op, seed, **kw):
+    return [run_trial(scene, ctrl, op, seed=seed, record=True, native=n, **kw) for n in (True, False)]
+
+
+@pytest.mark.parametrize("condition", ["VS", "FL", "OL", "FR"])
+def test_native_trial_equals_the_python_loop(learned, condition):
+    """The same native controller in both loops: the hand, device and checks are the same operations, so bitwise."""
+    from dsguide.study.protocol import Population, build_controller
+
+    scene = default_scene()
+    ctrl = build_controller(condition, learned.model, scene, scene.starts["default"])
+    pop = Population()
+    for seed in range(3):
+        op = pop.operator(pop.draw(np.random.default_rng(seed)))
+        a, b = trial_pair(scene, ctrl, op, seed)
+        assert (a.outcome, len(a.log)) == (b.outcome, len(b.log))
+        for f in ("t", "xm", "vm", "xr", "vr", "uc", "uh", "active", "closeness", "k_perp", "fault"):
+            assert np.array_equal(getattr(a.log, f), getattr(b.log, f)), f
+        assert a.log.meta == b.log.meta
+
+
+def test_native_trial_records_the_escape_like_the_python_loop(learned):
+    """An escaping operator under VSDS with the tunnel: the exit time, force peak and recording agree."""
+    from dsguide.teleop.operators import Escaper
+
+    base = default_scene()
+    scene = base.with_obstacles(list(base.scenario_obstacles))  # the new block on the demonstrated path
+    ctrl = VSDS(learned.model, scene.mapping())
+    a, b = trial_pair(scene, ctrl, Escaper(), 3)
+    assert a.escaped_at is not None and a.escaped_at == b.escaped_at
+    assert a.escape_force_peak == b.escape_force_peak > 0
+    assert a.outcome == b.outcome
+    assert (a.recording is None) == (b.recording is None)
+    if a.recording is not None:
+        assert np.array_equal(a.recording.positions, b.recording.positions)
+
+
+def test_native_trial_in_3d_equals_the_python_loop(learned_3d):
+    scene = scene_3d()
+    ctrl = VSDS(learned_3d[0], scene.mapping())
+    a, b = trial_pair(scene, ctrl, Novice(), 5)
+    assert a.outcome == b.outcome and np.array_equal(a.log.xm, b.log.xm)
+
+
+def test_native_trial_against_the_python_reference_controllers(learned):
+    """Python controllers in the Python loop vs the whole trial in the core: per tick 1e-9 m over 2 s, same outcome and metrics."""
+    from dsguide.study.protocol import Population
+
+    scene = default_scene()
+    pop = Population()
+    for seed in range(4):
+        op = pop.operator(pop.draw(np.random.default_rng(100 + seed)))
+        nat = run_trial(scene, VSDS(learned.model, scene.mapping()), op, seed=seed, native=True)
+        ref = run_trial(scene, VSDS(learned.model, scene.mapping(), native=False), op, seed=seed, native=False)
+        k = min(len(nat.log), len(ref.log), 2000)
+        np.testing.assert_allclose(nat.log.xm[:k], ref.log.xm[:k], rtol=0, atol=1e-9)
+        assert nat.outcome == ref.outcome
+        ma, mb = trial_metrics(nat.log), trial_metrics(ref.log)
+        for key in ("time_s", "jerk", "effort", "opposition"):
+            assert ma[key] == pytest.approx(mb[key], rel=1e-6, abs=1e-12), key
+
+
+def test_native_trial_falls_back_or_refuses_with_a_reason(learned):
+    from dsguide.teleop import Follower
+
+    class Lagging(Follower):
+        def step(self, x_cmd, dt):
+            return x_cmd
+
+    class Custom(Novice):
+        def _hand_force(self, k, x, v, seen_x, felt_u):
+            return [0.0] * len(x)
+
+    scene = default_scene()
+    ctrl = VSDS(learned.model, scene.mapping())
+    with pytest.raises(ValueError, match="ideal follower"):
+        run_trial(scene, ctrl, Novice(), follower=Lagging(), native=True)
+    with pytest.raises(ValueError, match="native hand of the Custom"):
+        run_trial(scene, ctrl, Custom(), native=True)
+    with pytest.raises(ValueError, match="native tick of the VSDS"):
+        run_trial(scene, VSDS(learned.model, scene.mapping(), native=False), Novice(), native=True)
+    # by default they run in the Python loop, with the same result as the native loop for the default parts
+    res = run_trial(scene, ctrl, Custom(), time_limit=0.5)
+    assert res.outcome == "timeout" and np.abs(res.log.uh).max() == 0.0
+    a = run_trial(scene, ctrl, Novice(), follower=Lagging(), seed=1)
+    b = run_trial(scene, ctrl, Novice(), seed=1)
+    assert np.array_equal(a.log.xm, b.log.xm)

@@ -101,16 +101,7 @@ class HapticLoop:
         self.dim = device.dim
         self.rate_hz = rate
         self.controller = controller
-        native_device = core.DeviceCore(
-            device.dim,
-            device.mass,
-            device.friction,
-            device.max_force,
-            rate,
-            device.lower.astype(float),
-            device.upper.astype(float),
-        )
-        native_device.reset(device.x, device.v, device.t)
+        native_device = device.native_core(rate)
         budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
         self._capacity = max(16, int(log_seconds * rate))
         spin = 1.0 / rate if spin is None else float(spin)

@@ -17,6 +17,7 @@ import numpy as np
 from scipy import interpolate
 
 from . import defaults
+from ._backend import native_core
 from .control.mapping import WorkspaceMapping
 from .io import read_text
 
@@ -194,6 +195,14 @@ class Scene:
             return False
 
         return touches
+
+    def native_collision_check(self):
+        """The native twin of :meth:`collision_check` (``dsguide._core.SceneCore``), or None on the Python backend."""
+        core = native_core()
+        if core is None or self.dim > core.MAX_DIM:
+            return None
+        boxes = np.array([np.concatenate([b.lo, b.hi]) for b in self.colliders], dtype=float).reshape(-1, 2 * self.dim)
+        return core.SceneCore(self.dim, boxes, float(self.end_effector_radius))
 
     def first_collision(self, path) -> int | None:
         """Index of the first segment of a polyline along which the end-effector touches a collider, or None.

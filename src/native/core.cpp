@@ -13,11 +13,14 @@
 #include "common.hpp"
 #include "device.hpp"
 #include "flow.hpp"
+#include "free.hpp"
 #include "impedance.hpp"
 #include "tank.hpp"
 #include "lmds.hpp"
 #include "loop.hpp"
+#include "operator.hpp"
 #include "scene.hpp"
+#include "trial.hpp"
 #include "vsds.hpp"
 
 namespace nb = nanobind;
@@ -326,6 +329,97 @@ NB_MODULE(_core, m) {
             "tick",
             [](dsguide::TankCore& c, double t, In1 x, In1 v, Out1 force) { return tick_into(c, t, x, v, force); },
             "t"_a, "x"_a, "v"_a, "force"_a, "One tick: writes the force [N]; returns (active, closeness, k_perp, fault, saturated).");
+
+    nb::class_<dsguide::FreeCore, dsguide::ControllerCore>(m, "FreeCore")
+        .def(nb::init<int>(), "dim"_a)
+        .def(
+            "tick",
+            [](dsguide::FreeCore& c, double t, In1 x, In1 v, Out1 force) { return tick_into(c, t, x, v, force); },
+            "t"_a, "x"_a, "v"_a, "force"_a, "One tick: zero force; returns (active, closeness, k_perp, fault, saturated).");
+
+    nb::class_<dsguide::OperatorCore>(m, "OperatorCore")
+        .def(
+            "__init__",
+            [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, double stiffness, double damping, double speed,
+               double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force) {
+                const size_t K = plan.shape(0), n = plan.shape(1);
+                need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
+                need_len(s, K, "s");
+                need(noise.shape(1) == n && noise.shape(0) >= 1, "noise must have shape (T, n)");
+                need(stiffness > 0 && dt > 0 && delay_ticks >= 0 && yield_force > 0, "stiffness, dt and yield_force positive");
+                for (size_t i = 1; i < K; ++i) need(s.data()[i] >= s.data()[i - 1], "s must not decrease");
+                dsguide::HandConfig c;
+                c.dim = static_cast<int>(n);
+                c.plan.assign(plan.data(), plan.data() + K * n);
+                c.s.assign(s.data(), s.data() + K);
+                c.noise.assign(noise.data(), noise.data() + noise.shape(0) * n);
+                c.stiffness = stiffness;
+                c.damping = damping;
+                c.speed = speed;
+                c.lead = lead;
+                c.dt = dt;
+                c.delay_ticks = delay_ticks;
+                c.yield = yield;
+                c.adapt_time = adapt_time;
+                c.yield_force = yield_force;
+                new (self) dsguide::OperatorCore(std::move(c));
+            },
+            "plan"_a, "s"_a, "noise"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a, "yield_"_a,
+            "adapt_time"_a, "yield_force"_a)
+        .def_prop_ro("dim", &dsguide::OperatorCore::dim)
+        .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)
+        .def(
+            "force",
+            [](dsguide::OperatorCore& o, In1 x, In1 v, In1 u_c) {
+                const size_t n = static_cast<size_t>(o.dim());
+                need(x.shape(0) == n && v.shape(0) == n && u_c.shape(0) == n, "x, v and u_c must have the operator's dimension");
+                double out[kMaxDim];
+                need(o.force(x.data(), v.data(), u_c.data(), out), "the operator's motor noise is used up (a longer trial)");
+                return std::vector<double>(out, out + n);
+            },
+            "x"_a, "v"_a, "u_c"_a, "The human force this tick [N] (u_c: the controller's force of the previous tick).");
+
+    m.def(
+        "run_trial",
+        [](dsguide::ControllerCore& ctrl, const dsguide::DeviceCore& device, const dsguide::OperatorCore& hand,
+           const dsguide::SceneCore& scene, double beta, In1 x_r0, In1 x_m0, In1 goal, double goal_tolerance, double rate,
+           long n_ticks) {
+            const size_t n = static_cast<size_t>(device.dim());
+            need(ctrl.dim() == device.dim() && hand.dim() == device.dim(), "controller, device and operator dimensions differ");
+            need_len(x_r0, n, "x_r0");
+            need_len(x_m0, n, "x_m0");
+            need_len(goal, n, "goal");
+            need(beta > 0 && rate > 0 && n_ticks >= 0 && goal_tolerance >= 0, "beta, rate positive; n_ticks, goal_tolerance >= 0");
+            need(hand.capacity() >= n_ticks + 1 && hand.ticks() == 0, "the operator must be fresh, with noise for n_ticks + 1 ticks");
+            dsguide::TrialConfig c;
+            c.inv_beta = 1.0 / beta;
+            for (size_t j = 0; j < n; ++j) {
+                c.x_r0[j] = x_r0.data()[j];
+                c.x_m0[j] = x_m0.data()[j];
+                c.goal[j] = goal.data()[j];
+            }
+            c.goal_tol2 = goal_tolerance * goal_tolerance;
+            c.rate = rate;
+            c.n_ticks = n_ticks;
+            dsguide::DeviceCore dev(device);
+            const double zero[kMaxDim] = {0, 0, 0};
+            dev.reset(c.x_m0, zero, 0.0);
+            dsguide::OperatorCore op(hand);
+            const size_t w = static_cast<size_t>(dsguide::trial_width(device.dim()));
+            std::vector<double> rows(static_cast<size_t>(n_ticks + 1) * w);
+            dsguide::TrialOut out;
+            {
+                nb::gil_scoped_release unlocked;  // nothing below touches a Python object
+                out = dsguide::run_trial(c, ctrl, dev, op, scene, rows.data());
+            }
+            rows.resize(static_cast<size_t>(out.rows) * w);
+            return nb::make_tuple(owned_array(std::move(rows), {static_cast<size_t>(out.rows), w}), out.outcome, out.escaped_k,
+                                  out.peak);
+        },
+        "controller"_a, "device"_a, "operator"_a, "scene"_a, "beta"_a, "x_r0"_a, "x_m0"_a, "goal"_a, "goal_tolerance"_a, "rate"_a,
+        "n_ticks"_a,
+        "One simulated trial with the ideal follower: returns (rows, outcome, escaped_tick, peak_force); outcome 0 timeout, "
+        "1 goal, 2 collision; the controller is ticked in place (reset it first), the device and operator are copied.");
 
     nb::class_<dsguide::DeviceCore>(m, "DeviceCore")
         .def(

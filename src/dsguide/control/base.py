@@ -245,12 +245,21 @@ class FreeMode(Controller):
     ----------
     dim : int
         Task dimension.
+    native : bool, optional
+        Tick in the native core (default: when the native backend is active; it gives the
+        real-time loop and the native trial a free-mode tick).
     """
 
-    def __init__(self, dim: int = 2):
+    def __init__(self, dim: int = 2, *, native: bool | None = None):
         if not (isinstance(dim, int) and dim >= 1):
             raise ValueError(f"FreeMode: dim must be a positive integer, got {dim!r}")
         super().__init__(dim)
+        core = self._select_core(native, dim, "FreeMode")
+        self._native = core.FreeCore(dim) if core is not None else None
+
+    def _restore_native(self) -> None:
+        core = native_core()
+        self._native = core.FreeCore(self.dim) if core is not None and self.dim <= core.MAX_DIM else None
 
     def _compute(self, t, x, v, cmd):
         cmd.force[:] = 0.0

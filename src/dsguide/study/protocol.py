@@ -27,8 +27,9 @@ import multiprocessing
 import os
 import signal
 import tomllib
+import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -219,19 +220,41 @@ def build_controller(condition: str, model, scene, start):
     raise ValueError(f"unknown condition {condition!r}; expected one of {list(CONDITIONS)}")
 
 
+_BUILT: dict[tuple[str, str], object] = {}
+"""Controllers this process built, by (study token, condition): every block of a condition reuses one."""
+_BUILT_MAX = 16
+
+
 @dataclass
 class StudyContext:
-    """What every trial of a study needs, sent once per block of trials to a worker (picklable)."""
+    """What every trial of a study needs, sent once per block of trials to a worker (picklable).
+
+    ``token`` names the study in a worker's controller cache: the controllers of a condition
+    depend only on the model, the scene and the start, so a process builds each once (the
+    open-loop reference alone takes ~0.3 s) and every block reuses it — as the trials of one
+    block already do: ``run_trial`` resets it.
+    """
 
     scene: Scene
     model: ModulatedDS
     population: Population
     seed: int
+    token: str = field(default_factory=lambda: uuid.uuid4().hex)
+
+    def controller(self, condition: str):
+        """The controller of ``condition`` for this study (built once per process)."""
+        key = (self.token, condition)
+        ctrl = _BUILT.get(key)
+        if ctrl is None:
+            if len(_BUILT) >= _BUILT_MAX:
+                _BUILT.clear()
+            ctrl = _BUILT[key] = build_controller(condition, self.model, self.scene, self.scene.starts["default"])
+        return ctrl
 
     def run_block(self, specs: list[TrialSpec]) -> list[dict]:
         """Run consecutive trials of one subject and condition with one controller; rows in order."""
         start = self.scene.starts["default"]
-        ctrl = build_controller(specs[0].condition, self.model, self.scene, start)
+        ctrl = self.controller(specs[0].condition)
         params = self.population.draw(np.random.default_rng([self.seed, specs[0].subject, 1]))
         rows = []
         for spec in specs:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .. import defaults
+from .._backend import native_core
 
 __all__ = ["MasterDevice"]
 
@@ -141,3 +142,20 @@ class MasterDevice:
                 vj = min(vj, 0.0)
             v[j], x[j] = vj, xj
         self.t += dt
+
+    def native_core(self, rate: float | None = None):
+        """The device's native twin (``dsguide._core.DeviceCore``) in its current state, or None on the Python backend.
+
+        Parameters
+        ----------
+        rate : float, optional
+            Its step rate [Hz]; default the device's.
+        """
+        core = native_core()
+        if core is None or self.dim > core.MAX_DIM:
+            return None
+        twin = core.DeviceCore(
+            self.dim, self.mass, self.friction, self.max_force, float(rate or self.rate), self.lower.copy(), self.upper.copy()
+        )
+        twin.reset(self.x, self.v, self.t)
+        return twin

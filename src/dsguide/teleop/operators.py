@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from .._backend import native_core
 from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
 
@@ -136,7 +137,8 @@ class Operator:
         plan = mapping.to_master(self.plan_remote)
         seg = np.linalg.norm(np.diff(plan, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
-        self._plan_list, self._s_list = plan.tolist(), s.tolist()
+        self._plan, self._s = np.ascontiguousarray(plan, dtype=float), s
+        self._lists: tuple | None = None  # the plan, arc lengths and noise as Python floats: made by the first force()
         self._length = float(s[-1])
         self._dt = 1.0 / rate
         h = self.hand
@@ -154,17 +156,47 @@ class Operator:
             white = rng.standard_normal((n_ticks + 50, scene.dim))
             colored = signal.lfilter(b, a, white, axis=0)[49:]
             colored *= h.noise / max(float(colored.std()), 1e-12)
-            self._noise = colored.tolist()
         else:
-            self._noise = [[0.0] * scene.dim] * (n_ticks + 2)
+            colored = np.zeros((n_ticks + 2, scene.dim))
+        self._noise_rows = np.ascontiguousarray(colored)
         self._extra_reset(rng)
 
     def _extra_reset(self, rng) -> None:
         """Subclass hook."""
 
+    def native_hand(self):
+        """The hand of this trial in the native core (``dsguide._core.OperatorCore``), or None.
+
+        Call right after :meth:`reset`: the plan, the motor noise and the random draws are
+        made there, in Python; the core steps the same hand model tick by tick (tested equal
+        to :meth:`force`). None on the Python backend and for subclasses that override
+        :meth:`force` or :meth:`_hand_force` (they run in the Python trial loop).
+        """
+        core = native_core()
+        cls = type(self)
+        if core is None or cls.force is not Operator.force or cls._hand_force is not Operator._hand_force:
+            return None
+        if self.plan_remote is None or self._k != 0:
+            raise RuntimeError(f"{cls.__name__}.native_hand: call it right after reset(), before the first force()")
+        h = self.hand
+        return core.OperatorCore(
+            self._plan,
+            self._s,
+            self._noise_rows,
+            float(h.stiffness),
+            float(h.damping),
+            float(self._speed),
+            float(self._lead),
+            float(self._dt),
+            int(self._delay_ticks),
+            float(h.yield_),
+            float(h.adapt_time),
+            YIELD_FORCE,
+        )
+
     def _project(self, x: list) -> float:
         """Arc length of the plan point nearest to ``x``: a local search from the last one (plans are dense)."""
-        P, j = self._plan_list, self._seg
+        P, j = self._lists[0], self._seg
         n = len(P) - 1
 
         def d2(i):
@@ -179,10 +211,10 @@ class Operator:
             j -= 1
             best = d2(j)
         self._seg = j
-        return self._s_list[j]
+        return self._lists[1][j]
 
     def _point(self, s: float) -> list:
-        S, P = self._s_list, self._plan_list
+        P, S = self._lists[0], self._lists[1]
         j = bisect.bisect_left(S, s)
         if j <= 0:
             return list(P[0])
@@ -195,6 +227,8 @@ class Operator:
     def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray) -> np.ndarray:
         """The human force on the device this tick [N]."""
         k = self._k
+        if self._lists is None:  # Python floats are cheaper than numpy per tick for 2-3 axes
+            self._lists = (self._plan.tolist(), self._s.tolist(), self._noise_rows.tolist())
         xs, us = x.tolist(), u_c.tolist()
         self._hist_x.append(xs)
         self._hist_u.append(us)
@@ -219,7 +253,7 @@ class Operator:
             felt = math.sqrt(sum(u * u for u in felt_u))
             y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
             target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / h.stiffness) for m in range(n)]
-        noise = self._noise[k]
+        noise = self._lists[2][k]
         return [h.stiffness * (target[m] - x[m]) - h.damping * v[m] + noise[m] for m in range(n)]
 
 

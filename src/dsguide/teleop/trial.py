@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._backend import native_core
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
 from ..io import atomic_write_text, parse_numeric_rows, read_text
@@ -288,6 +289,7 @@ def run_trial(
     time_limit: float | None = None,
     rate: float | None = None,
     record: bool = True,
+    native: bool | None = None,
 ) -> TrialResult:
     """Run one trial until the goal, a collision or the time limit.
 
@@ -312,6 +314,12 @@ def run_trial(
     record : bool
         When guidance switches off (the operator left the tunnel), record the robot's
         motion from then on as a new :class:`Demonstration` (``result.recording``).
+    native : bool, optional
+        Run the trial's loop in the native core (:func:`dsguide._core.run_trial`: hand, controller,
+        device, mapping, collision and goal checks per tick, hundreds of times faster than real
+        time). Default: when the native backend is active and the controller, the operator and
+        the follower have native twins (the ideal follower; operators that do not override the
+        hand model); ``False``: the Python loop (the reference); ``True``: require the core.
 
     Returns
     -------
@@ -359,20 +367,39 @@ def run_trial(
     operator.reset(scene, mapping, rate, n_ticks, controller, np.random.default_rng(rng.integers(2**63)), start=start)
     follower.reset(start)
     n = scene.dim
+    ideal = type(follower) is IdealFollower
+    tunnel = getattr(controller, "tunnel_enabled", False)
+    twins = _native_twins(scene, controller, operator, dev, ideal, rate, native)
+    if twins is not None:
+        core, tick, hand, device, collider = twins
+        rows, code, first_off, peak = core.run_trial(
+            tick,
+            device,
+            hand,
+            collider,
+            mapping.beta,
+            mapping.x_r0,
+            np.asarray(x_m0, dtype=float),
+            scene.goal,
+            scene.goal_tolerance,
+            rate,
+            n_ticks,
+        )
+        outcome = NATIVE_OUTCOMES[code]
+        escaped_at, rec_from = (float(rows[first_off, 0]), first_off) if tunnel and first_off >= 0 else (None, None)
+        return _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record)
     width = 1 + 6 * n + 4
     buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, k_perp, fault
     touches = scene.collision_check()
     tol2 = scene.goal_tolerance**2
     goal = scene.goal.tolist()
     inv_beta, xr0, xm0 = 1.0 / mapping.beta, mapping.x_r0.tolist(), np.asarray(x_m0, dtype=float).tolist()
-    ideal = type(follower) is IdealFollower
     dt = 1.0 / rate
     x_r = start.tolist()
     outcome = "timeout"
     escaped_at = None
     peak = 0.0
     rec_from = None
-    tunnel = getattr(controller, "tunnel_enabled", False)
     u_prev = np.zeros(n)
     xm, vm = dev.x_live, dev.v_live  # the device's state lists, updated in place by step()
     k = 0
@@ -400,8 +427,46 @@ def run_trial(
             break
         u_prev = u_c.copy()
         dev.step(uc, uh)
-    T = k + 1
-    rows = buf[:T]
+    return _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
+
+
+NATIVE_OUTCOMES = ("timeout", "goal", "collision")
+"""The native trial's outcome codes, in order."""
+
+
+def _native_twins(scene, controller, operator, device, ideal: bool, rate: float, native: bool | None):
+    """The native core and the twins of the trial's parts, or None (then the Python loop runs).
+
+    Call after the parts' reset. ``native=True`` raises when a part has no twin (and says which).
+    """
+    if native is False:
+        return None
+    core = native_core()
+    missing = "the native core (backend: python)" if core is None else None
+    tick = hand = collider = None
+    if core is not None:
+        tick = controller.native_tick
+        hand = operator.native_hand() if ideal else None
+        collider = scene.native_collision_check()
+        if tick is None:
+            missing = f"a native tick of the {type(controller).__name__}"
+        elif not ideal:
+            missing = "the ideal follower"
+        elif hand is None:
+            missing = f"a native hand of the {type(operator).__name__} (it overrides the hand model)"
+        elif collider is None:
+            missing = "a native collision check"
+    if missing is not None:
+        if native:
+            raise ValueError(f"run_trial(native=True): the trial needs {missing}")
+        return None
+    return core, tick, hand, device.native_core(rate), collider
+
+
+def _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record) -> TrialResult:
+    """The trial's log and result from its rows (one per tick, the columns of :meth:`TrialLog.columns`)."""
+    n = scene.dim
+    T = rows.shape[0]
     cols = iter(range(1, 1 + 6 * n))
     fields = {f: np.ascontiguousarray(rows[:, [next(cols) for _ in range(n)]]) for f in _FIELDS}
     log = TrialLog(

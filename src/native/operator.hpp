@@ -1,0 +1,117 @@
+// A simulated operator's hand (teleop.operators.Operator.force / _hand_force): the native twin.
+// Python makes the plan, the motor noise and the random draws at the trial's reset and hands them
+// over; this class only steps the hand, tick by tick, with the same floating-point operations.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "common.hpp"
+
+namespace dsguide {
+
+struct HandConfig {
+    int dim = 2;
+    std::vector<double> plan;   // (K, n) master-frame plan
+    std::vector<double> s;      // (K,) arc length along the plan
+    std::vector<double> noise;  // (T, n) motor noise per tick [N]
+    double stiffness = 0, damping = 0, speed = 0, lead = 0, dt = 0;
+    int delay_ticks = 0;
+    double yield = 0, adapt_time = INFINITY, yield_force = 1.0;
+};
+
+class OperatorCore {
+  public:
+    explicit OperatorCore(HandConfig c) : c_(std::move(c)), K_(static_cast<int>(c_.s.size())), T_(c_.noise.size() / c_.dim) {
+        length_ = c_.s.back();
+        hist_x_.assign(T_ * c_.dim, 0.0);
+        hist_u_.assign(T_ * c_.dim, 0.0);
+    }
+
+    int dim() const { return c_.dim; }
+    long capacity() const { return static_cast<long>(T_); }  // ticks the noise covers
+    long ticks() const { return k_; }
+
+    // The human force this tick [N] (Operator.force): x, v the device state, u_c the controller's
+    // force of the previous tick (felt with the reaction delay). Returns false past the noise's length.
+    bool force(const double* x, const double* v, const double* u_c, double* out) {
+        const int n = c_.dim;
+        if (static_cast<size_t>(k_) >= T_) return false;
+        double* hx = &hist_x_[static_cast<size_t>(k_) * n];
+        double* hu = &hist_u_[static_cast<size_t>(k_) * n];
+        for (int m = 0; m < n; ++m) {
+            hx[m] = x[m];
+            hu[m] = u_c[m];
+        }
+        const long kd = std::max(k_ - static_cast<long>(c_.delay_ticks), 0L);
+        const double* seen_x = &hist_x_[static_cast<size_t>(kd) * n];
+        const double* felt_u = &hist_u_[static_cast<size_t>(kd) * n];
+        const long k = k_++;
+
+        const double s_seen = project(seen_x);
+        double ramp = std::min(1.0, 0.2 + (length_ - s_int_) / (4 * c_.lead + 1e-12));
+        s_int_ = std::min(std::min(s_int_ + ramp * c_.speed * c_.dt, s_seen + c_.lead), length_);
+        double target[kMaxDim];
+        point(s_int_, target);
+        double push = 0.0;
+        for (int m = 0; m < n; ++m) push += felt_u[m] * (target[m] - x[m]);
+        if (push < 0.0) opposed_ += c_.dt;
+        double y = c_.yield;
+        if (std::isfinite(c_.adapt_time) && opposed_ > 0.0) y = 1.0 - (1.0 - y) * std::exp(-opposed_ / c_.adapt_time);
+        if (y != 0.0) {
+            double felt = std::sqrt(dot(felt_u, felt_u, n));
+            y *= std::min(1.0, felt / c_.yield_force);
+            for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * (x[m] + felt_u[m] / c_.stiffness);
+        }
+        const double* noise = &c_.noise[static_cast<size_t>(k) * n];
+        for (int m = 0; m < n; ++m) out[m] = c_.stiffness * (target[m] - x[m]) - c_.damping * v[m] + noise[m];
+        return true;
+    }
+
+  private:
+    double d2(int i, const double* x) const {
+        const double* p = &c_.plan[static_cast<size_t>(i) * c_.dim];
+        double s = 0.0;
+        for (int m = 0; m < c_.dim; ++m) s += (p[m] - x[m]) * (p[m] - x[m]);
+        return s;
+    }
+
+    // Arc length of the plan point nearest to x: a local search from the last one (Operator._project).
+    double project(const double* x) {
+        int j = seg_;
+        const int last = K_ - 1;
+        double best = d2(j, x);
+        while (j < last && d2(j + 1, x) <= best) best = d2(++j, x);
+        while (j > 0 && d2(j - 1, x) < best) best = d2(--j, x);
+        seg_ = j;
+        return c_.s[static_cast<size_t>(j)];
+    }
+
+    // The plan's point at arc length s (Operator._point: bisect_left, then linear interpolation).
+    void point(double s, double* out) const {
+        const int n = c_.dim;
+        const int j = static_cast<int>(std::lower_bound(c_.s.begin(), c_.s.end(), s) - c_.s.begin());
+        const double* P = c_.plan.data();
+        if (j <= 0 || j >= K_) {
+            const double* q = P + static_cast<size_t>(j <= 0 ? 0 : K_ - 1) * n;
+            for (int m = 0; m < n; ++m) out[m] = q[m];
+            return;
+        }
+        const double a = (s - c_.s[j - 1]) / std::max(c_.s[j] - c_.s[j - 1], 1e-15);
+        const double* p = P + static_cast<size_t>(j - 1) * n;
+        const double* q = p + n;
+        for (int m = 0; m < n; ++m) out[m] = (1 - a) * p[m] + a * q[m];
+    }
+
+    HandConfig c_;
+    int K_;
+    size_t T_;
+    double length_ = 0.0;
+    std::vector<double> hist_x_, hist_u_;
+    long k_ = 0;
+    double opposed_ = 0.0, s_int_ = 0.0;
+    int seg_ = 0;
+};
+
+}  // namespace dsguide
