@@ -461,7 +461,8 @@ def scene_3d():
 
     base = default_scene()
     boxes = "\n".join(
-        f'[[boxes]]\nname = "{b.name}"\nkind = "{b.kind}"\nmin = [-0.1, {b.lo[0]}, {b.lo[1]}]\nmax = [0.1, {b.hi[0]}, {b.hi[1]}]\n'
+        f'[[boxes]]\nname = "{b.name}"\nkind = "{b.kind}"\n'
+        f"min = [-0.1, {b.lo[0]}, {b.lo[1]}]\nmax = [0.1, {b.hi[0]}, {b.hi[1]}]\n"
         for b in base.boxes
     )
     waypoints = ", ".join(f"[0.0, {p[0]}, {p[1]}]" for p in base.waypoints)
@@ -567,7 +568,7 @@ def test_native_trial_in_3d_equals_the_python_loop(learned_3d):
 
 
 def test_native_trial_against_the_python_reference_controllers(learned):
-    """Python controllers in the Python loop vs the whole trial in the core: per tick 1e-9 m over 2 s, same outcome and metrics."""
+    """Python controllers and loop vs the whole trial in the core: 1e-9 m per tick over 2 s, the same outcome and metrics."""
     from dsguide.study.protocol import Population
 
     scene = default_scene()
