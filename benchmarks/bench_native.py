@@ -140,12 +140,12 @@ def main(argv=None) -> int:
     lmds = []
     for n_points in (200,) if args.quick else (80, 200, 420, 900, 1800, 2800):
         mdl = learn(n_points=n_points).model
-        lmds.append(row := lmds_query_times(mdl, args.quick))
+        lmds.append(q := lmds_query_times(mdl, args.quick))
         print(
-            f"LMDS velocity + variance, M={row['M']:4d}: native {row['native_query_us']:7.2f} us   "
-            f"Python {row['python_query_us']:7.1f} us   x {row['python_query_us'] / row['native_query_us']:.1f}   "
-            f"(dense P k alone {row['dense_matvec_us']:.2f} us; truncated weights non-zero {row['weights_nonzero']:.0f}, "
-            f"reach {row['weights_reach_m'] * 100:.0f} cm)"
+            f"LMDS velocity + variance, M={q['M']:4d}: native {q['native_query_us']:7.2f} us   "
+            f"Python {q['python_query_us']:7.1f} us   x {q['python_query_us'] / q['native_query_us']:.1f}   "
+            f"(dense P k alone {q['dense_matvec_us']:.2f} us; truncated weights non-zero {q['weights_nonzero']:.0f}, "
+            f"reach {q['weights_reach_m'] * 100:.0f} cm)"
         )
     results["lmds_query"] = lmds
     loops = {}

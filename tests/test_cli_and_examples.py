@@ -92,7 +92,7 @@ BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.
 def test_benchmark_runs_in_quick_mode(path, tmp_path):
     from dsguide import backend
 
-    if path.name == "bench_native.py" and backend() != "native":
+    if path.name in ("bench_native.py", "bench_loop.py") and backend() != "native":
         pytest.skip("the native core is not built")
     # a smoke test that the script runs and writes its JSON; the numbers are not checked here
     env = {**__import__("os").environ, "DSGUIDE_BENCH_OUT": str(tmp_path), "MPLBACKEND": "Agg"}
