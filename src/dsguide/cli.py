@@ -106,13 +106,26 @@ def cmd_study(args) -> int:
         trials=args.trials,
         seed=args.seed,
         scene_path=args.scene,
-        population_path=args.operators,
+        population_path=args.population,
         jobs=args.jobs,
         resume=args.resume,
         failed_time=args.failed_time,
         progress=Progress(0, quiet=args.quiet),
     )
     return _done("study", result)
+
+
+def cmd_calibrate(args) -> int:
+    result = jobs.calibrate(
+        args.logdir,
+        args.out,
+        scene_path=args.scene,
+        budget=args.budget,
+        subjects=args.subjects,
+        seed=args.seed,
+        progress=Progress(0, quiet=args.quiet),
+    )
+    return _done("calibrate", result)
 
 
 def cmd_metrics(args) -> int:
@@ -194,13 +207,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the population, the orders and the trials")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
-    p.add_argument("--operators", help="a TOML file with the participant population ([population] name = {mean, cv})")
+    p.add_argument(
+        "--population",
+        "--operators",
+        dest="population",
+        help="the participant population: 'textbook' (default), 'calibrated' (fitted to the real study's free-mode "
+        "trials) or a TOML file ([population] name = {mean, cv}; e.g. from dsguide calibrate)",
+    )
     p.add_argument("--jobs", type=_positive_int, default=1, help="parallel worker processes (default 1)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted study in --out (same parameters)")
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
     p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")
     quiet(p)
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("calibrate", help="fit the simulated novices to recorded free-mode trials (population.toml)")
+    p.add_argument("logdir", help="folder of free-mode trial logs with outcomes (docs/study.md)")
+    p.add_argument("--scene", help="the task the logs were recorded on (default: the paper's)")
+    p.add_argument("--budget", type=_positive_int, default=120, help="evaluations of the fit's objective (default 120)")
+    p.add_argument("--subjects", type=_positive_int, default=40, help="simulated participants per evaluation (default 40)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
+    p.add_argument("--out", default="dsguide-calibration", help="output folder (default: dsguide-calibration/)")
+    quiet(p)
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("metrics", help="per-trial metrics (SPEC 14) from a folder of trial logs")
     p.add_argument("logdir", help="folder of trial log CSVs (docs/scenes.md)")

@@ -41,6 +41,7 @@ from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
 from .scene import Scene, default_scene
 from .study.figures import plot_study
+from .study.paper import compare_with_paper
 from .study.protocol import Population, n_trials, run_study
 from .study.stats import analyze as analyze_tables
 from .teleop.metrics import trial_metrics
@@ -56,6 +57,7 @@ __all__ = [
     "TUNNEL_THRESHOLDS",
     "JobResult",
     "analyze",
+    "calibrate",
     "demo",
     "guidance",
     "guidance_summary",
@@ -646,7 +648,7 @@ def learn_files(
     return JobResult(outputs, _motion_rows(summary, result.fit_time_s), summary)
 
 
-def _stats_report(stats: dict, out: Path, title: str, intro: str) -> tuple[Path, list]:
+def _stats_report(stats: dict, out: Path, title: str, intro: str, paper: list | None = None) -> tuple[Path, list]:
     plot_study(stats, out / "study.png")
     conds = stats["conditions"]
     header = ("measure", *conds, "test")
@@ -664,6 +666,18 @@ def _stats_report(stats: dict, out: Path, title: str, intro: str) -> tuple[Path,
         rows.append((f"{name}: mean (SD)", *cells, test))
     if "preferences" in stats:
         rows.append(("preferred [%]", *(f"{100 * stats['preferences'].get(c, 0.0):.0f}" for c in conds), ""))
+    sections = []
+    if paper:
+        agree = sum(r["agrees"] for r in paper)
+        sections.append(
+            {
+                "heading": "Against the paper (Xue, Michel & Lee, section 3.4 and Fig. 7)",
+                "text": f"The simulation agrees with {agree} of the paper's {len(paper)} statements (success within 15 points; "
+                "the same significant pairs, in the same direction, at p < 0.05). The paper gives no means for time and jerk.",
+                "columns": ("statement", "paper", "simulation", "agrees"),
+                "table": [(r["measure"], r["paper"], r["simulation"], "yes" if r["agrees"] else "no") for r in paper],
+            }
+        )
     report = write_report(
         out / "report.html",
         title,
@@ -680,13 +694,17 @@ def _stats_report(stats: dict, out: Path, title: str, intro: str) -> tuple[Path,
                         "brackets: Bonferroni post hoc after an omnibus effect, ** p<0.01, * p<0.05, + p<0.1.",
                     )
                 ],
-            }
+            },
+            *sections,
         ],
     )
-    return report, [
+    printed = [
         (r[0], "  ".join(f"{c} {v}" for c, v in zip(conds, r[1:-1], strict=True)) + (f"  [{r[-1]}]" if r[-1] else ""))
         for r in rows
     ]
+    if paper:
+        printed.append(("agrees with the paper", f"{sum(r['agrees'] for r in paper)} of {len(paper)} statements (report.html)"))
+    return report, printed
 
 
 def study(
@@ -724,7 +742,7 @@ def study(
     """
     _use_agg()
     out = check_writable_dir(out)
-    population = Population.load(population_path) if population_path else Population()
+    population = Population.resolve(population_path)
     total = n_trials(subjects, trials)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
@@ -751,16 +769,100 @@ def study(
             "familiarisation_per_condition": 1,
             "wall_time_s": time.perf_counter() - t0,
         }
+        stats["population"] = str(population_path or "textbook")
+        paper = compare_with_paper(stats) if scene_path is None else None
+        if paper:
+            stats["paper_comparison"] = paper
         atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(
             stats,
             out,
             "dsguide study: simulated participants",
-            f"{subjects} simulated novices, {trials} trials per condition after one familiarisation trial each; "
-            "VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
+            f"{subjects} simulated novices ({stats['population']} population), {trials} trials per condition after one "
+            "familiarisation trial each; VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
             f"{failed_time} rule.",
+            paper,
         )
     return JobResult([path, out / "stats.json", report], rows, stats)
+
+
+def calibrate(
+    logdir,
+    out,
+    *,
+    scene_path=None,
+    budget: int = 120,
+    subjects: int = 40,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Fit the simulated novices to recorded free-mode trials: ``population.toml``, ``calibration.json``, a figure.
+
+    Parameters
+    ----------
+    logdir : str or Path
+        Folder of free-mode trial logs with outcomes (e.g. the real study's ``real_study_free/logs``).
+    out : str or Path
+        Output folder.
+    scene_path : str or Path, optional
+        The task the logs were recorded on (default: the paper's).
+    budget : int
+        Evaluations of the fit's objective.
+    subjects : int
+        Simulated participants per evaluation (3 trials each).
+    seed : int
+    progress : Progress, optional
+    """
+    from .study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
+    from .study.calibration import calibrate as fit
+    from .study.figures import plot_calibration
+
+    _use_agg()
+    scene = load_scene(scene_path)
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 3
+    with progress.stage(f"features of the recorded trials in {logdir}"):
+        real = load_free_trials(logdir, scene)
+    with progress.stage(f"fit ({budget} evaluations x {subjects} simulated participants x 3 trials)"):
+        with single_blas_thread():
+            result = fit(real, scene, budget=budget, subjects=subjects, seed=seed,
+                         progress=lambda d, n: progress.update(d, n, "evaluations"))  # fmt: skip
+    with progress.stage("population file, figure"):
+        pop_path = atomic_write_text(out / "population.toml", population_toml(result, str(logdir)))
+        summary = {
+            "source": str(logdir),
+            "scene": scene.name,
+            "fitted": fitted_values(result.population),
+            "objective": result.objective,
+            "terms": result.terms,
+            "fit": result.fit,
+            "settings": result.settings,
+            "history": result.history,
+            "real": result.real,
+        }
+        json_path = atomic_write_json(out / "calibration.json", summary)
+        fig_path = out / "calibration.png"
+        plot.save_figure(plot_calibration(result), fig_path, 130)
+    rows = [("recorded trials", f"{len(real)} ({100 * result.fit['success']['real']:.0f} % successful)")]
+    rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted_values(result.population).items()]
+    rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
+    for f in FEATURES:
+        g = result.fit[f]
+        if "ks_p" in g:
+            rows.append((f"{f}: median recorded / simulated", f"{g['real_quartiles'][1]:.3g} / {g['sim_quartiles'][1]:.3g}  "
+                         f"(KS D {g['ks_statistic']:.2f}, p {g['ks_p']:.2g})"))  # fmt: skip
+    rows.append(
+        (
+            "success recorded / simulated",
+            f"{100 * result.fit['success']['real']:.0f} % / {100 * result.fit['success']['sim']:.0f} %",
+        )
+    )
+    notes = [
+        f"use it: dsguide study --population {pop_path}",
+        f"fitted: {', '.join(FITTED)}; the response to guidance keeps its literature values",
+    ]
+    return JobResult([pop_path, json_path, fig_path], rows, summary, notes)
 
 
 def metrics(

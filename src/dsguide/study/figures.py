@@ -9,7 +9,7 @@ import numpy as np
 from ..plot import save_figure
 from .stats import TENDENCY
 
-__all__ = ["WILSON_Z", "plot_study", "wilson_interval"]
+__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "wilson_interval"]
 
 LABELS = {
     "success": "success rate [%]",
@@ -101,3 +101,58 @@ def plot_study(stats: dict, path) -> None:
     for ax in axs.ravel()[n:]:
         ax.axis("off")
     save_figure(fig, path, dpi=130)
+
+
+def plot_calibration(result):
+    """The calibrated population against the recorded trials: histograms (top) and quantile-quantile plots (bottom).
+
+    One column per feature of :data:`~dsguide.study.calibration.FEATURES` plus the success
+    rate; each QQ panel names its Kolmogorov-Smirnov statistic and p-value (its goodness of fit).
+    """
+    import matplotlib.pyplot as plt
+
+    from .calibration import FEATURES
+
+    feats = list(FEATURES)
+    fig, axes = plt.subplots(2, len(feats) + 1, figsize=(3.0 * (len(feats) + 1), 5.6), constrained_layout=True)
+    for j, f in enumerate(feats):
+        label = FEATURES[f][0]
+        real = np.array([r[f] for r in result.real], float)
+        sim = np.array([r[f] for r in result.simulated], float)
+        real, sim = real[np.isfinite(real)], sim[np.isfinite(sim)]
+        ax = axes[0, j]
+        if real.size and sim.size:
+            bins = np.histogram_bin_edges(np.concatenate([real, sim]), bins=12)
+            ax.hist(sim, bins=bins, density=True, alpha=0.5, color="tab:blue", label=f"simulated (n={sim.size})")
+            ax.hist(real, bins=bins, density=True, histtype="step", lw=2, color="k", label=f"recorded (n={real.size})")
+        ax.set_title(label, fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax = axes[1, j]
+        if real.size and sim.size:
+            q = np.linspace(0.05, 0.95, 19)
+            a, b = np.quantile(real, q), np.quantile(sim, q)
+            lo, hi = min(a.min(), b.min()), max(a.max(), b.max())
+            ax.plot([lo, hi], [lo, hi], color="0.6", lw=1)
+            ax.plot(a, b, "o", ms=3.5, color="tab:blue")
+            fit = result.fit[f]
+            ax.set_title(f"KS D = {fit['ks_statistic']:.2f}, p = {fit['ks_p']:.2g}", fontsize=8)
+        ax.set_xlabel("recorded quantiles", fontsize=8)
+        ax.set_ylabel("simulated quantiles", fontsize=8)
+        ax.tick_params(labelsize=8)
+    s = result.fit["success"]
+    ax = axes[0, -1]
+    ax.bar([0, 1], [100 * s["real"], 100 * s["sim"]], color=["0.3", "tab:blue"])
+    for x, (k, n) in enumerate(((s["real"] * s["n_real"], s["n_real"]), (s["sim"] * s["n_sim"], s["n_sim"]))):
+        lo, hi = wilson_interval(k, n)
+        ax.errorbar([x], [100 * k / n], yerr=[[100 * (k / n - lo)], [100 * (hi - k / n)]], color="k", capsize=4)
+    ax.set_xticks([0, 1], ["recorded", "simulated"], fontsize=8)
+    ax.set_ylim(0, 100)
+    ax.set_title("success rate [%] (95 % Wilson)", fontsize=9)
+    ax = axes[1, -1]
+    ax.semilogy(np.minimum.accumulate(result.history), color="tab:blue")
+    ax.set_xlabel("evaluation", fontsize=8)
+    ax.set_title("objective D (best so far)", fontsize=9)
+    ax.tick_params(labelsize=8)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    return fig

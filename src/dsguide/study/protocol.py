@@ -30,6 +30,7 @@ import tomllib
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ from ..teleop.trial import run_trial
 from .tables import CONDITIONS
 
 __all__ = [
+    "CALIBRATED_FILE",
     "PARAMETERS_FILE",
     "STUDY_PROFILE",
     "TRIAL_COLUMNS",
@@ -80,6 +82,10 @@ TRIAL_COLUMNS = (
     "opposition",
 )
 """Columns of ``trials.csv`` (the tidy format of :mod:`dsguide.study.tables`, plus provenance)."""
+
+
+CALIBRATED_FILE = "population_free_mode.toml"
+"""The built-in calibrated population (package data), made by ``dsguide calibrate`` on the real study's free mode."""
 
 
 @dataclass
@@ -128,6 +134,21 @@ class Population:
                 raise ValueError(f"{path}: field 'population.{k}': mean and cv must be non-negative")
             kwargs[k] = (float(v["mean"]), float(v["cv"]))
         return cls(**kwargs)
+
+    @classmethod
+    def resolve(cls, spec=None) -> Population:
+        """A population by name or file: None or ``"textbook"`` (the literature defaults), ``"calibrated"``
+        (:data:`CALIBRATED_FILE`, fitted by ``dsguide calibrate`` to the real study's free-mode
+        trials), or the path of a ``[population]`` TOML file."""
+        if spec is None or str(spec) == "textbook":
+            return cls()
+        if str(spec) == "calibrated":
+            with resources.as_file(resources.files("dsguide.data") / CALIBRATED_FILE) as path:
+                return cls.load(path)
+        path = Path(spec)
+        if not path.exists():
+            raise ValueError(f"population {str(spec)!r}: neither 'textbook', 'calibrated' nor an existing file")
+        return cls.load(path)
 
     def draw(self, rng: np.random.Generator) -> dict:
         """One participant's parameters."""

@@ -1,0 +1,378 @@
+"""Calibrate the simulated novices on recorded unguided (free-mode) trials (``dsguide calibrate``).
+
+Method: **minimum-distance estimation on trial features** (simulated method of moments on whole
+distributions). Each trial, recorded or simulated, is reduced to observable features of the
+robot's motion (:data:`FEATURES`, computed at the same 100 Hz rate for both); the population's
+parameters (:data:`FITTED`, a subset of :class:`~dsguide.study.protocol.Population`) are chosen to
+minimise
+
+    D(theta) = sum_f (W1(sim_f, real_f) / IQR(real_f))^2 + ((p_sim - p_real) / SUCCESS_SCALE)^2
+
+where ``W1`` is the first Wasserstein distance between the empirical distributions of feature
+``f`` (:func:`scipy.stats.wasserstein_distance`), scaled by the spread of the real values, and
+``p`` the success rate. The simulated trials use common random numbers (the same seeds in every
+evaluation), so ``D`` is a deterministic function of ``theta``; it is minimised by a Latin-hypercube
+search over the bounds followed by Nelder-Mead from the best point. Goodness of fit per feature:
+the two-sample Kolmogorov-Smirnov statistic and p-value, and quantile-quantile plots.
+
+Free mode identifies the hand's *plan and timing* — preferred speed and its spread between people,
+how much of the demonstrated detour they remember (corner cut, plan error), motor noise — but not
+how a person responds to a guidance force (``yield_``, its growth with ``adapt_time``), which never
+acts in free mode: those keep their literature values (``docs/study.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import optimize, stats
+from scipy.spatial import cKDTree
+
+from .. import __version__
+from ..control import FreeMode
+from ..filtering import zero_phase_lowpass
+from ..scene import Scene, dense_curve
+from ..teleop.metrics import OnsetRule, jerk_rms
+from ..teleop.trial import TrialLog, run_trial
+from .protocol import Population
+
+__all__ = [
+    "FEATURES",
+    "FEATURE_RATE",
+    "FITTED",
+    "CalibrationResult",
+    "calibrate",
+    "load_free_trials",
+    "simulate_free",
+    "trial_features",
+]
+
+FEATURE_RATE = 100.0
+"""Features are computed from the robot path resampled to this rate [Hz] (the real logs' rate)."""
+SPEED_CUTOFF = 3.0
+"""Low-pass cut-off [Hz] of the positions before the peak speed is taken (as the jerk filter)."""
+SUCCESS_SCALE = 0.1
+"""A 10-point difference in success rate weighs as much as one real IQR of a feature."""
+FEATURES = {
+    "time_s": ("execution time [s]", "successful"),
+    "path_length_m": ("robot path length [m]", "successful"),
+    "deviation_m": ("mean distance from the demonstration [m]", "all"),
+    "peak_speed_m_s": ("peak robot speed [m/s]", "all"),
+    "log_dimensionless_jerk": ("log dimensionless jerk", "successful"),
+}
+"""Observable features: name -> (label, which trials have it)."""
+FITTED = {
+    # name: (field of Population, "mean" or "cv", lower, upper, log-scale search)
+    "speed": ("speed", "mean", 0.02, 0.25, True),
+    "speed_cv": ("speed", "cv", 0.05, 1.0, False),
+    "corner_cut": ("corner_cut", "mean", 0.0, 0.95, False),
+    "plan_error": ("plan_error", "mean", 0.0, 0.08, False),
+    "noise": ("noise", "mean", 0.02, 2.0, True),
+}
+"""The fitted parameters and their search bounds."""
+
+
+# ---------------------------------------------------------------------------- features
+def _resampled(log: TrialLog, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time and robot positions at ``rate`` (every k-th sample of a faster log)."""
+    dt = float(np.median(np.diff(log.t))) if len(log) > 1 else 1.0 / rate
+    step = max(1, round(1.0 / (rate * dt)))
+    return log.t[::step], log.xr[::step]
+
+
+def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | None = None) -> dict:
+    """The observable features of one trial (robot side, from motion onset, at :data:`FEATURE_RATE`).
+
+    Parameters
+    ----------
+    log : TrialLog
+    demonstration : ndarray, shape (K, n)
+        The demonstrated path (dense), robot frame.
+    success : bool, optional
+        Default: ``log.meta["outcome"] == "goal"``.
+
+    Returns
+    -------
+    dict
+        ``success`` and the :data:`FEATURES` (NaN where a feature needs a successful trial).
+    """
+    if success is None:
+        success = log.meta.get("outcome") == "goal"
+    t, x = _resampled(log, FEATURE_RATE)
+    i0 = OnsetRule().index(x)
+    t, x = t[i0:], x[i0:]
+    out = {"success": bool(success)}
+    if len(t) < 8:
+        return {**out, **{f: math.nan for f in FEATURES}}
+    dist, _ = cKDTree(demonstration).query(x)
+    smooth = zero_phase_lowpass(x, FEATURE_RATE, SPEED_CUTOFF)
+    speed = np.linalg.norm(np.diff(smooth, axis=0), axis=1) * FEATURE_RATE
+    _, ldj = jerk_rms(t, x)
+    nan = math.nan
+    out.update(
+        time_s=float(t[-1] - t[0]) if success else nan,
+        path_length_m=float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) if success else nan,
+        deviation_m=float(dist.mean()),
+        peak_speed_m_s=float(speed.max()),
+        log_dimensionless_jerk=float(ldj) if success else nan,
+    )
+    return out
+
+
+def load_free_trials(logdir, scene: Scene) -> list[dict]:
+    """Features of every trial log (``*.csv``) in ``logdir``; the logs' outcomes say which succeeded.
+
+    Raises
+    ------
+    ValueError
+        If the folder has no logs, a log is malformed (the error names the file and line) or
+        has no outcome, or a log is not 2-D/3-D like the scene.
+    """
+    logdir = Path(logdir)
+    if not logdir.is_dir():
+        raise ValueError(f"{logdir}: not a folder of trial logs")
+    paths = sorted(p for p in logdir.glob("*.csv") if p.name != "trials.csv")
+    if not paths:
+        raise ValueError(f"{logdir}: no trial logs (*.csv) found")
+    demo = dense_curve(scene.waypoints)
+    rows = []
+    for path in paths:
+        log = TrialLog.load(path)
+        if log.dim != scene.dim:
+            raise ValueError(f"{path}: a {log.dim}-D log, but the scene is {scene.dim}-D")
+        if log.meta.get("outcome") is None:
+            raise ValueError(f"{path}: no outcome in its '# meta:' line; calibration needs to know which trials succeeded")
+        rows.append({"file": path.name, **trial_features(log, demo)})
+    return rows
+
+
+# ---------------------------------------------------------------------------- simulation
+def simulate_free(population: Population, scene: Scene, *, subjects: int, trials: int, seed: int) -> list[dict]:
+    """Features of free-mode trials of ``subjects`` simulated novices, ``trials`` each (seeded: common random numbers)."""
+    demo = dense_curve(scene.waypoints)
+    start = scene.starts["default"]
+    ctrl = FreeMode(scene.dim)
+    rows = []
+    for s in range(subjects):
+        params = population.draw(np.random.default_rng([seed, s, 7]))
+        op = population.operator(params)
+        for k in range(trials):
+            res = run_trial(
+                scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False
+            )
+            rows.append(
+                {"subject": s, "trial": k + 1, "outcome": res.outcome, **trial_features(res.log, demo, success=res.success)}
+            )
+    return rows
+
+
+def _values(rows: list[dict], feature: str) -> np.ndarray:
+    v = np.array([r[feature] for r in rows], dtype=float)
+    return v[np.isfinite(v)]
+
+
+def distance(sim: list[dict], real: list[dict]) -> tuple[float, dict]:
+    """The calibration objective ``D`` and its terms (module docstring)."""
+    terms = {}
+    for f in FEATURES:
+        a, b = _values(sim, f), _values(real, f)
+        if b.size == 0:
+            continue
+        scale = max(float(np.subtract(*np.percentile(b, [75, 25]))), 1e-9)
+        terms[f] = (stats.wasserstein_distance(a, b) / scale) ** 2 if a.size else 100.0
+    p_sim = float(np.mean([r["success"] for r in sim])) if sim else 0.0
+    p_real = float(np.mean([r["success"] for r in real]))
+    terms["success"] = ((p_sim - p_real) / SUCCESS_SCALE) ** 2
+    return float(sum(terms.values())), terms
+
+
+def goodness_of_fit(sim: list[dict], real: list[dict]) -> dict:
+    """Per feature: medians, quartiles, W1, the KS statistic and p-value; the success rates."""
+    out = {}
+    for f in FEATURES:
+        a, b = _values(sim, f), _values(real, f)
+        entry = {"n_real": int(b.size), "n_sim": int(a.size)}
+        if a.size and b.size:
+            ks = stats.ks_2samp(a, b)
+            entry.update(
+                real_quartiles=np.percentile(b, [25, 50, 75]).tolist(),
+                sim_quartiles=np.percentile(a, [25, 50, 75]).tolist(),
+                wasserstein=float(stats.wasserstein_distance(a, b)),
+                ks_statistic=float(ks.statistic),
+                ks_p=float(ks.pvalue),
+            )
+        out[f] = entry
+    out["success"] = {
+        "real": float(np.mean([r["success"] for r in real])),
+        "sim": float(np.mean([r["success"] for r in sim])) if sim else math.nan,
+        "n_real": len(real),
+        "n_sim": len(sim),
+    }
+    return out
+
+
+# ---------------------------------------------------------------------------- fit
+def _population(base: Population, u: np.ndarray) -> Population:
+    """The population at normalised coordinates ``u`` in [0, 1]^k (:data:`FITTED` order)."""
+    changes: dict = {}
+    for ui, (field, part, lo, hi, log_scale) in zip(np.clip(u, 0.0, 1.0), FITTED.values(), strict=True):
+        value = math.exp(math.log(lo) + ui * (math.log(hi) - math.log(lo))) if log_scale else lo + ui * (hi - lo)
+        mean, cv = changes.get(field, getattr(base, field))
+        changes[field] = (value, cv) if part == "mean" else (mean, value)
+    return replace(base, **changes)
+
+
+def fitted_values(population: Population) -> dict:
+    """The :data:`FITTED` parameters of a population, by name."""
+    return {name: getattr(population, field)[0 if part == "mean" else 1] for name, (field, part, *_) in FITTED.items()}
+
+
+@dataclass
+class CalibrationResult:
+    """Outcome of :func:`calibrate`.
+
+    Attributes
+    ----------
+    population : Population
+        The fitted population (the unfitted fields as in the starting population).
+    objective : float
+        ``D`` at the fit.
+    terms : dict
+        Its terms per feature.
+    history : list of float
+        ``D`` of every evaluation, in order.
+    real, simulated : list of dict
+        Per-trial features of the recorded trials and of the fitted population's simulated trials.
+    fit : dict
+        :func:`goodness_of_fit` at the fit.
+    settings : dict
+        Budget, subjects, trials per subject, seed, wall time.
+    """
+
+    population: Population
+    objective: float
+    terms: dict
+    history: list
+    real: list
+    simulated: list
+    fit: dict
+    settings: dict
+
+
+def calibrate(
+    real: list[dict],
+    scene: Scene,
+    *,
+    start: Population | None = None,
+    budget: int = 120,
+    subjects: int = 40,
+    trials: int = 3,
+    seed: int = 0,
+    progress=None,
+) -> CalibrationResult:
+    """Fit the novice population to recorded free-mode trials (module docstring).
+
+    Parameters
+    ----------
+    real : list of dict
+        Features of the recorded trials (:func:`load_free_trials`).
+    scene : Scene
+        The task the trials were recorded on.
+    start : Population, optional
+        The population whose :data:`FITTED` fields are fitted (default: the textbook one).
+    budget : int
+        Evaluations of the objective (half Latin-hypercube search, half Nelder-Mead); >= 2.
+    subjects, trials : int
+        Simulated participants and trials each per evaluation.
+    seed : int
+        Seeds the simulated participants (the same in every evaluation).
+    progress : callable, optional
+        Called with ``(done, budget)`` after each evaluation.
+    """
+    if not (isinstance(budget, int) and budget >= 2):
+        raise ValueError(f"calibrate: budget must be an integer >= 2, got {budget!r}")
+    for name, value in (("subjects", subjects), ("trials", trials)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"calibrate: {name} must be a positive integer, got {value!r}")
+    if not real:
+        raise ValueError("calibrate: no recorded trials")
+    base = start or Population()
+    t0 = time.perf_counter()
+    history: list[float] = []
+    best: dict = {"D": math.inf}
+
+    def objective(u: np.ndarray) -> float:
+        pop = _population(base, u)
+        sim = simulate_free(pop, scene, subjects=subjects, trials=trials, seed=seed)
+        D, terms = distance(sim, real)
+        history.append(D)
+        if D < best["D"]:
+            best.update(D=D, u=np.clip(u, 0, 1), terms=terms, sim=sim)
+        if progress:
+            progress(min(len(history), budget), budget)
+        return D
+
+    k = len(FITTED)
+    n_search = max(1, budget // 2)
+    for u in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search):
+        objective(u)
+    left = budget - n_search
+    if left > 0:
+        optimize.minimize(
+            objective,
+            best["u"],
+            method="Nelder-Mead",
+            bounds=[(0.0, 1.0)] * k,
+            options={"maxfev": left, "initial_simplex": _simplex(best["u"]), "xatol": 1e-3, "fatol": 1e-3},
+        )
+    population = _population(base, best["u"])
+    return CalibrationResult(
+        population=population,
+        objective=best["D"],
+        terms=best["terms"],
+        history=history,
+        real=real,
+        simulated=best["sim"],
+        fit=goodness_of_fit(best["sim"], real),
+        settings={
+            "budget": budget,
+            "evaluations": len(history),
+            "subjects": subjects,
+            "trials_per_subject": trials,
+            "seed": seed,
+            "wall_time_s": time.perf_counter() - t0,
+        },
+    )
+
+
+def _simplex(u0: np.ndarray, step: float = 0.15) -> np.ndarray:
+    """A Nelder-Mead start simplex around ``u0`` inside [0, 1]^k."""
+    pts = [u0]
+    for i in range(u0.size):
+        p = u0.copy()
+        p[i] = p[i] + step if p[i] + step <= 1.0 else p[i] - step
+        pts.append(p)
+    return np.array(pts)
+
+
+def population_toml(result: CalibrationResult, source: str) -> str:
+    """The fitted population as a ``[population]`` TOML file, with how it was fitted in its header."""
+    pop = result.population
+    lines = [
+        "# A simulated-novice population calibrated by `dsguide calibrate` on recorded free-mode trials.",
+        f"# Data: {source} ({len(result.real)} trials, success rate {result.fit['success']['real']:.2f}).",
+        f"# Fitted: {', '.join(FITTED)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, success).",
+        f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
+        f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
+        "# The response to guidance (yield_) is not identifiable from free mode: literature values.",
+        "",
+        "[population]",
+    ]
+    for f in pop.__dataclass_fields__:
+        mean, cv = getattr(pop, f)
+        lines.append(f"{f} = {{mean = {mean:.6g}, cv = {cv:.6g}}}")
+    return "\n".join(lines) + "\n"

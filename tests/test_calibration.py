@@ -1,0 +1,207 @@
+"""Calibration of the simulated novices on recorded free-mode trials (issue 13).
+
+Tolerances: features of synthetic motions against their closed forms within 1 % (the 100 Hz
+resampling and the zero-phase filter's edges); the objective of a sample against itself exactly 0.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dsguide.cli import main
+from dsguide.scene import default_scene, dense_curve
+from dsguide.study.calibration import (
+    FEATURES,
+    FITTED,
+    _population,
+    calibrate,
+    distance,
+    fitted_values,
+    load_free_trials,
+    simulate_free,
+    trial_features,
+)
+from dsguide.study.protocol import Population
+from dsguide.teleop.trial import TrialLog
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_study_free" / "logs"
+
+
+def line_log(rate: float, speed: float, offset: float, seconds: float = 3.0, rest: float = 0.5) -> TrialLog:
+    """A robot at rest, then moving at constant speed along +y, ``offset`` above the line z = 0.2."""
+    t = np.arange(0.0, rest + seconds, 1.0 / rate)
+    y = np.where(t < rest, 0.0, speed * (t - rest))
+    xr = np.column_stack([y, np.full_like(y, 0.2 + offset)])
+    log = TrialLog.empty(2, t.size)
+    log.t, log.xr, log.xm = t, xr, xr / 3
+    log.meta = {"outcome": "goal"}
+    return log
+
+
+DEMO = np.column_stack([np.linspace(-0.1, 1.0, 2000), np.full(2000, 0.2)])
+
+
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+def test_features_of_a_straight_constant_speed_motion(rate):
+    f = trial_features(line_log(rate, 0.1, 0.01), DEMO)
+    assert f["success"]
+    assert f["deviation_m"] == pytest.approx(0.01, rel=1e-3)  # distance to the nearest vertex of a 0.55 mm polyline
+    assert f["path_length_m"] == pytest.approx(0.3, rel=0.01)
+    assert f["time_s"] == pytest.approx(3.0, rel=0.01)
+    assert f["peak_speed_m_s"] == pytest.approx(0.1, rel=0.02)  # the filter smooths the start's kink a little
+
+
+def test_features_do_not_depend_on_the_log_rate():
+    a, b = trial_features(line_log(100.0, 0.08, 0.02), DEMO), trial_features(line_log(1000.0, 0.08, 0.02), DEMO)
+    for k in FEATURES:
+        assert a[k] == pytest.approx(b[k], rel=0.01, abs=1e-9), k
+
+
+def test_a_failed_trial_has_only_the_features_of_all_trials():
+    log = line_log(100.0, 0.1, 0.0)
+    log.meta = {"outcome": "stopped"}
+    f = trial_features(log, DEMO)
+    assert not f["success"]
+    for k, (_, which) in FEATURES.items():
+        assert math.isnan(f[k]) == (which == "successful"), k
+
+
+def test_objective_is_zero_against_itself_and_grows_with_a_shift():
+    rng = np.random.default_rng(0)
+    rows = [{"success": bool(s), **{f: float(v) for f, v in zip(FEATURES, rng.normal(1, 0.2, len(FEATURES)), strict=True)}}
+            for s in rng.integers(0, 2, 40)]  # fmt: skip
+    assert distance(rows, rows)[0] == 0.0
+    shifted = [{**r, "time_s": r["time_s"] + 0.5} for r in rows]
+    worse = [{**r, "time_s": r["time_s"] + 1.0} for r in rows]
+    assert 0 < distance(shifted, rows)[0] < distance(worse, rows)[0]
+    flipped = [{**r, "success": not r["success"]} for r in rows]
+    assert distance(flipped, rows)[1]["success"] > 0
+
+
+def test_parameter_coordinates_span_the_bounds():
+    base = Population()
+    lo, hi = _population(base, np.zeros(len(FITTED))), _population(base, np.ones(len(FITTED)))
+    for name, (_, _, a, b, _) in FITTED.items():
+        assert fitted_values(lo)[name] == pytest.approx(a) and fitted_values(hi)[name] == pytest.approx(b)
+    assert lo.stiffness == base.stiffness and lo.yield_ == base.yield_  # the response to guidance is not fitted
+
+
+def test_simulation_uses_common_random_numbers():
+    scene = default_scene()
+    a = simulate_free(Population(), scene, subjects=2, trials=2, seed=3)
+    b = simulate_free(Population(), scene, subjects=2, trials=2, seed=3)
+    assert a == b
+    slower = simulate_free(_population(Population(), np.array([0.0, 0.2, 0.5, 0.3, 0.3])), scene, subjects=2, trials=2, seed=3)
+    assert np.nanmean([r["peak_speed_m_s"] for r in slower]) < np.nanmean([r["peak_speed_m_s"] for r in a])
+
+
+@pytest.mark.slow
+def test_calibration_recovers_a_known_population():
+    """Trials of a population with a slow preferred speed: the fit moves the speed there from the textbook 0.12 m/s."""
+    scene = default_scene()
+    truth = Population(speed=(0.05, 0.2))
+    real = simulate_free(truth, scene, subjects=12, trials=3, seed=99)
+    result = calibrate(real, scene, budget=24, subjects=12, seed=0)
+    speed = fitted_values(result.population)["speed"]
+    assert abs(math.log(speed / 0.05)) < abs(math.log(0.12 / 0.05)) / 2
+    assert result.objective == min(result.history)
+    assert len(result.history) <= 24
+
+
+def test_bad_log_folders_are_refused(tmp_path):
+    scene = default_scene()
+    with pytest.raises(ValueError, match="no trial logs"):
+        load_free_trials(tmp_path, scene)
+    log = line_log(100.0, 0.1, 0.0)
+    log.meta = {}
+    log.save(tmp_path / "a.csv")
+    with pytest.raises(ValueError, match=r"a\.csv: no outcome"):
+        load_free_trials(tmp_path, scene)
+    with pytest.raises(ValueError, match="budget"):
+        calibrate([{"success": True}], scene, budget=1)
+
+
+@pytest.mark.slow
+def test_calibrate_command_on_a_subset_of_the_real_study(tmp_path, capsys):
+    files = sorted(REAL.glob("*.csv"))
+    if not files:
+        pytest.skip("the real study's logs are not beside the repository")
+    subset = tmp_path / "logs"
+    subset.mkdir()
+    for f in files[::5]:  # 6 of the 30 trials
+        shutil.copy(f, subset)
+    out = tmp_path / "cal"
+    assert main(["calibrate", str(subset), "--budget", "4", "--subjects", "4", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "KS D" in printed and "success recorded / simulated" in printed
+    pop = Population.load(out / "population.toml")
+    assert pop.yield_ == Population().yield_
+    assert (out / "calibration.png").read_bytes()[-8:-4] == b"IEND"
+    assert main(["study", "--population", str(out / "population.toml"), "--subjects", "2", "--trials", "1",
+                 "--out", str(tmp_path / "st"), "--quiet"]) == 0  # fmt: skip
+
+
+def test_the_builtin_calibrated_population_is_shipped_and_differs_from_the_textbook_one():
+    cal = Population.resolve("calibrated")
+    assert cal != Population() and Population.resolve("textbook") == Population() and Population.resolve(None) == Population()
+    assert cal.yield_ == Population().yield_
+    with pytest.raises(ValueError, match="neither 'textbook', 'calibrated' nor an existing file"):
+        Population.resolve("calibratd")
+
+
+def test_real_logs_features_are_finite_where_defined():
+    files = sorted(REAL.glob("*.csv"))
+    if not files:
+        pytest.skip("the real study's logs are not beside the repository")
+    rows = load_free_trials(REAL, default_scene())
+    assert len(rows) == len(files) == 30
+    assert sum(r["success"] for r in rows) == 16  # the authors' flags
+    demo = dense_curve(default_scene().waypoints)
+    assert demo.shape[1] == 2
+    for r in rows:
+        assert math.isfinite(r["deviation_m"]) and math.isfinite(r["peak_speed_m_s"])
+        assert math.isfinite(r["time_s"]) == r["success"]
+
+
+def _stats(success, time_means, jerk_means, time_pairs, jerk_pairs, p=0.001):
+    def metric(means, pairs):
+        post = [{"A": a, "B": b, "p": 0.01 if frozenset((a, b)) in pairs else 0.9} for a, b in
+                [("FL", "FR"), ("FL", "OL"), ("FL", "VS"), ("FR", "OL"), ("FR", "VS"), ("OL", "VS")]]  # fmt: skip
+        return {"means": means, "test": "friedman", "p": p, "posthoc": post}
+
+    return {
+        "success_rate": {c: {"share_of_trials": v} for c, v in success.items()},
+        "metrics": {"time_s": metric(time_means, time_pairs), "jerk": metric(jerk_means, jerk_pairs)},
+    }
+
+
+def test_comparison_with_the_paper_counts_agreements():
+    from dsguide.study.paper import PAPER, compare_with_paper
+
+    fs = frozenset
+    ideal = _stats(
+        PAPER["success_rate"],
+        {"VS": 5.0, "OL": 8.0, "FL": 9.0, "FR": 10.0},
+        {"VS": 1.0, "OL": 1.1, "FL": 1.2, "FR": 2.0},
+        {fs(("FR", "VS")), fs(("OL", "VS")), fs(("FL", "VS"))},
+        {fs(("FR", "VS")), fs(("FR", "OL")), fs(("FL", "FR"))},
+    )
+    rows = compare_with_paper(ideal)
+    assert all(r["agrees"] for r in rows), [r for r in rows if not r["agrees"]]
+    # the jerk the other way round (free mode smoothest) and VS not fastest: those statements disagree
+    wrong = _stats(
+        {"VS": 0.5, "OL": 0.77, "FL": 0.73, "FR": 0.53},
+        {"VS": 9.0, "OL": 8.0, "FL": 9.0, "FR": 10.0},
+        {"VS": 2.0, "OL": 2.1, "FL": 2.2, "FR": 1.0},
+        {fs(("FR", "VS"))},
+        {fs(("FR", "VS")), fs(("FR", "OL")), fs(("FL", "FR"))},
+    )
+    bad = {r["measure"] for r in compare_with_paper(wrong) if not r["agrees"]}
+    assert {"success rate VS", "highest success", "execution time: OL vs VS", "jerk: FR vs VS"} <= bad
+    assert any(m.startswith("execution time: omnibus") for m in bad) and any(m.startswith("jerk: omnibus") for m in bad)
+    assert "success rate OL" not in bad
