@@ -128,6 +128,18 @@ def cmd_calibrate(args) -> int:
     return _done("calibrate", result)
 
 
+def cmd_sweep(args) -> int:
+    result = jobs.sweep(
+        args.config,
+        args.out,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=Progress(0, quiet=args.quiet),
+    )
+    return _done("sweep", result)
+
+
 def cmd_metrics(args) -> int:
     result = jobs.metrics(
         args.logdir,
@@ -166,6 +178,7 @@ def cmd_lasa(args) -> int:
 
 RESUME_HINTS = {
     "study": "finished trials are in {out}/trials.csv; run the same command with --resume to continue",
+    "sweep": "finished tasks are in {out}/rows.csv; run the same command with --resume to continue",
     "lasa": "finished shapes are in {out}/shapes/; run the same command with --resume to continue",
     "demo": "nothing is half-written; run the command again to redo the demo",
     "guidance": "nothing is half-written; run the command again",
@@ -220,6 +233,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")
     quiet(p)
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("sweep", help="the simulated study over a grid of parameters (a process pool or a Dask cluster)")
+    p.add_argument("config", help="the sweep's TOML file ([sweep] settings, [grid] parameter = [values]; docs/study.md)")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:port); needs dsguide[cluster]")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out (same parameters)")
+    p.add_argument("--out", default="dsguide-sweep", help="output folder (default: dsguide-sweep/)")
+    quiet(p)
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("calibrate", help="fit the simulated novices to recorded free-mode trials (population.toml)")
     p.add_argument("logdir", help="folder of free-mode trial logs with outcomes (docs/study.md)")

@@ -68,6 +68,7 @@ __all__ = [
     "metrics",
     "motion_summary",
     "study",
+    "sweep",
 ]
 
 GRID_POINTS = 20
@@ -863,6 +864,100 @@ def calibrate(
         f"fitted: {', '.join(FITTED)}; the response to guidance keeps its literature values",
     ]
     return JobResult([pop_path, json_path, fig_path], rows, summary, notes)
+
+
+def sweep(
+    config_path,
+    out,
+    *,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """A parameter sweep of the simulated study (``dsguide.study.sweep``): ``sweep.csv``, ``summary.csv``, ``sweep.png``.
+
+    Parameters
+    ----------
+    config_path : str or Path
+        The sweep's TOML file.
+    out : str or Path
+        Output folder.
+    jobs : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``): the tasks run on its workers (extra ``cluster``).
+    resume : bool
+        Continue an interrupted sweep with the same parameters.
+    progress : Progress, optional
+    """
+    from .study.figures import plot_sweep
+    from .study.sweep import SweepConfig, run_sweep, summarize
+
+    _use_agg()
+    config = SweepConfig.load(config_path)
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    n_tasks = len(config.tasks())
+    client = executor = None
+    workers = None
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ImportError('--scheduler needs Dask\'s distributed scheduler: pip install "dsguide[cluster]"') from exc
+        client = Client(scheduler, timeout=30)
+        executor = client.get_executor()
+        workers = max(1, sum(client.nthreads().values()))
+    where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
+    t0 = time.perf_counter()
+    try:
+        with progress.stage(f"{n_tasks} tasks x {config.trials} trials ({len(config.points())} grid points x "
+                            f"{config.subjects} subjects x {len(config.conditions)} conditions) on {where}"):  # fmt: skip
+            path = run_sweep(config, out, jobs=jobs, executor=executor, workers=workers, resume=resume,
+                             progress=lambda d, n: progress.update(d, n, "tasks"))  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+    wall = time.perf_counter() - t0
+    with progress.stage("summary and figures"):
+        with path.open(newline="") as fh:
+            table = [
+                {k: (v if k in ("condition", "outcome") else float(v)) for k, v in row.items()} for row in csv.DictReader(fh)
+            ]
+        by_point = summarize(table, config.grid)
+        summary_path = _write_dicts(out / "summary.csv", by_point)
+        marginals = {p: summarize(table, config.grid, by=[p]) for p in config.grid}
+        fig_path = out / "sweep.png"
+        plot.save_figure(plot_sweep(marginals, config.conditions), fig_path, 130)
+        n_trials = len(table)
+        summary = {
+            "name": config.name,
+            "trials": n_trials,
+            "tasks": n_tasks,
+            "wall_time_s": wall,
+            "trials_per_second": n_trials / wall if wall > 0 else math.nan,
+            "workers": workers or jobs,
+            "marginals": marginals,
+        }
+        atomic_write_json(out / "sweep_summary.json", summary)
+    rows = [
+        ("trials", f"{n_trials} in {wall:.1f} s ({summary['trials_per_second']:.1f} per second on {workers or jobs} workers)")
+    ]
+    for p, entries in marginals.items():
+        for c in config.conditions:
+            cells = [f"{e[p]:g}: {100 * e['success']:.0f} %" for e in entries if e["condition"] == c]
+            rows.append((f"success by {p} ({c})", "  ".join(cells)))
+    return JobResult([path, summary_path, fig_path, out / "sweep_summary.json"], rows, summary)
+
+
+def _write_dicts(path: Path, rows: list[dict]) -> Path:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else [])
+    w.writeheader()
+    w.writerows(rows)
+    return atomic_write_text(path, buf.getvalue())
 
 
 def metrics(

@@ -9,7 +9,7 @@ import numpy as np
 from ..plot import save_figure
 from .stats import TENDENCY
 
-__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "wilson_interval"]
+__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "plot_sweep", "wilson_interval"]
 
 LABELS = {
     "success": "success rate [%]",
@@ -155,4 +155,43 @@ def plot_calibration(result):
     ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    return fig
+
+
+def plot_sweep(marginals: dict, conditions, metrics=("success", "time_s", "effort")):
+    """Effect of each swept parameter (columns) on success, time and effort (rows), one line per condition.
+
+    ``marginals[parameter]`` is :func:`~dsguide.study.sweep.summarize` grouped by that parameter
+    alone (pooled over the others); bands are the 95 % intervals (Wilson for success, t over
+    per-subject means otherwise).
+    """
+    import matplotlib.pyplot as plt
+
+    params = list(marginals)
+    fig, axes = plt.subplots(len(metrics), len(params), figsize=(3.6 * len(params), 2.6 * len(metrics)),
+                             constrained_layout=True, squeeze=False)  # fmt: skip
+    for j, p in enumerate(params):
+        for i, metric in enumerate(metrics):
+            ax = axes[i, j]
+            for c in conditions:
+                rows = sorted((r for r in marginals[p] if r["condition"] == c), key=lambda r: r[p])
+                if not rows:
+                    continue
+                x = np.array([r[p] for r in rows], float)
+                scale = 100.0 if metric == "success" else 1.0
+                y = scale * np.array([r[metric] for r in rows], float)
+                lo = scale * np.array([r[f"{metric}_lo"] for r in rows], float)
+                hi = scale * np.array([r[f"{metric}_hi"] for r in rows], float)
+                ax.plot(x, y, "o-", color=COLORS.get(c), label=c, ms=4)
+                ax.fill_between(x, lo, hi, color=COLORS.get(c), alpha=0.2, lw=0)
+            if i == len(metrics) - 1:
+                ax.set_xlabel(p, fontsize=9)
+            if j == 0:
+                ax.set_ylabel(LABELS.get(metric, metric), fontsize=9)
+            if metric == "success":
+                ax.set_ylim(0, 105)
+            ax.tick_params(labelsize=8)
+            ax.grid(alpha=0.3)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(conditions), fontsize=9, frameon=False)
     return fig

@@ -1,0 +1,533 @@
+"""Parameter sweeps of the simulated study (``dsguide sweep CONFIG.toml``), on a process pool or a Dask cluster.
+
+A sweep runs the study's participants over a grid of controller, scene and population parameters
+(:data:`PARAMETERS`). The unit of work is a **task**: one grid point, one participant, one
+condition, ``trials`` trials with one controller. Tasks go to any :class:`concurrent.futures.Executor`
+— by default a local process pool, with ``--scheduler ADDRESS`` a Dask cluster's
+(``distributed.Client(ADDRESS).get_executor()``) — and their rows are appended to ``rows.csv`` as
+each task finishes (one write and ``fsync`` per task): a resume (``--resume``) keeps every finished
+task and runs only the others, a task lost with a killed worker is run again, and the result does
+not depend on the executor, the number of workers or interruptions: every trial is seeded by
+``(seed, subject, condition, trial)`` — the same seeds at every grid point (common random numbers:
+differences between grid points are not sampling noise of the operators) — and the final tables are
+sorted by task.
+
+Config (TOML)::
+
+    [sweep]
+    name = "stiffness x device mass"
+    subjects = 12            # simulated participants
+    trials = 3               # trials per participant, condition and grid point
+    conditions = ["VS"]      # any of VS, FL, OL, FR
+    seed = 0
+    population = "calibrated"  # "textbook", "calibrated" or a population file (relative to this file)
+    scene = "default"        # or a scene file (relative to this file)
+
+    [grid]
+    k_perp = [600, 1000, 1400, 1800, 2200]
+    device_mass = [0.15, 0.3, 0.6, 1.0, 2.0]
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import difflib
+import itertools
+import math
+import multiprocessing
+import os
+import signal
+import tomllib
+import uuid
+from collections import deque
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from .. import __version__
+from .._backend import backend
+from .._threads import single_blas_thread
+from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
+from ..ds import ModulatedDS
+from ..io import atomic_write_json, atomic_write_text, check_writable_dir, read_json, read_text
+from ..learning import learn
+from ..scene import Scene, default_scene
+from ..teleop.metrics import trial_metrics
+from ..teleop.scenarios import expert_demonstration
+from ..teleop.trial import run_trial
+from .figures import wilson_interval
+from .protocol import STUDY_PROFILE, Population
+from .tables import CONDITIONS
+
+__all__ = [
+    "METRICS",
+    "PARAMETERS",
+    "ROW_COLUMNS",
+    "SweepConfig",
+    "SweepContext",
+    "SweepTask",
+    "run_sweep",
+    "summarize",
+]
+
+PARAMETERS = {
+    "k_perp": "perpendicular stiffness of VS and OL [N/m] (the study's 1800)",
+    "k_along": "stiffness along the path of VS and OL [N/m] (250)",
+    "tunnel_threshold": "VS with its tunnel on, at this constant closeness threshold in (0, 1] (larger: narrower)",
+    "beta": "mapping scale, robot motion per master motion (the scene's 1/3)",
+    "device_mass": "master device mass [kg] (0.3)",
+    "device_friction": "master device viscous friction [N s/m] (0.5)",
+    "max_force": "master device force limit [N] (12)",
+}
+"""Grid parameters besides ``population.<field>`` (the mean of a population parameter, e.g. ``population.speed``)."""
+METRICS = ("success", "time_s", "jerk", "effort", "opposition")
+ROW_COLUMNS = ("task", "point", "subject", "condition", "trial", "seed", "outcome", *METRICS)
+"""Columns of ``rows.csv`` after the grid parameters' columns."""
+CONFIG_FILE = "sweep.json"
+ROWS_FILE = "rows.csv"
+WINDOW_PER_WORKER = 4
+RETRIES = 3
+"""A task whose worker died is submitted again up to this many times."""
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One grid point, participant and condition: ``trials`` trials with one controller."""
+
+    index: int
+    point: int
+    subject: int
+    condition: str
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A sweep: the study's participants over a grid (module docstring)."""
+
+    name: str
+    grid: dict
+    subjects: int = 12
+    trials: int = 3
+    conditions: tuple = ("VS",)
+    seed: int = 0
+    population: str = "textbook"
+    scene: str = "default"
+    base: str = "."
+    """Folder that relative ``population`` and ``scene`` paths are read from."""
+
+    @classmethod
+    def load(cls, path) -> SweepConfig:
+        """Read and validate a sweep file; errors name the file and the field."""
+        path = Path(path)
+        text = read_text(path, "sweep file")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+        return cls.from_dict(data, str(path), base=str(path.parent))
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<sweep>", base: str = ".") -> SweepConfig:
+        def fail(where: str, problem: str) -> ValueError:
+            return ValueError(f"{source}: field '{where}': {problem}")
+
+        unknown = set(data) - {"sweep", "grid"}
+        if unknown:
+            raise fail(sorted(unknown)[0], "unknown table; expected [sweep] and [grid]")
+        sweep, grid = data.get("sweep", {}), data.get("grid")
+        if not isinstance(sweep, dict):
+            raise fail("sweep", "must be a table")
+        if not isinstance(grid, dict) or not grid:
+            raise fail("grid", "needs a [grid] table with at least one parameter = [values]")
+        allowed = {"name", "subjects", "trials", "conditions", "seed", "population", "scene"}
+        for k in sweep:
+            if k not in allowed:
+                near = difflib.get_close_matches(k, sorted(allowed), n=1)
+                raise fail(f"sweep.{k}", f"unknown setting; {'did you mean ' + repr(near[0]) + '?' if near else sorted(allowed)}")
+        pop_fields = {f.name for f in fields(Population)}
+        names = set(PARAMETERS) | {f"population.{f}" for f in pop_fields}
+        clean = {}
+        flat = dict(grid)
+        if isinstance(flat.get("population"), dict):  # population.speed = [...] parses as a sub-table
+            flat.update({f"population.{k}": v for k, v in flat.pop("population").items()})
+        for k, values in flat.items():
+            if k not in names:
+                near = difflib.get_close_matches(k, sorted(names), n=1)
+                raise fail(f"grid.{k}", f"unknown parameter; {'did you mean ' + repr(near[0]) + '?' if near else sorted(names)}")
+            ok = (
+                isinstance(values, list)
+                and values
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values)
+            )
+            if not ok:
+                raise fail(f"grid.{k}", "must be a non-empty list of numbers")
+            if len(set(values)) != len(values):
+                raise fail(f"grid.{k}", "has repeated values")
+            if k == "tunnel_threshold" and not all(0 < v <= 1 for v in values):
+                raise fail(f"grid.{k}", "thresholds must lie in (0, 1]")
+            if k != "tunnel_threshold" and not all(v > 0 for v in values) and not k.startswith("population."):
+                raise fail(f"grid.{k}", "values must be positive")
+            if k.startswith("population.") and not all(v >= 0 for v in values):
+                raise fail(f"grid.{k}", "values must be non-negative")
+            clean[k] = [float(v) for v in values]
+        kw: dict = {"name": str(sweep.get("name", Path(source).stem)), "grid": clean, "base": base}
+        for k in ("subjects", "trials", "seed"):
+            if k in sweep:
+                v = sweep[k]
+                if not isinstance(v, int) or isinstance(v, bool) or (k != "seed" and v < 1):
+                    raise fail(f"sweep.{k}", "must be a positive integer" if k != "seed" else "must be an integer")
+                kw[k] = v
+        if "conditions" in sweep:
+            c = sweep["conditions"]
+            if not (isinstance(c, list) and c and all(x in CONDITIONS for x in c) and len(set(c)) == len(c)):
+                raise fail("sweep.conditions", f"must be a list of distinct conditions among {list(CONDITIONS)}")
+            kw["conditions"] = tuple(c)
+        for k in ("population", "scene"):
+            if k in sweep:
+                if not isinstance(sweep[k], str):
+                    raise fail(f"sweep.{k}", "must be a string")
+                kw[k] = sweep[k]
+        return cls(**kw)
+
+    def points(self) -> list[dict]:
+        """The grid's points in order (the last parameter varies fastest)."""
+        keys = list(self.grid)
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(self.grid[k] for k in keys))]
+
+    def tasks(self) -> list[SweepTask]:
+        out = []
+        for p, s, c in itertools.product(range(len(self.points())), range(1, self.subjects + 1), self.conditions):
+            out.append(SweepTask(len(out), p, s, c))
+        return out
+
+    def resolve_path(self, value: str) -> Path:
+        p = Path(value)
+        return p if p.is_absolute() else Path(self.base) / p
+
+    def load_scene(self) -> tuple[Scene, str]:
+        """The scene and its text (for the parameters file)."""
+        if self.scene == "default":
+            return default_scene(), "default"
+        path = self.resolve_path(self.scene)
+        text = read_text(path, "scene file")
+        return Scene.from_toml(text, source=str(path)), text
+
+    def load_population(self) -> Population:
+        spec = self.population
+        return Population.resolve(spec if spec in ("textbook", "calibrated") else self.resolve_path(spec))
+
+    def parameters(self, scene_text: str, population: Population) -> dict:
+        """What defines the results (stored in ``sweep.json``; a resume with others is refused)."""
+        return {
+            "dsguide_version": __version__,
+            "backend": backend(),
+            "grid": self.grid,
+            "subjects": self.subjects,
+            "trials": self.trials,
+            "conditions": list(self.conditions),
+            "seed": self.seed,
+            "scene": scene_text,
+            "population": {f.name: list(getattr(population, f.name)) for f in fields(population)},
+        }
+
+
+_BUILT: dict = {}
+_BUILT_MAX = 8
+
+
+@dataclass
+class SweepContext:
+    """What every task needs (picklable; sent with each task). Controllers are cached per process."""
+
+    scene: Scene
+    model: ModulatedDS
+    population: Population
+    config: SweepConfig
+    token: str = field(default_factory=lambda: uuid.uuid4().hex)
+
+    def point_scene(self, point: dict) -> Scene:
+        device = dict(self.scene.device)
+        for k, name in (("device_mass", "mass"), ("device_friction", "friction"), ("max_force", "max_force")):
+            if k in point:
+                device[name] = point[k]
+        return replace(self.scene, beta=point.get("beta", self.scene.beta), device=device)
+
+    def point_population(self, point: dict) -> Population:
+        changes = {k[len("population.") :]: v for k, v in point.items() if k.startswith("population.")}
+        return replace(self.population, **{k: (v, getattr(self.population, k)[1]) for k, v in changes.items()})
+
+    def controller(self, condition: str, point: dict, scene: Scene):
+        key = (self.token, condition, tuple(sorted(point.items())))
+        ctrl = _BUILT.get(key)
+        if ctrl is None:
+            if len(_BUILT) >= _BUILT_MAX:
+                _BUILT.clear()
+            ctrl = _BUILT[key] = build(condition, self.model, scene, point)
+        return ctrl
+
+    def run(self, task: SweepTask) -> list[dict]:
+        """The rows of one task, in trial order."""
+        cfg = self.config
+        point = cfg.points()[task.point]
+        scene = self.point_scene(point)
+        population = self.point_population(point)
+        ctrl = self.controller(task.condition, point, scene)
+        params = population.draw(np.random.default_rng([cfg.seed, task.subject, 1]))
+        rows = []
+        for trial in range(1, cfg.trials + 1):
+            seed = int(
+                np.random.SeedSequence([cfg.seed, task.subject, CONDITIONS.index(task.condition), trial]).generate_state(1)[0]
+            )
+            result = run_trial(scene, ctrl, population.operator(params), seed=seed, record=False)
+            m = trial_metrics(result.log)
+            rows.append(
+                {
+                    **point,
+                    "task": task.index,
+                    "point": task.point,
+                    "subject": task.subject,
+                    "condition": task.condition,
+                    "trial": trial,
+                    "seed": seed,
+                    "outcome": result.outcome,
+                    "success": int(m["success"]),
+                    **{k: m[k] for k in METRICS[1:]},
+                }
+            )
+        return rows
+
+
+def build(condition: str, model, scene: Scene, point: dict):
+    """The controller of ``condition`` at a grid point."""
+    mapping = scene.mapping(scene.starts["default"])
+    profile = ConstantStiffness(
+        k_along=point.get("k_along", STUDY_PROFILE.k_along), k_perp=point.get("k_perp", STUDY_PROFILE.k_perp)
+    )
+    if condition == "VS":
+        th = point.get("tunnel_threshold")
+        tunnel = Tunnel(enabled=False) if th is None else Tunnel(enabled=True, b1=th, b2=0.0)
+        return VSDS(model, mapping, tunnel=tunnel, profile=profile)
+    if condition == "FL":
+        return FlowController(model, mapping)
+    if condition == "OL":
+        return ImpedanceController(model, mapping, profile=profile, rate=scene.device["rate"])
+    return FreeMode(scene.dim)
+
+
+def _run_task(context: SweepContext, task: SweepTask) -> list[dict]:
+    with single_blas_thread():
+        return context.run(task)
+
+
+def _worker_init() -> None:
+    """Pool workers: leave Ctrl-C to the parent; one BLAS thread from the start (as in the parent's run)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_blas_thread()
+
+
+def _fmt(v) -> str:
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def _read_rows(path: Path, header: list[str], trials: int) -> dict[int, list[list[str]]]:
+    """Finished tasks' rows in ``rows.csv`` (a torn last line and incomplete tasks are dropped)."""
+    if not path.exists():
+        return {}
+    lines = read_text(path, "sweep rows file").splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines = lines[:-1]
+    rows = list(csv.reader([ln for ln in lines if ln.strip()]))
+    if not rows:
+        return {}
+    if rows[0] != header:
+        raise ValueError(f"{path}: its columns {rows[0][:4]}... are not this sweep's; use another --out")
+    col = header.index("task")
+    tasks: dict[int, list[list[str]]] = {}
+    for r in rows[1:]:
+        if len(r) == len(header):
+            tasks.setdefault(int(r[col]), []).append(r)
+    return {k: v for k, v in tasks.items() if len(v) == trials}
+
+
+def run_sweep(
+    config: SweepConfig,
+    out,
+    *,
+    jobs: int = 1,
+    executor: cf.Executor | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress=None,
+    max_tasks: int | None = None,
+) -> Path:
+    """Run (or resume) a sweep; returns the path of the sorted table ``sweep.csv``.
+
+    Parameters
+    ----------
+    config : SweepConfig
+    out : path
+        Output folder: ``sweep.json`` (parameters), ``rows.csv`` (rows as tasks finish),
+        ``sweep.csv`` (all rows, sorted by task) when complete.
+    jobs : int
+        Local worker processes when no ``executor`` is given (1: in this process).
+    executor : concurrent.futures.Executor, optional
+        Where tasks run (e.g. a Dask client's ``get_executor()``); dsguide does not shut it down.
+    workers : int, optional
+        How many tasks the executor runs at once (sizes the window of tasks in flight).
+    resume : bool
+        Keep finished tasks of ``rows.csv``; refused when the parameters differ.
+    progress : callable, optional
+        ``(done, total)`` after each task.
+    max_tasks : int, optional
+        Stop after this many new tasks (tests of interruptions).
+    """
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    out = check_writable_dir(out)
+    scene, scene_text = config.load_scene()
+    population = config.load_population()
+    params = config.parameters(scene_text, population)
+    rows_path, cfg_path = out / ROWS_FILE, out / CONFIG_FILE
+    if rows_path.exists() and not resume:
+        raise ValueError(f"{rows_path} exists: pass --resume to continue that sweep, or choose another --out")
+    if resume and rows_path.exists():
+        if not cfg_path.exists():
+            raise ValueError(f"{out}: {ROWS_FILE} has no {CONFIG_FILE} beside it; a resume cannot check its parameters")
+        stored = read_json(cfg_path, "sweep parameters file")
+        differ = [k for k in params if stored.get(k) != params[k]]
+        if differ:
+            raise ValueError(f"{out}: cannot resume with other parameters ({', '.join(differ)} differ); use another --out")
+    else:
+        atomic_write_json(cfg_path, params, sort_keys=True)
+    header = [*config.grid, *ROW_COLUMNS]
+    done = _read_rows(rows_path, header, config.trials) if resume else {}
+    with rows_path.open("w", newline="") as fh:  # keep the finished tasks' rows only
+        w = csv.writer(fh)
+        w.writerow(header)
+        for k in sorted(done):
+            w.writerows(done[k])
+        fh.flush()
+        os.fsync(fh.fileno())
+    tasks = config.tasks()
+    todo = [t for t in tasks if t.index not in done]
+    if max_tasks is not None:
+        todo = todo[:max_tasks]
+    count = len(done)
+    if todo:
+        with single_blas_thread():
+            demos = [expert_demonstration(scene)] if config.scene != "default" else None
+            model = learn(demos, attractor=scene.goal).model
+        context = SweepContext(scene, model, population, config)
+        with rows_path.open("a", newline="") as fh:
+            writer = csv.writer(fh)
+            for _, rows in _execute(context, todo, jobs, executor, workers):
+                writer.writerows([[_fmt(r[c]) for c in header] for r in rows])
+                fh.flush()
+                os.fsync(fh.fileno())
+                count += 1
+                if progress:
+                    progress(count, len(tasks))
+    if count < len(tasks):
+        return rows_path
+    final = _read_rows(rows_path, header, config.trials)
+    buf = [",".join(header)]
+    for k in sorted(final):
+        buf += [",".join(r) for r in final[k]]
+    return atomic_write_text(out / "sweep.csv", "\n".join(buf) + "\n")
+
+
+def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, workers):
+    """``(task, rows)`` as tasks finish; a task lost with a dead worker is submitted again."""
+    if executor is None and jobs == 1:
+        for task in todo:
+            yield task, _run_task(context, task)
+        return
+    own = executor is None
+    width = WINDOW_PER_WORKER * (workers or jobs)
+
+    def new_pool():
+        return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+
+    ex = executor or new_pool()
+    pending: deque[SweepTask] = deque(todo)
+    inflight: dict = {}
+    tries: dict[int, int] = {}
+    try:
+        while pending or inflight:
+            while pending and len(inflight) < width:
+                t = pending.popleft()
+                inflight[ex.submit(_run_task, context, t)] = t
+            finished, _ = cf.wait(inflight, return_when=cf.FIRST_COMPLETED)
+            for f in finished:
+                t = inflight.pop(f, None)
+                if t is None:  # re-queued with the rest of a broken pool's tasks
+                    continue
+                try:
+                    rows = f.result()
+                except Exception as exc:  # a worker died (BrokenProcessPool, KilledWorker): run the task again
+                    if not _lost_worker(exc) or tries.get(t.index, 0) >= RETRIES:
+                        raise
+                    tries[t.index] = tries.get(t.index, 0) + 1
+                    pending.appendleft(t)
+                    if own and isinstance(exc, cf.process.BrokenProcessPool):
+                        for g, u in inflight.items():  # the pool is gone: everything in flight goes again
+                            g.cancel()
+                            pending.appendleft(u)
+                        inflight.clear()
+                        ex.shutdown(wait=False, cancel_futures=True)
+                        ex = new_pool()
+                    continue
+                yield t, rows
+    finally:
+        for f in inflight:
+            f.cancel()
+        if own:
+            ex.shutdown(wait=False, cancel_futures=True)
+
+
+def _lost_worker(exc: BaseException) -> bool:
+    """A failure of the worker rather than of the task (those are not retried)."""
+    name = type(exc).__name__
+    return isinstance(exc, cf.process.BrokenProcessPool) or name in ("KilledWorker", "CommClosedError", "FutureCancelledError")
+
+
+# ---------------------------------------------------------------------------- tables and figures
+def _ci(values: np.ndarray) -> tuple[float, float, float]:
+    """Mean and 95 % t-interval of per-subject means."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(v.mean())
+    if v.size < 2:
+        return m, math.nan, math.nan
+    h = float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
+    return m, m - h, m + h
+
+
+def _mean(values: list[float]) -> float:
+    v = [x for x in values if math.isfinite(x)]
+    return sum(v) / len(v) if v else math.nan
+
+
+def summarize(table: list[dict], grid: dict, by: list[str] | None = None) -> list[dict]:
+    """Per combination of ``by`` (default: every grid parameter) and condition: success with a 95 % Wilson
+    interval over trials, and for the other metrics the mean of per-subject means with a 95 % t-interval."""
+    by = list(grid) if by is None else by
+    groups: dict = {}
+    for r in table:
+        groups.setdefault((*(r[k] for k in by), r["condition"]), []).append(r)
+    out = []
+    for key, rows in sorted(groups.items(), key=lambda kv: tuple(str(x) if isinstance(x, str) else x for x in kv[0])):
+        entry = dict(zip([*by, "condition"], key, strict=True))
+        wins = sum(int(r["success"]) for r in rows)
+        lo, hi = wilson_interval(wins, len(rows))
+        entry.update(n_trials=len(rows), success=wins / len(rows), success_lo=lo, success_hi=hi)
+        subjects = sorted({r["subject"] for r in rows})
+        for metric in METRICS[1:]:
+            per = np.array([_mean([float(r[metric]) for r in rows if r["subject"] == s]) for s in subjects])
+            entry[metric], entry[f"{metric}_lo"], entry[f"{metric}_hi"] = _ci(per)
+        out.append(entry)
+    return out

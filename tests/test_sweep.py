@@ -1,0 +1,159 @@
+"""Parameter sweeps (issue 13): the config, the same results on every executor, resume, a killed worker.
+
+Equality here is byte equality of the sorted table ``sweep.csv``: every trial is seeded by its
+subject, condition and number, and each worker uses one BLAS thread.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import signal
+
+import pytest
+
+from dsguide.cli import main
+from dsguide.study.sweep import SweepConfig, run_sweep, summarize
+
+SMALL = {
+    "sweep": {"name": "small", "subjects": 2, "trials": 2, "conditions": ["VS", "FR"], "population": "calibrated"},
+    "grid": {"k_perp": [600.0, 1800.0], "device_mass": [0.3, 1.0]},
+}
+
+
+def small(**changes) -> SweepConfig:
+    data = {"sweep": {**SMALL["sweep"], **changes.pop("sweep", {})}, "grid": changes.pop("grid", SMALL["grid"])}
+    return SweepConfig.from_dict(data, "small.toml")
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    return run_sweep(small(), out).read_bytes()
+
+
+def test_config_grid_and_tasks():
+    cfg = small()
+    assert cfg.points() == [
+        {"k_perp": 600.0, "device_mass": 0.3},
+        {"k_perp": 600.0, "device_mass": 1.0},
+        {"k_perp": 1800.0, "device_mass": 0.3},
+        {"k_perp": 1800.0, "device_mass": 1.0},
+    ]
+    tasks = cfg.tasks()
+    assert len(tasks) == 4 * 2 * 2 and [t.index for t in tasks] == list(range(16))
+    cfg = SweepConfig.from_dict({"grid": {"population": {"speed": [0.05, 0.1]}, "tunnel_threshold": [0.3]}})
+    assert set(cfg.grid) == {"population.speed", "tunnel_threshold"}
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"grid": {"k_prep": [1.0]}}, r"grid\.k_prep': unknown parameter; did you mean 'k_perp'"),
+        ({"grid": {"k_perp": []}}, "non-empty list of numbers"),
+        ({"grid": {"k_perp": [1.0, 1.0]}}, "repeated values"),
+        ({"grid": {"k_perp": [-5.0]}}, "must be positive"),
+        ({"grid": {"tunnel_threshold": [1.5]}}, r"\(0, 1\]"),
+        ({"grid": {"population": {"sped": [0.1]}}}, "did you mean 'population.speed'"),
+        ({"grid": {}}, "at least one parameter"),
+        ({"sweep": {"subject": 3}, "grid": {"k_perp": [1.0]}}, "did you mean 'subjects'"),
+        ({"sweep": {"conditions": ["XX"]}, "grid": {"k_perp": [1.0]}}, "distinct conditions"),
+        ({"sweep": {"trials": 0}, "grid": {"k_perp": [1.0]}}, "positive integer"),
+    ],
+)
+def test_bad_configs_name_the_field(data, message):
+    with pytest.raises(ValueError, match=message):
+        SweepConfig.from_dict(data, "bad.toml")
+
+
+def test_a_config_file_that_is_not_toml(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text("[grid\n")
+    with pytest.raises(ValueError, match=r"s\.toml: not valid TOML"):
+        SweepConfig.load(p)
+
+
+def test_summaries_reference_values():
+    table = [
+        {"k": 1.0, "condition": "VS", "subject": s, "success": w, "time_s": t, "jerk": 1.0, "effort": 2.0, "opposition": 0.0}
+        for s, w, t in [(1, 1, 4.0), (1, 0, math.nan), (2, 1, 6.0), (2, 1, 8.0)]
+    ]
+    (row,) = summarize(table, {"k": [1.0]})
+    assert row["success"] == 0.75 and row["n_trials"] == 4
+    assert row["success_lo"] == pytest.approx(0.3006, abs=1e-4) and row["success_hi"] == pytest.approx(0.9544, abs=1e-4)
+    # per-subject means 4 and 7: mean 5.5, t(0.975, 1) = 12.706, sd 2.1213 / sqrt(2) = 1.5
+    assert row["time_s"] == 5.5
+    assert row["time_s_hi"] - row["time_s"] == pytest.approx(12.7062 * 1.5, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_a_pool_gives_the_serial_result(serial, tmp_path):
+    assert run_sweep(small(), tmp_path, jobs=2).read_bytes() == serial
+
+
+@pytest.mark.slow
+def test_interrupted_and_resumed_equals_uninterrupted(serial, tmp_path):
+    path = run_sweep(small(), tmp_path, max_tasks=5)
+    assert path.name == "rows.csv" and not (tmp_path / "sweep.csv").exists()
+    with (tmp_path / "rows.csv").open("a") as fh:
+        fh.write("600.0,0.3,9,0,1,VS,1,12")  # a line torn by the interruption
+    with pytest.raises(ValueError, match="--resume"):
+        run_sweep(small(), tmp_path)
+    with pytest.raises(ValueError, match="cannot resume with other parameters"):
+        run_sweep(small(sweep={"seed": 1}), tmp_path, resume=True)
+    assert run_sweep(small(), tmp_path, resume=True).read_bytes() == serial
+
+
+@pytest.mark.slow
+def test_a_killed_pool_worker_loses_no_trial(serial, tmp_path):
+    killed = []
+
+    def kill_one(done, total):
+        if done == 3 and not killed:
+            child = multiprocessing.active_children()[0]
+            os.kill(child.pid, signal.SIGKILL)
+            killed.append(child.pid)
+
+    assert run_sweep(small(), tmp_path, jobs=2, progress=kill_one).read_bytes() == serial
+    assert killed
+
+
+@pytest.mark.slow
+def test_dask_cluster_with_a_worker_killed_mid_sweep(serial, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        pids = client.run(os.getpid)
+        killed = []
+
+        def kill_one(done, total):
+            if done == 3 and not killed:
+                pid = sorted(pids.values())[0]
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+
+        path = run_sweep(small(), tmp_path, executor=client.get_executor(), workers=2, progress=kill_one)
+        assert killed
+    assert path.read_bytes() == serial
+
+
+@pytest.mark.slow
+def test_sweep_command_writes_table_summary_and_figure(tmp_path, capsys):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(
+        '[sweep]\nsubjects = 2\ntrials = 1\nconditions = ["VS"]\n[grid]\nk_perp = [600, 1800]\ntunnel_threshold = [0.3, 0.6]\n'
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(cfg), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "success by k_perp (VS)" in printed and "per second" in printed
+    for name in ("sweep.csv", "summary.csv", "sweep.png", "sweep_summary.json"):
+        assert (out / name).exists(), name
+    assert len((out / "sweep.csv").read_text().splitlines()) == 1 + 4 * 2
+    assert main(["sweep", str(cfg), "--out", str(out), "--quiet"]) == 2  # exists: refused without --resume
+    assert "--resume" in capsys.readouterr().err
