@@ -157,3 +157,33 @@ def test_sweep_command_writes_table_summary_and_figure(tmp_path, capsys):
     assert len((out / "sweep.csv").read_text().splitlines()) == 1 + 4 * 2
     assert main(["sweep", str(cfg), "--out", str(out), "--quiet"]) == 2  # exists: refused without --resume
     assert "--resume" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_study_runs_on_a_dask_cluster_with_the_same_result(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from dsguide.study.protocol import run_study
+
+    local = run_study(tmp_path / "local", subjects=2, trials=1).read_bytes()
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = run_study(tmp_path / "dask", subjects=2, trials=1, jobs=2, executor=client.get_executor()).read_bytes()
+        # the command line, through the scheduler's address
+        assert main(["study", "--subjects", "2", "--trials", "1", "--scheduler", cluster.scheduler_address,
+                     "--out", str(tmp_path / "cli"), "--quiet"]) == 0  # fmt: skip
+    assert remote == local == (tmp_path / "cli" / "trials.csv").read_bytes()
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    import dsguide.jobs as jobs
+
+    monkeypatch.setattr(jobs, "DASK_TIMEOUT_S", 1.0)
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("[grid]\nk_perp = [600]\n")
+    assert main(["sweep", str(cfg), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "no Dask scheduler reachable at tcp://127.0.0.1:9" in capsys.readouterr().err

@@ -110,6 +110,7 @@ def cmd_study(args) -> int:
         jobs=args.jobs,
         resume=args.resume,
         failed_time=args.failed_time,
+        scheduler=args.scheduler,
         progress=Progress(0, quiet=args.quiet),
     )
     return _done("study", result)
@@ -228,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
         "trials) or a TOML file ([population] name = {mean, cv}; e.g. from dsguide calibrate)",
     )
     p.add_argument("--jobs", type=_positive_int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument(
+        "--scheduler", help="address of a Dask scheduler (tcp://host:port) to run the trials on; needs dsguide[cluster]"
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted study in --out (same parameters)")
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
     p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")

@@ -50,6 +50,7 @@ from .teleop.trial import TrialLog, release
 
 __all__ = [
     "CONTROLLER_CONDITIONS",
+    "DASK_TIMEOUT_S",
     "GRID_POINTS",
     "METRICS_COLUMNS",
     "RELEASE_OFFSET",
@@ -73,6 +74,8 @@ __all__ = [
 
 GRID_POINTS = 20
 """Starts per axis of the convergence grid over the workspace."""
+DASK_TIMEOUT_S = 30.0
+"""How long ``--scheduler`` waits for the Dask scheduler to answer [s]."""
 GRID_CHUNK = 40
 """Starts checked at once by the convergence stage (between two progress updates)."""
 RELEASE_SECONDS = 25.0
@@ -719,6 +722,7 @@ def study(
     jobs: int = 1,
     resume: bool = False,
     failed_time: str = "longest",
+    scheduler: str | None = None,
     progress: Progress | None = None,
 ) -> JobResult:
     """The paper's user study with simulated participants: ``trials.csv``, ``stats.json``, ``report.html``.
@@ -738,6 +742,8 @@ def study(
         Continue an interrupted study with the same parameters.
     failed_time : {"longest", "successful"}
         The failed-trial time rule (SPEC 14).
+    scheduler : str, optional
+        Address of a Dask scheduler: the blocks of trials run on its workers (extra ``cluster``).
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
@@ -748,18 +754,25 @@ def study(
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     t0 = time.perf_counter()
-    with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {jobs} process(es))"):
-        path = run_study(
-            out,
-            subjects=subjects,
-            trials=trials,
-            seed=seed,
-            scene_path=scene_path,
-            population=population,
-            jobs=jobs,
-            resume=resume,
-            progress=lambda done, n: progress.update(done, n, "trials"),
-        )
+    client, executor, workers = _dask(scheduler)
+    where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
+    try:
+        with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
+            path = run_study(
+                out,
+                subjects=subjects,
+                trials=trials,
+                seed=seed,
+                scene_path=scene_path,
+                population=population,
+                jobs=workers or jobs,
+                resume=resume,
+                progress=lambda done, n: progress.update(done, n, "trials"),
+                executor=executor,
+            )
+    finally:
+        if client is not None:
+            client.close()
     with progress.stage("statistics and report"):
         stats = analyze_tables(path, failed_time_rule=failed_time)
         stats["protocol"] = {
@@ -900,16 +913,7 @@ def sweep(
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     n_tasks = len(config.tasks())
-    client = executor = None
-    workers = None
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError as exc:
-            raise ImportError('--scheduler needs Dask\'s distributed scheduler: pip install "dsguide[cluster]"') from exc
-        client = Client(scheduler, timeout=30)
-        executor = client.get_executor()
-        workers = max(1, sum(client.nthreads().values()))
+    client, executor, workers = _dask(scheduler)
     where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
     t0 = time.perf_counter()
     try:
@@ -950,6 +954,21 @@ def sweep(
             cells = [f"{e[p]:g}: {100 * e['success']:.0f} %" for e in entries if e["condition"] == c]
             rows.append((f"success by {p} ({c})", "  ".join(cells)))
     return JobResult([path, summary_path, fig_path, out / "sweep_summary.json"], rows, summary)
+
+
+def _dask(scheduler: str | None):
+    """``(client, executor, worker threads)`` of the Dask scheduler at ``scheduler``, or ``(None, None, None)``."""
+    if not scheduler:
+        return None, None, None
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ImportError('--scheduler needs Dask\'s distributed scheduler: pip install "dsguide[cluster]"') from exc
+    try:
+        client = Client(scheduler, timeout=DASK_TIMEOUT_S)
+    except OSError as exc:
+        raise OSError(f"no Dask scheduler reachable at {scheduler} ({exc})") from exc
+    return client, client.get_executor(), max(1, sum(client.nthreads().values()))
 
 
 def _write_dicts(path: Path, rows: list[dict]) -> Path:

@@ -304,7 +304,8 @@ def _worker_init() -> None:
 
 
 def _run_block(context: StudyContext, specs: list[TrialSpec]) -> list[dict]:
-    return context.run_block(specs)
+    with single_blas_thread():  # also on executors whose workers dsguide did not start
+        return context.run_block(specs)
 
 
 def _format(row: dict) -> list[str]:
@@ -386,6 +387,7 @@ def run_study(
     resume: bool = False,
     progress=None,
     max_trials: int | None = None,
+    executor=None,
 ) -> Path:
     """Run (or resume) the protocol; returns the path of ``trials.csv``.
 
@@ -404,7 +406,10 @@ def run_study(
     subjects, trials, seed, scene_path, population
         See ``dsguide study --help``.
     jobs : int
-        Worker processes (1: in this process).
+        Worker processes (1: in this process); with ``executor``, how many blocks it runs at once.
+    executor : concurrent.futures.Executor, optional
+        Run the blocks there instead (e.g. a Dask client's ``get_executor()``; not shut down here).
+        The rows are still written in the plan's order.
     resume : bool
         Keep the trials already in ``trials.csv`` and run only the missing ones; refused
         when the parameters differ from the stored ones. Without it an existing file is
@@ -447,7 +452,7 @@ def run_study(
     todo = blocks(itertools.islice(plan, max_trials) if max_trials is not None else plan)
     with path.open("a", newline="") as fh:
         writer = csv.writer(fh)
-        for rows in _execute(context, todo, jobs):
+        for rows in _execute(context, todo, jobs, executor):
             for row in rows:
                 writer.writerow(_format(row))
                 fh.flush()
@@ -458,8 +463,21 @@ def run_study(
     return path
 
 
-def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int) -> Iterator[list[dict]]:
-    """Rows of each block, in the plan's order; serial, or on a bounded window of worker processes."""
+def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int, executor=None) -> Iterator[list[dict]]:
+    """Rows of each block, in the plan's order; serial, on a bounded window of worker processes, or on an executor."""
+    if executor is not None:
+        futures: collections.deque = collections.deque()
+        try:
+            for block in todo:
+                futures.append(executor.submit(_run_block, context, block))
+                if len(futures) >= WINDOW_PER_JOB * jobs:
+                    yield futures.popleft().result()
+            while futures:
+                yield futures.popleft().result()
+        finally:
+            for f in futures:
+                f.cancel()
+        return
     if jobs == 1:
         with single_blas_thread():
             for block in todo:
