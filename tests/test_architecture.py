@@ -30,6 +30,8 @@ LAYER = {
     "bench": 8,
     "report": 8,
     "rt": 8,
+    "devices": 8,
+    "export": 8,
     "_backend": 0,
     "_core": 0,
     "jobs": 9,

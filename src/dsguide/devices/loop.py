@@ -1,0 +1,212 @@
+"""A control loop around any :class:`~dsguide.devices.Device`: read, tick, write, log, until told to stop.
+
+This loop runs in Python (a device reached through Python bindings is read and written from
+Python anyway); it paces itself to the device's rate on real hardware and reports every tick's
+lateness, so what a Python loop can hold on a machine is measured, not assumed
+(``docs/hardware.md``). The simulated master also runs in the native real-time loop
+(:class:`dsguide.rt.HapticLoop`). Every path out of :func:`run_loop` — the end, the goal, a
+collision, Ctrl-C, a device failure, an exception in the controller — leaves zero force on the
+device and closes it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..teleop.trial import TrialLog
+from .base import Device, DeviceError
+from .replay import ReplayDevice
+from .simulated import SimulatedDevice
+
+__all__ = ["LoopResult", "run_loop"]
+
+
+@dataclass
+class LoopResult:
+    """What :func:`run_loop` returns.
+
+    Attributes
+    ----------
+    log : TrialLog
+        One row per tick (``lateness_s`` as an extra column); ``meta["outcome"]`` is ``goal``,
+        ``collision``, ``timeout`` or ``stopped``.
+    outcome : str
+    error : str, optional
+        The device failure that ended the run, if any (the force was zeroed).
+    timing : dict
+        Ticks, achieved rate, lateness p50/p99/max [s], overruns (ticks started over a period late).
+    """
+
+    log: TrialLog
+    outcome: str
+    error: str | None = None
+    timing: dict = field(default_factory=dict)
+
+
+def run_loop(
+    controller,
+    device: Device,
+    *,
+    seconds: float | None = None,
+    scene=None,
+    realtime: bool | None = None,
+    on_status=None,
+    status_every: float = 0.25,
+    reset: bool = True,
+) -> LoopResult:
+    """Drive ``device`` with ``controller`` until ``seconds``, the scene's goal or a collision, Ctrl-C or a failure.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any dsguide controller; with ``reset`` it is reset at the device's first position (its
+        master anchor moves there, as on real hardware, where the handle starts where it is).
+    device : Device
+        Opened here if it is not open; always closed (zero force) at the end.
+    seconds : float, optional
+        Device time to run [s] (default: until the goal, a collision, the end of a replay, or Ctrl-C).
+    scene : Scene, optional
+        Score the robot's motion (the ideal follower through the controller's mapping): stop at
+        the goal or at a collision.
+    realtime : bool, optional
+        Pace the loop to ``device.rate_hz`` in wall-clock time (default: on devices other than the
+        simulated and the replayed ones, which run as fast as they can).
+    on_status : callable, optional
+        Called with a dict (``t, rate_hz, lateness_p99_s, force_n, active, outcome``) every
+        ``status_every`` seconds of wall time.
+    """
+    realtime = not isinstance(device, (SimulatedDevice, ReplayDevice)) if realtime is None else realtime
+    period = 1.0 / device.rate_hz
+    rows: list[list[float]] = []
+    late: list[float] = []
+    outcome, error = "timeout" if seconds is not None else "stopped", None
+    touches = scene.collision_check() if scene is not None else None
+    n = device.dim
+    t_first = None
+    mapping = getattr(controller, "mapping", None)
+    wall0 = time.perf_counter()
+    next_status = wall0
+    try:
+        device.open()
+        t, x, v = device.read()
+        if reset:
+            controller.reset(x, t)
+            mapping = getattr(controller, "mapping", mapping)
+        if mapping is None and scene is not None:
+            mapping = scene.mapping(x_m0=x)
+        deadline = time.perf_counter()
+        x_r_prev = None
+        while True:
+            if realtime:
+                deadline += period
+                while (now := time.perf_counter()) < deadline:
+                    if deadline - now > 2e-4:
+                        time.sleep(deadline - now - 1e-4)
+                lateness = now - deadline
+                if lateness > 5 * period:
+                    deadline = now  # do not try to catch up a long stall
+            else:
+                lateness = 0.0
+            t, x, v = device.read()
+            t_first = t if t_first is None else t_first
+            cmd = controller.tick(t, x, v)
+            f = device.write_force(cmd.force)
+            x_r = mapping.to_remote(x) if mapping is not None else x
+            v_r = (x_r - x_r_prev) * device.rate_hz if x_r_prev is not None else np.zeros(n)
+            x_r_prev = x_r
+            u_h = getattr(device, "hand_force", None)
+            u_h = np.zeros(n) if u_h is None else u_h
+            rows.append([t, *x, *v, *x_r, *v_r, *f, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, cmd.fault, lateness])
+            late.append(lateness)
+            if touches is not None:
+                if touches(x_r.tolist()):
+                    outcome = "collision"
+                    break
+                if float(np.sum((x_r - scene.goal) ** 2)) <= scene.goal_tolerance**2:
+                    outcome = "goal"
+                    break
+            if seconds is not None and t - t_first >= seconds:
+                break
+            if isinstance(device, ReplayDevice) and device.finished:
+                outcome = "stopped"
+                break
+            if on_status is not None and (now := time.perf_counter()) >= next_status:
+                next_status = now + status_every
+                on_status(_status(rows, late, f, cmd, outcome, wall0, period))
+    except KeyboardInterrupt:
+        outcome = "stopped"
+    except DeviceError as exc:
+        outcome, error = "stopped", str(exc)
+    finally:
+        try:
+            device.close()  # zero force, whatever happened
+        except DeviceError as exc:
+            error = f"{error}; {exc}" if error else str(exc)
+    log = _log(rows, n, controller, device, outcome, error)
+    return LoopResult(log, outcome, error, _timing(late, rows, period, wall0))
+
+
+def _status(rows, late, f, cmd, outcome, wall0, period) -> dict:
+    recent = late[-1000:]
+    elapsed = time.perf_counter() - wall0
+    return {
+        "t": rows[-1][0],
+        "ticks": len(rows),
+        "rate_hz": len(rows) / elapsed if elapsed > 0 else math.nan,
+        "lateness_p99_s": float(np.percentile(recent, 99)) if recent else 0.0,
+        "force_n": float(np.linalg.norm(f)),
+        "active": bool(cmd.active),
+        "fault": int(cmd.fault),
+        "outcome": outcome,
+    }
+
+
+def _timing(late, rows, period, wall0) -> dict:
+    elapsed = time.perf_counter() - wall0
+    out = {"ticks": len(rows), "wall_s": elapsed, "rate_hz": len(rows) / elapsed if elapsed > 0 else math.nan}
+    if late:
+        a = np.asarray(late)
+        out.update(
+            lateness_p50_s=float(np.percentile(a, 50)),
+            lateness_p99_s=float(np.percentile(a, 99)),
+            lateness_max_s=float(a.max()),
+            overruns=int((a > period).sum()),
+        )
+    return out
+
+
+def _log(rows, n, controller, device, outcome, error) -> TrialLog:
+    data = np.array(rows, dtype=float).reshape(-1, 1 + 6 * n + 5)
+    cols = iter(range(1, 1 + 6 * n))
+    xm, vm, xr, vr, uc, uh = (data[:, [next(cols) for _ in range(n)]] for _ in range(6))
+    meta = {
+        "controller": type(controller).__name__,
+        "device": device.name,
+        "outcome": outcome,
+        "rate_hz": device.rate_hz,
+        "source": "dsguide.devices.run_loop",
+    }
+    if error:
+        meta["error"] = error
+    t = data[:, 0]
+    if t.size > 1 and (np.diff(t) <= 0).any():  # a device clock that did not advance: keep the log loadable
+        t = t[0] + np.arange(t.size) / device.rate_hz
+    return TrialLog(
+        t,
+        xm,
+        vm,
+        xr,
+        vr,
+        uc,
+        uh,
+        data[:, -5] != 0,
+        data[:, -4].copy(),
+        data[:, -3].copy(),
+        data[:, -2].astype(int),
+        meta=meta,
+        extra={"lateness_s": data[:, -1].copy()},
+    )

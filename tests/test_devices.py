@@ -1,0 +1,211 @@
+"""Device adapters (issue 11): one controller drives the simulated master, a Force Dimension device on a
+fake SDK library (the vendor's Python bindings, unchanged, over ``tests/fake_fdsdk/fake_drd.c``) and a
+replayed recording; force limits, the workspace guard and zero force on close are tested on each.
+
+Tolerances: forces within 1e-12 N of the limit; "zero" is exactly 0.0.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dsguide import VSDS
+from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
+from dsguide.scene import default_scene
+from dsguide.teleop import Novice, run_trial
+
+sys.path.insert(0, str(Path(__file__).parent))
+import fake_fdsdk
+
+
+@pytest.fixture(scope="session")
+def fake_lib(tmp_path_factory):
+    """The fake SDK, built once and found by the bindings through FDSDK; its test hooks."""
+    if importlib.util.find_spec("forcedimension_core") is None:  # found without importing it (that loads the SDK)
+        pytest.skip("forcedimension-core (the vendor's Python bindings) is not installed")
+    root = tmp_path_factory.mktemp("fdsdk")
+    try:
+        path = fake_fdsdk.build(root)
+    except (RuntimeError, subprocess.CalledProcessError) as exc:
+        pytest.skip(f"cannot build the fake SDK: {exc}")
+    old = os.environ.get("FDSDK")
+    os.environ["FDSDK"] = str(root)
+    lib = ctypes.CDLL(str(path))  # the same handle the bindings get (dlopen of the same file)
+    lib.fakeSetPosition.argtypes = [ctypes.c_double] * 3
+    lib.fakeSetHand.argtypes = [ctypes.c_double] * 5
+    lib.fakeFailAfter.argtypes = [ctypes.c_long]
+    yield lib
+    if old is None:
+        os.environ.pop("FDSDK", None)
+    else:
+        os.environ["FDSDK"] = old
+
+
+@pytest.fixture
+def fake(fake_lib):
+    fake_lib.fakeReset(33)
+    return fake_lib
+
+
+def fake_state(lib) -> dict:
+    out = (ctypes.c_double * 13)()
+    lib.fakeState(out)
+    return {"x": np.array(out[0:3]), "v": np.array(out[3:6]), "f": np.array(out[6:9]), "open": out[9], "forces_on": out[10],
+            "gravity": out[11], "writes": out[12]}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def vsds(learned):
+    scene = default_scene()
+    return VSDS(learned.model, scene.mapping())
+
+
+def recorded_log(vsds):
+    return run_trial(default_scene(), vsds, Novice(), seed=1, time_limit=1.5).log
+
+
+def devices(fake_lib, vsds):
+    fake_lib.fakeReset(33)
+    return {
+        "simulated": SimulatedDevice(default_scene(), x0=vsds.mapping.x_m0).attach(None),
+        "forcedimension": ForceDimensionDevice(axes=(1, 2), ramp_s=0.0),
+        "replay": ReplayDevice(recorded_log(vsds)),
+    }
+
+
+def test_the_same_vsds_drives_every_device(fake_lib, vsds):
+    before = (vsds.path_remote.copy(), vsds.threshold, id(vsds))  # reset() moves only its master anchor
+    for name, dev in devices(fake_lib, vsds).items():
+        res = run_loop(vsds, dev, seconds=0.3)
+        log = res.log
+        assert len(log) > 50, name
+        norms = np.linalg.norm(log.uc, axis=1)
+        assert np.isfinite(log.uc).all() and norms.max() <= dev.max_force + 1e-12, name
+        assert norms.max() > 0.0, name  # the guidance acted
+        assert not dev.is_open and (dev.applied == 0.0).all(), name
+        assert res.error is None, (name, res.error)
+    assert np.array_equal(vsds.path_remote, before[0]) and vsds.threshold == before[1] and id(vsds) == before[2]
+
+
+@pytest.mark.parametrize("name", ["simulated", "forcedimension", "replay"])
+def test_force_limit_nan_guard_and_zero_force_on_close(fake_lib, vsds, name):
+    dev = devices(fake_lib, vsds)[name]
+    with dev:
+        dev.read()
+        f = dev.write_force([300.0, -400.0])
+        assert np.linalg.norm(f) == pytest.approx(dev.max_force, abs=1e-12)
+        assert f[0] / f[1] == pytest.approx(-0.75)  # the direction is kept
+        assert (dev.write_force([np.nan, 1.0]) == 0.0).all() and dev.faults == 1
+    assert (dev.applied == 0.0).all() and not dev.is_open
+    with pytest.raises(RuntimeError, match="boom"), dev:  # an exception inside the block: still zero force
+        dev.read()
+        dev.write_force([5.0, 5.0])
+        raise RuntimeError("boom")
+    assert (dev.applied == 0.0).all()
+    if name == "forcedimension":
+        s = fake_state(fake_lib)
+        assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0
+
+
+def test_workspace_guard_removes_forces_pushing_out(fake_lib, vsds):
+    dev = SimulatedDevice(default_scene())
+    with dev:
+        _, hi = dev.workspace
+        dev._last_x = hi + 0.01  # as if the handle had been read beyond the upper corner
+        f = dev.write_force([3.0, -2.0])
+        assert f[0] == 0.0 and f[1] == -2.0 and dev.guarded == 1  # outward removed, inward kept
+    fake_lib.fakeReset(33)
+    fake_lib.fakeSetPosition(0.0, 0.2, 0.0)  # y far beyond the Omega.3 box
+    with ForceDimensionDevice(ramp_s=0.0) as fd:
+        fd.read()
+        fd.write_force([4.0, 1.0])
+        assert fake_state(fake_lib)["f"][1] == 0.0 and fake_state(fake_lib)["f"][2] == pytest.approx(1.0, abs=0.5)
+
+
+def test_force_dimension_uses_the_sdk_calls(fake):
+    dev = ForceDimensionDevice(axes=(1, 2), ramp_s=0.0, hold_stiffness=500.0)
+    fake.fakeSetPosition(0.01, 0.0, 0.0)
+    with dev:
+        s = fake_state(fake)
+        assert s["open"] == 1 and s["forces_on"] == 1 and s["gravity"] == 1
+        assert dev.system == "omega.3 (fake)" and not dev.has_gripper
+        t, x, _ = dev.read()
+        assert x.shape == (2,) and math.isfinite(t)
+        fake.fakeSetPosition(0.02, 0.0, 0.0)  # the held x axis moved 1 cm: the spring pulls it back
+        dev.read()
+        dev.write_force([0.0, 0.0])
+        assert fake_state(fake)["f"][0] == pytest.approx(-5.0, abs=0.05)
+    assert fake_state(fake)["forces_on"] == 0
+
+
+def test_force_dimension_ramps_forces_in(fake):
+    with ForceDimensionDevice(ramp_s=10.0) as dev:
+        dev.read()
+        dev.write_force([0.0, 8.0])
+        assert 0.0 < fake_state(fake)["f"][2] < 0.1  # a fraction of 8 N right after open()
+
+
+def test_seven_dof_device_reads_its_gripper(fake):
+    fake.fakeReset(35)
+    with ForceDimensionDevice() as dev:
+        dev.read()
+        assert dev.has_gripper and dev.gripper_gap == pytest.approx(0.02)
+
+
+def test_a_device_that_fails_mid_run_stops_with_zero_force(fake, vsds):
+    fake.fakeFailAfter(40)
+    res = run_loop(vsds, ForceDimensionDevice(ramp_s=0.0), seconds=2.0)
+    assert res.outcome == "stopped" and "communication error" in res.error and "reading the position" in res.error
+    assert 30 <= len(res.log) <= 40 and res.log.meta["error"] == res.error
+    s = fake_state(fake)
+    assert (s["f"] == 0.0).all() and s["forces_on"] == 0
+
+
+def test_no_device_connected_is_a_clear_error(fake):
+    os.environ["FAKE_FD_NO_DEVICE"] = "1"
+    try:
+        with pytest.raises(DeviceError, match=r"opening the device \(is it connected.*no device found"):
+            ForceDimensionDevice().open()
+    finally:
+        del os.environ["FAKE_FD_NO_DEVICE"]
+
+
+def test_a_missing_sdk_is_a_clear_error(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("FDSDK", "FORCEDIM_SDK")}
+    env["HOME"] = str(tmp_path)  # no ~/.local/lib/libdrd.so either
+    code = (
+        "from dsguide.devices import ForceDimensionDevice, DeviceError\n"
+        "try:\n    ForceDimensionDevice().open()\nexcept DeviceError as e:\n    print('ERROR', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60).stdout
+    assert out.startswith("ERROR") and "install the Force Dimension SDK" in out and "FDSDK" in out
+
+
+def test_replay_reproduces_the_recording_and_records_the_forces(vsds):
+    log = recorded_log(vsds)
+    dev = ReplayDevice(log)
+    res = run_loop(vsds, dev)
+    assert res.outcome == "stopped" and len(res.log) == len(log)
+    assert np.array_equal(res.log.xm, log.xm)  # the motion is the recording's
+    assert np.array_equal(dev.forces, res.log.uc)
+    # the controller renders on recorded motion what it rendered live (same states, same VSDS)
+    np.testing.assert_allclose(res.log.uc[1:], log.uc[1:], rtol=0, atol=1e-9)
+
+
+def test_simulated_device_with_an_operator_reaches_the_goal(vsds):
+    scene = default_scene()
+    op = Novice()
+    mapping = vsds.mapping
+    op.reset(scene, mapping, scene.device["rate"], 40_000, vsds, np.random.default_rng(0))
+    dev = SimulatedDevice(scene, x0=mapping.x_m0).attach(op)
+    res = run_loop(vsds, dev, scene=scene, seconds=30.0)
+    assert res.outcome == "goal" and np.abs(res.log.uh).max() > 0
