@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
+import json
 import math
 import os
 import subprocess
@@ -209,3 +210,121 @@ def test_simulated_device_with_an_operator_reaches_the_goal(vsds):
     dev = SimulatedDevice(scene, x0=mapping.x_m0).attach(op)
     res = run_loop(vsds, dev, scene=scene, seconds=30.0)
     assert res.outcome == "goal" and np.abs(res.log.uh).max() > 0
+
+
+# ---------------------------------------------------------------- logs the ecosystem opens
+@pytest.fixture(scope="module")
+def short_log(vsds):
+    return run_trial(default_scene(), vsds, Novice(), seed=2, time_limit=0.4).log
+
+
+def test_mcap_export_reads_back_every_sample(short_log, tmp_path):
+    pytest.importorskip("mcap_ros2")
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from dsguide.export import TOPICS, export_log
+
+    path = export_log(short_log, tmp_path / "t.mcap", "mcap")
+    seen: dict = {}
+    with path.open("rb") as fh:
+        for schema, channel, message, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append((message.log_time, msg))
+            assert schema.name == TOPICS[channel.topic]
+    assert set(seen) == set(TOPICS)
+    assert all(len(v) == len(short_log) for k, v in seen.items() if k != "/dsguide/meta")
+    pos = np.array([[m.pose.position.y, m.pose.position.z] for _, m in seen["/robot/pose"]])
+    assert np.array_equal(pos, short_log.xr)  # every sample, bit for bit (float64)
+    force = np.array([[m.wrench.force.y, m.wrench.force.z] for _, m in seen["/master/guidance_force"]])
+    assert np.array_equal(force, short_log.uc)
+    assert [t for t, _ in seen["/master/pose"]] == [round(t * 1e9) for t in short_log.t]
+    assert [m.data for _, m in seen["/guidance/active"]] == short_log.active.tolist()
+    assert json.loads(seen["/dsguide/meta"][0][1].data) == short_log.meta
+
+
+def test_rosbag2_export_reads_back_every_sample(short_log, tmp_path):
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from dsguide.export import TOPICS, export_log
+
+    path = export_log(short_log, tmp_path / "bag", "rosbag2", axes=("x", "y"))
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    seen: dict = {}
+    with Reader(path) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == TOPICS
+        for conn, _t, raw in reader.messages():
+            seen.setdefault(conn.topic, []).append(store.deserialize_cdr(raw, conn.msgtype))
+    assert all(len(v) == len(short_log) for k, v in seen.items() if k != "/dsguide/meta")
+    vel = np.array([[m.twist.linear.x, m.twist.linear.y] for m in seen["/master/twist"]])
+    assert np.array_equal(vel, short_log.vm)
+    assert [m.data for m in seen["/guidance/fault"]] == short_log.fault.tolist()
+
+
+def test_export_refuses_what_it_cannot_do(short_log, tmp_path):
+    from dsguide.export import export_log
+
+    (tmp_path / "x.mcap").write_text("keep me")
+    with pytest.raises(ValueError, match="exists"):
+        export_log(short_log, tmp_path / "x.mcap", "mcap")
+    with pytest.raises(ValueError, match="unknown format"):
+        export_log(short_log, tmp_path / "y", "bag")
+    with pytest.raises(ValueError, match="do not name 2 distinct axes"):
+        export_log(short_log, tmp_path / "z.mcap", "mcap", axes=("y", "y"))
+    assert (tmp_path / "x.mcap").read_text() == "keep me"
+
+
+# ---------------------------------------------------------------- the teleop command
+def test_teleop_command_on_each_device(fake_lib, tmp_path, capsys, short_log):
+    from dsguide.cli import main
+
+    fake_lib.fakeReset(33)
+    logs = tmp_path / "logs"
+    assert main(["teleop", "--device", "sim", "--log", str(logs), "--quiet"]) == 0
+    assert "outcome                   goal" in capsys.readouterr().out
+    assert main(["teleop", "--device", "forcedimension", "--seconds", "0.3", "--log", str(logs), "--quiet"]) == 0
+    short_log.save(tmp_path / "rec.csv")
+    assert main(["teleop", "--device", f"replay:{tmp_path / 'rec.csv'}", "--controller", "flow", "--log", str(logs),
+                 "--quiet"]) == 0  # fmt: skip
+    files = sorted(logs.glob("*.csv"))
+    assert len(files) == 3
+    from dsguide.teleop import TrialLog
+
+    devices_seen = {TrialLog.load(f).meta["device"] for f in files}
+    assert devices_seen == {"simulated master", "Force Dimension device", "replay"}
+    assert main(["export", str(files[0]), "--out", str(tmp_path / "e.mcap")]) == 0
+
+
+def test_teleop_command_reports_a_failing_device_and_keeps_the_log(fake_lib, tmp_path, capsys):
+    from dsguide.cli import main
+
+    fake_lib.fakeReset(33)
+    fake_lib.fakeFailAfter(100)
+    assert main(["teleop", "--device", "forcedimension", "--seconds", "5", "--log", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "communication error" in err and "the force was zeroed" in err and "Traceback" not in err
+    (log,) = tmp_path.glob("*.csv")
+    from dsguide.teleop import TrialLog
+
+    assert TrialLog.load(log).meta["outcome"] == "stopped" and (fake_state(fake_lib)["f"] == 0.0).all()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_teleop_with_zero_force_and_a_complete_log(tmp_path):
+    import signal
+    import time
+
+    from dsguide.teleop import TrialLog
+
+    cmd = [sys.executable, "-m", "dsguide", "teleop", "--controller", "free", "--operator", "none", "--seconds", "100000",
+           "--log", str(tmp_path)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    (log,) = tmp_path.glob("*.csv")
+    loaded = TrialLog.load(log)
+    assert loaded.meta["outcome"] == "stopped" and len(loaded) > 1000
+    assert "outcome                   stopped" in out

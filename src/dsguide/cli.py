@@ -141,6 +141,42 @@ def cmd_sweep(args) -> int:
     return _done("sweep", result)
 
 
+def cmd_teleop(args) -> int:
+    tty = sys.stderr.isatty()
+    last = [0.0]
+
+    def status(s: dict) -> None:
+        if args.quiet:
+            return
+        mode = "guidance on " if s["active"] else "guidance off"
+        line = (f"t {s['t']:7.2f} s  {s['rate_hz']:6.0f} Hz  lateness p99 {1e6 * s['lateness_p99_s']:6.0f} us  "
+                f"|F| {s['force_n']:5.2f} N  {mode}")  # fmt: skip
+        if tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif s["t"] - last[0] >= 1.0:
+            last[0] = s["t"]
+            print(line, file=sys.stderr, flush=True)
+
+    result = jobs.teleop(
+        device=args.device,
+        controller=args.controller,
+        scene_path=args.scene,
+        log_dir=args.log,
+        seconds=args.seconds,
+        operator=args.operator,
+        seed=args.seed,
+        status=status,
+        progress=Progress(0, quiet=args.quiet),
+    )
+    if tty and not args.quiet:
+        print(file=sys.stderr)
+    return _done("teleop", result)
+
+
+def cmd_export(args) -> int:
+    return _done("export", jobs.export(args.log, args.out, fmt=args.format, axes=args.axes))
+
+
 def cmd_metrics(args) -> int:
     result = jobs.metrics(
         args.logdir,
@@ -237,6 +273,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")
     quiet(p)
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("teleop", help="the live loop: a device, a controller and the scene; records the trial log")
+    p.add_argument("--device", default="sim", help="sim (the simulated master), forcedimension, or replay:LOG (default sim)")
+    p.add_argument("--controller", choices=list(jobs.TELEOP_CONTROLLERS), default="vsds", help="guidance (default vsds)")
+    p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
+    p.add_argument("--operator", choices=["novice", "expert", "none"], default="novice",
+                   help="who holds the simulated master (default novice)")  # fmt: skip
+    p.add_argument("--seconds", type=float, help="stop after this long (default: the goal, a collision, the end of a replay)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated operator")
+    p.add_argument("--log", default="dsguide-teleop", help="folder for the trial log (default: dsguide-teleop/)")
+    quiet(p)
+    p.set_defaults(func=cmd_teleop)
+
+    p = sub.add_parser("export", help="a trial log as MCAP or rosbag2 in standard ROS 2 messages (extra: dsguide[ros])")
+    p.add_argument("log", help="a trial log CSV")
+    p.add_argument("--format", choices=["mcap", "rosbag2"], default="mcap", help="mcap (a file) or rosbag2 (a folder)")
+    p.add_argument("--axes", help="task axes of the log's columns, e.g. y,z (default: y,z in 2-D, x,y,z in 3-D)")
+    p.add_argument("--out", help="output path (default: beside the log); never replaced")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("sweep", help="the simulated study over a grid of parameters (a process pool or a Dask cluster)")
     p.add_argument("config", help="the sweep's TOML file ([sweep] settings, [grid] parameter = [values]; docs/study.md)")

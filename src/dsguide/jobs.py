@@ -46,7 +46,7 @@ from .study.protocol import Population, n_trials, run_study
 from .study.stats import analyze as analyze_tables
 from .teleop.metrics import trial_metrics
 from .teleop.scenarios import expert_demonstration, run_scenarios
-from .teleop.trial import TrialLog, release
+from .teleop.trial import TrialLog, centred_mapping, controller_path, release
 
 __all__ = [
     "CONTROLLER_CONDITIONS",
@@ -55,11 +55,13 @@ __all__ = [
     "METRICS_COLUMNS",
     "RELEASE_OFFSET",
     "RELEASE_SECONDS",
+    "TELEOP_CONTROLLERS",
     "TUNNEL_THRESHOLDS",
     "JobResult",
     "analyze",
     "calibrate",
     "demo",
+    "export",
     "guidance",
     "guidance_summary",
     "info",
@@ -70,6 +72,7 @@ __all__ = [
     "motion_summary",
     "study",
     "sweep",
+    "teleop",
 ]
 
 GRID_POINTS = 20
@@ -977,6 +980,139 @@ def _write_dicts(path: Path, rows: list[dict]) -> Path:
     w.writeheader()
     w.writerows(rows)
     return atomic_write_text(path, buf.getvalue())
+
+
+TELEOP_CONTROLLERS = ("vsds", "flow", "impedance", "free")
+"""Controllers ``dsguide teleop`` can run."""
+
+
+def _teleop_controller(name: str, model, scene: Scene):
+    from .control import FlowController, FreeMode, ImpedanceController
+
+    mapping = scene.mapping(scene.starts["default"])
+    if name == "vsds":
+        return VSDS(model, mapping)
+    if name == "flow":
+        return FlowController(model, mapping)
+    if name == "impedance":
+        return ImpedanceController(model, mapping, rate=scene.device["rate"])
+    if name == "free":
+        return FreeMode(scene.dim)
+    raise ValueError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+
+
+def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int):
+    from .devices import ForceDimensionDevice, ReplayDevice, SimulatedDevice
+    from .teleop.operators import Expert, Novice
+
+    if spec == "sim":
+        start = scene.starts["default"]
+        op = {"novice": Novice, "expert": Expert}[operator]() if operator != "none" else None
+        plan = op.preview_plan(scene, start, seed, controller) if op is not None else None
+        mapping = centred_mapping(scene, start, plan, controller_path(controller))  # the trial centred on the device
+        dev = SimulatedDevice(scene, x0=mapping.x_m0)
+        if op is not None:
+            ticks = int(scene.time_limit * scene.device["rate"]) + 2
+            op.reset(scene, mapping, scene.device["rate"], ticks, controller, np.random.default_rng(seed), start=start)
+            dev.attach(op)
+        return dev
+    if spec == "forcedimension":
+        axes = (1, 2) if scene.dim == 2 else (0, 1, 2)
+        return ForceDimensionDevice(axes=axes, rate_hz=scene.device["rate"], max_force=min(10.0, scene.device["max_force"]))
+    if spec.startswith("replay:"):
+        return ReplayDevice(spec[len("replay:") :], max_force=scene.device["max_force"])
+    raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension or replay:LOG")
+
+
+def teleop(
+    *,
+    device: str = "sim",
+    controller: str = "vsds",
+    scene_path=None,
+    log_dir="dsguide-teleop",
+    seconds: float | None = None,
+    operator: str = "novice",
+    seed: int = 0,
+    status=None,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Run the live loop: a device (simulated, Force Dimension, a replayed log), a controller, the scene.
+
+    The loop runs until the goal, a collision, ``seconds``, the end of a replay or Ctrl-C; every
+    way out leaves zero force on the device. The trial is recorded in the trial-log format in
+    ``log_dir`` (also when the device failed: the log up to the failure, and the error is raised
+    after it is saved).
+
+    Parameters
+    ----------
+    device : str
+        ``sim`` (the simulated master, held by ``operator``), ``forcedimension`` or ``replay:LOG``.
+    controller : str
+        One of :data:`TELEOP_CONTROLLERS`.
+    scene_path : str or Path, optional
+    log_dir : str or Path
+    seconds : float, optional
+    operator : {"novice", "expert", "none"}
+        Who holds the simulated master.
+    status : callable, optional
+        Called with the loop's status dict a few times per second (the CLI's live line).
+    """
+    from .devices import DeviceError, run_loop
+
+    if operator not in ("novice", "expert", "none"):
+        raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
+    if controller not in TELEOP_CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+    scene = load_scene(scene_path)
+    log_dir = check_writable_dir(log_dir)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    with progress.stage("model and controller"), single_blas_thread():
+        demos = [expert_demonstration(scene)] if scene_path else None
+        model = learn(demos, attractor=scene.goal).model
+        ctrl = _teleop_controller(controller, model, scene)
+        dev = _teleop_device(device, scene, ctrl, operator, seed)
+    with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
+        result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status)
+    log = result.log
+    log.meta.update(scene=scene.name, device_spec=device)
+    stem = f"teleop-{controller}-{time.strftime('%Y%m%d-%H%M%S')}"
+    path = log_dir / f"{stem}.csv"
+    k = 1
+    while path.exists():  # never replace an earlier session's log
+        k += 1
+        path = log_dir / f"{stem}-{k}.csv"
+    path = log.save(path)
+    if result.error:
+        raise DeviceError(f"{result.error}; the force was zeroed and the log up to then is in {path}")
+    t = result.timing
+    force = np.linalg.norm(log.uc, axis=1)
+    rows = [
+        ("outcome", result.outcome),
+        ("duration", f"{log.t[-1] - log.t[0]:.2f} s ({t['ticks']} ticks)" if len(log) else "0 s"),
+        ("loop rate", f"{t['rate_hz']:.0f} Hz (device {dev.rate_hz:g} Hz)"),
+        (
+            "lateness p50 / p99 / max",
+            f"{1e6 * t.get('lateness_p50_s', 0):.0f} / {1e6 * t.get('lateness_p99_s', 0):.0f} / "
+            f"{1e6 * t.get('lateness_max_s', 0):.0f} us, {t.get('overruns', 0)} overruns",
+        ),
+        ("largest guidance force", f"{force.max() if force.size else 0.0:.2f} N (limit {dev.max_force:g} N)"),
+    ]
+    return JobResult([path], rows, {"outcome": result.outcome, "timing": t, "log": str(path)})
+
+
+def export(log_path, out=None, *, fmt: str = "mcap", axes=None) -> JobResult:
+    """A trial log as an MCAP file or a rosbag2 folder in standard ROS 2 messages (``dsguide.export``)."""
+    from .export import TOPICS, export_log
+
+    log = TrialLog.load(log_path)
+    log_path = Path(log_path)
+    out = Path(out) if out else log_path.with_suffix(".mcap" if fmt == "mcap" else "")
+    if fmt == "rosbag2" and out == log_path.with_suffix(""):
+        out = log_path.with_name(log_path.stem + "_rosbag2")
+    path = export_log(log, out, fmt, axes=axes.split(",") if isinstance(axes, str) else axes)
+    rows = [("messages", f"{len(log)} rows x {len(TOPICS) - 1} topics + meta"), ("topics", ", ".join(TOPICS))]
+    return JobResult([path], rows, {"rows": len(log), "format": fmt})
 
 
 def metrics(

@@ -9,7 +9,7 @@ import numpy as np
 __all__ = ["Device", "DeviceError"]
 
 
-class DeviceError(RuntimeError):
+class DeviceError(OSError):
     """A device could not be opened, read or written; the message says what failed and what to do."""
 
 

@@ -68,7 +68,7 @@ def run_loop(
     device : Device
         Opened here if it is not open; always closed (zero force) at the end.
     seconds : float, optional
-        Device time to run [s] (default: until the goal, a collision, the end of a replay, or Ctrl-C).
+        Device time to run [s] (default: the scene's time limit, else until the end of a replay or Ctrl-C).
     scene : Scene, optional
         Score the robot's motion (the ideal follower through the controller's mapping): stop at
         the goal or at a collision.
@@ -80,6 +80,8 @@ def run_loop(
         ``status_every`` seconds of wall time.
     """
     realtime = not isinstance(device, (SimulatedDevice, ReplayDevice)) if realtime is None else realtime
+    if seconds is None and scene is not None:
+        seconds = scene.time_limit
     period = 1.0 / device.rate_hz
     rows: list[list[float]] = []
     late: list[float] = []

@@ -227,6 +227,10 @@ class Operator:
     def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray) -> np.ndarray:
         """The human force on the device this tick [N]."""
         k = self._k
+        if k >= self._noise_rows.shape[0]:
+            raise RuntimeError(
+                f"{self.name}: the trial has run longer than the {self._noise_rows.shape[0] - 1} ticks reset() prepared"
+            )
         if self._lists is None:  # Python floats are cheaper than numpy per tick for 2-3 axes
             self._lists = (self._plan.tolist(), self._s.tolist(), self._noise_rows.tolist())
         xs, us = x.tolist(), u_c.tolist()
