@@ -93,6 +93,9 @@ TOPICS = {
 def _axes(log: TrialLog, axes) -> list[int]:
     if axes is None:
         axes = ("y", "z") if log.dim == 2 else ("x", "y", "z")[: log.dim]
+    bad = [a for a in axes if a not in ("x", "y", "z")]
+    if bad:
+        raise ValueError(f"export: unknown axis name(s) {bad}; axes are x, y and z (e.g. --axes y,z)")
     idx = ["xyz".index(a) for a in axes]
     if len(idx) != log.dim or len(set(idx)) != len(idx):
         raise ValueError(f"export: axes {list(axes)} do not name {log.dim} distinct axes among x, y, z")

@@ -1054,8 +1054,12 @@ def teleop(
     seconds : float, optional
     operator : {"novice", "expert", "none"}
         Who holds the simulated master.
+    seed : int
+        Seeds the simulated operator.
     status : callable, optional
         Called with the loop's status dict a few times per second (the CLI's live line).
+    progress : Progress, optional
+        Stages on stderr (default: silent).
     """
     from .devices import DeviceError, run_loop
 
@@ -1102,7 +1106,18 @@ def teleop(
 
 
 def export(log_path, out=None, *, fmt: str = "mcap", axes=None) -> JobResult:
-    """A trial log as an MCAP file or a rosbag2 folder in standard ROS 2 messages (``dsguide.export``)."""
+    """A trial log as an MCAP file or a rosbag2 folder in standard ROS 2 messages (``dsguide.export``).
+
+    Parameters
+    ----------
+    log_path : str or Path
+        A trial log CSV.
+    out : str or Path, optional
+        Output path (default: beside the log, ``.mcap`` or ``_rosbag2``); never replaced.
+    fmt : {"mcap", "rosbag2"}
+    axes : str or sequence of str, optional
+        The task axes of the log's columns (``"y,z"``; default y, z in 2-D).
+    """
     from .export import TOPICS, export_log
 
     log = TrialLog.load(log_path)

@@ -369,6 +369,61 @@ CLI_CASES = [
         2,
         r"ops\.toml: field 'population\.speeed': unknown parameter; did you mean 'speed'\?",
     ),
+    (
+        "population_unknown_name",
+        {},
+        ["study", "--population", "calibratd", "--out", "{dir}/s"],
+        2,
+        r"population 'calibratd': neither 'textbook', 'calibrated' nor an existing file",
+    ),
+    ("calibrate_no_logs", {"logs/.keep": ""}, ["calibrate", "{dir}/logs", "--out", "{dir}/c"], 2, r"logs: no trial logs"),
+    (
+        "calibrate_log_without_outcome",
+        {"logs/a.csv": "t,xm0,xm1\n0,0,0\n"},
+        ["calibrate", "{dir}/logs", "--out", "{dir}/c"],
+        2,
+        r"a\.csv, line 1: missing column",
+    ),
+    ("sweep_missing_file", {}, ["sweep", "{dir}/none.toml", "--out", "{dir}/w"], 2, r"none\.toml: no such sweep file"),
+    (
+        "sweep_unknown_parameter",
+        {"s.toml": "[grid]\nk_prep = [1.0]\n"},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/w"],
+        2,
+        r"s\.toml: field 'grid\.k_prep': unknown parameter; did you mean 'k_perp'\?",
+    ),
+    (
+        "sweep_bad_values",
+        {"s.toml": '[grid]\nk_perp = "many"\n'},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/w"],
+        2,
+        r"grid\.k_perp': must be a non-empty list of numbers",
+    ),
+    (
+        "teleop_unknown_device",
+        {},
+        ["teleop", "--device", "phantom", "--log", "{dir}/t"],
+        2,
+        r"unknown device 'phantom'; expected sim, forcedimension or replay:LOG",
+    ),
+    (
+        "teleop_replay_missing",
+        {},
+        ["teleop", "--device", "replay:{dir}/none.csv", "--log", "{dir}/t"],
+        2,
+        r"none\.csv: no such trial log",
+    ),
+    ("export_missing_log", {}, ["export", "{dir}/none.csv"], 2, r"none\.csv: no such trial log"),
+    (
+        "export_bad_axes",
+        {
+            "l.csv": "t,xm0,xm1,vm0,vm1,xr0,xr1,vr0,vr1,uc0,uc1,uh0,uh1,active,closeness,k_perp,fault\n"
+            "0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0\n"
+        },
+        ["export", "{dir}/l.csv", "--axes", "y,q"],
+        2,
+        r"unknown axis name\(s\) \['q'\]; axes are x, y and z",
+    ),
 ]
 
 
