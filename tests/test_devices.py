@@ -58,10 +58,10 @@ def fake(fake_lib):
 
 
 def fake_state(lib) -> dict:
-    out = (ctypes.c_double * 13)()
+    out = (ctypes.c_double * 15)()
     lib.fakeState(out)
     return {"x": np.array(out[0:3]), "v": np.array(out[3:6]), "f": np.array(out[6:9]), "open": out[9], "forces_on": out[10],
-            "gravity": out[11], "writes": out[12]}  # fmt: skip
+            "gravity": out[11], "writes": out[12], "watchdog": out[13], "trips": out[14]}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -146,6 +146,19 @@ def test_force_dimension_uses_the_sdk_calls(fake):
         dev.write_force([0.0, 0.0])
         assert fake_state(fake)["f"][0] == pytest.approx(-5.0, abs=0.05)
     assert fake_state(fake)["forces_on"] == 0
+
+
+def test_the_device_watchdog_cuts_forces_when_the_loop_stalls(fake):
+    import time
+
+    with ForceDimensionDevice(ramp_s=0.0, watchdog_s=0.005) as dev:
+        assert dev.watchdog_active and fake_state(fake)["watchdog"] == pytest.approx(0.005)
+        dev.read()
+        dev.write_force([0.0, 3.0])
+        assert fake_state(fake)["forces_on"] == 1
+        time.sleep(0.05)  # a stall of the whole loop: no new command for 50 ms
+        dev.read()
+        assert fake_state(fake)["forces_on"] == 0 and fake_state(fake)["trips"] == 1
 
 
 def test_force_dimension_ramps_forces_in(fake):

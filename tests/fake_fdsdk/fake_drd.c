@@ -13,7 +13,8 @@
 #define NOT_OPEN -1
 static int opened = 0, forces_on = 0, gravity = 0;
 static double x[3], v[3], f[3], hand_target[3], hand_k = 0.0, hand_b = 0.0;
-static double mass = 0.25, friction = 1.0, max_force = 12.0, last_t = -1.0;
+static double mass = 0.25, friction = 1.0, max_force = 12.0, last_t = -1.0, watchdog = 0.0, last_write = -1.0;
+static int watchdog_trips = 0;
 static long reads = 0, writes = 0, fail_after = -1, nonzero_writes = 0;
 static const char* last_error = "no error";
 static int last_errno = 0;
@@ -27,6 +28,10 @@ static double now(void) {
 
 static void advance(void) {
     double t = now();
+    if (watchdog > 0 && forces_on && last_write >= 0 && t - last_write > watchdog) { /* the firmware's watchdog */
+        forces_on = 0;
+        ++watchdog_trips;
+    }
     if (last_t < 0) last_t = t;
     double left = t - last_t;
     if (left > 0.01) left = 0.01; /* a stalled caller does not make the mass jump */
@@ -92,6 +97,7 @@ int dhdSetForce(double fx, double fy, double fz, char id) {
     (void)id;
     if (!opened) return fail("device not open (fake SDK)", 12);
     advance();
+    last_write = now();
     ++writes;
     double n = sqrt(fx * fx + fy * fy + fz * fz), s = n > max_force ? max_force / n : 1.0;
     f[0] = fx * s; f[1] = fy * s; f[2] = fz * s;
@@ -99,11 +105,14 @@ int dhdSetForce(double fx, double fy, double fz, char id) {
     return n > max_force ? 2 : 0; /* DHD_MOTOR_SATURATED */
 }
 
+int dhdSetWatchdog(unsigned char val, char id) { (void)id; watchdog = 125e-6 * val; return opened ? 0 : fail("device not open (fake SDK)", 12); }
+
 /* ---- test hooks ---- */
 void fakeReset(int type) {
     opened = forces_on = gravity = 0;
     memset(x, 0, sizeof x); memset(v, 0, sizeof v); memset(f, 0, sizeof f);
     hand_k = hand_b = 0.0; reads = writes = nonzero_writes = 0; fail_after = -1; last_t = -1.0;
+    watchdog = 0.0; last_write = -1.0; watchdog_trips = 0;
     last_error = "no error"; last_errno = 0; system_type = type;
 }
 void fakeSetPosition(double px, double py, double pz) { x[0] = px; x[1] = py; x[2] = pz; }
@@ -111,9 +120,10 @@ void fakeSetHand(double tx, double ty, double tz, double k, double b) {
     hand_target[0] = tx; hand_target[1] = ty; hand_target[2] = tz; hand_k = k; hand_b = b;
 }
 void fakeFailAfter(long n) { fail_after = n; }
-void fakeState(double* out) { /* x(3), v(3), f(3), opened, forces_on, gravity, writes */
+void fakeState(double* out) { /* x(3), v(3), f(3), opened, forces_on, gravity, writes, watchdog [s], trips */
     for (int j = 0; j < 3; ++j) { out[j] = x[j]; out[3 + j] = v[j]; out[6 + j] = f[j]; }
     out[9] = opened; out[10] = forces_on; out[11] = gravity; out[12] = (double)writes;
+    out[13] = watchdog; out[14] = watchdog_trips;
 }
 
 /* the generated stubs (stubs.c) report this */

@@ -50,6 +50,11 @@ class ForceDimensionDevice(Device):
         controller starts far from its reference).
     hold_stiffness, hold_damping : float
         The spring and damper on the axes the task does not use [N/m, N s/m].
+    watchdog_s : float
+        The device firmware's watchdog (``dhdSetWatchdog``, multiples of 125 us, at most 31.9 ms):
+        without a new force command for this long the device disables its forces by itself — the
+        guard against a stalled loop that software cannot give. 0 disables it. Devices without
+        the feature are used without it (``watchdog_active`` says which).
     device_id : int, optional
         Open this device (``dhdOpenID``) instead of the first one found.
     """
@@ -66,6 +71,7 @@ class ForceDimensionDevice(Device):
         ramp_s: float = 1.0,
         hold_stiffness: float = 500.0,
         hold_damping: float = 5.0,
+        watchdog_s: float = 0.01,
         device_id: int | None = None,
     ):
         axes = tuple(int(a) for a in axes)
@@ -80,6 +86,10 @@ class ForceDimensionDevice(Device):
         self.axes = axes
         self.ramp_s = float(ramp_s)
         self.hold_stiffness, self.hold_damping = float(hold_stiffness), float(hold_damping)
+        if not (0.0 <= watchdog_s <= 255 * 125e-6):
+            raise ValueError(f"ForceDimensionDevice: watchdog_s must lie in [0, {255 * 125e-6:g}] s, got {watchdog_s!r}")
+        self.watchdog_s = float(watchdog_s)
+        self.watchdog_active = False
         self.device_id = device_id
         self.system = ""
         self.has_gripper = False
@@ -113,6 +123,8 @@ class ForceDimensionDevice(Device):
                 raise self._fail("enabling gravity compensation")
             if dhd.setForce([0.0, 0.0, 0.0], ident) < 0:
                 raise self._fail("writing zero force")
+            if self.watchdog_s > 0:
+                self.watchdog_active = dhd.expert.setWatchdog(max(1, round(self.watchdog_s / 125e-6)), ident) >= 0
             if dhd.enableForce(True, ident) < 0:
                 raise self._fail("enabling forces")
             p = [0.0, 0.0, 0.0]
