@@ -32,6 +32,7 @@ LAYER = {
     "rt": 8,
     "devices": 8,
     "export": 8,
+    "robots": 8,
     "_backend": 0,
     "_core": 0,
     "jobs": 9,

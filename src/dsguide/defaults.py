@@ -152,6 +152,18 @@ TRIAL_TIME_LIMIT = 40.0
 DEMONSTRATION_DURATION = 8.0
 """Duration of the expert's demonstration [s] (``[demonstration] duration``)."""
 
+# --- the physics-simulated remote robot (beyond the paper; dsguide's choices) -----------
+ROBOT_BASE = (0.0, 0.0, 0.0)
+"""Where the robot's base stands in the scene's frame, as (x, y, z) [m] (``[robot] base``)."""
+ROBOT_PLANE = 0.65
+"""A 2-D scene's plane lies this far along its missing axis from the scene origin [m] (``[robot] plane``)."""
+ROBOT_DEPTH = 0.10
+"""A 2-D scene's boxes are extruded this deep across its plane [m] (``[robot] depth``)."""
+ARM_BANDWIDTH = 12.0
+"""Natural frequency of the arm's inertia-shaped joint impedance [Hz] (critically damped)."""
+ARM_IK_DAMPING = 0.02
+"""Damping of the least-squares IK step [m] (keeps it bounded near singularities)."""
+
 # --- SPEC 12: energy tank (beyond the paper; dsguide's choices) -------------------------
 TANK_MAX = 1.0
 """Upper bound ``s_max`` of the tank energy [J]."""

@@ -116,6 +116,9 @@ class Scene:
         Figure extent ``(xmin, xmax, ymin, ymax)`` [m] (2-D).
     scenario_obstacles : list of Box
         Boxes added in refinement case 2.
+    robot : dict
+        Placement of a physics-simulated robot (``[robot]``: ``base`` (x, y, z), ``plane`` and
+        ``depth`` of a 2-D scene [m]); used only by :class:`dsguide.robots.MujocoArm`.
     source : str
         Where the scene was read from (named in every error).
     """
@@ -135,6 +138,7 @@ class Scene:
     plot_bounds: tuple = ()
     scenario_obstacles: list[Box] = field(default_factory=list)
     source: str = "<scene>"
+    robot: dict = field(default_factory=dict)
 
     @property
     def dim(self) -> int:
@@ -312,7 +316,7 @@ def _box(entry, field: str, source: str, n: int) -> Box:
     return Box(str(name), kind, lo, hi)
 
 
-_TOP = {"scene", "goal", "starts", "boxes", "demonstration", "mapping", "device", "plot", "scenarios"}
+_TOP = {"scene", "goal", "starts", "boxes", "demonstration", "mapping", "device", "plot", "scenarios", "robot"}
 
 
 _KEYS = {
@@ -323,6 +327,7 @@ _KEYS = {
     "device": {"mass", "friction", "max_force", "rate", "workspace"},
     "plot": {"bounds"},
     "scenarios": {"obstacles"},
+    "robot": {"base", "plane", "depth"},
 }
 
 
@@ -382,6 +387,16 @@ def _parse(data: dict, source: str) -> Scene:
     if not isinstance(obstacles_raw, list):
         raise _fail(source, "scenarios.obstacles", "must be an array of tables")
     obstacles = [_box(b, f"scenarios.obstacles[{i}]", source, n) for i, b in enumerate(obstacles_raw)]
+    robot_t = _table(data, "robot", source, required=False)
+    robot = {
+        "base": _vector(robot_t.get("base", list(defaults.ROBOT_BASE)), "robot.base", source, None),
+        "plane": _number(robot_t, "plane", "robot", source, default=defaults.ROBOT_PLANE, positive=False),
+        "depth": _number(robot_t, "depth", "robot", source, default=defaults.ROBOT_DEPTH),
+    }
+    if robot["base"].size != 3:
+        raise _fail(source, "robot.base", f"must be (x, y, z), 3 entries, got {robot['base'].size}")
+    if n == 3 and ("plane" in robot_t or "depth" in robot_t):
+        raise _fail(source, "robot", "'plane' and 'depth' place a 2-D scene; a 3-D scene has neither")
     out = Scene(
         name=str(scene.get("name", "scene")),
         axes=axes,
@@ -398,6 +413,7 @@ def _parse(data: dict, source: str) -> Scene:
         plot_bounds=bounds,
         scenario_obstacles=obstacles,
         source=source,
+        robot=robot,
     )
     for name, p in out.starts.items():
         if out.collides(p):

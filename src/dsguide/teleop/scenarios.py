@@ -15,7 +15,7 @@ from ..ds import ModulatedDS
 from ..learning import incremental_update
 from ..scene import Scene, dense_curve
 from .operators import Escaper, Expert, Novice
-from .trial import TrialResult, run_trial
+from .trial import Follower, TrialResult, run_trial
 
 __all__ = ["RECORDING_RATE", "ScenarioResult", "expert_demonstration", "normal_execution", "refinement", "run_scenarios"]
 
@@ -43,11 +43,21 @@ class ScenarioResult:
     model: ModulatedDS | None = None
 
 
+FollowerFactory = Callable[[Scene], Follower]
+"""Builds the remote robot for a scene (``None``: the ideal follower); see :func:`dsguide.robots.make_follower`."""
+
+
 def _vsds(model, scene: Scene, start) -> VSDS:
     return VSDS(model, scene.mapping(start))
 
 
-def normal_execution(scene: Scene, model: ModulatedDS, start_name: str = "default", seed: int = 0) -> ScenarioResult:
+def _follower(robot: FollowerFactory | None, scene: Scene) -> Follower | None:
+    return None if robot is None else robot(scene)
+
+
+def normal_execution(
+    scene: Scene, model: ModulatedDS, start_name: str = "default", seed: int = 0, *, robot: FollowerFactory | None = None
+) -> ScenarioResult:
     """A novice guided by VSDS (tunnel on) from a named start (paper Fig. 5).
 
     Parameters
@@ -58,10 +68,12 @@ def normal_execution(scene: Scene, model: ModulatedDS, start_name: str = "defaul
         A key of ``scene.starts``.
     seed : int
         Seeds the novice.
+    robot : callable, optional
+        ``robot(scene)`` builds the remote robot (default: the ideal follower).
     """
     start = scene.starts[start_name]
     vsds = _vsds(model, scene, start)
-    trial = run_trial(scene, vsds, Novice(), start=start, seed=seed)
+    trial = run_trial(scene, vsds, Novice(), start=start, seed=seed, follower=_follower(robot, scene))
     summary = {
         "start": start.tolist(),
         "reference_collides": scene.path_collides(vsds.curve_remote),
@@ -74,7 +86,16 @@ def normal_execution(scene: Scene, model: ModulatedDS, start_name: str = "defaul
     return ScenarioResult(summary, {"trial": trial}, {"vsds": vsds})
 
 
-def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: int = 0, max_rounds: int = 3) -> ScenarioResult:
+def refinement(
+    scene: Scene,
+    model: ModulatedDS,
+    start,
+    *,
+    obstacles=(),
+    seed: int = 0,
+    max_rounds: int = 3,
+    robot: FollowerFactory | None = None,
+) -> ScenarioResult:
     """Refinement by escaping the tunnel (paper Fig. 6): before, escape and teaching, after.
 
     1. *before*: the VSDS from ``start`` in the scene with ``obstacles``; does its reference
@@ -99,6 +120,8 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     seed : int
     max_rounds : int
         Most escape-and-teach rounds.
+    robot : callable, optional
+        ``robot(scene)`` builds the remote robot of every trial (default: the ideal follower).
     """
     sc = scene.with_obstacles(list(obstacles)) if obstacles else scene
     start = np.asarray(start, dtype=float)
@@ -106,8 +129,8 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     vsds = _vsds(model, sc, start)
     before_ref = sc.path_collides(vsds.curve_remote)
     before_path = vsds.curve_remote.copy()
-    before = run_trial(sc, vsds, Novice(), start=start, seed=seed)
-    escape = run_trial(sc, vsds, Escaper(), start=start, seed=seed)
+    before = run_trial(sc, vsds, Novice(), start=start, seed=seed, follower=_follower(robot, sc))
+    escape = run_trial(sc, vsds, Escaper(), start=start, seed=seed, follower=_follower(robot, sc))
     summary = {
         "start": start.tolist(),
         "obstacles": [b.name for b in obstacles],
@@ -147,12 +170,12 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
         )
         if not after_ref or len(rounds) >= max_rounds:
             break
-        escape = run_trial(sc, vsds, Escaper(), start=start, seed=seed + len(rounds))
+        escape = run_trial(sc, vsds, Escaper(), start=start, seed=seed + len(rounds), follower=_follower(robot, sc))
         trials[f"escape{len(rounds) + 1}"] = escape
         if escape.recording is None:
             break
     summary["rounds"] = rounds
-    after = run_trial(sc, vsds, Novice(), start=start, seed=seed)
+    after = run_trial(sc, vsds, Novice(), start=start, seed=seed, follower=_follower(robot, sc))
     trials["after"] = after
     summary["after"] = {
         "reference_collides": after_ref,
@@ -166,7 +189,7 @@ def refinement(scene: Scene, model: ModulatedDS, start, *, obstacles=(), seed: i
     return ScenarioResult(summary, trials, controllers, model)
 
 
-def expert_demonstration(scene: Scene, seed: int = 0) -> Demonstration:
+def expert_demonstration(scene: Scene, seed: int = 0, *, robot: FollowerFactory | None = None) -> Demonstration:
     """The expert demonstrates the scene's waypoints in free mode; returns the robot's recorded motion.
 
     The expert's preferred speed is the waypoint path's length over the scene's
@@ -179,6 +202,8 @@ def expert_demonstration(scene: Scene, seed: int = 0) -> Demonstration:
     scene : Scene
     seed : int
         Seeds the trial.
+    robot : callable, optional
+        ``robot(scene)`` builds the remote robot whose motion is recorded (default: ideal).
 
     Raises
     ------
@@ -189,14 +214,14 @@ def expert_demonstration(scene: Scene, seed: int = 0) -> Demonstration:
     length = float(np.sum(np.linalg.norm(np.diff(dense_curve(scene.waypoints), axis=0), axis=1)))
     expert.hand = replace(expert.hand, speed=length / scene.demo_duration)
     start = scene.waypoints[0]
-    trial = run_trial(scene, FreeMode(scene.dim), expert, start=start, seed=seed, record=False)
+    trial = run_trial(scene, FreeMode(scene.dim), expert, start=start, seed=seed, record=False, follower=_follower(robot, scene))
     if not trial.success:
         raise ValueError(f"{scene.source}: the expert's demonstration through the waypoints ended in a {trial.outcome}")
     return Demonstration(trial.log.t, trial.log.xr, name="expert")
 
 
 def run_scenarios(
-    scene: Scene, model: ModulatedDS, stage: Callable | None = None, seed: int = 0
+    scene: Scene, model: ModulatedDS, stage: Callable | None = None, seed: int = 0, *, robot: FollowerFactory | None = None
 ) -> tuple[dict, dict[str, ScenarioResult]]:
     """The paper's experiments on a scene (section 3.1-3.2).
 
@@ -204,6 +229,8 @@ def run_scenarios(
     ----------
     stage : callable, optional
         ``stage(label)`` returning a context manager around each experiment (progress display).
+    robot : callable, optional
+        ``robot(scene)`` builds the remote robot of every trial (default: the ideal follower).
 
     Returns
     -------
@@ -216,15 +243,15 @@ def run_scenarios(
     stage = stage or (lambda label: contextlib.nullcontext())
     results = {}
     with stage("normal execution (paper Fig. 5)"):
-        results["normal"] = normal_execution(scene, model, "default", seed)
+        results["normal"] = normal_execution(scene, model, "default", seed, robot=robot)
         if "second" in scene.starts:
-            results["normal_second"] = normal_execution(scene, model, "second", seed)
+            results["normal_second"] = normal_execution(scene, model, "second", seed, robot=robot)
     if "far" in scene.starts:
         with stage("refinement case 1: far start (Fig. 6a-b)"):
-            results["refine_far_start"] = refinement(scene, model, scene.starts["far"], seed=seed)
+            results["refine_far_start"] = refinement(scene, model, scene.starts["far"], seed=seed, robot=robot)
     if scene.scenario_obstacles:
         with stage("refinement case 2: new obstacle (Fig. 6c-e)"):
             results["refine_obstacle"] = refinement(
-                scene, model, scene.starts["default"], obstacles=scene.scenario_obstacles, seed=seed
+                scene, model, scene.starts["default"], obstacles=scene.scenario_obstacles, seed=seed, robot=robot
             )
     return {k: v.summary for k, v in results.items()}, results

@@ -37,12 +37,26 @@ __all__ = [
 class Follower:
     """The remote robot: turns the mapped master position into a robot position each tick.
 
-    Subclasses implement :meth:`step` (and :meth:`reset` when they have state).
+    Subclasses implement :meth:`step` (and :meth:`reset` when they have state). A follower
+    that simulates physics may report collisions itself: it sets ``engine_collisions`` and
+    implements :meth:`contact`; the trial then ends on the contacts it reports instead of the
+    scene's geometric check.
 
     Attributes
     ----------
-    None beyond the subclass's; the trial passes the commanded position and the tick length.
+    engine_collisions : bool
+        The trial asks :meth:`contact` for collisions (default False: the scene's check).
     """
+
+    engine_collisions = False
+
+    def contact(self) -> str | None:
+        """What the robot touched at the last step (a description), or None."""
+        return None
+
+    def stats(self) -> dict:
+        """Numbers about the trial so far that go into the log's meta under ``robot`` (default none)."""
+        return {}
 
     def reset(self, x_r0: np.ndarray) -> None:
         """Place the robot at ``x_r0`` [m]."""
@@ -306,7 +320,10 @@ def run_trial(
         The controller's master anchor is moved to it by ``reset``; a controller built for
         another ``beta`` or robot start is refused (``ValueError``): the mapping owns the frame.
     follower : Follower, optional
-        Default :class:`IdealFollower`.
+        Default :class:`IdealFollower`. A follower with ``engine_collisions`` (the MuJoCo arm,
+        :func:`dsguide.robots.make_follower`) ends the trial on the contacts its physics engine
+        reports (``meta["collision"]`` says what touched what); its :meth:`Follower.stats`
+        (tracking error, cost per tick) go into the log's ``meta["robot"]``.
     seed : int
         Seeds the operator's randomness.
     time_limit, rate : float, optional
@@ -368,6 +385,7 @@ def run_trial(
     follower.reset(start)
     n = scene.dim
     ideal = type(follower) is IdealFollower
+    engine, collision = follower.engine_collisions, None
     tunnel = getattr(controller, "tunnel_enabled", False)
     twins = _native_twins(scene, controller, operator, dev, ideal, rate, native)
     if twins is not None:
@@ -419,7 +437,12 @@ def run_trial(
             peak = max(peak, math.sqrt(sum(f * f for f in uh)))
             if tunnel and not cmd.active:
                 escaped_at, rec_from = t, k
-        if touches(x_r):
+        if engine:
+            hit = follower.contact()
+            if hit is not None:
+                outcome, collision = "collision", hit
+                break
+        elif touches(x_r):
             outcome = "collision"
             break
         if sum((x_r[j] - goal[j]) ** 2 for j in range(n)) <= tol2:
@@ -427,7 +450,12 @@ def run_trial(
             break
         u_prev = u_c.copy()
         dev.step(uc, uh)
-    return _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
+    result = _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
+    if not ideal:
+        result.log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
+        if collision is not None:
+            result.log.meta["collision"] = collision
+    return result
 
 
 NATIVE_OUTCOMES = ("timeout", "goal", "collision")
