@@ -155,7 +155,7 @@ DEMONSTRATION_DURATION = 8.0
 # --- the physics-simulated remote robot (beyond the paper; dsguide's choices) -----------
 ROBOT_BASE = (0.0, 0.0, 0.0)
 """Where the robot's base stands in the scene's frame, as (x, y, z) [m] (``[robot] base``)."""
-ROBOT_PLANE = 0.65
+ROBOT_PLANE = 0.70
 """A 2-D scene's plane lies this far along its missing axis from the scene origin [m] (``[robot] plane``)."""
 ROBOT_DEPTH = 0.10
 """A 2-D scene's boxes are extruded this deep across its plane [m] (``[robot] depth``)."""

@@ -39,6 +39,7 @@ from .ds import LinearDS, ModulatedDS, converges, integrate
 from .io import atomic_write_json, atomic_write_text, check_new_output, check_writable_dir
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
+from .robots import ROBOTS, make_follower
 from .scene import Scene, default_scene
 from .study.figures import plot_study
 from .study.paper import compare_with_paper
@@ -1033,6 +1034,7 @@ def teleop(
     seconds: float | None = None,
     operator: str = "novice",
     seed: int = 0,
+    robot: str = "ideal",
     status=None,
     progress: Progress | None = None,
 ) -> JobResult:
@@ -1056,6 +1058,9 @@ def teleop(
         Who holds the simulated master.
     seed : int
         Seeds the simulated operator.
+    robot : {"ideal", "mujoco"}
+        The remote robot: the ideal follower, or the MuJoCo KUKA arm (extra ``mujoco``), whose
+        physics engine reports the collisions.
     status : callable, optional
         Called with the loop's status dict a few times per second (the CLI's live line).
     progress : Progress, optional
@@ -1067,6 +1072,8 @@ def teleop(
         raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
     if controller not in TELEOP_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
     scene = load_scene(scene_path)
     log_dir = check_writable_dir(log_dir)
     progress = progress or Progress(0, quiet=True)
@@ -1076,10 +1083,11 @@ def teleop(
         model = learn(demos, attractor=scene.goal).model
         ctrl = _teleop_controller(controller, model, scene)
         dev = _teleop_device(device, scene, ctrl, operator, seed)
+        follower = make_follower(robot, scene) if robot != "ideal" else None
     with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
-        result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status)
+        result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower)
     log = result.log
-    log.meta.update(scene=scene.name, device_spec=device)
+    log.meta.update(scene=scene.name, device_spec=device, robot_spec=robot)
     stem = f"teleop-{controller}-{time.strftime('%Y%m%d-%H%M%S')}"
     path = log_dir / f"{stem}.csv"
     k = 1
@@ -1102,6 +1110,16 @@ def teleop(
         ),
         ("largest guidance force", f"{force.max() if force.size else 0.0:.2f} N (limit {dev.max_force:g} N)"),
     ]
+    arm = log.meta.get("robot")
+    if arm:
+        rows.append(
+            (
+                "robot (MuJoCo iiwa 14)",
+                f"tracking error rms {arm['tracking_error_rms_mm']:.2f} mm, max {arm['tracking_error_max_mm']:.2f} mm; "
+                f"{arm['tick_cost_median_us']:.0f} us per tick"
+                + (f"; {log.meta['collision']}" if "collision" in log.meta else ""),
+            )
+        )
     return JobResult([path], rows, {"outcome": result.outcome, "timing": t, "log": str(path)})
 
 

@@ -57,6 +57,7 @@ def run_loop(
     on_status=None,
     status_every: float = 0.25,
     reset: bool = True,
+    follower=None,
 ) -> LoopResult:
     """Drive ``device`` with ``controller`` until ``seconds``, the scene's goal or a collision, Ctrl-C or a failure.
 
@@ -70,14 +71,18 @@ def run_loop(
     seconds : float, optional
         Device time to run [s] (default: the scene's time limit, else until the end of a replay or Ctrl-C).
     scene : Scene, optional
-        Score the robot's motion (the ideal follower through the controller's mapping): stop at
-        the goal or at a collision.
+        Score the robot's motion: stop at the goal or at a collision (the scene's geometric check,
+        or the contacts a physics-simulated ``follower`` reports).
     realtime : bool, optional
         Pace the loop to ``device.rate_hz`` in wall-clock time (default: on devices other than the
         simulated and the replayed ones, which run as fast as they can).
     on_status : callable, optional
         Called with a dict (``t, rate_hz, lateness_p99_s, force_n, active, outcome``) every
         ``status_every`` seconds of wall time.
+    follower : Follower, optional
+        The remote robot, stepped once per tick toward the mapped master position (default: the
+        ideal follower, where the robot is where it is commanded); e.g.
+        :class:`dsguide.robots.mujoco_arm.MujocoArm`. Its ``stats()`` go into ``meta["robot"]``.
     """
     realtime = not isinstance(device, (SimulatedDevice, ReplayDevice)) if realtime is None else realtime
     if seconds is None and scene is not None:
@@ -85,7 +90,7 @@ def run_loop(
     period = 1.0 / device.rate_hz
     rows: list[list[float]] = []
     late: list[float] = []
-    outcome, error = "timeout" if seconds is not None else "stopped", None
+    outcome, error, collision = "timeout" if seconds is not None else "stopped", None, None
     touches = scene.collision_check() if scene is not None else None
     n = device.dim
     t_first = None
@@ -100,6 +105,9 @@ def run_loop(
             mapping = getattr(controller, "mapping", mapping)
         if mapping is None and scene is not None:
             mapping = scene.mapping(x_m0=x)
+        if follower is not None:
+            follower.reset(mapping.to_remote(x) if mapping is not None else x)
+        engine = follower is not None and follower.engine_collisions
         deadline = time.perf_counter()
         x_r_prev = None
         while True:
@@ -118,6 +126,8 @@ def run_loop(
             cmd = controller.tick(t, x, v)
             f = device.write_force(cmd.force)
             x_r = mapping.to_remote(x) if mapping is not None else x
+            if follower is not None:
+                x_r = np.asarray(follower.step(x_r, period), dtype=float)
             v_r = (x_r - x_r_prev) * device.rate_hz if x_r_prev is not None else np.zeros(n)
             x_r_prev = x_r
             u_h = getattr(device, "hand_force", None)
@@ -125,8 +135,9 @@ def run_loop(
             rows.append([t, *x, *v, *x_r, *v_r, *f, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, cmd.fault, lateness])
             late.append(lateness)
             if touches is not None:
-                if touches(x_r.tolist()):
-                    outcome = "collision"
+                hit = follower.contact() if engine else ("geometry" if touches(x_r.tolist()) else None)
+                if hit is not None:
+                    outcome, collision = "collision", hit
                     break
                 if float(np.sum((x_r - scene.goal) ** 2)) <= scene.goal_tolerance**2:
                     outcome = "goal"
@@ -149,6 +160,10 @@ def run_loop(
         except DeviceError as exc:
             error = f"{error}; {exc}" if error else str(exc)
     log = _log(rows, n, controller, device, outcome, error)
+    if follower is not None:
+        log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
+    if engine and collision is not None:
+        log.meta["collision"] = collision
     return LoopResult(log, outcome, error, _timing(late, rows, period, wall0))
 
 

@@ -5,7 +5,7 @@
   175 degrees; torque limits 320, 320, 176, 176, 110, 40, 40 N m. Links are capsules; the link masses
   (about 17.5 kg in all) are estimates that add up to a plausible moving mass, not KUKA data.
   The tool is a thin stylus whose tip is the end-effector sphere of the scene (site "tip"); its
-  length is 0.10 m beyond the flange (docs/hardware.md). Frame: the robot base, x forward, z up.
+  length is 0.15 m beyond the flange (docs/hardware.md). Frame: the robot base, x forward, z up.
   Collision classes: robot geoms contype 1 / conaffinity 0 (they never touch each other), scene
   geoms contype 0 / conaffinity 1 (added by dsguide.robots.MujocoArm).
 -->
@@ -49,9 +49,9 @@
                     <geom name="link7" class="link" fromto="0 0 0 0 0 0.045" size="0.045" mass="0.3"/>
                     <site name="flange" pos="0 0 0.045" size="0.005"/>
                     <body name="tool" pos="0 0 0.045">
-                      <geom name="stylus" fromto="0 0 0 0 0 0.09" size="0.006" mass="0.05" rgba="0.3 0.3 0.3 1"/>
-                      <geom name="tip" type="sphere" pos="0 0 0.1" size="0.01" mass="0.01" rgba="0.1 0.4 0.9 1"/>
-                      <site name="tip" pos="0 0 0.1" size="0.002"/>
+                      <geom name="stylus" fromto="0 0 0 0 0 0.14" size="0.006" mass="0.07" rgba="0.3 0.3 0.3 1"/>
+                      <geom name="tip" type="sphere" pos="0 0 0.15" size="0.01" mass="0.01" rgba="0.1 0.4 0.9 1"/>
+                      <site name="tip" pos="0 0 0.15" size="0.002"/>
                     </body>
                   </body>
                 </body>

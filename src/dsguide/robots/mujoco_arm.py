@@ -104,7 +104,11 @@ class MujocoArm(Follower):
         self._mj = mujoco
         self.scene = scene
         self._axes = _world_axes(scene)
-        placement = scene.robot or {"base": np.array(defaults.ROBOT_BASE), "plane": defaults.ROBOT_PLANE, "depth": defaults.ROBOT_DEPTH}
+        placement = scene.robot or {
+            "base": np.array(defaults.ROBOT_BASE),
+            "plane": defaults.ROBOT_PLANE,
+            "depth": defaults.ROBOT_DEPTH,
+        }
         self.base = np.asarray(placement["base"], dtype=float)
         self.plane = float(placement["plane"])
         self.depth = float(placement["depth"])
