@@ -79,7 +79,9 @@ def cmd_info(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    result = jobs.demo(args.out, scene_path=args.scene, n_points=args.n_points, progress=Progress(0, quiet=args.quiet))
+    result = jobs.demo(
+        args.out, scene_path=args.scene, n_points=args.n_points, robot=args.robot, progress=Progress(0, quiet=args.quiet)
+    )
     return _done("demo", result)
 
 
@@ -165,6 +167,7 @@ def cmd_teleop(args) -> int:
         seconds=args.seconds,
         operator=args.operator,
         seed=args.seed,
+        robot=args.robot,
         status=status,
         progress=Progress(0, quiet=args.quiet),
     )
@@ -237,10 +240,19 @@ def build_parser() -> argparse.ArgumentParser:
     def quiet(p):
         p.add_argument("--quiet", action="store_true", help="no progress output")
 
+    def robot(p):
+        p.add_argument(
+            "--robot",
+            choices=list(jobs.ROBOTS),
+            default="ideal",
+            help="the remote robot: ideal (default) or mujoco (a simulated KUKA iiwa 14; needs dsguide[mujoco])",
+        )
+
     p = sub.add_parser("demo", help="run the main job on the paper's default task and write a report")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task; format in docs/scenes.md)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
     p.add_argument("--n-points", type=_at_least_two, default=200, help="samples per demonstration after preprocessing")
+    robot(p)
     quiet(p)
     p.set_defaults(func=cmd_demo)
 
@@ -283,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, help="stop after this long (default: the goal, a collision, the end of a replay)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated operator")
     p.add_argument("--log", default="dsguide-teleop", help="folder for the trial log (default: dsguide-teleop/)")
+    robot(p)
     quiet(p)
     p.set_defaults(func=cmd_teleop)
 

@@ -250,8 +250,11 @@ def guidance_summary(vsds: VSDS, build_time_s: float) -> dict:
     """
     i = max(1, vsds.n_attractors // 4)
     t = vsds.directions[i]
-    offset = np.zeros(vsds.dim)
-    offset[:2] = [-t[1], t[0]] if vsds.dim == 2 else [0.0, 0.0]
+    if vsds.dim == 2:
+        offset = np.array([-t[1], t[0]])
+    else:  # a unit normal to the path: across it and the axis it is least aligned with
+        offset = np.cross(t, np.eye(3)[int(np.argmin(np.abs(t)))])
+        offset /= np.linalg.norm(offset)
     x0 = vsds.attractors[i] + RELEASE_OFFSET * vsds.widths[i] * offset
     free = VSDS(vsds.ds, vsds.mapping, profile=vsds.profile, tunnel=Tunnel(enabled=False), variance=vsds.variance_fn)
     free.reset(vsds.mapping.x_m0)
@@ -481,11 +484,11 @@ def _learn_stage(demos, attractor, n_points, optimize, progress: Progress, bound
     return result, summary
 
 
-def _start_figures(command: str, scene_path, out, progress: Progress | None, stages: int):
-    """Read the scene (2-D: the jobs draw figures), check the output folder, count the stages."""
+def _start_figures(command: str, scene_path, out, progress: Progress | None, stages: int, *, dims=(2,)):
+    """Read the scene (of a dimension the job draws), check the output folder, count the stages."""
     _use_agg()
     scene = load_scene(scene_path)
-    if scene.dim != 2:
+    if scene.dim not in dims:
         raise ValueError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
@@ -493,48 +496,153 @@ def _start_figures(command: str, scene_path, out, progress: Progress | None, sta
     return scene, out, progress
 
 
-def _expert_demonstrations(scene: Scene, scene_path, progress: Progress) -> list[Demonstration] | None:
+def _expert_demonstrations(scene: Scene, scene_path, progress: Progress, robot=None) -> list[Demonstration] | None:
     """The expert's demonstration of a scene file's waypoints; None (the built-in one) for the default task."""
     if not scene_path:
         return None
     with progress.stage("the simulated expert demonstrates the scene's waypoints"):
-        return [expert_demonstration(scene)]
+        return [expert_demonstration(scene, robot=robot)]
 
 
-def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Progress | None = None) -> JobResult:
+def _robot_factory(robot: str, scene: Scene):
+    """``None`` for the ideal follower, else a builder of the named robot (built once here: a missing
+    package or an unreachable start fails before the long work)."""
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
+    if robot == "ideal":
+        return None
+    make_follower(robot, scene).reset(scene.starts["default"])
+    return lambda sc: make_follower(robot, sc)
+
+
+def _robot_summary(results: dict) -> dict | None:
+    """Tracking error and cost per tick of a simulated robot over the scenarios' trials (None: ideal)."""
+    stats = [tr.log.meta["robot"] for r in results.values() for tr in r.trials.values() if "robot" in tr.log.meta]
+    if not stats:
+        return None
+    return {
+        "follower": stats[0]["follower"],
+        "trials": len(stats),
+        "ticks": int(sum(s["ticks"] for s in stats)),
+        "tracking_error_rms_mm": float(np.sqrt(np.mean([s["tracking_error_rms_mm"] ** 2 for s in stats]))),
+        "tracking_error_max_mm": float(max(s["tracking_error_max_mm"] for s in stats)),
+        "tick_cost_median_us": float(np.median([s["tick_cost_median_us"] for s in stats])),
+        "collisions": sorted(
+            {tr.log.meta["collision"] for r in results.values() for tr in r.trials.values() if "collision" in tr.log.meta}
+        ),
+    }
+
+
+def _figures_3d(scene: Scene, result: LearnResult, vsds: VSDS, scen_results: dict, out: Path) -> list[tuple[str, str]]:
+    """The 3-D demo's figures: the learned motion and each scenario in three views."""
+    import matplotlib.pyplot as plt
+
+    figures: list = []
+    curves = [(d.positions, f"demonstration ({d.name})", {"color": plot.DEMO_COLOR, "lw": 2}) for d in result.demos]
+    for name, start in scene.starts.items():
+        curves.append(
+            (
+                integrate(result.model, start, method="rk4", dt=REPRODUCTION_DT),
+                f"integral curve from '{name}'",
+                {"color": "tab:red", "lw": 1.2},
+            )
+        )
+    fig = plt.figure(figsize=(15, 4.8), constrained_layout=True)
+    plot.plot_execution_3d(scene, curves, fig=fig, title="learned motion")
+    _save(
+        figures,
+        fig,
+        out / "motion_3d.png",
+        "The demonstration (blue) and integral curves of the reshaped DS from every start (red), in 3-D, "
+        "from above and from the side.",
+        dpi=120,
+    )
+    for key, rows in (
+        ("normal", ("trial",)),
+        ("refine_far_start", ("before", "escape", "after")),
+        ("refine_obstacle", ("before", "escape", "after")),
+    ):
+        if key not in scen_results:
+            continue
+        r = scen_results[key]
+        rows = [k for k in rows if k in r.trials]
+        sc = scene.with_obstacles(scene.scenario_obstacles) if key == "refine_obstacle" else scene
+        fig = plt.figure(figsize=(15, 4.6 * len(rows)), constrained_layout=True)
+        for row, name in enumerate(rows):
+            ctrl = r.controllers.get("after" if name == "after" else ("vsds" if key == "normal" else "before"))
+            trial = r.trials[name]
+            curves = [(trial.log.xr, f"robot motion ({trial.outcome})", {"color": plot.DEMO_COLOR, "lw": 2})]
+            if ctrl is not None:
+                curves.append((ctrl.curve_remote, "reference", {"color": "tab:red", "ls": ":", "lw": 2}))
+            axes = [
+                fig.add_subplot(len(rows), 3, 3 * row + 1, projection="3d"),
+                fig.add_subplot(len(rows), 3, 3 * row + 2),
+                fig.add_subplot(len(rows), 3, 3 * row + 3),
+            ]
+            plot.plot_execution_3d(sc, curves, axes=axes, title=f"{key.replace('_', ' ')}: {name}")
+        _save(
+            figures,
+            fig,
+            out / f"{key}_3d.png",
+            f"{key.replace('_', ' ').capitalize()} in 3-D: the robot's motion (blue) and the VSDS reference (red dotted)"
+            + (", before refinement, while escaping and teaching, and after Algorithm 1." if key != "normal" else "."),
+            dpi=110,
+        )
+    return figures
+
+
+def demo(
+    out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, robot: str = "ideal", progress: Progress | None = None
+) -> JobResult:
     """The main job: learn the reshaped DS, build the VSDS guidance, run the paper's scenarios, write the report.
 
     Writes into ``out``: ``report.html``, ``metrics.json``, the figures and ``logs/`` (one
     trial log per trial). Everything that depends on the task (numbers in the report's
-    text, starts, the mapping, the device) comes from the scene.
+    text, starts, the mapping, the device) comes from the scene. A 3-D scene gets its figures
+    in three views (perspective, from above, from the side).
 
     Parameters
     ----------
     out : str or Path
         Output folder (checked writable first).
     scene_path : str or Path, optional
-        A scene TOML file (default: the paper's task).
+        A scene TOML file, 2-D or 3-D (default: the paper's task).
     n_points : int
         Samples per demonstration after preprocessing.
+    robot : {"ideal", "mujoco"}
+        The remote robot of every trial: the ideal follower, or the MuJoCo KUKA iiwa 14 (extra
+        ``mujoco``), whose physics engine reports the collisions.
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     """
-    scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=8)
+    scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=0, dims=(2, 3))
+    progress.total += 4 + (scene.dim == 2) + ("far" in scene.starts) + bool(scene.scenario_obstacles)
+    factory = _robot_factory(robot, scene)
     with single_blas_thread():
-        demos = _expert_demonstrations(scene, scene_path, progress)
+        demos = _expert_demonstrations(scene, scene_path, progress, factory)
         result, summary = _learn_stage(demos, scene.goal, n_points, False, progress, scene.plot_bounds)
-        with progress.stage("drawing the motion figures"):
-            figures = _motion_figures(result, out, scene.plot_bounds, scene.box_extents(), np.array(list(scene.starts.values())))
-        with progress.stage("building VSDS guidance and its figures (SPEC 5-8)"):
-            g_figures, g_summary = _guidance_figures(result.model, result.demos, out, scene)
-        scen_metrics, scen_results = run_scenarios(scene, result.model, progress.stage)
+        if scene.dim == 2:
+            with progress.stage("drawing the motion figures"):
+                starts = np.array(list(scene.starts.values()))
+                figures = _motion_figures(result, out, scene.plot_bounds, scene.box_extents(), starts)
+            with progress.stage("building VSDS guidance and its figures (SPEC 5-8)"):
+                g_figures, g_summary = _guidance_figures(result.model, result.demos, out, scene)
+        else:
+            with progress.stage("building VSDS guidance (SPEC 5-8)"):
+                t0 = time.perf_counter()
+                vsds = VSDS(result.model, scene.mapping(scene.starts["default"]))
+                g_summary, figures, g_figures = guidance_summary(vsds, time.perf_counter() - t0), [], []
+        scen_metrics, scen_results = run_scenarios(scene, result.model, progress.stage, robot=factory)
         with progress.stage("writing logs, figures, metrics and report"):
             logs = out / "logs"
             logs.mkdir(exist_ok=True)
             for key, res in scen_results.items():
                 for name, trial in res.trials.items():
                     trial.log.save(logs / f"{key}_{name}.csv")
-            s_figures = _scenario_figures(scen_results, scene, out)
+            if scene.dim == 2:
+                s_figures = _scenario_figures(scen_results, scene, out)
+            else:
+                s_figures = _figures_3d(scene, result, vsds, scen_results, out)
     metrics_doc = {
         "dsguide_version": __version__,
         "scene": scene.name,
@@ -542,8 +650,25 @@ def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Pr
         "guidance": g_summary,
         "scenarios": scen_metrics,
     }
+    arm = _robot_summary(scen_results)
+    if arm is not None:
+        metrics_doc["robot"] = arm
     atomic_write_json(out / "metrics.json", metrics_doc)
     rows, g_rows, s_rows = _motion_rows(summary, result.fit_time_s), _guidance_rows(g_summary), _scenario_rows(scen_metrics)
+    if arm is not None:
+        s_rows.append(
+            (
+                "remote robot: MuJoCo KUKA iiwa 14",
+                f"tracking error rms {arm['tracking_error_rms_mm']:.2f} mm (max {arm['tracking_error_max_mm']:.2f} mm), "
+                f"{arm['tick_cost_median_us']:.0f} us per tick over {arm['trials']} trials",
+            )
+        )
+    follows = (
+        "the robot follows ideally"
+        if arm is None
+        else "the remote robot is a MuJoCo KUKA LBR iiwa 14 (joint impedance and IK at the control rate; its physics "
+        "engine reports the collisions)"
+    )
     base = result.model.base
     gain = f"{base.A[0, 0]:g}" if isinstance(base, LinearDS) and base.isotropic else "A"
     dev = scene.device
@@ -569,7 +694,7 @@ def demo(out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, progress: Pr
             {
                 "heading": "Teleoperation scenarios (SPEC 9, 11, 13; paper section 3.1-3.2)",
                 "text": f"Simulated operators on a simulated {dev['mass']:g} kg master at {dev['rate']:g} Hz (at most "
-                f"{dev['max_force']:g} N); the robot follows ideally. Outcomes emerge from the simulation. Trial logs are "
+                f"{dev['max_force']:g} N); {follows}. Outcomes emerge from the simulation. Trial logs are "
                 "in logs/ (CSV, columns in docs/scenes.md).",
                 "table": s_rows,
                 "figures": s_figures,

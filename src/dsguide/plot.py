@@ -21,6 +21,7 @@ __all__ = [
     "plot_escape",
     "plot_escape_trajectory",
     "plot_execution",
+    "plot_execution_3d",
     "plot_stiffness_ellipses",
     "plot_stiffness_profile",
     "plot_streamlines",
@@ -407,3 +408,104 @@ def plot_escape_trajectory(trial, vsds, *, ax=None, title="Escaping the tunnel")
     if title:
         ax.set_title(title)
     return ax
+
+
+_VIEWS_3D = ((1, 0), (1, 2))
+"""The two projections beside the perspective view: from above (axes 1, 0) and from the side (axes 1, 2)."""
+
+
+def _box_edges(lo, hi):
+    """The 12 edges of an axis-aligned box as pairs of corners."""
+    corners = np.array(
+        [[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1], lo[2] if i & 4 == 0 else hi[2]] for i in range(8)]
+    )
+    return [(corners[a], corners[b]) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
+
+
+def plot_execution_3d(scene, curves, *, fig=None, axes=None, title=None):
+    """A 3-D scene and robot-frame curves in three views: perspective, from above and from the side.
+
+    Parameters
+    ----------
+    scene : Scene
+        A 3-D scene (its boxes are drawn as edges and shaded projections).
+    curves : sequence of (ndarray (k, 3), str, dict)
+        Points, legend label and Matplotlib line keywords of each curve (robot motion, reference, ...).
+    fig : Figure, optional
+        Drawn into (three new axes in a row) unless ``axes`` is given.
+    axes : sequence of three Axes, optional
+        A 3-D axes and two 2-D axes to draw on.
+    title : str, optional
+
+    Returns
+    -------
+    list of Axes
+    """
+    import matplotlib.pyplot as plt
+
+    if scene.dim != 3:
+        raise ValueError(f"plot_execution_3d: the scene is {scene.dim}-D; use plot_execution")
+    if axes is None:
+        fig = fig or plt.figure(figsize=(15, 4.6), constrained_layout=True)
+        axes = [fig.add_subplot(1, 3, 1, projection="3d"), fig.add_subplot(1, 3, 2), fig.add_subplot(1, 3, 3)]
+    ax3, *flat = axes
+    names = [f"${a}$ [m]" for a in scene.axes]
+    for box in scene.boxes:
+        color = "tab:pink" if box.kind == "target" else ("tab:red" if box.kind == "obstacle" else BOX_COLOR)
+        for a, b in _box_edges(box.lo, box.hi):
+            ax3.plot(*np.column_stack([a, b]), color=color, lw=0.8, alpha=0.8)
+    for (i, j), ax in zip(_VIEWS_3D, flat, strict=True):
+        from matplotlib.patches import Rectangle
+
+        for box in scene.boxes:
+            color = "tab:pink" if box.kind == "target" else ("tab:red" if box.kind == "obstacle" else BOX_COLOR)
+            alpha = 0.12 if box.kind == "ground" else 0.4
+            ax.add_patch(
+                Rectangle(
+                    (box.lo[i], box.lo[j]),
+                    box.hi[i] - box.lo[i],
+                    box.hi[j] - box.lo[j],
+                    facecolor=color,
+                    alpha=alpha,
+                    edgecolor="none",
+                )
+            )
+        ax.set_xlabel(names[i])
+        ax.set_ylabel(names[j])
+        ax.set_aspect("equal")
+    pts = [scene.goal[None]]
+    for points, label, style in curves:
+        points = np.asarray(points, dtype=float)
+        pts.append(points)
+        ax3.plot(points[:, 0], points[:, 1], points[:, 2], label=label, **style)
+        for (i, j), ax in zip(_VIEWS_3D, flat, strict=True):
+            ax.plot(points[:, i], points[:, j], **style)
+    ax3.scatter(*scene.goal, marker="D", s=40, color="black", label="goal")
+    for (i, j), ax in zip(_VIEWS_3D, flat, strict=True):
+        ax.scatter([scene.goal[i]], [scene.goal[j]], marker="D", s=40, facecolor="white", edgecolor="black", zorder=6)
+    P = np.vstack(pts)
+    lo, hi = P.min(0) - 0.05, P.max(0) + 0.05
+    for (i, j), ax in zip(_VIEWS_3D, flat, strict=True):
+        ax.set_xlim(lo[i], hi[i])
+        ax.set_ylim(min(lo[j], 0.0) if j == 2 else lo[j], hi[j])
+    for ax in flat:
+        ax.set_anchor("N")
+    ax3.set_xlabel(names[0])
+    ax3.set_ylabel(names[1])
+    ax3.set_zlabel(names[2])
+    ax3.set_box_aspect(np.maximum(hi - lo, 0.05))
+    ax3.view_init(elev=20, azim=-150)  # from behind the robot's base, a little to the side
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(3))
+    flat[0].set_title("from above")
+    flat[1].set_title("from the side")
+    if title:
+        ax3.set_title(title)
+    handles, labels = ax3.get_legend_handles_labels()
+    if handles:
+        flat[1].legend(
+            handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=min(4, len(handles)), fontsize=7, frameon=False
+        )
+    return list(axes)
