@@ -218,3 +218,17 @@ def test_demo_runs_the_3d_task_with_the_mujoco_arm(tmp_path):
     for name in ("motion_3d.png", "normal_3d.png", "refine_far_start_3d.png"):
         assert (out / name).read_bytes()[-8:] == b"IEND\xaeB`\x82"
     assert "MuJoCo KUKA" in (out / "report.html").read_text()
+
+
+def test_teleop_drives_the_mujoco_arm_and_logs_its_tracking(tmp_path):
+    from dsguide import jobs
+    from dsguide.teleop.trial import TrialLog
+
+    result = jobs.teleop(device="sim", robot="mujoco", seconds=1.5, log_dir=tmp_path)
+    log = TrialLog.load(result.outputs[0])
+    assert log.meta["robot_spec"] == "mujoco"
+    assert log.meta["robot"]["ticks"] == len(log)
+    assert log.meta["robot"]["tracking_error_max_mm"] < 3.0
+    commanded = (log.xm - log.xm[0]) / default_scene().beta + log.xr[0]  # eq. 6: where the master sends the robot
+    assert np.abs(log.xr - commanded).max() < 3e-3  # the arm's tip follows it within its tracking error
+    assert any("MuJoCo" in str(label) for label, _ in result.rows)

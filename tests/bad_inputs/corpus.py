@@ -415,6 +415,34 @@ CLI_CASES = [
     ),
     ("export_missing_log", {}, ["export", "{dir}/none.csv"], 2, r"none\.csv: no such trial log"),
     (
+        "scene_robot_base_2_entries",
+        {"s.toml": SCENE + "\n[robot]\nbase = [0.0, 0.0]\n"},
+        ["demo", "--scene", "{dir}/s.toml", "--out", "{dir}/o", "--robot", "mujoco"],
+        2,
+        r"field 'robot\.base': must be \(x, y, z\), 3 entries, got 2",
+    ),
+    (
+        "scene_robot_unknown_key",
+        {"s.toml": SCENE + "\n[robot]\nmodel = \"ur5\"\n"},
+        ["demo", "--scene", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"field 'robot\.model': unknown key; expected one of \['base', 'depth', 'plane'\]",
+    ),
+    (
+        "scene_robot_out_of_reach",
+        {"s.toml": SCENE + "\n[robot]\nplane = 2.0\n"},
+        ["demo", "--scene", "{dir}/s.toml", "--out", "{dir}/o", "--robot", "mujoco"],
+        2,
+        r"the arm cannot reach the start \[-0\.047, 0\.151\].*move \[robot\] base or plane",
+    ),
+    (
+        "teleop_unknown_robot",
+        {},
+        ["teleop", "--robot", "ur5", "--log", "{dir}/t"],
+        2,
+        r"argument --robot: invalid choice: 'ur5'",
+    ),
+    (
         "export_bad_axes",
         {
             "l.csv": "t,xm0,xm1,vm0,vm1,xr0,xr1,vr0,vr1,uc0,uc1,uh0,uh1,active,closeness,k_perp,fault\n"
