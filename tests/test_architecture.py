@@ -33,6 +33,7 @@ LAYER = {
     "devices": 8,
     "export": 8,
     "robots": 8,
+    "app": 9,
     "_backend": 0,
     "_core": 0,
     "jobs": 9,

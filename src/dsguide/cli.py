@@ -176,6 +176,23 @@ def cmd_teleop(args) -> int:
     return _done("teleop", result)
 
 
+def cmd_serve(args) -> int:
+    def ready(url: str) -> None:
+        print(f"dsguide serve: open {url} (Ctrl-C stops)", file=sys.stderr, flush=True)
+
+    result = jobs.serve(
+        scene_path=args.scene,
+        host=args.host,
+        port=args.port,
+        out=args.out,
+        trials=args.trials,
+        seed=args.seed,
+        on_ready=ready,
+        progress=Progress(0, quiet=args.quiet),
+    )
+    return _done("serve", result)
+
+
 def cmd_export(args) -> int:
     return _done("export", jobs.export(args.log, args.out, fmt=args.format, axes=args.axes))
 
@@ -298,6 +315,18 @@ def build_parser() -> argparse.ArgumentParser:
     robot(p)
     quiet(p)
     p.set_defaults(func=cmd_teleop)
+
+    p = sub.add_parser(
+        "serve", help="the browser app: feel, overrule and re-teach the guidance; run a study (extra: dsguide[app])"
+    )
+    p.add_argument("--scene", help="a 2-D scene TOML file (default: the paper's task)")
+    p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0 picks a free one)")
+    p.add_argument("--out", default="dsguide-app", help="folder for trial logs and study tables (default: dsguide-app/)")
+    p.add_argument("--trials", type=_positive_int, default=3, help="main trials per condition in study mode (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the study's counterbalanced orders")
+    quiet(p)
+    p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("export", help="a trial log as MCAP or rosbag2 in standard ROS 2 messages (extra: dsguide[ros])")
     p.add_argument("log", help="a trial log CSV")

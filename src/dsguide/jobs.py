@@ -1150,6 +1150,67 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
     raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension or replay:LOG")
 
 
+def serve(
+    *,
+    scene_path=None,
+    host: str = "127.0.0.1",
+    port: int = 8765,
+    out="dsguide-app",
+    trials: int = 3,
+    seed: int = 0,
+    on_ready=None,
+    progress: Progress | None = None,
+) -> JobResult:
+    """The browser app (``dsguide serve``): the live loop, guidance, teaching and study mode on a local page.
+
+    Runs until Ctrl-C; the loop is stopped with zero force on the way out. Trial logs go to
+    ``out/logs/``, a study's tables to ``out/study/`` (``docs/app.md``).
+
+    Parameters
+    ----------
+    scene_path : str or Path, optional
+        A 2-D scene TOML file (default: the paper's task).
+    host : str
+        Interface to bind (default 127.0.0.1: this machine only; ``0.0.0.0`` exposes the app
+        to the network, without authentication).
+    port : int
+        TCP port (0: any free port).
+    out : str or Path
+        Output folder (checked writable first).
+    trials : int
+        Main trials per condition in study mode.
+    seed : int
+        The study's seed (the counterbalanced orders of the conditions).
+    on_ready : callable, optional
+        Called with the page's URL once the server listens.
+    progress : Progress, optional
+        Stages on stderr (default: silent).
+    """
+    from .app.server import serve as run_server
+    from .app.session import AppSession
+
+    if not (isinstance(port, int) and 0 <= port <= 65535):
+        raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
+    if not (isinstance(trials, int) and trials >= 1):
+        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    scene = load_scene(scene_path)
+    out = check_writable_dir(out)
+    import socket
+
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:  # a clear error before the long work
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server will (a closed port in TIME_WAIT is free)
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            raise ValueError(f"cannot listen on {host}:{port}: {exc.strerror or exc}; choose another --port or --host") from exc
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 1
+    with progress.stage("learning the scene's demonstration"), single_blas_thread():
+        session = AppSession(scene, out, scene_path=scene_path, study_trials=trials, seed=seed)
+    run_server(session, host=host, port=port, on_ready=on_ready)
+    return JobResult([out], [("trials logged in", str(out / "logs"))], {"out": str(out)})
+
+
 def teleop(
     *,
     device: str = "sim",

@@ -28,6 +28,8 @@ Examples
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 import numpy as np
 
@@ -36,7 +38,7 @@ from .control import FreeMode
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
-__all__ = ["DEFAULT_LOG_SECONDS", "SPIN_SECONDS", "WATCHDOG_PERIODS", "HapticLoop"]
+__all__ = ["DEFAULT_LOG_SECONDS", "SPIN_SECONDS", "WATCHDOG_PERIODS", "HapticLoop", "PythonHapticLoop", "make_loop"]
 
 DEFAULT_LOG_SECONDS = 120.0
 """Capacity of the loop's log ring buffer, in seconds at the loop rate (drain it more often than this)."""
@@ -173,29 +175,7 @@ class HapticLoop:
     def log(self) -> TrialLog:
         """The drained rows as a :class:`~dsguide.teleop.TrialLog` (ideal follower; ``lateness_s`` as an extra column)."""
         self.drain()
-        n = self.dim
-        data = np.vstack(self._rows) if self._rows else np.zeros((0, 1 + 4 * n + 5))
-        cols = iter(range(1, 1 + 4 * n))
-        xm, vm, uc, uh = (data[:, [next(cols) for _ in range(n)]] for _ in range(4))
-        mapping = getattr(self.controller, "mapping", None)  # the ideal follower: the robot is the mapped master
-        xr = mapping.to_remote(xm) if mapping is not None else xm.copy()
-        vr = mapping.velocity_to_remote(vm) if mapping is not None else vm.copy()
-        log = TrialLog(
-            data[:, 0].copy(),
-            xm,
-            vm,
-            xr,
-            vr,
-            uc,
-            uh,
-            data[:, -5] != 0.0,
-            data[:, -4].copy(),
-            data[:, -3].copy(),
-            data[:, -2].astype(int),
-            meta={"controller": type(self.controller).__name__, "rate_hz": self.rate_hz, "source": "dsguide.rt.HapticLoop"},
-            extra={"lateness_s": data[:, -1].copy()},
-        )
-        return log
+        return _rows_to_log(self._rows, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
 
     def timing(self) -> dict:
         """Ticks, overruns (ticks started more than a period late), watchdog trips and lateness p50/p99/max [s]."""
@@ -209,3 +189,197 @@ class HapticLoop:
             )
         stats["rate_hz"] = self.rate_hz
         return stats
+
+
+FAULT_OVERRUN = 4
+"""The fault flag a watchdog trip leaves in the snapshot and the log (the native loop's ``kFaultOverrun``)."""
+
+
+class PythonHapticLoop:
+    """:class:`HapticLoop`'s interface in a Python thread, for the Python backend (no real-time promise).
+
+    It ticks the Python controllers, the simulated master (eq. 7) and the hand's virtual coupling
+    at ``rate_hz``, paced by ``time.sleep`` to each deadline, and measures what it achieves: a
+    Python loop shares the GIL with everything else in the process, so expect lateness of a
+    millisecond or more under load (``timing()`` reports it). The same watchdog: a tick whose
+    computation exceeds ``budget`` writes zero force and flags ``fault``; stopping leaves zero force.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any dsguide controller (reset beforehand).
+    device : MasterDevice
+    rate_hz, log_seconds, budget :
+        As :class:`HapticLoop` (the default budget here is a whole period).
+    """
+
+    def __init__(
+        self,
+        controller,
+        device: MasterDevice,
+        rate_hz: float | None = None,
+        *,
+        log_seconds: float = DEFAULT_LOG_SECONDS,
+        budget: float | None = None,
+    ):
+        if device.dim != controller.dim:
+            raise ValueError(f"PythonHapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
+        rate = float(rate_hz if rate_hz is not None else device.rate)
+        if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
+            raise ValueError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
+        self.dim, self.rate_hz, self.controller = device.dim, rate, controller
+        self._device = device
+        self._budget = 1.0 / rate if budget is None else float(budget)
+        self._capacity = max(16, int(log_seconds * rate))
+        self._lock = threading.Lock()
+        self._hand: tuple | None = None
+        self._pending: list = []
+        self._rows: list[list[float]] = []
+        self._drained: list[np.ndarray] = []
+        self._late: list[float] = []
+        self._stats = {"ticks": 0, "overruns": 0, "watchdog_trips": 0, "dropped_rows": 0}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        n = self.dim
+        self._snap = {"t": 0.0, "x": device.x.copy(), "v": device.v.copy(), "force": np.zeros(n), "active": False,
+                      "closeness": 0.0, "k_perp": 0.0, "fault": 0, "tank": math.nan, "lateness": 0.0, "ticks": 0}  # fmt: skip
+
+    def set_reference(self, controller) -> None:
+        """Use ``controller`` from the next tick on."""
+        with self._lock:
+            self.controller = controller
+
+    def set_hand(self, target, stiffness: float, damping: float) -> None:
+        """Couple the device to ``target`` [m]: ``u_h = K (target - x) - B xdot``."""
+        target = np.asarray(target, dtype=float)
+        if target.shape != (self.dim,) or not np.isfinite(target).all():
+            raise ValueError(f"PythonHapticLoop.set_hand: target must be a finite vector of shape ({self.dim},), got {target!r}")
+        if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
+            raise ValueError("PythonHapticLoop.set_hand: stiffness and damping must be finite and non-negative")
+        with self._lock:
+            self._hand = (target.copy(), float(stiffness), float(damping))
+
+    def release_hand(self) -> None:
+        with self._lock:
+            self._hand = None
+
+    def start(self) -> PythonHapticLoop:
+        if self._thread is None or not self._thread.is_alive():
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="dsguide-python-loop", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self._device.step(np.zeros(self.dim))  # the last force on the device is zero
+        self._snap = {**self._snap, "force": np.zeros(self.dim)}
+        self.drain()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def __enter__(self) -> PythonHapticLoop:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        dev, n = self._device, self.dim
+        period = 1.0 / self.rate_hz
+        deadline = time.perf_counter()
+        k = 0
+        zero = np.zeros(n)
+        try:
+            while not self._stop.is_set():
+                deadline += period
+                while (now := time.perf_counter()) < deadline:
+                    if deadline - now > 3e-4:
+                        time.sleep(deadline - now - 2e-4)
+                lateness = now - deadline
+                if lateness > 5 * period:
+                    deadline = now
+                with self._lock:
+                    ctrl, hand = self.controller, self._hand
+                t0 = time.perf_counter()
+                t = k * period
+                x, v = dev.x, dev.v
+                cmd = ctrl.tick(t, x, v)
+                u_c = cmd.force
+                u_h = zero if hand is None else hand[1] * (hand[0] - x) - hand[2] * v
+                fault = int(cmd.fault)
+                if time.perf_counter() - t0 > self._budget:
+                    u_c, fault = zero, fault | FAULT_OVERRUN
+                    self._stats["watchdog_trips"] += 1
+                dev.step(u_c, u_h)
+                if lateness > period:
+                    self._stats["overruns"] += 1
+                row = [t, *x, *v, *u_c, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, float(fault), lateness]
+                with self._lock:
+                    if len(self._rows) >= self._capacity:
+                        self._stats["dropped_rows"] += 1
+                    else:
+                        self._rows.append(row)
+                    self._late.append(lateness)
+                k += 1
+                self._stats["ticks"] = k
+                self._snap = {"t": t, "x": dev.x, "v": dev.v, "force": np.array(u_c, dtype=float), "active": bool(cmd.active),
+                              "closeness": cmd.closeness, "k_perp": cmd.k_perp, "fault": fault, "tank": math.nan,
+                              "lateness": lateness, "ticks": k}  # fmt: skip
+        finally:
+            dev.step(zero)
+
+    def snapshot(self) -> dict:
+        """The latest state (the keys of :meth:`HapticLoop.snapshot`)."""
+        return dict(self._snap)
+
+    def drain(self) -> int:
+        with self._lock:
+            rows, self._rows = self._rows, []
+        if rows:
+            self._drained.append(np.array(rows))
+        return len(rows)
+
+    def log(self) -> TrialLog:
+        """The drained rows as a trial log (as :meth:`HapticLoop.log`)."""
+        self.drain()
+        return _rows_to_log(self._drained, self.dim, self.controller, self.rate_hz, "dsguide.rt.PythonHapticLoop")
+
+    def timing(self) -> dict:
+        stats = dict(self._stats)
+        late = np.asarray(self._late)
+        if late.size:
+            stats.update(
+                lateness_p50_s=float(np.percentile(late, 50)),
+                lateness_p99_s=float(np.percentile(late, 99)),
+                lateness_max_s=float(late.max()),
+            )
+        stats["rate_hz"] = self.rate_hz
+        return stats
+
+
+def _rows_to_log(chunks, n, controller, rate_hz, source) -> TrialLog:
+    data = np.vstack(chunks) if chunks else np.zeros((0, 1 + 4 * n + 5))
+    cols = iter(range(1, 1 + 4 * n))
+    xm, vm, uc, uh = (data[:, [next(cols) for _ in range(n)]] for _ in range(4))
+    mapping = getattr(controller, "mapping", None)  # the ideal follower: the robot is the mapped master
+    xr = mapping.to_remote(xm) if mapping is not None else xm.copy()
+    vr = mapping.velocity_to_remote(vm) if mapping is not None else vm.copy()
+    return TrialLog(
+        data[:, 0].copy(), xm, vm, xr, vr, uc, uh, data[:, -5] != 0.0, data[:, -4].copy(), data[:, -3].copy(),
+        data[:, -2].astype(int), meta={"controller": type(controller).__name__, "rate_hz": rate_hz, "source": source},
+        extra={"lateness_s": data[:, -1].copy()},
+    )  # fmt: skip
+
+
+def make_loop(controller, device: MasterDevice, rate_hz: float | None = None, **options):
+    """The native :class:`HapticLoop` when the native core is active and the controller has a native tick,
+    else a :class:`PythonHapticLoop` (same interface). ``options`` go to the loop (``spin`` only to the native one)."""
+    if native_core() is not None and (isinstance(controller, FreeMode) or getattr(controller, "native_tick", None) is not None):
+        return HapticLoop(controller, device, rate_hz, **options)
+    options.pop("spin", None)
+    return PythonHapticLoop(controller, device, rate_hz, **options)

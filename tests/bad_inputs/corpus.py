@@ -423,7 +423,7 @@ CLI_CASES = [
     ),
     (
         "scene_robot_unknown_key",
-        {"s.toml": SCENE + "\n[robot]\nmodel = \"ur5\"\n"},
+        {"s.toml": SCENE + '\n[robot]\nmodel = "ur5"\n'},
         ["demo", "--scene", "{dir}/s.toml", "--out", "{dir}/o"],
         2,
         r"field 'robot\.model': unknown key; expected one of \['base', 'depth', 'plane'\]",

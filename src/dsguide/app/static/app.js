@@ -1,0 +1,326 @@
+// dsguide's browser app: draws the scene and the live state the server streams, sends the mouse handle.
+// Plain JavaScript, no build step. The server validates every message; this page never names a file.
+"use strict";
+
+const GQ_LABELS = ["absolutely no", "no", "neutral", "yes", "absolutely yes"];
+const GQ_TEXT = [
+  "Q1: Was the guidance useful for the task?",
+  "Q2: Did you have to fight the guidance?",
+  "Q3: Did you feel in control of the robot?",
+];
+const PX_PER_N = 14; // force arrow length per newton
+
+const S = {
+  ws: null, hello: null, scene: null, guidance: null, state: null, study: null,
+  handle: null, dragging: false, seq: 0, sent: new Map(), renderedSeq: -1,
+  latencies: [], rtts: [], events: [], errors: [], editing: null, selectedBox: -1, lastFrameAt: 0,
+};
+window.dsguide = S; // for the tests and the latency benchmark
+
+const canvas = document.getElementById("canvas");
+const ctx = canvas.getContext("2d");
+const $ = (id) => document.getElementById(id);
+
+// ------------------------------------------------------------------ frames
+function view() {
+  const [x0, x1, y0, y1] = S.scene.bounds;
+  const m = 24;
+  const s = Math.min((canvas.width - 2 * m) / (x1 - x0), (canvas.height - 2 * m) / (y1 - y0));
+  const ox = (canvas.width - s * (x1 - x0)) / 2, oy = (canvas.height - s * (y1 - y0)) / 2;
+  return { s, toPx: (p) => [ox + (p[0] - x0) * s, canvas.height - oy - (p[1] - y0) * s],
+           toWorld: (px, py) => [x0 + (px - ox) / s, y0 + (canvas.height - oy - py) / s] };
+}
+S.toScreen = (p) => { // world [m] -> client pixel coordinates (for scripted mouse input)
+  const r = canvas.getBoundingClientRect(), [px, py] = view().toPx(p);
+  return [r.left + px * r.width / canvas.width, r.top + py * r.height / canvas.height];
+};
+function eventWorld(ev) {
+  const r = canvas.getBoundingClientRect();
+  return view().toWorld((ev.clientX - r.left) * canvas.width / r.width, (ev.clientY - r.top) * canvas.height / r.height);
+}
+
+// ------------------------------------------------------------------ drawing
+function boxColor(kind) {
+  return { target: "rgba(227,119,194,0.55)", obstacle: "rgba(214,39,40,0.45)", ground: "rgba(140,140,140,0.45)" }[kind]
+    || "rgba(140,140,140,0.7)";
+}
+function polyline(points, v, style, width, dash) {
+  if (!points || points.length < 2) return;
+  ctx.save(); ctx.strokeStyle = style; ctx.lineWidth = width; ctx.setLineDash(dash || []);
+  ctx.beginPath();
+  points.forEach((p, i) => { const [x, y] = v.toPx(p); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
+  ctx.stroke(); ctx.restore();
+}
+function arrow(from, dx, dy, style, width) {
+  const len = Math.hypot(dx, dy); if (len < 1) return;
+  const [x, y] = from, ux = dx / len, uy = dy / len, h = Math.min(10, 0.4 * len);
+  ctx.save(); ctx.strokeStyle = style; ctx.fillStyle = style; ctx.lineWidth = width;
+  ctx.beginPath(); ctx.moveTo(x, y); ctx.lineTo(x + dx - ux * h, y + dy - uy * h); ctx.stroke();
+  ctx.beginPath(); ctx.moveTo(x + dx, y + dy);
+  ctx.lineTo(x + dx - ux * h - uy * h * 0.5, y + dy - uy * h + ux * h * 0.5);
+  ctx.lineTo(x + dx - ux * h + uy * h * 0.5, y + dy - uy * h - ux * h * 0.5); ctx.fill(); ctx.restore();
+}
+function forceColor(f) { // green -> yellow -> red with |F| / max force
+  const a = Math.min(1, f / (S.scene.max_force || 12));
+  const r = Math.round(255 * Math.min(1, 2 * a)), g = Math.round(180 * Math.min(1, 2 * (1 - a)));
+  return `rgb(${r},${g},40)`;
+}
+function draw() {
+  requestAnimationFrame(draw);
+  if (!S.scene) return;
+  const v = view();
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const G = S.guidance;
+  if (G) { // the learned field: unit arrows
+    ctx.save(); ctx.globalAlpha = 0.35;
+    const step = 0.45 * v.s * (S.scene.bounds[1] - S.scene.bounds[0]) / 26;
+    for (const [x, y, dx, dy] of G.field) arrow(v.toPx([x, y]), dx * step, -dy * step, "#555", 1);
+    ctx.restore();
+  }
+  S.scene.boxes.forEach((b, i) => {
+    const [x0, y0] = v.toPx(b.min), [x1, y1] = v.toPx(b.max);
+    ctx.fillStyle = boxColor(b.kind); ctx.fillRect(x0, y1, x1 - x0, y0 - y1);
+    if (i === S.selectedBox) { ctx.strokeStyle = "#000"; ctx.setLineDash([4, 3]); ctx.strokeRect(x0, y1, x1 - x0, y0 - y1); ctx.setLineDash([]); }
+  });
+  if (S.editing && S.editing.rect) {
+    const [a, b] = S.editing.rect, [x0, y0] = v.toPx(a), [x1, y1] = v.toPx(b);
+    ctx.strokeStyle = "#000"; ctx.setLineDash([5, 4]); ctx.strokeRect(x0, y0, x1 - x0, y1 - y0); ctx.setLineDash([]);
+  }
+  if (G) {
+    for (const seg of G.tunnel) polyline(seg, v, "#e377c2", 2, [3, 4]);
+    polyline(G.reference, v, "#d62728", 2.5, [2, 4]);
+  }
+  const [gx, gy] = v.toPx(S.scene.goal);
+  ctx.beginPath(); ctx.arc(gx, gy, Math.max(4, S.scene.tolerance * v.s), 0, 2 * Math.PI);
+  ctx.strokeStyle = "rgba(0,0,0,0.35)"; ctx.stroke();
+  ctx.save(); ctx.translate(gx, gy); ctx.rotate(Math.PI / 4); ctx.fillStyle = "#fff"; ctx.strokeStyle = "#000";
+  ctx.lineWidth = 2; ctx.fillRect(-5, -5, 10, 10); ctx.strokeRect(-5, -5, 10, 10); ctx.restore();
+  for (const [name, p] of Object.entries(S.scene.starts)) {
+    const [x, y] = v.toPx(p); ctx.fillStyle = "#444"; ctx.fillRect(x - 3, y - 3, 6, 6);
+    ctx.font = "11px sans-serif"; ctx.fillText(name, x + 6, y - 6);
+  }
+  const st = S.state;
+  const robot = st && st.robot ? st.robot : (S.scene.starts[$("start").value] || S.scene.starts.default);
+  const [rx, ry] = v.toPx(robot);
+  if (S.handle) { // the virtual coupling: handle and spring
+    const [hx, hy] = v.toPx(S.handle);
+    ctx.strokeStyle = "rgba(31,119,180,0.5)"; ctx.setLineDash([2, 2]); ctx.beginPath(); ctx.moveTo(rx, ry); ctx.lineTo(hx, hy); ctx.stroke();
+    ctx.setLineDash([]); ctx.beginPath(); ctx.arc(hx, hy, 8, 0, 2 * Math.PI); ctx.strokeStyle = "#1f77b4"; ctx.lineWidth = 2; ctx.stroke();
+  }
+  ctx.beginPath(); ctx.arc(rx, ry, Math.max(6, S.scene.radius * v.s), 0, 2 * Math.PI);
+  ctx.fillStyle = st && st.trial ? "#1f77b4" : "rgba(31,119,180,0.45)"; ctx.fill();
+  if (st && st.force) { // the force the device renders (master frame; same axes as the robot's)
+    const f = st.force_norm || 0;
+    arrow([rx, ry], st.force[0] * PX_PER_N, -st.force[1] * PX_PER_N, forceColor(f), 3);
+  }
+  // latency: the first frame drawn after the server applied a hand message
+  if (st && st.hand_seq > S.renderedSeq && S.sent.has(st.hand_seq)) {
+    S.latencies.push(performance.now() - S.sent.get(st.hand_seq));
+    if (S.latencies.length > 5000) S.latencies.shift();
+    for (const k of S.sent.keys()) if (k <= st.hand_seq) S.sent.delete(k);
+    S.renderedSeq = st.hand_seq;
+  }
+}
+
+// ------------------------------------------------------------------ messages
+function say(text, cls) {
+  const el = document.createElement("div"); el.className = "msg " + (cls || ""); el.textContent = text;
+  $("messages").prepend(el);
+  while ($("messages").children.length > 30) $("messages").lastChild.remove();
+}
+function send(obj) { if (S.ws && S.ws.readyState === 1) S.ws.send(typeof obj === "string" ? obj : JSON.stringify(obj)); }
+S.send = send;
+function banner(text, good) {
+  const b = $("banner"); if (!text) { b.classList.add("hidden"); return; }
+  b.textContent = text; b.classList.toggle("good", !!good); b.classList.remove("hidden");
+}
+function fmt(x, d) { return x === null || x === undefined ? "–" : Number(x).toFixed(d); }
+
+function onState(m) {
+  S.state = m; S.lastFrameAt = performance.now();
+  $("r-t").textContent = m.trial ? fmt(m.t, 2) : "–";
+  $("r-f").textContent = m.trial ? fmt(m.force_norm, 2) : "–";
+  $("r-k").textContent = m.trial ? fmt(m.k_perp, 0) : "–";
+  $("r-active").textContent = m.trial ? (m.active ? "on" : "off") : "–";
+  $("r-trial").textContent = m.trial ? `${m.trial.kind}: ${S.hello.controllers[m.trial.controller]}` : "no trial";
+  if (m.trial && m.trial.controller === "VS" && m.trial.kind !== "study") {
+    if (!m.active && S.leftTunnel) banner("Guidance off: you left the tunnel" + (m.trial.refine ? " — draw your path to the goal" : ""));
+  }
+}
+const handlers = {
+  hello(m) {
+    S.hello = m; S.scene = m.scene;
+    $("loopinfo").textContent = `${m.backend} backend · ${m.rate_hz} Hz loop · v${m.version}`;
+    const box = $("controllers"); box.querySelectorAll("label").forEach((e) => e.remove());
+    Object.entries(m.controllers).forEach(([code, name], i) => {
+      const l = document.createElement("label");
+      l.innerHTML = `<input type="radio" name="ctrl" value="${code}" ${i === 0 ? "checked" : ""}> ${name} (${code})`;
+      box.appendChild(l);
+    });
+    sceneChanged(); buildQuestionnaire();
+  },
+  guidance(m) {
+    S.guidance = m;
+    $("model-info").textContent = `Model: ${m.points} training points; stiffness ${m.k_perp_range.map((k) => k.toFixed(0)).join("–")} N/m` +
+      (m.reference_collides ? " — the reference path collides with the scene: leave the tunnel and teach a new path" : "");
+  },
+  scene(m) { S.scene = m.scene; sceneChanged(); say("Scene updated", "good"); },
+  state: onState,
+  trial_started(m) { S.leftTunnel = false; banner(""); say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}`); },
+  tunnel_left(m) { S.leftTunnel = true; S.events.push(m); say(`You left the tunnel at t = ${m.t.toFixed(2)} s: guidance is off`); banner("Guidance off: you left the tunnel"); },
+  trial_end(m) {
+    S.events.push(m); banner(m.outcome === "goal" ? "Goal reached" : `Trial ended: ${m.outcome}`, m.outcome === "goal");
+    setTimeout(() => banner(""), 2500);
+    const t = m.time_s === null ? "" : `, time ${m.time_s.toFixed(2)} s`;
+    $("last-trial").textContent = `Last trial: ${m.outcome}${t} (log ${m.log})`;
+    say(`Trial ended: ${m.outcome}${t}; saved as ${m.log}`, m.success ? "good" : "");
+  },
+  model_learned(m) { S.events.push(m); say(`Learned your demonstration (${(m.length_m * 100).toFixed(0)} cm): ${m.points} training points`, "good"); },
+  model_updated(m) { S.events.push(m); say(`Model refined (Algorithm 1): ${m.removed} points removed, ${m.added} added; now ${m.points}`, "good"); },
+  model_reset(m) { say(`Back to the scene's demonstration: ${m.points} training points`); },
+  study(m) { S.study = m; S.events.push(m); showStudy(m); },
+  questionnaire_saved(m) { S.events.push(m); say(`Questionnaire saved (condition ${m.condition}, TLX ${m.tlx.toFixed(1)})`, "good"); },
+  pong(m) { S.rtts.push(performance.now() - m.t); if (S.rtts.length > 1000) S.rtts.shift(); },
+  error(m) { S.errors.push(m.message); say(m.message, "error"); },
+};
+function connect() {
+  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`);
+  S.ws = ws;
+  ws.onopen = () => { $("conn").textContent = "connected"; $("conn").classList.remove("off"); };
+  ws.onclose = () => { $("conn").textContent = "disconnected: reconnecting…"; $("conn").classList.add("off"); setTimeout(connect, 1000); };
+  ws.onmessage = (ev) => { const m = JSON.parse(ev.data); (handlers[m.type] || (() => {}))(m); };
+}
+setInterval(() => send({ type: "ping", t: performance.now() }), 1000);
+
+// ------------------------------------------------------------------ the handle (mouse, touch, pen)
+function sendHand(p) {
+  S.seq += 1; S.sent.set(S.seq, performance.now());
+  if (S.sent.size > 2000) S.sent.delete(S.sent.keys().next().value);
+  send({ type: "hand", x: p, seq: S.seq, t: performance.now() });
+}
+canvas.addEventListener("pointerdown", (ev) => {
+  if (!S.scene) return;
+  const p = eventWorld(ev);
+  if (S.editing) { S.editing.rect = [p, p]; canvas.setPointerCapture(ev.pointerId); return; }
+  if (activeTab() === "scene") { // pick a box to move
+    const i = S.scene.boxes.findIndex((b) => p[0] >= b.min[0] && p[0] <= b.max[0] && p[1] >= b.min[1] && p[1] <= b.max[1]);
+    S.selectedBox = i; renderBoxes();
+    if (i >= 0) { S.moving = { i, from: p, box: JSON.parse(JSON.stringify(S.scene.boxes[i])) }; canvas.setPointerCapture(ev.pointerId); }
+    return;
+  }
+  S.dragging = true; S.handle = p; canvas.setPointerCapture(ev.pointerId); sendHand(p);
+});
+canvas.addEventListener("pointermove", (ev) => {
+  if (!S.scene) return;
+  const p = eventWorld(ev);
+  if (S.editing && S.editing.rect) { S.editing.rect[1] = p; return; }
+  if (S.moving) {
+    const d = [p[0] - S.moving.from[0], p[1] - S.moving.from[1]], b = S.scene.boxes[S.moving.i];
+    b.min = S.moving.box.min.map((x, k) => x + d[k]); b.max = S.moving.box.max.map((x, k) => x + d[k]); return;
+  }
+  if (S.dragging) { S.handle = p; sendHand(p); }
+});
+function pointerUp() {
+  if (S.editing && S.editing.rect) {
+    const [a, b] = S.editing.rect;
+    const lo = [Math.min(a[0], b[0]), Math.min(a[1], b[1])], hi = [Math.max(a[0], b[0]), Math.max(a[1], b[1])];
+    S.editing = null;
+    if (hi[0] - lo[0] > 0.005 && hi[1] - lo[1] > 0.005) send({ type: "box_add", kind: $("box-kind").value, name: $("box-kind").value, min: lo, max: hi });
+    return;
+  }
+  if (S.moving) {
+    const b = S.scene.boxes[S.moving.i]; send({ type: "box_update", index: S.moving.i, min: b.min, max: b.max }); S.moving = null; return;
+  }
+  if (S.dragging) { S.dragging = false; S.handle = null; sendHand(null); }
+}
+canvas.addEventListener("pointerup", pointerUp);
+canvas.addEventListener("pointercancel", pointerUp);
+
+// ------------------------------------------------------------------ panels
+function activeTab() { return document.querySelector("#tabs button.active").dataset.tab; }
+document.querySelectorAll("#tabs button").forEach((b) => b.addEventListener("click", () => {
+  document.querySelectorAll("#tabs button").forEach((x) => x.classList.toggle("active", x === b));
+  document.querySelectorAll(".tab").forEach((t) => t.classList.toggle("hidden", t.id !== "tab-" + b.dataset.tab));
+}));
+function sceneChanged() {
+  for (const id of ["start", "demo-start"]) {
+    const sel = $(id), old = sel.value; sel.innerHTML = "";
+    Object.keys(S.scene.starts).forEach((k) => { const o = document.createElement("option"); o.value = o.textContent = k; sel.appendChild(o); });
+    if (old && S.scene.starts[old]) sel.value = old;
+  }
+  renderBoxes();
+}
+function renderBoxes() {
+  const ul = $("boxes"); ul.innerHTML = "";
+  S.scene.boxes.forEach((b, i) => {
+    const li = document.createElement("li");
+    li.textContent = `${b.name} (${b.kind}) [${b.min.map((x) => x.toFixed(3))}]–[${b.max.map((x) => x.toFixed(3))}]`;
+    if (i === S.selectedBox) li.style.fontWeight = "600";
+    const del = document.createElement("button"); del.textContent = "delete"; del.onclick = () => send({ type: "box_delete", index: i });
+    li.appendChild(del); ul.appendChild(li);
+  });
+}
+$("btn-start").onclick = () => send({ type: "start_trial", controller: document.querySelector("input[name=ctrl]:checked").value,
+  start: $("start").value, refine: $("refine").checked });
+$("btn-stop").onclick = () => send({ type: "stop_trial" });
+$("btn-demo").onclick = () => send({ type: "demonstrate", start: $("demo-start").value });
+$("btn-reset-model").onclick = () => send({ type: "reset_model" });
+$("btn-add-box").onclick = () => { S.editing = { rect: null }; say("Drag a rectangle on the scene"); };
+$("btn-study").onclick = () => send({ type: "study_start", participant: $("participant").value.trim() });
+$("btn-study-trial").onclick = () => send({ type: "start_trial", controller: "FR" });
+
+// ------------------------------------------------------------------ study mode
+function buildQuestionnaire() {
+  const h = S.hello, scales = $("tlx-scales"), pairs = $("tlx-pairs"), gq = $("gq");
+  scales.innerHTML = ""; pairs.innerHTML = ""; gq.innerHTML = "";
+  for (const s of h.tlx_scales) {
+    const row = document.createElement("div"); row.className = "scale";
+    row.innerHTML = `<span>${s}</span><input type="range" min="0" max="100" step="5" value="50" name="tlx-${s}"><output>50</output>`;
+    row.querySelector("input").oninput = (e) => { row.querySelector("output").textContent = e.target.value; };
+    scales.appendChild(row);
+  }
+  h.tlx_pairs.forEach(([a, b], k) => {
+    const row = document.createElement("div"); row.className = "pair";
+    row.innerHTML = `<label><input type="radio" name="pair-${k}" value="${a}" required> ${a}</label>` +
+      `<label><input type="radio" name="pair-${k}" value="${b}"> ${b}</label>`;
+    pairs.appendChild(row);
+  });
+  GQ_TEXT.forEach((text, q) => {
+    const row = document.createElement("div"); row.className = "gqrow";
+    row.innerHTML = `<div>${text}</div>` + h.gq_values.map((v, i) =>
+      `<label><input type="radio" name="gq-${q}" value="${v}" ${i === 0 ? "required" : ""}> ${GQ_LABELS[i]}</label>`).join("");
+    gq.appendChild(row);
+  });
+}
+function showStudy(m) {
+  const step = m.step, info = $("study-step");
+  $("questionnaire").classList.add("hidden"); $("preference").classList.add("hidden"); $("btn-study-trial").classList.add("hidden");
+  const head = `Participant ${m.participant} (subject ${m.subject}${m.resumed ? ", resumed" : ""}) — step ${step.done + 1} of ${step.total}. `;
+  if (step.kind === "trial") {
+    info.textContent = head + `${step.familiarisation ? "Familiarisation" : "Trial " + step.trial} in condition ${step.condition_number} of 4 (${step.condition}).`;
+    $("btn-study-trial").classList.remove("hidden");
+  } else if (step.kind === "questionnaire") {
+    info.textContent = head + `Questionnaire for condition ${step.condition_number} (${step.condition}).`;
+    $("q-cond").textContent = `— condition ${step.condition_number}`; $("questionnaire").classList.remove("hidden");
+  } else if (step.kind === "preference") {
+    info.textContent = head + "The last question.";
+    $("pref-options").innerHTML = step.order.map((c, i) =>
+      `<label><input type="radio" name="pref" value="${c}" ${i === 0 ? "required" : ""}> condition ${i + 1} (${c})</label>`).join("");
+    $("preference").classList.remove("hidden");
+  } else {
+    info.textContent = head.replace(/step \d+ of \d+\. $/, "") + "— the study is complete. Thank you!";
+  }
+}
+$("questionnaire").onsubmit = (ev) => {
+  ev.preventDefault();
+  const f = new FormData(ev.target), h = S.hello;
+  const ratings = Object.fromEntries(h.tlx_scales.map((s) => [s, Number(f.get("tlx-" + s))]));
+  const pairs = h.tlx_pairs.map((_, k) => f.get("pair-" + k));
+  const gq = [0, 1, 2].map((q) => Number(f.get("gq-" + q)));
+  send({ type: "questionnaire", ratings, pairs, gq });
+  ev.target.reset(); ev.target.querySelectorAll("output").forEach((o) => { o.textContent = "50"; });
+};
+$("preference").onsubmit = (ev) => { ev.preventDefault(); send({ type: "preference", preferred: new FormData(ev.target).get("pref") }); };
+
+connect();
+requestAnimationFrame(draw);
