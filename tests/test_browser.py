@@ -26,7 +26,7 @@ import pytest
 pytest.importorskip("fastapi")
 pytest.importorskip("playwright")
 
-from dsguide import jobs  # noqa: E402
+from dsguide import jobs
 
 CHROMIUM = os.environ.get("DSGUIDE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 if not Path(CHROMIUM).exists():
@@ -283,10 +283,9 @@ def test_a_short_study_killed_midway_resumes_and_its_tables_are_analysed(page, t
     assert len(trials) == 8
     quests = list(csv.DictReader(open(study / "questionnaires.csv")))
     assert sorted(r["condition"] for r in quests) == ["FL", "FR", "OL", "VS"]
-    proc = subprocess.run(
-        [sys.executable, "-m", "dsguide", "analyze", str(study / "trials.csv"), "--questionnaires", str(study / "questionnaires.csv"),
-         "--preferences", str(study / "preferences.csv"), "--out", str(tmp_path / "analysis"), "--quiet"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    tables = [str(study / "trials.csv"), "--questionnaires", str(study / "questionnaires.csv")]
+    tables += ["--preferences", str(study / "preferences.csv")]
+    cmd = [sys.executable, "-m", "dsguide", "analyze", *tables, "--out", str(tmp_path / "analysis"), "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "analysis" / "stats.json").read_text())
