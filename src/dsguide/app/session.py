@@ -466,12 +466,15 @@ class AppSession:
 
     # ------------------------------------------------------------ shutdown
     def timing(self) -> dict:
-        """Lateness of the loop as seen at display rate (p50/p99 over the frames so far) [s]."""
+        """Lateness of the loop: sampled at display rate over the frames so far, and the running loop's own timing [s]."""
         a = np.asarray(self._late)
-        return {
-            "frames": int(a.size),
-            **({"lateness_p50_s": float(np.percentile(a, 50)), "lateness_p99_s": float(np.percentile(a, 99))} if a.size else {}),
-        }
+        out: dict = {"frames": int(a.size)}
+        if a.size:
+            out.update(frame_lateness_p50_s=float(np.percentile(a, 50)), frame_lateness_p99_s=float(np.percentile(a, 99)))
+        tr = self.trial
+        if tr is not None:  # the running loop's own account: every tick's lateness
+            out["loop"] = {"type": type(tr.loop).__name__, **tr.loop.timing()}
+        return out
 
     def close(self) -> None:
         """Stop the loop (zero force); a trial in progress is dropped, as the page's reload would."""

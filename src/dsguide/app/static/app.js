@@ -44,51 +44,63 @@ function boxColor(kind) {
   return { target: "rgba(227,119,194,0.55)", obstacle: "rgba(214,39,40,0.45)", ground: "rgba(140,140,140,0.45)" }[kind]
     || "rgba(140,140,140,0.7)";
 }
-function polyline(points, v, style, width, dash) {
+function polyline(points, v, style, width, dash, c = ctx) {
   if (!points || points.length < 2) return;
-  ctx.save(); ctx.strokeStyle = style; ctx.lineWidth = width; ctx.setLineDash(dash || []);
-  ctx.beginPath();
-  points.forEach((p, i) => { const [x, y] = v.toPx(p); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
-  ctx.stroke(); ctx.restore();
+  c.save(); c.strokeStyle = style; c.lineWidth = width; c.setLineDash(dash || []);
+  c.beginPath();
+  points.forEach((p, i) => { const [x, y] = v.toPx(p); i ? c.lineTo(x, y) : c.moveTo(x, y); });
+  c.stroke(); c.restore();
 }
-function arrow(from, dx, dy, style, width) {
+function arrow(from, dx, dy, style, width, c = ctx) {
   const len = Math.hypot(dx, dy); if (len < 1) return;
   const [x, y] = from, ux = dx / len, uy = dy / len, h = Math.min(10, 0.4 * len);
-  ctx.save(); ctx.strokeStyle = style; ctx.fillStyle = style; ctx.lineWidth = width;
-  ctx.beginPath(); ctx.moveTo(x, y); ctx.lineTo(x + dx - ux * h, y + dy - uy * h); ctx.stroke();
-  ctx.beginPath(); ctx.moveTo(x + dx, y + dy);
-  ctx.lineTo(x + dx - ux * h - uy * h * 0.5, y + dy - uy * h + ux * h * 0.5);
-  ctx.lineTo(x + dx - ux * h + uy * h * 0.5, y + dy - uy * h - ux * h * 0.5); ctx.fill(); ctx.restore();
+  c.save(); c.strokeStyle = style; c.fillStyle = style; c.lineWidth = width;
+  c.beginPath(); c.moveTo(x, y); c.lineTo(x + dx - ux * h, y + dy - uy * h); c.stroke();
+  c.beginPath(); c.moveTo(x + dx, y + dy);
+  c.lineTo(x + dx - ux * h - uy * h * 0.5, y + dy - uy * h + ux * h * 0.5);
+  c.lineTo(x + dx - ux * h + uy * h * 0.5, y + dy - uy * h - ux * h * 0.5); c.fill(); c.restore();
 }
 function forceColor(f) { // green -> yellow -> red with |F| / max force
   const a = Math.min(1, f / (S.scene.max_force || 12));
   const r = Math.round(255 * Math.min(1, 2 * a)), g = Math.round(180 * Math.min(1, 2 * (1 - a)));
   return `rgb(${r},${g},40)`;
 }
+function drawStatic(c, v) { // what changes only with the model or the scene: drawn once into a layer
+  const G = S.guidance;
+  if (G) { // the learned field: unit arrows
+    c.save(); c.globalAlpha = 0.35;
+    const step = 0.45 * v.s * (S.scene.bounds[1] - S.scene.bounds[0]) / 26;
+    for (const [x, y, dx, dy] of G.field) arrow(v.toPx([x, y]), dx * step, -dy * step, "#555", 1, c);
+    c.restore();
+  }
+  S.scene.boxes.forEach((b) => {
+    const [x0, y0] = v.toPx(b.min), [x1, y1] = v.toPx(b.max);
+    c.fillStyle = boxColor(b.kind); c.fillRect(x0, y1, x1 - x0, y0 - y1);
+  });
+  if (G) {
+    for (const seg of G.tunnel) polyline(seg, v, "#e377c2", 2, [3, 4], c);
+    polyline(G.reference, v, "#d62728", 2.5, [2, 4], c);
+  }
+}
+function invalidate() { S.layer = null; }
 function draw() {
   requestAnimationFrame(draw);
   if (!S.scene) return;
   const v = view();
   ctx.clearRect(0, 0, canvas.width, canvas.height);
-  const G = S.guidance;
-  if (G) { // the learned field: unit arrows
-    ctx.save(); ctx.globalAlpha = 0.35;
-    const step = 0.45 * v.s * (S.scene.bounds[1] - S.scene.bounds[0]) / 26;
-    for (const [x, y, dx, dy] of G.field) arrow(v.toPx([x, y]), dx * step, -dy * step, "#555", 1);
-    ctx.restore();
+  if (S.moving) invalidate(); // a box being dragged
+  if (!S.layer) {
+    S.layer = document.createElement("canvas"); S.layer.width = canvas.width; S.layer.height = canvas.height;
+    drawStatic(S.layer.getContext("2d"), v);
   }
-  S.scene.boxes.forEach((b, i) => {
-    const [x0, y0] = v.toPx(b.min), [x1, y1] = v.toPx(b.max);
-    ctx.fillStyle = boxColor(b.kind); ctx.fillRect(x0, y1, x1 - x0, y0 - y1);
-    if (i === S.selectedBox) { ctx.strokeStyle = "#000"; ctx.setLineDash([4, 3]); ctx.strokeRect(x0, y1, x1 - x0, y0 - y1); ctx.setLineDash([]); }
-  });
+  ctx.drawImage(S.layer, 0, 0);
+  if (S.selectedBox >= 0 && S.scene.boxes[S.selectedBox]) {
+    const b = S.scene.boxes[S.selectedBox], [x0, y0] = v.toPx(b.min), [x1, y1] = v.toPx(b.max);
+    ctx.strokeStyle = "#000"; ctx.setLineDash([4, 3]); ctx.strokeRect(x0, y1, x1 - x0, y0 - y1); ctx.setLineDash([]);
+  }
   if (S.editing && S.editing.rect) {
     const [a, b] = S.editing.rect, [x0, y0] = v.toPx(a), [x1, y1] = v.toPx(b);
     ctx.strokeStyle = "#000"; ctx.setLineDash([5, 4]); ctx.strokeRect(x0, y0, x1 - x0, y1 - y0); ctx.setLineDash([]);
-  }
-  if (G) {
-    for (const seg of G.tunnel) polyline(seg, v, "#e377c2", 2, [3, 4]);
-    polyline(G.reference, v, "#d62728", 2.5, [2, 4]);
   }
   const [gx, gy] = v.toPx(S.scene.goal);
   ctx.beginPath(); ctx.arc(gx, gy, Math.max(4, S.scene.tolerance * v.s), 0, 2 * Math.PI);
@@ -149,7 +161,7 @@ function onState(m) {
 }
 const handlers = {
   hello(m) {
-    S.hello = m; S.scene = m.scene;
+    S.hello = m; S.scene = m.scene; invalidate();
     $("loopinfo").textContent = `${m.backend} backend · ${m.rate_hz} Hz loop · v${m.version}`;
     const box = $("controllers"); box.querySelectorAll("label").forEach((e) => e.remove());
     Object.entries(m.controllers).forEach(([code, name], i) => {
@@ -160,11 +172,11 @@ const handlers = {
     sceneChanged(); buildQuestionnaire();
   },
   guidance(m) {
-    S.guidance = m;
+    S.guidance = m; invalidate();
     $("model-info").textContent = `Model: ${m.points} training points; stiffness ${m.k_perp_range.map((k) => k.toFixed(0)).join("–")} N/m` +
       (m.reference_collides ? " — the reference path collides with the scene: leave the tunnel and teach a new path" : "");
   },
-  scene(m) { S.scene = m.scene; sceneChanged(); say("Scene updated", "good"); },
+  scene(m) { S.scene = m.scene; invalidate(); sceneChanged(); say("Scene updated", "good"); },
   state: onState,
   trial_started(m) { S.leftTunnel = false; banner(""); say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}`); },
   tunnel_left(m) { S.leftTunnel = true; S.events.push(m); say(`You left the tunnel at t = ${m.t.toFixed(2)} s: guidance is off`); banner("Guidance off: you left the tunnel"); },
