@@ -1,0 +1,95 @@
+"""Make the browser app's screenshots in docs/img/ (``python docs/make_screenshots.py``).
+
+Starts ``dsguide serve`` on a free port, drives Debian's chromium with Playwright (a scripted
+mouse) and saves: a guided VSDS trial with the force arrow, the tunnel left during a refinement,
+the refined guidance, a box added in the scene editor, and the study's questionnaire.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from playwright.sync_api import sync_playwright
+
+IMG = Path(__file__).parent / "img"
+
+
+def move(page, points, speed=0.25):
+    xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", points)
+    page.mouse.move(*xy[0])
+    page.mouse.down()
+    for a, b in zip(xy, xy[1:], strict=False):
+        for j in range(1, 11):
+            page.mouse.move(a[0] + j / 10 * (b[0] - a[0]), a[1] + j / 10 * (b[1] - a[1]))
+            time.sleep(0.008 / speed)
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.Popen([sys.executable, "-m", "dsguide", "serve", "--port", "0", "--out", tmp], stderr=subprocess.PIPE, text=True)
+        url = None
+        while url is None:
+            m = re.search(r"open (http://\S+/)", proc.stderr.readline())
+            url = m.group(1) if m else None
+        try:
+            with sync_playwright() as p:
+                b = p.chromium.launch(executable_path=shutil.which("chromium") or "/usr/bin/chromium", args=["--no-sandbox"])
+                page = b.new_page(viewport={"width": 1400, "height": 800})
+                page.goto(url)
+                page.wait_for_function("window.dsguide && window.dsguide.guidance && window.dsguide.hello")
+                # 1. a guided trial, half-way, the force arrow pulling back toward the reference
+                page.click("#btn-start")
+                page.wait_for_function("window.dsguide.state && window.dsguide.state.trial")
+                ref = page.evaluate("window.dsguide.guidance.reference")
+                k = len(ref) // 3
+                move(page, ref[:k:4] + [[ref[k][0] + 0.02, ref[k][1] - 0.03]])
+                time.sleep(0.5)
+                page.screenshot(path=str(IMG / "app_guidance.png"))
+                page.mouse.up()
+                page.click("#btn-stop")
+                # 2. refinement: out of the tunnel, drawing a lower way
+                page.check("#refine")
+                page.click("#btn-start")
+                page.wait_for_function("window.dsguide.state && window.dsguide.state.trial")
+                start = page.evaluate("window.dsguide.scene.starts.default")
+                lower = [start, [0.0, 0.16], [0.08, 0.21], [0.16, 0.26], [0.26, 0.285]]
+                move(page, lower, speed=0.2)
+                time.sleep(0.4)
+                page.screenshot(path=str(IMG / "app_refine.png"))
+                move(page, [[0.26, 0.285], [0.33, 0.275], [0.40, 0.22], [0.40, 0.10], [0.40, 0.085]], speed=0.2)
+                page.wait_for_function("window.dsguide.events.some(e => e.type === 'model_updated')", timeout=15000)
+                page.mouse.up()
+                time.sleep(0.5)
+                page.screenshot(path=str(IMG / "app_refined.png"))
+                # 3. the scene editor: a new block
+                page.click("#tabs button[data-tab=scene]")
+                page.click("#btn-add-box")
+                a, c = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", [[0.10, 0.45], [0.20, 0.33]])
+                page.mouse.move(*a)
+                page.mouse.down()
+                page.mouse.move(*c, steps=8)
+                page.mouse.up()
+                page.wait_for_function("window.dsguide.scene.boxes.length === 5")
+                time.sleep(0.4)
+                page.screenshot(path=str(IMG / "app_scene.png"))
+                # 4. study mode: the questionnaire after a condition (shown directly for the screenshot)
+                page.click("#tabs button[data-tab=study]")
+                page.evaluate("document.getElementById('questionnaire').classList.remove('hidden')")
+                page.evaluate("document.getElementById('study-step').textContent = 'Participant P01 (subject 1) — step 6 of 13. Questionnaire for condition 1 (VS).'")
+                page.screenshot(path=str(IMG / "app_study.png"), full_page=True)
+                b.close()
+        finally:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(20)
+    print("wrote", ", ".join(str(p) for p in sorted(IMG.glob("app_*.png"))))
+
+
+if __name__ == "__main__":
+    main()
