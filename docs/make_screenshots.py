@@ -7,6 +7,7 @@ the refined guidance, a box added in the scene editor, and the study's questionn
 
 from __future__ import annotations
 
+import itertools
 import re
 import shutil
 import signal
@@ -25,7 +26,7 @@ def move(page, points, speed=0.25):
     xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", points)
     page.mouse.move(*xy[0])
     page.mouse.down()
-    for a, b in zip(xy, xy[1:], strict=False):
+    for a, b in itertools.pairwise(xy):
         for j in range(1, 11):
             page.mouse.move(a[0] + j / 10 * (b[0] - a[0]), a[1] + j / 10 * (b[1] - a[1]))
             time.sleep(0.008 / speed)
@@ -33,7 +34,9 @@ def move(page, points, speed=0.25):
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.Popen([sys.executable, "-m", "dsguide", "serve", "--port", "0", "--out", tmp], stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "dsguide", "serve", "--port", "0", "--out", tmp], stderr=subprocess.PIPE, text=True
+        )
         url = None
         while url is None:
             m = re.search(r"open (http://\S+/)", proc.stderr.readline())
@@ -82,7 +85,8 @@ def main() -> None:
                 # 4. study mode: the questionnaire after a condition (shown directly for the screenshot)
                 page.click("#tabs button[data-tab=study]")
                 page.evaluate("document.getElementById('questionnaire').classList.remove('hidden')")
-                page.evaluate("document.getElementById('study-step').textContent = 'Participant P01 (subject 1) — step 6 of 13. Questionnaire for condition 1 (VS).'")
+                text = "Participant P01 (subject 1) — step 6 of 13. Questionnaire for condition 1 (VS)."
+                page.evaluate("(t) => { document.getElementById('study-step').textContent = t; }", text)
                 page.screenshot(path=str(IMG / "app_study.png"), full_page=True)
                 b.close()
         finally:

@@ -306,6 +306,8 @@ def test_teleop_command_on_each_device(fake_lib, tmp_path, capsys, short_log):
 
     devices_seen = {TrialLog.load(f).meta["device"] for f in files}
     assert devices_seen == {"simulated master", "Force Dimension device", "replay"}
+    sim = next(TrialLog.load(f) for f in files if TrialLog.load(f).meta["device"] == "simulated master")
+    assert sim.meta["loop"] in ("HapticLoop", "PythonHapticLoop")  # sim: the real-time loop
     assert main(["export", str(files[0]), "--out", str(tmp_path / "e.mcap")]) == 0
 
 
@@ -341,3 +343,28 @@ def test_ctrl_c_stops_teleop_with_zero_force_and_a_complete_log(tmp_path):
     loaded = TrialLog.load(log)
     assert loaded.meta["outcome"] == "stopped" and len(loaded) > 1000
     assert "outcome                   stopped" in out
+
+
+# ---------------------------------------------------------------- the simulated master in the real-time loop
+@pytest.mark.slow
+def test_the_live_loop_with_a_simulated_operator_is_the_simulated_trial_in_real_time():
+    """``run_live`` (the native HapticLoop, wall-clock time) and ``run_trial`` (as fast as it can) tick the
+    same controller, operator and device in the same order: the same motion to 1e-9 m and the same outcome."""
+    from dsguide import backend
+    from dsguide.devices import run_live
+    from dsguide.learning import learn
+
+    if backend() != "native":
+        pytest.skip("the real-time loop with a native operator needs the native core")
+    scene = default_scene()
+    model = learn(attractor=scene.goal).model
+    live = run_live(VSDS(model, scene.mapping()), scene, operator=Novice(), seed=4)
+    ref = run_trial(scene, VSDS(model, scene.mapping()), Novice(), seed=4)
+    assert live.log.meta["loop"] == "HapticLoop"
+    assert live.outcome == ref.outcome == "goal"
+    # the loop logs the state after each tick's step, run_trial before it: live row k is ref row k + 1
+    assert len(live.log) == len(ref.log) - 1
+    np.testing.assert_allclose(live.log.xm, ref.log.xm[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(live.log.uh, ref.log.uh[:-1], rtol=0, atol=1e-9)
+    assert live.timing["ticks"] >= len(live.log) and live.timing["wall_s"] >= 0.9 * live.log.t[-1]  # in real time
+    assert live.log.uc[-1].any() and live.timing["watchdog_trips"] == 0

@@ -1227,7 +1227,10 @@ def teleop(
     """Run the live loop: a device (simulated, Force Dimension, a replayed log), a controller, the scene.
 
     The loop runs until the goal, a collision, ``seconds``, the end of a replay or Ctrl-C; every
-    way out leaves zero force on the device. The trial is recorded in the trial-log format in
+    way out leaves zero force on the device. ``sim`` with the ideal robot runs in the real-time
+    loop (:func:`dsguide.devices.run_live`: the native :class:`~dsguide.rt.HapticLoop` where
+    available, in wall-clock time); the other devices and the MuJoCo arm run the Python loop
+    (:func:`dsguide.devices.run_loop`). The trial is recorded in the trial-log format in
     ``log_dir`` (also when the device failed: the log up to the failure, and the error is raised
     after it is saved).
 
@@ -1252,7 +1255,8 @@ def teleop(
     progress : Progress, optional
         Stages on stderr (default: silent).
     """
-    from .devices import DeviceError, run_loop
+    from .devices import DeviceError, run_live, run_loop
+    from .teleop.operators import Expert, Novice
 
     if operator not in ("novice", "expert", "none"):
         raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
@@ -1268,10 +1272,18 @@ def teleop(
         demos = [expert_demonstration(scene)] if scene_path else None
         model = learn(demos, attractor=scene.goal).model
         ctrl = _teleop_controller(controller, model, scene)
-        dev = _teleop_device(device, scene, ctrl, operator, seed)
+        live = device == "sim" and robot == "ideal"  # the simulated master in the real-time loop
+        dev = None if live else _teleop_device(device, scene, ctrl, operator, seed)
         follower = make_follower(robot, scene) if robot != "ideal" else None
-    with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
-        result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower)
+    if live:
+        op = {"novice": Novice, "expert": Expert}[operator]() if operator != "none" else None
+        with progress.stage(f"{controller} on the simulated master in the real-time loop (Ctrl-C stops with zero force)"):
+            result = run_live(ctrl, scene, operator=op, seed=seed, seconds=seconds, on_status=status)
+        rate_hz, max_force = scene.device["rate"], scene.device["max_force"]
+    else:
+        with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
+            result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower)
+        rate_hz, max_force = dev.rate_hz, dev.max_force
     log = result.log
     log.meta.update(scene=scene.name, device_spec=device, robot_spec=robot)
     stem = f"teleop-{controller}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -1288,13 +1300,13 @@ def teleop(
     rows = [
         ("outcome", result.outcome),
         ("duration", f"{log.t[-1] - log.t[0]:.2f} s ({t['ticks']} ticks)" if len(log) else "0 s"),
-        ("loop rate", f"{t['rate_hz']:.0f} Hz (device {dev.rate_hz:g} Hz)"),
+        ("loop rate", f"{t['rate_hz']:.0f} Hz (device {rate_hz:g} Hz)"),
         (
             "lateness p50 / p99 / max",
             f"{1e6 * t.get('lateness_p50_s', 0):.0f} / {1e6 * t.get('lateness_p99_s', 0):.0f} / "
             f"{1e6 * t.get('lateness_max_s', 0):.0f} us, {t.get('overruns', 0)} overruns",
         ),
-        ("largest guidance force", f"{force.max() if force.size else 0.0:.2f} N (limit {dev.max_force:g} N)"),
+        ("largest guidance force", f"{force.max() if force.size else 0.0:.2f} N (limit {max_force:g} N)"),
     ]
     arm = log.meta.get("robot")
     if arm:

@@ -140,6 +140,22 @@ class HapticLoop:
         """No human force from the next tick on."""
         self._loop.release_hand()
 
+    def set_operator(self, operator) -> None:
+        """Let a simulated operator hold the device (before :meth:`start`): its native hand ticks in the loop.
+
+        ``operator`` is a :class:`~dsguide.teleop.operators.Operator` reset for this trial (as
+        :func:`~dsguide.teleop.run_trial` resets it); it takes precedence over :meth:`set_hand`.
+        ``None`` removes it. Raises ``TypeError`` for an operator without a native hand (one that
+        overrides the hand model: use :class:`PythonHapticLoop`).
+        """
+        if operator is None:
+            self._loop.set_operator(None)
+            return
+        hand = operator.native_hand()
+        if hand is None:
+            raise TypeError(f"HapticLoop: the {type(operator).__name__} has no native hand (it overrides the hand model)")
+        self._loop.set_operator(hand)
+
     def start(self) -> HapticLoop:
         """Start the native thread (no-op when running)."""
         self._loop.start()
@@ -233,7 +249,7 @@ class PythonHapticLoop:
         self._capacity = max(16, int(log_seconds * rate))
         self._lock = threading.Lock()
         self._hand: tuple | None = None
-        self._pending: list = []
+        self._operator = None
         self._rows: list[list[float]] = []
         self._drained: list[np.ndarray] = []
         self._late: list[float] = []
@@ -262,6 +278,12 @@ class PythonHapticLoop:
     def release_hand(self) -> None:
         with self._lock:
             self._hand = None
+
+    def set_operator(self, operator) -> None:
+        """Let a simulated operator (reset for this trial) hold the device; before :meth:`start`."""
+        if self.running:
+            raise RuntimeError("PythonHapticLoop: set the operator before start()")
+        self._operator = operator
 
     def start(self) -> PythonHapticLoop:
         if self._thread is None or not self._thread.is_alive():
@@ -294,6 +316,8 @@ class PythonHapticLoop:
         deadline = time.perf_counter()
         k = 0
         zero = np.zeros(n)
+        u_prev = np.zeros(n)
+        op = self._operator
         try:
             while not self._stop.is_set():
                 deadline += period
@@ -310,12 +334,19 @@ class PythonHapticLoop:
                 x, v = dev.x, dev.v
                 cmd = ctrl.tick(t, x, v)
                 u_c = cmd.force
-                u_h = zero if hand is None else hand[1] * (hand[0] - x) - hand[2] * v
+                if op is not None:
+                    try:
+                        u_h = op.force(t, x, v, u_prev)
+                    except RuntimeError:  # past the ticks its reset() prepared: it lets go
+                        op, u_h = None, zero
+                else:
+                    u_h = zero if hand is None else hand[1] * (hand[0] - x) - hand[2] * v
                 fault = int(cmd.fault)
                 if time.perf_counter() - t0 > self._budget:
                     u_c, fault = zero, fault | FAULT_OVERRUN
                     self._stats["watchdog_trips"] += 1
                 dev.step(u_c, u_h)
+                u_prev = np.array(u_c, dtype=float)
                 if lateness > period:
                     self._stats["overruns"] += 1
                 row = [t, *x, *v, *u_c, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, float(fault), lateness]

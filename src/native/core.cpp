@@ -478,6 +478,8 @@ NB_MODULE(_core, m) {
             },
             "target"_a, "stiffness"_a, "damping"_a)
         .def("release_hand", &dsguide::HapticLoop::release_hand)
+        .def(
+            "set_operator", [](dsguide::HapticLoop& l, const dsguide::OperatorCore* op) { l.set_operator(op); }, "operator"_a.none())
         .def("start", &dsguide::HapticLoop::start)
         .def("stop", &dsguide::HapticLoop::stop, nb::call_guard<nb::gil_scoped_release>())
         .def_prop_ro("running", &dsguide::HapticLoop::running)

@@ -17,6 +17,7 @@
 
 #include "common.hpp"
 #include "device.hpp"
+#include "operator.hpp"
 #include "vsds.hpp"  // ControllerCore comes from common.hpp
 
 namespace dsguide {
@@ -89,6 +90,20 @@ class HapticLoop {
         hand_on_.store(true);
     }
     void release_hand() { hand_on_.store(false); }
+
+    // A simulated operator as the hand (a copy; before start() only): each tick its force from the
+    // device state and the controller force of the previous tick, as in a simulated trial. It takes
+    // precedence over the coupling; past the end of its noise it lets go (zero force).
+    void set_operator(const OperatorCore* op) {
+        if (running_.load()) throw std::logic_error("dsguide._core.HapticLoop: set the operator before start()");
+        if (op) {
+            need_dim(op->dim());
+            op_ = std::make_unique<OperatorCore>(*op);
+        } else {
+            op_.reset();
+        }
+        for (int j = 0; j < n_; ++j) uc_prev_[j] = 0.0;
+    }
 
     void start() {
         if (running_.exchange(true)) return;
@@ -201,6 +216,7 @@ class HapticLoop {
             }
             if (late > period_) overruns_.fetch_add(1, std::memory_order_relaxed);
             dev_->step(cmd.force, uh);
+            for (int j = 0; j < n_; ++j) uc_prev_[j] = cmd.force[j];  // what the operator feels next tick
             long k = ticks_.fetch_add(1, std::memory_order_relaxed);
             lateness_[static_cast<size_t>(k) % lateness_.size()] = late;
             publish(cmd, uh, late, k + 1);
@@ -237,6 +253,11 @@ class HapticLoop {
     }
 
     void hand(const double* x, const double* v, double* uh) {
+        if (op_) {  // a simulated operator holds the device
+            if (!op_->force(x, v, uc_prev_, uh))
+                for (int j = 0; j < n_; ++j) uh[j] = 0.0;
+            return;
+        }
         if (!hand_on_.load(std::memory_order_relaxed)) {
             for (int j = 0; j < n_; ++j) uh[j] = 0.0;
             return;
@@ -315,6 +336,8 @@ class HapticLoop {
     std::atomic<uint64_t> hand_seq_{0};
     double hand_target_[kMaxDim] = {0, 0, 0};
     double hand_k_ = 0.0, hand_b_ = 0.0;
+    std::unique_ptr<OperatorCore> op_;  // set before start only; then the loop thread's
+    double uc_prev_[kMaxDim] = {0, 0, 0};
     std::atomic<uint64_t> snap_seq_{0};
     Snapshot snap_;
     std::atomic<long> ticks_{0}, overruns_{0}, trips_{0};

@@ -321,7 +321,7 @@ class AppSession:
         outcome, last = scene_outcome(log, self.scene) if len(log) else ("stopped", -1)
         if outcome == "stopped":
             outcome = reason
-        log = _cut(log, last + 1)
+        log = log.head(last + 1)
         study = self.study if tr.kind == "study" else None
         log.meta.update(
             controller=type(tr.controller).__name__,
@@ -487,13 +487,3 @@ class AppSession:
 
 def _num(v) -> float | None:
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else float(v)
-
-
-def _cut(log, T: int):
-    """The first ``T`` rows of a trial log."""
-    if T >= len(log):
-        return log
-    for f in ("t", "xm", "vm", "xr", "vr", "uc", "uh", "active", "closeness", "k_perp", "fault"):
-        setattr(log, f, getattr(log, f)[:T])
-    log.extra = {k: v[:T] for k, v in log.extra.items()}
-    return log

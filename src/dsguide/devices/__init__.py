@@ -2,13 +2,23 @@
 
 Every adapter saturates the force to its ``max_force``, replaces non-finite forces by zero, keeps a
 workspace guard and writes zero force when it is closed (also on an exception inside ``with``).
-:func:`run_loop` drives any of them with any controller. See ``docs/hardware.md``.
+:func:`run_loop` drives any of them with any controller; :func:`run_live` runs the simulated master
+in the real-time loop (:class:`dsguide.rt.HapticLoop`). See ``docs/hardware.md``.
 """
 
 from .base import Device, DeviceError
 from .forcedimension import ForceDimensionDevice
-from .loop import LoopResult, run_loop
+from .loop import LoopResult, run_live, run_loop
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
-__all__ = ["Device", "DeviceError", "ForceDimensionDevice", "LoopResult", "ReplayDevice", "SimulatedDevice", "run_loop"]
+__all__ = [
+    "Device",
+    "DeviceError",
+    "ForceDimensionDevice",
+    "LoopResult",
+    "ReplayDevice",
+    "SimulatedDevice",
+    "run_live",
+    "run_loop",
+]

@@ -22,7 +22,7 @@ from .base import Device, DeviceError
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
-__all__ = ["LoopResult", "run_loop"]
+__all__ = ["LoopResult", "run_live", "run_loop"]
 
 
 @dataclass
@@ -227,3 +227,110 @@ def _log(rows, n, controller, device, outcome, error) -> TrialLog:
         meta=meta,
         extra={"lateness_s": data[:, -1].copy()},
     )
+
+
+def run_live(
+    controller,
+    scene,
+    *,
+    operator=None,
+    seed: int = 0,
+    seconds: float | None = None,
+    on_status=None,
+    status_every: float = 0.25,
+) -> LoopResult:
+    """The simulated master in the real-time loop, held by a simulated operator, in wall-clock time.
+
+    The loop is :class:`dsguide.rt.HapticLoop` (native, its own thread without the GIL) where the
+    native core and the parts' native twins exist, else :class:`dsguide.rt.PythonHapticLoop`; this
+    thread watches its snapshot every 5 ms for the goal, a collision or the time, prints the status
+    and stops it (zero force) at the end, on Ctrl-C or on an error. The log is cut at the first
+    sample of the event, as :func:`~dsguide.teleop.run_trial` would end there.
+
+    Parameters
+    ----------
+    controller : Controller
+        Reset here at the trial's master start (the trial centred in the device workspace).
+    scene : Scene
+        The task: device, mapping, goal, boxes, time limit.
+    operator : Operator, optional
+        Who holds the master (default: nobody; the device moves only under the guidance).
+    seed : int
+        Seeds the operator.
+    seconds : float, optional
+        Stop after this long (default: the scene's time limit).
+    on_status : callable, optional
+        Called with the status dict (as :func:`run_loop`'s) every ``status_every`` seconds.
+    """
+    from ..rt import HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
+    from ..teleop.device import MasterDevice
+    from ..teleop.metrics import scene_outcome
+    from ..teleop.trial import centred_mapping, controller_path
+
+    start = scene.starts["default"]
+    rate = float(scene.device["rate"])
+    limit = float(seconds if seconds is not None else scene.time_limit)
+    plan = operator.preview_plan(scene, start, seed, controller) if operator is not None else None
+    mapping = centred_mapping(scene, start, plan, controller_path(controller))
+    controller.reset(mapping.x_m0, 0.0)
+    dev = MasterDevice(
+        scene.dim,
+        mass=scene.device["mass"],
+        friction=scene.device["friction"],
+        max_force=scene.device["max_force"],
+        rate=rate,
+        workspace=scene.device["workspace"],
+    )
+    dev.reset(mapping.x_m0)
+    loop = make_loop(controller, dev, rate, spin=2e-4)
+    if operator is not None:
+        rng = np.random.default_rng(seed)  # seeded as run_trial seeds it: the same person for the same seed
+        person = np.random.default_rng(rng.integers(2**63))
+        operator.reset(scene, mapping, rate, int(limit * rate), controller, person, start=start)
+        if isinstance(loop, HapticLoop) and operator.native_hand() is None:
+            loop = PythonHapticLoop(controller, dev, rate)
+        loop.set_operator(operator)
+    outcome, error = "timeout", None
+    tol2 = scene.goal_tolerance**2
+    wall0 = time.perf_counter()
+    next_status = wall0
+    try:
+        loop.start()
+        while True:
+            time.sleep(0.005)
+            snap = loop.snapshot()
+            x_r = mapping.to_remote(np.asarray(snap["x"], dtype=float))
+            if float(np.sum((x_r - scene.goal) ** 2)) <= tol2:
+                outcome = "goal"
+                break
+            if scene.collides(x_r):
+                outcome = "collision"
+                break
+            if snap["t"] >= limit:
+                break
+            if on_status is not None and (now := time.perf_counter()) >= next_status:
+                next_status = now + status_every
+                elapsed = now - wall0
+                status = {"t": snap["t"], "ticks": int(snap["ticks"]), "lateness_p99_s": float(snap["lateness"])}
+                status["rate_hz"] = snap["ticks"] / elapsed if elapsed > 0 else math.nan
+                status.update(force_n=float(np.linalg.norm(snap["force"])), active=bool(snap["active"]), fault=int(snap["fault"]))
+                on_status({**status, "outcome": outcome})
+    except KeyboardInterrupt:
+        outcome = "stopped"
+    finally:
+        loop.stop()  # zero force, whatever happened
+    log = loop.log()
+    log.xr, log.vr = mapping.to_remote(log.xm), mapping.velocity_to_remote(log.vm)
+    if len(log) and outcome in ("goal", "collision"):
+        found, last = scene_outcome(log, scene)
+        if found == outcome:
+            log = log.head(last + 1)
+    timing = loop.timing()
+    elapsed = time.perf_counter() - wall0
+    timing.update(wall_s=elapsed, rate_hz=timing.get("ticks", len(log)) / elapsed if elapsed > 0 else math.nan)
+    log.meta.update(
+        outcome=outcome, device="simulated master", loop=type(loop).__name__, rate_hz=rate, source="dsguide.devices.run_live"
+    )
+    if operator is not None:
+        log.meta["operator"] = operator.name
+    return LoopResult(log, outcome, error, timing)

@@ -223,6 +223,11 @@ class TrialLog:
             extra={h: col[h] for h in header if h not in expected},
         )
 
+    def head(self, T: int) -> TrialLog:
+        """The first ``T`` rows (a log cut at an event); the same meta."""
+        cut = {f: getattr(self, f)[:T] for f in ("t", *_FIELDS, "active", "closeness", "k_perp", "fault")}
+        return TrialLog(**cut, meta=dict(self.meta), extra={k: v[:T] for k, v in self.extra.items()})
+
     @classmethod
     def empty(cls, n: int, T: int) -> TrialLog:
         z = lambda: np.zeros((T, n))  # noqa: E731
