@@ -358,7 +358,7 @@ def test_the_live_loop_with_a_simulated_operator_is_the_simulated_trial_in_real_
         pytest.skip("the real-time loop with a native operator needs the native core")
     scene = default_scene()
     model = learn(attractor=scene.goal).model
-    live = run_live(VSDS(model, scene.mapping()), scene, operator=Novice(), seed=4)
+    live = run_live(VSDS(model, scene.mapping()), scene, operator=Novice(), seed=4, budget=1.0)  # no watchdog: equality
     ref = run_trial(scene, VSDS(model, scene.mapping()), Novice(), seed=4)
     assert live.log.meta["loop"] == "HapticLoop"
     assert live.outcome == ref.outcome == "goal"

@@ -238,6 +238,7 @@ def run_live(
     seconds: float | None = None,
     on_status=None,
     status_every: float = 0.25,
+    budget: float | None = None,
 ) -> LoopResult:
     """The simulated master in the real-time loop, held by a simulated operator, in wall-clock time.
 
@@ -261,6 +262,10 @@ def run_live(
         Stop after this long (default: the scene's time limit).
     on_status : callable, optional
         Called with the status dict (as :func:`run_loop`'s) every ``status_every`` seconds.
+    status_every : float
+        Seconds of wall time between two status calls.
+    budget : float, optional
+        The watchdog's budget for one tick's computation [s] (default: the loop's).
     """
     from ..rt import HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
     from ..teleop.device import MasterDevice
@@ -282,13 +287,13 @@ def run_live(
         workspace=scene.device["workspace"],
     )
     dev.reset(mapping.x_m0)
-    loop = make_loop(controller, dev, rate, spin=2e-4)
+    loop = make_loop(controller, dev, rate, spin=2e-4, budget=budget)
     if operator is not None:
         rng = np.random.default_rng(seed)  # seeded as run_trial seeds it: the same person for the same seed
         person = np.random.default_rng(rng.integers(2**63))
         operator.reset(scene, mapping, rate, int(limit * rate), controller, person, start=start)
         if isinstance(loop, HapticLoop) and operator.native_hand() is None:
-            loop = PythonHapticLoop(controller, dev, rate)
+            loop = PythonHapticLoop(controller, dev, rate, budget=budget)
         loop.set_operator(operator)
     outcome, error = "timeout", None
     tol2 = scene.goal_tolerance**2
