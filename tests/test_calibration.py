@@ -103,6 +103,10 @@ def test_simulation_uses_common_random_numbers():
 @pytest.mark.slow
 def test_calibration_recovers_a_known_population():
     """Trials of a population with a slow preferred speed: the fit moves the speed there from the textbook 0.12 m/s."""
+    from dsguide import backend
+
+    if backend() != "native":  # ~1,000 simulated trials: 10 minutes on the Python reference, whose trials equal the core's
+        pytest.skip("runs on the native backend (the Python reference's trials are tested equal in test_native.py)")
     scene = default_scene()
     truth = Population(speed=(0.05, 0.2))
     real = simulate_free(truth, scene, subjects=12, trials=3, seed=99)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 SCENE = resources.files("dsguide.data").joinpath("default_scene.toml").read_text()
+SCENE_3D = (Path(__file__).resolve().parents[2] / "examples" / "scenes" / "box_task_3d.toml").read_text()
 
 
 def demo_csv(rows: list[str], header: str = "t,x0,x1") -> str:
@@ -434,6 +435,20 @@ CLI_CASES = [
         ["demo", "--scene", "{dir}/s.toml", "--out", "{dir}/o", "--robot", "mujoco"],
         2,
         r"the arm cannot reach the start \[-0\.047, 0\.151\].*move \[robot\] base or plane",
+    ),
+    (
+        "serve_3d_scene",
+        {"s.toml": SCENE_3D},
+        ["serve", "--scene", "{dir}/s.toml", "--out", "{dir}/o", "--port", "0"],
+        2,
+        r"s\.toml: the browser app draws 2-D scenes; this one is 3-D",
+    ),
+    (
+        "serve_bad_port",
+        {},
+        ["serve", "--port", "70000", "--out", "{dir}/o"],
+        2,
+        r"port must be an integer in \[0, 65535\], got 70000",
     ),
     (
         "teleop_unknown_robot",
