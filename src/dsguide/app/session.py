@@ -296,6 +296,7 @@ class AppSession:
                 k_perp=float(snap["k_perp"]),
                 closeness=float(snap["closeness"]),
                 fault=int(snap["fault"]),
+                lateness_us=1e6 * float(snap["lateness"]),
                 trial={"kind": tr.kind, "controller": tr.condition, "refine": tr.refine},
             )
             tunnel = getattr(tr.controller, "tunnel_enabled", False)

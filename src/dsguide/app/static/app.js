@@ -154,6 +154,7 @@ function onState(m) {
   $("r-f").textContent = m.trial ? fmt(m.force_norm, 2) : "–";
   $("r-k").textContent = m.trial ? fmt(m.k_perp, 0) : "–";
   $("r-active").textContent = m.trial ? (m.active ? "on" : "off") : "–";
+  $("r-late").textContent = m.trial ? fmt(m.lateness_us, 0) : "–";
   $("r-trial").textContent = m.trial ? `${m.trial.kind}: ${S.hello.controllers[m.trial.controller]}` : "no trial";
   if (m.trial && m.trial.controller === "VS" && m.trial.kind !== "study") {
     if (!m.active && S.leftTunnel) banner("Guidance off: you left the tunnel" + (m.trial.refine ? " — draw your path to the goal" : ""));
@@ -178,7 +179,11 @@ const handlers = {
   },
   scene(m) { S.scene = m.scene; invalidate(); sceneChanged(); say("Scene updated", "good"); },
   state: onState,
-  trial_started(m) { S.leftTunnel = false; banner(""); say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}`); },
+  trial_started(m) {
+    S.leftTunnel = false; banner("");
+    $("loopinfo").textContent = `${S.hello.backend} backend · ${m.loop} at ${S.hello.rate_hz} Hz · v${S.hello.version}`;
+    say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}`);
+  },
   tunnel_left(m) { S.leftTunnel = true; S.events.push(m); say(`You left the tunnel at t = ${m.t.toFixed(2)} s: guidance is off`); banner("Guidance off: you left the tunnel"); },
   trial_end(m) {
     S.events.push(m); banner(m.outcome === "goal" ? "Goal reached" : `Trial ended: ${m.outcome}`, m.outcome === "goal");
