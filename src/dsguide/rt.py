@@ -295,8 +295,7 @@ class PythonHapticLoop:
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
-            self._thread.join()
-        self._device.step(np.zeros(self.dim))  # the last force on the device is zero
+            self._thread.join()  # the thread's last step applied zero force
         self._snap = {**self._snap, "force": np.zeros(self.dim)}
         self.drain()
 
@@ -330,7 +329,7 @@ class PythonHapticLoop:
                 with self._lock:
                     ctrl, hand = self.controller, self._hand
                 t0 = time.perf_counter()
-                t = k * period
+                t = dev.t  # the device's clock, as the native loop's
                 x, v = dev.x, dev.v
                 cmd = ctrl.tick(t, x, v)
                 u_c = cmd.force
@@ -349,7 +348,8 @@ class PythonHapticLoop:
                 u_prev = np.array(u_c, dtype=float)
                 if lateness > period:
                     self._stats["overruns"] += 1
-                row = [t, *x, *v, *u_c, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, float(fault), lateness]
+                x1, v1 = dev.x, dev.v  # the row holds the state after the step, as the native loop's rows do
+                row = [dev.t, *x1, *v1, *u_c, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, float(fault), lateness]
                 with self._lock:
                     if len(self._rows) >= self._capacity:
                         self._stats["dropped_rows"] += 1
@@ -358,11 +358,11 @@ class PythonHapticLoop:
                     self._late.append(lateness)
                 k += 1
                 self._stats["ticks"] = k
-                self._snap = {"t": t, "x": dev.x, "v": dev.v, "force": np.array(u_c, dtype=float), "active": bool(cmd.active),
+                self._snap = {"t": dev.t, "x": x1, "v": v1, "force": np.array(u_c, dtype=float), "active": bool(cmd.active),
                               "closeness": cmd.closeness, "k_perp": cmd.k_perp, "fault": fault, "tank": math.nan,
                               "lateness": lateness, "ticks": k}  # fmt: skip
         finally:
-            dev.step(zero)
+            dev.step(zero)  # every path out of the loop leaves zero force on the device
 
     def snapshot(self) -> dict:
         """The latest state (the keys of :meth:`HapticLoop.snapshot`)."""
