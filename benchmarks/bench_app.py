@@ -33,8 +33,9 @@ import numpy as np
 
 from _timing import machine_info, save
 from dsguide import VSDS, backend
+from dsguide.app.session import HAND_DAMPING, HAND_STIFFNESS
 from dsguide.learning import learn
-from dsguide.rt import make_loop
+from dsguide.rt import SHARED_SPIN_SECONDS, make_loop
 from dsguide.scene import default_scene
 from dsguide.teleop import MasterDevice
 
@@ -51,8 +52,8 @@ def alone(seconds: float) -> dict:
     dev = MasterDevice(2, workspace=[math.inf, math.inf])
     dev.reset(v.mapping.x_m0)
     v.reset(v.mapping.x_m0, 0.0)
-    loop = make_loop(v, dev, scene.device["rate"], spin=2e-4)
-    loop.set_hand(v.mapping.x_m0, 800.0, 16.0)
+    loop = make_loop(v, dev, scene.device["rate"], spin=SHARED_SPIN_SECONDS)  # as the app's loop
+    loop.set_hand(v.mapping.x_m0, HAND_STIFFNESS, HAND_DAMPING)
     with loop:
         time.sleep(seconds)
     return loop.timing()

@@ -212,6 +212,21 @@ def test_malformed_messages_are_rejected_and_the_server_keeps_running(page, serv
     assert server.alive()
 
 
+def click_then(page, selector: str, event: str) -> None:
+    """Click ``selector`` and wait for the server's next ``event`` message."""
+    n = page.evaluate("window.dsguide.events.length")
+    page.click(selector)
+    page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === '{event}')")
+
+
+def open_study(page, server, code: str) -> None:
+    """The experimenter opens the study tab and starts (or resumes) participant ``code``."""
+    open_page(page, server)
+    page.click("#tabs button[data-tab=study]")
+    page.fill("#participant", code)
+    click_then(page, "#btn-study", "study")
+
+
 def _study_steps(page, until_questionnaires: int | None = None):
     """Do what the study page asks until it is done (or ``until_questionnaires`` have been answered)."""
     answered = 0
@@ -238,15 +253,11 @@ def _study_steps(page, until_questionnaires: int | None = None):
                 page.check(f"input[name=pair-{k}] >> nth={k % 2}")
             for q in range(3):
                 page.check(f"input[name=gq-{q}] >> nth={(q + answered) % 5}")
-            n = page.evaluate("window.dsguide.events.length")
-            page.click("#questionnaire button[type=submit]")
-            page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === 'questionnaire_saved')")
+            click_then(page, "#questionnaire button[type=submit]", "questionnaire_saved")
             answered += 1
         elif step["kind"] == "preference":
             page.check("input[name=pref] >> nth=0")
-            n = page.evaluate("window.dsguide.events.length")
-            page.click("#preference button[type=submit]")
-            page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === 'study')")
+            click_then(page, "#preference button[type=submit]", "study")
         else:
             return answered
     raise AssertionError("the study did not finish")
@@ -256,10 +267,7 @@ def test_a_short_study_killed_midway_resumes_and_its_tables_are_analysed(page, t
     out = tmp_path / "app"
     first = Server(out)
     try:
-        open_page(page, first)
-        page.click("#tabs button[data-tab=study]")
-        page.fill("#participant", "P01")
-        page.click("#btn-study")
+        open_study(page, first, "P01")
         assert _study_steps(page, until_questionnaires=1) == 1  # familiarisation, a condition, its questionnaire
     finally:
         first.kill()  # kill -9 mid-study
@@ -267,11 +275,8 @@ def test_a_short_study_killed_midway_resumes_and_its_tables_are_analysed(page, t
     assert answered.count("\n") == 2
     second = Server(out)
     try:
-        open_page(page, second)
-        page.click("#tabs button[data-tab=study]")
-        page.fill("#participant", "P01")
-        page.click("#btn-study")
-        page.wait_for_function("window.dsguide.study && window.dsguide.study.resumed")
+        open_study(page, second, "P01")
+        assert page.evaluate("window.dsguide.study.resumed")
         assert "resumed" in page.locator("#study-step").inner_text()
         _study_steps(page)
         assert "complete" in page.locator("#study-step").inner_text()

@@ -163,6 +163,10 @@ ARM_BANDWIDTH = 12.0
 """Natural frequency of the arm's inertia-shaped joint impedance [Hz] (critically damped)."""
 ARM_IK_DAMPING = 0.02
 """Damping of the least-squares IK step [m] (keeps it bounded near singularities)."""
+ARM_ORIENTATION_WEIGHT = 0.2
+"""Weight of the stylus orientation against its position in the IK [m/rad]."""
+ARM_NULL_GAIN = 0.05
+"""Share of the distance to the rest posture the IK step moves in the null space, per tick."""
 
 # --- SPEC 12: energy tank (beyond the paper; dsguide's choices) -------------------------
 TANK_MAX = 1.0

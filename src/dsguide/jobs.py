@@ -1127,13 +1127,19 @@ def _teleop_controller(name: str, model, scene: Scene):
     raise ValueError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
 
 
+def _teleop_operator(name: str):
+    """The simulated person holding the simulated master (``none``: nobody)."""
+    from .teleop.operators import Expert, Novice
+
+    return {"novice": Novice, "expert": Expert}[name]() if name != "none" else None
+
+
 def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int):
     from .devices import ForceDimensionDevice, ReplayDevice, SimulatedDevice
-    from .teleop.operators import Expert, Novice
 
     if spec == "sim":
         start = scene.starts["default"]
-        op = {"novice": Novice, "expert": Expert}[operator]() if operator != "none" else None
+        op = _teleop_operator(operator)
         plan = op.preview_plan(scene, start, seed, controller) if op is not None else None
         mapping = centred_mapping(scene, start, plan, controller_path(controller))  # the trial centred on the device
         dev = SimulatedDevice(scene, x0=mapping.x_m0)
@@ -1256,15 +1262,13 @@ def teleop(
         Stages on stderr (default: silent).
     """
     from .devices import DeviceError, run_live, run_loop
-    from .teleop.operators import Expert, Novice
 
     if operator not in ("novice", "expert", "none"):
         raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
     if controller not in TELEOP_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
-    if robot not in ROBOTS:
-        raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
     scene = load_scene(scene_path)
+    factory = _robot_factory(robot, scene)  # an unknown robot or an unreachable start fails here
     log_dir = check_writable_dir(log_dir)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
@@ -1274,9 +1278,9 @@ def teleop(
         ctrl = _teleop_controller(controller, model, scene)
         live = device == "sim" and robot == "ideal"  # the simulated master in the real-time loop
         dev = None if live else _teleop_device(device, scene, ctrl, operator, seed)
-        follower = make_follower(robot, scene) if robot != "ideal" else None
+        follower = factory(scene) if factory is not None else None
     if live:
-        op = {"novice": Novice, "expert": Expert}[operator]() if operator != "none" else None
+        op = _teleop_operator(operator)
         with progress.stage(f"{controller} on the simulated master in the real-time loop (Ctrl-C stops with zero force)"):
             result = run_live(ctrl, scene, operator=op, seed=seed, seconds=seconds, on_status=status)
         rate_hz, max_force = scene.device["rate"], scene.device["max_force"]

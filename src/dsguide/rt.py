@@ -38,7 +38,16 @@ from .control import FreeMode
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
-__all__ = ["DEFAULT_LOG_SECONDS", "SPIN_SECONDS", "WATCHDOG_PERIODS", "HapticLoop", "PythonHapticLoop", "make_loop"]
+__all__ = [
+    "DEFAULT_LOG_SECONDS",
+    "SHARED_SPIN_SECONDS",
+    "SPIN_SECONDS",
+    "WATCHDOG_PERIODS",
+    "HapticLoop",
+    "PythonHapticLoop",
+    "make_loop",
+    "wait_for",
+]
 
 DEFAULT_LOG_SECONDS = 120.0
 """Capacity of the loop's log ring buffer, in seconds at the loop rate (drain it more often than this)."""
@@ -49,6 +58,28 @@ SPIN_SECONDS = None
 loop owns a core, as haptic loops do). Measured here (a virtual machine): sleeping until 200 us before
 the deadline gave a 1 kHz p99 lateness of 685 us and 42 overruns in 5 s; spinning the whole period
 0.1 us and none."""
+SHARED_SPIN_SECONDS = 2e-4
+"""The spin of a loop that shares the machine (the browser app's, ``dsguide teleop``'s, the Python
+loop's): it sleeps until this long before each deadline, then spins, instead of owning a core. With a
+browser on the same two cores, spinning the whole period made the lateness worse (docs/app.md)."""
+
+
+def wait_for(deadline: float, spin: float) -> float:
+    """Sleep until ``spin`` seconds before ``deadline`` (``time.perf_counter`` clock), then spin; returns the time reached."""
+    while (now := time.perf_counter()) < deadline:
+        if deadline - now > spin + 1e-4:
+            time.sleep(deadline - now - spin)
+    return now
+
+
+def _hand_coupling(who: str, dim: int, target, stiffness: float, damping: float) -> tuple[np.ndarray, float, float]:
+    """A checked virtual coupling: the target as a contiguous float vector, the gains as floats."""
+    target = np.ascontiguousarray(target, dtype=float)
+    if target.shape != (dim,) or not np.isfinite(target).all():
+        raise ValueError(f"{who}.set_hand: target must be a finite vector of shape ({dim},), got {target!r}")
+    if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
+        raise ValueError(f"{who}.set_hand: stiffness and damping must be finite and non-negative")
+    return target, float(stiffness), float(damping)
 
 
 class HapticLoop:
@@ -129,12 +160,7 @@ class HapticLoop:
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:
         """Couple the device to ``target`` [m] with a spring-damper ``u_h = K (target - x) - B xdot`` (the operator)."""
-        target = np.ascontiguousarray(target, dtype=float)
-        if target.shape != (self.dim,) or not np.isfinite(target).all():
-            raise ValueError(f"HapticLoop.set_hand: target must be a finite vector of shape ({self.dim},), got {target!r}")
-        if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
-            raise ValueError("HapticLoop.set_hand: stiffness and damping must be finite and non-negative")
-        self._loop.set_hand(target, float(stiffness), float(damping))
+        self._loop.set_hand(*_hand_coupling("HapticLoop", self.dim, target, stiffness, damping))
 
     def release_hand(self) -> None:
         """No human force from the next tick on."""
@@ -267,13 +293,9 @@ class PythonHapticLoop:
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:
         """Couple the device to ``target`` [m]: ``u_h = K (target - x) - B xdot``."""
-        target = np.asarray(target, dtype=float)
-        if target.shape != (self.dim,) or not np.isfinite(target).all():
-            raise ValueError(f"PythonHapticLoop.set_hand: target must be a finite vector of shape ({self.dim},), got {target!r}")
-        if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
-            raise ValueError("PythonHapticLoop.set_hand: stiffness and damping must be finite and non-negative")
+        hand = _hand_coupling("PythonHapticLoop", self.dim, target, stiffness, damping)
         with self._lock:
-            self._hand = (target.copy(), float(stiffness), float(damping))
+            self._hand = (hand[0].copy(), hand[1], hand[2])
 
     def release_hand(self) -> None:
         with self._lock:
@@ -320,12 +342,9 @@ class PythonHapticLoop:
         try:
             while not self._stop.is_set():
                 deadline += period
-                while (now := time.perf_counter()) < deadline:
-                    if deadline - now > 3e-4:
-                        time.sleep(deadline - now - 2e-4)
-                lateness = now - deadline
+                lateness = wait_for(deadline, SHARED_SPIN_SECONDS) - deadline
                 if lateness > 5 * period:
-                    deadline = now
+                    deadline += lateness  # do not try to catch up a long stall
                 with self._lock:
                     ctrl, hand = self.controller, self._hand
                 t0 = time.perf_counter()

@@ -90,7 +90,7 @@ def create_app(session: "AppSession"):
         await send(ws, session.hello())
         await send(ws, await asyncio.to_thread(session.guidance))
         if session.study is not None:
-            await send(ws, session._study_message())
+            await send(ws, session.study_message())
 
         async def stream() -> None:
             period = 1.0 / FRAME_HZ

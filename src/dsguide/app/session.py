@@ -9,7 +9,8 @@ The person holds a **virtual handle** (the mouse): a spring-damper ``u_h = K (ha
 between the handle, mapped to the master frame, and the simulated master carries the operator's
 force into the same loop that renders the guidance (:data:`HAND_STIFFNESS`, :data:`HAND_DAMPING`).
 The loop is :class:`dsguide.rt.HapticLoop` (native, its own thread without the GIL) or, on the
-Python backend, :class:`dsguide.rt.PythonHapticLoop`, at the scene's device rate.
+Python backend, :class:`dsguide.rt.PythonHapticLoop`, at the scene's device rate, sharing the machine
+with the server and the browser (:data:`dsguide.rt.SHARED_SPIN_SECONDS`).
 """
 
 from __future__ import annotations
@@ -25,29 +26,25 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..control import VSDS, FreeMode
+from ..control import VSDS
 from ..demos import Demonstration
 from ..learning import incremental_update, learn
-from ..rt import make_loop
+from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
 from ..study.protocol import build_controller
 from ..study.tables import CONDITIONS
-from ..teleop.device import MasterDevice
-from ..teleop.metrics import scene_outcome, trial_metrics
+from ..teleop.metrics import cut_at_outcome, live_event, trial_metrics
 from ..teleop.scenarios import RECORDING_RATE, expert_demonstration
-from ..teleop.trial import centred_mapping, controller_path
+from ..teleop.trial import prepare_trial
 from . import protocol as P
 from .study import StudyRecorder
 
-__all__ = ["HAND_DAMPING", "HAND_STIFFNESS", "LOOP_SPIN_S", "AppSession"]
+__all__ = ["HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
 
 HAND_STIFFNESS = 800.0
 """Stiffness of the virtual coupling between the mouse handle and the master [N/m] (master frame)."""
 HAND_DAMPING = 16.0
 """Damping of the virtual coupling [N s/m] (0.5 of critical for the 0.3 kg master)."""
-LOOP_SPIN_S = 2e-4
-"""The native loop sleeps until this long before each deadline, then spins: it shares the machine
-with the web server and the browser instead of owning a core."""
 FIELD_GRID = (26, 18)
 """Arrows of the DS field drawn on the page (columns, rows over the scene's plot bounds)."""
 TUNNEL_GRID = (140, 100)
@@ -55,6 +52,7 @@ TUNNEL_GRID = (140, 100)
 MIN_DEMO_LENGTH = 0.05
 """A demonstration shorter than this [m] is refused (a click is not a demonstration)."""
 NAMES = {"VS": "VSDS", "FL": "flow", "OL": "open-loop impedance", "FR": "free mode"}
+_ASKED = {"trial": "a trial", "questionnaire": "a questionnaire", "preference": "the preference"}
 
 
 @dataclass
@@ -196,8 +194,9 @@ class AppSession:
         if kind == "ping":
             return [{"type": "pong", "t": msg.t}]
         if kind == "start_trial":
-            if self.study is not None and self.study.step().kind != "done":
-                return self._study_trial()
+            step = self.study.step() if self.study is not None else None
+            if step is not None and step.kind != "done":  # in a study, the protocol picks the trial
+                return self._study_trial(step)
             return self._start(msg.controller, msg.start, kind="free play", refine=msg.refine)
         if kind == "demonstrate":
             return self._start("FR", msg.start, kind="demonstration")
@@ -213,7 +212,7 @@ class AppSession:
         if kind == "study_start":
             self._idle("a study")
             self.study = StudyRecorder(self.out / "study", msg.participant, trials=self.study_trials, seed=self.seed)
-            return [self._study_message()]
+            return [self.study_message()]
         if kind == "questionnaire":
             return self._questionnaire(msg)
         if kind == "preference":
@@ -246,26 +245,12 @@ class AppSession:
         if start_name not in sc.starts:
             raise ValueError(f"unknown start {start_name!r}; the scene has {sorted(sc.starts)}")
         start = sc.starts[start_name]
-        if kind == "study":
-            ctrl = build_controller(condition, self.model, sc, start)
-        elif condition == "VS":
+        if condition == "VS" and kind != "study":
             ctrl = VSDS(self.model, sc.mapping(start))  # tunnel on: the operator may overrule and teach
-        elif condition == "FR":
-            ctrl = FreeMode(sc.dim)
         else:
-            ctrl = build_controller(condition, self.model, sc, start)
-        mapping = centred_mapping(sc, start, controller_path(ctrl))
-        ctrl.reset(mapping.x_m0, 0.0)
-        dev = MasterDevice(
-            sc.dim,
-            mass=sc.device["mass"],
-            friction=sc.device["friction"],
-            max_force=sc.device["max_force"],
-            rate=self.rate,
-            workspace=sc.device["workspace"],
-        )
-        dev.reset(mapping.x_m0)
-        loop = make_loop(ctrl, dev, self.rate, spin=LOOP_SPIN_S)
+            ctrl = build_controller(condition, self.model, sc, start)  # the study's controllers (VSDS without tunnel)
+        mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0)
+        loop = make_loop(ctrl, dev, self.rate, spin=SHARED_SPIN_SECONDS)
         if self._last_hand is not None:
             loop.set_hand(mapping.to_master(self._last_hand), HAND_STIFFNESS, HAND_DAMPING)
         self.trial = _Trial(kind, condition, start, mapping, ctrl, loop, refine=refine and condition == "VS", spec=spec)
@@ -304,13 +289,9 @@ class AppSession:
                 tr.escaped_at = float(snap["t"])
                 events.append({"type": "tunnel_left", "t": tr.escaped_at, "robot": state["robot"]})
             tr.was_active = tr.was_active or active
-            sc = self.scene
-            if float(np.sum((x_r - sc.goal) ** 2)) <= sc.goal_tolerance**2:
-                events += self._end("goal")
-            elif sc.collides(x_r):
-                events += self._end("collision")
-            elif snap["t"] >= sc.time_limit:
-                events += self._end("timeout")
+            event = live_event(self.scene, x_r, snap["t"])
+            if event is not None:
+                events += self._end(event)
             return state, events
 
     def _end(self, reason: str) -> list[dict]:
@@ -318,11 +299,7 @@ class AppSession:
         tr.loop.stop()
         log = tr.loop.log()
         log.xr, log.vr = tr.mapping.to_remote(log.xm), tr.mapping.velocity_to_remote(log.vm)
-        # the log decides (cut at its first event); the frame's detection stands where the log ends first
-        outcome, last = scene_outcome(log, self.scene) if len(log) else ("stopped", -1)
-        if outcome == "stopped":
-            outcome = reason
-        log = log.head(last + 1)
+        log, outcome = cut_at_outcome(log, self.scene, reason)
         study = self.study if tr.kind == "study" else None
         log.meta.update(
             controller=type(tr.controller).__name__,
@@ -348,7 +325,7 @@ class AppSession:
                 "duration_s": float(log.t[-1]) if len(log) else 0.0, "log": path.name, "kind": tr.kind}]  # fmt: skip
         if study is not None:
             study.record_trial(tr.spec, m, outcome)
-            out.append(self._study_message())
+            out.append(self.study_message())
         elif tr.kind == "demonstration":
             out += self._learn_demonstration(log, outcome)
         elif tr.refine and tr.escaped_at is not None:
@@ -437,33 +414,35 @@ class AppSession:
         return [{"type": "scene", "scene": _robot_frame(scene)}, self.guidance()]
 
     # ------------------------------------------------------------ study mode
-    def _study_message(self) -> dict:
+    def study_message(self) -> dict:
+        """The ``study`` message: the participant and the next step (read from the tables on disk)."""
         step = self.study.step()
         return {"type": "study", "participant": self.study.participant, "subject": self.study.subject,
                 "resumed": self.study.resumed, "step": step.as_dict(self.study.order)}  # fmt: skip
 
-    def _study_trial(self) -> list[dict]:
+    def _study_step(self, expected: str):
+        """The study's next step, which must be ``expected`` (else the error says what the study asks for)."""
+        if self.study is None:
+            raise ValueError("no study is running: start one with a participant code")
         step = self.study.step()
+        if step.kind != expected:
+            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED[expected]}")
+        return step
+
+    def _study_trial(self, step) -> list[dict]:
         if step.kind != "trial":
-            raise ValueError(f"the study asks for the {step.kind} now, not a trial")
+            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['trial']}")
         return self._start(step.spec.condition, "default", kind="study", spec=step.spec)
 
     def _questionnaire(self, msg) -> list[dict]:
-        if self.study is None:
-            raise ValueError("no study is running: start one with a participant code")
-        step = self.study.step()
-        if step.kind != "questionnaire":
-            raise ValueError(f"the study asks for the {step.kind} now, not a questionnaire")
+        step = self._study_step("questionnaire")
         tlx = self.study.record_questionnaire(step.condition, dict(msg.ratings), list(msg.pairs), list(msg.gq))
-        return [{"type": "questionnaire_saved", "condition": step.condition, "tlx": tlx}, self._study_message()]
+        return [{"type": "questionnaire_saved", "condition": step.condition, "tlx": tlx}, self.study_message()]
 
     def _preference(self, msg) -> list[dict]:
-        if self.study is None:
-            raise ValueError("no study is running: start one with a participant code")
-        if self.study.step().kind != "preference":
-            raise ValueError(f"the study asks for the {self.study.step().kind} now, not the preference")
+        self._study_step("preference")
         self.study.record_preference(msg.preferred)
-        return [self._study_message()]
+        return [self.study_message()]
 
     # ------------------------------------------------------------ shutdown
     def timing(self) -> dict:

@@ -17,12 +17,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..rt import wait_for
 from ..teleop.trial import TrialLog
 from .base import Device, DeviceError
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
-__all__ = ["LoopResult", "run_live", "run_loop"]
+__all__ = ["PACE_SPIN_S", "LoopResult", "run_live", "run_loop"]
+
+PACE_SPIN_S = 1e-4
+"""A paced :func:`run_loop` sleeps until this long before each deadline, then spins [s]."""
 
 
 @dataclass
@@ -113,12 +117,9 @@ def run_loop(
         while True:
             if realtime:
                 deadline += period
-                while (now := time.perf_counter()) < deadline:
-                    if deadline - now > 2e-4:
-                        time.sleep(deadline - now - 1e-4)
-                lateness = now - deadline
+                lateness = wait_for(deadline, PACE_SPIN_S) - deadline
                 if lateness > 5 * period:
-                    deadline = now  # do not try to catch up a long stall
+                    deadline += lateness  # do not try to catch up a long stall
             else:
                 lateness = 0.0
             t, x, v = device.read()
@@ -267,36 +268,20 @@ def run_live(
     budget : float, optional
         The watchdog's budget for one tick's computation [s] (default: the loop's).
     """
-    from ..rt import HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
-    from ..teleop.device import MasterDevice
-    from ..teleop.metrics import scene_outcome
-    from ..teleop.trial import centred_mapping, controller_path
+    from ..rt import SHARED_SPIN_SECONDS, HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
+    from ..teleop.metrics import cut_at_outcome, live_event
+    from ..teleop.trial import prepare_trial
 
     start = scene.starts["default"]
     rate = float(scene.device["rate"])
     limit = float(seconds if seconds is not None else scene.time_limit)
-    plan = operator.preview_plan(scene, start, seed, controller) if operator is not None else None
-    mapping = centred_mapping(scene, start, plan, controller_path(controller))
-    controller.reset(mapping.x_m0, 0.0)
-    dev = MasterDevice(
-        scene.dim,
-        mass=scene.device["mass"],
-        friction=scene.device["friction"],
-        max_force=scene.device["max_force"],
-        rate=rate,
-        workspace=scene.device["workspace"],
-    )
-    dev.reset(mapping.x_m0)
-    loop = make_loop(controller, dev, rate, spin=2e-4, budget=budget)
+    mapping, dev = prepare_trial(scene, controller, operator, start, seed=seed, rate=rate, n_ticks=int(limit * rate))
+    loop = make_loop(controller, dev, rate, spin=SHARED_SPIN_SECONDS, budget=budget)
     if operator is not None:
-        rng = np.random.default_rng(seed)  # seeded as run_trial seeds it: the same person for the same seed
-        person = np.random.default_rng(rng.integers(2**63))
-        operator.reset(scene, mapping, rate, int(limit * rate), controller, person, start=start)
         if isinstance(loop, HapticLoop) and operator.native_hand() is None:
             loop = PythonHapticLoop(controller, dev, rate, budget=budget)
         loop.set_operator(operator)
-    outcome, error = "timeout", None
-    tol2 = scene.goal_tolerance**2
+    outcome = "timeout"
     wall0 = time.perf_counter()
     next_status = wall0
     try:
@@ -304,19 +289,15 @@ def run_live(
         while True:
             time.sleep(0.005)
             snap = loop.snapshot()
-            x_r = mapping.to_remote(np.asarray(snap["x"], dtype=float))
-            if float(np.sum((x_r - scene.goal) ** 2)) <= tol2:
-                outcome = "goal"
-                break
-            if scene.collides(x_r):
-                outcome = "collision"
-                break
-            if snap["t"] >= limit:
+            event = live_event(scene, mapping.to_remote(np.asarray(snap["x"], dtype=float)), snap["t"], limit)
+            if event is not None:
+                outcome = event
                 break
             if on_status is not None and (now := time.perf_counter()) >= next_status:
                 next_status = now + status_every
                 elapsed = now - wall0
-                status = {"t": snap["t"], "ticks": int(snap["ticks"]), "lateness_p99_s": float(snap["lateness"])}
+                p99 = loop.timing().get("lateness_p99_s", 0.0)  # over every tick so far (a few times a second)
+                status = {"t": snap["t"], "ticks": int(snap["ticks"]), "lateness_p99_s": p99}
                 status["rate_hz"] = snap["ticks"] / elapsed if elapsed > 0 else math.nan
                 status.update(force_n=float(np.linalg.norm(snap["force"])), active=bool(snap["active"]), fault=int(snap["fault"]))
                 on_status({**status, "outcome": outcome})
@@ -326,10 +307,7 @@ def run_live(
         loop.stop()  # zero force, whatever happened
     log = loop.log()
     log.xr, log.vr = mapping.to_remote(log.xm), mapping.velocity_to_remote(log.vm)
-    if len(log) and outcome in ("goal", "collision"):
-        found, last = scene_outcome(log, scene)
-        if found == outcome:
-            log = log.head(last + 1)
+    log, outcome = cut_at_outcome(log, scene, outcome)
     timing = loop.timing()
     elapsed = time.perf_counter() - wall0
     timing.update(wall_s=elapsed, rate_hz=timing.get("ticks", len(log)) / elapsed if elapsed > 0 else math.nan)
@@ -338,4 +316,4 @@ def run_live(
     )
     if operator is not None:
         log.meta["operator"] = operator.name
-    return LoopResult(log, outcome, error, timing)
+    return LoopResult(log, outcome, None, timing)

@@ -36,9 +36,7 @@ class SimulatedDevice(Device):
         scene = scene or default_scene()
         d = scene.device
         n = dim or scene.dim
-        self.master = MasterDevice(
-            n, mass=d["mass"], friction=d["friction"], max_force=d["max_force"], rate=d["rate"], workspace=d["workspace"]
-        )
+        self.master = MasterDevice.for_scene(scene, dim=n)
         super().__init__(n, (self.master.lower, self.master.upper), d["max_force"], d["rate"])
         self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
         self.operator = None

@@ -98,7 +98,7 @@ class MujocoArm(Follower):
         *,
         bandwidth: float = defaults.ARM_BANDWIDTH,
         ik_damping: float = defaults.ARM_IK_DAMPING,
-        orientation_weight: float = 0.2,
+        orientation_weight: float = defaults.ARM_ORIENTATION_WEIGHT,
     ):
         mujoco = load_mujoco()
         self._mj = mujoco
@@ -114,7 +114,6 @@ class MujocoArm(Follower):
         self.depth = float(placement["depth"])
         (self._free,) = [j for j in range(3) if j not in self._axes] or [None]
         spec = mujoco.MjSpec.from_string((resources.files(__package__) / ARM_MODEL).read_text())
-        self._box_geoms: dict[int, str] = {}
         names = []
         for i, box in enumerate(scene.boxes):
             lo, hi = self.to_base(box.lo), self.to_base(box.hi)
@@ -138,7 +137,7 @@ class MujocoArm(Follower):
         self.data = mujoco.MjData(self.model)
         self._ik = mujoco.MjData(self.model)
         m = self.model
-        self._box_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g): b for g, b in names}
+        self._box_geoms: dict[int, str] = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g): b for g, b in names}
         self._tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
         self._target_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "target")
         self._lo, self._hi = m.jnt_range[:, 0].copy(), m.jnt_range[:, 1].copy()
@@ -181,7 +180,7 @@ class MujocoArm(Follower):
         return self.data.site_xpos[self._tip].copy()
 
     # ------------------------------------------------------------ IK
-    def _ik_step(self, q: np.ndarray, target: np.ndarray, null: float = 0.05) -> np.ndarray:
+    def _ik_step(self, q: np.ndarray, target: np.ndarray, null: float = defaults.ARM_NULL_GAIN) -> np.ndarray:
         """One damped least-squares step of ``q`` toward the tip at ``target`` pointing forward; returns the new q."""
         mj, m, d = self._mj, self.model, self._ik
         d.qpos[:] = q

@@ -72,6 +72,19 @@ class MasterDevice:
         self.faults = 0
         """Steps in which a non-finite force was replaced by zero."""
 
+    @classmethod
+    def for_scene(cls, scene, rate: float | None = None, dim: int | None = None) -> MasterDevice:
+        """The scene's master (its ``[device]`` table), at ``rate`` [Hz] (default the scene's)."""
+        d = scene.device
+        return cls(
+            dim or scene.dim,
+            mass=d["mass"],
+            friction=d["friction"],
+            max_force=d["max_force"],
+            rate=d["rate"] if rate is None else rate,
+            workspace=d["workspace"],
+        )
+
     @property
     def x_live(self) -> list[float]:
         """Position [m] as the device's own list, updated in place by :meth:`step` (a fast path: do not modify)."""

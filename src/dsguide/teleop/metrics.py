@@ -26,7 +26,17 @@ from ..filtering import zero_phase_lowpass
 from ..scene import Scene
 from .trial import OUTCOMES, TrialLog
 
-__all__ = ["FAILED_TRIAL_SHARE", "MIN_JERK_SAMPLES", "ONSET_DISTANCE", "OnsetRule", "jerk_rms", "scene_outcome", "trial_metrics"]
+__all__ = [
+    "FAILED_TRIAL_SHARE",
+    "MIN_JERK_SAMPLES",
+    "ONSET_DISTANCE",
+    "OnsetRule",
+    "cut_at_outcome",
+    "jerk_rms",
+    "live_event",
+    "scene_outcome",
+    "trial_metrics",
+]
 
 FAILED_TRIAL_SHARE = 0.8
 """A failed trial's jerk is computed over its first 80 % (reference implementation)."""
@@ -94,6 +104,35 @@ def jerk_rms(t: np.ndarray, positions: np.ndarray) -> tuple[float, float]:
     integral = float(np.trapezoid(mag2, t))
     ldj = -math.log(T**5 / L**2 * integral) if L > 0 and integral > 0 else math.nan
     return math.sqrt(float(mag2.mean())), ldj
+
+
+def live_event(scene: Scene, x_r, t: float, time_limit: float | None = None) -> str | None:
+    """What ends a live trial now: ``goal``, ``collision``, ``timeout`` or None.
+
+    A watcher of a running loop calls it at display rate with the robot position ``x_r`` [m] and
+    the loop time ``t`` [s] (the time limit defaults to the scene's); :func:`cut_at_outcome` then
+    scores the whole log.
+    """
+    x_r = np.asarray(x_r, dtype=float)
+    if float(np.sum((x_r - scene.goal) ** 2)) <= scene.goal_tolerance**2:
+        return "goal"
+    if scene.collides(x_r):
+        return "collision"
+    if t >= (scene.time_limit if time_limit is None else time_limit):
+        return "timeout"
+    return None
+
+
+def cut_at_outcome(log: TrialLog, scene: Scene, reason: str) -> tuple[TrialLog, str]:
+    """A live trial's log cut at its first event (:func:`scene_outcome`) and its outcome.
+
+    The log decides: a watcher notices an event a few milliseconds after the tick it happened
+    in. Where the log holds no event, ``reason`` (why the watcher stopped the loop) is the outcome.
+    """
+    if not len(log):
+        return log, reason
+    outcome, last = scene_outcome(log, scene)
+    return log.head(last + 1), reason if outcome == "stopped" else outcome
 
 
 def scene_outcome(log: TrialLog, scene: Scene) -> tuple[str, int]:

@@ -29,6 +29,7 @@ __all__ = [
     "TrialResult",
     "centred_mapping",
     "controller_path",
+    "prepare_trial",
     "release",
     "run_trial",
 ]
@@ -296,6 +297,45 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
     return WorkspaceMapping(scene.beta, start, scene.beta * (start - center_r))
 
 
+def prepare_trial(scene: Scene, controller: Controller, operator, start, *, seed: int, rate: float, n_ticks: int, mapping=None):
+    """Set up a trial as :func:`run_trial` does: centre it, build and place the master, reset the parts.
+
+    Parameters
+    ----------
+    scene : Scene
+    controller : Controller
+        Reset at the mapping's master start.
+    operator : Operator or None
+        Reset for ``n_ticks`` with the randomness ``run_trial`` gives ``seed`` (the same person
+        for the same seed, whichever loop runs the trial).
+    start : ndarray, shape (n,)
+        Robot start [m].
+    seed : int
+    rate : float
+        Device rate [Hz].
+    n_ticks : int
+        Ticks the operator prepares for.
+    mapping : WorkspaceMapping, optional
+        Default :func:`centred_mapping` around the operator's plan and the controller's path.
+
+    Returns
+    -------
+    mapping : WorkspaceMapping
+    device : MasterDevice
+        At the master start, at rest.
+    """
+    if mapping is None:
+        plan = operator.preview_plan(scene, start, seed, controller) if operator is not None else None
+        mapping = centred_mapping(scene, start, plan, controller_path(controller))
+    dev = MasterDevice.for_scene(scene, rate)
+    dev.reset(mapping.x_m0)
+    controller.reset(mapping.x_m0, 0.0)
+    if operator is not None:
+        person = np.random.default_rng(np.random.default_rng(seed).integers(2**63))
+        operator.reset(scene, mapping, rate, n_ticks, controller, person, start=start)
+    return mapping, dev
+
+
 def run_trial(
     scene: Scene,
     controller: Controller,
@@ -368,25 +408,10 @@ def run_trial(
         if mismatch == "start":
             raise ValueError(f"run_trial: the mapping starts the robot at {mapping.x_r0.tolist()}, the trial at {start.tolist()}")
     controller.check_frame(mapping or frame, "run_trial")
-    rng = np.random.default_rng(seed)
-    if mapping is None:
-        mapping = centred_mapping(
-            scene, start, operator.preview_plan(scene, start, seed, controller), controller_path(controller)
-        )
-    follower = follower or IdealFollower()
-    dev = MasterDevice(
-        scene.dim,
-        mass=scene.device["mass"],
-        friction=scene.device["friction"],
-        max_force=scene.device["max_force"],
-        rate=rate,
-        workspace=scene.device["workspace"],
-    )
     n_ticks = int(limit * rate)
+    mapping, dev = prepare_trial(scene, controller, operator, start, seed=seed, rate=rate, n_ticks=n_ticks, mapping=mapping)
     x_m0 = mapping.x_m0
-    dev.reset(x_m0)
-    controller.reset(x_m0, 0.0)
-    operator.reset(scene, mapping, rate, n_ticks, controller, np.random.default_rng(rng.integers(2**63)), start=start)
+    follower = follower or IdealFollower()
     follower.reset(start)
     n = scene.dim
     ideal = type(follower) is IdealFollower
