@@ -316,3 +316,12 @@ def test_the_websocket_refuses_bad_messages_and_keeps_serving(tmp_path):
                 reply = ws.receive_json()
             assert reply["t"] == 7.0  # still serving
     s.close()
+
+
+def test_serve_without_the_app_extra_says_what_to_install(monkeypatch, tmp_path, capsys):
+    from dsguide.cli import main
+
+    monkeypatch.setitem(__import__("sys").modules, "pydantic", None)  # as when dsguide[app] is not installed
+    assert main(["serve", "--out", str(tmp_path / "o"), "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "dsguide serve: error:" in err and "pip install 'dsguide[app]'" in err

@@ -1192,6 +1192,9 @@ def serve(
     progress : Progress, optional
         Stages on stderr (default: silent).
     """
+    from .app import require_app
+
+    require_app()  # before the modules that need it: a missing extra says what to install
     from .app.server import serve as run_server
     from .app.session import AppSession
 

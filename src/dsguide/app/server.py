@@ -17,6 +17,7 @@ import math
 from importlib import resources
 from pathlib import Path
 
+from . import require_app
 from .protocol import MAX_MESSAGE_BYTES, ProtocolError, parse_message
 from .session import AppSession
 
@@ -26,17 +27,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 FRAME_HZ = 60.0
 """Rate of the state stream to the page [Hz] (the display rate; the loop runs at the device rate)."""
-
-
-def _load_fastapi():
-    try:
-        import fastapi
-        import uvicorn
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "dsguide serve needs the extra 'app': pip install 'dsguide[app]' (FastAPI, uvicorn, websockets)"
-        ) from exc
-    return fastapi, uvicorn
 
 
 def _clean(obj):
@@ -52,7 +42,7 @@ def _clean(obj):
 
 def create_app(session: "AppSession"):
     """The ASGI application around ``session``."""
-    fastapi, _ = _load_fastapi()
+    fastapi, _ = require_app()
     from fastapi import WebSocket, WebSocketDisconnect
     from fastapi.responses import HTMLResponse, JSONResponse, Response
     from fastapi.staticfiles import StaticFiles
@@ -129,7 +119,7 @@ def create_app(session: "AppSession"):
 
 def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, on_ready=None) -> None:
     """Run the server until Ctrl-C (the loop is stopped with zero force on the way out)."""
-    _, uvicorn = _load_fastapi()
+    _, uvicorn = require_app()
     app = create_app(session)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", ws_max_size=MAX_MESSAGE_BYTES, lifespan="on")
     server = uvicorn.Server(config)
