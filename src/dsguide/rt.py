@@ -58,6 +58,13 @@ SPIN_SECONDS = None
 loop owns a core, as haptic loops do). Measured here (a virtual machine): sleeping until 200 us before
 the deadline gave a 1 kHz p99 lateness of 685 us and 42 overruns in 5 s; spinning the whole period
 0.1 us and none."""
+REALTIME_PRIORITY = 80
+"""The SCHED_FIFO priority :class:`HapticLoop` asks for with ``realtime=True`` (below the kernel's own
+threaded interrupts at 50 would starve them; 80 is what ros2_control and PREEMPT_RT guides use)."""
+REALTIME_SPIN_SECONDS = 1e-4
+"""The spin of a real-time (SCHED_FIFO) loop: it sleeps until this long before each deadline. A FIFO
+thread must not spin the whole period: Linux throttles real-time threads that use more than
+``sched_rt_runtime_us`` (95 %) of a core, which would stall the loop for 50 ms every second."""
 SHARED_SPIN_SECONDS = 2e-4
 """The spin of a loop that shares the machine (the browser app's, ``dsguide teleop``'s, the Python
 loop's): it sleeps until this long before each deadline, then spins, instead of owning a core. With a
@@ -99,7 +106,13 @@ class HapticLoop:
     budget : float, optional
         Watchdog budget of one tick's computation [s]; default :data:`WATCHDOG_PERIODS` periods.
     spin : float, optional
-        Busy-wait before each deadline [s] (default :data:`SPIN_SECONDS`: the whole period).
+        Busy-wait before each deadline [s] (default :data:`SPIN_SECONDS`: the whole period; with
+        ``realtime``, :data:`REALTIME_SPIN_SECONDS`).
+    realtime : bool
+        Run the loop thread on the real-time scheduler (``SCHED_FIFO`` at :data:`REALTIME_PRIORITY`,
+        Linux). Needs root, ``CAP_SYS_NICE`` or an ``rtprio`` limit (``/etc/security/limits.conf``);
+        when refused the loop runs on the normal scheduler and :meth:`timing` says why
+        (``priority`` 0 and ``priority_error``).
 
     Raises
     ------
@@ -118,6 +131,7 @@ class HapticLoop:
         log_seconds: float = DEFAULT_LOG_SECONDS,
         budget: float | None = None,
         spin: float | None = SPIN_SECONDS,
+        realtime: bool = False,
     ):
         core = native_core()
         if core is None:
@@ -137,8 +151,13 @@ class HapticLoop:
         native_device = device.native_core(rate)
         budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
         self._capacity = max(16, int(log_seconds * rate))
-        spin = 1.0 / rate if spin is None else float(spin)
-        self._loop = core.HapticLoop(native_device, rate, self._capacity, budget, spin)
+        if spin is None:
+            spin = REALTIME_SPIN_SECONDS if realtime else 1.0 / rate
+        if not (math.isfinite(spin) and spin >= 0):
+            raise ValueError(f"HapticLoop: spin must be a non-negative number of seconds, got {spin!r}")
+        self.realtime = bool(realtime)
+        priority = REALTIME_PRIORITY if realtime else 0
+        self._loop = core.HapticLoop(native_device, rate, self._capacity, budget, float(spin), priority)
         self._rows: list[np.ndarray] = []
         self.set_reference(controller)
 
@@ -220,7 +239,9 @@ class HapticLoop:
         return _rows_to_log(self._rows, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
 
     def timing(self) -> dict:
-        """Ticks, overruns (ticks started more than a period late), watchdog trips and lateness p50/p99/max [s]."""
+        """Ticks, overruns (ticks started more than a period late), watchdog trips, lateness p50/p99/max [s],
+        and the scheduler: ``priority`` (the SCHED_FIFO priority granted, 0 for the normal scheduler) and
+        ``priority_error`` (why a ``realtime`` request was refused, else empty)."""
         stats = dict(self._loop.stats())
         late = np.asarray(self._loop.lateness())
         if late.size:

@@ -149,6 +149,7 @@ nb::ndarray<nb::numpy, double> owned_array(std::vector<T>&& data, std::initializ
 NB_MODULE(_core, m) {
     m.doc() = "dsguide's native core: VSDS tick, simulated device, collision check and the real-time haptic loop";
     m.attr("MAX_DIM") = kMaxDim;
+    m.attr("KERNEL_ISA") = dsguide::kernel_isa();  // the dense kernels' instruction set on this CPU
     m.attr("FAULT_OVERRUN") = dsguide::kFaultOverrun;
     m.attr("FAULT_DEVICE") = dsguide::kFaultDevice;
 
@@ -465,8 +466,8 @@ NB_MODULE(_core, m) {
             "touches", [](const dsguide::SceneCore& s, In1 p) { return s.touches(p.data()); }, "p"_a);
 
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
-        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double>(), "device"_a, "rate_hz"_a, "log_capacity"_a,
-             "budget_s"_a, "spin_s"_a)
+        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double, int>(), "device"_a, "rate_hz"_a, "log_capacity"_a,
+             "budget_s"_a, "spin_s"_a, "priority"_a = 0)
         .def(
             "set_controller", [](dsguide::HapticLoop& l, const dsguide::ControllerCore* c) { l.set_controller(c); },
             "controller"_a.none())
@@ -504,6 +505,8 @@ NB_MODULE(_core, m) {
                  d["overruns"] = s.overruns;
                  d["watchdog_trips"] = s.watchdog_trips;
                  d["dropped_rows"] = s.dropped_rows;
+                 d["priority"] = s.priority;
+                 d["priority_error"] = nb::str(s.priority_error ? std::strerror(s.priority_error) : "");
                  return d;
              })
         .def("lateness", [](const dsguide::HapticLoop& l) {

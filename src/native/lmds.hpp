@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common.hpp"
+#include "kernels.hpp"
 
 namespace dsguide {
 
@@ -153,7 +154,8 @@ class LMDSCore {
         return m;
     }
 
-    // w = P k over the near points (P is symmetric: one contiguous row per near point, an axpy each);
+    // w = P k over the near points (P is symmetric: one contiguous row per near point, eight rows per
+    // pass over w, kernels.hpp);
     // false when every |w_i| is below the cut (the model is then exactly the base DS).
     bool weights(const double* x) {
         const int M = c_.n_points;
@@ -162,11 +164,7 @@ class LMDSCore {
         computed_ = true;
         double* w = w_.data();
         for (int i = 0; i < M; ++i) w[i] = 0.0;
-        for (int a = 0; a < m; ++a) {
-            const double* row = &c_.P[static_cast<size_t>(near_[a]) * M];
-            const double ka = k_[a];
-            for (int i = 0; i < M; ++i) w[i] += ka * row[i];
-        }
+        accumulate_rows(w, c_.P.data(), static_cast<size_t>(M), near_.data(), k_.data(), m, M);
         double wmax = 0.0;
         for (int i = 0; i < M; ++i) wmax = std::fabs(w[i]) > wmax ? std::fabs(w[i]) : wmax;
         return wmax >= c_.cut;

@@ -8,12 +8,18 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <memory>
 #include <stdexcept>
-#include <utility>
 #include <thread>
+#include <utility>
 #include <vector>
+
+#ifdef __linux__
+#include <pthread.h>
+#include <sched.h>
+#endif
 
 #include "common.hpp"
 #include "device.hpp"
@@ -39,17 +45,22 @@ struct LoopStats {
     long overruns = 0;         // ticks that started later than one period after their deadline
     long watchdog_trips = 0;   // ticks whose force was zeroed by the watchdog
     long dropped_rows = 0;     // log rows lost because Python did not drain the ring in time
+    int priority = 0;          // the SCHED_FIFO priority the loop thread runs at (0: the normal scheduler)
+    int priority_error = 0;    // errno of a refused real-time request (EPERM without the capability)
 };
 
 class HapticLoop {
   public:
     // The loop simulates its own copy of the device (a real device adapter replaces DeviceCore later).
-    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s)
+    // priority > 0 asks for SCHED_FIFO at that priority for the loop thread (Linux; refused without
+    // CAP_SYS_NICE or an rtprio limit, then the loop runs on the normal scheduler and stats() says why).
+    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority = 0)
         : dev_(std::make_unique<DeviceCore>(device)),
           n_(dev_->dim()),
           period_(1.0 / rate_hz),
           budget_(budget_s),
           spin_(spin_s),
+          priority_(priority),
           width_(log_width(n_)),
           ring_(log_capacity * static_cast<size_t>(log_width(dev_->dim()))),
           capacity_(log_capacity),
@@ -156,6 +167,8 @@ class HapticLoop {
         s.overruns = overruns_.load();
         s.watchdog_trips = trips_.load();
         s.dropped_rows = static_cast<long>(dropped_.load());
+        s.priority = granted_.load();
+        s.priority_error = priority_error_.load();
         return s;
     }
 
@@ -188,7 +201,27 @@ class HapticLoop {
                      owned_.end());
     }
 
+    // Ask for the real-time scheduler in the loop thread, before its first tick (not in a tick).
+    void request_priority() {
+        granted_.store(0);
+        priority_error_.store(0);
+        if (priority_ <= 0) return;
+#ifdef __linux__
+        sched_param sp{};
+        sp.sched_priority = priority_;
+        int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+        if (err == 0) {
+            granted_.store(priority_);
+        } else {
+            priority_error_.store(err);
+        }
+#else
+        priority_error_.store(ENOSYS);
+#endif
+    }
+
     void run() {
+        request_priority();
         auto t0 = clock::now();
         auto deadline = t0;
         const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(period_));
@@ -322,6 +355,8 @@ class HapticLoop {
     std::unique_ptr<DeviceCore> dev_;
     int n_;
     double period_, budget_, spin_;
+    int priority_;
+    std::atomic<int> granted_{0}, priority_error_{0};
     int width_;
     std::vector<double> ring_;
     size_t capacity_;
