@@ -6,10 +6,13 @@ reference path at 20 Hz, reads the snapshot and drains the log. Each run lasts `
 (60 by default, the issue's length). "Loaded" runs the project's fast test suite in a second
 process beside the loop (restarted when it finishes), so both cores are busy. Reported per run:
 ticks, lateness p50/p99/max, overruns (ticks that started more than a period late), watchdog
-trips, and whether every tripped tick left zero force (checked on the logged rows).
+trips, and whether every tripped tick left zero force (checked on the logged rows). Each run is made
+with the loop thread on SCHED_FIFO (``HapticLoop``'s default when the system grants it) and on the
+normal scheduler (``--scheduler``).
 
-Run: ``python benchmarks/bench_loop.py [--seconds S] [--quick]``; writes
-``benchmarks/results/bench_loop.json``. Goals (issue 10, idle core): p99 lateness under 50 us at
+Run: ``python benchmarks/bench_loop.py [--seconds S] [--quick] [--scheduler both|fifo|normal] [--cpu N]
+[--rates 1000,4000] [--conditions idle,loaded]``; writes ``benchmarks/results/bench_loop.json`` (or
+``bench_loop_<label>.json`` with ``--label``). Goals (issue 10, idle core): p99 lateness under 50 us at
 4 kHz, no overrun at 1 kHz.
 """
 
@@ -64,12 +67,12 @@ class Load:
         self._thread.join()
 
 
-def run(vsds: VSDS, rate: float, seconds: float) -> dict:
+def run(vsds: VSDS, rate: float, seconds: float, realtime: bool, cpu: int | None = None) -> dict:
     dev = MasterDevice(2)
     dev.reset(vsds.mapping.x_m0)
     vsds.reset(vsds.mapping.x_m0)
     path = vsds.mapping.to_master(vsds.curve_remote)
-    loop = HapticLoop(vsds, dev, rate_hz=rate, log_seconds=seconds + 5.0)
+    loop = HapticLoop(vsds, dev, rate_hz=rate, log_seconds=seconds + 5.0, realtime=realtime, cpu=cpu)
     with loop:
         t0 = time.perf_counter()
         while (elapsed := time.perf_counter() - t0) < seconds:
@@ -83,7 +86,7 @@ def run(vsds: VSDS, rate: float, seconds: float) -> dict:
     t = loop.timing()
     tripped = (log.fault & FAULT_OVERRUN) != 0
     return {
-        **{k: t[k] for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows")},
+        **{k: t[k] for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows", "priority", "priority_error", "cpu")},
         "lateness_p50_us": t["lateness_p50_s"] * 1e6,
         "lateness_p99_us": t["lateness_p99_s"] * 1e6,
         "lateness_max_us": t["lateness_max_s"] * 1e6,
@@ -98,6 +101,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of each run [s] (default 60)")
     parser.add_argument("--quick", action="store_true", help="2 s runs, idle only")
+    parser.add_argument(
+        "--scheduler",
+        choices=("both", "fifo", "normal"),
+        default="both",
+        help="the loop thread on SCHED_FIFO (HapticLoop's default, when granted), on the normal scheduler, or both",
+    )
+    parser.add_argument("--label", default="", help="save as bench_loop_<label>.json (keeps the full run's file)")
+    parser.add_argument("--cpu", type=int, default=None, help="pin the loop thread to this CPU (default: not pinned)")
+    parser.add_argument("--rates", default="1000,4000", help="comma-separated loop rates [Hz] (default 1000,4000)")
+    parser.add_argument("--conditions", default="idle,loaded", help="idle, loaded or both (default idle,loaded)")
     args = parser.parse_args(argv)
     if backend() != "native":
         print("bench_loop: the native core is not built (or DSGUIDE_BACKEND=python); nothing to measure", file=sys.stderr)
@@ -107,29 +120,36 @@ def main(argv=None) -> int:
     model = learn().model
     vsds = VSDS(model, scene.mapping(x_m0=np.zeros(2)))
     results: dict = {"machine": machine_info(), "seconds": seconds, "runs": {}}
-    for condition in ("idle",) if args.quick else ("idle", "loaded"):
-        for rate in (1000.0, 4000.0):
-            if condition == "loaded":
-                with Load() as load:
-                    r = run(vsds, rate, seconds)
-                r["load_suite_runs"] = load.runs
-            else:
-                r = run(vsds, rate, seconds)
-            results["runs"][f"{condition}_{int(rate)}"] = r
-            print(
-                f"{condition:6s} {rate:5.0f} Hz {seconds:g} s: {r['ticks']} ticks  lateness p50 {r['lateness_p50_us']:.1f} us  "
-                f"p99 {r['lateness_p99_us']:.1f} us  max {r['lateness_max_us']:.0f} us  overruns {r['overruns']}  "
-                f"watchdog {r['watchdog_trips']} (zero force on all: {r['tripped_rows_zero_force']})  "
-                f"max force {r['max_force_n']:.1f} N"
-            )
-    idle = results["runs"]
-    results["goals"] = {
-        "idle_no_overrun_at_1kHz": idle["idle_1000"]["overruns"] == 0,
-        "idle_p99_lateness_under_50us_at_4kHz": idle["idle_4000"]["lateness_p99_us"] < 50.0,
-        "watchdog_rows_zero_force": all(r["tripped_rows_zero_force"] for r in results["runs"].values()),
-    }
+    schedulers = ("fifo", "normal") if args.scheduler == "both" else (args.scheduler,)
+    conditions = ("idle",) if args.quick else tuple(c.strip() for c in args.conditions.split(","))
+    rates = tuple(float(r) for r in args.rates.split(","))
+    for condition in conditions:
+        for scheduler in schedulers:
+            for rate in rates:
+                realtime = scheduler == "fifo"
+                if condition == "loaded":
+                    with Load() as load:
+                        r = run(vsds, rate, seconds, realtime, args.cpu)
+                    r["load_suite_runs"] = load.runs
+                else:
+                    r = run(vsds, rate, seconds, realtime, args.cpu)
+                results["runs"][f"{condition}_{scheduler}_{int(rate)}"] = r
+                got = f"FIFO {r['priority']}" if r["priority"] else "normal" + (f" ({r['priority_error']})" if realtime else "")
+                print(
+                    f"{condition:6s} {got:8s} {rate:5.0f} Hz {seconds:g} s: {r['ticks']} ticks  lateness p50 {r['lateness_p50_us']:.1f} us  "
+                    f"p99 {r['lateness_p99_us']:.1f} us  max {r['lateness_max_us']:.0f} us  overruns {r['overruns']}  "
+                    f"watchdog {r['watchdog_trips']} (zero force on all: {r['tripped_rows_zero_force']})  "
+                    f"max force {r['max_force_n']:.1f} N"
+                )
+    runs = results["runs"]
+    best = schedulers[0]  # the goals are judged on the loop as HapticLoop runs it by default
+    results["goals"] = {"scheduler": best, "watchdog_rows_zero_force": all(r["tripped_rows_zero_force"] for r in runs.values())}
+    if f"idle_{best}_1000" in runs:
+        results["goals"]["idle_no_overrun_at_1kHz"] = runs[f"idle_{best}_1000"]["overruns"] == 0
+    if f"idle_{best}_4000" in runs:
+        results["goals"]["idle_p99_lateness_under_50us_at_4kHz"] = runs[f"idle_{best}_4000"]["lateness_p99_us"] < 50.0
     print(f"goals: {results['goals']}")
-    print(f"saved {save('bench_loop', results)}")
+    print(f"saved {save('bench_loop' + (f'_{args.label}' if args.label else ''), results)}")
     return 0
 
 

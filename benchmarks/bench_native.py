@@ -68,7 +68,7 @@ def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
     t = loop.timing()
     return {
         k: t[k]
-        for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows", "lateness_p50_s", "lateness_p99_s", "lateness_max_s")
+        for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows", "priority", "lateness_p50_s", "lateness_p99_s", "lateness_max_s")
     }
 
 
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
         print(
             f"loop {rate:6.0f} Hz for {seconds:g} s: {r['ticks']} ticks, lateness p50 {r['lateness_p50_s'] * 1e6:.1f} us, "
             f"p99 {r['lateness_p99_s'] * 1e6:.1f} us, max {r['lateness_max_s'] * 1e6:.0f} us, overruns {r['overruns']}, "
-            f"watchdog {r['watchdog_trips']}"
+            f"watchdog {r['watchdog_trips']}, scheduler {'FIFO ' + str(r['priority']) if r['priority'] else 'normal'}"
         )
     results["loop"] = {"seconds": seconds, "rates": loops}
     near300 = min(lmds, key=lambda r: abs(r["M"] - 300))

@@ -224,6 +224,68 @@ def test_watchdog_zeroes_an_overrunning_tick(learned):
     assert loop.timing()["watchdog_trips"] == len(log)
 
 
+def test_realtime_loop_reports_the_scheduler_it_got(learned):
+    """``realtime=True`` (the default) asks for SCHED_FIFO in the loop thread: granted (root, CAP_SYS_NICE, an rtprio
+    limit) it is reported as the priority; refused, the loop still guides and says why."""
+    from dsguide.rt import REALTIME_PRIORITY
+
+    mapping = default_scene().mapping(x_m0=np.zeros(2))
+    vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
+    vsds.reset(mapping.x_m0)
+    loop = make_loop(vsds, rate_hz=1000.0, realtime=True)
+    with loop:
+        time.sleep(0.3)
+    t = loop.timing()
+    assert t["ticks"] > 100 and loop.snapshot()["force"] == [0.0, 0.0]
+    if t["priority"]:
+        assert t["priority"] == REALTIME_PRIORITY and t["priority_error"] == ""
+    else:
+        assert t["priority_error"]  # refused: the reason is reported
+    plain = make_loop(FreeMode(2), rate_hz=1000.0, realtime=False)
+    with plain:
+        time.sleep(0.05)
+    assert plain.timing()["priority"] == 0 and plain.timing()["priority_error"] == ""
+    with pytest.raises(ValueError, match="spin"):
+        make_loop(FreeMode(2), spin=-1.0)
+
+
+def test_loop_pins_its_thread_to_a_cpu():
+    cpu = max(os.sched_getaffinity(0))
+    loop = make_loop(FreeMode(2), rate_hz=1000.0, cpu=cpu)
+    with loop:
+        time.sleep(0.1)
+    t = loop.timing()
+    assert t["cpu"] == cpu and t["cpu_error"] == "" and t["ticks"] > 50
+    assert make_loop(FreeMode(2), rate_hz=1000.0).timing()["cpu"] == -1  # not pinned by default
+    for bad in (-1, 10_000, 1.5, True):
+        with pytest.raises(ValueError, match="cpu must be one of"):
+            make_loop(FreeMode(2), cpu=bad)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="needs root to drop the privilege")
+def test_a_refused_realtime_request_falls_back_to_the_normal_scheduler():
+    """Without the privilege (a process that gave up root) the request is refused: the loop runs on the
+    normal scheduler, ticks, and reports the refusal."""
+    code = "\n".join(
+        [
+            "import os, time",
+            "from dsguide import FreeMode",
+            "from dsguide.rt import HapticLoop",
+            "from dsguide.teleop import MasterDevice",
+            "os.setgid(65534); os.setuid(65534)  # nobody: no CAP_SYS_NICE, rtprio limit 0",
+            "loop = HapticLoop(FreeMode(2), MasterDevice(2), rate_hz=1000.0, realtime=True)",
+            "with loop:",
+            "    time.sleep(0.2)",
+            "t = loop.timing()",
+            "print(t['priority'], t['ticks'] > 100, t['priority_error'])",
+        ]
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    priority, ticked, why = run.stdout.strip().split(" ", 2)
+    assert priority == "0" and ticked == "True" and "not permitted" in why
+
+
 def test_loop_refuses_what_the_core_does_not_have(learned):
     from dsguide.rt import HapticLoop
 

@@ -466,8 +466,8 @@ NB_MODULE(_core, m) {
             "touches", [](const dsguide::SceneCore& s, In1 p) { return s.touches(p.data()); }, "p"_a);
 
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
-        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double, int>(), "device"_a, "rate_hz"_a, "log_capacity"_a,
-             "budget_s"_a, "spin_s"_a, "priority"_a = 0)
+        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double, int, double, int>(), "device"_a, "rate_hz"_a,
+             "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a = 0, "rt_spin_s"_a = 1e-4, "cpu"_a = -1)
         .def(
             "set_controller", [](dsguide::HapticLoop& l, const dsguide::ControllerCore* c) { l.set_controller(c); },
             "controller"_a.none())
@@ -507,6 +507,8 @@ NB_MODULE(_core, m) {
                  d["dropped_rows"] = s.dropped_rows;
                  d["priority"] = s.priority;
                  d["priority_error"] = nb::str(s.priority_error ? std::strerror(s.priority_error) : "");
+                 d["cpu"] = s.cpu;
+                 d["cpu_error"] = nb::str(s.cpu_error ? std::strerror(s.cpu_error) : "");
                  return d;
              })
         .def("lateness", [](const dsguide::HapticLoop& l) {

@@ -47,6 +47,8 @@ struct LoopStats {
     long dropped_rows = 0;     // log rows lost because Python did not drain the ring in time
     int priority = 0;          // the SCHED_FIFO priority the loop thread runs at (0: the normal scheduler)
     int priority_error = 0;    // errno of a refused real-time request (EPERM without the capability)
+    int cpu = -1;              // the CPU the loop thread is pinned to (-1: not pinned)
+    int cpu_error = 0;         // errno of a refused pinning
 };
 
 class HapticLoop {
@@ -54,13 +56,18 @@ class HapticLoop {
     // The loop simulates its own copy of the device (a real device adapter replaces DeviceCore later).
     // priority > 0 asks for SCHED_FIFO at that priority for the loop thread (Linux; refused without
     // CAP_SYS_NICE or an rtprio limit, then the loop runs on the normal scheduler and stats() says why).
-    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority = 0)
+    // It spins spin_s before each deadline on the normal scheduler, rt_spin_s when FIFO was granted.
+    // cpu >= 0 pins the loop thread to that CPU (an isolated core: isolcpus=, cset shield).
+    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority = 0,
+               double rt_spin_s = 1e-4, int cpu = -1)
         : dev_(std::make_unique<DeviceCore>(device)),
           n_(dev_->dim()),
           period_(1.0 / rate_hz),
           budget_(budget_s),
           spin_(spin_s),
+          rt_spin_(rt_spin_s),
           priority_(priority),
+          cpu_(cpu),
           width_(log_width(n_)),
           ring_(log_capacity * static_cast<size_t>(log_width(dev_->dim()))),
           capacity_(log_capacity),
@@ -169,6 +176,8 @@ class HapticLoop {
         s.dropped_rows = static_cast<long>(dropped_.load());
         s.priority = granted_.load();
         s.priority_error = priority_error_.load();
+        s.cpu = pinned_.load();
+        s.cpu_error = cpu_error_.load();
         return s;
     }
 
@@ -201,10 +210,27 @@ class HapticLoop {
                      owned_.end());
     }
 
-    // Ask for the real-time scheduler in the loop thread, before its first tick (not in a tick).
+    // Pin the loop thread and ask for the real-time scheduler, before its first tick (not in a tick).
     void request_priority() {
         granted_.store(0);
         priority_error_.store(0);
+        pinned_.store(-1);
+        cpu_error_.store(0);
+#ifdef __linux__
+        if (cpu_ >= 0) {
+            cpu_set_t set;
+            CPU_ZERO(&set);
+            CPU_SET(cpu_, &set);
+            int err = pthread_setaffinity_np(pthread_self(), sizeof(set), &set);
+            if (err == 0) {
+                pinned_.store(cpu_);
+            } else {
+                cpu_error_.store(err);
+            }
+        }
+#else
+        if (cpu_ >= 0) cpu_error_.store(ENOSYS);
+#endif
         if (priority_ <= 0) return;
 #ifdef __linux__
         sched_param sp{};
@@ -225,7 +251,8 @@ class HapticLoop {
         auto t0 = clock::now();
         auto deadline = t0;
         const auto period = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(period_));
-        const auto spin = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(spin_));
+        const double spin_s = granted_.load() > 0 ? rt_spin_ : spin_;
+        const auto spin = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(spin_s));
         Command cmd;
         double uh[kMaxDim] = {0, 0, 0};
         while (!stop_requested_.load(std::memory_order_relaxed)) {
@@ -354,9 +381,9 @@ class HapticLoop {
 
     std::unique_ptr<DeviceCore> dev_;
     int n_;
-    double period_, budget_, spin_;
-    int priority_;
-    std::atomic<int> granted_{0}, priority_error_{0};
+    double period_, budget_, spin_, rt_spin_;
+    int priority_, cpu_;
+    std::atomic<int> granted_{0}, priority_error_{0}, pinned_{-1}, cpu_error_{0};
     int width_;
     std::vector<double> ring_;
     size_t capacity_;
