@@ -40,12 +40,6 @@ def machine_info() -> dict:
         "blas_threads": BLAS_THREADS,
     }
     try:
-        from dsguide import _core
-
-        info["native_kernels"] = _core.KERNEL_ISA
-    except ImportError:
-        info["native_kernels"] = "-"
-    try:
         import sklearn
 
         info["scikit-learn"] = sklearn.__version__

@@ -136,8 +136,9 @@ def main(argv=None) -> int:
                 results["runs"][f"{condition}_{scheduler}_{int(rate)}"] = r
                 got = f"FIFO {r['priority']}" if r["priority"] else "normal" + (f" ({r['priority_error']})" if realtime else "")
                 print(
-                    f"{condition:6s} {got:8s} {rate:5.0f} Hz {seconds:g} s: {r['ticks']} ticks  lateness p50 {r['lateness_p50_us']:.1f} us  "
-                    f"p99 {r['lateness_p99_us']:.1f} us  max {r['lateness_max_us']:.0f} us  overruns {r['overruns']}  "
+                    f"{condition:6s} {got:8s} {rate:5.0f} Hz {seconds:g} s: {r['ticks']} ticks  "
+                    f"lateness p50 {r['lateness_p50_us']:.1f} us  p99 {r['lateness_p99_us']:.1f} us  "
+                    f"max {r['lateness_max_us']:.0f} us  overruns {r['overruns']}  "
                     f"watchdog {r['watchdog_trips']} (zero force on all: {r['tripped_rows_zero_force']})  "
                     f"max force {r['max_force_n']:.1f} N"
                 )

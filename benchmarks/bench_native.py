@@ -11,8 +11,6 @@ issue's 60 s with ``--seconds 60``).
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -68,7 +66,16 @@ def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
     t = loop.timing()
     return {
         k: t[k]
-        for k in ("ticks", "overruns", "watchdog_trips", "dropped_rows", "priority", "lateness_p50_s", "lateness_p99_s", "lateness_max_s")
+        for k in (
+            "ticks",
+            "overruns",
+            "watchdog_trips",
+            "dropped_rows",
+            "priority",
+            "lateness_p50_s",
+            "lateness_p99_s",
+            "lateness_max_s",
+        )
     }
 
 
@@ -80,13 +87,11 @@ def lmds_query_times(model, quick: bool) -> dict:
     ref = measure(lambda: (model(xq), model.variance(xq)), repeat=5 if quick else 15, number=50 if quick else 300)
     P, k = model.gp.precision, model.gp.kernel_vector(xq)
     matvec = measure(lambda: P @ k, repeat=5 if quick else 15, number=200 if quick else 2000)
-    # the query's floor: it reads the rows of P of the near points once (8 bytes each); a streaming dot
-    # over as many bytes measures how fast this machine's caches deliver them
+    # the query's floor: it reads the rows of P of the near points once (8 bytes each), at best as fast
+    # as this machine's L2 cache streams them (stream_bandwidth)
     near = int((np.sum((model.X - xq) ** 2, axis=1) < 2 * model.gp.l * np.log(1 / NATIVE_KERNEL_EPS)).sum())
     n_read = near * model.n_points
-    a, b = np.random.default_rng(1).random((2, max(n_read // 2, 1)))
-    stream = measure(lambda: a @ b, repeat=5 if quick else 15, number=200 if quick else 2000)
-    bandwidth = 16 * a.size / stream["median_s"]
+    bandwidth = stream_bandwidth(quick)
     # how local are the truncated weights? (queries near the data)
     rng = np.random.default_rng(0)
     idx = rng.integers(model.n_points, size=100)
@@ -101,24 +106,20 @@ def lmds_query_times(model, quick: bool) -> dict:
         "dense_matvec_us": matvec["median_s"] * 1e6,
         "near_points": near,
         "P_bytes_read": 8 * n_read,
-        "stream_bandwidth_GBps": bandwidth / 1e9,
-        "memory_floor_us": 8 * n_read / bandwidth * 1e6,
-        "native_query_portable_us": portable_query_us(model.n_points, xq, quick),
+        "l2_stream_GBps": bandwidth / 1e9,
+        "l2_floor_us": 8 * n_read / bandwidth * 1e6,
         "weights_nonzero": float(on.sum(axis=1).mean()),
         "weights_reach_m": float(np.median(reach)) if reach else 0.0,
     }
 
 
-def portable_query_us(n_points: int, xq: np.ndarray, quick: bool) -> float:
-    """The same query with the portable weight kernel (``DSGUIDE_KERNELS=baseline``), in a fresh process."""
-    script = (
-        "import sys, numpy as np; from dsguide.learning import learn; "
-        f"core = learn(n_points={n_points}).model.native_core(); "
-        f"print(core.time_query(np.array({xq.tolist()!r}), {200 if quick else 2000}, {5 if quick else 15}))"
-    )
-    env = {**os.environ, "DSGUIDE_KERNELS": "baseline"}
-    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip()) * 1e6
+def stream_bandwidth(quick: bool, _cache: dict = {}) -> float:  # noqa: B006 (measured once per run)
+    """Bytes per second numpy's dot streams from two L2-resident vectors of 256 kB each (the query's floor)."""
+    if "bw" not in _cache:
+        a, b = np.random.default_rng(1).random((2, 32768))
+        t = measure(lambda: a @ b, repeat=5 if quick else 15, number=200 if quick else 2000)
+        _cache["bw"] = 16 * a.size / t["median_s"]
+    return _cache["bw"]
 
 
 def main(argv=None) -> int:
@@ -171,9 +172,9 @@ def main(argv=None) -> int:
         print(
             f"LMDS velocity + variance, M={q['M']:4d}: native {q['native_query_us']:7.2f} us   "
             f"Python {q['python_query_us']:7.1f} us   x {q['python_query_us'] / q['native_query_us']:.1f}   "
-            f"(portable kernel {q['native_query_portable_us']:.2f} us; dense P k alone {q['dense_matvec_us']:.2f} us; "
-            f"{q['near_points']} near points read {q['P_bytes_read'] / 1024:.0f} kB of P: floor {q['memory_floor_us']:.2f} us "
-            f"at {q['stream_bandwidth_GBps']:.0f} GB/s; truncated weights non-zero {q['weights_nonzero']:.0f}, "
+            f"(dense P k alone {q['dense_matvec_us']:.2f} us; "
+            f"{q['near_points']} near points read {q['P_bytes_read'] / 1024:.0f} kB of P: floor {q['l2_floor_us']:.2f} us "
+            f"at {q['l2_stream_GBps']:.0f} GB/s; truncated weights non-zero {q['weights_nonzero']:.0f}, "
             f"reach {q['weights_reach_m'] * 100:.0f} cm)"
         )
     results["lmds_query"] = lmds

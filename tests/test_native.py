@@ -374,37 +374,18 @@ def test_native_lmds_query_equals_the_python_model_3d(learned_3d):
         assert var == pytest.approx(model.variance(x), abs=LMDS_TOL)
 
 
-def test_the_vectorised_and_the_portable_weight_kernels_agree(tmp_path):
-    """The LMDS query's weight accumulation has an AVX2+FMA version chosen at run time and a portable one
-    (``DSGUIDE_KERNELS=baseline``): on a dense model (M = 288, ~190 near points: eight-row blocks and
-    remainders) both give the reference's velocity and variance, and each other's to 1e-12 (measured 1.6e-13: the
-    rounding of the weights, amplified by the GP's conditioning)."""
-    from dsguide import _core
+def test_native_lmds_query_on_a_dense_model_equals_the_python_model():
+    """M = 288 with ~190 near points per query: the weights are accumulated eight rows of P at a time
+    (with remainders), as in a real model; the results are the reference's."""
     from dsguide.learning import learn
 
-    if _core.KERNEL_ISA == "baseline":
-        pytest.skip("this CPU has no AVX2+FMA: only the portable kernel runs here")
     model = learn(n_points=420).model
+    core = model.native_core()
     rng = np.random.default_rng(16)
     Q = model.X[rng.integers(model.n_points, size=300)] + rng.normal(0, 0.01, (300, 2))
-    np.save(tmp_path / "q.npy", Q)
-    script = (
-        "import sys, numpy as np; from dsguide import _core; from dsguide.learning import learn; "
-        "core = learn(n_points=420).model.native_core(); Q = np.load(sys.argv[1]); "
-        "out = [np.r_[core.query(x)[0], core.query(x)[1]] for x in Q]; "
-        "np.save(sys.argv[2], np.array(out)); print(_core.KERNEL_ISA)"
-    )
-    env = {**os.environ, "DSGUIDE_KERNELS": "baseline"}
-    run = subprocess.run([sys.executable, "-c", script, str(tmp_path / "q.npy"), str(tmp_path / "b.npy")], env=env, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == "baseline"
-    portable = np.load(tmp_path / "b.npy")
-    core = model.native_core()
-    vectorised = np.array([np.r_[core.query(x)[0], core.query(x)[1]] for x in Q])
+    native = np.array([np.r_[core.query(x)[0], core.query(x)[1]] for x in Q])
     reference = np.array([np.r_[model(x), model.variance(x)] for x in Q])
-    np.testing.assert_allclose(vectorised, portable, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(vectorised, reference, rtol=0, atol=LMDS_TOL)
-    np.testing.assert_allclose(portable, reference, rtol=0, atol=LMDS_TOL)
+    np.testing.assert_allclose(native, reference, rtol=0, atol=LMDS_TOL)
     assert np.ptp(reference[:, :2]) > 0.01  # the queries are modulated, not the base DS everywhere
 
 

@@ -139,7 +139,7 @@ def info() -> dict:
     Returns
     -------
     dict
-        ``dsguide, backend, native core, native kernels, python, numpy, scipy, platform, cpus``.
+        ``dsguide, backend, native core, python, numpy, scipy, platform, cpus``.
     """
     import os
     import platform
@@ -151,7 +151,6 @@ def info() -> dict:
         "dsguide": __version__,
         "backend": backend() + ("" if core else f" (the native core is not built, or {ENV_VAR}=python)"),
         "native core": core.__file__ if core else "-",
-        "native kernels": core.KERNEL_ISA if core else "-",
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,

@@ -169,7 +169,14 @@ class HapticLoop:
         self.realtime = bool(realtime)
         priority = REALTIME_PRIORITY if realtime else 0
         self._loop = core.HapticLoop(
-            native_device, rate, self._capacity, budget, spin, priority, min(spin, REALTIME_SPIN_SECONDS), -1 if cpu is None else cpu
+            native_device,
+            rate,
+            self._capacity,
+            budget,
+            spin,
+            priority,
+            min(spin, REALTIME_SPIN_SECONDS),
+            -1 if cpu is None else cpu,
         )
         self._rows: list[np.ndarray] = []
         self.set_reference(controller)

@@ -149,7 +149,6 @@ nb::ndarray<nb::numpy, double> owned_array(std::vector<T>&& data, std::initializ
 NB_MODULE(_core, m) {
     m.doc() = "dsguide's native core: VSDS tick, simulated device, collision check and the real-time haptic loop";
     m.attr("MAX_DIM") = kMaxDim;
-    m.attr("KERNEL_ISA") = dsguide::kernel_isa();  // the dense kernels' instruction set on this CPU
     m.attr("FAULT_OVERRUN") = dsguide::kFaultOverrun;
     m.attr("FAULT_DEVICE") = dsguide::kFaultDevice;
 
