@@ -12,6 +12,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dsguide import VSDS
+from dsguide import VSDS, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
 from dsguide.scene import default_scene
 from dsguide.teleop import Novice, run_trial
@@ -295,7 +296,10 @@ def test_teleop_command_on_each_device(fake_lib, tmp_path, capsys, short_log):
     fake_lib.fakeReset(33)
     logs = tmp_path / "logs"
     assert main(["teleop", "--device", "sim", "--log", str(logs), "--quiet"]) == 0
-    assert "outcome                   goal" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "outcome                   goal" in out
+    if backend() == "native":  # the native loop says which scheduler its thread ran on
+        assert re.search(r"loop thread\s+(SCHED_FIFO priority 80|normal scheduler \(real-time refused: .+\))", out), out
     assert main(["teleop", "--device", "forcedimension", "--seconds", "0.3", "--log", str(logs), "--quiet"]) == 0
     short_log.save(tmp_path / "rec.csv")
     assert main(["teleop", "--device", f"replay:{tmp_path / 'rec.csv'}", "--controller", "flow", "--log", str(logs),

@@ -133,6 +133,15 @@ class JobResult:
     notes: list[str] = field(default_factory=list)
 
 
+def _scheduler(timing: dict) -> str:
+    """The loop thread's scheduler from a native loop's ``timing()``, in words."""
+    if timing.get("priority"):
+        pinned = f", pinned to CPU {timing['cpu']}" if timing.get("cpu", -1) >= 0 else ""
+        return f"SCHED_FIFO priority {timing['priority']}{pinned}"
+    why = timing.get("priority_error")
+    return "normal scheduler" + (f" (real-time refused: {why}; see docs/native.md)" if why else "")
+
+
 def info() -> dict:
     """Versions, the active backend and the machine (``dsguide info``).
 
@@ -1315,6 +1324,8 @@ def teleop(
         ),
         ("largest guidance force", f"{force.max() if force.size else 0.0:.2f} N (limit {max_force:g} N)"),
     ]
+    if "priority" in t:  # the native loop: which scheduler its thread ran on
+        rows.append(("loop thread", _scheduler(t)))
     arm = log.meta.get("robot")
     if arm:
         rows.append(
