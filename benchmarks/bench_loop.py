@@ -6,7 +6,8 @@ reference path at 20 Hz, reads the snapshot and drains the log. Each run lasts `
 (60 by default, the issue's length). "Loaded" runs the project's fast test suite in a second
 process beside the loop (restarted when it finishes), so both cores are busy. Reported per run:
 ticks, lateness p50/p99/max, overruns (ticks that started more than a period late), watchdog
-trips, and whether every tripped tick left zero force (checked on the logged rows). Each run is made
+trips, whether every tripped tick left zero force (checked on the logged rows), and the time the
+host took from this virtual machine meanwhile (steal time, ``/proc/stat``). Each run is made
 with the loop thread on SCHED_FIFO (``HapticLoop``'s default when the system grants it) and on the
 normal scheduler (``--scheduler``).
 
@@ -19,6 +20,7 @@ Run: ``python benchmarks/bench_loop.py [--seconds S] [--quick] [--scheduler both
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import threading
@@ -67,12 +69,22 @@ class Load:
         self._thread.join()
 
 
+def steal_seconds() -> float:
+    """CPU time the hypervisor took from this virtual machine so far, over all CPUs [s] (0 elsewhere)."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def run(vsds: VSDS, rate: float, seconds: float, realtime: bool, cpu: int | None = None) -> dict:
     dev = MasterDevice(2)
     dev.reset(vsds.mapping.x_m0)
     vsds.reset(vsds.mapping.x_m0)
     path = vsds.mapping.to_master(vsds.curve_remote)
     loop = HapticLoop(vsds, dev, rate_hz=rate, log_seconds=seconds + 5.0, realtime=realtime, cpu=cpu)
+    stolen = steal_seconds()
     with loop:
         t0 = time.perf_counter()
         while (elapsed := time.perf_counter() - t0) < seconds:
@@ -82,6 +94,7 @@ def run(vsds: VSDS, rate: float, seconds: float, realtime: bool, cpu: int | None
             loop.snapshot()
             loop.drain()
             time.sleep(0.05)
+    stolen = steal_seconds() - stolen
     log = loop.log()
     t = loop.timing()
     tripped = (log.fault & FAULT_OVERRUN) != 0
@@ -94,6 +107,7 @@ def run(vsds: VSDS, rate: float, seconds: float, realtime: bool, cpu: int | None
         "tripped_rows": int(tripped.sum()),
         "tripped_rows_zero_force": bool((log.uc[tripped] == 0.0).all()),
         "max_force_n": float(np.linalg.norm(log.uc, axis=1).max()) if len(log) else 0.0,
+        "host_steal_ms": stolen * 1e3,  # /proc/stat: time the host ran something else on our vCPUs
     }
 
 
@@ -140,7 +154,7 @@ def main(argv=None) -> int:
                     f"lateness p50 {r['lateness_p50_us']:.1f} us  p99 {r['lateness_p99_us']:.1f} us  "
                     f"max {r['lateness_max_us']:.0f} us  overruns {r['overruns']}  "
                     f"watchdog {r['watchdog_trips']} (zero force on all: {r['tripped_rows_zero_force']})  "
-                    f"max force {r['max_force_n']:.1f} N"
+                    f"max force {r['max_force_n']:.1f} N  host steal {r['host_steal_ms']:.0f} ms"
                 )
     runs = results["runs"]
     best = schedulers[0]  # the goals are judged on the loop as HapticLoop runs it by default
