@@ -75,6 +75,19 @@ def test_console_script_runs():
     assert res.stdout.startswith("dsguide ")
 
 
+def test_info_names_the_backend_and_the_real_time_loop(capsys):
+    from dsguide import backend
+
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert f"backend          {backend()}" in out
+    line = next(ln for ln in out.splitlines() if ln.startswith("real-time loop"))
+    if backend() == "native":
+        assert "granted" in line or "refused (" in line
+    else:
+        assert "no real-time promise" in line
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_example_runs(path, tmp_path, monkeypatch):

@@ -227,7 +227,8 @@ def test_watchdog_zeroes_an_overrunning_tick(learned):
 def test_realtime_loop_reports_the_scheduler_it_got(learned):
     """``realtime=True`` (the default) asks for SCHED_FIFO in the loop thread: granted (root, CAP_SYS_NICE, an rtprio
     limit) it is reported as the priority; refused, the loop still guides and says why."""
-    from dsguide.rt import REALTIME_PRIORITY
+    from dsguide.jobs import info
+    from dsguide.rt import REALTIME_PRIORITY, realtime_available
 
     mapping = default_scene().mapping(x_m0=np.zeros(2))
     vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
@@ -241,6 +242,8 @@ def test_realtime_loop_reports_the_scheduler_it_got(learned):
         assert t["priority"] == REALTIME_PRIORITY and t["priority_error"] == ""
     else:
         assert t["priority_error"]  # refused: the reason is reported
+    assert realtime_available()[0] == bool(t["priority"])  # the probe dsguide info shows predicts it
+    assert "real-time loop" in info() and info()["real-time loop"] == realtime_available()[1]
     plain = make_loop(FreeMode(2), rate_hz=1000.0, realtime=False)
     with plain:
         time.sleep(0.05)
@@ -270,9 +273,10 @@ def test_a_refused_realtime_request_falls_back_to_the_normal_scheduler():
         [
             "import os, time",
             "from dsguide import FreeMode",
-            "from dsguide.rt import HapticLoop",
+            "from dsguide.rt import HapticLoop, realtime_available",
             "from dsguide.teleop import MasterDevice",
             "os.setgid(65534); os.setuid(65534)  # nobody: no CAP_SYS_NICE, rtprio limit 0",
+            "print(realtime_available())",
             "loop = HapticLoop(FreeMode(2), MasterDevice(2), rate_hz=1000.0, realtime=True)",
             "with loop:",
             "    time.sleep(0.2)",
@@ -282,8 +286,10 @@ def test_a_refused_realtime_request_falls_back_to_the_normal_scheduler():
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    priority, ticked, why = run.stdout.strip().split(" ", 2)
+    probe, loop = run.stdout.strip().splitlines()
+    priority, ticked, why = loop.split(" ", 2)
     assert priority == "0" and ticked == "True" and "not permitted" in why
+    assert probe.startswith("(False, 'refused (Operation not permitted)")  # dsguide info says so beforehand
 
 
 def test_loop_refuses_what_the_core_does_not_have(learned):

@@ -148,18 +148,21 @@ def info() -> dict:
     Returns
     -------
     dict
-        ``dsguide, backend, native core, python, numpy, scipy, platform, cpus``.
+        ``dsguide, backend, native core, real-time loop, python, numpy, scipy, platform, cpus``.
     """
     import os
     import platform
 
     import scipy
 
+    from .rt import realtime_available
+
     core = native_core()
     return {
         "dsguide": __version__,
         "backend": backend() + ("" if core else f" (the native core is not built, or {ENV_VAR}=python)"),
         "native core": core.__file__ if core else "-",
+        "real-time loop": realtime_available()[1] if core else "- (the Python loop has no real-time promise)",
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,

@@ -74,6 +74,37 @@ loop's): it sleeps until this long before each deadline, then spins, instead of 
 browser on the same two cores, spinning the whole period made the lateness worse (docs/app.md)."""
 
 
+def realtime_available() -> tuple[bool, str]:
+    """Whether a loop thread here would get ``SCHED_FIFO`` at :data:`REALTIME_PRIORITY`, and what happens.
+
+    Probed in a short-lived thread of its own (its scheduler dies with it), as :class:`HapticLoop`
+    asks for it: granted to root, ``CAP_SYS_NICE`` or an ``rtprio`` limit of at least the priority.
+
+    Returns
+    -------
+    (bool, str)
+        Granted or not, and a sentence for ``dsguide info``.
+    """
+    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
+        return False, "not on this platform: the loop runs on the normal scheduler"
+    outcome: list = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+            outcome.append(None)
+        except OSError as e:
+            outcome.append(e)
+
+    t = threading.Thread(target=probe, name="dsguide-realtime-probe")
+    t.start()
+    t.join()
+    if outcome and outcome[0] is None:
+        return True, f"SCHED_FIFO priority {REALTIME_PRIORITY} granted to the loop thread"
+    why = outcome[0].strerror if outcome and outcome[0] is not None else "unknown"
+    return False, f"refused ({why}): the loop runs on the normal scheduler; an rtprio limit grants it (docs/native.md)"
+
+
 def wait_for(deadline: float, spin: float) -> float:
     """Sleep until ``spin`` seconds before ``deadline`` (``time.perf_counter`` clock), then spin; returns the time reached."""
     while (now := time.perf_counter()) < deadline:
