@@ -220,6 +220,7 @@ def main(argv=None) -> int:
         ax.loglog(Ms, [r["native_query_us"] for r in lmds], "o-", label="native core (in C++)")
         ax.loglog(Ms, [r["python_query_us"] for r in lmds], "s-", label="Python reference")
         ax.loglog(Ms, [r["dense_matvec_us"] for r in lmds], "^:", color="0.4", label="dense P k alone (numpy)")
+        ax.loglog(Ms, [r["l2_floor_us"] for r in lmds], "v--", color="0.6", label="reading the near rows of P at L2 speed")
         ax.axhline(3.0, color="0.5", ls="--", label="goal at M = 300 (3 us)")
         ax.set_xlabel("training points M")
         ax.set_ylabel("velocity + variance [us]")
