@@ -20,7 +20,6 @@ import numpy as np
 from _timing import fmt, machine_info, measure, save
 from dsguide import VSDS, LinearDS, Tunnel, WorkspaceMapping, backend
 from dsguide._backend import native_core
-from dsguide.ds.modulated import NATIVE_KERNEL_EPS
 from dsguide.learning import learn
 from dsguide.rt import HapticLoop
 from dsguide.scene import default_scene
@@ -79,7 +78,7 @@ def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
     }
 
 
-def lmds_query_times(model, quick: bool) -> dict:
+def lmds_query_times(model, quick: bool, bandwidth: float) -> dict:
     """One-point velocity + variance: native, Python, and the dense ``P k`` product alone (numpy) as a floor."""
     core = model.native_core()
     xq = model.X[model.n_points // 3] + np.array([0.003, -0.002])
@@ -88,10 +87,9 @@ def lmds_query_times(model, quick: bool) -> dict:
     P, k = model.gp.precision, model.gp.kernel_vector(xq)
     matvec = measure(lambda: P @ k, repeat=5 if quick else 15, number=200 if quick else 2000)
     # the query's floor: it reads the rows of P of the near points once (8 bytes each), at best as fast
-    # as this machine's L2 cache streams them (stream_bandwidth)
-    near = int((np.sum((model.X - xq) ** 2, axis=1) < 2 * model.gp.l * np.log(1 / NATIVE_KERNEL_EPS)).sum())
+    # as this machine's L2 cache streams them (bandwidth, from stream_bandwidth)
+    near = core.near_count(xq)
     n_read = near * model.n_points
-    bandwidth = stream_bandwidth(quick)
     # how local are the truncated weights? (queries near the data)
     rng = np.random.default_rng(0)
     idx = rng.integers(model.n_points, size=100)
@@ -113,13 +111,11 @@ def lmds_query_times(model, quick: bool) -> dict:
     }
 
 
-def stream_bandwidth(quick: bool, _cache: dict = {}) -> float:  # noqa: B006 (measured once per run)
+def stream_bandwidth(quick: bool) -> float:
     """Bytes per second numpy's dot streams from two L2-resident vectors of 256 kB each (the query's floor)."""
-    if "bw" not in _cache:
-        a, b = np.random.default_rng(1).random((2, 32768))
-        t = measure(lambda: a @ b, repeat=5 if quick else 15, number=200 if quick else 2000)
-        _cache["bw"] = 16 * a.size / t["median_s"]
-    return _cache["bw"]
+    a, b = np.random.default_rng(1).random((2, 32768))
+    t = measure(lambda: a @ b, repeat=5 if quick else 15, number=200 if quick else 2000)
+    return 16 * a.size / t["median_s"]
 
 
 def main(argv=None) -> int:
@@ -166,9 +162,10 @@ def main(argv=None) -> int:
     results["scaling"] = scaling
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     lmds = []
+    bandwidth = stream_bandwidth(args.quick)  # once per run: the floor of every M below
     for n_points in (200,) if args.quick else (80, 200, 420, 900, 1800, 2800):
         mdl = learn(n_points=n_points).model
-        lmds.append(q := lmds_query_times(mdl, args.quick))
+        lmds.append(q := lmds_query_times(mdl, args.quick, bandwidth))
         print(
             f"LMDS velocity + variance, M={q['M']:4d}: native {q['native_query_us']:7.2f} us   "
             f"Python {q['python_query_us']:7.1f} us   x {q['python_query_us'] / q['native_query_us']:.1f}   "

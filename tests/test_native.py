@@ -259,7 +259,10 @@ def test_loop_pins_its_thread_to_a_cpu():
         time.sleep(0.1)
     t = loop.timing()
     assert t["cpu"] == cpu and t["cpu_error"] == "" and t["ticks"] > 50
-    assert make_loop(FreeMode(2), rate_hz=1000.0).timing()["cpu"] == -1  # not pinned by default
+    free = make_loop(FreeMode(2), rate_hz=1000.0)
+    with free:
+        time.sleep(0.05)
+    assert free.timing()["cpu"] == -1 and free.timing()["cpu_error"] == ""  # not pinned by default
     for bad in (-1, 10_000, 1.5, True):
         with pytest.raises(ValueError, match="cpu must be one of"):
             make_loop(FreeMode(2), cpu=bad)

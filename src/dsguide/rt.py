@@ -60,14 +60,14 @@ loop owns a core, as haptic loops do). Measured here (a virtual machine): sleepi
 the deadline gave a 1 kHz p99 lateness of 685 us and 42 overruns in 5 s; spinning the whole period
 0.1 us and none."""
 REALTIME_PRIORITY = 80
-"""The SCHED_FIFO priority :class:`HapticLoop` asks for with ``realtime=True`` (below the kernel's own
-threaded interrupts at 50 would starve them; 80 is what ros2_control and PREEMPT_RT guides use)."""
+"""The SCHED_FIFO priority :class:`HapticLoop` asks for with ``realtime=True`` (1-99): above the
+kernel's threaded interrupt handlers (50 on PREEMPT_RT kernels), below its own per-CPU threads (99)."""
 REALTIME_SPIN_SECONDS = 1e-4
 """The spin of a loop on the real-time scheduler: it sleeps until this long before each deadline. A
 SCHED_FIFO thread must not spin the whole period: Linux throttles real-time threads that use more than
 ``sched_rt_runtime_us`` (95 %) of a core, which would stall the loop for 50 ms every second. Measured
-here (60 s, idle core): 1 kHz 0 overruns, p99 5 us, max 0.8 ms; 4 kHz 0 overruns, p99 0.1 us, max
-0.12 ms; on the normal scheduler spinning the whole period 6 and 20 overruns, max 4 ms."""
+here (60 s runs, docs/performance.md): idle, 0-3 overruns at 1 kHz and 0 at 4 kHz (p99 0.1-4 us); with
+the other core loaded 2 and 97, against 1,063 and 3,892 on the normal scheduler."""
 SHARED_SPIN_SECONDS = 2e-4
 """The spin of a loop that shares the machine (the browser app's, ``dsguide teleop``'s, the Python
 loop's): it sleeps until this long before each deadline, then spins, instead of owning a core. With a
@@ -87,21 +87,20 @@ def realtime_available() -> tuple[bool, str]:
     """
     if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
         return False, "not on this platform: the loop runs on the normal scheduler"
-    outcome: list = []
+    refused: list[OSError] = []
 
     def probe() -> None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
-            outcome.append(None)
         except OSError as e:
-            outcome.append(e)
+            refused.append(e)
 
     t = threading.Thread(target=probe, name="dsguide-realtime-probe")
     t.start()
     t.join()
-    if outcome and outcome[0] is None:
+    if not refused:
         return True, f"SCHED_FIFO priority {REALTIME_PRIORITY} granted to the loop thread"
-    why = outcome[0].strerror if outcome and outcome[0] is not None else "unknown"
+    why = refused[0].strerror
     return False, f"refused ({why}): the loop runs on the normal scheduler; an rtprio limit grants it (docs/native.md)"
 
 

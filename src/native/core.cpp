@@ -259,6 +259,13 @@ NB_MODULE(_core, m) {
             },
             "x"_a, "(f_r(x), variance) of one point, sharing one pass over the near training points.")
         .def(
+            "near_count",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                return c.near_count(x.data());
+            },
+            "x"_a, "How many training points a query at x visits (their rows of P are what it reads).")
+        .def(
             "time_query",
             [](dsguide::LMDSCore& c, In1 x, int repeats, int batches) {
                 // median seconds of one velocity + variance query, measured in C++
@@ -466,7 +473,7 @@ NB_MODULE(_core, m) {
 
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
         .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double, int, double, int>(), "device"_a, "rate_hz"_a,
-             "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a = 0, "rt_spin_s"_a = 1e-4, "cpu"_a = -1)
+             "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
         .def(
             "set_controller", [](dsguide::HapticLoop& l, const dsguide::ControllerCore* c) { l.set_controller(c); },
             "controller"_a.none())

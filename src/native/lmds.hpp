@@ -96,6 +96,9 @@ class LMDSCore {
         return last_variance();
     }
 
+    // How many training points a query at x visits (kernel above kernel_eps sf); for benchmarks.
+    int near_count(const double* x) { return c_.n_points ? near(x) : 0; }
+
     // Velocity and variance of one point with one pass over the near points.
     double query(const double* x, double* out) {
         velocity(x, out);

@@ -58,8 +58,8 @@ class HapticLoop {
     // CAP_SYS_NICE or an rtprio limit, then the loop runs on the normal scheduler and stats() says why).
     // It spins spin_s before each deadline on the normal scheduler, rt_spin_s when FIFO was granted.
     // cpu >= 0 pins the loop thread to that CPU (an isolated core: isolcpus=, cset shield).
-    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority = 0,
-               double rt_spin_s = 1e-4, int cpu = -1)
+    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority,
+               double rt_spin_s, int cpu)
         : dev_(std::make_unique<DeviceCore>(device)),
           n_(dev_->dim()),
           period_(1.0 / rate_hz),
