@@ -10,10 +10,13 @@ import math
 import multiprocessing
 import os
 import signal
+import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
 from dsguide.cli import main
+from dsguide.study._remote import Remote, dask_client
 from dsguide.study.sweep import SweepConfig, run_sweep, summarize
 
 SMALL = {
@@ -120,7 +123,8 @@ def test_a_killed_pool_worker_loses_no_trial(serial, tmp_path):
 
 
 @pytest.mark.slow
-def test_dask_cluster_with_a_worker_killed_mid_sweep(serial, tmp_path):
+@pytest.mark.parametrize("how", ["client", "get_executor"])
+def test_dask_cluster_with_a_worker_killed_mid_sweep(serial, tmp_path, how):
     distributed = pytest.importorskip("distributed")
     with (
         distributed.LocalCluster(
@@ -137,9 +141,45 @@ def test_dask_cluster_with_a_worker_killed_mid_sweep(serial, tmp_path):
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
 
-        path = run_sweep(small(), tmp_path, executor=client.get_executor(), workers=2, progress=kill_one)
+        executor = client if how == "client" else client.get_executor()
+        path = run_sweep(small(), tmp_path, executor=executor, workers=2, progress=kill_one)
         assert killed
     assert path.read_bytes() == serial
+
+
+@pytest.mark.slow
+def test_a_dask_result_whose_worker_dies_before_it_is_read_is_recomputed():
+    # The race CI met through get_executor(): a task finished, its worker was killed before the result
+    # was read, and the wrapper turned the recomputation into "ValueError: not enough values to unpack".
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = Remote(client.get_executor())
+        assert remote.client is client and Remote(client).client is client
+        pids = client.run(os.getpid)
+        f = remote.submit(sorted, [3, 1, 2])  # a list, as a task's rows are
+        distributed.wait([f])
+        (holder,) = client.who_has([f])[f.key]
+        os.kill(pids[holder], signal.SIGKILL)
+        assert remote.result(f) == [1, 2, 3]
+        deadline = time.monotonic() + 10.0  # read results leave the cluster's memory (released asynchronously)
+        while f.key in client.futures and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert f.key not in client.futures
+
+
+def test_remote_runs_on_a_plain_executor():
+    with ThreadPoolExecutor(2) as ex:
+        remote = Remote(ex)
+        assert remote.client is None and dask_client(ex) is None
+        futures = {remote.submit(sorted, [i, -i]) for i in range(4)}
+        done = remote.wait_first(futures)
+        assert done and done <= futures
+        assert sorted(remote.result(f) for f in futures) == sorted([-i, i] for i in range(4))
 
 
 @pytest.mark.slow

@@ -1098,7 +1098,8 @@ def sweep(
 
 
 def _dask(scheduler: str | None):
-    """``(client, executor, worker threads)`` of the Dask scheduler at ``scheduler``, or ``(None, None, None)``."""
+    """``(client, executor, worker threads)`` of the Dask scheduler at ``scheduler`` (the executor is the client),
+    or ``(None, None, None)``."""
     if not scheduler:
         return None, None, None
     try:
@@ -1109,7 +1110,7 @@ def _dask(scheduler: str | None):
         client = Client(scheduler, timeout=DASK_TIMEOUT_S)
     except OSError as exc:
         raise OSError(f"no Dask scheduler reachable at {scheduler} ({exc})") from exc
-    return client, client.get_executor(), max(1, sum(client.nthreads().values()))
+    return client, client, max(1, sum(client.nthreads().values()))  # run_study/run_sweep drive the client's own futures
 
 
 def _write_dicts(path: Path, rows: list[dict]) -> Path:

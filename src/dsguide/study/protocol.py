@@ -47,6 +47,7 @@ from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
+from ._remote import Remote
 from .tables import CONDITIONS
 
 __all__ = [
@@ -407,8 +408,9 @@ def run_study(
         See ``dsguide study --help``.
     jobs : int
         Worker processes (1: in this process); with ``executor``, how many blocks it runs at once.
-    executor : concurrent.futures.Executor, optional
-        Run the blocks there instead (e.g. a Dask client's ``get_executor()``; not shut down here).
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Run the blocks there instead (a Dask client's ``get_executor()`` is unwrapped to the client;
+        not shut down here).
         The rows are still written in the plan's order.
     resume : bool
         Keep the trials already in ``trials.csv`` and run only the missing ones; refused
@@ -466,14 +468,15 @@ def run_study(
 def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int, executor=None) -> Iterator[list[dict]]:
     """Rows of each block, in the plan's order; serial, on a bounded window of worker processes, or on an executor."""
     if executor is not None:
+        remote = Remote(executor)
         futures: collections.deque = collections.deque()
         try:
             for block in todo:
-                futures.append(executor.submit(_run_block, context, block))
+                futures.append(remote.submit(_run_block, context, block))
                 if len(futures) >= WINDOW_PER_JOB * jobs:
-                    yield futures.popleft().result()
+                    yield remote.result(futures.popleft())
             while futures:
-                yield futures.popleft().result()
+                yield remote.result(futures.popleft())
         finally:
             for f in futures:
                 f.cancel()

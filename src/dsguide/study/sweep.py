@@ -3,8 +3,8 @@
 A sweep runs the study's participants over a grid of controller, scene and population parameters
 (:data:`PARAMETERS`). The unit of work is a **task**: one grid point, one participant, one
 condition, ``trials`` trials with one controller. Tasks go to any :class:`concurrent.futures.Executor`
-— by default a local process pool, with ``--scheduler ADDRESS`` a Dask cluster's
-(``distributed.Client(ADDRESS).get_executor()``) — and their rows are appended to ``rows.csv`` as
+or Dask client — by default a local process pool, with ``--scheduler ADDRESS`` a Dask cluster
+(``distributed.Client(ADDRESS)``, driven through its own futures) — and their rows are appended to ``rows.csv`` as
 each task finishes (one write and ``fsync`` per task): a resume (``--resume``) keeps every finished
 task and runs only the others, a task lost with a killed worker is run again, and the result does
 not depend on the executor, the number of workers or interruptions: every trial is seeded by
@@ -58,6 +58,7 @@ from ..scene import Scene, default_scene
 from ..teleop.metrics import trial_metrics
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
+from ._remote import Remote
 from .figures import wilson_interval
 from .protocol import STUDY_PROFILE, Population
 from .tables import CONDITIONS
@@ -374,7 +375,8 @@ def run_sweep(
     jobs : int
         Local worker processes when no ``executor`` is given (1: in this process).
     executor : concurrent.futures.Executor, optional
-        Where tasks run (e.g. a Dask client's ``get_executor()``); dsguide does not shut it down.
+        Where tasks run: a :class:`concurrent.futures.Executor` or a ``distributed.Client`` (its
+        ``get_executor()`` is unwrapped to the client); dsguide does not shut it down.
     workers : int, optional
         How many tasks the executor runs at once (sizes the window of tasks in flight).
     resume : bool
@@ -452,6 +454,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
         return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
 
     ex = executor or new_pool()
+    remote = Remote(ex)
     pending: deque[SweepTask] = deque(todo)
     inflight: dict = {}
     tries: dict[int, int] = {}
@@ -459,14 +462,13 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
         while pending or inflight:
             while pending and len(inflight) < width:
                 t = pending.popleft()
-                inflight[ex.submit(_run_task, context, t)] = t
-            finished, _ = cf.wait(inflight, return_when=cf.FIRST_COMPLETED)
-            for f in finished:
+                inflight[remote.submit(_run_task, context, t)] = t
+            for f in remote.wait_first(inflight):
                 t = inflight.pop(f, None)
                 if t is None:  # re-queued with the rest of a broken pool's tasks
                     continue
                 try:
-                    rows = f.result()
+                    rows = remote.result(f)
                 except Exception as exc:  # a worker died (BrokenProcessPool, KilledWorker): run the task again
                     if not _lost_worker(exc) or tries.get(t.index, 0) >= RETRIES:
                         raise
@@ -479,6 +481,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
                         inflight.clear()
                         ex.shutdown(wait=False, cancel_futures=True)
                         ex = new_pool()
+                        remote = Remote(ex)
                     continue
                 yield t, rows
     finally:
