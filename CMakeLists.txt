@@ -24,7 +24,7 @@ else()
   find_package(nanobind CONFIG REQUIRED)
   nanobind_add_module(_core NB_STATIC src/native/core.cpp)
   target_include_directories(_core PRIVATE src/native)
-  target_link_libraries(_core PRIVATE Threads::Threads)
+  target_link_libraries(_core PRIVATE Threads::Threads ${CMAKE_DL_LIBS})  # dlopen: the Force Dimension SDK, loaded at run time
   # the same floating-point operations as the Python reference: no fused multiply-add contraction
   target_compile_options(_core PRIVATE -O3 -ffp-contract=off -Wall -Wextra)
   install(TARGETS _core LIBRARY DESTINATION dsguide)

@@ -15,6 +15,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -226,6 +227,145 @@ def test_simulated_device_with_an_operator_reaches_the_goal(vsds):
     assert res.outcome == "goal" and np.abs(res.log.uh).max() > 0
 
 
+# ---------------------------------------------------------------- the Force Dimension device in the native loop
+needs_native = pytest.mark.skipif(backend() != "native", reason="the native real-time loop needs the native core")
+
+
+@needs_native
+def test_native_force_law_equals_the_python_adapter():
+    """The native adapter's force law (saturation, workspace guard, held axes, ramp, limit) against the
+    Python adapter's (Device.guard + ForceDimensionDevice.device_force), on seeded random states: equal
+    to 1e-12 N, including non-finite and huge forces and handles outside the workspace."""
+    from dsguide._backend import native_core
+
+    core = native_core()
+    rng = np.random.default_rng(11)
+    for axes in [(1, 2), (0, 1, 2), (2, 0), (0,)]:
+        kw = {"max_force": 8.0, "ramp_s": 0.5, "hold_stiffness": 400.0, "hold_damping": 4.0}
+        dev = ForceDimensionDevice(axes=axes, library=__file__, **kw)  # the library is not loaded here
+        cfg = dev.native_config()
+        for _ in range(300):
+            p, v, hold = rng.normal(0, 0.06, 3), rng.normal(0, 0.3, 3), rng.normal(0, 0.02, 3)
+            f = rng.normal(0, 6.0, len(axes)) * rng.choice([0.1, 1.0, 100.0])
+            if rng.random() < 0.1:
+                f[rng.integers(len(axes))] = rng.choice([np.nan, np.inf, -np.inf])
+            ramp = rng.choice([0.0, rng.random(), 1.0, 3.0])
+            applied, full, flags = core.dhd_force(cfg, hold, p, v, f, ramp)
+            dev._last_x = p[list(axes)]
+            faults, guarded = dev.faults, dev.guarded
+            want = dev.guard(f)
+            np.testing.assert_allclose(applied, want, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(full, dev.device_force(want, p, v, hold, ramp), rtol=0, atol=1e-12)
+            assert bool(flags & 1) == (dev.faults > faults) and bool(flags & 2) == (dev.guarded > guarded)
+            assert np.isfinite(full).all() and np.linalg.norm(full) <= 8.0 + 1e-12
+
+
+@needs_native
+def test_native_loop_drives_the_force_dimension_device(fake, vsds):
+    from dsguide.rt import HapticLoop
+
+    fake.fakeSetPosition(0.01, 0.0, 0.0)
+    dev = ForceDimensionDevice(axes=(1, 2), ramp_s=0.0, watchdog_s=0.01)
+    loop = HapticLoop(vsds, dev, 1000.0)
+    t, x, _ = loop.open()
+    s = fake_state(fake)
+    assert s["open"] == 1 and s["forces_on"] == 1 and s["gravity"] == 1 and s["watchdog"] == 0.0  # armed by start()
+    assert x.shape == (2,) and math.isfinite(t)
+    with pytest.raises(TypeError, match="a person holds"):
+        loop.set_hand(np.zeros(2), 100.0, 1.0)
+    vsds.reset(x, t)
+    loop.set_reference(vsds)
+    writes0 = s["writes"]
+    with loop:
+        time.sleep(0.4)
+        live = fake_state(fake)
+        assert loop.running and live["watchdog"] == pytest.approx(0.01) and live["forces_on"] == 1
+    s = fake_state(fake)
+    assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0 and s["trips"] == 0
+    timing = loop.timing()
+    assert timing["ticks"] > 200 and s["writes"] - writes0 >= timing["ticks"]
+    assert timing["device"]["system"] == "omega.3 (fake)" and timing["device"]["watchdog_active"]
+    assert not timing["device"]["open"]
+    log = loop.log()
+    norms = np.linalg.norm(log.uc, axis=1)
+    assert len(log) == timing["ticks"] and np.isfinite(log.uc).all() and norms.max() <= dev.max_force + 1e-12
+    assert norms.max() > 0.1 and np.linalg.norm(log.xm[-1] - log.xm[0]) > 1e-3  # guided: the handle moved
+    assert (np.diff(log.t) > 0).all() and log.meta["device"] == "Force Dimension device"
+    assert loop.error is None
+
+
+@needs_native
+def test_native_loop_ends_on_a_device_failure_with_zero_force(fake, vsds):
+    from dsguide.rt import HapticLoop
+
+    fake.fakeFailAfter(150)
+    loop = HapticLoop(vsds, ForceDimensionDevice(ramp_s=0.0), 1000.0)
+    t, x, _ = loop.open()
+    vsds.reset(x, t)
+    loop.set_reference(vsds)
+    loop.start()
+    deadline = time.monotonic() + 5.0
+    while loop.running and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not loop.running, "the loop ends by itself on a failed SDK call"
+    s = fake_state(fake)
+    assert (s["f"] == 0.0).all() and s["forces_on"] == 0  # emergency: zero force, forces off
+    assert "reading the position" in loop.error and "communication error" in loop.error
+    loop.stop()
+    assert fake_state(fake)["open"] == 0 and len(loop.log()) == 148  # reads 1 (open) + 148 ticks + the failing one
+    assert loop.log().meta["error"] == loop.error
+
+
+@needs_native
+def test_native_loop_device_errors_are_clear(fake, vsds, tmp_path):
+    from dsguide.rt import HapticLoop
+
+    os.environ["FAKE_FD_NO_DEVICE"] = "1"
+    try:
+        loop = HapticLoop(vsds, ForceDimensionDevice(), 1000.0)
+        with pytest.raises(DeviceError, match=r"opening the device \(is it connected.*no device found"):
+            loop.open()
+        with pytest.raises(DeviceError, match="opening the device"):
+            loop.start()
+        assert not loop.running
+    finally:
+        del os.environ["FAKE_FD_NO_DEVICE"]
+    with pytest.raises(DeviceError, match="does not exist"):
+        HapticLoop(vsds, ForceDimensionDevice(library=tmp_path / "nowhere.so"), 1000.0)
+    libm = next(line.split()[-1] for line in Path("/proc/self/maps").read_text().splitlines() if "/libm" in line)
+    loop = HapticLoop(vsds, ForceDimensionDevice(library=libm), 1000.0)  # a shared library, not the SDK
+    with pytest.raises(DeviceError, match="has no dhdOpen"):
+        loop.open()
+    with pytest.raises(DeviceError, match="cannot load the SDK"):
+        HapticLoop(vsds, ForceDimensionDevice(library=__file__), 1000.0).open()  # a file, not a library
+    opened = ForceDimensionDevice().open()
+    try:
+        with pytest.raises(ValueError, match="open in Python"):
+            HapticLoop(vsds, opened, 1000.0)
+    finally:
+        opened.close()
+    with pytest.raises(ValueError, match="device_id"):
+        ForceDimensionDevice(device_id=-2)
+
+
+@needs_native
+def test_run_native_scores_the_trial_and_leaves_zero_force(fake, vsds):
+    from dsguide.devices import run_native
+
+    scene = default_scene()
+    res = run_native(vsds, ForceDimensionDevice(ramp_s=0.0), scene=scene, seconds=0.5)
+    assert res.error is None and res.outcome in ("timeout", "goal", "collision")
+    assert res.log.meta["source"] == "dsguide.devices.run_native" and res.log.meta["loop"] == "HapticLoop"
+    assert len(res.log) > 300 and res.timing["ticks"] >= len(res.log)
+    np.testing.assert_allclose(res.log.xr, vsds.mapping.to_remote(res.log.xm))
+    s = fake_state(fake)
+    assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0
+    fake.fakeReset(33)
+    fake.fakeFailAfter(60)
+    res = run_native(vsds, ForceDimensionDevice(ramp_s=0.0), scene=scene, seconds=2.0)
+    assert res.outcome == "stopped" and "communication error" in res.error and res.log.meta["error"] == res.error
+
+
 # ---------------------------------------------------------------- logs the ecosystem opens
 @pytest.fixture(scope="module")
 def short_log(vsds):
@@ -309,6 +449,8 @@ def test_teleop_command_on_each_device(fake_lib, tmp_path, capsys, short_log):
     from dsguide.teleop import TrialLog
 
     devices_seen = {TrialLog.load(f).meta["device"] for f in files}
+    fd = next(TrialLog.load(f) for f in files if TrialLog.load(f).meta["device"] == "Force Dimension device")
+    assert fd.meta["source"] == ("dsguide.devices.run_native" if backend() == "native" else "dsguide.devices.run_loop")
     assert devices_seen == {"simulated master", "Force Dimension device", "replay"}
     sim = next(TrialLog.load(f) for f in files if TrialLog.load(f).meta["device"] == "simulated master")
     assert sim.meta["loop"] in ("HapticLoop", "PythonHapticLoop")  # sim: the real-time loop

@@ -1277,7 +1277,8 @@ def teleop(
     progress : Progress, optional
         Stages on stderr (default: silent).
     """
-    from .devices import DeviceError, run_live, run_loop
+    from .devices import DeviceError, run_live, run_loop, run_native
+    from .rt import native_ready
 
     if operator not in ("novice", "expert", "none"):
         raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
@@ -1300,6 +1301,11 @@ def teleop(
         with progress.stage(f"{controller} on the simulated master in the real-time loop (Ctrl-C stops with zero force)"):
             result = run_live(ctrl, scene, operator=op, seed=seed, seconds=seconds, on_status=status)
         rate_hz, max_force = scene.device["rate"], scene.device["max_force"]
+    elif device == "forcedimension" and follower is None and native_ready(ctrl):
+        what = f"{controller} on the {dev.name} in the real-time loop at {dev.rate_hz:g} Hz"
+        with progress.stage(f"{what} (Ctrl-C stops with zero force)"):
+            result = run_native(ctrl, dev, scene=scene, seconds=seconds, on_status=status)
+        rate_hz, max_force = dev.rate_hz, dev.max_force
     else:
         with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
             result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower)

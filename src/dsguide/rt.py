@@ -10,10 +10,14 @@ handle). Every tick records its lateness; a watchdog zeroes the force of a tick 
 budget or read a non-finite device state, and flags it in the snapshot and the log. Stopping — by
 :meth:`stop`, leaving the ``with`` block, or an exception — leaves zero force on the device.
 
-This first version drives the simulated master (:class:`~dsguide.teleop.MasterDevice`'s model) with a
-:class:`~dsguide.VSDS`, :class:`~dsguide.FlowController`, :class:`~dsguide.ImpedanceController`,
-:class:`~dsguide.EnergyTank` or :class:`~dsguide.FreeMode` controller; device adapters and the other
-controllers follow the same interface.
+The loop drives the simulated master (:class:`~dsguide.teleop.MasterDevice`'s model) or a Force
+Dimension device (:class:`~dsguide.devices.ForceDimensionDevice`: the loop loads the vendor's C
+library and calls it from its own thread) with a :class:`~dsguide.VSDS`,
+:class:`~dsguide.FlowController`, :class:`~dsguide.ImpedanceController`,
+:class:`~dsguide.EnergyTank` or :class:`~dsguide.FreeMode` controller. On hardware :meth:`open`
+gives the handle's first position (reset the controller there), a failed SDK call ends the loop with
+zero force and forces disabled (:attr:`HapticLoop.error` says which call), and :meth:`stop` writes
+zero force, disables forces and releases the device.
 
 Examples
 --------
@@ -47,6 +51,7 @@ __all__ = [
     "HapticLoop",
     "PythonHapticLoop",
     "make_loop",
+    "native_ready",
     "wait_for",
 ]
 
@@ -123,15 +128,17 @@ def _hand_coupling(who: str, dim: int, target, stiffness: float, damping: float)
 
 
 class HapticLoop:
-    """A native real-time loop around a controller and a (simulated) device.
+    """A native real-time loop around a controller and a device (the simulated master or a Force Dimension device).
 
     Parameters
     ----------
     controller : VSDS, FlowController, ImpedanceController, EnergyTank or FreeMode
         Reset beforehand (its master anchor is the device's start). The loop ticks a copy of its
         native core; call :meth:`set_reference` after :meth:`VSDS.regenerate`.
-    device : MasterDevice
-        The simulated master; its current state is the loop's initial state, its rate the default rate.
+    device : MasterDevice or ForceDimensionDevice
+        The simulated master (its current state is the loop's initial state, its rate the default
+        rate), or a Force Dimension device, not opened (the loop opens it: :meth:`open`, or
+        :meth:`start`; its ``rate_hz`` is the default rate).
     rate_hz : float, optional
         Loop rate [Hz]; default the device's.
     log_seconds : float
@@ -174,11 +181,17 @@ class HapticLoop:
         core = native_core()
         if core is None:
             raise ImportError(f"HapticLoop needs dsguide's native core (the active backend is {backend()!r}); see `dsguide info`")
-        if not isinstance(device, MasterDevice):
-            raise TypeError(f"HapticLoop: device must be a MasterDevice (the simulated master), got {type(device).__name__}")
+        self.hardware = not isinstance(device, MasterDevice)
+        if self.hardware and getattr(device, "native_config", None) is None:
+            raise TypeError(
+                "HapticLoop: device must be a MasterDevice (the simulated master) or a ForceDimensionDevice, "
+                f"got {type(device).__name__} (other devices run in dsguide.devices.run_loop)"
+            )
+        if self.hardware and getattr(device, "is_open", False):
+            raise ValueError("HapticLoop: the ForceDimensionDevice is open in Python; close it, the loop opens it itself")
         if device.dim != controller.dim:
             raise ValueError(f"HapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
-        rate = float(rate_hz if rate_hz is not None else device.rate)
+        rate = float(rate_hz if rate_hz is not None else (device.rate_hz if self.hardware else device.rate))
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
             raise ValueError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         if not (log_seconds > 0 and math.isfinite(log_seconds)):
@@ -186,7 +199,8 @@ class HapticLoop:
         self.dim = device.dim
         self.rate_hz = rate
         self.controller = controller
-        native_device = device.native_core(rate)
+        self.device = device
+        native_device = device.native_config() if self.hardware else device.native_core(rate)
         budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
         self._capacity = max(16, int(log_seconds * rate))
         spin = 1.0 / rate if spin is None else float(spin)
@@ -229,6 +243,7 @@ class HapticLoop:
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:
         """Couple the device to ``target`` [m] with a spring-damper ``u_h = K (target - x) - B xdot`` (the operator)."""
+        self._simulated_only("set_hand")
         self._loop.set_hand(*_hand_coupling("HapticLoop", self.dim, target, stiffness, damping))
 
     def release_hand(self) -> None:
@@ -246,24 +261,54 @@ class HapticLoop:
         if operator is None:
             self._loop.set_operator(None)
             return
+        self._simulated_only("set_operator")
         hand = operator.native_hand()
         if hand is None:
             raise TypeError(f"HapticLoop: the {type(operator).__name__} has no native hand (it overrides the hand model)")
         self._loop.set_operator(hand)
 
+    def _simulated_only(self, what: str) -> None:
+        if self.hardware:
+            raise TypeError(f"HapticLoop.{what} is for the simulated master: a person holds the {self.device.name}")
+
+    def open(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """Open a hardware device without starting the loop: ``(t, x, v)``, the handle where it is now.
+
+        Reset the controller there and :meth:`set_reference` it, then :meth:`start` (which arms the
+        device's firmware watchdog and starts the force ramp). Forces are on and zero until then.
+        Raises :class:`~dsguide.devices.DeviceError` when the device cannot be opened or read.
+        """
+        if not self.hardware:
+            s = self.snapshot()
+            return float(s["t"]), np.array(s["x"], dtype=float), np.array(s["v"], dtype=float)
+        try:
+            t, x, v = self._loop.open(self.dim)
+        except RuntimeError as exc:
+            raise _device_error(exc) from None
+        return float(t), np.array(x), np.array(v)
+
     def start(self) -> HapticLoop:
-        """Start the native thread (no-op when running)."""
-        self._loop.start()
+        """Start the native thread (no-op when running); a hardware device is opened first if :meth:`open` was not called."""
+        try:
+            self._loop.start()
+        except RuntimeError as exc:
+            raise _device_error(exc) from None
         return self
 
     def stop(self) -> None:
-        """Stop the thread; the last force written is zero."""
+        """Stop the thread; the last force written is zero (on hardware: then forces off, the device released)."""
         self._loop.stop()
         self.drain()
 
     @property
     def running(self) -> bool:
-        return self._loop.running
+        """The loop is ticking (False after :meth:`stop`, or once a device failure ended it)."""
+        return self._loop.running and not self._loop.ended
+
+    @property
+    def error(self) -> str | None:
+        """Why the loop ended by itself (a failed SDK call, with the SDK's text), else None."""
+        return self._loop.error or None
 
     def __enter__(self) -> HapticLoop:
         return self.start()
@@ -286,13 +331,20 @@ class HapticLoop:
     def log(self) -> TrialLog:
         """The drained rows as a :class:`~dsguide.teleop.TrialLog` (ideal follower; ``lateness_s`` as an extra column)."""
         self.drain()
-        return _rows_to_log(self._rows, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
+        log = _rows_to_log(self._rows, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
+        if self.hardware:
+            log.meta["device"] = self.device.name
+            if self.error:
+                log.meta["error"] = self.error
+        return log
 
     def timing(self) -> dict:
         """Ticks, overruns (ticks started more than a period late), watchdog trips, lateness p50/p99/max [s],
         and the scheduler: ``priority`` (the SCHED_FIFO priority granted, 0 for the normal scheduler),
         ``priority_error`` (why a ``realtime`` request was refused, else empty), ``cpu`` (the CPU the
-        thread is pinned to, -1 if not) and ``cpu_error``."""
+        thread is pinned to, -1 if not) and ``cpu_error``; ``device``: ``hardware``, ``faults``
+        (non-finite forces zeroed), ``guarded`` (forces the workspace guard changed) and, on a Force
+        Dimension device, ``system``, ``has_gripper``, ``watchdog_active``, ``open``."""
         stats = dict(self._loop.stats())
         late = np.asarray(self._loop.lateness())
         if late.size:
@@ -302,7 +354,14 @@ class HapticLoop:
                 lateness_max_s=float(late.max()),
             )
         stats["rate_hz"] = self.rate_hz
+        stats["device"] = dict(self._loop.device_info())
         return stats
+
+
+def _device_error(exc: RuntimeError) -> Exception:
+    from .devices.base import DeviceError  # devices imports this module: imported when used
+
+    return DeviceError(str(exc))
 
 
 FAULT_OVERRUN = 4
@@ -498,10 +557,17 @@ def _rows_to_log(chunks, n, controller, rate_hz, source) -> TrialLog:
     )  # fmt: skip
 
 
+def native_ready(controller) -> bool:
+    """:class:`HapticLoop` can tick ``controller``: the native core is active and the controller has a native tick."""
+    if native_core() is None:
+        return False
+    return isinstance(controller, FreeMode) or getattr(controller, "native_tick", None) is not None
+
+
 def make_loop(controller, device: MasterDevice, rate_hz: float | None = None, **options):
     """The native :class:`HapticLoop` when the native core is active and the controller has a native tick,
     else a :class:`PythonHapticLoop` (same interface). ``options`` go to the loop (``spin`` only to the native one)."""
-    if native_core() is not None and (isinstance(controller, FreeMode) or getattr(controller, "native_tick", None) is not None):
+    if native_ready(controller):
         return HapticLoop(controller, device, rate_hz, **options)
     options.pop("spin", None)
     return PythonHapticLoop(controller, device, rate_hz, **options)

@@ -2,6 +2,7 @@
 // (HapticLoop's thread) never touch Python objects.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <algorithm>
@@ -12,6 +13,7 @@
 
 #include "common.hpp"
 #include "device.hpp"
+#include "dhd.hpp"
 #include "flow.hpp"
 #include "free.hpp"
 #include "impedance.hpp"
@@ -471,9 +473,99 @@ NB_MODULE(_core, m) {
         .def(
             "touches", [](const dsguide::SceneCore& s, In1 p) { return s.touches(p.data()); }, "p"_a);
 
+    nb::class_<dsguide::DhdConfig>(m, "DhdConfig", "A Force Dimension device for the loop (dsguide.devices.ForceDimensionDevice's parameters).")
+        .def(
+            "__init__",
+            [](dsguide::DhdConfig* self, const std::string& library, int device_id, const std::vector<int>& axes, double max_force,
+               In1 lower, In1 upper, double guard_margin, double ramp_s, double hold_stiffness, double hold_damping, double watchdog_s) {
+                const size_t n = axes.size();
+                need(n >= 1 && n <= kMaxDim, "axes must name 1 to 3 device axes");
+                need_len(lower, n, "lower");
+                need_len(upper, n, "upper");
+                need(max_force > 0 && std::isfinite(max_force), "max_force must be positive");
+                dsguide::DhdConfig c;
+                c.library = library;
+                c.device_id = device_id;
+                c.dim = static_cast<int>(n);
+                for (size_t j = 0; j < n; ++j) {
+                    need(axes[j] >= 0 && axes[j] <= 2, "axes must be device axes 0, 1 or 2");
+                    c.axes[j] = axes[j];
+                    c.lower[j] = lower.data()[j];
+                    c.upper[j] = upper.data()[j];
+                }
+                c.max_force = max_force;
+                c.guard_margin = guard_margin;
+                c.ramp_s = ramp_s;
+                c.hold_stiffness = hold_stiffness;
+                c.hold_damping = hold_damping;
+                c.watchdog_s = watchdog_s;
+                new (self) dsguide::DhdConfig(c);
+            },
+            "library"_a, "device_id"_a, "axes"_a, "max_force"_a, "lower"_a, "upper"_a, "guard_margin"_a, "ramp_s"_a, "hold_stiffness"_a,
+            "hold_damping"_a, "watchdog_s"_a)
+        .def_prop_ro("dim", [](const dsguide::DhdConfig& c) { return c.dim; })
+        .def_prop_ro("library", [](const dsguide::DhdConfig& c) { return c.library; });
+
+    m.def(
+        "dhd_force",
+        [](const dsguide::DhdConfig& c, In1 hold, In1 p, In1 v, In1 f, double ramp) {
+            need_len(hold, 3, "hold");
+            need_len(p, 3, "p");
+            need_len(v, 3, "v");
+            need_len(f, static_cast<size_t>(c.dim), "f");
+            std::vector<double> applied(static_cast<size_t>(c.dim)), full(3);
+            int flags = dsguide::dhd_force(c, hold.data(), p.data(), v.data(), f.data(), ramp, applied.data(), full.data());
+            size_t n = applied.size();
+            return nb::make_tuple(owned_array(std::move(applied), {n}), owned_array(std::move(full), {3}), flags);
+        },
+        "config"_a, "hold"_a, "p"_a, "v"_a, "f"_a, "ramp"_a,
+        "The force law of the native Force Dimension adapter: (task force commanded, 3-D device force, flags).");
+
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
-        .def(nb::init<const dsguide::DeviceCore&, double, size_t, double, double, int, double, int>(), "device"_a, "rate_hz"_a,
-             "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
+        .def(
+            "__init__",
+            [](dsguide::HapticLoop* self, const dsguide::DeviceCore& device, double rate, size_t capacity, double budget, double spin,
+               int priority, double rt_spin, int cpu) {
+                new (self) dsguide::HapticLoop(std::make_unique<dsguide::SimDevice>(device), rate, capacity, budget, spin, priority,
+                                               rt_spin, cpu);
+            },
+            "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
+        .def(
+            "__init__",
+            [](dsguide::HapticLoop* self, const dsguide::DhdConfig& device, double rate, size_t capacity, double budget, double spin,
+               int priority, double rt_spin, int cpu) {
+                new (self) dsguide::HapticLoop(std::make_unique<dsguide::DhdDevice>(device), rate, capacity, budget, spin, priority,
+                                               rt_spin, cpu);
+            },
+            "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
+        .def(
+            "open",
+            [](dsguide::HapticLoop& l, int n) {
+                double t = 0.0, x[kMaxDim] = {0, 0, 0}, v[kMaxDim] = {0, 0, 0};
+                {
+                    nb::gil_scoped_release release;
+                    l.open(t, x, v);
+                }
+                return nb::make_tuple(t, std::vector<double>(x, x + n), std::vector<double>(v, v + n));
+            },
+            "dim"_a)
+        .def_prop_ro("ended", &dsguide::HapticLoop::ended)
+        .def_prop_ro("error", &dsguide::HapticLoop::error)
+        .def("device_info",
+             [](const dsguide::HapticLoop& l) {
+                 const dsguide::DeviceIO& d = l.device();
+                 nb::dict out;
+                 out["hardware"] = d.hardware();
+                 out["faults"] = d.faults();
+                 out["guarded"] = d.guarded();
+                 if (auto* h = dynamic_cast<const dsguide::DhdDevice*>(&d)) {
+                     out["system"] = nb::str(h->system());
+                     out["has_gripper"] = h->has_gripper();
+                     out["watchdog_active"] = h->watchdog_active();
+                     out["open"] = h->is_open();
+                 }
+                 return out;
+             })
         .def(
             "set_controller", [](dsguide::HapticLoop& l, const dsguide::ControllerCore* c) { l.set_controller(c); },
             "controller"_a.none())
@@ -487,7 +579,7 @@ NB_MODULE(_core, m) {
         .def("release_hand", &dsguide::HapticLoop::release_hand)
         .def(
             "set_operator", [](dsguide::HapticLoop& l, const dsguide::OperatorCore* op) { l.set_operator(op); }, "operator"_a.none())
-        .def("start", &dsguide::HapticLoop::start)
+        .def("start", &dsguide::HapticLoop::start, nb::call_guard<nb::gil_scoped_release>())
         .def("stop", &dsguide::HapticLoop::stop, nb::call_guard<nb::gil_scoped_release>())
         .def_prop_ro("running", &dsguide::HapticLoop::running)
         .def_prop_ro("width", &dsguide::HapticLoop::width)

@@ -23,6 +23,7 @@
 
 #include "common.hpp"
 #include "device.hpp"
+#include "dhd.hpp"
 #include "operator.hpp"
 #include "vsds.hpp"  // ControllerCore comes from common.hpp
 
@@ -53,14 +54,15 @@ struct LoopStats {
 
 class HapticLoop {
   public:
-    // The loop simulates its own copy of the device (a real device adapter replaces DeviceCore later).
+    // The loop owns its device: a copy of the simulated master (SimDevice) or a hardware adapter
+    // (DhdDevice), opened by start() and closed, with zero force, by stop().
     // priority > 0 asks for SCHED_FIFO at that priority for the loop thread (Linux; refused without
     // CAP_SYS_NICE or an rtprio limit, then the loop runs on the normal scheduler and stats() says why).
     // It spins spin_s before each deadline on the normal scheduler, rt_spin_s when FIFO was granted.
     // cpu >= 0 pins the loop thread to that CPU (an isolated core: isolcpus=, cset shield).
-    HapticLoop(const DeviceCore& device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority,
+    HapticLoop(std::unique_ptr<DeviceIO> device, double rate_hz, size_t log_capacity, double budget_s, double spin_s, int priority,
                double rt_spin_s, int cpu)
-        : dev_(std::make_unique<DeviceCore>(device)),
+        : dev_(std::move(device)),
           n_(dev_->dim()),
           period_(1.0 / rate_hz),
           budget_(budget_s),
@@ -97,6 +99,7 @@ class HapticLoop {
 
     // The hand's virtual coupling: u_h = K (target - x) - B v, target published atomically.
     void set_hand(const double* target, double stiffness, double damping) {
+        need_simulated("set_hand");
         uint64_t s = hand_seq_.load(std::memory_order_relaxed);
         hand_seq_.store(s + 1, std::memory_order_release);
         std::atomic_thread_fence(std::memory_order_release);
@@ -114,6 +117,7 @@ class HapticLoop {
     // precedence over the coupling; past the end of its noise it lets go (zero force).
     void set_operator(const OperatorCore* op) {
         if (running_.load()) throw std::logic_error("dsguide._core.HapticLoop: set the operator before start()");
+        if (op) need_simulated("set_operator");
         if (op) {
             need_dim(op->dim());
             op_ = std::make_unique<OperatorCore>(*op);
@@ -123,21 +127,52 @@ class HapticLoop {
         for (int j = 0; j < n_; ++j) uc_prev_[j] = 0.0;
     }
 
+    // Open the device (caller's thread; throws with the device's message) without starting the loop:
+    // the state the controller is reset at. start() opens it too if this was not called.
+    void open(double& t, double* x, double* v) {
+        if (running_.load()) throw std::logic_error("dsguide._core.HapticLoop: open() while running");
+        dev_->open();
+        opened_ = true;
+        if (!dev_->read(t, x, v)) {
+            std::string msg = dev_->error();
+            dev_->close();
+            opened_ = false;
+            throw std::runtime_error(msg);
+        }
+    }
+
     void start() {
-        if (running_.exchange(true)) return;
+        if (running_.load()) return;
+        if (!opened_) {
+            dev_->open();
+            opened_ = true;
+        }
+        dev_->arm();
         stop_requested_.store(false);
+        ended_.store(false);
+        running_.store(true);
         thread_ = std::thread([this] { run(); });
     }
 
+    // Join the thread, then close the device: zero force, forces off, released.
     void stop() {
-        if (!running_.load()) return;
-        stop_requested_.store(true);
-        if (thread_.joinable()) thread_.join();
-        running_.store(false);
-        collect();
+        if (running_.load()) {
+            stop_requested_.store(true);
+            if (thread_.joinable()) thread_.join();
+            running_.store(false);
+            collect();
+        }
+        if (opened_) {
+            dev_->close();
+            opened_ = false;
+        }
     }
 
     bool running() const { return running_.load(); }
+    // The thread ended by itself (a device call failed): error() says why; stop() still closes it.
+    bool ended() const { return ended_.load(); }
+    std::string error() const { return ended_.load() || !running_.load() ? std::string(dev_->error()) : std::string(); }
+    const DeviceIO& device() const { return *dev_; }
 
     // A consistent copy of the latest state (seqlock read; never blocks the loop).
     Snapshot snapshot() const {
@@ -197,6 +232,11 @@ class HapticLoop {
     using clock = std::chrono::steady_clock;
 
     // Free the controller copies the loop can no longer be using (caller's thread only).
+    void need_simulated(const char* what) const {
+        if (dev_->hardware())
+            throw std::logic_error(std::string("dsguide._core.HapticLoop: ") + what + " is for the simulated master; a person holds a hardware device");
+    }
+
     void need_dim(int d) const {
         if (d != n_) throw std::invalid_argument("dsguide._core.HapticLoop: the controller's dimension is not the device's");
     }
@@ -254,7 +294,7 @@ class HapticLoop {
         const double spin_s = granted_.load() > 0 ? rt_spin_ : spin_;
         const auto spin = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(spin_s));
         Command cmd;
-        double uh[kMaxDim] = {0, 0, 0};
+        double uh[kMaxDim] = {0, 0, 0}, applied[kMaxDim] = {0, 0, 0};
         while (!stop_requested_.load(std::memory_order_relaxed)) {
             deadline += period;
             std::this_thread::sleep_until(deadline - spin);
@@ -267,6 +307,7 @@ class HapticLoop {
                 if (ctrl_) ctrl_->reset();
                 active_.store(ctrl_, std::memory_order_release);
             }
+            if (!dev_->read(t_, x_, v_)) break;  // a failed device call: zero force already, the loop ends
             tick(cmd, uh);
             double took = std::chrono::duration<double>(clock::now() - started).count();
             if (took > budget_) {  // the watchdog: an overrunning tick leaves no stale force behind
@@ -275,24 +316,29 @@ class HapticLoop {
                 trips_.fetch_add(1, std::memory_order_relaxed);
             }
             if (late > period_) overruns_.fetch_add(1, std::memory_order_relaxed);
-            dev_->step(cmd.force, uh);
+            if (!dev_->write(cmd.force, uh, applied)) break;
             for (int j = 0; j < n_; ++j) uc_prev_[j] = cmd.force[j];  // what the operator feels next tick
             long k = ticks_.fetch_add(1, std::memory_order_relaxed);
             lateness_[static_cast<size_t>(k) % lateness_.size()] = late;
-            publish(cmd, uh, late, k + 1);
+            publish(cmd, applied, uh, late, k + 1);
             if (late > kCatchUpPeriods * period_) deadline = clock::now();  // do not try to catch up a long stall
         }
-        // every path out of the loop leaves zero force: the last command applied is zero
-        for (int j = 0; j < n_; ++j) cmd.force[j] = 0.0;
+        // every path out of the loop leaves zero force: on the simulated master the last command applied
+        // is zero; a hardware device gets zero force here (and again when stop() closes it)
+        if (stop_requested_.load()) {
+            dev_->zero();
+        } else {
+            ended_.store(true);  // a device call failed: emergency() left zero force
+        }
         Snapshot s = snap_;
         for (int j = 0; j < n_; ++j) s.force[j] = 0.0;
         write_snapshot(s);
     }
 
     void tick(Command& cmd, double* uh) {
-        const double* x = dev_->x();
-        const double* v = dev_->v();
-        double t = dev_->t();
+        const double* x = x_;
+        const double* v = v_;
+        double t = t_;
         bool finite = std::isfinite(t + dot(x, x, n_) + dot(v, v, n_));
         if (!finite) {  // a failed device read: no force
             for (int j = 0; j < n_; ++j) cmd.force[j] = uh[j] = 0.0;
@@ -336,14 +382,10 @@ class HapticLoop {
         for (int j = 0; j < n_; ++j) uh[j] = k * (target[j] - x[j]) - b * v[j];
     }
 
-    void publish(const Command& cmd, const double* uh, double late, long ticks) {
+    void publish(const Command& cmd, const double* force, const double* uh, double late, long ticks) {
         Snapshot s;
-        s.t = dev_->t();
-        for (int j = 0; j < n_; ++j) {
-            s.x[j] = dev_->x()[j];
-            s.v[j] = dev_->v()[j];
-            s.force[j] = cmd.force[j];
-        }
+        dev_->logged(s.t, s.x, s.v);
+        for (int j = 0; j < n_; ++j) s.force[j] = force[j];
         s.active = cmd.active ? 1.0 : 0.0;
         s.closeness = cmd.closeness;
         s.k_perp = cmd.k_perp;
@@ -359,7 +401,7 @@ class HapticLoop {
         row[c++] = s.t;
         for (int j = 0; j < n_; ++j) row[c++] = s.x[j];
         for (int j = 0; j < n_; ++j) row[c++] = s.v[j];
-        for (int j = 0; j < n_; ++j) row[c++] = cmd.force[j];
+        for (int j = 0; j < n_; ++j) row[c++] = force[j];
         for (int j = 0; j < n_; ++j) row[c++] = uh[j];
         row[c++] = s.active;
         row[c++] = s.closeness;
@@ -379,7 +421,10 @@ class HapticLoop {
         snap_seq_.store(q + 2, std::memory_order_release);
     }
 
-    std::unique_ptr<DeviceCore> dev_;
+    std::unique_ptr<DeviceIO> dev_;
+    bool opened_ = false;  // the caller's thread only
+    std::atomic<bool> ended_{false};
+    double t_ = 0.0, x_[kMaxDim] = {0, 0, 0}, v_[kMaxDim] = {0, 0, 0};  // the loop thread's last read
     int n_;
     double period_, budget_, spin_, rt_spin_;
     int priority_, cpu_;

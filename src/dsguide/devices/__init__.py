@@ -3,12 +3,13 @@
 Every adapter saturates the force to its ``max_force``, replaces non-finite forces by zero, keeps a
 workspace guard and writes zero force when it is closed (also on an exception inside ``with``).
 :func:`run_loop` drives any of them with any controller; :func:`run_live` runs the simulated master
-in the real-time loop (:class:`dsguide.rt.HapticLoop`). See ``docs/hardware.md``.
+in the real-time loop (:class:`dsguide.rt.HapticLoop`), :func:`run_native` a Force Dimension device
+in it. See ``docs/hardware.md``.
 """
 
 from .base import Device, DeviceError
 from .forcedimension import ForceDimensionDevice
-from .loop import LoopResult, run_live, run_loop
+from .loop import LoopResult, run_live, run_loop, run_native
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
@@ -21,4 +22,5 @@ __all__ = [
     "SimulatedDevice",
     "run_live",
     "run_loop",
+    "run_native",
 ]

@@ -6,19 +6,29 @@ never before, so dsguide works without the SDK. The SDK is found through ``FDSDK
 folder: ``$FDSDK/lib/release/lin-<machine>-gcc/libdrd.so.*``), ``~/.local/lib`` or ``/usr/local/lib``
 (``docs/hardware.md``). Translation only: on a 7-DoF device (Omega.7, Sigma.7) the wrist is left
 free and the gripper is read (``gripper_gap``) but not actuated.
+
+The same device also runs in the native real-time loop (``dsguide.rt.HapticLoop(controller,
+ForceDimensionDevice(...))``): the loop loads the SDK's C library itself (:meth:`sdk_library`,
+the same search as the bindings') and calls ``dhdGetPosition``/``dhdSetForce`` from its own thread,
+with the same force law (:meth:`native_config`), so no tick waits for Python.
 """
 
 from __future__ import annotations
 
 import ctypes
+import glob
 import math
+import os
+import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from .base import Device, DeviceError
 
-__all__ = ["INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice"]
+__all__ = ["INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
 
 INSTALL_HINT = (
     "install the Force Dimension SDK (https://www.forcedimension.com/software/sdk; it needs libusb-1.0) and its "
@@ -26,6 +36,34 @@ INSTALL_HINT = (
 )
 OMEGA3_WORKSPACE = ((-0.05, -0.08, -0.06), (0.05, 0.08, 0.06))
 """A safe box inside the Omega.3's translational workspace (about 16 cm across, 12 cm high) [m], device frame."""
+
+
+def sdk_library(library: str | os.PathLike | None = None) -> Path:
+    """The SDK's shared library the native loop loads: ``library`` if given, else the newest
+    ``libdrd.so.*`` under ``$FDSDK/lib/release/lin-<machine>-gcc`` (then ``$FORCEDIM_SDK``), else
+    ``~/.local/lib`` or ``/usr/local/lib`` — where the Python bindings look.
+
+    Raises
+    ------
+    DeviceError
+        When no library is found (the message says where it looked and how to install the SDK).
+    """
+    if library is not None:
+        path = Path(library).expanduser()
+        if not path.is_file():
+            raise DeviceError(f"Force Dimension device: the SDK library {path} does not exist; {INSTALL_HINT}")
+        return path
+    mac = sys.platform == "darwin"
+    pattern = "libdrd.*dylib" if mac else "libdrd.so*"
+    folder = f"{'mac' if mac else 'lin'}-{platform.machine()}-{'clang' if mac else 'gcc'}"
+    places = [Path(os.environ[v]) / "lib" / "release" / folder for v in ("FDSDK", "FORCEDIM_SDK") if os.environ.get(v)]
+    places += [Path.home() / ".local" / "lib", Path("/usr/local/lib")]
+    for place in places:
+        found = sorted(glob.glob(str(place / pattern)))
+        if found:
+            return Path(found[-1])
+    where = ", ".join(str(p) for p in places)
+    raise DeviceError(f"Force Dimension device: no SDK library ({pattern}) in {where}; {INSTALL_HINT}")
 
 
 class ForceDimensionDevice(Device):
@@ -57,6 +95,8 @@ class ForceDimensionDevice(Device):
         the feature are used without it (``watchdog_active`` says which).
     device_id : int, optional
         Open this device (``dhdOpenID``) instead of the first one found.
+    library : path, optional
+        The SDK library the native loop loads (default: found by :func:`sdk_library`).
     """
 
     name = "Force Dimension device"
@@ -73,6 +113,7 @@ class ForceDimensionDevice(Device):
         hold_damping: float = 5.0,
         watchdog_s: float = 0.01,
         device_id: int | None = None,
+        library: str | os.PathLike | None = None,
     ):
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
@@ -90,7 +131,10 @@ class ForceDimensionDevice(Device):
             raise ValueError(f"ForceDimensionDevice: watchdog_s must lie in [0, {255 * 125e-6:g}] s, got {watchdog_s!r}")
         self.watchdog_s = float(watchdog_s)
         self.watchdog_active = False
+        if device_id is not None and not (isinstance(device_id, int) and 0 <= device_id <= 127):
+            raise ValueError(f"ForceDimensionDevice: device_id must be an integer in [0, 127], got {device_id!r}")
         self.device_id = device_id
+        self.library = library
         self.system = ""
         self.has_gripper = False
         self.gripper_gap = math.nan
@@ -100,6 +144,31 @@ class ForceDimensionDevice(Device):
         self._hold = np.zeros(3)
         self._p = [0.0, 0.0, 0.0]
         self._v = [0.0, 0.0, 0.0]
+
+    def native_config(self):
+        """This device for the native loop (``dsguide._core.DhdConfig``): the SDK's library and the
+        parameters of the force law :meth:`write_force` applies (saturation, workspace guard, the
+        held axes' spring, the ramp, the limit). Raises ``ImportError`` without the native core and
+        :class:`DeviceError` when the SDK is not found."""
+        from .._backend import native_core
+
+        core = native_core()
+        if core is None:
+            raise ImportError("the native Force Dimension loop needs dsguide's native core; see `dsguide info`")
+        lo, hi = self.workspace
+        return core.DhdConfig(
+            str(sdk_library(self.library)),
+            -1 if self.device_id is None else int(self.device_id),
+            list(self.axes),
+            self.max_force,
+            np.ascontiguousarray(lo, dtype=float),
+            np.ascontiguousarray(hi, dtype=float),
+            self.guard_margin,
+            self.ramp_s,
+            self.hold_stiffness,
+            self.hold_damping,
+            self.watchdog_s,
+        )
 
     # ------------------------------------------------------------------ lifecycle
     def _fail(self, what: str) -> DeviceError:
@@ -163,16 +232,26 @@ class ForceDimensionDevice(Device):
         self._p3, self._v3 = p, v
         return time.perf_counter() - self._t0, p[list(self.axes)], v[list(self.axes)]
 
-    def _write(self, f):
-        dhd, ident = self._dhd, self._id
-        p, v = getattr(self, "_p3", self._hold), getattr(self, "_v3", np.zeros(3))
-        full = -self.hold_stiffness * (p - self._hold) - self.hold_damping * v  # the held axes: a spring
+    def device_force(self, f, p, v, hold, ramp: float) -> np.ndarray:
+        """The 3-D force sent to the device for the (guarded) task force ``f``, at the device's 3-D
+        position ``p`` and velocity ``v``: ``f`` on the task axes, a spring-damper to ``hold`` on
+        the others, times ``min(1, ramp)`` (``ramp``: time since the forces started over ``ramp_s``),
+        limited to :attr:`max_force`. The native loop applies the same law (tested equal)."""
+        p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
+        full = -self.hold_stiffness * (p - np.asarray(hold, dtype=float)) - self.hold_damping * v  # the held axes: a spring
         full[list(self.axes)] = f
         if self.ramp_s > 0:
-            full *= min(1.0, (time.perf_counter() - self._t0) / self.ramp_s)
+            full *= min(1.0, ramp)
         n = float(np.linalg.norm(full))
         if n > self.max_force:
             full *= self.max_force / n
+        return full
+
+    def _write(self, f):
+        dhd, ident = self._dhd, self._id
+        p, v = getattr(self, "_p3", self._hold), getattr(self, "_v3", np.zeros(3))
+        ramp = (time.perf_counter() - self._t0) / self.ramp_s if self.ramp_s > 0 else 1.0
+        full = self.device_force(f, p, v, self._hold, ramp)
         if dhd.setForce(full.tolist(), ident) < 0:
             self._emergency()
             raise self._fail("writing the force")

@@ -3,8 +3,9 @@
 This loop runs in Python (a device reached through Python bindings is read and written from
 Python anyway); it paces itself to the device's rate on real hardware and reports every tick's
 lateness, so what a Python loop can hold on a machine is measured, not assumed
-(``docs/hardware.md``). The simulated master also runs in the native real-time loop
-(:class:`dsguide.rt.HapticLoop`). Every path out of :func:`run_loop` — the end, the goal, a
+(``docs/hardware.md``). The simulated master (:func:`run_live`) and a Force Dimension device
+(:func:`run_native`) also run in the native real-time loop (:class:`dsguide.rt.HapticLoop`), where
+no tick waits for Python. Every path out of :func:`run_loop` — the end, the goal, a
 collision, Ctrl-C, a device failure, an exception in the controller — leaves zero force on the
 device and closes it.
 """
@@ -23,10 +24,12 @@ from .base import Device, DeviceError
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
-__all__ = ["PACE_SPIN_S", "LoopResult", "run_live", "run_loop"]
+__all__ = ["PACE_SPIN_S", "WATCH_PERIOD_S", "LoopResult", "run_live", "run_loop", "run_native"]
 
 PACE_SPIN_S = 1e-4
 """A paced :func:`run_loop` sleeps until this long before each deadline, then spins [s]."""
+WATCH_PERIOD_S = 0.005
+"""How often the thread watching a native loop (:func:`run_live`, :func:`run_native`) reads its snapshot [s]."""
 
 
 @dataclass
@@ -245,7 +248,7 @@ def run_live(
 
     The loop is :class:`dsguide.rt.HapticLoop` (native, its own thread without the GIL) where the
     native core and the parts' native twins exist, else :class:`dsguide.rt.PythonHapticLoop`; this
-    thread watches its snapshot every 5 ms for the goal, a collision or the time, prints the status
+    thread watches its snapshot every :data:`WATCH_PERIOD_S` for the goal, a collision or the time, prints the status
     and stops it (zero force) at the end, on Ctrl-C or on an error. The log is cut at the first
     sample of the event, as :func:`~dsguide.teleop.run_trial` would end there.
 
@@ -269,7 +272,6 @@ def run_live(
         The watchdog's budget for one tick's computation [s] (default: the loop's).
     """
     from ..rt import SHARED_SPIN_SECONDS, HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
-    from ..teleop.metrics import cut_at_outcome, live_event
     from ..teleop.trial import prepare_trial
 
     start = scene.starts["default"]
@@ -281,15 +283,105 @@ def run_live(
         if isinstance(loop, HapticLoop) and operator.native_hand() is None:
             loop = PythonHapticLoop(controller, dev, rate, budget=budget)
         loop.set_operator(operator)
+    wall0 = time.perf_counter()
+    outcome = _watch(loop, scene, mapping, limit, on_status, status_every)
+    log, outcome, timing = _finish(loop, scene, mapping, outcome, wall0)
+    log.meta.update(
+        outcome=outcome, device="simulated master", loop=type(loop).__name__, rate_hz=rate, source="dsguide.devices.run_live"
+    )
+    if operator is not None:
+        log.meta["operator"] = operator.name
+    return LoopResult(log, outcome, None, timing)
+
+
+def run_native(
+    controller,
+    device,
+    *,
+    scene=None,
+    seconds: float | None = None,
+    on_status=None,
+    status_every: float = 0.25,
+    reset: bool = True,
+    cpu: int | None = None,
+) -> LoopResult:
+    """A Force Dimension device in the native real-time loop, until the goal, a collision, the time, Ctrl-C or a failure.
+
+    :func:`run_loop`'s job on hardware without Python in the tick: :class:`dsguide.rt.HapticLoop`
+    opens ``device`` (a :class:`~dsguide.devices.ForceDimensionDevice`, not opened), the controller
+    is reset where the handle is, and the loop reads the handle, ticks the controller and writes the
+    force from its own thread (``SCHED_FIFO`` where allowed), while this thread watches the snapshot
+    every :data:`WATCH_PERIOD_S` for the scene's goal or a collision of the ideal follower. Every way
+    out leaves zero force, forces disabled and the device released; a failed SDK call ends the run
+    with ``outcome="stopped"`` and the SDK's message in ``error``.
+
+    Parameters
+    ----------
+    controller : Controller
+        One with a native tick (VSDS, FlowController, ImpedanceController, EnergyTank, FreeMode).
+    device : ForceDimensionDevice
+    scene : Scene, optional
+        Score the motion (default: none; run for ``seconds`` or until Ctrl-C).
+    seconds : float, optional
+        Device time to run [s] (default: the scene's time limit, else until Ctrl-C).
+    on_status, status_every
+        As :func:`run_loop`'s.
+    reset : bool
+        Reset the controller at the handle's first position (its master anchor moves there).
+    cpu : int, optional
+        Pin the loop thread to this CPU.
+    """
+    from ..rt import HapticLoop
+
+    if seconds is None and scene is not None:
+        seconds = scene.time_limit
+    limit = math.inf if seconds is None else float(seconds)
+    loop = HapticLoop(controller, device, device.rate_hz, cpu=cpu)
+    wall0 = time.perf_counter()
+    try:
+        t, x, _ = loop.open()
+    except DeviceError as exc:
+        loop.stop()
+        log = loop.log()
+        log.meta.update(outcome="stopped", device=device.name, error=str(exc), source="dsguide.devices.run_native")
+        return LoopResult(log, "stopped", str(exc), {"ticks": 0, "wall_s": time.perf_counter() - wall0})
+    if reset:
+        controller.reset(x, t)
+    mapping = getattr(controller, "mapping", None)
+    if mapping is None:
+        mapping = scene.mapping(x_m0=x) if scene is not None else None
+    loop.set_reference(controller)
+    outcome = _watch(loop, scene, mapping, limit, on_status, status_every)
+    log, outcome, timing = _finish(loop, scene, mapping, outcome, wall0)
+    error = loop.error
+    meta = {"outcome": outcome, "device": device.name, "loop": "HapticLoop", "rate_hz": loop.rate_hz}
+    log.meta.update(meta, source="dsguide.devices.run_native")
+    if error:
+        log.meta["error"] = error
+    return LoopResult(log, outcome, error, timing)
+
+
+def _watch(loop, scene, mapping, limit: float, on_status, status_every: float) -> str:
+    """Start ``loop``, read its snapshot every :data:`WATCH_PERIOD_S` until an event, its own end or Ctrl-C;
+    stop it (zero force) whatever happened. Returns why it stopped."""
+    from ..teleop.metrics import live_event
+
     outcome = "timeout"
     wall0 = time.perf_counter()
     next_status = wall0
     try:
         loop.start()
         while True:
-            time.sleep(0.005)
+            time.sleep(WATCH_PERIOD_S)
             snap = loop.snapshot()
-            event = live_event(scene, mapping.to_remote(np.asarray(snap["x"], dtype=float)), snap["t"], limit)
+            if not loop.running:  # ended by itself: a device call failed
+                outcome = "stopped"
+                break
+            if scene is not None:
+                x_r = mapping.to_remote(np.asarray(snap["x"], dtype=float)) if mapping is not None else snap["x"]
+                event = live_event(scene, x_r, snap["t"], limit)
+            else:
+                event = "timeout" if snap["t"] >= limit else None
             if event is not None:
                 outcome = event
                 break
@@ -305,15 +397,19 @@ def run_live(
         outcome = "stopped"
     finally:
         loop.stop()  # zero force, whatever happened
+    return outcome
+
+
+def _finish(loop, scene, mapping, outcome: str, wall0: float):
+    """The stopped loop's log (the robot as the mapped master, cut at its first event) and timing."""
+    from ..teleop.metrics import cut_at_outcome
+
     log = loop.log()
-    log.xr, log.vr = mapping.to_remote(log.xm), mapping.velocity_to_remote(log.vm)
-    log, outcome = cut_at_outcome(log, scene, outcome)
+    if mapping is not None:
+        log.xr, log.vr = mapping.to_remote(log.xm), mapping.velocity_to_remote(log.vm)
+    if scene is not None:
+        log, outcome = cut_at_outcome(log, scene, outcome)
     timing = loop.timing()
     elapsed = time.perf_counter() - wall0
     timing.update(wall_s=elapsed, rate_hz=timing.get("ticks", len(log)) / elapsed if elapsed > 0 else math.nan)
-    log.meta.update(
-        outcome=outcome, device="simulated master", loop=type(loop).__name__, rate_hz=rate, source="dsguide.devices.run_live"
-    )
-    if operator is not None:
-        log.meta["operator"] = operator.name
-    return LoopResult(log, outcome, None, timing)
+    return log, outcome, timing
