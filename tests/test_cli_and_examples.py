@@ -105,8 +105,10 @@ BENCHMARKS = sorted((Path(__file__).parent.parent / "benchmarks").glob("bench_*.
 def test_benchmark_runs_in_quick_mode(path, tmp_path):
     from dsguide import backend
 
-    if path.name in ("bench_native.py", "bench_loop.py") and backend() != "native":
+    if path.name in ("bench_native.py", "bench_loop.py", "bench_fd_loop.py") and backend() != "native":
         pytest.skip("the native core is not built")
+    if path.name == "bench_fd_loop.py" and __import__("importlib").util.find_spec("forcedimension_core") is None:
+        pytest.skip("the Python loop of bench_fd_loop needs forcedimension-core")
     # a smoke test that the script runs and writes its JSON; the numbers are not checked here
     env = {**__import__("os").environ, "DSGUIDE_BENCH_OUT": str(tmp_path), "MPLBACKEND": "Agg"}
     subprocess.run([sys.executable, str(path), "--quick"], cwd=path.parent, env=env, check=True, capture_output=True, timeout=240)

@@ -348,6 +348,20 @@ def test_native_loop_device_errors_are_clear(fake, vsds, tmp_path):
         ForceDimensionDevice(device_id=-2)
 
 
+def test_info_says_where_the_sdk_is(fake_lib, tmp_path, monkeypatch):
+    from dsguide.jobs import info
+
+    assert info()["Force Dimension SDK"] == str(fake_fdsdk_path(fake_lib))
+    monkeypatch.setenv("FDSDK", str(tmp_path))
+    monkeypatch.setenv("HOME", str(tmp_path))
+    if not list(Path("/usr/local/lib").glob("libdrd.so*")):
+        assert info()["Force Dimension SDK"].startswith("not found (set FDSDK")
+
+
+def fake_fdsdk_path(lib) -> Path:
+    return Path(lib._name)
+
+
 @needs_native
 def test_run_native_scores_the_trial_and_leaves_zero_force(fake, vsds):
     from dsguide.devices import run_native

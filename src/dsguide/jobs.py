@@ -148,7 +148,8 @@ def info() -> dict:
     Returns
     -------
     dict
-        ``dsguide, backend, native core, real-time loop, python, numpy, scipy, platform, cpus``.
+        ``dsguide, backend, native core, real-time loop, Force Dimension SDK, python, numpy, scipy,
+        platform, cpus``.
     """
     import os
     import platform
@@ -163,12 +164,24 @@ def info() -> dict:
         "backend": backend() + ("" if core else f" (the native core is not built, or {ENV_VAR}=python)"),
         "native core": core.__file__ if core else "-",
         "real-time loop": realtime_available()[1] if core else "- (the Python loop has no real-time promise)",
+        "Force Dimension SDK": _sdk_found(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "platform": platform.platform(),
         "cpus": os.cpu_count(),
     }
+
+
+def _sdk_found() -> str:
+    """Where the Force Dimension SDK's library is (what ``--device forcedimension`` loads), or that it is not found."""
+    from .devices.base import DeviceError
+    from .devices.forcedimension import sdk_library
+
+    try:
+        return str(sdk_library())
+    except DeviceError:
+        return "not found (set FDSDK to the SDK's folder; docs/hardware.md)"
 
 
 def load_scene(path=None) -> Scene:
