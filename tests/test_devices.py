@@ -186,6 +186,26 @@ def test_a_device_that_fails_mid_run_stops_with_zero_force(fake, vsds):
     assert (s["f"] == 0.0).all() and s["forces_on"] == 0
 
 
+def test_a_paced_loop_runs_without_the_cyclic_gc_and_restores_it(fake, vsds):
+    import gc
+
+    from dsguide import FreeMode
+
+    seen = []
+
+    class Watching(FreeMode):
+        def tick(self, t, x, v):
+            seen.append(gc.isenabled())
+            return super().tick(t, x, v)
+
+    assert gc.isenabled()
+    res = run_loop(Watching(2), ForceDimensionDevice(ramp_s=0.0), seconds=0.1)  # paced: real hardware
+    assert res.error is None and len(seen) > 50 and not any(seen) and gc.isenabled()
+    seen.clear()
+    run_loop(Watching(2), ReplayDevice(recorded_log(vsds)))  # not paced: the collector stays on
+    assert seen and all(seen) and gc.isenabled()
+
+
 def test_no_device_connected_is_a_clear_error(fake):
     os.environ["FAKE_FD_NO_DEVICE"] = "1"
     try:

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -59,6 +60,7 @@ class SimDevice final : public DeviceIO {
     bool write(const double* f, const double* uh, double* applied) override {
         core_.step(f, uh);
         for (int j = 0; j < core_.dim(); ++j) applied[j] = f[j];
+        faults_.store(core_.faults(), std::memory_order_relaxed);
         return true;
     }
     void logged(double& t, double* x, double* v) const override {
@@ -68,10 +70,11 @@ class SimDevice final : public DeviceIO {
             v[j] = core_.v()[j];
         }
     }
-    long faults() const override { return core_.faults(); }
+    long faults() const override { return faults_.load(std::memory_order_relaxed); }
 
   private:
     DeviceCore core_;
+    std::atomic<long> faults_{0};  // read by other threads while the loop runs
 };
 
 // The parameters of a Force Dimension device (ForceDimensionDevice's, resolved in Python).
@@ -208,8 +211,8 @@ class DhdDevice final : public DeviceIO {
         double ramp = c_.ramp_s > 0.0 ? std::chrono::duration<double>(clock::now() - armed_at_).count() / c_.ramp_s : 1.0;
         double full[3];
         int flags = dhd_force(c_, hold_, p_, v_, f, ramp, applied, full);
-        if (flags & 1) ++faults_;
-        if (flags & 2) ++guarded_;
+        if (flags & 1) faults_.fetch_add(1, std::memory_order_relaxed);
+        if (flags & 2) guarded_.fetch_add(1, std::memory_order_relaxed);
         if (set_force_(full[0], full[1], full[2], dev()) < 0) return fail_in_tick("writing the force");
         return true;
     }
@@ -234,8 +237,8 @@ class DhdDevice final : public DeviceIO {
     }
 
     const char* error() const override { return error_; }
-    long faults() const override { return faults_; }
-    long guarded() const override { return guarded_; }
+    long faults() const override { return faults_.load(std::memory_order_relaxed); }
+    long guarded() const override { return guarded_.load(std::memory_order_relaxed); }
     const char* system() const { return system_; }
     bool has_gripper() const { return has_gripper_; }
     bool watchdog_active() const { return watchdog_active_; }
@@ -323,7 +326,7 @@ class DhdDevice final : public DeviceIO {
     double p_[3] = {0, 0, 0}, v_[3] = {0, 0, 0}, hold_[3] = {0, 0, 0};
     double t_ = 0.0;
     clock::time_point t0_{}, armed_at_{};
-    long faults_ = 0, guarded_ = 0;
+    std::atomic<long> faults_{0}, guarded_{0};  // read by other threads while the loop runs
     bool has_gripper_ = false, watchdog_active_ = false;
     char system_[128];
     char error_[512] = "";

@@ -12,6 +12,7 @@ device and closes it.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -104,6 +105,12 @@ def run_loop(
     mapping = getattr(controller, "mapping", None)
     wall0 = time.perf_counter()
     next_status = wall0
+    collecting = gc.isenabled()
+    if realtime:
+        # Python's cyclic garbage collector is off while a paced loop runs (back on after): at 4 kHz on the
+        # fake SDK one generation-2 pass over the rows logged so far took 40 ms (the run's largest lateness)
+        # and generation-1 passes 1.4-2 ms. A tick makes no reference cycles: its garbage is freed anyway.
+        gc.disable()
     try:
         device.open()
         t, x, v = device.read()
@@ -159,6 +166,8 @@ def run_loop(
     except DeviceError as exc:
         outcome, error = "stopped", str(exc)
     finally:
+        if collecting:
+            gc.enable()
         try:
             device.close()  # zero force, whatever happened
         except DeviceError as exc:
