@@ -9,6 +9,7 @@ reference reaches the goal within the scene's tolerance (0.01 m); the tables are
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -287,6 +288,80 @@ def test_study_order_is_the_counterbalanced_schedule_of_dsguide_study(tmp_path):
         assert [(s.condition, s.trial, s.kind) for s in rec.plan] == [
             (s.condition, s.trial, s.kind) for s in plan if s.subject == k
         ]
+
+
+# ---------------------------------------------------------------- a Force Dimension device in the person's hand
+needs_native = pytest.mark.skipif(
+    __import__("dsguide").backend() != "native", reason="the app on a Force Dimension device runs the native loop"
+)
+
+
+@needs_native
+def test_a_person_on_a_force_dimension_device_feels_the_guidance(fake, tmp_path):
+    from conftest import fake_state
+
+    scene = default_scene()
+    s = AppSession(scene, tmp_path, device="forcedimension")
+    hello = s.hello()
+    assert hello["device"] == "Force Dimension device" and hello["coupling"] is None
+    fake.fakeSetPosition(0.0, 0.01, -0.02)  # the handle is wherever the person left it
+    (started,) = s.handle(msg(type="start_trial", controller="VS", start="default"))
+    assert started["type"] == "trial_started" and started["loop"] == "HapticLoop"
+    state, _ = s.frame()
+    np.testing.assert_allclose(state["robot"], scene.starts["default"], atol=2e-3)  # the robot starts at the start
+    s.handle(msg(type="hand", x=[0.3, 0.3], seq=1))  # the mouse moves nothing on hardware
+    time.sleep(0.5)
+    assert s.timing()["loop"]["device"]["system"] == "omega.3 (fake)"
+    state, events = s.frame()
+    assert not [e for e in events if e["type"] == "error"], events
+    ended = [e for e in events if e["type"] == "trial_end"]  # the guided handle may have arrived already
+    if not ended:
+        assert state["force_norm"] > 0.0 and fake_state(fake)["forces_on"] == 1
+    (end,) = ended or s.handle(msg(type="stop_trial"))
+    assert end["type"] == "trial_end" and end["outcome"] in ("stopped", "goal", "collision")
+    f = fake_state(fake)
+    assert (f["f"] == 0.0).all() and f["forces_on"] == 0 and f["open"] == 0
+    log = TrialLog.load(tmp_path / "logs" / end["log"])
+    assert log.meta["device"] == "Force Dimension device" and log.meta["operator"] == "person (Force Dimension device)"
+    assert len(log) > 300 and np.linalg.norm(log.uc, axis=1).max() <= 10.0 + 1e-12
+    s.close()
+
+
+@needs_native
+def test_a_device_failure_in_the_app_ends_the_trial_with_zero_force(fake, tmp_path):
+    from conftest import fake_state
+
+    s = AppSession(default_scene(), tmp_path, device="forcedimension")
+    fake.fakeFailAfter(100)
+    s.handle(msg(type="start_trial", controller="VS", start="default"))
+    events, deadline = [], time.monotonic() + 5.0
+    while not any(e["type"] == "trial_end" for e in events) and time.monotonic() < deadline:
+        time.sleep(0.02)
+        events += s.frame()[1]
+    kinds = [e["type"] for e in events]
+    assert kinds[:2] == ["error", "trial_end"] and "communication error" in events[0]["message"]
+    assert s.trial is None and (fake_state(fake)["f"] == 0.0).all() and fake_state(fake)["forces_on"] == 0
+    os.environ["FAKE_FD_NO_DEVICE"] = "1"
+    try:  # no device: the trial does not start, and the page is told why
+        (reply,) = s.handle(msg(type="start_trial", controller="VS", start="default"))
+    finally:
+        del os.environ["FAKE_FD_NO_DEVICE"]
+    assert reply["type"] == "error" and "opening the device" in reply["message"] and s.trial is None
+
+
+@needs_native
+def test_the_app_on_a_device_without_the_sdk_is_refused_at_once(tmp_path, monkeypatch):
+    from dsguide.devices import DeviceError
+
+    monkeypatch.delenv("FDSDK", raising=False)
+    monkeypatch.delenv("FORCEDIM_SDK", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    if list(__import__("pathlib").Path("/usr/local/lib").glob("libdrd.so*")):
+        pytest.skip("an SDK is installed in /usr/local/lib")
+    with pytest.raises(DeviceError, match="no SDK library"):
+        AppSession(default_scene(), tmp_path, device="forcedimension")
+    with pytest.raises(ValueError, match="unknown device 'omega'"):
+        AppSession(default_scene(), tmp_path, device="omega")
 
 
 # ---------------------------------------------------------------- the websocket server

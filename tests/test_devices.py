@@ -7,8 +7,6 @@ Tolerances: forces within 1e-12 N of the limit; "zero" is exactly 0.0.
 
 from __future__ import annotations
 
-import ctypes
-import importlib.util
 import json
 import math
 import os
@@ -21,49 +19,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import fake_state
 from dsguide import VSDS, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
 from dsguide.scene import default_scene
 from dsguide.teleop import Novice, run_trial
-
-sys.path.insert(0, str(Path(__file__).parent))
-import fake_fdsdk
-
-
-@pytest.fixture(scope="session")
-def fake_lib(tmp_path_factory):
-    """The fake SDK, built once and found by the bindings through FDSDK; its test hooks."""
-    if importlib.util.find_spec("forcedimension_core") is None:  # found without importing it (that loads the SDK)
-        pytest.skip("forcedimension-core (the vendor's Python bindings) is not installed")
-    root = tmp_path_factory.mktemp("fdsdk")
-    try:
-        path = fake_fdsdk.build(root)
-    except (RuntimeError, subprocess.CalledProcessError) as exc:
-        pytest.skip(f"cannot build the fake SDK: {exc}")
-    old = os.environ.get("FDSDK")
-    os.environ["FDSDK"] = str(root)
-    lib = ctypes.CDLL(str(path))  # the same handle the bindings get (dlopen of the same file)
-    lib.fakeSetPosition.argtypes = [ctypes.c_double] * 3
-    lib.fakeSetHand.argtypes = [ctypes.c_double] * 5
-    lib.fakeFailAfter.argtypes = [ctypes.c_long]
-    yield lib
-    if old is None:
-        os.environ.pop("FDSDK", None)
-    else:
-        os.environ["FDSDK"] = old
-
-
-@pytest.fixture
-def fake(fake_lib):
-    fake_lib.fakeReset(33)
-    return fake_lib
-
-
-def fake_state(lib) -> dict:
-    out = (ctypes.c_double * 15)()
-    lib.fakeState(out)
-    return {"x": np.array(out[0:3]), "v": np.array(out[3:6]), "f": np.array(out[6:9]), "open": out[9], "forces_on": out[10],
-            "gravity": out[11], "writes": out[12], "watchdog": out[13], "trips": out[14]}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -187,6 +187,7 @@ def cmd_serve(args) -> int:
         out=args.out,
         trials=args.trials,
         seed=args.seed,
+        device=args.device,
         on_ready=ready,
         progress=Progress(0, quiet=args.quiet),
     )
@@ -325,6 +326,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="dsguide-app", help="folder for trial logs and study tables (default: dsguide-app/)")
     p.add_argument("--trials", type=_positive_int, default=3, help="main trials per condition in study mode (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the study's counterbalanced orders")
+    p.add_argument(
+        "--device",
+        choices=["sim", "forcedimension"],
+        default="sim",
+        help="sim: the simulated master, moved with the mouse (default); forcedimension: a Force Dimension device in the hand",
+    )
     quiet(p)
     p.set_defaults(func=cmd_serve)
 

@@ -1175,8 +1175,7 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
             dev.attach(op)
         return dev
     if spec == "forcedimension":
-        axes = (1, 2) if scene.dim == 2 else (0, 1, 2)
-        return ForceDimensionDevice(axes=axes, rate_hz=scene.device["rate"], max_force=min(10.0, scene.device["max_force"]))
+        return ForceDimensionDevice.for_scene(scene)
     if spec.startswith("replay:"):
         return ReplayDevice(spec[len("replay:") :], max_force=scene.device["max_force"])
     raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension or replay:LOG")
@@ -1190,6 +1189,7 @@ def serve(
     out="dsguide-app",
     trials: int = 3,
     seed: int = 0,
+    device: str = "sim",
     on_ready=None,
     progress: Progress | None = None,
 ) -> JobResult:
@@ -1213,6 +1213,9 @@ def serve(
         Main trials per condition in study mode.
     seed : int
         The study's seed (the counterbalanced orders of the conditions).
+    device : {"sim", "forcedimension"}
+        Who the person holds: the simulated master through the mouse (default), or a Force
+        Dimension device, in the native real-time loop (the page shows what the hand does).
     on_ready : callable, optional
         Called with the page's URL once the server listens.
     progress : Progress, optional
@@ -1241,7 +1244,7 @@ def serve(
     progress = progress or Progress(0, quiet=True)
     progress.total = 1
     with progress.stage("learning the scene's demonstration"), single_blas_thread():
-        session = AppSession(scene, out, scene_path=scene_path, study_trials=trials, seed=seed)
+        session = AppSession(scene, out, scene_path=scene_path, study_trials=trials, seed=seed, device=device)
     run_server(session, host=host, port=port, on_ready=on_ready)
     return JobResult([out], [("trials logged in", str(out / "logs"))], {"out": str(out)})
 

@@ -148,6 +148,9 @@ class HapticLoop {
             opened_ = true;
         }
         dev_->arm();
+        Snapshot first;  // until the first tick the snapshot is the device's state, not zeros
+        dev_->logged(first.t, first.x, first.v);
+        write_snapshot(first);
         stop_requested_.store(false);
         ended_.store(false);
         running_.store(true);

@@ -11,6 +11,11 @@ force into the same loop that renders the guidance (:data:`HAND_STIFFNESS`, :dat
 The loop is :class:`dsguide.rt.HapticLoop` (native, its own thread without the GIL) or, on the
 Python backend, :class:`dsguide.rt.PythonHapticLoop`, at the scene's device rate, sharing the machine
 with the server and the browser (:data:`dsguide.rt.SHARED_SPIN_SECONDS`).
+
+With ``device="forcedimension"`` the person holds a Force Dimension device instead and *feels* the
+guidance: each trial's native loop opens the device, the controller is reset where the handle is
+(the robot starts at the trial's start), the mouse is not coupled to anything, and the page shows
+what the hand does. A failed SDK call ends the trial with zero force and an ``error`` event.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ import numpy as np
 from .._version import __version__
 from ..control import VSDS
 from ..demos import Demonstration
+from ..devices.base import DeviceError
+from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..learning import incremental_update, learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
@@ -39,7 +46,10 @@ from ..teleop.trial import prepare_trial
 from . import protocol as P
 from .study import StudyRecorder
 
-__all__ = ["HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
+__all__ = ["DEVICES", "HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
+
+DEVICES = ("sim", "forcedimension")
+"""What the person holds: the simulated master (through the mouse) or a Force Dimension device."""
 
 HAND_STIFFNESS = 800.0
 """Stiffness of the virtual coupling between the mouse handle and the master [N/m] (master frame)."""
@@ -105,11 +115,33 @@ class AppSession:
         The study's seed (the counterbalanced orders).
     rate_hz : float, optional
         Loop rate (default the scene's device rate).
+    device : {"sim", "forcedimension"}
+        The simulated master moved by the mouse, or a Force Dimension device in the person's hand
+        (needs the native core and the SDK: checked here).
     """
 
-    def __init__(self, scene: Scene, out, *, scene_path=None, study_trials: int = 3, seed: int = 0, rate_hz: float | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        out,
+        *,
+        scene_path=None,
+        study_trials: int = 3,
+        seed: int = 0,
+        rate_hz: float | None = None,
+        device: str = "sim",
+    ):
         if scene.dim != 2:
             raise ValueError(f"{scene.source}: the browser app draws 2-D scenes; this one is {scene.dim}-D")
+        if device not in DEVICES:
+            raise ValueError(f"unknown device {device!r}; expected one of {list(DEVICES)}")
+        self.hardware = device == "forcedimension"
+        if self.hardware:
+            from .._backend import native_core
+
+            if native_core() is None:
+                raise ImportError("the app on a Force Dimension device runs the native real-time loop: see `dsguide info`")
+            sdk_library()  # no SDK: a clear error now, not at the first trial
         self.scene = self.base_scene = scene
         self.out = Path(out)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
@@ -136,7 +168,8 @@ class AppSession:
             "backend": backend(),
             "scene": _robot_frame(self.scene),
             "controllers": {c: NAMES[c] for c in CONDITIONS},
-            "coupling": {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
+            "coupling": None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
+            "device": "Force Dimension device" if self.hardware else "simulated master",
             "rate_hz": self.rate,
             "tlx_scales": list(P.TLX_SCALES),
             "tlx_pairs": [list(p) for p in P.TLX_PAIRS],
@@ -227,7 +260,7 @@ class AppSession:
         self.hand_seq, self.hand_t = msg.seq, msg.t
         self._last_hand = None if msg.x is None else np.asarray(msg.x, dtype=float)
         tr = self.trial
-        if tr is None:
+        if tr is None or self.hardware:  # on hardware the person's hand is on the device, not the mouse
             return []
         if self._last_hand is None:
             tr.loop.release_hand()
@@ -249,14 +282,32 @@ class AppSession:
             ctrl = VSDS(self.model, sc.mapping(start))  # tunnel on: the operator may overrule and teach
         else:
             ctrl = build_controller(condition, self.model, sc, start)  # the study's controllers (VSDS without tunnel)
-        mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0)
-        loop = make_loop(ctrl, dev, self.rate, spin=SHARED_SPIN_SECONDS)
-        if self._last_hand is not None:
-            loop.set_hand(mapping.to_master(self._last_hand), HAND_STIFFNESS, HAND_DAMPING)
+        if self.hardware:
+            mapping, loop = self._open_device(ctrl)
+        else:
+            mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0)
+            loop = make_loop(ctrl, dev, self.rate, spin=SHARED_SPIN_SECONDS)
+            if self._last_hand is not None:
+                loop.set_hand(mapping.to_master(self._last_hand), HAND_STIFFNESS, HAND_DAMPING)
         self.trial = _Trial(kind, condition, start, mapping, ctrl, loop, refine=refine and condition == "VS", spec=spec)
         loop.start()
         started = {"type": "trial_started", "kind": kind, "controller": condition, "name": NAMES[condition]}
         return [{**started, "start": start.tolist(), "refine": self.trial.refine, "loop": type(loop).__name__}]
+
+    def _open_device(self, ctrl):
+        """A native loop on the Force Dimension device, the controller reset where the handle is."""
+        from ..rt import HapticLoop
+
+        device = ForceDimensionDevice.for_scene(self.scene, rate_hz=self.rate)
+        loop = HapticLoop(ctrl, device, self.rate, spin=SHARED_SPIN_SECONDS)
+        try:
+            t, x, _ = loop.open()
+        except DeviceError as exc:
+            loop.stop()
+            raise RuntimeError(f"{exc} (the trial did not start)") from None
+        ctrl.reset(x, t)  # the robot starts at the trial's start wherever the handle is
+        loop.set_reference(ctrl)
+        return ctrl.mapping, loop
 
     def frame(self) -> tuple[dict, list[dict]]:
         """The live state (``state`` message) and the events since the last frame; ends a trial at its event."""
@@ -289,6 +340,10 @@ class AppSession:
                 tr.escaped_at = float(snap["t"])
                 events.append({"type": "tunnel_left", "t": tr.escaped_at, "robot": state["robot"]})
             tr.was_active = tr.was_active or active
+            if self.hardware and not tr.loop.running:  # a failed SDK call ended the loop (zero force, forces off)
+                events.append({"type": "error", "message": f"{tr.loop.error}; the force was zeroed"})
+                events += self._end("stopped")
+                return state, events
             event = live_event(self.scene, x_r, snap["t"])
             if event is not None:
                 events += self._end(event)
@@ -304,13 +359,14 @@ class AppSession:
         log.meta.update(
             controller=type(tr.controller).__name__,
             condition=tr.condition,
-            operator="person (browser)",
+            operator="person (Force Dimension device)" if self.hardware else "person (browser)",
             outcome=outcome,
             scene=self.scene.name,
             start=tr.start.tolist(),
             source="dsguide serve",
             kind=tr.kind,
-            coupling={"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
+            coupling=None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
+            device="Force Dimension device" if self.hardware else "simulated master",
             timing={k: v for k, v in tr.loop.timing().items() if isinstance(v, (int, float))},
         )
         if study is not None:

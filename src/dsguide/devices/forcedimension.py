@@ -145,6 +145,15 @@ class ForceDimensionDevice(Device):
         self._p = [0.0, 0.0, 0.0]
         self._v = [0.0, 0.0, 0.0]
 
+    @classmethod
+    def for_scene(cls, scene, **options) -> ForceDimensionDevice:
+        """The device for a scene's task: a 2-D task on the device's y and z axes (the paper's plane,
+        x held by the spring), a 3-D task on x, y, z; the scene's rate; the force limit the smaller of
+        10 N and the scene's. ``options`` go to the constructor."""
+        options.setdefault("max_force", min(10.0, float(scene.device["max_force"])))
+        options.setdefault("rate_hz", float(scene.device["rate"]))
+        return cls(axes=(1, 2) if scene.dim == 2 else (0, 1, 2), **options)
+
     def native_config(self):
         """This device for the native loop (``dsguide._core.DhdConfig``): the SDK's library and the
         parameters of the force law :meth:`write_force` applies (saturation, workspace guard, the

@@ -114,7 +114,7 @@ function draw() {
   const st = S.state;
   const robot = st && st.robot ? st.robot : (S.scene.starts[$("start").value] || S.scene.starts.default);
   const [rx, ry] = v.toPx(robot);
-  if (S.handle) { // the virtual coupling: handle and spring
+  if (S.handle && !S.hardware) { // the virtual coupling: handle and spring (none when a device is in the hand)
     const [hx, hy] = v.toPx(S.handle);
     ctx.strokeStyle = "rgba(31,119,180,0.5)"; ctx.setLineDash([2, 2]); ctx.beginPath(); ctx.moveTo(rx, ry); ctx.lineTo(hx, hy); ctx.stroke();
     ctx.setLineDash([]); ctx.beginPath(); ctx.arc(hx, hy, 8, 0, 2 * Math.PI); ctx.strokeStyle = "#1f77b4"; ctx.lineWidth = 2; ctx.stroke();
@@ -162,8 +162,8 @@ function onState(m) {
 }
 const handlers = {
   hello(m) {
-    S.hello = m; S.scene = m.scene; invalidate();
-    $("loopinfo").textContent = `${m.backend} backend · ${m.rate_hz} Hz loop · v${m.version}`;
+    S.hello = m; S.scene = m.scene; S.hardware = m.coupling === null; invalidate();
+    $("loopinfo").textContent = `${m.device} · ${m.backend} backend · ${m.rate_hz} Hz loop · v${m.version}`;
     const box = $("controllers"); box.querySelectorAll("label").forEach((e) => e.remove());
     Object.entries(m.controllers).forEach(([code, name], i) => {
       const l = document.createElement("label");
@@ -181,7 +181,7 @@ const handlers = {
   state: onState,
   trial_started(m) {
     S.leftTunnel = false; banner("");
-    $("loopinfo").textContent = `${S.hello.backend} backend · ${m.loop} at ${S.hello.rate_hz} Hz · v${S.hello.version}`;
+    $("loopinfo").textContent = `${S.hello.device} · ${S.hello.backend} backend · ${m.loop} at ${S.hello.rate_hz} Hz · v${S.hello.version}`;
     say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}`);
   },
   tunnel_left(m) { S.leftTunnel = true; S.events.push(m); say(`You left the tunnel at t = ${m.t.toFixed(2)} s: guidance is off`); banner("Guidance off: you left the tunnel"); },
