@@ -27,6 +27,7 @@ pytest.importorskip("fastapi")
 pytest.importorskip("playwright")
 
 from dsguide import jobs
+from dsguide.teleop.trial import TrialLog
 
 CHROMIUM = os.environ.get("DSGUIDE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 if not Path(CHROMIUM).exists():
@@ -126,6 +127,30 @@ def reference(page) -> np.ndarray:
     ref = np.asarray(page.evaluate("window.dsguide.guidance.reference"))
     goal = np.asarray(page.evaluate("window.dsguide.scene.goal"))
     return np.vstack([ref[::4], goal, goal + [0.0, -0.015]])  # press a little into the target, as a person would
+
+
+@pytest.mark.skipif(jobs.backend() != "native", reason="the app on a Force Dimension device runs the native loop")
+def test_a_force_dimension_device_in_the_hand_moves_the_robot_on_the_page(page, fake_lib, tmp_path):
+    # the server (a subprocess) loads the fake SDK through FDSDK, which the fixture set; the guidance alone moves
+    # the fake's handle (no hand on it), and the page draws the robot where the device is
+    fake_lib.fakeReset(33)
+    server = Server(tmp_path / "app", "--device", "forcedimension")
+    try:
+        open_page(page, server)
+        assert page.locator("#loopinfo").inner_text().startswith("Force Dimension device")
+        page.click("#btn-start")
+        page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.t > 0.5")
+        start = np.asarray(page.evaluate("window.dsguide.scene.starts.default"))
+        robot = np.asarray(page.evaluate("window.dsguide.state.robot"))
+        assert np.linalg.norm(robot - start) > 1e-3 and page.evaluate("window.dsguide.state.force_norm") >= 0.0
+        if "trial_end" not in events(page):
+            page.click("#btn-stop")
+        page.wait_for_function("window.dsguide.events.some(e => e.type === 'trial_end')")
+    finally:
+        server.stop()
+    (log,) = (tmp_path / "app" / "logs").glob("*.csv")
+    meta = TrialLog.load(log).meta
+    assert meta["device"] == "Force Dimension device" and meta["operator"] == "person (Force Dimension device)"
 
 
 def test_the_page_loads_and_draws_the_guidance(page, server):
