@@ -209,6 +209,20 @@ def test_loop_hand_coupling_and_reference_swap(learned):
     assert not moved["active"] and guided["active"]
 
 
+def test_open_gives_the_simulated_masters_state():
+    from dsguide.rt import HapticLoop
+
+    device = MasterDevice(2)
+    device.reset(np.array([0.01, -0.02]), np.array([0.1, 0.0]))
+    loop = HapticLoop(FreeMode(2), device, rate_hz=1000.0)
+    t, x, v = loop.open()
+    assert t == 0.0
+    np.testing.assert_array_equal(x, [0.01, -0.02])
+    np.testing.assert_array_equal(v, [0.1, 0.0])
+    with loop:
+        np.testing.assert_allclose(loop.snapshot()["x"], [0.01, -0.02], atol=1e-3)  # not zeros before the first tick
+
+
 def test_watchdog_zeroes_an_overrunning_tick(learned):
     from dsguide._backend import native_core
 

@@ -272,15 +272,13 @@ class HapticLoop:
             raise TypeError(f"HapticLoop.{what} is for the simulated master: a person holds the {self.device.name}")
 
     def open(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """Open a hardware device without starting the loop: ``(t, x, v)``, the handle where it is now.
+        """Open the device without starting the loop: ``(t, x, v)``, the handle where it is now (on the
+        simulated master: its state).
 
         Reset the controller there and :meth:`set_reference` it, then :meth:`start` (which arms the
         device's firmware watchdog and starts the force ramp). Forces are on and zero until then.
         Raises :class:`~dsguide.devices.DeviceError` when the device cannot be opened or read.
         """
-        if not self.hardware:
-            s = self.snapshot()
-            return float(s["t"]), np.array(s["x"], dtype=float), np.array(s["v"], dtype=float)
         try:
             t, x, v = self._loop.open(self.dim)
         except RuntimeError as exc:
