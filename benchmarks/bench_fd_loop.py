@@ -68,12 +68,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="length of each run [s] (default 20)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per loop and rate, alternated (default 3)")
     ap.add_argument("--rates", default="1000,4000", help="comma-separated loop rates [Hz]")
-    ap.add_argument("--quick", action="store_true", help="2 s runs, one each (a smoke test)")
+    ap.add_argument("--quick", action="store_true", help="1 s runs, one each (a smoke test)")
     args = ap.parse_args(argv)
     if backend() != "native":
         print("bench_fd_loop: the native core is not active (see `dsguide info`)", file=sys.stderr)
         return 2
-    seconds, repeat = (2.0, 1) if args.quick else (args.seconds, args.repeat)
+    seconds, repeat = (1.0, 1) if args.quick else (args.seconds, args.repeat)
     rates = [float(r) for r in args.rates.split(",")]
     sdk = Path(tempfile.mkdtemp(prefix="fake_fdsdk_"))
     fake_fdsdk.build(sdk)

@@ -451,6 +451,23 @@ def test_teleop_command_on_each_device(fake_lib, tmp_path, capsys, short_log):
     assert main(["export", str(files[0]), "--out", str(tmp_path / "e.mcap")]) == 0
 
 
+@needs_native
+def test_teleop_on_a_force_dimension_device_in_3d(fake_lib, tmp_path, capsys):
+    from dsguide.cli import main
+    from dsguide.teleop import TrialLog
+
+    fake_lib.fakeReset(33)
+    scene = Path(__file__).parent.parent / "examples" / "scenes" / "box_task_3d.toml"
+    assert main(["teleop", "--device", "forcedimension", "--scene", str(scene), "--seconds", "0.3", "--log", str(tmp_path),
+                 "--quiet"]) == 0  # fmt: skip
+    (path,) = tmp_path.glob("*.csv")
+    log = TrialLog.load(path)
+    assert log.dim == 3 and log.meta["source"] == "dsguide.devices.run_native" and len(log) > 200
+    assert np.isfinite(log.uc).all() and np.linalg.norm(log.uc, axis=1).max() <= 10.0 + 1e-12
+    s = fake_state(fake_lib)
+    assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0
+
+
 def test_teleop_command_reports_a_failing_device_and_keeps_the_log(fake_lib, tmp_path, capsys):
     from dsguide.cli import main
 
