@@ -59,6 +59,7 @@ def one(which: str, vsds: VSDS, rate: float, seconds: float) -> dict:
         "overruns": int(t["overruns"]),
         "scheduler": f"SCHED_FIFO {t['priority']}" if t.get("priority") else "normal",
         "max_force_n": float(np.linalg.norm(res.log.uc, axis=1).max()),
+        "force_limit_n": dev.max_force,
         "host_steal_ms": stolen * 1e3,
     }
 
@@ -115,7 +116,8 @@ def main(argv=None) -> int:
     goals = {  # the native loop on hardware holds what it holds on the simulated master (bench_loop's goals)
         f"native_p99_lateness_under_50us_at_{r['rate_hz']:g}Hz": r["native_lateness_p99_us_median"] < 50.0 for r in summary
     }
-    goals["native_never_over_the_force_limit"] = all(r["max_force_n"] <= 10.0 + 1e-9 for r in runs if r["loop"] == "native")
+    native = [r for r in runs if r["loop"] == "native"]
+    goals["native_never_over_the_force_limit"] = all(r["max_force_n"] <= r["force_limit_n"] + 1e-9 for r in native)
     print(f"goals: {goals}")
     payload = {"machine": machine_info(), "seconds": seconds, "repeat": repeat, "runs": runs, "summary": summary, "goals": goals}
     print(f"saved {save('bench_fd_loop', payload)}")

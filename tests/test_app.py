@@ -299,6 +299,7 @@ needs_native = pytest.mark.skipif(
 @needs_native
 def test_a_person_on_a_force_dimension_device_feels_the_guidance(fake, tmp_path):
     from conftest import fake_state
+    from dsguide.devices.forcedimension import DEFAULT_MAX_FORCE
 
     scene = default_scene()
     s = AppSession(scene, tmp_path, device="forcedimension")
@@ -323,7 +324,7 @@ def test_a_person_on_a_force_dimension_device_feels_the_guidance(fake, tmp_path)
     assert (f["f"] == 0.0).all() and f["forces_on"] == 0 and f["open"] == 0
     log = TrialLog.load(tmp_path / "logs" / end["log"])
     assert log.meta["device"] == "Force Dimension device" and log.meta["operator"] == "person (Force Dimension device)"
-    assert len(log) > 300 and np.linalg.norm(log.uc, axis=1).max() <= 10.0 + 1e-12
+    assert len(log) > 300 and np.linalg.norm(log.uc, axis=1).max() <= DEFAULT_MAX_FORCE + 1e-12
     s.close()
 
 

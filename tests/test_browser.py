@@ -142,7 +142,7 @@ def test_a_force_dimension_device_in_the_hand_moves_the_robot_on_the_page(page, 
         page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.t > 0.5")
         start = np.asarray(page.evaluate("window.dsguide.scene.starts.default"))
         robot = np.asarray(page.evaluate("window.dsguide.state.robot"))
-        assert np.linalg.norm(robot - start) > 1e-3 and page.evaluate("window.dsguide.state.force_norm") >= 0.0
+        assert np.linalg.norm(robot - start) > 1e-3 and 0.0 < page.evaluate("window.dsguide.state.force_norm") <= 10.0
         if "trial_end" not in events(page):
             page.click("#btn-stop")
         page.wait_for_function("window.dsguide.events.some(e => e.type === 'trial_end')")

@@ -22,6 +22,7 @@ import pytest
 from conftest import fake_state
 from dsguide import VSDS, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
+from dsguide.devices.forcedimension import DEFAULT_MAX_FORCE
 from dsguide.scene import default_scene
 from dsguide.teleop import Novice, run_trial
 
@@ -259,7 +260,7 @@ def test_native_loop_drives_the_force_dimension_device(fake, vsds):
     with loop:
         time.sleep(0.4)
         live = fake_state(fake)
-        assert loop.running and live["watchdog"] == pytest.approx(0.01) and live["forces_on"] == 1
+        assert loop.running and live["watchdog"] == pytest.approx(0.01, abs=1e-12) and live["forces_on"] == 1
     s = fake_state(fake)
     assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0 and s["trips"] == 0
     timing = loop.timing()
@@ -331,15 +332,11 @@ def test_native_loop_device_errors_are_clear(fake, vsds, tmp_path):
 def test_info_says_where_the_sdk_is(fake_lib, tmp_path, monkeypatch):
     from dsguide.jobs import info
 
-    assert info()["Force Dimension SDK"] == str(fake_fdsdk_path(fake_lib))
+    assert info()["Force Dimension SDK"] == fake_lib._name  # the fixture loaded the library by its path
     monkeypatch.setenv("FDSDK", str(tmp_path))
     monkeypatch.setenv("HOME", str(tmp_path))
     if not list(Path("/usr/local/lib").glob("libdrd.so*")):
         assert info()["Force Dimension SDK"].startswith("not found (set FDSDK")
-
-
-def fake_fdsdk_path(lib) -> Path:
-    return Path(lib._name)
 
 
 @needs_native
@@ -351,7 +348,7 @@ def test_run_native_scores_the_trial_and_leaves_zero_force(fake, vsds):
     assert res.error is None and res.outcome in ("timeout", "goal", "collision")
     assert res.log.meta["source"] == "dsguide.devices.run_native" and res.log.meta["loop"] == "HapticLoop"
     assert len(res.log) > 300 and res.timing["ticks"] >= len(res.log)
-    np.testing.assert_allclose(res.log.xr, vsds.mapping.to_remote(res.log.xm))
+    np.testing.assert_allclose(res.log.xr, vsds.mapping.to_remote(res.log.xm), rtol=0, atol=1e-12)
     s = fake_state(fake)
     assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0
     fake.fakeReset(33)
@@ -463,7 +460,7 @@ def test_teleop_on_a_force_dimension_device_in_3d(fake_lib, tmp_path, capsys):
     (path,) = tmp_path.glob("*.csv")
     log = TrialLog.load(path)
     assert log.dim == 3 and log.meta["source"] == "dsguide.devices.run_native" and len(log) > 200
-    assert np.isfinite(log.uc).all() and np.linalg.norm(log.uc, axis=1).max() <= 10.0 + 1e-12
+    assert np.isfinite(log.uc).all() and np.linalg.norm(log.uc, axis=1).max() <= DEFAULT_MAX_FORCE + 1e-12
     s = fake_state(fake_lib)
     assert (s["f"] == 0.0).all() and s["forces_on"] == 0 and s["open"] == 0
 

@@ -6,6 +6,7 @@ subject, condition and number, and each worker uses one BLAS thread.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import os
@@ -23,6 +24,19 @@ SMALL = {
     "sweep": {"name": "small", "subjects": 2, "trials": 2, "conditions": ["VS", "FR"], "population": "calibrated"},
     "grid": {"k_perp": [600.0, 1800.0], "device_mass": [0.3, 1.0]},
 }
+
+
+@contextlib.contextmanager
+def local_cluster_client():
+    """A client of a two-worker local Dask cluster (worker processes, loopback, no dashboard)."""
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        yield client
 
 
 def small(**changes) -> SweepConfig:
@@ -125,13 +139,7 @@ def test_a_killed_pool_worker_loses_no_trial(serial, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["client", "get_executor"])
 def test_dask_cluster_with_a_worker_killed_mid_sweep(serial, tmp_path, how):
-    distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
+    with local_cluster_client() as client:
         pids = client.run(os.getpid)
         killed = []
 
@@ -152,12 +160,7 @@ def test_a_dask_result_whose_worker_dies_before_it_is_read_is_recomputed():
     # The race CI met through get_executor(): a task finished, its worker was killed before the result
     # was read, and the wrapper turned the recomputation into "ValueError: not enough values to unpack".
     distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
+    with local_cluster_client() as client:
         remote = Remote(client.get_executor())
         assert remote.client is client and Remote(client).client is client
         pids = client.run(os.getpid)
@@ -201,19 +204,13 @@ def test_sweep_command_writes_table_summary_and_figure(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_study_runs_on_a_dask_cluster_with_the_same_result(tmp_path):
-    distributed = pytest.importorskip("distributed")
     from dsguide.study.protocol import run_study
 
     local = run_study(tmp_path / "local", subjects=2, trials=1).read_bytes()
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
+    with local_cluster_client() as client:
         remote = run_study(tmp_path / "dask", subjects=2, trials=1, jobs=2, executor=client.get_executor()).read_bytes()
         # the command line, through the scheduler's address
-        assert main(["study", "--subjects", "2", "--trials", "1", "--scheduler", cluster.scheduler_address,
+        assert main(["study", "--subjects", "2", "--trials", "1", "--scheduler", client.scheduler_info()["address"],
                      "--out", str(tmp_path / "cli"), "--quiet"]) == 0  # fmt: skip
     assert remote == local == (tmp_path / "cli" / "trials.csv").read_bytes()
 

@@ -29,6 +29,7 @@ from . import jobs
 from ._backend import backend
 from ._progress import Progress
 from ._version import __version__
+from .app import DEVICES as APP_DEVICES
 from .bench.lasa import METHODS
 
 __all__ = ["build_parser", "main"]
@@ -328,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the study's counterbalanced orders")
     p.add_argument(
         "--device",
-        choices=["sim", "forcedimension"],
+        choices=list(APP_DEVICES),
         default="sim",
         help="sim: the simulated master, moved with the mouse (default); forcedimension: a Force Dimension device in the hand",
     )

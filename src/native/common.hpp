@@ -68,20 +68,26 @@ inline bool input_fault(double t, const double* x, const double* v, int n, Comma
     return true;
 }
 
+// Zero a non-finite force f (returns -1), or scale it down to max_force (returns 1; else 0).
+inline int limit_force(double* f, int n, double max_force) {
+    double n2 = dot(f, f, n);
+    if (!std::isfinite(n2)) {
+        for (int j = 0; j < n; ++j) f[j] = 0.0;
+        return -1;
+    }
+    if (n2 > max_force * max_force) {
+        double s = max_force / std::sqrt(n2);
+        for (int j = 0; j < n; ++j) f[j] *= s;
+        return 1;
+    }
+    return 0;
+}
+
 // Zero a non-finite force, saturate to max_force (control.base.Controller.tick, after _compute).
 inline void saturate(Command& cmd, int n, double max_force) {
-    double n2 = dot(cmd.force, cmd.force, n);
-    if (!std::isfinite(n2)) {
-        for (int j = 0; j < n; ++j) cmd.force[j] = 0.0;
-        cmd.fault = kFaultOutput;
-        cmd.saturated = false;
-    } else if (n2 > max_force * max_force) {
-        double s = max_force / std::sqrt(n2);
-        for (int j = 0; j < n; ++j) cmd.force[j] *= s;
-        cmd.saturated = true;
-    } else {
-        cmd.saturated = false;
-    }
+    int r = limit_force(cmd.force, n, max_force);
+    if (r < 0) cmd.fault = kFaultOutput;
+    cmd.saturated = r > 0;
 }
 
 }  // namespace dsguide

@@ -117,6 +117,13 @@ double median_seconds(int repeats, int batches, Step&& step) {
     return per[per.size() / 2];
 }
 
+// HapticLoop(device, ...) for each device the loop drives: Device is built from its Python-side description Spec.
+template <class Device, class Spec>
+void init_loop(dsguide::HapticLoop* self, const Spec& device, double rate, size_t capacity, double budget, double spin, int priority,
+               double rt_spin, int cpu) {
+    new (self) dsguide::HapticLoop(std::make_unique<Device>(device), rate, capacity, budget, spin, priority, rt_spin, cpu);
+}
+
 nb::dict snapshot_dict(const dsguide::Snapshot& s, int n) {
     nb::dict d;
     nb::list x, v, f;
@@ -522,22 +529,10 @@ NB_MODULE(_core, m) {
         "The force law of the native Force Dimension adapter: (task force commanded, 3-D device force, flags).");
 
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
-        .def(
-            "__init__",
-            [](dsguide::HapticLoop* self, const dsguide::DeviceCore& device, double rate, size_t capacity, double budget, double spin,
-               int priority, double rt_spin, int cpu) {
-                new (self) dsguide::HapticLoop(std::make_unique<dsguide::SimDevice>(device), rate, capacity, budget, spin, priority,
-                                               rt_spin, cpu);
-            },
-            "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
-        .def(
-            "__init__",
-            [](dsguide::HapticLoop* self, const dsguide::DhdConfig& device, double rate, size_t capacity, double budget, double spin,
-               int priority, double rt_spin, int cpu) {
-                new (self) dsguide::HapticLoop(std::make_unique<dsguide::DhdDevice>(device), rate, capacity, budget, spin, priority,
-                                               rt_spin, cpu);
-            },
-            "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a, "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
+        .def("__init__", &init_loop<dsguide::SimDevice, dsguide::DeviceCore>, "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a,
+             "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
+        .def("__init__", &init_loop<dsguide::DhdDevice, dsguide::DhdConfig>, "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a,
+             "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
         .def(
             "open",
             [](dsguide::HapticLoop& l, int n) {

@@ -77,16 +77,17 @@ class SimDevice final : public DeviceIO {
     std::atomic<long> faults_{0};  // read by other threads while the loop runs
 };
 
-// The parameters of a Force Dimension device (ForceDimensionDevice's, resolved in Python).
+// The parameters of a Force Dimension device: ForceDimensionDevice's, every one set from Python
+// (ForceDimensionDevice.native_config; its defaults are the only ones).
 struct DhdConfig {
     std::string library;  // the SDK's shared library
     int device_id = -1;   // dhdOpenID(device_id); -1: dhdOpen (the first device found)
-    int dim = 2;
-    int axes[kMaxDim] = {1, 2, 0};  // device axis of each task dimension
-    double max_force = 10.0;
+    int dim = 0;
+    int axes[kMaxDim] = {0, 0, 0};  // device axis of each task dimension
+    double max_force = 0.0;
     double lower[kMaxDim] = {0, 0, 0}, upper[kMaxDim] = {0, 0, 0};  // the task axes' workspace [m]
     double guard_margin = 0.0;
-    double ramp_s = 1.0, hold_stiffness = 500.0, hold_damping = 5.0, watchdog_s = 0.01;
+    double ramp_s = 0.0, hold_stiffness = 0.0, hold_damping = 0.0, watchdog_s = 0.0;
 };
 
 // The pure force law (tested against the Python adapter): from the task force f and the device's
@@ -96,16 +97,8 @@ struct DhdConfig {
 inline int dhd_force(const DhdConfig& c, const double* hold, const double* p, const double* v, const double* f, double ramp,
                      double* applied, double* full) {
     const int n = c.dim;
-    int flags = 0;
-    double n2 = dot(f, f, n);
     for (int j = 0; j < n; ++j) applied[j] = f[j];
-    if (!std::isfinite(n2)) {
-        for (int j = 0; j < n; ++j) applied[j] = 0.0;
-        flags |= 1;
-    } else if (n2 > c.max_force * c.max_force) {
-        double s = c.max_force / std::sqrt(n2);
-        for (int j = 0; j < n; ++j) applied[j] *= s;
-    }
+    int flags = limit_force(applied, n, c.max_force) < 0 ? 1 : 0;
     for (int j = 0; j < n; ++j) {
         double x = p[c.axes[j]];
         bool out_low = x < c.lower[j] - c.guard_margin, out_high = x > c.upper[j] + c.guard_margin;

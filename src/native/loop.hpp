@@ -117,8 +117,8 @@ class HapticLoop {
     // precedence over the coupling; past the end of its noise it lets go (zero force).
     void set_operator(const OperatorCore* op) {
         if (running_.load()) throw std::logic_error("dsguide._core.HapticLoop: set the operator before start()");
-        if (op) need_simulated("set_operator");
         if (op) {
+            need_simulated("set_operator");
             need_dim(op->dim());
             op_ = std::make_unique<OperatorCore>(*op);
         } else {
@@ -234,7 +234,6 @@ class HapticLoop {
   private:
     using clock = std::chrono::steady_clock;
 
-    // Free the controller copies the loop can no longer be using (caller's thread only).
     void need_simulated(const char* what) const {
         if (dev_->hardware())
             throw std::logic_error(std::string("dsguide._core.HapticLoop: ") + what + " is for the simulated master; a person holds a hardware device");
@@ -244,6 +243,7 @@ class HapticLoop {
         if (d != n_) throw std::invalid_argument("dsguide._core.HapticLoop: the controller's dimension is not the device's");
     }
 
+    // Free the controller copies the loop can no longer be using (caller's thread only).
     void collect() {
         ControllerCore* keep_a = active_.load(std::memory_order_acquire);
         ControllerCore* keep_b = has_pending_.load(std::memory_order_acquire) ? pending_ptr_.load(std::memory_order_relaxed) : nullptr;

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-__all__ = ["require_app"]
+__all__ = ["DEVICES", "require_app"]
+
+DEVICES = ("sim", "forcedimension")
+"""What the person holds in the app: the simulated master (through the mouse) or a Force Dimension device."""
 
 
 def require_app():

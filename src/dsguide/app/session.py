@@ -35,6 +35,7 @@ from ..control import VSDS
 from ..demos import Demonstration
 from ..devices.base import DeviceError
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
+from ..devices.loop import open_native
 from ..learning import incremental_update, learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
@@ -43,13 +44,11 @@ from ..study.tables import CONDITIONS
 from ..teleop.metrics import cut_at_outcome, live_event, trial_metrics
 from ..teleop.scenarios import RECORDING_RATE, expert_demonstration
 from ..teleop.trial import prepare_trial
+from . import DEVICES
 from . import protocol as P
 from .study import StudyRecorder
 
-__all__ = ["DEVICES", "HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
-
-DEVICES = ("sim", "forcedimension")
-"""What the person holds: the simulated master (through the mouse) or a Force Dimension device."""
+__all__ = ["HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
 
 HAND_STIFFNESS = 800.0
 """Stiffness of the virtual coupling between the mouse handle and the master [N/m] (master frame)."""
@@ -295,19 +294,14 @@ class AppSession:
         return [{**started, "start": start.tolist(), "refine": self.trial.refine, "loop": type(loop).__name__}]
 
     def _open_device(self, ctrl):
-        """A native loop on the Force Dimension device, the controller reset where the handle is."""
-        from ..rt import HapticLoop
-
+        """A native loop on the Force Dimension device, the controller reset where the handle is
+        (the robot starts at the trial's start wherever the handle is)."""
         device = ForceDimensionDevice.for_scene(self.scene, rate_hz=self.rate)
-        loop = HapticLoop(ctrl, device, self.rate, spin=SHARED_SPIN_SECONDS)
         try:
-            t, x, _ = loop.open()
+            loop, mapping = open_native(ctrl, device, spin=SHARED_SPIN_SECONDS)
         except DeviceError as exc:
-            loop.stop()
             raise RuntimeError(f"{exc} (the trial did not start)") from None
-        ctrl.reset(x, t)  # the robot starts at the trial's start wherever the handle is
-        loop.set_reference(ctrl)
-        return ctrl.mapping, loop
+        return mapping, loop
 
     def frame(self) -> tuple[dict, list[dict]]:
         """The live state (``state`` message) and the events since the last frame; ends a trial at its event."""

@@ -28,7 +28,7 @@ import numpy as np
 
 from .base import Device, DeviceError
 
-__all__ = ["INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
+__all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
 
 INSTALL_HINT = (
     "install the Force Dimension SDK (https://www.forcedimension.com/software/sdk; it needs libusb-1.0) and its "
@@ -36,6 +36,8 @@ INSTALL_HINT = (
 )
 OMEGA3_WORKSPACE = ((-0.05, -0.08, -0.06), (0.05, 0.08, 0.06))
 """A safe box inside the Omega.3's translational workspace (about 16 cm across, 12 cm high) [m], device frame."""
+DEFAULT_MAX_FORCE = 10.0
+"""The force limit the adapter enforces by default [N]: below the Omega.3's own 12 N."""
 
 
 def sdk_library(library: str | os.PathLike | None = None) -> Path:
@@ -105,7 +107,7 @@ class ForceDimensionDevice(Device):
         self,
         axes=(1, 2),
         *,
-        max_force: float = 10.0,
+        max_force: float = DEFAULT_MAX_FORCE,
         workspace=None,
         rate_hz: float = 1000.0,
         ramp_s: float = 1.0,
@@ -149,8 +151,8 @@ class ForceDimensionDevice(Device):
     def for_scene(cls, scene, **options) -> ForceDimensionDevice:
         """The device for a scene's task: a 2-D task on the device's y and z axes (the paper's plane,
         x held by the spring), a 3-D task on x, y, z; the scene's rate; the force limit the smaller of
-        10 N and the scene's. ``options`` go to the constructor."""
-        options.setdefault("max_force", min(10.0, float(scene.device["max_force"])))
+        :data:`DEFAULT_MAX_FORCE` and the scene's. ``options`` go to the constructor."""
+        options.setdefault("max_force", min(DEFAULT_MAX_FORCE, float(scene.device["max_force"])))
         options.setdefault("rate_hz", float(scene.device["rate"]))
         return cls(axes=(1, 2) if scene.dim == 2 else (0, 1, 2), **options)
 

@@ -25,7 +25,7 @@ from .base import Device, DeviceError
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
 
-__all__ = ["PACE_SPIN_S", "WATCH_PERIOD_S", "LoopResult", "run_live", "run_loop", "run_native"]
+__all__ = ["PACE_SPIN_S", "WATCH_PERIOD_S", "LoopResult", "open_native", "run_live", "run_loop", "run_native"]
 
 PACE_SPIN_S = 1e-4
 """A paced :func:`run_loop` sleeps until this long before each deadline, then spins [s]."""
@@ -340,26 +340,16 @@ def run_native(
     cpu : int, optional
         Pin the loop thread to this CPU.
     """
-    from ..rt import HapticLoop
-
     if seconds is None and scene is not None:
         seconds = scene.time_limit
     limit = math.inf if seconds is None else float(seconds)
-    loop = HapticLoop(controller, device, device.rate_hz, cpu=cpu)
     wall0 = time.perf_counter()
     try:
-        t, x, _ = loop.open()
+        loop, mapping = open_native(controller, device, scene=scene, reset=reset, cpu=cpu)
     except DeviceError as exc:
-        loop.stop()
-        log = loop.log()
-        log.meta.update(outcome="stopped", device=device.name, error=str(exc), source="dsguide.devices.run_native")
+        log = _log([], device.dim, controller, device, "stopped", str(exc))
+        log.meta["source"] = "dsguide.devices.run_native"
         return LoopResult(log, "stopped", str(exc), {"ticks": 0, "wall_s": time.perf_counter() - wall0})
-    if reset:
-        controller.reset(x, t)
-    mapping = getattr(controller, "mapping", None)
-    if mapping is None:
-        mapping = scene.mapping(x_m0=x) if scene is not None else None
-    loop.set_reference(controller)
     outcome = _watch(loop, scene, mapping, limit, on_status, status_every)
     log, outcome, timing = _finish(loop, scene, mapping, outcome, wall0)
     error = loop.error
@@ -368,6 +358,31 @@ def run_native(
     if error:
         log.meta["error"] = error
     return LoopResult(log, outcome, error, timing)
+
+
+def open_native(controller, device, *, scene=None, reset: bool = True, **options):
+    """A :class:`dsguide.rt.HapticLoop` on a hardware ``device``, opened, with ``controller`` reset where the
+    handle is and set as its reference: ``(loop, mapping)``, ready to :meth:`~dsguide.rt.HapticLoop.start`.
+
+    ``mapping`` is the controller's (anchored at the handle), else the scene's anchored there, else None.
+    ``options`` go to the loop (``spin``, ``cpu``, ...). Raises :class:`DeviceError` when the device cannot
+    be opened or read; the loop is then stopped and the device released.
+    """
+    from ..rt import HapticLoop
+
+    loop = HapticLoop(controller, device, device.rate_hz, **options)
+    try:
+        t, x, _ = loop.open()
+    except DeviceError:
+        loop.stop()
+        raise
+    if reset:
+        controller.reset(x, t)
+    mapping = getattr(controller, "mapping", None)
+    if mapping is None and scene is not None:
+        mapping = scene.mapping(x_m0=x)
+    loop.set_reference(controller)
+    return loop, mapping
 
 
 def _watch(loop, scene, mapping, limit: float, on_status, status_every: float) -> str:
@@ -386,9 +401,8 @@ def _watch(loop, scene, mapping, limit: float, on_status, status_every: float) -
             if not loop.running:  # ended by itself: a device call failed
                 outcome = "stopped"
                 break
-            if scene is not None:
-                x_r = mapping.to_remote(np.asarray(snap["x"], dtype=float)) if mapping is not None else snap["x"]
-                event = live_event(scene, x_r, snap["t"], limit)
+            if scene is not None:  # with a scene there is always a mapping (the scene's, at the least)
+                event = live_event(scene, mapping.to_remote(np.asarray(snap["x"], dtype=float)), snap["t"], limit)
             else:
                 event = "timeout" if snap["t"] >= limit else None
             if event is not None:
