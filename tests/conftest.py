@@ -72,6 +72,7 @@ def fake_lib(tmp_path_factory):
     lib.fakeSetPosition.argtypes = [ctypes.c_double] * 3
     lib.fakeSetHand.argtypes = [ctypes.c_double] * 5
     lib.fakeFailAfter.argtypes = [ctypes.c_long]
+    lib.fakeNanVelocity.argtypes = [ctypes.c_int]
     yield lib
     if old is None:
         os.environ.pop("FDSDK", None)

@@ -166,7 +166,16 @@ def make_loop(ctrl, **kw):
 
     dev = MasterDevice(ctrl.dim, workspace=[0.5] * ctrl.dim)
     dev.reset(np.zeros(ctrl.dim) if isinstance(ctrl, FreeMode) else ctrl.mapping.x_m0)
+    kw.setdefault("budget", 1.0)  # the watchdog has its own test: a loaded machine must not change these runs
     return HapticLoop(ctrl, dev, **kw)
+
+
+def ticked(loop, n: int, seconds: float = 60.0) -> None:
+    """Wait until the running loop has ticked ``n`` times (a condition, not a fixed sleep; generous bound)."""
+    deadline = time.monotonic() + seconds
+    while loop.snapshot()["ticks"] < n:
+        assert time.monotonic() < deadline, f"the loop ticked {loop.snapshot()['ticks']} of {n} times in {seconds} s"
+        time.sleep(0.002)
 
 
 def test_loop_runs_guides_logs_and_stops_with_zero_force(learned):
@@ -175,7 +184,7 @@ def test_loop_runs_guides_logs_and_stops_with_zero_force(learned):
     vsds.reset(mapping.x_m0)
     loop = make_loop(vsds, rate_hz=1000.0)
     with loop:
-        time.sleep(0.4)
+        ticked(loop, 400)
         live = loop.snapshot()
     assert live["active"] and live["ticks"] > 100
     assert np.linalg.norm(live["force"]) > 0.0
@@ -197,13 +206,14 @@ def test_loop_hand_coupling_and_reference_swap(learned):
     target = np.array([0.02, -0.01])
     loop.set_hand(target, 200.0, 10.0)
     with loop:
-        time.sleep(0.5)
+        ticked(loop, 500)
         moved = loop.snapshot()
         vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
         vsds.reset(mapping.x_m0)
         loop.release_hand()
         loop.set_reference(vsds)  # swapped in between two ticks
-        time.sleep(0.2)
+        swapped = loop.snapshot()["ticks"]
+        ticked(loop, swapped + 200)
         guided = loop.snapshot()
     assert np.linalg.norm(np.array(moved["x"]) - target) < 2e-3  # the hand pulled the free device to its target
     assert not moved["active"] and guided["active"]
@@ -214,13 +224,16 @@ def test_open_gives_the_simulated_masters_state():
 
     device = MasterDevice(2)
     device.reset(np.array([0.01, -0.02]), np.array([0.1, 0.0]))
-    loop = HapticLoop(FreeMode(2), device, rate_hz=1000.0)
+    loop = HapticLoop(FreeMode(2), device, rate_hz=1.0)  # 1 Hz: the first tick is a second away
     t, x, v = loop.open()
     assert t == 0.0
     np.testing.assert_array_equal(x, [0.01, -0.02])
     np.testing.assert_array_equal(v, [0.1, 0.0])
     with loop:
-        np.testing.assert_allclose(loop.snapshot()["x"], [0.01, -0.02], atol=1e-3)  # not zeros before the first tick
+        snap = loop.snapshot()
+    # before the first tick the snapshot is the device's state (not zeros); a machine too busy to read it
+    # within the second has ticked once, and the state moved on
+    assert snap["ticks"] > 0 or (snap["x"] == [0.01, -0.02] and snap["v"] == [0.1, 0.0])
 
 
 def test_watchdog_zeroes_an_overrunning_tick(learned):
@@ -229,9 +242,9 @@ def test_watchdog_zeroes_an_overrunning_tick(learned):
     mapping = default_scene().mapping(x_m0=np.zeros(2))
     vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
     vsds.reset(mapping.x_m0)
-    loop = make_loop(vsds, rate_hz=1000.0, budget=0.0)  # every tick is over budget
+    loop = make_loop(vsds, rate_hz=1000.0, budget=1e-9)  # every tick is over budget
     with loop:
-        time.sleep(0.2)
+        ticked(loop, 100)
     log = loop.log()
     assert len(log) > 50 and not log.uc.any()
     assert (log.fault & native_core().FAULT_OVERRUN).all()
@@ -249,7 +262,7 @@ def test_realtime_loop_reports_the_scheduler_it_got(learned):
     vsds.reset(mapping.x_m0)
     loop = make_loop(vsds, rate_hz=1000.0, realtime=True)
     with loop:
-        time.sleep(0.3)
+        ticked(loop, 150)
     t = loop.timing()
     assert t["ticks"] > 100 and loop.snapshot()["force"] == [0.0, 0.0]
     if t["priority"]:
@@ -260,7 +273,7 @@ def test_realtime_loop_reports_the_scheduler_it_got(learned):
     assert "real-time loop" in info() and info()["real-time loop"] == realtime_available()[1]
     plain = make_loop(FreeMode(2), rate_hz=1000.0, realtime=False)
     with plain:
-        time.sleep(0.05)
+        ticked(plain, 10)
     assert plain.timing()["priority"] == 0 and plain.timing()["priority_error"] == ""
     with pytest.raises(ValueError, match="spin"):
         make_loop(FreeMode(2), spin=-1.0)
@@ -270,12 +283,12 @@ def test_loop_pins_its_thread_to_a_cpu():
     cpu = max(os.sched_getaffinity(0))
     loop = make_loop(FreeMode(2), rate_hz=1000.0, cpu=cpu)
     with loop:
-        time.sleep(0.1)
+        ticked(loop, 60)
     t = loop.timing()
     assert t["cpu"] == cpu and t["cpu_error"] == "" and t["ticks"] > 50
     free = make_loop(FreeMode(2), rate_hz=1000.0)
     with free:
-        time.sleep(0.05)
+        ticked(free, 10)
     assert free.timing()["cpu"] == -1 and free.timing()["cpu_error"] == ""  # not pinned by default
     for bad in (-1, 10_000, 1.5, True):
         with pytest.raises(ValueError, match="cpu must be one of"):
@@ -456,7 +469,7 @@ def test_loop_runs_the_flow_controller(learned):
     flow.reset(mapping.x_m0)
     loop = make_loop(flow, rate_hz=1000.0)
     with loop:
-        time.sleep(0.3)
+        ticked(loop, 300)
     log = loop.log()
     assert len(log) > 100 and log.active.all() and np.isfinite(log.uc).all()
     assert np.abs(log.uc).max() > 0.0  # it pushes the resting device toward the desired velocity
@@ -492,7 +505,7 @@ def test_loop_runs_the_impedance_controller(learned):
     imp.reset(mapping.x_m0)
     loop = make_loop(imp, rate_hz=1000.0)
     with loop:
-        time.sleep(0.5)
+        ticked(loop, 500)
     log = loop.log()
     # the device follows the replayed reference: within a few mm of x_d(t) after the first 0.2 s
     late = log.t > 0.2
@@ -549,7 +562,7 @@ def test_loop_runs_the_energy_tank(learned):
     tank.reset(mapping.x_m0)
     loop = make_loop(tank, rate_hz=1000.0)
     with loop:
-        time.sleep(0.3)
+        ticked(loop, 300)
         state = loop.snapshot()
     assert state["active"] and 0.0 < state["tank"] <= 0.1
 

@@ -19,6 +19,16 @@ from dsguide.scene import default_scene
 from dsguide.teleop import MasterDevice, Novice, run_trial
 
 
+def wait_until(done, seconds: float = 60.0) -> bool:
+    """Poll ``done()`` until it holds or ``seconds`` pass (no fixed sleep)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if done():
+            return True
+        time.sleep(0.002)
+    return bool(done())
+
+
 def device(x0, dim=2):
     dev = MasterDevice(dim, workspace=[0.5] * dim)
     dev.reset(x0)
@@ -37,7 +47,7 @@ def test_python_loop_guides_logs_and_stops_with_zero_force(learned):
     dev = device(vsds.mapping.x_m0)
     loop = PythonHapticLoop(vsds, dev, 1000.0, budget=1.0)
     with loop:
-        time.sleep(0.4)
+        assert wait_until(lambda: loop.timing()["ticks"] >= 400)
         live = loop.snapshot()
     assert live["active"] and live["ticks"] > 100 and np.linalg.norm(live["force"]) > 0
     assert not loop.snapshot()["force"].any(), "stopping leaves zero force"
@@ -50,11 +60,11 @@ def test_python_loop_guides_logs_and_stops_with_zero_force(learned):
 
 
 def test_python_loop_hand_coupling_pulls_a_free_device_to_its_target():
-    loop = PythonHapticLoop(FreeMode(2), device(np.zeros(2)), 1000.0)
+    loop = PythonHapticLoop(FreeMode(2), device(np.zeros(2)), 1000.0, budget=1.0)
     target = np.array([0.02, -0.01])
     loop.set_hand(target, 200.0, 10.0)
     with loop:
-        time.sleep(0.6)
+        assert wait_until(lambda: loop.timing()["ticks"] >= 600)
         x = np.array(loop.snapshot()["x"])
     assert np.linalg.norm(x - target) < 2e-3
     with pytest.raises(ValueError, match="finite vector of shape"):
@@ -63,9 +73,9 @@ def test_python_loop_hand_coupling_pulls_a_free_device_to_its_target():
 
 def test_python_loop_watchdog_zeroes_an_overrunning_tick(learned):
     vsds = python_vsds(learned)
-    loop = PythonHapticLoop(vsds, device(vsds.mapping.x_m0), 1000.0, budget=0.0)  # every tick is over budget
+    loop = PythonHapticLoop(vsds, device(vsds.mapping.x_m0), 1000.0, budget=1e-9)  # every tick is over budget
     with loop:
-        time.sleep(0.2)
+        assert wait_until(lambda: loop.timing()["ticks"] >= 60)
     log = loop.log()
     assert len(log) > 50 and not log.uc.any()
     assert (log.fault & FAULT_OVERRUN).all()
@@ -84,13 +94,18 @@ def test_python_loop_ticks_what_the_native_loop_ticks(learned):
         assert type(loop).__name__ == ("HapticLoop" if native else "PythonHapticLoop")
         loop.set_hand(mapping.x_m0 + np.array([0.01, -0.005]), 300.0, 10.0)  # a fixed hand: a deterministic run
         with loop:
-            time.sleep(0.3)
+            assert wait_until(lambda loop=loop: loop.timing()["ticks"] >= 300), "the loop did not tick"
         logs.append(loop.log())
     a, b = logs
     k = min(len(a), len(b))
-    assert k > 100
-    np.testing.assert_allclose(a.xm[:k], b.xm[:k], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(a.uc[:k], b.uc[:k], rtol=0, atol=1e-9)
+    assert k >= 300
+    # every logged column, so that no two can be swapped unnoticed
+    np.testing.assert_allclose(a.t[:k], b.t[:k], rtol=0, atol=1e-12)
+    for name in ("xm", "vm", "uc", "uh", "closeness", "k_perp"):
+        np.testing.assert_allclose(getattr(a, name)[:k], getattr(b, name)[:k], rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_array_equal(a.active[:k], b.active[:k])
+    np.testing.assert_array_equal(a.fault[:k], b.fault[:k])
+    assert a.active[:k].all() and (a.closeness[:k] > 0).all() and (a.k_perp[:k] > 0).all()  # the columns carry values
 
 
 @pytest.mark.slow

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from types import ModuleType
 
-__all__ = ["BACKENDS", "ENV_VAR", "backend", "native_core"]
+__all__ = ["BACKENDS", "ENV_VAR", "backend", "native_config", "native_core"]
 
 BACKENDS = ("native", "python")
 """The two implementations."""
@@ -61,3 +61,30 @@ def backend() -> str:
         ``"native"`` (the C++ core) or ``"python"`` (the reference implementation).
     """
     return "native" if _CORE is not None else "python"
+
+
+def native_config(kind: str, **fields):
+    """A configuration struct of the native core (``"VSDSConfig"``, ``"LMDSConfig"``, ``"LoopConfig"``), set by name.
+
+    Every field the core reads must be given: the struct's fields start unset (NaN) and the core
+    refuses an unset one (``ValueError`` naming it), so no default value lives in the C++ side. An
+    unknown name is an error here (a typo would otherwise leave a field unset).
+
+    Raises
+    ------
+    ImportError
+        When the native core is not active.
+    ValueError
+        For a name the struct does not have, or (from ``check``) an unset or inconsistent field.
+    """
+    core = native_core()
+    if core is None:
+        raise ImportError(f"native_config: the native core is not available (backend: {backend()})")
+    cfg = getattr(core, kind)()
+    known = {n for n in dir(cfg) if not n.startswith("_") and n != "check"}
+    for name, value in fields.items():
+        if name not in known:
+            raise ValueError(f"native_config: {kind} has no field {name!r} (fields: {', '.join(sorted(known))})")
+        setattr(cfg, name, value)
+    cfg.check()
+    return cfg

@@ -31,6 +31,7 @@ from ._progress import Progress
 from ._version import __version__
 from .app import DEVICES as APP_DEVICES
 from .bench.lasa import METHODS
+from .errors import LogLostError
 
 __all__ = ["build_parser", "main"]
 
@@ -171,6 +172,7 @@ def cmd_teleop(args) -> int:
         robot=args.robot,
         status=status,
         progress=Progress(0, quiet=args.quiet),
+        allow_no_watchdog=args.allow_no_watchdog,
     )
     if tty and not args.quiet:
         print(file=sys.stderr)
@@ -314,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, help="stop after this long (default: the goal, a collision, the end of a replay)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated operator")
     p.add_argument("--log", default="dsguide-teleop", help="folder for the trial log (default: dsguide-teleop/)")
+    p.add_argument("--allow-no-watchdog", action="store_true",
+                   help="run a Force Dimension device whose firmware watchdog cannot be armed (refused by default: a hung "
+                        "loop would leave its last force on the hand)")  # fmt: skip
     robot(p)
     quiet(p)
     p.set_defaults(func=cmd_teleop)
@@ -411,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         hint = RESUME_HINTS.get(args.command, "").format(out=getattr(args, "out", ""))
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, OSError, ImportError) as exc:
+    except (ValueError, OSError, ImportError, LogLostError) as exc:
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
 

@@ -36,6 +36,7 @@ from .bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
 from .control import VSDS, Tunnel
 from .demos import Demonstration, load_demonstrations
 from .ds import LinearDS, ModulatedDS, converges, integrate
+from .errors import LogLostError
 from .io import atomic_write_json, atomic_write_text, check_new_output, check_writable_dir
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
@@ -1160,7 +1161,7 @@ def _teleop_operator(name: str):
     return {"novice": Novice, "expert": Expert}[name]() if name != "none" else None
 
 
-def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int):
+def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int, allow_no_watchdog: bool = False):
     from .devices import ForceDimensionDevice, ReplayDevice, SimulatedDevice
 
     if spec == "sim":
@@ -1175,7 +1176,7 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
             dev.attach(op)
         return dev
     if spec == "forcedimension":
-        return ForceDimensionDevice.for_scene(scene)
+        return ForceDimensionDevice.for_scene(scene, allow_no_watchdog=allow_no_watchdog)
     if spec.startswith("replay:"):
         return ReplayDevice(spec[len("replay:") :], max_force=scene.device["max_force"])
     raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension or replay:LOG")
@@ -1261,6 +1262,7 @@ def teleop(
     robot: str = "ideal",
     status=None,
     progress: Progress | None = None,
+    allow_no_watchdog: bool = False,
 ) -> JobResult:
     """Run the live loop: a device (simulated, Force Dimension, a replayed log), a controller, the scene.
 
@@ -1292,6 +1294,8 @@ def teleop(
         Called with the loop's status dict a few times per second (the CLI's live line).
     progress : Progress, optional
         Stages on stderr (default: silent).
+    allow_no_watchdog : bool
+        Run a Force Dimension device whose firmware watchdog cannot be armed (refused by default).
     """
     from .devices import DeviceError, run_live, run_loop, run_native
     from .rt import native_ready
@@ -1310,7 +1314,7 @@ def teleop(
         model = learn(demos, attractor=scene.goal).model
         ctrl = _teleop_controller(controller, model, scene)
         live = device == "sim" and robot == "ideal"  # the simulated master in the real-time loop
-        dev = None if live else _teleop_device(device, scene, ctrl, operator, seed)
+        dev = None if live else _teleop_device(device, scene, ctrl, operator, seed, allow_no_watchdog)
         follower = factory(scene) if factory is not None else None
     if live:
         op = _teleop_operator(operator)
@@ -1337,6 +1341,8 @@ def teleop(
     path = log.save(path)
     if result.error:
         raise DeviceError(f"{result.error}; the force was zeroed and the log up to then is in {path}")
+    if result.lost:
+        raise LogLostError(f"{result.lost}; the rows kept are in {path}")
     t = result.timing
     force = np.linalg.norm(log.uc, axis=1)
     rows = [

@@ -38,13 +38,15 @@ import time
 
 import numpy as np
 
-from ._backend import backend, native_core
+from ._backend import backend, native_config, native_core
 from .control import FreeMode
+from .errors import DeviceError, LogLostError
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
 __all__ = [
     "DEFAULT_LOG_SECONDS",
+    "DRAIN_PERIOD_S",
     "SHARED_SPIN_SECONDS",
     "SPIN_SECONDS",
     "WATCHDOG_PERIODS",
@@ -57,6 +59,9 @@ __all__ = [
 
 DEFAULT_LOG_SECONDS = 120.0
 """Capacity of the loop's log ring buffer, in seconds at the loop rate (drain it more often than this)."""
+DRAIN_PERIOD_S = 0.1
+"""How often a running loop's log is drained into Python [s] (by a thread of the loop's own), so that a
+run of any length keeps every row; the ring holds ``log_seconds``, far more than this."""
 WATCHDOG_PERIODS = 0.5
 """A tick whose computation takes longer than this share of the period has its force zeroed."""
 SPIN_SECONDS = None
@@ -127,6 +132,49 @@ def _hand_coupling(who: str, dim: int, target, stiffness: float, damping: float)
     return target, float(stiffness), float(damping)
 
 
+def _check_budget(who: str, budget: float | None, rate: float, default_periods: float) -> float:
+    """The watchdog's budget for one tick [s]: a finite positive number of seconds (default ``default_periods`` periods)."""
+    value = default_periods / rate if budget is None else budget
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < math.inf):
+        raise ValueError(
+            f"{who}: budget must be a finite positive number of seconds, got {budget!r} (NaN would disable the "
+            "watchdog, zero or a negative budget zero the force on every tick)"
+        )
+    return float(value)
+
+
+class _Drainer:
+    """Drains a running loop's log every :data:`DRAIN_PERIOD_S` from a thread of its own (daemon)."""
+
+    def __init__(self, drain, period: float = DRAIN_PERIOD_S):
+        self._drain, self._period = drain, period
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self._thread is None or not self._thread.is_alive():
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="dsguide-log-drain", daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._period):
+            self._drain()
+
+
+def _lost_message(who: str, dropped: int, ticks: int, capacity: int, rate: float) -> str:
+    return (
+        f"{who}: the log lost {dropped} of {ticks} rows (its ring holds {capacity} rows, {capacity / rate:g} s, and "
+        "filled because nothing drained it in time); the rows kept are the run's first. Drain more often or raise log_seconds"
+    )
+
+
 class HapticLoop:
     """A native real-time loop around a controller and a device (the simulated master or a Force Dimension device).
 
@@ -157,6 +205,15 @@ class HapticLoop:
     cpu : int, optional
         Pin the loop thread to this CPU (one this process may run on), e.g. a core isolated from the
         rest of the system (``isolcpus=``, ``cset shield``); :meth:`timing` reports it as ``cpu``.
+
+    On hardware, :meth:`start` refuses a device whose firmware watchdog could not be armed (the SDK
+    lacks ``dhdSetWatchdog``, the call failed, or ``watchdog_s=0``) with a
+    :class:`~dsguide.errors.DeviceError`, unless the device was made with ``allow_no_watchdog=True``:
+    the loop's own watchdog zeroes the force of a tick that *returned* late, but only the firmware
+    cuts the force of a tick that never returns.
+    The log is drained into Python every :data:`DRAIN_PERIOD_S` while the loop runs, so a run of any
+    length keeps every row; if rows are lost anyway (the process was starved for ``log_seconds``),
+    :meth:`log` raises :class:`~dsguide.errors.LogLostError` with the rows that were kept.
 
     Raises
     ------
@@ -201,7 +258,7 @@ class HapticLoop:
         self.controller = controller
         self.device = device
         native_device = device.native_config() if self.hardware else device.native_core(rate)
-        budget = WATCHDOG_PERIODS / rate if budget is None else float(budget)
+        budget = _check_budget("HapticLoop", budget, rate, WATCHDOG_PERIODS)
         self._capacity = max(16, int(log_seconds * rate))
         spin = 1.0 / rate if spin is None else float(spin)
         if not (math.isfinite(spin) and spin >= 0):
@@ -211,23 +268,30 @@ class HapticLoop:
             if isinstance(cpu, bool) or not isinstance(cpu, int) or cpu not in allowed:
                 raise ValueError(f"HapticLoop: cpu must be one of the CPUs this process may run on {allowed}, got {cpu!r}")
         self.realtime = bool(realtime)
-        priority = REALTIME_PRIORITY if realtime else 0
-        self._loop = core.HapticLoop(
-            native_device,
-            rate,
-            self._capacity,
-            budget,
-            spin,
-            priority,
-            min(spin, REALTIME_SPIN_SECONDS),
-            -1 if cpu is None else cpu,
+        config = native_config(
+            "LoopConfig",
+            rate_hz=rate,
+            log_capacity=float(self._capacity),
+            budget_s=budget,
+            spin_s=spin,
+            rt_spin_s=min(spin, REALTIME_SPIN_SECONDS),
+            priority=REALTIME_PRIORITY if realtime else 0,
+            cpu=-1 if cpu is None else cpu,
+            require_watchdog=self.hardware and not getattr(device, "allow_no_watchdog", False),
         )
+        self._loop = core.HapticLoop(native_device, config)
+        self._drainer = _Drainer(self.drain)
+        self._rows_lock = threading.Lock()
         self._rows: list[np.ndarray] = []
         self.set_reference(controller)
 
     # ------------------------------------------------------------------ control
     def set_reference(self, controller) -> None:
-        """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`)."""
+        """Use ``controller`` from the next tick on (a copy; e.g. the VSDS after :meth:`VSDS.regenerate`).
+
+        The loop resets its copy when it takes it over (a latched tunnel or a drained tank does not
+        carry over); set while stopped, it is the one the next :meth:`start` ticks.
+        """
         if isinstance(controller, FreeMode):
             self._loop.set_controller(None)
         else:
@@ -280,22 +344,29 @@ class HapticLoop:
         Raises :class:`~dsguide.devices.DeviceError` when the device cannot be opened or read.
         """
         try:
-            t, x, v = self._loop.open(self.dim)
+            t, x, v = self._loop.open()
         except RuntimeError as exc:
-            raise _device_error(exc) from None
+            raise DeviceError(str(exc)) from None
         return float(t), np.array(x), np.array(v)
 
     def start(self) -> HapticLoop:
-        """Start the native thread (no-op when running); a hardware device is opened first if :meth:`open` was not called."""
+        """Start the native thread (no-op when running); a hardware device is opened first if :meth:`open` was not called.
+
+        Raises :class:`~dsguide.devices.DeviceError` when the device cannot be opened, or when its
+        firmware watchdog is not armed and ``allow_no_watchdog`` was not given (the device is then
+        closed with zero force).
+        """
         try:
             self._loop.start()
         except RuntimeError as exc:
-            raise _device_error(exc) from None
+            raise DeviceError(f"{self.device.name}: {exc}" if "watchdog" in str(exc) else str(exc)) from None
+        self._drainer.start()
         return self
 
     def stop(self) -> None:
         """Stop the thread; the last force written is zero (on hardware: then forces off, the device released)."""
         self._loop.stop()
+        self._drainer.stop()
         self.drain()
 
     @property
@@ -317,23 +388,40 @@ class HapticLoop:
     # ------------------------------------------------------------------ reading
     def snapshot(self) -> dict:
         """The latest state: ``t, x, v, force, active, closeness, k_perp, fault, tank, lateness, ticks``."""
-        return self._loop.snapshot(self.dim)
+        return self._loop.snapshot()
 
     def drain(self) -> int:
-        """Move the log rows written since the last call into this object (call faster than ``log_seconds``)."""
-        rows = self._loop.drain(self._capacity)
-        if len(rows):
-            self._rows.append(np.array(rows))
+        """Move the log rows written since the last call into this object (the loop's own thread does it
+        every :data:`DRAIN_PERIOD_S` while running; calling it too is harmless)."""
+        with self._rows_lock:
+            rows = self._loop.drain(self._capacity)
+            if len(rows):
+                self._rows.append(np.array(rows))
         return len(rows)
 
+    @property
+    def dropped_rows(self) -> int:
+        """Log rows lost so far (the ring was full); 0 unless the process was starved for ``log_seconds``."""
+        return int(self._loop.stats()["dropped_rows"])
+
     def log(self) -> TrialLog:
-        """The drained rows as a :class:`~dsguide.teleop.TrialLog` (ideal follower; ``lateness_s`` as an extra column)."""
+        """The drained rows as a :class:`~dsguide.teleop.TrialLog` (ideal follower; ``lateness_s`` as an extra column).
+
+        Raises :class:`~dsguide.errors.LogLostError` (its ``log`` holds the rows kept) when rows were lost.
+        """
         self.drain()
-        log = _rows_to_log(self._rows, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
+        with self._rows_lock:
+            chunks = list(self._rows)
+        log = _rows_to_log(chunks, self.dim, self.controller, self.rate_hz, "dsguide.rt.HapticLoop")
         if self.hardware:
             log.meta["device"] = self.device.name
             if self.error:
                 log.meta["error"] = self.error
+        stats = self._loop.stats()
+        if stats["dropped_rows"]:
+            log.meta["dropped_rows"] = int(stats["dropped_rows"])
+            message = _lost_message("HapticLoop", stats["dropped_rows"], stats["ticks"], self._capacity, self.rate_hz)
+            raise LogLostError(message, log, stats["dropped_rows"])
         return log
 
     def timing(self) -> dict:
@@ -354,12 +442,6 @@ class HapticLoop:
         stats["rate_hz"] = self.rate_hz
         stats["device"] = dict(self._loop.device_info())
         return stats
-
-
-def _device_error(exc: RuntimeError) -> Exception:
-    from .devices.base import DeviceError  # devices imports this module: imported when used
-
-    return DeviceError(str(exc))
 
 
 FAULT_OVERRUN = 4
@@ -400,7 +482,9 @@ class PythonHapticLoop:
             raise ValueError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         self.dim, self.rate_hz, self.controller = device.dim, rate, controller
         self._device = device
-        self._budget = 1.0 / rate if budget is None else float(budget)
+        if not (log_seconds > 0 and math.isfinite(log_seconds)):
+            raise ValueError(f"PythonHapticLoop: log_seconds must be positive, got {log_seconds!r}")
+        self._budget = _check_budget("PythonHapticLoop", budget, rate, 1.0)
         self._capacity = max(16, int(log_seconds * rate))
         self._lock = threading.Lock()
         self._hand: tuple | None = None
@@ -411,13 +495,16 @@ class PythonHapticLoop:
         self._stats = {"ticks": 0, "overruns": 0, "watchdog_trips": 0, "dropped_rows": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._drainer = _Drainer(self.drain)
         n = self.dim
         self._snap = {"t": 0.0, "x": device.x.copy(), "v": device.v.copy(), "force": np.zeros(n), "active": False,
                       "closeness": 0.0, "k_perp": 0.0, "fault": 0, "tank": math.nan, "lateness": 0.0, "ticks": 0}  # fmt: skip
 
     def set_reference(self, controller) -> None:
-        """Use ``controller`` from the next tick on."""
+        """Use ``controller`` from the next tick on, restarted (:meth:`~dsguide.control.Controller.restart`:
+        a left tunnel re-armed, a tank refilled), as :meth:`HapticLoop.set_reference` resets its copy."""
         with self._lock:
+            controller.restart()
             self.controller = controller
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:
@@ -441,12 +528,14 @@ class PythonHapticLoop:
             self._stop.clear()
             self._thread = threading.Thread(target=self._run, name="dsguide-python-loop", daemon=True)
             self._thread.start()
+            self._drainer.start()
         return self
 
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
             self._thread.join()  # the thread's last step applied zero force
+        self._drainer.stop()
         self._snap = {**self._snap, "force": np.zeros(self.dim)}
         self.drain()
 
@@ -517,16 +606,28 @@ class PythonHapticLoop:
         return dict(self._snap)
 
     def drain(self) -> int:
+        """Move the rows logged since the last call into this object (done every :data:`DRAIN_PERIOD_S` while running)."""
         with self._lock:
             rows, self._rows = self._rows, []
-        if rows:
-            self._drained.append(np.array(rows))
+            if rows:
+                self._drained.append(np.array(rows))
         return len(rows)
+
+    @property
+    def dropped_rows(self) -> int:
+        """Log rows lost so far (the buffer was full)."""
+        return int(self._stats["dropped_rows"])
 
     def log(self) -> TrialLog:
         """The drained rows as a trial log (as :meth:`HapticLoop.log`)."""
         self.drain()
-        return _rows_to_log(self._drained, self.dim, self.controller, self.rate_hz, "dsguide.rt.PythonHapticLoop")
+        log = _rows_to_log(self._drained, self.dim, self.controller, self.rate_hz, "dsguide.rt.PythonHapticLoop")
+        dropped = self._stats["dropped_rows"]
+        if dropped:
+            log.meta["dropped_rows"] = int(dropped)
+            message = _lost_message("PythonHapticLoop", dropped, self._stats["ticks"], self._capacity, self.rate_hz)
+            raise LogLostError(message, log, dropped)
+        return log
 
     def timing(self) -> dict:
         stats = dict(self._stats)

@@ -13,6 +13,9 @@ constexpr int kFaultInput = 1;      // control.base.FAULT_INPUT: non-finite time
 constexpr int kFaultOutput = 2;     // control.base.FAULT_OUTPUT: the computed force was non-finite
 constexpr int kFaultOverrun = 4;    // rt: the tick overran its budget; the force was zeroed
 constexpr int kFaultDevice = 8;     // rt: the device read was not finite; the force was zeroed
+// exp(x) rounds to exactly 0 in double precision for x < ln(2^-1075) = -745.1332...; below this bound
+// a kernel weight is 0 and its exp() can be skipped without changing a bit of the result.
+constexpr double kExpUnderflow = -745.2;
 
 // What a controller tick returns (control.base.Command), plain data.
 struct Command {

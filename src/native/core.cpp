@@ -43,40 +43,18 @@ void need_len(const In1& a, size_t n, const char* name) {
     need(a.shape(0) == n, std::string(name) + " must have " + std::to_string(n) + " entries");
 }
 
-dsguide::VSDSCore make_vsds(In2 centers, In1 neg_half_inv_w2, In2 G, In1 start, double start_radius, double start_floor,
-                            double asin_term, In1 goal, In2 terminal_K, double neg_half_inv_t2, bool terminal_on, double d_along,
-                            double d_perp, double blend_force, bool tunnel_on, double threshold, double max_force) {
-    dsguide::VSDSConfig c;
-    const size_t N = centers.shape(0), n = centers.shape(1);
-    need(n >= 1 && n <= kMaxDim, "the dimension must be 1 to 3");
-    need(N >= 1, "a VSDS needs at least one attractor");
-    need(G.shape(0) == N && G.shape(1) == n + n * n + 2, "G must have shape (N, n + n*n + 2)");
-    need(terminal_K.shape(0) == n && terminal_K.shape(1) == n, "terminal_K must have shape (n, n)");
-    need_len(neg_half_inv_w2, N, "neg_half_inv_w2");
-    need_len(start, n, "start");
-    need_len(goal, n, "goal");
-    c.dim = static_cast<int>(n);
-    c.n_attractors = static_cast<int>(N);
-    c.centers.assign(centers.data(), centers.data() + N * n);
-    c.neg_half_inv_w2.assign(neg_half_inv_w2.data(), neg_half_inv_w2.data() + N);
-    c.G.assign(G.data(), G.data() + G.shape(0) * G.shape(1));
-    for (size_t j = 0; j < n; ++j) {
-        c.start[j] = start.data()[j];
-        c.goal[j] = goal.data()[j];
-    }
-    std::memcpy(c.terminal_K, terminal_K.data(), n * n * sizeof(double));
-    c.start_radius = start_radius;
-    c.start_floor = start_floor;
-    c.asin_term = asin_term;
-    c.neg_half_inv_t2 = neg_half_inv_t2;
-    c.terminal_on = terminal_on;
-    c.d_along = d_along;
-    c.d_perp = d_perp;
-    c.blend_force = blend_force;
-    c.tunnel_on = tunnel_on;
-    c.threshold = threshold;
-    c.max_force = max_force;
-    return dsguide::VSDSCore(std::move(c));
+// Config structs cross the boundary by name: each array field has a property whose setter copies an
+// ndarray and records its shape (checked when the core is built), each scalar a plain attribute.
+template <class A>
+std::vector<double> flat(const A& a) {
+    return std::vector<double>(a.data(), a.data() + a.size());
+}
+
+nb::object array_copy(const double* data, std::initializer_list<size_t> shape);
+
+template <size_t K>
+void copy_fixed(double (&dst)[K], const double* src, size_t n) {
+    for (size_t j = 0; j < K; ++j) dst[j] = j < n ? src[j] : NAN;
 }
 
 nb::tuple flags(const dsguide::Command& cmd) {
@@ -99,29 +77,44 @@ void copy_out(const double* src, Out1& out, size_t n, const char* name) {
     for (size_t j = 0; j < n; ++j) out.data()[j] = src[j];
 }
 
-// Median seconds per call of step(r) over `batches` runs of `repeats` calls, all in C++; the values
-// step returns are summed so that the compiler cannot drop the work.
+// The calling thread's CPU time [s] (CLOCK_THREAD_CPUTIME_ID): unlike wall time, it does not count
+// the time the thread waited for a CPU on a loaded machine.
+double thread_cpu_seconds() {
+#ifdef CLOCK_THREAD_CPUTIME_ID
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+#else
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+#endif
+}
+
+// Median seconds per call of step(r) over `batches` runs of `repeats` calls, all in C++, in wall
+// time and in the thread's CPU time: (wall, cpu). The values step returns are summed so that the
+// compiler cannot drop the work.
 template <class Step>
-double median_seconds(int repeats, int batches, Step&& step) {
+nb::tuple median_seconds(int repeats, int batches, Step&& step) {
     need(repeats > 0 && batches > 0, "repeats and batches must be positive");
-    std::vector<double> per(static_cast<size_t>(batches));
+    std::vector<double> wall(static_cast<size_t>(batches)), cpu(static_cast<size_t>(batches));
     volatile double sink = 0.0;
     for (int b = 0; b < batches; ++b) {
         auto t0 = std::chrono::steady_clock::now();
+        double c0 = thread_cpu_seconds();
         double acc = 0.0;
         for (int r = 0; r < repeats; ++r) acc += step(r);
-        per[static_cast<size_t>(b)] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats;
+        cpu[static_cast<size_t>(b)] = (thread_cpu_seconds() - c0) / repeats;
+        wall[static_cast<size_t>(b)] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / repeats;
         sink = sink + acc;
     }
-    std::sort(per.begin(), per.end());
-    return per[per.size() / 2];
+    std::sort(wall.begin(), wall.end());
+    std::sort(cpu.begin(), cpu.end());
+    return nb::make_tuple(wall[wall.size() / 2], cpu[cpu.size() / 2]);
 }
 
 // HapticLoop(device, ...) for each device the loop drives: Device is built from its Python-side description Spec.
 template <class Device, class Spec>
-void init_loop(dsguide::HapticLoop* self, const Spec& device, double rate, size_t capacity, double budget, double spin, int priority,
-               double rt_spin, int cpu) {
-    new (self) dsguide::HapticLoop(std::make_unique<Device>(device), rate, capacity, budget, spin, priority, rt_spin, cpu);
+void init_loop(dsguide::HapticLoop* self, const Spec& device, const dsguide::LoopConfig& config) {
+    new (self) dsguide::HapticLoop(std::make_unique<Device>(device), config);
 }
 
 nb::dict snapshot_dict(const dsguide::Snapshot& s, int n) {
@@ -153,6 +146,13 @@ nb::ndarray<nb::numpy, double> owned_array(std::vector<T>&& data, std::initializ
     return nb::ndarray<nb::numpy, double>(heap->data(), shape, owner);
 }
 
+// A numpy copy, as a plain object (a property getter's reference_internal policy does not apply to it).
+nb::object array_copy(const double* data, std::initializer_list<size_t> shape) {
+    size_t n = 1;
+    for (size_t k : shape) n *= k;
+    return nb::cast(owned_array(std::vector<double>(data, data + n), shape), nb::rv_policy::move);
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -165,10 +165,65 @@ NB_MODULE(_core, m) {
         .def_prop_ro("dim", &dsguide::ControllerCore::dim)
         .def("reset", &dsguide::ControllerCore::reset);
 
+    using dsguide::VSDSConfig;
+    nb::class_<VSDSConfig>(m, "VSDSConfig", "The VSDS tick's configuration, set field by field (dsguide.control.VSDS builds it).")
+        .def(nb::init<>())
+        .def_prop_rw(
+            "centers", [](const VSDSConfig& c) { return array_copy(c.centers.data(), {size_t(c.n_attractors), size_t(c.dim)}); },
+            [](VSDSConfig& c, In2 a) {
+                c.centers = flat(a);
+                c.n_attractors = static_cast<int>(a.shape(0));
+                c.dim = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "neg_half_inv_w2", [](const VSDSConfig& c) { return array_copy(c.neg_half_inv_w2.data(), {c.neg_half_inv_w2.size()}); },
+            [](VSDSConfig& c, In1 a) { c.neg_half_inv_w2 = flat(a); })
+        .def_prop_rw(
+            "G", [](const VSDSConfig& c) { return array_copy(c.G.data(), {size_t(c.g_rows), size_t(c.g_cols)}); },
+            [](VSDSConfig& c, In2 a) {
+                c.G = flat(a);
+                c.g_rows = static_cast<int>(a.shape(0));
+                c.g_cols = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "start", [](const VSDSConfig& c) { return array_copy(c.start, {size_t(c.start_len)}); },
+            [](VSDSConfig& c, In1 a) {
+                need(a.shape(0) <= kMaxDim, "start has more than 3 entries");
+                copy_fixed(c.start, a.data(), a.shape(0));
+                c.start_len = static_cast<int>(a.shape(0));
+            })
+        .def_prop_rw(
+            "goal", [](const VSDSConfig& c) { return array_copy(c.goal, {size_t(c.goal_len)}); },
+            [](VSDSConfig& c, In1 a) {
+                need(a.shape(0) <= kMaxDim, "goal has more than 3 entries");
+                copy_fixed(c.goal, a.data(), a.shape(0));
+                c.goal_len = static_cast<int>(a.shape(0));
+            })
+        .def_prop_rw(
+            "terminal_K", [](const VSDSConfig& c) { return array_copy(c.terminal_K, {size_t(c.terminal_rows), size_t(c.terminal_cols)}); },
+            [](VSDSConfig& c, In2 a) {
+                need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, "terminal_K is larger than 3 x 3");
+                copy_fixed(c.terminal_K, a.data(), a.size());
+                c.terminal_rows = static_cast<int>(a.shape(0));
+                c.terminal_cols = static_cast<int>(a.shape(1));
+            })
+        .def_rw("start_radius", &VSDSConfig::start_radius)
+        .def_rw("start_floor", &VSDSConfig::start_floor)
+        .def_rw("asin_term", &VSDSConfig::asin_term)
+        .def_rw("neg_half_inv_t2", &VSDSConfig::neg_half_inv_t2)
+        .def_prop_rw(
+            "terminal_on", [](const VSDSConfig& c) { return c.terminal_on == 1; }, [](VSDSConfig& c, bool on) { c.terminal_on = on; })
+        .def_rw("d_along", &VSDSConfig::d_along)
+        .def_rw("d_perp", &VSDSConfig::d_perp)
+        .def_rw("blend_force", &VSDSConfig::blend_force)
+        .def_prop_rw(
+            "tunnel_on", [](const VSDSConfig& c) { return c.tunnel_on == 1; }, [](VSDSConfig& c, bool on) { c.tunnel_on = on; })
+        .def_rw("threshold", &VSDSConfig::threshold)
+        .def_rw("max_force", &VSDSConfig::max_force)
+        .def("check", &dsguide::check_vsds_config, "Raise ValueError naming the first unset or inconsistent field.");
+
     nb::class_<dsguide::VSDSCore, dsguide::ControllerCore>(m, "VSDSCore")
-        .def(nb::new_(&make_vsds), "centers"_a, "neg_half_inv_w2"_a, "G"_a, "start"_a, "start_radius"_a, "start_floor"_a,
-             "asin_term"_a, "goal"_a, "terminal_K"_a, "neg_half_inv_t2"_a, "terminal_on"_a, "d_along"_a, "d_perp"_a,
-             "blend_force"_a, "tunnel_on"_a, "threshold"_a, "max_force"_a)
+        .def(nb::init<VSDSConfig>(), "config"_a, "The tick of a checked configuration (ValueError names an unset field).")
         .def_prop_rw("latched", &dsguide::VSDSCore::latched, &dsguide::VSDSCore::set_latched)
         .def(
             "tick",
@@ -198,48 +253,65 @@ NB_MODULE(_core, m) {
             });
         },
         "core"_a, "x"_a, "v"_a, "repeats"_a = 20000, "batches"_a = 15,
-        "Median seconds per VSDS tick measured in C++ (a copy of the core is ticked).");
+        "Median seconds per VSDS tick measured in C++, (wall, thread CPU) (a copy of the core is ticked).");
+
+    using dsguide::LMDSConfig;
+    nb::class_<LMDSConfig>(m, "LMDSConfig", "The LMDS query's configuration, set field by field (ModulatedDS.native_core builds it).")
+        .def(nb::init<>())
+        .def_prop_rw(
+            "X", [](const LMDSConfig& c) { return array_copy(c.X.data(), {size_t(std::max(c.n_points, 0)), size_t(c.dim)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.X = flat(a);
+                c.n_points = static_cast<int>(a.shape(0));
+                c.dim = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "P", [](const LMDSConfig& c) { return array_copy(c.P.data(), {size_t(c.p_rows), size_t(c.p_cols)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.P = flat(a);
+                c.p_rows = static_cast<int>(a.shape(0));
+                c.p_cols = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "Y", [](const LMDSConfig& c) { return array_copy(c.Y.data(), {c.n_out ? c.Y.size() / size_t(c.n_out) : 0, size_t(c.n_out)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.Y = flat(a);
+                c.n_out = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "attractor", [](const LMDSConfig& c) { return array_copy(c.attractor, {size_t(c.attractor_len)}); },
+            [](LMDSConfig& c, In1 a) {
+                need(a.shape(0) <= kMaxDim, "attractor has more than 3 entries");
+                copy_fixed(c.attractor, a.data(), a.shape(0));
+                c.attractor_len = static_cast<int>(a.shape(0));
+            })
+        .def_prop_rw(
+            "neg_AT", [](const LMDSConfig& c) { return array_copy(c.neg_AT, {size_t(c.neg_at_rows), size_t(c.neg_at_cols)}); },
+            [](LMDSConfig& c, In2 a) {
+                need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, "neg_AT is larger than 3 x 3");
+                copy_fixed(c.neg_AT, a.data(), a.size());
+                c.neg_at_rows = static_cast<int>(a.shape(0));
+                c.neg_at_cols = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "unit", [](const LMDSConfig& c) { return c.unit == 1; }, [](LMDSConfig& c, bool on) { c.unit = on; })
+        .def_prop_rw(
+            "cap_base", [](const LMDSConfig& c) { return c.cap_base == 1; }, [](LMDSConfig& c, bool on) { c.cap_base = on; })
+        .def_rw("base_cap", &LMDSConfig::base_cap)
+        .def_rw("sf", &LMDSConfig::sf)
+        .def_rw("half_inv_l", &LMDSConfig::half_inv_l)
+        .def_rw("cut", &LMDSConfig::cut)
+        .def_rw("ramp", &LMDSConfig::ramp)
+        .def_rw("scale_min", &LMDSConfig::scale_min)
+        .def_rw("scale_max", &LMDSConfig::scale_max)
+        .def_rw("max_speed", &LMDSConfig::max_speed)
+        .def_rw("linear_r2", &LMDSConfig::linear_r2)
+        .def_rw("min_angle", &LMDSConfig::min_angle)
+        .def_rw("kernel_d2_cut", &LMDSConfig::kernel_d2_cut)
+        .def("check", &dsguide::check_lmds_config, "Raise ValueError naming the first unset or inconsistent field.");
 
     nb::class_<dsguide::LMDSCore>(m, "LMDSCore")
-        .def(
-            "__init__",
-            [](dsguide::LMDSCore* self, In2 X, In2 P, In2 Y, In1 attractor, In2 neg_AT, double base_cap, double sf, double l,
-               double cut, double ramp, double scale_min, double scale_max, double max_speed, bool cap_base, double linear_r2,
-               double min_angle, bool unit, double kernel_eps) {
-                const size_t M = X.shape(0), n = X.shape(1);
-                need(n >= 2 && n <= kMaxDim, "the LMDS is 2-D or 3-D");
-                need(P.shape(0) == M && P.shape(1) == M, "P must have shape (M, M)");
-                need(Y.shape(0) == M, "Y must have M rows");
-                need(neg_AT.shape(0) == n && neg_AT.shape(1) == n, "neg_AT must have shape (n, n)");
-                need_len(attractor, n, "attractor");
-                need(l > 0 && sf > 0 && kernel_eps > 0 && kernel_eps < 1, "sf, l and kernel_eps must be positive (kernel_eps < 1)");
-                dsguide::LMDSConfig c;
-                c.dim = static_cast<int>(n);
-                c.n_points = static_cast<int>(M);
-                c.n_out = static_cast<int>(Y.shape(1));
-                need(c.n_out == (n == 2 ? (unit ? 3 : 2) : 4), "Y must have the LMDS's target columns");
-                c.unit = unit;
-                for (size_t j = 0; j < n; ++j) c.attractor[j] = attractor.data()[j];
-                std::memcpy(c.neg_AT, neg_AT.data(), n * n * sizeof(double));
-                c.base_cap = base_cap;
-                c.X.assign(X.data(), X.data() + M * n);
-                c.P.assign(P.data(), P.data() + M * M);
-                c.Y.assign(Y.data(), Y.data() + M * Y.shape(1));
-                c.sf = sf;
-                c.half_inv_l = 0.5 / l;
-                c.cut = cut;
-                c.ramp = ramp;
-                c.scale_min = scale_min;
-                c.scale_max = scale_max;
-                c.max_speed = max_speed;
-                c.cap_base = cap_base;
-                c.linear_r2 = linear_r2;
-                c.min_angle = min_angle;
-                c.kernel_d2_cut = -2.0 * l * std::log(kernel_eps);
-                new (self) dsguide::LMDSCore(std::move(c));
-            },
-            "X"_a, "P"_a, "Y"_a, "attractor"_a, "neg_AT"_a, "base_cap"_a, "sf"_a, "l"_a, "cut"_a, "ramp"_a, "scale_min"_a,
-            "scale_max"_a, "max_speed"_a, "cap_base"_a, "linear_r2"_a, "min_angle"_a, "unit"_a, "kernel_eps"_a)
+        .def(nb::init<LMDSConfig>(), "config"_a, "The query of a checked configuration (ValueError names an unset field).")
         .def_prop_ro("dim", &dsguide::LMDSCore::dim)
         .def_prop_ro("n_points", &dsguide::LMDSCore::n_points)
         .def(
@@ -285,7 +357,7 @@ NB_MODULE(_core, m) {
                     return c.query(xs, out) + out[0];
                 });
             },
-            "x"_a, "repeats"_a = 2000, "batches"_a = 15);
+            "x"_a, "repeats"_a = 2000, "batches"_a = 15, "Median seconds of one query measured in C++: (wall, thread CPU).");
 
     nb::class_<dsguide::FlowCore, dsguide::ControllerCore>(m, "FlowCore")
         .def(
@@ -401,7 +473,8 @@ NB_MODULE(_core, m) {
            const dsguide::SceneCore& scene, double beta, In1 x_r0, In1 x_m0, In1 goal, double goal_tolerance, double rate,
            long n_ticks) {
             const size_t n = static_cast<size_t>(device.dim());
-            need(ctrl.dim() == device.dim() && hand.dim() == device.dim(), "controller, device and operator dimensions differ");
+            need(ctrl.dim() == device.dim() && hand.dim() == device.dim() && scene.dim() == device.dim(),
+                 "controller, device, operator and scene dimensions differ");
             need_len(x_r0, n, "x_r0");
             need_len(x_m0, n, "x_m0");
             need_len(goal, n, "goal");
@@ -473,12 +546,20 @@ NB_MODULE(_core, m) {
         .def(
             "__init__",
             [](dsguide::SceneCore* self, int dim, In2 boxes, double radius) {
+                need(dim >= 1 && dim <= kMaxDim, "the dimension must be 1 to 3");
                 need(boxes.shape(1) == static_cast<size_t>(2 * dim), "boxes must have shape (B, 2n): lower then upper corner");
-                new (self) dsguide::SceneCore(dim, std::vector<double>(boxes.data(), boxes.data() + boxes.shape(0) * boxes.shape(1)), radius);
+                need(radius >= 0 && std::isfinite(radius), "radius must be finite and non-negative");
+                new (self) dsguide::SceneCore(dim, flat(boxes), radius);
             },
             "dim"_a, "boxes"_a, "radius"_a)
+        .def_prop_ro("dim", &dsguide::SceneCore::dim)
         .def(
-            "touches", [](const dsguide::SceneCore& s, In1 p) { return s.touches(p.data()); }, "p"_a);
+            "touches",
+            [](const dsguide::SceneCore& s, In1 p) {
+                need_len(p, static_cast<size_t>(s.dim()), "p");
+                return s.touches(p.data());
+            },
+            "p"_a);
 
     nb::class_<dsguide::DhdConfig>(m, "DhdConfig", "A Force Dimension device for the loop (dsguide.devices.ForceDimensionDevice's parameters).")
         .def(
@@ -528,22 +609,35 @@ NB_MODULE(_core, m) {
         "config"_a, "hold"_a, "p"_a, "v"_a, "f"_a, "ramp"_a,
         "The force law of the native Force Dimension adapter: (task force commanded, 3-D device force, flags).");
 
+    using dsguide::LoopConfig;
+    nb::class_<LoopConfig>(m, "LoopConfig", "The real-time loop's parameters, set by name (dsguide.rt.HapticLoop builds it).")
+        .def(nb::init<>())
+        .def_rw("rate_hz", &LoopConfig::rate_hz)
+        .def_rw("log_capacity", &LoopConfig::log_capacity)
+        .def_rw("budget_s", &LoopConfig::budget_s)
+        .def_rw("spin_s", &LoopConfig::spin_s)
+        .def_rw("rt_spin_s", &LoopConfig::rt_spin_s)
+        .def_rw("priority", &LoopConfig::priority)
+        .def_rw("cpu", &LoopConfig::cpu)
+        .def_prop_rw(
+            "require_watchdog", [](const LoopConfig& c) { return c.require_watchdog == 1; },
+            [](LoopConfig& c, bool on) { c.require_watchdog = on; })
+        .def("check", &dsguide::check_loop_config, "Raise ValueError naming the first unset or invalid field.");
+
     nb::class_<dsguide::HapticLoop>(m, "HapticLoop")
-        .def("__init__", &init_loop<dsguide::SimDevice, dsguide::DeviceCore>, "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a,
-             "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
-        .def("__init__", &init_loop<dsguide::DhdDevice, dsguide::DhdConfig>, "device"_a, "rate_hz"_a, "log_capacity"_a, "budget_s"_a,
-             "spin_s"_a, "priority"_a, "rt_spin_s"_a, "cpu"_a)
-        .def(
-            "open",
-            [](dsguide::HapticLoop& l, int n) {
-                double t = 0.0, x[kMaxDim] = {0, 0, 0}, v[kMaxDim] = {0, 0, 0};
-                {
-                    nb::gil_scoped_release release;
-                    l.open(t, x, v);
-                }
-                return nb::make_tuple(t, std::vector<double>(x, x + n), std::vector<double>(v, v + n));
-            },
-            "dim"_a)
+        .def("__init__", &init_loop<dsguide::SimDevice, dsguide::DeviceCore>, "device"_a, "config"_a)
+        .def("__init__", &init_loop<dsguide::DhdDevice, dsguide::DhdConfig>, "device"_a, "config"_a)
+        .def("open",
+             [](dsguide::HapticLoop& l) {
+                 double t = 0.0, x[kMaxDim] = {0, 0, 0}, v[kMaxDim] = {0, 0, 0};
+                 {
+                     nb::gil_scoped_release release;
+                     l.open(t, x, v);
+                 }
+                 const int n = l.dim();
+                 return nb::make_tuple(t, std::vector<double>(x, x + n), std::vector<double>(v, v + n));
+             })
+        .def_prop_ro("dim", &dsguide::HapticLoop::dim)
         .def_prop_ro("ended", &dsguide::HapticLoop::ended)
         .def_prop_ro("error", &dsguide::HapticLoop::error)
         .def("device_info",
@@ -567,7 +661,10 @@ NB_MODULE(_core, m) {
         .def(
             "set_hand",
             [](dsguide::HapticLoop& l, In1 target, double k, double b) {
-                need(target.shape(0) >= 1 && target.shape(0) <= kMaxDim, "target must be a position");
+                need_len(target, static_cast<size_t>(l.dim()), "target");
+                for (size_t j = 0; j < target.shape(0); ++j) need(std::isfinite(target.data()[j]), "target must be finite");
+                need(std::isfinite(k) && std::isfinite(b) && k >= 0 && b >= 0, "stiffness and damping must be finite and non-negative");
+                nb::gil_scoped_release release;  // it may wait for another writer (never for the loop)
                 l.set_hand(target.data(), k, b);
             },
             "target"_a, "stiffness"_a, "damping"_a)
@@ -579,15 +676,16 @@ NB_MODULE(_core, m) {
         .def_prop_ro("running", &dsguide::HapticLoop::running)
         .def_prop_ro("width", &dsguide::HapticLoop::width)
         .def_prop_ro("period", &dsguide::HapticLoop::period)
-        .def(
-            "snapshot", [](const dsguide::HapticLoop& l, int n) { return snapshot_dict(l.snapshot(), n); }, "dim"_a)
+        .def("snapshot", [](const dsguide::HapticLoop& l) { return snapshot_dict(l.snapshot(), l.dim()); })
+        .def_prop_ro("available", &dsguide::HapticLoop::available, "Log rows written and not drained yet.")
         .def(
             "drain",
             [](dsguide::HapticLoop& l, size_t max_rows) {
-                std::vector<double> rows(max_rows * static_cast<size_t>(l.width()));
-                size_t got = l.drain(rows.data(), max_rows);
-                rows.resize(got * static_cast<size_t>(l.width()));
-                return owned_array(std::move(rows), {got, static_cast<size_t>(l.width())});
+                const size_t w = static_cast<size_t>(l.width());
+                std::vector<double> rows(std::min(max_rows, l.available()) * w);  // sized by the rows there are
+                size_t got = l.drain(rows.data(), rows.size() / w);
+                rows.resize(got * w);
+                return owned_array(std::move(rows), {got, w});
             },
             "max_rows"_a)
         .def("stats",
@@ -598,6 +696,7 @@ NB_MODULE(_core, m) {
                  d["overruns"] = s.overruns;
                  d["watchdog_trips"] = s.watchdog_trips;
                  d["dropped_rows"] = s.dropped_rows;
+                 d["log_capacity"] = s.log_capacity;
                  d["priority"] = s.priority;
                  d["priority_error"] = nb::str(s.priority_error ? std::strerror(s.priority_error) : "");
                  d["cpu"] = s.cpu;

@@ -44,6 +44,7 @@ class DeviceIO {
     virtual const char* error() const { return ""; }
     virtual long faults() const { return 0; }
     virtual long guarded() const { return 0; }
+    virtual bool watchdog_active() const { return false; }  // the device's own watchdog cuts forces if the loop stalls
 };
 
 // The simulated master: a tick computes from the state before the step and logs the state after it
@@ -173,8 +174,8 @@ class DhdDevice final : public DeviceIO {
     void arm() override {
         if (id_ < 0) return;
         if (c_.watchdog_s > 0.0 && set_watchdog_) {
-            long units = std::max(1L, std::lround(c_.watchdog_s / 125e-6));
-            watchdog_active_ = set_watchdog_(static_cast<unsigned char>(std::min(255L, units)), dev()) >= 0;
+            long units = std::min(255L, std::max(1L, std::lround(c_.watchdog_s / 125e-6)));  // forcedimension.watchdog_units
+            watchdog_active_ = set_watchdog_(static_cast<unsigned char>(units), dev()) >= 0;
         }
         armed_at_ = clock::now();
     }
@@ -234,7 +235,7 @@ class DhdDevice final : public DeviceIO {
     long guarded() const override { return guarded_.load(std::memory_order_relaxed); }
     const char* system() const { return system_; }
     bool has_gripper() const { return has_gripper_; }
-    bool watchdog_active() const { return watchdog_active_; }
+    bool watchdog_active() const override { return watchdog_active_; }
     bool is_open() const { return id_ >= 0; }
 
   private:

@@ -5,6 +5,8 @@
 // weight products are taken over the near points only.
 #pragma once
 
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "common.hpp"
@@ -12,31 +14,59 @@
 
 namespace dsguide {
 
+// Every field is set by the caller (dsguide.ds.ModulatedDS.native_core builds it by name); NaN and
+// -1 mean "not set" and check_lmds_config() refuses them.
 struct LMDSConfig {
-    int dim = 2;
-    int n_points = 0;
-    int n_out = 2;                     // rotation outputs + kappa
-    bool unit = false;                 // 2-D (cos phi - 1, sin phi) encoding
-    double attractor[kMaxDim] = {0, 0, 0};
-    double neg_AT[kMaxDim * kMaxDim] = {0};  // -A^T of the linear base DS
-    double base_cap = INFINITY;        // the base DS's own speed cap [m/s]
+    int dim = 0;
+    int n_points = -1;
+    int n_out = 0;                     // rotation outputs + kappa
+    int unit = -1;                     // 2-D (cos phi - 1, sin phi) encoding
+    int attractor_len = 0, neg_at_rows = 0, neg_at_cols = 0, p_rows = 0, p_cols = 0;
+    double attractor[kMaxDim] = {NAN, NAN, NAN};
+    double neg_AT[kMaxDim * kMaxDim] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN};  // -A^T of the linear base DS
+    double base_cap = NAN;             // the base DS's own speed cap [m/s] (inf: none)
     std::vector<double> X;             // (M, n) training inputs
     std::vector<double> P;             // (M, M) precision (K + sn2 I)^-1
     std::vector<double> Y;             // (M, n_out) training targets
-    double sf = 1.0, half_inv_l = 500.0;
-    double cut = 0.01, ramp = 0.01;    // weight truncation
-    double scale_min = 0.1, scale_max = 3.0;
-    double max_speed = INFINITY;
-    bool cap_base = false;             // the model's cap is tighter than the base's
-    double linear_r2 = 0.0;            // squared radius of the proven linear region
-    double min_angle = 1e-3;           // 3-D rotations below this are the identity
-    double kernel_d2_cut = INFINITY;   // |x - X_j|^2 beyond which k_j is negligible
+    double sf = NAN, half_inv_l = NAN;
+    double cut = NAN, ramp = NAN;      // weight truncation
+    double scale_min = NAN, scale_max = NAN;
+    double max_speed = NAN;            // inf: none
+    int cap_base = -1;                 // the model's cap is tighter than the base's
+    double linear_r2 = NAN;            // squared radius of the proven linear region
+    double min_angle = NAN;            // 3-D rotations below this are the identity
+    double kernel_d2_cut = NAN;        // |x - X_j|^2 beyond which k_j is negligible
 };
+
+inline void check_lmds_config(const LMDSConfig& c) {
+    auto need = [](bool ok, const std::string& what) {
+        if (!ok) throw std::invalid_argument("dsguide._core.LMDSConfig: " + what);
+    };
+    const int n = c.dim, M = c.n_points;
+    need(n >= 2 && n <= kMaxDim && M >= 0, "X must be set, shape (M, n) with n 2 or 3");
+    need(c.p_rows == M && c.p_cols == M, "P must be set, shape (M, M)");
+    need(c.unit == 0 || c.unit == 1, "unit must be set (True or False)");
+    need(c.cap_base == 0 || c.cap_base == 1, "cap_base must be set (True or False)");
+    need(c.n_out == (n == 2 ? (c.unit ? 3 : 2) : 4) && static_cast<int>(c.Y.size()) == M * c.n_out,
+         "Y must be set, with M rows and the LMDS's target columns");
+    need(c.attractor_len == n && c.neg_at_rows == n && c.neg_at_cols == n, "attractor and neg_AT must be set, dimension n");
+    const struct {
+        const char* name;
+        double value;
+        bool inf_ok;
+    } scalars[] = {{"base_cap", c.base_cap, true},   {"sf", c.sf, false},           {"half_inv_l", c.half_inv_l, false},
+                   {"cut", c.cut, false},             {"ramp", c.ramp, false},       {"scale_min", c.scale_min, false},
+                   {"scale_max", c.scale_max, false}, {"max_speed", c.max_speed, true}, {"linear_r2", c.linear_r2, false},
+                   {"min_angle", c.min_angle, false}, {"kernel_d2_cut", c.kernel_d2_cut, true}};
+    for (const auto& f : scalars)
+        need(!std::isnan(f.value) && (f.inf_ok || std::isfinite(f.value)), std::string(f.name) + " must be set (a number)");
+    need(c.sf > 0 && c.half_inv_l > 0 && c.ramp > 0 && c.kernel_d2_cut > 0, "sf, half_inv_l, ramp and kernel_d2_cut must be positive");
+}
 
 class LMDSCore {
   public:
     explicit LMDSCore(LMDSConfig c)
-        : c_(std::move(c)), near_(c_.n_points), k_(c_.n_points), w_(c_.n_points) {}
+        : c_(checked(std::move(c))), near_(c_.n_points), k_(c_.n_points), w_(c_.n_points) {}
 
     int dim() const { return c_.dim; }
     int n_points() const { return c_.n_points; }
@@ -108,6 +138,11 @@ class LMDSCore {
     }
 
   private:
+    static LMDSConfig checked(LMDSConfig c) {
+        check_lmds_config(c);
+        return c;
+    }
+
     void base(const double* x, double* f) const {
         const int n = c_.dim;
         for (int j = 0; j < n; ++j) {

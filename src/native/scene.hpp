@@ -12,6 +12,8 @@ class SceneCore {
     // boxes: (B, 2, n) flattened: lower corner then upper corner of each collider.
     SceneCore(int dim, std::vector<double> boxes, double radius) : dim_(dim), boxes_(std::move(boxes)), r2_(radius * radius) {}
 
+    int dim() const { return dim_; }
+
     bool touches(const double* p) const {
         const int n = dim_;
         const size_t B = boxes_.size() / (2 * n);

@@ -3,35 +3,75 @@
 // Configured once from the arrays the Python VSDS prepares in _map(); the tick allocates nothing.
 #pragma once
 
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "common.hpp"
 
 namespace dsguide {
 
+// Every field is set by the caller (dsguide.control.VSDS builds it by name); NaN and -1 mean
+// "not set" and check_vsds_config() refuses them, so no default of dsguide.defaults lives here.
 struct VSDSConfig {
-    int dim = 2;
+    int dim = 0;
     int n_attractors = 0;
     std::vector<double> centers;          // (N, n) kernel centres, master frame [m]
     std::vector<double> neg_half_inv_w2;  // (N,) -1 / (2 eps_i^2)
     std::vector<double> G;                // (N, n + n*n + 2): [K_i x_i | K_i | k_perp_i | 1]
-    double start[kMaxDim] = {0, 0, 0};
-    double start_radius = 0.0;            // d_a [m]
-    double start_floor = 1.0;             // b
-    double asin_term = 0.0;               // asin(1 - b)
-    double goal[kMaxDim] = {0, 0, 0};
-    double terminal_K[kMaxDim * kMaxDim] = {0};
-    double neg_half_inv_t2 = 0.0;
-    bool terminal_on = true;
-    double d_along = 20.0, d_perp = 30.0, blend_force = 0.1;
-    bool tunnel_on = true;
-    double threshold = 0.3;
-    double max_force = 12.0;
+    int g_rows = 0, g_cols = 0;
+    int start_len = 0, goal_len = 0, terminal_rows = 0, terminal_cols = 0;
+    double start[kMaxDim] = {NAN, NAN, NAN};
+    double start_radius = NAN;            // d_a [m]
+    double start_floor = NAN;             // b
+    double asin_term = NAN;               // asin(1 - b)
+    double goal[kMaxDim] = {NAN, NAN, NAN};
+    double terminal_K[kMaxDim * kMaxDim] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN};
+    double neg_half_inv_t2 = NAN;
+    int terminal_on = -1;
+    double d_along = NAN, d_perp = NAN, blend_force = NAN;
+    int tunnel_on = -1;
+    double threshold = NAN;
+    double max_force = NAN;
 };
+
+// Refuse an unset or inconsistent configuration, naming the field.
+inline void check_vsds_config(const VSDSConfig& c) {
+    auto need = [](bool ok, const std::string& what) {
+        if (!ok) throw std::invalid_argument("dsguide._core.VSDSConfig: " + what);
+    };
+    const int n = c.dim, N = c.n_attractors;
+    need(n >= 1 && n <= kMaxDim && N >= 1, "centers must be set, shape (N >= 1, n in 1..3)");
+    need(static_cast<int>(c.neg_half_inv_w2.size()) == N, "neg_half_inv_w2 must be set, with one entry per attractor");
+    need(c.g_rows == N && c.g_cols == n + n * n + 2, "G must be set, shape (N, n + n*n + 2)");
+    need(c.start_len == n && c.goal_len == n, "start and goal must be set, with the centres' dimension");
+    need(c.terminal_rows == n && c.terminal_cols == n, "terminal_K must be set, shape (n, n)");
+    auto finite = [](const double* a, size_t k) {
+        for (size_t i = 0; i < k; ++i)
+            if (!std::isfinite(a[i])) return false;
+        return true;
+    };
+    need(finite(c.centers.data(), c.centers.size()) && finite(c.G.data(), c.G.size()), "centers and G must be finite");
+    for (double w : c.neg_half_inv_w2) need(w < 0.0 && std::isfinite(w), "neg_half_inv_w2 must be negative and finite");
+    need(finite(c.start, static_cast<size_t>(n)) && finite(c.goal, static_cast<size_t>(n)) &&
+             finite(c.terminal_K, static_cast<size_t>(n * n)),
+         "start, goal and terminal_K must be finite");
+    const struct {
+        const char* name;
+        double value;
+    } scalars[] = {{"start_radius", c.start_radius}, {"start_floor", c.start_floor},       {"asin_term", c.asin_term},
+                   {"neg_half_inv_t2", c.neg_half_inv_t2}, {"d_along", c.d_along}, {"d_perp", c.d_perp},
+                   {"blend_force", c.blend_force},   {"threshold", c.threshold},           {"max_force", c.max_force}};
+    for (const auto& f : scalars) need(std::isfinite(f.value), std::string(f.name) + " must be set (a finite number)");
+    need(c.terminal_on == 0 || c.terminal_on == 1, "terminal_on must be set (True or False)");
+    need(c.tunnel_on == 0 || c.tunnel_on == 1, "tunnel_on must be set (True or False)");
+    need(c.max_force > 0.0 && c.blend_force > 0.0 && c.start_radius >= 0.0, "max_force and blend_force positive, start_radius >= 0");
+    need(c.d_along >= 0.0 && c.d_perp >= 0.0 && c.neg_half_inv_t2 <= 0.0, "damping non-negative, neg_half_inv_t2 <= 0");
+}
 
 class VSDSCore : public ControllerCore {
   public:
-    explicit VSDSCore(VSDSConfig cfg) : c_(std::move(cfg)), logk_(c_.n_attractors), width_(c_.dim + c_.dim * c_.dim + 2) {}
+    explicit VSDSCore(VSDSConfig cfg) : c_(checked(std::move(cfg))), logk_(c_.n_attractors), width_(c_.dim + c_.dim * c_.dim + 2) {}
 
     void reset() override {
         latched_ = false;
@@ -53,6 +93,11 @@ class VSDSCore : public ControllerCore {
     }
 
   private:
+    static VSDSConfig checked(VSDSConfig c) {
+        check_vsds_config(c);
+        return c;
+    }
+
     void compute(const double* x, const double* v, Command& cmd) {
         const int n = c_.dim, N = c_.n_attractors, W = width_;
         double m = -INFINITY;
@@ -76,7 +121,9 @@ class VSDSCore : public ControllerCore {
         }
         double g[kMaxDim + kMaxDim * kMaxDim + 2] = {0};
         for (int i = 0; i < N; ++i) {
-            double w = std::exp(logk_[i] - m);
+            double a = logk_[i] - m;
+            if (a < kExpUnderflow) continue;  // exp(a) is exactly 0 there: the same sums, without the exp
+            double w = std::exp(a);
             const double* row = &c_.G[static_cast<size_t>(i) * W];
             for (int k = 0; k < W; ++k) g[k] += w * row[k];
         }

@@ -19,6 +19,7 @@ static long reads = 0, writes = 0, fail_after = -1, nonzero_writes = 0;
 static const char* last_error = "no error";
 static int last_errno = 0;
 static int system_type = 33; /* omega.3 */
+static int nan_velocity = 0;  /* test hook: the velocity reads NaN (the position stays finite) */
 
 static double now(void) {
     struct timespec ts;
@@ -91,6 +92,7 @@ int dhdGetLinearVelocity(double* vx, double* vy, double* vz, char id) {
     (void)id;
     if (!opened) return fail("device not open (fake SDK)", 12);
     *vx = v[0]; *vy = v[1]; *vz = v[2];
+    if (nan_velocity) *vy = NAN;
     return 0;
 }
 int dhdSetForce(double fx, double fy, double fz, char id) {
@@ -105,14 +107,19 @@ int dhdSetForce(double fx, double fy, double fz, char id) {
     return n > max_force ? 2 : 0; /* DHD_MOTOR_SATURATED */
 }
 
-int dhdSetWatchdog(unsigned char val, char id) { (void)id; watchdog = 125e-6 * val; return opened ? 0 : fail("device not open (fake SDK)", 12); }
+int dhdSetWatchdog(unsigned char val, char id) {
+    (void)id;
+    if (getenv("FAKE_FD_NO_WATCHDOG")) return fail("the watchdog is not supported by this device (fake SDK)", 4);
+    watchdog = 125e-6 * val;
+    return opened ? 0 : fail("device not open (fake SDK)", 12);
+}
 
 /* ---- test hooks ---- */
 void fakeReset(int type) {
     opened = forces_on = gravity = 0;
     memset(x, 0, sizeof x); memset(v, 0, sizeof v); memset(f, 0, sizeof f);
     hand_k = hand_b = 0.0; reads = writes = nonzero_writes = 0; fail_after = -1; last_t = -1.0;
-    watchdog = 0.0; last_write = -1.0; watchdog_trips = 0;
+    watchdog = 0.0; last_write = -1.0; watchdog_trips = 0; nan_velocity = 0;
     last_error = "no error"; last_errno = 0; system_type = type;
 }
 void fakeSetPosition(double px, double py, double pz) { x[0] = px; x[1] = py; x[2] = pz; }
@@ -120,6 +127,7 @@ void fakeSetHand(double tx, double ty, double tz, double k, double b) {
     hand_target[0] = tx; hand_target[1] = ty; hand_target[2] = tz; hand_k = k; hand_b = b;
 }
 void fakeFailAfter(long n) { fail_after = n; }
+void fakeNanVelocity(int on) { nan_velocity = on; }
 void fakeState(double* out) { /* x(3), v(3), f(3), opened, forces_on, gravity, writes, watchdog [s], trips */
     for (int j = 0; j < 3; ++j) { out[j] = x[j]; out[3 + j] = v[j]; out[6 + j] = f[j]; }
     out[9] = opened; out[10] = forces_on; out[11] = gravity; out[12] = (double)writes;

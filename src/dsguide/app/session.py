@@ -36,6 +36,7 @@ from ..demos import Demonstration
 from ..devices.base import DeviceError
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.loop import open_native
+from ..errors import LogLostError
 from ..learning import incremental_update, learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
@@ -346,7 +347,11 @@ class AppSession:
     def _end(self, reason: str) -> list[dict]:
         tr, self.trial = self.trial, None
         tr.loop.stop()
-        log = tr.loop.log()
+        lost = None
+        try:
+            log = tr.loop.log()
+        except LogLostError as exc:  # the rows kept are saved; the trial cannot count
+            log, lost = exc.log, str(exc)
         log.xr, log.vr = tr.mapping.to_remote(log.xm), tr.mapping.velocity_to_remote(log.vm)
         log, outcome = cut_at_outcome(log, self.scene, reason)
         study = self.study if tr.kind == "study" else None
@@ -373,6 +378,8 @@ class AppSession:
         m = trial_metrics(log) if len(log) else {"success": False, "time_s": math.nan}
         out = [{"type": "trial_end", "outcome": outcome, "success": bool(m["success"]), "time_s": _num(m["time_s"]),
                 "duration_s": float(log.t[-1]) if len(log) else 0.0, "log": path.name, "kind": tr.kind}]  # fmt: skip
+        if lost is not None:  # an incomplete log is no trial: nothing is recorded, learned or refined from it
+            return [*out, {"type": "error", "message": f"{lost}; the trial was not recorded: run it again"}]
         if study is not None:
             study.record_trial(tr.spec, m, outcome)
             out.append(self.study_message())

@@ -91,10 +91,16 @@ class Controller:
         if not (max_force > 0 and math.isfinite(max_force)):
             raise ValueError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
         self.dim = int(dim)
-        self.max_force = float(max_force)
-        self._max_force2 = self.max_force**2
+        self._max_force = float(max_force)
+        self._max_force2 = self._max_force**2
         self._cmd = Command(np.zeros(self.dim))
         self._t0 = 0.0
+
+    @property
+    def max_force(self) -> float:
+        """Force saturation [N]. Fixed at construction, as everything a native tick copies: the Python
+        reference and the native twin can never disagree (build a new controller to change it)."""
+        return self._max_force
 
     def reset(self, x_m0, t0: float = 0.0) -> None:
         """Start a trial at master position ``x_m0`` [m] and time ``t0`` [s]."""
@@ -108,6 +114,12 @@ class Controller:
         cmd.force[:] = 0.0
         cmd.active, cmd.fault, cmd.saturated = True, FAULT_NONE, False
         self._reset(x, float(t0))
+
+    def restart(self) -> None:
+        """:meth:`reset` again at the last reset's anchor and start time (a trial restarted: a left tunnel
+        re-armed, a tank refilled). What a real-time loop does to a controller it takes over."""
+        anchor = self.mapping.x_m0 if self.mapping is not None else np.zeros(self.dim)
+        self.reset(anchor, self._t0)
 
     def _reset(self, x_m0: np.ndarray, t0: float) -> None:
         """Subclass hook for :meth:`reset`."""

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from .._backend import native_core
+from .._backend import native_config, native_core
 from ..ds.integrate import ds_attractor
 from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
@@ -41,6 +41,11 @@ def stiffness_matrices(directions: np.ndarray, k_along, k_perp) -> np.ndarray:
     k_perp = np.broadcast_to(np.asarray(k_perp, dtype=float), (N,))
     outer = directions[:, :, None] * directions[:, None, :]
     return k_perp[:, None, None] * np.eye(n) + (k_along - k_perp)[:, None, None] * outer
+
+
+_TICK_ARRAYS = ("attractors", "centers", "widths", "start", "goal", "stiffness_matrices", "k_perp", "variances", "directions",
+                "_neg_half_inv_w2", "_G")  # fmt: skip
+"""The arrays a VSDS tick reads, frozen (read-only) once prepared."""
 
 
 class VSDS(Controller):
@@ -195,6 +200,15 @@ class VSDS(Controller):
         return self.mapping.x_r0
 
     @property
+    def threshold(self) -> float:
+        """Tunnel threshold ``omega_th`` (SPEC 8), from the tunnel and the mean variance at :meth:`regenerate`.
+
+        Read-only, like every array the tick uses (``centers``, ``attractors``, ...): what the native
+        tick copies cannot be changed behind its back. Change the :class:`Tunnel` and build a new VSDS.
+        """
+        return self._threshold
+
+    @property
     def tunnel_enabled(self) -> bool:
         return self.tunnel.enabled
 
@@ -240,7 +254,7 @@ class VSDS(Controller):
         self.stiffness_matrices = stiffness_matrices(directions, self.k_along, k_perp)
         s2_mean = float(variances[~in_goal].mean()) if (~in_goal).any() else 0.0
         self.mean_variance = s2_mean
-        self.threshold = self.tunnel.threshold(s2_mean)
+        self._threshold = float(self.tunnel.threshold(s2_mean))
         self._map(self.mapping.x_m0)
         return self
 
@@ -271,30 +285,35 @@ class VSDS(Controller):
         self._blend_force = self.damping.blend_force
         self._tunnel_on = self.tunnel.enabled
         self._latched_off = False
+        for name in _TICK_ARRAYS:  # what the tick (and its native twin) reads cannot change in place
+            getattr(self, name).flags.writeable = False
         self._build_native()
 
     def _build_native(self) -> None:
         """Configure the native tick from the prepared arrays (nothing is computed per tick but the tick)."""
         if self._core is not None:
-            self._native = self._core.VSDSCore(
-                np.ascontiguousarray(self.centers),
-                np.ascontiguousarray(self._neg_half_inv_w2),
-                self._G,
-                np.ascontiguousarray(self.start),
-                self._start_radius,
-                self._start_floor,
-                self._asin,
-                np.ascontiguousarray(self.goal),
-                np.ascontiguousarray(self.stiffness_matrices[-1]),
-                self._neg_half_inv_t2,
-                self._terminal_on,
-                self._damping[0],
-                self._damping[1],
-                self._blend_force,
-                self._tunnel_on,
-                float(self.threshold),
-                self.max_force,
+            config = native_config(
+                "VSDSConfig",
+                centers=np.ascontiguousarray(self.centers),
+                neg_half_inv_w2=np.ascontiguousarray(self._neg_half_inv_w2),
+                G=self._G,
+                start=np.ascontiguousarray(self.start),
+                start_radius=self._start_radius,
+                start_floor=self._start_floor,
+                asin_term=self._asin,
+                goal=np.ascontiguousarray(self.goal),
+                terminal_K=np.ascontiguousarray(self.stiffness_matrices[-1]),
+                neg_half_inv_t2=self._neg_half_inv_t2,
+                terminal_on=self._terminal_on,
+                d_along=self._damping[0],
+                d_perp=self._damping[1],
+                blend_force=self._blend_force,
+                tunnel_on=self._tunnel_on,
+                threshold=self._threshold,
+                max_force=self.max_force,
             )
+            self._native_config = config  # what the twin copied, by name (inspectable)
+            self._native = self._core.VSDSCore(config)
 
     def _reset(self, x_m0, t0) -> None:
         self._map(x_m0)
@@ -341,7 +360,7 @@ class VSDS(Controller):
         logk *= self._neg_half_inv_w2
         m = float(logk.max())
         cmd.closeness = math.exp(m)
-        if self._latched_off or (self._tunnel_on and cmd.closeness < self.threshold):
+        if self._latched_off or (self._tunnel_on and cmd.closeness < self._threshold):
             self._latched_off = True  # gravity compensation until reset (SPEC 8)
             cmd.force[:] = 0.0
             self._spring[:] = 0.0

@@ -6,11 +6,9 @@ import math
 
 import numpy as np
 
+from ..errors import DeviceError
+
 __all__ = ["Device", "DeviceError"]
-
-
-class DeviceError(OSError):
-    """A device could not be opened, read or written; the message says what failed and what to do."""
 
 
 class Device:
@@ -50,8 +48,9 @@ class Device:
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise ValueError(f"{type(self).__name__}: rate_hz must be positive, got {rate_hz!r}")
         self.dim = int(dim)
+        lo.flags.writeable = hi.flags.writeable = False
         self.workspace = (lo, hi)
-        self.max_force = float(max_force)
+        self._max_force = float(max_force)
         self.rate_hz = float(rate_hz)
         self.guard_margin = float(guard_margin)
         self.faults = 0
@@ -60,6 +59,11 @@ class Device:
         self.is_open = False
         self._last_x = (lo + hi) / 2
         self._applied = np.zeros(dim)
+
+    @property
+    def max_force(self) -> float:
+        """The force limit [N], fixed at construction (the native loop copies it; make a new device to change it)."""
+        return self._max_force
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> Device:

@@ -40,6 +40,20 @@ DEFAULT_MAX_FORCE = 10.0
 """The force limit the adapter enforces by default [N]: below the Omega.3's own 12 N."""
 
 
+WATCHDOG_UNIT_S = 125e-6
+"""The firmware watchdog's unit (``dhdSetWatchdog`` takes a count of these, 1 to 255)."""
+NO_WATCHDOG = (
+    "the device's firmware watchdog is not armed (watchdog_s is 0, the SDK has no dhdSetWatchdog, or the call failed): "
+    "a loop that hangs would leave its last force on the hand; arm it, or pass allow_no_watchdog=True "
+    "(dsguide teleop --allow-no-watchdog) to run without it"
+)
+
+
+def watchdog_units(seconds: float) -> int:
+    """The ``dhdSetWatchdog`` count for ``seconds``: at least one unit (125 us), at most 255."""
+    return min(255, max(1, round(seconds / WATCHDOG_UNIT_S)))
+
+
 def sdk_library(library: str | os.PathLike | None = None) -> Path:
     """The SDK's shared library the native loop loads: ``library`` if given, else the newest
     ``libdrd.so.*`` under ``$FDSDK/lib/release/lin-<machine>-gcc`` (then ``$FORCEDIM_SDK``), else
@@ -93,8 +107,13 @@ class ForceDimensionDevice(Device):
     watchdog_s : float
         The device firmware's watchdog (``dhdSetWatchdog``, multiples of 125 us, at most 31.9 ms):
         without a new force command for this long the device disables its forces by itself — the
-        guard against a stalled loop that software cannot give. 0 disables it. Devices without
-        the feature are used without it (``watchdog_active`` says which).
+        guard against a stalled loop that software cannot give (a tick that hangs never reaches the
+        loop's own watchdog). 0 disables it. A device whose watchdog is not armed (0 here, an SDK
+        without ``dhdSetWatchdog``, or a failed call) is refused at ``open()`` and by the native loop's
+        ``start()`` unless ``allow_no_watchdog``.
+    allow_no_watchdog : bool
+        Run without an armed firmware watchdog (at your own risk: a hung loop would leave its last
+        force on the hand until the device is switched off). ``watchdog_active`` says what you got.
     device_id : int, optional
         Open this device (``dhdOpenID``) instead of the first one found.
     library : path, optional
@@ -116,6 +135,7 @@ class ForceDimensionDevice(Device):
         watchdog_s: float = 0.01,
         device_id: int | None = None,
         library: str | os.PathLike | None = None,
+        allow_no_watchdog: bool = False,
     ):
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
@@ -133,6 +153,7 @@ class ForceDimensionDevice(Device):
             raise ValueError(f"ForceDimensionDevice: watchdog_s must lie in [0, {255 * 125e-6:g}] s, got {watchdog_s!r}")
         self.watchdog_s = float(watchdog_s)
         self.watchdog_active = False
+        self.allow_no_watchdog = bool(allow_no_watchdog)
         if device_id is not None and not (isinstance(device_id, int) and 0 <= device_id <= 127):
             raise ValueError(f"ForceDimensionDevice: device_id must be an integer in [0, 127], got {device_id!r}")
         self.device_id = device_id
@@ -146,6 +167,18 @@ class ForceDimensionDevice(Device):
         self._hold = np.zeros(3)
         self._p = [0.0, 0.0, 0.0]
         self._v = [0.0, 0.0, 0.0]
+        self._sealed = True
+
+    _FIXED = frozenset({"axes", "workspace", "guard_margin", "ramp_s", "hold_stiffness", "hold_damping", "watchdog_s", "rate_hz",
+                        "device_id", "library", "allow_no_watchdog"})  # fmt: skip
+    """What :meth:`native_config` copies into the native loop: fixed once constructed."""
+
+    def __setattr__(self, name, value) -> None:
+        if name in self._FIXED and getattr(self, "_sealed", False):
+            raise AttributeError(
+                f"ForceDimensionDevice.{name} is fixed at construction (the native loop copies it); make a new device"
+            )
+        super().__setattr__(name, value)
 
     @classmethod
     def for_scene(cls, scene, **options) -> ForceDimensionDevice:
@@ -203,8 +236,11 @@ class ForceDimensionDevice(Device):
                 raise self._fail("enabling gravity compensation")
             if dhd.setForce([0.0, 0.0, 0.0], ident) < 0:
                 raise self._fail("writing zero force")
+            self.watchdog_active = False
             if self.watchdog_s > 0:
-                self.watchdog_active = dhd.expert.setWatchdog(max(1, round(self.watchdog_s / 125e-6)), ident) >= 0
+                self.watchdog_active = dhd.expert.setWatchdog(watchdog_units(self.watchdog_s), ident) >= 0
+            if not self.watchdog_active and not self.allow_no_watchdog:
+                raise DeviceError(f"{self.name}: {NO_WATCHDOG}")
             if dhd.enableForce(True, ident) < 0:
                 raise self._fail("enabling forces")
             p = [0.0, 0.0, 0.0]

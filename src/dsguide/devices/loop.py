@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import LogLostError
 from ..rt import wait_for
 from ..teleop.trial import TrialLog
 from .base import Device, DeviceError
@@ -46,13 +47,18 @@ class LoopResult:
     error : str, optional
         The device failure that ended the run, if any (the force was zeroed).
     timing : dict
-        Ticks, achieved rate, lateness p50/p99/max [s], overruns (ticks started over a period late).
+        Ticks, achieved rate, lateness p50/p99/max [s], overruns (ticks started over a period late),
+        ``dropped_rows`` (log rows lost).
+    lost : str, optional
+        Why the log is incomplete (rows were lost: ``log`` holds the first ones), else None. Never
+        silent: ``dsguide teleop`` fails with this message.
     """
 
     log: TrialLog
     outcome: str
     error: str | None = None
     timing: dict = field(default_factory=dict)
+    lost: str | None = None
 
 
 def run_loop(
@@ -294,13 +300,13 @@ def run_live(
         loop.set_operator(operator)
     wall0 = time.perf_counter()
     outcome = _watch(loop, scene, mapping, limit, on_status, status_every)
-    log, outcome, timing = _finish(loop, scene, mapping, outcome, wall0)
+    log, outcome, timing, lost = _finish(loop, scene, mapping, outcome, wall0)
     log.meta.update(
         outcome=outcome, device="simulated master", loop=type(loop).__name__, rate_hz=rate, source="dsguide.devices.run_live"
     )
     if operator is not None:
         log.meta["operator"] = operator.name
-    return LoopResult(log, outcome, None, timing)
+    return LoopResult(log, outcome, None, timing, lost)
 
 
 def run_native(
@@ -351,13 +357,13 @@ def run_native(
         log.meta["source"] = "dsguide.devices.run_native"
         return LoopResult(log, "stopped", str(exc), {"ticks": 0, "wall_s": time.perf_counter() - wall0})
     outcome = _watch(loop, scene, mapping, limit, on_status, status_every)
-    log, outcome, timing = _finish(loop, scene, mapping, outcome, wall0)
+    log, outcome, timing, lost = _finish(loop, scene, mapping, outcome, wall0)
     error = loop.error
     meta = {"outcome": outcome, "device": device.name, "loop": "HapticLoop", "rate_hz": loop.rate_hz}
     log.meta.update(meta, source="dsguide.devices.run_native")
     if error:
         log.meta["error"] = error
-    return LoopResult(log, outcome, error, timing)
+    return LoopResult(log, outcome, error, timing, lost)
 
 
 def open_native(controller, device, *, scene=None, reset: bool = True, **options):
@@ -424,10 +430,15 @@ def _watch(loop, scene, mapping, limit: float, on_status, status_every: float) -
 
 
 def _finish(loop, scene, mapping, outcome: str, wall0: float):
-    """The stopped loop's log (the robot as the mapped master, cut at its first event) and timing."""
+    """The stopped loop's log (the robot as the mapped master, cut at its first event), its timing, and
+    why the log is incomplete (None when every row was kept)."""
     from ..teleop.metrics import cut_at_outcome
 
-    log = loop.log()
+    lost = None
+    try:
+        log = loop.log()
+    except LogLostError as exc:  # keep the rows there are, and say so
+        log, lost = exc.log, str(exc)
     if mapping is not None:
         log.xr, log.vr = mapping.to_remote(log.xm), mapping.velocity_to_remote(log.vm)
     if scene is not None:
@@ -435,4 +446,4 @@ def _finish(loop, scene, mapping, outcome: str, wall0: float):
     timing = loop.timing()
     elapsed = time.perf_counter() - wall0
     timing.update(wall_s=elapsed, rate_hz=timing.get("ticks", len(log)) / elapsed if elapsed > 0 else math.nan)
-    return log, outcome, timing
+    return log, outcome, timing, lost

@@ -402,38 +402,42 @@ class ModulatedDS:
         TypeError
             When the base DS is not a :class:`LinearDS` (the core knows only that one).
         """
-        from .._backend import backend, native_core
+        from .._backend import backend, native_config, native_core
 
         core = native_core()
         if core is None:
             raise ImportError(f"ModulatedDS.native_core: the native core is not available (backend: {backend()})")
         if not isinstance(self.base, LinearDS):
             raise TypeError(f"ModulatedDS.native_core: the core knows LinearDS bases only, got {type(self.base).__name__}")
+        if not (0.0 < kernel_eps < 1.0):
+            raise ValueError(f"ModulatedDS.native_core: kernel_eps must lie in (0, 1), got {kernel_eps!r}")
         self._prepare()
         M = self.n_points
         X = np.ascontiguousarray(self.gp.X) if M else np.zeros((0, self.dim))
         P = np.ascontiguousarray(self._precision) if M else np.zeros((0, 0))
         Y = np.ascontiguousarray(self.gp.outputs) if M else np.zeros((0, self._n_rot + 1))
-        return core.LMDSCore(
-            X,
-            P,
-            Y,
-            np.ascontiguousarray(self.attractor),
-            np.ascontiguousarray(-self.base.A.T),
-            float(self.base.max_speed),
-            self.gp.sf,
-            self.gp.l,
-            self.weight_cut,
-            self.weight_ramp,
-            self.speed_scale_min,
-            self.speed_scale_max,
-            float(self.max_speed),
-            bool(self._cap_base),
-            float(self._linear_r2),
-            defaults.MIN_ROTATION_ANGLE,
-            self._unit,
-            float(kernel_eps),
+        config = native_config(
+            "LMDSConfig",
+            X=X,
+            P=P,
+            Y=Y,
+            attractor=np.ascontiguousarray(self.attractor),
+            neg_AT=np.ascontiguousarray(-self.base.A.T),
+            base_cap=float(self.base.max_speed),
+            sf=float(self.gp.sf),
+            half_inv_l=0.5 / float(self.gp.l),
+            cut=float(self.weight_cut),
+            ramp=float(self.weight_ramp),
+            scale_min=float(self.speed_scale_min),
+            scale_max=float(self.speed_scale_max),
+            max_speed=float(self.max_speed),
+            cap_base=bool(self._cap_base),
+            linear_r2=float(self._linear_r2),
+            min_angle=defaults.MIN_ROTATION_ANGLE,
+            unit=bool(self._unit),
+            kernel_d2_cut=-2.0 * float(self.gp.l) * math.log(kernel_eps),
         )
+        return core.LMDSCore(config)
 
     # ------------------------------------------------------------------ structure
     def _exact_radius(self) -> float:
