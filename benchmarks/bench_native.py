@@ -45,10 +45,10 @@ def straight_vsds(n_attractors: int, native: bool) -> VSDS:
 
 def tick_times(ctrl_native: VSDS, ctrl_python: VSDS, x, v, quick: bool) -> dict:
     core = native_core()
-    in_loop = core.time_vsds_tick(ctrl_native.native_tick, x, v, 2000 if quick else 20000, 5 if quick else 15)
+    in_loop, in_loop_cpu = core.time_vsds_tick(ctrl_native.native_tick, x, v, 2000 if quick else 20000, 5 if quick else 15)
     call = measure(lambda: ctrl_native.tick(0.0, x, v), repeat=7 if quick else 15, number=200 if quick else 2000)
     ref = measure(lambda: ctrl_python.tick(0.0, x, v), repeat=7 if quick else 15, number=50 if quick else 500)
-    return {"in_loop_s": in_loop, "python_call": call, "python_reference": ref}
+    return {"in_loop_s": in_loop, "in_loop_cpu_s": in_loop_cpu, "python_call": call, "python_reference": ref}
 
 
 def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
@@ -82,7 +82,7 @@ def lmds_query_times(model, quick: bool, bandwidth: float) -> dict:
     """One-point velocity + variance: native, Python, and the dense ``P k`` product alone (numpy) as a floor."""
     core = model.native_core()
     xq = model.X[model.n_points // 3] + np.array([0.003, -0.002])
-    native_s = core.time_query(xq, 200 if quick else 2000, 5 if quick else 15)
+    native_s, native_cpu_s = core.time_query(xq, 200 if quick else 2000, 5 if quick else 15)
     ref = measure(lambda: (model(xq), model.variance(xq)), repeat=5 if quick else 15, number=50 if quick else 300)
     P, k = model.gp.precision, model.gp.kernel_vector(xq)
     matvec = measure(lambda: P @ k, repeat=5 if quick else 15, number=200 if quick else 2000)
@@ -100,6 +100,7 @@ def lmds_query_times(model, quick: bool, bandwidth: float) -> dict:
     return {
         "M": model.n_points,
         "native_query_us": native_s * 1e6,
+        "native_query_cpu_us": native_cpu_s * 1e6,
         "python_query_us": ref["median_s"] * 1e6,
         "dense_matvec_us": matvec["median_s"] * 1e6,
         "near_points": near,
@@ -141,6 +142,7 @@ def main(argv=None) -> int:
         "job": "VSDS tick, paper task",
         "N": a.n_attractors,
         "native_in_loop_us": t["in_loop_s"] * 1e6,
+        "native_in_loop_cpu_us": t["in_loop_cpu_s"] * 1e6,
         "native_python_call_us": t["python_call"]["median_s"] * 1e6,
         "python_reference_us": t["python_reference"]["median_s"] * 1e6,
         "ratio_reference_to_native": t["python_reference"]["median_s"] / t["in_loop_s"],
@@ -157,8 +159,10 @@ def main(argv=None) -> int:
         xs = na.attractors[len(na.attractors) // 2] + np.array([0.001, 0.001])
         tt = tick_times(na, nb, xs, v, True)
         native_us, python_us = tt["in_loop_s"] * 1e6, tt["python_reference"]["median_s"] * 1e6
-        scaling.append({"N": na.n_attractors, "native_in_loop_us": native_us, "python_reference_us": python_us})
-        print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us   Python {python_us:7.1f} us")
+        cpu_us = tt["in_loop_cpu_s"] * 1e6
+        scaling.append({"N": na.n_attractors, "native_in_loop_us": native_us, "native_in_loop_cpu_us": cpu_us,
+                        "python_reference_us": python_us})  # fmt: skip
+        print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us (CPU {cpu_us:7.3f} us)   Python {python_us:7.1f} us")
     results["scaling"] = scaling
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     lmds = []
