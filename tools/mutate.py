@@ -10,8 +10,11 @@ catch it (``--all``: the whole fast subset). A mutant is *killed* when pytest fa
 
 Writes ``tools/mutants.json`` (mutant, killed, seconds, the first failing test).
 
-The mutants change the Python reference implementation, so the tests run with
+The Python mutants change the Python reference implementation, so their tests run with
 ``DSGUIDE_BACKEND=python``; the native core is held to the reference by ``tests/test_native.py``.
+The native mutants (``native=True``: the real-time loop, the device adapter) change the C++ core:
+dsguide is reinstalled with the mutant (the way it is installed now: editable or not) and their tests
+run with ``DSGUIDE_BACKEND=native``; the original is reinstalled afterwards, also when interrupted.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class Mutant:
     new: str
     tests: tuple[str, ...]
     what: str
+    native: bool = False  # a C++ mutant (file relative to src/dsguide, e.g. "../native/loop.hpp")
 
 
 MUTANTS = (
@@ -161,7 +165,70 @@ MUTANTS = (
         ("tests/test_control.py",),
         "the force saturated only above twice the device's maximum",
     ),
+    # ---- the real-time core and the device adapter (issue 19)
+    Mutant(
+        "loop_guard_ignores_velocity",
+        "../native/loop.hpp",
+        "bool finite = std::isfinite(t + dot(x, x, n_) + dot(v, v, n_));",
+        "bool finite = std::isfinite(t + dot(x, x, n_));",
+        ("tests/test_loop_safety.py::test_a_nan_velocity_from_the_device_gives_zero_force_a_device_fault_and_a_trip",),
+        "the loop's device guard checks the position only (a NaN velocity is not a device fault)",
+        native=True,
+    ),
+    Mutant(
+        "handover_without_reset",
+        "../native/loop.hpp",
+        "        ctrl_ = h->ctrl.get();\n        if (ctrl_) ctrl_->reset();",
+        "        ctrl_ = h->ctrl.get();",
+        ("tests/test_loop_safety.py::test_a_controller_swapped_in_while_running_starts_reset",),
+        "a controller handed over while running is not reset (a latched tunnel carries over)",
+        native=True,
+    ),
+    Mutant(
+        "hold_at_the_origin",
+        "../native/dhd.hpp",
+        "for (int k = 0; k < 3; ++k) hold_[k] = p_[k];",
+        "for (int k = 0; k < 3; ++k) hold_[k] = 0.0;",
+        ("tests/test_loop_safety.py::test_the_native_loop_holds_an_unused_axis_where_it_was_opened",),
+        "the native adapter holds the unused axes at the origin, not where the device was opened",
+        native=True,
+    ),
+    Mutant(
+        "watchdog_below_one_unit",
+        "../native/dhd.hpp",
+        "std::max(1L, std::lround(c_.watchdog_s / 125e-6))",
+        "std::max(0L, std::lround(c_.watchdog_s / 125e-6))",
+        ("tests/test_loop_safety.py::test_the_firmware_watchdog_arms_at_least_its_minimum_unit",),
+        "a watchdog below one firmware unit (125 us) is written as 0 (disabled) by the native adapter",
+        native=True,
+    ),
+    Mutant(
+        "applied_is_the_request",
+        "devices/base.py",
+        "        self._write(g)\n        self._applied = g",
+        "        self._write(g)\n        self._applied = np.array(f, dtype=float).reshape(self.dim)",
+        ("tests/test_loop_safety.py::test_applied_is_the_saturated_force_write_force_returned",),
+        "Device.applied reports the requested force, not the saturated one",
+    ),
+    Mutant(
+        "python_loop_swaps_closeness_and_k_perp",
+        "rt.py",
+        "float(cmd.active), cmd.closeness, cmd.k_perp, float(fault), lateness]",
+        "float(cmd.active), cmd.k_perp, cmd.closeness, float(fault), lateness]",
+        ("tests/test_rt.py::test_python_loop_ticks_what_the_native_loop_ticks",),
+        "the Python loop logs closeness and k_perp in each other's column",
+        native=True,  # compared with the native loop: needs the core
+    ),
 )
+
+
+def reinstall() -> None:
+    """Rebuild and reinstall dsguide from the source tree (editable if it is installed editable)."""
+    probe = [sys.executable, "-c", "import dsguide, pathlib; print(pathlib.Path(dsguide.__file__).resolve())"]
+    where = subprocess.run(probe, capture_output=True, text=True, env={**os.environ, "DSGUIDE_BACKEND": "python"}).stdout
+    editable = where.strip().startswith(str(SRC))
+    pip = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--force-reinstall"]
+    subprocess.run([*pip, *(["-e"] if editable else []), "."], cwd=ROOT, check=True, capture_output=True, timeout=1800)
 
 
 def run(mutant: Mutant, everything: bool) -> dict:
@@ -175,9 +242,14 @@ def run(mutant: Mutant, everything: bool) -> dict:
     try:
         path.write_text(original.replace(mutant.old, mutant.new))
         env = {**os.environ, "DSGUIDE_BACKEND": "python"}
+        if mutant.native:  # the mutated core, installed as dsguide is installed now
+            reinstall()
+            env["DSGUIDE_BACKEND"] = "native"
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800, env=env)
     finally:
         path.write_text(original)
+        if mutant.native:
+            reinstall()
     failed = re.findall(r"^FAILED (\S+)", proc.stdout, re.M)
     return {
         "mutant": mutant.name,
