@@ -23,7 +23,9 @@ says how to resume (status 130).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 from . import jobs
 from ._backend import backend
@@ -47,6 +49,28 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer (1 or more), got {value}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    """A positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive, finite number of seconds, got {text}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """A seed: an integer in [0, 2**32)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32), got {value}")
     return value
 
 
@@ -82,13 +106,19 @@ def cmd_info(args) -> int:
 
 def cmd_demo(args) -> int:
     result = jobs.demo(
-        args.out, scene_path=args.scene, n_points=args.n_points, robot=args.robot, progress=Progress(0, quiet=args.quiet)
+        args.out,
+        scene_path=args.scene,
+        n_points=args.n_points,
+        robot=args.robot,
+        progress=Progress(0, quiet=args.quiet),
+        overwrite=args.force,
     )
     return _done("demo", result)
 
 
 def cmd_guidance(args) -> int:
-    return _done("guidance", jobs.guidance(args.out, scene_path=args.scene, progress=Progress(0, quiet=args.quiet)))
+    job = jobs.guidance(args.out, scene_path=args.scene, progress=Progress(0, quiet=args.quiet), overwrite=args.force)
+    return _done("guidance", job)
 
 
 def cmd_learn(args) -> int:
@@ -99,6 +129,7 @@ def cmd_learn(args) -> int:
         n_points=args.n_points,
         optimize=args.optimize,
         progress=Progress(0, quiet=args.quiet),
+        overwrite=args.force,
     )
     return _done("learn", result)
 
@@ -129,6 +160,7 @@ def cmd_calibrate(args) -> int:
         subjects=args.subjects,
         seed=args.seed,
         progress=Progress(0, quiet=args.quiet),
+        overwrite=args.force,
     )
     return _done("calibrate", result)
 
@@ -183,6 +215,15 @@ def cmd_serve(args) -> int:
     def ready(url: str) -> None:
         print(f"dsguide serve: open {url} (Ctrl-C stops)", file=sys.stderr, flush=True)
 
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        everywhere = args.host in ("0.0.0.0", "::", "")
+        print(
+            f"dsguide serve: warning: listening on {'every interface' if everywhere else args.host}: anyone who can reach "
+            "this machine can open the app and start trials (with forces, on a device); bind 127.0.0.1 unless you mean it",
+            file=sys.stderr,
+            flush=True,
+        )
+
     result = jobs.serve(
         scene_path=args.scene,
         host=args.host,
@@ -221,6 +262,7 @@ def cmd_analyze(args) -> int:
         preferences=args.preferences,
         failed_time=args.failed_time,
         progress=Progress(0, quiet=args.quiet),
+        overwrite=args.force,
     )
     return _done("analyze", result)
 
@@ -246,6 +288,10 @@ RESUME_HINTS = {
     "learn": "nothing is half-written; run the command again",
     "metrics": "no table was written; run the command again",
     "analyze": "nothing is half-written; run the command again",
+    "export": "no partial export was left behind; run the command again",
+    "calibrate": "nothing is half-written; run the command again",
+    "teleop": "the loop stopped with zero force",
+    "serve": "the server stopped; every recorded trial and answer is on disk",
 }
 """What Ctrl-C leaves behind, per command."""
 
@@ -275,12 +321,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-points", type=_at_least_two, default=200, help="samples per demonstration after preprocessing")
     robot(p)
     quiet(p)
+    p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("guidance", help="the VSDS guidance figures (paper Figs. 2 right, 3, 4)")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
     quiet(p)
+    p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")
     p.set_defaults(func=cmd_guidance)
 
     p = sub.add_parser("study", help="the paper's user study with simulated participants (trials.csv, stats.json, report)")
@@ -288,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--trials", type=_positive_int, default=3, help="trials per condition after the familiarisation trial (default 3)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the population, the orders and the trials")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the population, the orders and the trials")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
     p.add_argument(
         "--population",
@@ -313,8 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
     p.add_argument("--operator", choices=["novice", "expert", "none"], default="novice",
                    help="who holds the simulated master (default novice)")  # fmt: skip
-    p.add_argument("--seconds", type=float, help="stop after this long (default: the goal, a collision, the end of a replay)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated operator")
+    p.add_argument("--seconds", type=_seconds, help="stop after this long (default: the goal, a collision, the end of a replay)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated operator")
     p.add_argument("--log", default="dsguide-teleop", help="folder for the trial log (default: dsguide-teleop/)")
     p.add_argument("--allow-no-watchdog", action="store_true",
                    help="run a Force Dimension device whose firmware watchdog cannot be armed (refused by default: a hung "
@@ -331,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0 picks a free one)")
     p.add_argument("--out", default="dsguide-app", help="folder for trial logs and study tables (default: dsguide-app/)")
     p.add_argument("--trials", type=_positive_int, default=3, help="main trials per condition in study mode (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the study's counterbalanced orders")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the study's counterbalanced orders")
     p.add_argument(
         "--device",
         choices=list(APP_DEVICES),
@@ -362,9 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="the task the logs were recorded on (default: the paper's)")
     p.add_argument("--budget", type=_positive_int, default=120, help="evaluations of the fit's objective (default 120)")
     p.add_argument("--subjects", type=_positive_int, default=40, help="simulated participants per evaluation (default 40)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated participants")
     p.add_argument("--out", default="dsguide-calibration", help="output folder (default: dsguide-calibration/)")
     quiet(p)
+    p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("metrics", help="per-trial metrics (SPEC 14) from a folder of trial logs")
@@ -383,6 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
     p.add_argument("--out", default="dsguide-analysis", help="output folder (default: dsguide-analysis/)")
     quiet(p)
+    p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser(
@@ -402,6 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--optimize", action="store_true", help="fit the GP hyperparameters by marginal likelihood")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}/)")
     quiet(p)
+    p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")
     p.set_defaults(func=cmd_learn)
     return parser
 
@@ -410,15 +461,31 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dsguide`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = _terminate_as_interrupt()
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        hint = RESUME_HINTS.get(args.command, "").format(out=getattr(args, "out", ""))
+        hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=getattr(args, "out", ""))
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (ValueError, OSError, ImportError, LogLostError) as exc:
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt():
+    """SIGTERM (a job scheduler, ``kill``) is handled as Ctrl-C: every command cleans up the same way
+    (partial files removed, the loop at zero force). Returns the previous handler (None off the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, interrupt)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -31,6 +31,8 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from .teleop.trial import TrialLog
 
 __all__ = ["FORMATS", "MSGDEFS", "TOPICS", "export_log", "messages", "sample_count"]
@@ -102,6 +104,27 @@ def _axes(log: TrialLog, axes) -> list[int]:
     return idx
 
 
+INT32_MAX = 2**31 - 1
+
+
+def _check_fits(log: TrialLog) -> None:
+    """Every message field fits its ROS 2 type: a stamp's ``sec`` is an int32 (times in [0, 2**31) s), the
+    fault an int32. Refused with the first row that does not, instead of clamping or failing half-way."""
+    t = np.asarray(log.t, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(t) | (t < 0) | (t >= INT32_MAX))
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(
+            f"export: the log's time at row {k + 1} is {t[k]!r} s: a ROS 2 stamp holds times from 0 to {INT32_MAX} s "
+            f"({bad.size} rows out of range; shift the log's times to start at 0)"
+        )
+    fault = np.asarray(log.fault)
+    bad = np.flatnonzero((fault < -(2**31)) | (fault > INT32_MAX))
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(f"export: the fault at row {k + 1} is {int(fault[k])}, which does not fit an int32 (std_msgs/Int32)")
+
+
 def _vec(row, idx) -> dict:
     out = {"x": 0.0, "y": 0.0, "z": 0.0}
     for value, i in zip(row, idx, strict=True):
@@ -117,7 +140,7 @@ def messages(log: TrialLog, axes=None):
     yield "/dsguide/meta", TOPICS["/dsguide/meta"], t0_ns, {"data": json.dumps(log.meta, sort_keys=True)}
     for k in range(len(log)):
         t = float(log.t[k])
-        ns = max(0, round(t * 1e9))
+        ns = round(t * 1e9)  # checked: 0 <= t < 2**31 s
         header = {"stamp": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}, "frame_id": FRAME}
         for name, field in (("master", "xm"), ("robot", "xr")):
             pose = {"position": _vec(getattr(log, field)[k], idx), "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
@@ -161,7 +184,10 @@ def export_log(log: TrialLog, out, fmt: str, *, axes=None) -> Path:
     out = Path(out)
     if out.exists():
         raise ValueError(f"export: {out} exists; choose another --out (nothing is replaced)")
+    if not out.parent.is_dir():
+        raise ValueError(f"export: the folder {out.parent} does not exist; create it or choose another --out")
     _axes(log, axes)
+    _check_fits(log)
     if fmt == "mcap":
         return _write_mcap(log, out, axes)
     return _write_rosbag2(log, out, axes)

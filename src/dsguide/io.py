@@ -117,6 +117,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, _umask_mode())  # mkstemp makes it 0600: give it the mode a new file gets here
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -127,6 +128,19 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask_mode() -> int:
+    """The mode ``open()`` gives a new file under the process's umask (0o666 & ~umask)."""
+    try:  # Linux says it without changing it (os.umask would, for a moment, for every thread)
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def read_json(path: str | Path, what: str = "JSON file"):
@@ -183,6 +197,19 @@ def check_new_output(path: str | Path, overwrite: bool = False, flag: str = "--f
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass {flag} to replace it, or choose another output")
     return path
+
+
+def check_new_outputs(folder: str | Path, names, overwrite: bool = False, flag: str = "--force") -> Path:
+    """Refuse, before any work, to replace the results of an earlier run in ``folder`` (the files ``names``)
+    unless ``overwrite``: one rule for every command that writes results (a ``FileExistsError`` lists them)."""
+    folder = Path(folder)
+    found = [n for n in names if (folder / n).exists()]
+    if found and not overwrite:
+        raise FileExistsError(
+            f"{folder} holds the results of an earlier run ({', '.join(found)}); pass {flag} to replace them, "
+            "or choose another output folder"
+        )
+    return folder
 
 
 def check_writable_dir(path: str | Path) -> Path:

@@ -37,7 +37,7 @@ from .control import VSDS, Tunnel
 from .demos import Demonstration, load_demonstrations
 from .ds import LinearDS, ModulatedDS, converges, integrate
 from .errors import LogLostError
-from .io import atomic_write_json, atomic_write_text, check_new_output, check_writable_dir
+from .io import atomic_write_json, atomic_write_text, check_new_output, check_new_outputs, check_writable_dir
 from .learning import DEFAULT_N_POINTS, LearnResult, learn
 from .report import write_report
 from .robots import ROBOTS, make_follower
@@ -510,13 +510,15 @@ def _learn_stage(demos, attractor, n_points, optimize, progress: Progress, bound
     return result, summary
 
 
-def _start_figures(command: str, scene_path, out, progress: Progress | None, stages: int, *, dims=(2,)):
-    """Read the scene (of a dimension the job draws), check the output folder, count the stages."""
+def _start_figures(command: str, scene_path, out, progress: Progress | None, stages: int, *, dims=(2,), outputs=(),
+                   overwrite: bool = False):  # fmt: skip
+    """Read the scene (of a dimension the job draws), check the output folder (no earlier ``outputs`` in it
+    unless ``overwrite``), count the stages."""
     _use_agg()
     scene = load_scene(scene_path)
     if scene.dim not in dims:
         raise ValueError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
-    out = check_writable_dir(out)
+    out = check_new_outputs(check_writable_dir(out), outputs, overwrite)
     progress = progress or Progress(0, quiet=True)
     progress.total = stages + (1 if scene_path else 0)
     return scene, out, progress
@@ -618,7 +620,13 @@ def _figures_3d(scene: Scene, result: LearnResult, vsds: VSDS, scen_results: dic
 
 
 def demo(
-    out, *, scene_path=None, n_points: int = DEFAULT_N_POINTS, robot: str = "ideal", progress: Progress | None = None
+    out,
+    *,
+    scene_path=None,
+    n_points: int = DEFAULT_N_POINTS,
+    robot: str = "ideal",
+    progress: Progress | None = None,
+    overwrite: bool = False,
 ) -> JobResult:
     """The main job: learn the reshaped DS, build the VSDS guidance, run the paper's scenarios, write the report.
 
@@ -640,8 +648,11 @@ def demo(
         ``mujoco``), whose physics engine reports the collisions.
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
-    scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=0, dims=(2, 3))
+    scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=0, dims=(2, 3),
+                                          outputs=("report.html", "metrics.json"), overwrite=overwrite)  # fmt: skip
     progress.total += 4 + (scene.dim == 2) + ("far" in scene.starts) + bool(scene.scenario_obstacles)
     factory = _robot_factory(robot, scene)
     with single_blas_thread():
@@ -730,7 +741,7 @@ def demo(
     return JobResult([report, out / "metrics.json"], rows + g_rows + s_rows, metrics_doc)
 
 
-def guidance(out, *, scene_path=None, progress: Progress | None = None) -> JobResult:
+def guidance(out, *, scene_path=None, progress: Progress | None = None, overwrite: bool = False) -> JobResult:
     """The VSDS guidance figures of a scene (paper Figs. 2 right, 3, 4) and ``guidance.json``.
 
     Parameters
@@ -741,8 +752,11 @@ def guidance(out, *, scene_path=None, progress: Progress | None = None) -> JobRe
         A scene TOML file (default: the paper's task).
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
-    scene, out, progress = _start_figures("guidance", scene_path, out, progress, stages=2)
+    scene, out, progress = _start_figures("guidance", scene_path, out, progress, stages=2, outputs=("guidance.json",),
+                                          overwrite=overwrite)  # fmt: skip
     with single_blas_thread():
         demos = _expert_demonstrations(scene, scene_path, progress)
         with progress.stage("learning the reshaped DS"):
@@ -761,6 +775,7 @@ def learn_files(
     n_points: int = DEFAULT_N_POINTS,
     optimize: bool = False,
     progress: Progress | None = None,
+    overwrite: bool = False,
 ) -> JobResult:
     """Learn from demonstration files (CSV/NPZ, ``docs/formats.md``); writes ``learn.json`` and, in 2-D, figures.
 
@@ -778,6 +793,8 @@ def learn_files(
         Fit the GP hyperparameters by marginal likelihood.
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
     _use_agg()
     demos = load_demonstrations(paths)
@@ -788,7 +805,7 @@ def learn_files(
         attractor = np.asarray(attractor, dtype=float)
         if attractor.size != demos[0].dim:
             raise ValueError(f"the attractor has {attractor.size} values, the demonstrations have dimension {demos[0].dim}")
-    out = check_writable_dir(out)
+    out = check_new_outputs(check_writable_dir(out), ("learn.json",), overwrite)
     allpos = np.concatenate([d.positions for d in demos])
     lo, hi = allpos.min(axis=0), allpos.max(axis=0)
     pad = 0.15 * (hi - lo).max()
@@ -964,6 +981,7 @@ def calibrate(
     subjects: int = 40,
     seed: int = 0,
     progress: Progress | None = None,
+    overwrite: bool = False,
 ) -> JobResult:
     """Fit the simulated novices to recorded free-mode trials: ``population.toml``, ``calibration.json``, a figure.
 
@@ -981,6 +999,8 @@ def calibrate(
         Simulated participants per evaluation (3 trials each).
     seed : int
     progress : Progress, optional
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
     from .study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
     from .study.calibration import calibrate as fit
@@ -988,7 +1008,7 @@ def calibrate(
 
     _use_agg()
     scene = load_scene(scene_path)
-    out = check_writable_dir(out)
+    out = check_new_outputs(check_writable_dir(out), ("population.toml", "calibration.json"), overwrite)
     progress = progress or Progress(0, quiet=True)
     progress.total = 3
     with progress.stage(f"features of the recorded trials in {logdir}"):
@@ -1495,6 +1515,7 @@ def analyze(
     preferences=None,
     failed_time: str = "longest",
     progress: Progress | None = None,
+    overwrite: bool = False,
 ) -> JobResult:
     """The paper's statistics (SPEC 14) on tidy CSV tables: ``stats.json``, ``study.png``, ``report.html``.
 
@@ -1509,9 +1530,11 @@ def analyze(
     failed_time : {"longest", "successful"}
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
     _use_agg()
-    out = check_writable_dir(out)
+    out = check_new_outputs(check_writable_dir(out), ("stats.json", "report.html"), overwrite)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):

@@ -122,13 +122,24 @@ def wait_for(deadline: float, spin: float) -> float:
     return now
 
 
-def _hand_coupling(who: str, dim: int, target, stiffness: float, damping: float) -> tuple[np.ndarray, float, float]:
-    """A checked virtual coupling: the target as a contiguous float vector, the gains as floats."""
-    target = np.ascontiguousarray(target, dtype=float)
+def _hand_coupling(who: str, dim: int, mass: float, rate: float, target, stiffness: float, damping: float):
+    """A checked virtual coupling: the target as a contiguous float vector, the gains as floats, and gains
+    the simulated master can integrate stably (semi-implicit Euler: ``K dt^2 / m <= 1`` and ``B dt / m <= 1``)."""
+    raw = np.asarray(target)
+    if raw.dtype == bool:
+        raise ValueError(f"{who}.set_hand: target must be a position in metres, got booleans {raw.tolist()!r}")
+    target = np.ascontiguousarray(raw, dtype=float)
     if target.shape != (dim,) or not np.isfinite(target).all():
         raise ValueError(f"{who}.set_hand: target must be a finite vector of shape ({dim},), got {target!r}")
-    if not (stiffness >= 0 and damping >= 0 and math.isfinite(stiffness) and math.isfinite(damping)):
-        raise ValueError(f"{who}.set_hand: stiffness and damping must be finite and non-negative")
+    for name, value in (("stiffness", stiffness), ("damping", damping)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
+            raise ValueError(f"{who}.set_hand: {name} must be a finite, non-negative number, got {value!r}")
+    mass, dt = float(mass), 1.0 / float(rate)
+    if stiffness * dt * dt / mass > 1.0 or damping * dt / mass > 1.0:
+        raise ValueError(
+            f"{who}.set_hand: a coupling of {stiffness:g} N/m and {damping:g} N s/m is unstable on the simulated master "
+            f"({mass:g} kg at {1 / dt:g} Hz): at most {mass / dt**2:g} N/m and {mass / dt:g} N s/m"
+        )
     return target, float(stiffness), float(damping)
 
 
@@ -308,7 +319,8 @@ class HapticLoop:
     def set_hand(self, target, stiffness: float, damping: float) -> None:
         """Couple the device to ``target`` [m] with a spring-damper ``u_h = K (target - x) - B xdot`` (the operator)."""
         self._simulated_only("set_hand")
-        self._loop.set_hand(*_hand_coupling("HapticLoop", self.dim, target, stiffness, damping))
+        coupling = _hand_coupling("HapticLoop", self.dim, self.device.mass, self.rate_hz, target, stiffness, damping)
+        self._loop.set_hand(*coupling)
 
     def release_hand(self) -> None:
         """No human force from the next tick on."""
@@ -509,7 +521,7 @@ class PythonHapticLoop:
 
     def set_hand(self, target, stiffness: float, damping: float) -> None:
         """Couple the device to ``target`` [m]: ``u_h = K (target - x) - B xdot``."""
-        hand = _hand_coupling("PythonHapticLoop", self.dim, target, stiffness, damping)
+        hand = _hand_coupling("PythonHapticLoop", self.dim, self._device.mass, self._device.rate, target, stiffness, damping)
         with self._lock:
             self._hand = (hand[0].copy(), hand[1], hand[2])
 

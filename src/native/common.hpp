@@ -86,6 +86,22 @@ inline int limit_force(double* f, int n, double max_force) {
     return 0;
 }
 
+// A device's limit (dsguide.devices.Device.guard): as limit_force, but a finite force whose squared
+// norm overflows (|f| > 1e154 N) is scaled down to max_force in its own direction, not zeroed.
+inline int limit_device_force(double* f, int n, double max_force) {
+    double n2 = dot(f, f, n);
+    if (std::isfinite(n2)) return limit_force(f, n, max_force);
+    double m = 0.0;
+    for (int j = 0; j < n; ++j) {
+        if (!std::isfinite(f[j])) return limit_force(f, n, max_force);  // NaN/inf: zeroed (-1)
+        m = std::fabs(f[j]) > m ? std::fabs(f[j]) : m;
+    }
+    for (int j = 0; j < n; ++j) f[j] /= m;
+    double s = max_force / std::sqrt(dot(f, f, n));
+    for (int j = 0; j < n; ++j) f[j] *= s;
+    return 1;
+}
+
 // Zero a non-finite force, saturate to max_force (control.base.Controller.tick, after _compute).
 inline void saturate(Command& cmd, int n, double max_force) {
     int r = limit_force(cmd.force, n, max_force);

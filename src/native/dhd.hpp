@@ -99,7 +99,7 @@ inline int dhd_force(const DhdConfig& c, const double* hold, const double* p, co
                      double* applied, double* full) {
     const int n = c.dim;
     for (int j = 0; j < n; ++j) applied[j] = f[j];
-    int flags = limit_force(applied, n, c.max_force) < 0 ? 1 : 0;
+    int flags = limit_device_force(applied, n, c.max_force) < 0 ? 1 : 0;
     for (int j = 0; j < n; ++j) {
         double x = p[c.axes[j]];
         bool out_low = x < c.lower[j] - c.guard_margin, out_high = x > c.upper[j] + c.guard_margin;

@@ -30,7 +30,7 @@ import json
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, field_validator
 
 from ..study.questionnaires import GQ_VALUES, TLX_PAIRS, TLX_SCALES
 from ..study.tables import CONDITIONS
@@ -53,7 +53,8 @@ def _finite(v: float) -> float:
     return v
 
 
-Coord = Annotated[list[float], Field(min_length=2, max_length=3)]
+Coord = Annotated[list[Annotated[float, Strict()]], Field(min_length=2, max_length=3)]
+"""A position: 2 or 3 numbers (strict: ``true`` is not 1 m, ``"0.1"`` is not a number)."""
 
 
 class _Message(BaseModel):

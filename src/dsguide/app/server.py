@@ -75,28 +75,42 @@ def create_app(session: "AppSession"):
 
     @app.websocket("/ws")
     async def websocket(ws: WebSocket) -> None:
-        await ws.accept()
-        clients.add(ws)
-        await send(ws, session.hello())
-        await send(ws, await asyncio.to_thread(session.guidance))
-        if session.study is not None:
-            await send(ws, session.study_message())
-
-        async def stream() -> None:
-            period = 1.0 / FRAME_HZ
-            while True:
-                state, events = await asyncio.to_thread(session.frame)
-                await send(ws, state)
-                for event in events:
-                    for other in list(clients):
-                        with contextlib.suppress(Exception):
-                            await send(other, event)
-                await asyncio.sleep(period)
-
-        streamer = asyncio.create_task(stream())
+        streamer = None
         try:
+            await ws.accept()
+            clients.add(ws)
+            await send(ws, session.hello())
+            await send(ws, await asyncio.to_thread(session.guidance))
+            if session.study is not None:
+                await send(ws, session.study_message())
+
+            async def stream() -> None:
+                period = 1.0 / FRAME_HZ
+                try:
+                    while True:
+                        state, events = await asyncio.to_thread(session.frame)
+                        await send(ws, state)
+                        for event in events:
+                            for other in list(clients):
+                                with contextlib.suppress(Exception):
+                                    await send(other, event)
+                        await asyncio.sleep(period)
+                except (asyncio.CancelledError, WebSocketDisconnect):
+                    raise
+                except Exception as exc:  # never a silent freeze: the page is told, and the connection closed
+                    with contextlib.suppress(Exception):
+                        await send(ws, {"type": "error", "message": f"the server's state stream failed ({exc}); reload the page"})
+                        await ws.close(code=1011)
+
+            streamer = asyncio.create_task(stream())
             while True:
-                raw = await ws.receive_text()
+                message = await ws.receive()
+                if message["type"] == "websocket.disconnect":
+                    break
+                raw = message.get("text")
+                if raw is None:  # a binary frame: refused with a reply, the connection goes on
+                    await send(ws, {"type": "error", "message": "binary frames are not accepted: send JSON text messages"})
+                    continue
                 try:
                     msg = parse_message(raw)
                 except ProtocolError as exc:
@@ -105,13 +119,13 @@ def create_app(session: "AppSession"):
                 replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
                 for reply in replies:
                     await send(ws, reply)
-        except WebSocketDisconnect:
+        except (WebSocketDisconnect, ConnectionError):
+            pass  # the client went away (also before the greeting was sent): nothing to report
+        except RuntimeError:  # the socket closed under a send (e.g. the client left mid-greeting)
             pass
-        except RuntimeError:  # a frame that is not text (bytes): refuse by closing
-            with contextlib.suppress(Exception):
-                await ws.close(code=1003)
         finally:
-            streamer.cancel()
+            if streamer is not None:
+                streamer.cancel()
             clients.discard(ws)
 
     return app
@@ -128,7 +142,8 @@ def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAUL
 
         async def startup(sockets=None):
             await original(sockets=sockets)
-            on_ready(f"http://{host}:{server.servers[0].sockets[0].getsockname()[1] if server.servers else port}/")
+            bound = server.servers[0].sockets[0].getsockname()[1] if server.servers else port
+            on_ready(f"http://{f'[{host}]' if ':' in host else host}:{bound}/")  # an IPv6 address in brackets
 
         server.startup = startup
     try:

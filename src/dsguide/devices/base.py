@@ -101,11 +101,15 @@ class Device:
     def guard(self, f) -> np.ndarray:
         """The force this adapter would apply for ``f`` at the last read position (saturated, guarded)."""
         f = np.array(f, dtype=float).reshape(self.dim)
-        n2 = float(f @ f)
+        with np.errstate(over="ignore"):
+            n2 = float(f @ f)
         if not math.isfinite(n2):
-            self.faults += 1
-            return np.zeros(self.dim)
-        if n2 > self.max_force**2:
+            if not np.isfinite(f).all():
+                self.faults += 1
+                return np.zeros(self.dim)
+            f /= np.abs(f).max()  # finite, but |f|^2 overflows: saturate it in its own direction
+            f *= self.max_force / math.sqrt(float(f @ f))
+        elif n2 > self.max_force**2:
             f *= self.max_force / math.sqrt(n2)
         lo, hi = self.workspace
         x, m = self._last_x, self.guard_margin

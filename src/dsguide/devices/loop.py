@@ -99,6 +99,7 @@ def run_loop(
         :class:`dsguide.robots.mujoco_arm.MujocoArm`. Its ``stats()`` go into ``meta["robot"]``.
     """
     realtime = not isinstance(device, (SimulatedDevice, ReplayDevice)) if realtime is None else realtime
+    _check_seconds("run_loop", seconds, allow_inf=True)
     if seconds is None and scene is not None:
         seconds = scene.time_limit
     period = 1.0 / device.rate_hz
@@ -112,6 +113,7 @@ def run_loop(
     wall0 = time.perf_counter()
     next_status = wall0
     collecting = gc.isenabled()
+    engine = follower is not None and follower.engine_collisions  # known before the device is opened (it may fail)
     if realtime:
         # Python's cyclic garbage collector is off while a paced loop runs (back on after): at 4 kHz on the
         # fake SDK one generation-2 pass over the rows logged so far took 40 ms (the run's largest lateness)
@@ -127,7 +129,6 @@ def run_loop(
             mapping = scene.mapping(x_m0=x)
         if follower is not None:
             follower.reset(mapping.to_remote(x) if mapping is not None else x)
-        engine = follower is not None and follower.engine_collisions
         deadline = time.perf_counter()
         x_r_prev = None
         while True:
@@ -184,6 +185,17 @@ def run_loop(
     if engine and collision is not None:
         log.meta["collision"] = collision
     return LoopResult(log, outcome, error, _timing(late, rows, period, wall0))
+
+
+def _check_seconds(who: str, seconds, allow_inf: bool = False) -> None:
+    """``seconds`` is None or a positive number of seconds (``inf`` where a run may last until Ctrl-C)."""
+    if seconds is None:
+        return
+    ok = isinstance(seconds, (int, float)) and not isinstance(seconds, bool) and seconds > 0
+    ok = ok and (math.isfinite(seconds) or (allow_inf and seconds == math.inf))
+    if not ok:
+        bound = "a positive number of seconds (inf: until Ctrl-C)" if allow_inf else "a positive, finite number of seconds"
+        raise ValueError(f"{who}: seconds must be {bound}, got {seconds!r}")
 
 
 def _status(rows, late, f, cmd, outcome, wall0, period) -> dict:
@@ -289,6 +301,7 @@ def run_live(
     from ..rt import SHARED_SPIN_SECONDS, HapticLoop, PythonHapticLoop, make_loop  # layer 8 too; imported when used
     from ..teleop.trial import prepare_trial
 
+    _check_seconds("run_live", seconds)  # finite: the simulated operator's motor noise is drawn for the whole run
     start = scene.starts["default"]
     rate = float(scene.device["rate"])
     limit = float(seconds if seconds is not None else scene.time_limit)
@@ -346,6 +359,7 @@ def run_native(
     cpu : int, optional
         Pin the loop thread to this CPU.
     """
+    _check_seconds("run_native", seconds, allow_inf=True)
     if seconds is None and scene is not None:
         seconds = scene.time_limit
     limit = math.inf if seconds is None else float(seconds)

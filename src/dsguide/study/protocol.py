@@ -89,6 +89,24 @@ CALIBRATED_FILE = "population_free_mode.toml"
 """The built-in calibrated population (package data), made by ``dsguide calibrate`` on the real study's free mode."""
 
 
+POPULATION_RANGES = {
+    "stiffness": (1.0, 5000.0),
+    "damping": (0.0, 200.0),
+    "speed": (0.005, 2.0),
+    "delay": (0.0, 1.0),
+    "noise": (0.0, 10.0),
+    "yield_": (0.0, 1.0),
+    "plan_error": (0.0, 0.3),
+    "corner_cut": (0.0, 0.95),
+}
+"""The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
+file is a typo or a unit error): the limits are generous bounds around the literature values."""
+POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N",
+                    "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction"}  # fmt: skip
+MAX_CV = 2.0
+"""The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
+
+
 @dataclass
 class Population:
     """Between-subject variation of the simulated novices: each parameter ``~ mean * LogNormal(0, cv)``.
@@ -123,16 +141,31 @@ class Population:
         names = {f.name for f in fields(cls)}
         kwargs = {}
         for k, v in table.items():
+            where = f"{path}: field 'population.{k}'"
             if k not in names:
                 near = difflib.get_close_matches(k, sorted(names), n=1)
                 hint = f"did you mean '{near[0]}'?" if near else f"expected one of {sorted(names)}"
-                raise ValueError(f"{path}: field 'population.{k}': unknown parameter; {hint}")
-            if not (
-                isinstance(v, dict) and {"mean", "cv"} <= set(v) and all(isinstance(v[x], (int, float)) for x in ("mean", "cv"))
-            ):
-                raise ValueError(f"{path}: field 'population.{k}': must be {{mean = <number>, cv = <number>}}")
-            if v["mean"] < 0 or v["cv"] < 0:
-                raise ValueError(f"{path}: field 'population.{k}': mean and cv must be non-negative")
+                raise ValueError(f"{where}: unknown parameter; {hint}")
+            if not isinstance(v, dict):
+                raise ValueError(f"{where}: must be {{mean = <number>, cv = <number>}}")
+            for key in v:
+                if key not in ("mean", "cv"):
+                    near = difflib.get_close_matches(key, ["mean", "cv"], n=1)
+                    hint = f"did you mean '{near[0]}'?" if near else "expected mean and cv"
+                    raise ValueError(f"{where}.{key}: unknown key; {hint}")
+            for key in ("mean", "cv"):
+                value = v.get(key)
+                if value is None:
+                    raise ValueError(f"{where}: needs {key} = <number>")
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                    raise ValueError(f"{where}.{key}: must be a finite number, got {value!r}")
+            lo, hi = POPULATION_RANGES[k]
+            if not lo <= v["mean"] <= hi:
+                raise ValueError(
+                    f"{where}.mean: {v['mean']!r} is outside the plausible range [{lo:g}, {hi:g}] ({POPULATION_UNITS[k]})"
+                )
+            if not 0 <= v["cv"] <= MAX_CV:
+                raise ValueError(f"{where}.cv: {v['cv']!r} must lie in [0, {MAX_CV:g}] (a coefficient of variation)")
             kwargs[k] = (float(v["mean"]), float(v["cv"]))
         return cls(**kwargs)
 
