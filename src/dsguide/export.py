@@ -115,7 +115,7 @@ def _check_fits(log: TrialLog) -> None:
     if bad.size:
         k = int(bad[0])
         raise ValueError(
-            f"export: the log's time at row {k + 1} is {t[k]!r} s: a ROS 2 stamp holds times from 0 to {INT32_MAX} s "
+            f"export: the log's time at row {k + 1} is {float(t[k])!r} s: a ROS 2 stamp holds times from 0 to {INT32_MAX} s "
             f"({bad.size} rows out of range; shift the log's times to start at 0)"
         )
     fault = np.asarray(log.fault)

@@ -142,6 +142,10 @@ class Population:
         kwargs = {}
         for k, v in table.items():
             where = f"{path}: field 'population.{k}'"
+
+            def at(key: str, k=k) -> str:
+                return f"{path}: field 'population.{k}.{key}'"
+
             if k not in names:
                 near = difflib.get_close_matches(k, sorted(names), n=1)
                 hint = f"did you mean '{near[0]}'?" if near else f"expected one of {sorted(names)}"
@@ -152,20 +156,20 @@ class Population:
                 if key not in ("mean", "cv"):
                     near = difflib.get_close_matches(key, ["mean", "cv"], n=1)
                     hint = f"did you mean '{near[0]}'?" if near else "expected mean and cv"
-                    raise ValueError(f"{where}.{key}: unknown key; {hint}")
+                    raise ValueError(f"{at(key)}: unknown key; {hint}")
             for key in ("mean", "cv"):
                 value = v.get(key)
                 if value is None:
                     raise ValueError(f"{where}: needs {key} = <number>")
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                    raise ValueError(f"{where}.{key}: must be a finite number, got {value!r}")
+                    raise ValueError(f"{at(key)}: must be a finite number, got {value!r}")
             lo, hi = POPULATION_RANGES[k]
             if not lo <= v["mean"] <= hi:
                 raise ValueError(
-                    f"{where}.mean: {v['mean']!r} is outside the plausible range [{lo:g}, {hi:g}] ({POPULATION_UNITS[k]})"
+                    f"{at('mean')}: {v['mean']:g} is outside the plausible range [{lo:g}, {hi:g}] ({POPULATION_UNITS[k]})"
                 )
             if not 0 <= v["cv"] <= MAX_CV:
-                raise ValueError(f"{where}.cv: {v['cv']!r} must lie in [0, {MAX_CV:g}] (a coefficient of variation)")
+                raise ValueError(f"{at('cv')}: {v['cv']:g} must lie in [0, {MAX_CV:g}] (a coefficient of variation)")
             kwargs[k] = (float(v["mean"]), float(v["cv"]))
         return cls(**kwargs)
 

@@ -1,0 +1,231 @@
+"""Wave 2's surfaces without lost data, silent results or tracebacks (issue 25): the cases of the survey
+that are not a single CLI call (those are in ``bad_inputs/corpus.py``).
+
+Tolerances: forces to 1e-12 N; "zero" is exactly 0.0.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dsguide.cli import main
+from dsguide.io import atomic_write_bytes, atomic_write_text
+
+
+def run_cli(argv, capsys) -> tuple[int, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- data lost
+@pytest.mark.slow
+def test_no_command_replaces_the_results_of_an_earlier_run_without_force(tmp_path, capsys):
+    out = tmp_path / "g"
+    assert run_cli(["guidance", "--out", str(out), "--quiet"], capsys)[0] == 0
+    before = (out / "guidance.json").read_bytes()
+    code, err = run_cli(["guidance", "--out", str(out), "--quiet"], capsys)
+    assert code == 2 and "holds the results of an earlier run (guidance.json); pass --force" in err and "Traceback" not in err
+    assert (out / "guidance.json").read_bytes() == before
+    assert run_cli(["guidance", "--out", str(out), "--quiet", "--force"], capsys)[0] == 0
+
+
+@pytest.mark.parametrize(
+    "command, files",
+    [
+        ("demo", ("report.html",)),
+        ("demo", ("metrics.json",)),
+        ("calibrate", ("population.toml",)),
+        ("calibrate", ("calibration.json",)),
+        ("analyze", ("stats.json",)),
+        ("learn", ("learn.json",)),
+    ],
+)
+def test_each_writer_refuses_an_earlier_result_before_any_work(tmp_path, capsys, command, files):
+    from bad_inputs.corpus import demo_csv, good_rows, good_trials, trials
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in files:
+        (out / name).write_text("an earlier result\n")
+    (tmp_path / "d.csv").write_text(demo_csv(good_rows()))
+    (tmp_path / "t.csv").write_text(trials(good_trials()))
+    (tmp_path / "logs").mkdir()
+    argv = {
+        "demo": ["demo", "--out", str(out)],
+        "calibrate": ["calibrate", str(tmp_path / "logs"), "--out", str(out)],
+        "analyze": ["analyze", str(tmp_path / "t.csv"), "--out", str(out)],
+        "learn": ["learn", str(tmp_path / "d.csv"), "--out", str(out)],
+    }[command]
+    t0 = time.perf_counter()
+    code, err = run_cli([*argv, "--quiet"], capsys)
+    assert code == 2 and f"({', '.join(files)}); pass --force" in err and "Traceback" not in err
+    assert time.perf_counter() - t0 < 30  # refused up front, not after the work
+    assert all((out / n).read_text() == "an earlier result\n" for n in files)
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o002, 0o077])
+def test_atomic_writes_get_the_mode_the_umask_gives(tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        a = atomic_write_text(tmp_path / "a.txt", "x\n")
+        b = atomic_write_bytes(tmp_path / "b.bin", b"x")
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x\n")
+    finally:
+        os.umask(old)
+    want = stat.S_IMODE(plain.stat().st_mode)
+    assert want == 0o666 & ~umask
+    assert stat.S_IMODE(a.stat().st_mode) == want and stat.S_IMODE(b.stat().st_mode) == want
+
+
+def test_sigterm_during_export_leaves_no_partial_file(tmp_path):
+    pytest.importorskip("mcap_ros2")
+    from dsguide.teleop import TrialLog
+
+    n = 200_000  # a long log: the export takes seconds
+    t = np.arange(n) * 1e-3
+    z = np.zeros((n, 2))
+    TrialLog(t, z, z, z, z, z, z, np.ones(n, bool), np.zeros(n), np.zeros(n), np.zeros(n, int)).save(tmp_path / "l.csv")
+    out = tmp_path / "l.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "dsguide", "export", str(tmp_path / "l.csv"), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    part = out.with_name(out.name + ".part")
+    deadline = time.monotonic() + 120
+    while not part.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if proc.poll() is not None:
+        pytest.skip("the export finished before it could be interrupted")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted; no partial export" in err, err
+    assert not part.exists() and not out.exists()
+
+
+# ---------------------------------------------------------------- tracebacks and silent results in the Python API
+def test_a_device_that_fails_to_open_in_run_loop_is_an_error_not_a_traceback(fake):
+    import os as _os
+
+    from dsguide import FreeMode
+    from dsguide.devices import ForceDimensionDevice, run_loop
+
+    _os.environ["FAKE_FD_NO_DEVICE"] = "1"
+    try:
+        res = run_loop(FreeMode(2), ForceDimensionDevice(), seconds=0.1)
+    finally:
+        del _os.environ["FAKE_FD_NO_DEVICE"]
+    assert res.outcome == "stopped" and "opening the device" in res.error and len(res.log) == 0
+
+
+@pytest.mark.parametrize("seconds", [-1.0, 0.0, math.nan, True, "1"])
+def test_run_loop_refuses_a_run_length_that_is_not_a_positive_time(seconds):
+    from dsguide import FreeMode
+    from dsguide.devices import SimulatedDevice, run_loop
+    from dsguide.scene import default_scene
+
+    with pytest.raises(ValueError, match="run_loop: seconds must be a positive number"):
+        run_loop(FreeMode(2), SimulatedDevice(default_scene()), seconds=seconds)
+
+
+def test_a_huge_finite_force_is_saturated_in_its_direction_not_zeroed(fake):
+    from dsguide import backend
+    from dsguide.devices import ForceDimensionDevice
+
+    with ForceDimensionDevice(ramp_s=0.0, max_force=8.0) as dev:
+        dev.read()
+        out = dev.write_force([1e300, 1e300])
+        np.testing.assert_allclose(out, [8.0 / math.sqrt(2)] * 2, rtol=0, atol=1e-12)
+        assert dev.faults == 0
+        out = dev.write_force([-1e300, 3e299])
+        np.testing.assert_allclose(out / np.linalg.norm(out), np.array([-10.0, 3.0]) / math.sqrt(109), rtol=0, atol=1e-12)
+        assert not dev.write_force([math.inf, 0.0]).any() and dev.faults == 1  # inf is not a force: zeroed
+    if backend() == "native":  # the native adapter's force law: the same
+        from dsguide._backend import native_core
+
+        cfg = ForceDimensionDevice(max_force=8.0, ramp_s=0.0).native_config()
+        applied, _, flags = native_core().dhd_force(cfg, np.zeros(3), np.zeros(3), np.zeros(3), np.array([1e300, 1e300]), 1.0)
+        np.testing.assert_allclose(applied, [8.0 / math.sqrt(2)] * 2, rtol=0, atol=1e-12)
+        assert flags == 0
+
+
+@pytest.mark.parametrize("kind", ["native", "python"])
+def test_set_hand_refuses_booleans_and_couplings_the_master_cannot_integrate(kind):
+    from dsguide import FreeMode, backend
+    from dsguide.rt import HapticLoop, PythonHapticLoop
+    from dsguide.teleop import MasterDevice
+
+    if kind == "native" and backend() != "native":
+        pytest.skip("needs the native core")
+    loop = (HapticLoop if kind == "native" else PythonHapticLoop)(FreeMode(2), MasterDevice(2), 1000.0)
+    with pytest.raises(ValueError, match="booleans"):
+        loop.set_hand([True, False], 100.0, 1.0)
+    with pytest.raises(ValueError, match=r"unstable on the simulated master .* at most 300000 N/m"):
+        loop.set_hand([0.0, 0.0], 1e12, 16.0)
+    with pytest.raises(ValueError, match="stiffness must be a finite, non-negative number"):
+        loop.set_hand([0.0, 0.0], math.nan, 1.0)
+    loop.set_hand([0.0, 0.0], 300.0, 10.0)  # the app's coupling is fine
+
+
+@pytest.mark.parametrize("budget", [math.nan, -1.0, 0.0, math.inf])
+def test_a_loop_refuses_a_watchdog_budget_that_disables_it_or_always_trips(budget):
+    from dsguide import FreeMode, backend
+    from dsguide.rt import HapticLoop, PythonHapticLoop
+    from dsguide.teleop import MasterDevice
+
+    with pytest.raises(ValueError, match="budget must be a finite positive number of seconds"):
+        PythonHapticLoop(FreeMode(2), MasterDevice(2), 1000.0, budget=budget)
+    if backend() == "native":
+        with pytest.raises(ValueError, match="budget must be a finite positive number of seconds"):
+            HapticLoop(FreeMode(2), MasterDevice(2), 1000.0, budget=budget)
+
+
+# ---------------------------------------------------------------- the server
+def test_the_server_answers_binary_frames_and_boolean_coordinates_and_goes_on(tmp_path):
+    pytest.importorskip("fastapi")
+    from fastapi.testclient import TestClient
+
+    from dsguide.app.server import create_app
+    from dsguide.app.session import AppSession
+    from dsguide.scene import default_scene
+
+    s = AppSession(default_scene(), tmp_path)
+    with TestClient(create_app(s)) as client, client.websocket_connect("/ws") as ws:
+        assert ws.receive_json()["type"] == "hello"
+
+        def reply_to(send) -> dict:
+            send()
+            reply = ws.receive_json()
+            while reply["type"] in ("state", "guidance"):
+                reply = ws.receive_json()
+            return reply
+
+        reply = reply_to(lambda: ws.send_bytes(b"\x00\x01binary"))
+        assert reply["type"] == "error" and "binary frames are not accepted" in reply["message"]
+        reply = reply_to(lambda: ws.send_text(json.dumps({"type": "hand", "x": [True, False], "seq": 1})))
+        assert reply["type"] == "error" and "valid number" in reply["message"]
+        reply = reply_to(lambda: ws.send_text(json.dumps({"type": "ping", "t": 3.0})))
+        assert reply == {"type": "pong", "t": 3.0} or (reply["type"] == "pong" and reply["t"] == 3.0)
+    s.close()
+
+
+def test_serve_warns_off_loopback(tmp_path, capsys, monkeypatch):
+    from dsguide import jobs
+
+    monkeypatch.setattr(jobs, "serve", lambda **kw: jobs.JobResult([], [], {}))
+    assert main(["serve", "--host", "0.0.0.0", "--out", str(tmp_path), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: listening on every interface" in err
+    assert main(["serve", "--out", str(tmp_path), "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().err
