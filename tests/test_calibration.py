@@ -122,12 +122,44 @@ def test_bad_log_folders_are_refused(tmp_path):
     with pytest.raises(ValueError, match="no trial logs"):
         load_free_trials(tmp_path, scene)
     log = line_log(100.0, 0.1, 0.0)
-    log.meta = {}
-    log.save(tmp_path / "a.csv")
+    log.save(tmp_path / "only.csv")
+    with pytest.raises(ValueError, match="1 trial log.*at least 5 free-mode trials"):  # one trial is no distribution
+        load_free_trials(tmp_path, scene)
+    for k in range(5):
+        log.save(tmp_path / f"t{k}.csv")
+    assert len(load_free_trials(tmp_path, scene)) == 6
+    bad = line_log(100.0, 0.1, 0.0)
+    bad.meta = {}
+    bad.save(tmp_path / "a.csv")
     with pytest.raises(ValueError, match=r"a\.csv: no outcome"):
         load_free_trials(tmp_path, scene)
     with pytest.raises(ValueError, match="budget"):
         calibrate([{"success": True}], scene, budget=1)
+
+
+@pytest.mark.parametrize(
+    "meta, rows, pattern",
+    [
+        ({"outcome": "goal", "controller": "VSDS", "condition": "VS"}, None, r"x\.csv: a VSDS trial; calibration fits free-mode"),
+        ({"outcome": "goal", "condition": "OL"}, None, r"a OL trial; calibration fits free-mode trials only"),
+        ({"outcome": "goal", "scene": "lower wall"}, None, r"a trial of the scene 'lower wall'"),
+        ({"outcome": "goal", "start": [0.1, 0.05]}, None, r"the trial started at \[0\.1, 0\.05\], \d+ mm from the scene's start"),
+        ({"outcome": "goal"}, 0, r"x\.csv: 0 samples: not a trial"),
+    ],
+)
+def test_calibration_refuses_guided_trials_other_tasks_and_empty_logs(tmp_path, meta, rows, pattern):
+    scene = default_scene()
+    good = line_log(100.0, 0.1, 0.0)
+    for k in range(5):
+        good.save(tmp_path / f"t{k}.csv")
+    log = line_log(100.0, 0.1, 0.0)
+    log.meta = meta
+    if rows == 0:
+        log = TrialLog.empty(2, 0)
+        log.meta = meta
+    log.save(tmp_path / "x.csv")
+    with pytest.raises(ValueError, match=pattern):
+        load_free_trials(tmp_path, scene)
 
 
 @pytest.mark.slow

@@ -229,3 +229,34 @@ def test_serve_warns_off_loopback(tmp_path, capsys, monkeypatch):
     assert "warning: listening on every interface" in err
     assert main(["serve", "--out", str(tmp_path), "--quiet"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- sweeps
+def _tiny_sweep():
+    from dsguide.study.sweep import SweepConfig
+
+    return SweepConfig.from_dict(
+        {"sweep": {"subjects": 1, "trials": 1, "conditions": ["FR"]}, "grid": {"k_perp": [1000.0, 1800.0]}}
+    )
+
+
+def test_a_sweep_that_failed_before_its_first_task_does_not_block_the_next(tmp_path):
+    from dsguide.study.sweep import ROWS_FILE, run_sweep
+
+    (tmp_path / ROWS_FILE).write_text("k_perp,task\n")  # what a sweep that failed early left: a header, no rows
+    path = run_sweep(_tiny_sweep(), tmp_path, max_tasks=1)
+    assert path.name == ROWS_FILE and len(path.read_text().splitlines()) > 1
+
+
+def test_a_damaged_task_number_in_rows_csv_names_the_file_and_line(tmp_path):
+    from dsguide.study.sweep import ROWS_FILE, run_sweep
+
+    run_sweep(_tiny_sweep(), tmp_path, max_tasks=1)
+    rows = tmp_path / ROWS_FILE
+    lines = rows.read_text().splitlines()
+    cells = lines[1].split(",")
+    cells[lines[0].split(",").index("task")] = "abc"
+    lines[1] = ",".join(cells)
+    rows.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"rows\.csv, line 2: task 'abc' is not a task number"):
+        run_sweep(_tiny_sweep(), tmp_path, resume=True)

@@ -549,6 +549,34 @@ CLI_CASES = [
         2,
         r"population\.delay\.mean': 1e\+12 is outside the plausible range \[0, 1\] \(s\)",
     ),
+    (
+        "sweep_negative_seed",
+        {"s.toml": "[sweep]\nseed = -1\n[grid]\nk_perp = [1000]\n"},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"s\.toml: field 'sweep\.seed': must be an integer in \[0, 2\*\*32\), got -1",
+    ),
+    (
+        "sweep_implausible_beta",
+        {"s.toml": "[sweep]\n[grid]\nbeta = [0.3, 1000]\n"},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"field 'grid\.beta': 1000 is implausible: mapping scale, robot motion per master motion lies in \[0\.01, 10\]",
+    ),
+    (
+        "sweep_thirty_million_subjects",
+        {"s.toml": "[sweep]\nsubjects = 30000000\n[grid]\nk_perp = [1000]\n"},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"1 grid points x 30000000 subjects x 1 conditions = 30,000,000 tasks .*at most 1,000,000: split it",
+    ),
+    (
+        "sweep_population_grid_implausible",
+        {"s.toml": "[sweep]\n[grid]\npopulation.delay = [0.1, 50]\n"},
+        ["sweep", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"field 'grid\.population\.delay': 50 is outside the plausible range \[0, 1\]",
+    ),
 ]
 
 

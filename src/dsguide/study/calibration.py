@@ -123,14 +123,22 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     return out
 
 
+MIN_TRIALS = 5
+"""Fewest free-mode trial logs ``dsguide calibrate`` fits (the fit matches distributions)."""
+START_TOLERANCE_M = 0.01
+"""A trial whose recorded start is farther than this from the scene's start is of another task [m]."""
+
+
 def load_free_trials(logdir, scene: Scene) -> list[dict]:
     """Features of every trial log (``*.csv``) in ``logdir``; the logs' outcomes say which succeeded.
 
     Raises
     ------
     ValueError
-        If the folder has no logs, a log is malformed (the error names the file and line) or
-        has no outcome, or a log is not 2-D/3-D like the scene.
+        If the folder has fewer than :data:`MIN_TRIALS` logs, a log is malformed (the error names the
+        file and line), has no outcome or no samples, is not 2-D/3-D like the scene, is a guided trial
+        (its meta names another controller or condition), or of another task (another scene name, or
+        a start farther than :data:`START_TOLERANCE_M` from the scene's).
     """
     logdir = Path(logdir)
     if not logdir.is_dir():
@@ -138,14 +146,38 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
     paths = sorted(p for p in logdir.glob("*.csv") if p.name != "trials.csv")
     if not paths:
         raise ValueError(f"{logdir}: no trial logs (*.csv) found")
+    if len(paths) < MIN_TRIALS:
+        raise ValueError(
+            f"{logdir}: {len(paths)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
+            "(a distribution of times, paths and outcomes, not one trial)"
+        )
     demo = dense_curve(scene.waypoints)
+    start = scene.mapping().x_r0
     rows = []
     for path in paths:
         log = TrialLog.load(path)
+        meta = log.meta
         if log.dim != scene.dim:
             raise ValueError(f"{path}: a {log.dim}-D log, but the scene is {scene.dim}-D")
-        if log.meta.get("outcome") is None:
+        if meta.get("outcome") is None:
             raise ValueError(f"{path}: no outcome in its '# meta:' line; calibration needs to know which trials succeeded")
+        if len(log) < 2:
+            raise ValueError(f"{path}: {len(log)} samples: not a trial (an empty log cannot be a success or a failure)")
+        controller, condition = meta.get("controller"), meta.get("condition")
+        if (controller is not None and controller != "FreeMode") or (condition is not None and condition != "FR"):
+            raise ValueError(
+                f"{path}: a {controller or condition} trial; calibration fits free-mode trials only (a guided trial "
+                "would fit the guidance as if it were the person)"
+            )
+        if meta.get("scene") is not None and meta["scene"] != scene.name:
+            raise ValueError(f"{path}: a trial of the scene {meta['scene']!r}, not of {scene.name!r} (pass --scene)")
+        if meta.get("start") is not None:
+            gap = float(np.linalg.norm(np.asarray(meta["start"], dtype=float) - start))
+            if not gap <= START_TOLERANCE_M:
+                raise ValueError(
+                    f"{path}: the trial started at {meta['start']}, {gap * 1e3:.0f} mm from the scene's start "
+                    f"{start.tolist()}: another task (pass its --scene)"
+                )
         rows.append({"file": path.name, **trial_features(log, demo)})
     return rows
 

@@ -60,7 +60,7 @@ from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
 from ._remote import Remote
 from .figures import wilson_interval
-from .protocol import STUDY_PROFILE, Population
+from .protocol import POPULATION_RANGES, STUDY_PROFILE, Population
 from .tables import CONDITIONS
 
 __all__ = [
@@ -84,6 +84,19 @@ PARAMETERS = {
     "max_force": "master device force limit [N] (12)",
 }
 """Grid parameters besides ``population.<field>`` (the mean of a population parameter, e.g. ``population.speed``)."""
+PLAUSIBLE = {
+    "k_perp": (1.0, 20_000.0),
+    "k_along": (1.0, 20_000.0),
+    "tunnel_threshold": (1e-6, 1.0),
+    "beta": (0.01, 10.0),
+    "device_mass": (0.01, 20.0),
+    "device_friction": (0.0, 200.0),
+    "max_force": (0.1, 100.0),
+}
+"""The range of each grid parameter a desktop haptic device and a table-top task can have; a value beyond
+it (a typo, another unit) is refused before thousands of trials are run on it."""
+MAX_TASKS = 1_000_000
+"""The most tasks (grid points x subjects x conditions) one sweep runs; split a larger one."""
 METRICS = ("success", "time_s", "jerk", "effort", "opposition")
 ROW_COLUMNS = ("task", "point", "subject", "condition", "trial", "seed", "outcome", *METRICS)
 """Columns of ``rows.csv`` after the grid parameters' columns."""
@@ -173,6 +186,15 @@ class SweepConfig:
                 raise fail(f"grid.{k}", "values must be positive")
             if k.startswith("population.") and not all(v >= 0 for v in values):
                 raise fail(f"grid.{k}", "values must be non-negative")
+            if k in PLAUSIBLE and not all(PLAUSIBLE[k][0] <= v <= PLAUSIBLE[k][1] for v in values):
+                lo, hi = PLAUSIBLE[k]
+                bad = next(v for v in values if not lo <= v <= hi)
+                raise fail(f"grid.{k}", f"{bad:g} is implausible: {PARAMETERS[k].split(' (')[0]} lies in [{lo:g}, {hi:g}] here")
+            if k.startswith("population.") and k[len("population.") :] in POPULATION_RANGES:
+                lo, hi = POPULATION_RANGES[k[len("population.") :]]
+                bad = [v for v in values if not lo <= v <= hi]
+                if bad:
+                    raise fail(f"grid.{k}", f"{bad[0]:g} is outside the plausible range [{lo:g}, {hi:g}]")
             clean[k] = [float(v) for v in values]
         kw: dict = {"name": str(sweep.get("name", Path(source).stem)), "grid": clean, "base": base}
         for k in ("subjects", "trials", "seed"):
@@ -180,6 +202,8 @@ class SweepConfig:
                 v = sweep[k]
                 if not isinstance(v, int) or isinstance(v, bool) or (k != "seed" and v < 1):
                     raise fail(f"sweep.{k}", "must be a positive integer" if k != "seed" else "must be an integer")
+                if k == "seed" and not 0 <= v < 2**32:
+                    raise fail("sweep.seed", f"must be an integer in [0, 2**32), got {v}")
                 kw[k] = v
         if "conditions" in sweep:
             c = sweep["conditions"]
@@ -191,7 +215,16 @@ class SweepConfig:
                 if not isinstance(sweep[k], str):
                     raise fail(f"sweep.{k}", "must be a string")
                 kw[k] = sweep[k]
-        return cls(**kw)
+        config = cls(**kw)
+        n_points = math.prod(len(v) for v in clean.values())
+        n_tasks = n_points * config.subjects * len(config.conditions)
+        if n_tasks > MAX_TASKS:
+            raise fail(
+                "sweep.subjects",
+                f"{n_points} grid points x {config.subjects} subjects x {len(config.conditions)} conditions = {n_tasks:,} tasks "
+                f"({n_tasks * (1 + config.trials):,} trials); one sweep runs at most {MAX_TASKS:,}: split it",
+            )
+        return config
 
     def points(self) -> list[dict]:
         """The grid's points in order (the last parameter varies fastest)."""
@@ -333,6 +366,12 @@ def _fmt(v) -> str:
     return repr(v) if isinstance(v, float) else str(v)
 
 
+def _has_rows(path: Path) -> bool:
+    """``rows.csv`` holds at least one row beyond its header (a sweep that failed before its first task left none)."""
+    with path.open("rb") as fh:
+        return sum(1 for line in fh if line.strip()) > 1
+
+
 def _read_rows(path: Path, header: list[str], trials: int) -> dict[int, list[list[str]]]:
     """Finished tasks' rows in ``rows.csv`` (a torn last line and incomplete tasks are dropped)."""
     if not path.exists():
@@ -347,9 +386,13 @@ def _read_rows(path: Path, header: list[str], trials: int) -> dict[int, list[lis
         raise ValueError(f"{path}: its columns {rows[0][:4]}... are not this sweep's; use another --out")
     col = header.index("task")
     tasks: dict[int, list[list[str]]] = {}
-    for r in rows[1:]:
+    for line, r in enumerate(rows[1:], start=2):
         if len(r) == len(header):
-            tasks.setdefault(int(r[col]), []).append(r)
+            try:
+                task = int(r[col])
+            except ValueError:
+                raise ValueError(f"{path}, line {line}: task {r[col]!r} is not a task number; the file is damaged") from None
+            tasks.setdefault(task, []).append(r)
     return {k: v for k, v in tasks.items() if len(v) == trials}
 
 
@@ -393,7 +436,7 @@ def run_sweep(
     population = config.load_population()
     params = config.parameters(scene_text, population)
     rows_path, cfg_path = out / ROWS_FILE, out / CONFIG_FILE
-    if rows_path.exists() and not resume:
+    if rows_path.exists() and not resume and _has_rows(rows_path):
         raise ValueError(f"{rows_path} exists: pass --resume to continue that sweep, or choose another --out")
     if resume and rows_path.exists():
         if not cfg_path.exists():
