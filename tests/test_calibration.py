@@ -123,7 +123,7 @@ def test_bad_log_folders_are_refused(tmp_path):
         load_free_trials(tmp_path, scene)
     log = line_log(100.0, 0.1, 0.0)
     log.save(tmp_path / "only.csv")
-    with pytest.raises(ValueError, match="1 trial log.*at least 5 free-mode trials"):  # one trial is no distribution
+    with pytest.raises(ValueError, match=r"1 trial log.*at least 5 free-mode trials"):  # one trial is no distribution
         load_free_trials(tmp_path, scene)
     for k in range(5):
         log.save(tmp_path / f"t{k}.csv")
