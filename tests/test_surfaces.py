@@ -260,3 +260,41 @@ def test_a_damaged_task_number_in_rows_csv_names_the_file_and_line(tmp_path):
     rows.write_text("\n".join(lines) + "\n")
     with pytest.raises(ValueError, match=r"rows\.csv, line 2: task 'abc' is not a task number"):
         run_sweep(_tiny_sweep(), tmp_path, resume=True)
+
+
+def test_the_app_bounds_its_scene_and_the_rate_of_edits(tmp_path, monkeypatch):
+    pytest.importorskip("pydantic")
+    from dsguide.app import session as app_session
+    from dsguide.app.protocol import parse_message
+    from dsguide.app.session import MAX_BOXES, AppSession
+    from dsguide.scene import default_scene
+
+    s = AppSession(default_scene(), tmp_path)
+    clock = [s._last_edit]  # the session's own clock, from its start
+    monkeypatch.setattr(app_session.time, "monotonic", lambda: clock[0])
+
+    def add(k: int) -> list[dict]:
+        clock[0] += 1.0  # a second apart: under the rate limit
+        box = {"type": "box_add", "name": f"b{k}", "min": [0.30 + 0.001 * k, -0.05], "max": [0.301 + 0.001 * k, -0.04]}
+        return s.handle(parse_message(json.dumps(box)))
+
+    existing = len(s.scene.boxes)
+    for k in range(MAX_BOXES - existing):
+        assert add(k)[0]["type"] == "scene"
+    (refused,) = add(99)
+    assert refused["type"] == "error" and f"the most it may have ({MAX_BOXES})" in refused["message"]
+    assert len(s.scene.boxes) == MAX_BOXES
+    clock[0] += 10.0
+    replies = [s.handle(parse_message(json.dumps({"type": "box_delete", "index": 0})))[0] for _ in range(20)]  # at once
+    applied = [r for r in replies if r["type"] == "scene"]
+    assert len(applied) == app_session.EDIT_BURST  # a burst, then refused, not queued
+    assert all("too many scene edits" in r["message"] for r in replies if r["type"] == "error")
+    s.close()
+
+
+def test_deeply_nested_json_is_refused_with_a_reason():
+    pytest.importorskip("pydantic")
+    from dsguide.app.protocol import ProtocolError, parse_message
+
+    with pytest.raises(ProtocolError, match=r"nested too deeply|not JSON"):
+        parse_message("[" * 5000 + "]" * 5000)

@@ -35,10 +35,13 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, Validati
 from ..study.questionnaires import GQ_VALUES, TLX_PAIRS, TLX_SCALES
 from ..study.tables import CONDITIONS
 
-__all__ = ["COORD_LIMIT", "MAX_MESSAGE_BYTES", "MESSAGE_TYPES", "ProtocolError", "parse_message"]
+__all__ = ["COORD_LIMIT", "MAX_FRAME_BYTES", "MAX_MESSAGE_BYTES", "MESSAGE_TYPES", "ProtocolError", "parse_message"]
 
 MAX_MESSAGE_BYTES = 16_384
-"""The largest message accepted [bytes] (the largest legitimate one, a questionnaire, is < 1 kB)."""
+"""The largest message accepted [bytes] (the largest legitimate one, a questionnaire, is < 1 kB); a larger
+one gets an error reply and the connection goes on, up to :data:`MAX_FRAME_BYTES`."""
+MAX_FRAME_BYTES = 1_048_576
+"""The largest frame the server reads at all (the websocket's limit): beyond it the connection is closed (1009)."""
 COORD_LIMIT = 10.0
 """Coordinates beyond this many metres from the origin are refused (a scene is a table top)."""
 
@@ -197,6 +200,8 @@ def parse_message(raw: str | bytes) -> BaseModel:
         data = json.loads(raw)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ProtocolError(f"not JSON: {exc}") from exc
+    except RecursionError:
+        raise ProtocolError("not a message: JSON nested too deeply") from None
     if not isinstance(data, dict):
         raise ProtocolError(f"a message is a JSON object, got {type(data).__name__}")
     kind = data.get("type")

@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 
 from . import require_app
-from .protocol import MAX_MESSAGE_BYTES, ProtocolError, parse_message
+from .protocol import MAX_FRAME_BYTES, ProtocolError, parse_message
 from .session import AppSession
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FRAME_HZ", "create_app", "serve"]
@@ -135,7 +135,7 @@ def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAUL
     """Run the server until Ctrl-C (the loop is stopped with zero force on the way out)."""
     _, uvicorn = require_app()
     app = create_app(session)
-    config = uvicorn.Config(app, host=host, port=port, log_level="warning", ws_max_size=MAX_MESSAGE_BYTES, lifespan="on")
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning", ws_max_size=MAX_FRAME_BYTES, lifespan="on")
     server = uvicorn.Server(config)
     if on_ready is not None:
         original = server.startup

@@ -59,6 +59,12 @@ FIELD_GRID = (26, 18)
 """Arrows of the DS field drawn on the page (columns, rows over the scene's plot bounds)."""
 TUNNEL_GRID = (140, 100)
 """Resolution of the grid the tunnel border is traced on."""
+MAX_BOXES = 32
+"""The most boxes the browser app's scene may hold (every page shares it)."""
+MAX_EDITS_PER_S = 10
+"""Scene edits applied per second at most after a burst of :data:`EDIT_BURST` (each rebuilds the guidance);
+faster ones are refused, not queued."""
+EDIT_BURST = 8
 MIN_DEMO_LENGTH = 0.05
 """A demonstration shorter than this [m] is refused (a click is not a demonstration)."""
 NAMES = {"VS": "VSDS", "FL": "flow", "OL": "open-loop impedance", "FR": "free mode"}
@@ -143,6 +149,7 @@ class AppSession:
                 raise ImportError("the app on a Force Dimension device runs the native real-time loop: see `dsguide info`")
             sdk_library()  # no SDK: a clear error now, not at the first trial
         self.scene = self.base_scene = scene
+        self._last_edit, self._edit_tokens = time.monotonic(), float(EDIT_BURST)
         self.out = Path(out)
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         self.rate = float(rate_hz or scene.device["rate"])
@@ -441,7 +448,15 @@ class AppSession:
     # ------------------------------------------------------------ scene editing
     def _edit(self, msg) -> list[dict]:
         self._idle("the scene")
+        now = time.monotonic()  # a token bucket: bursts of EDIT_BURST, then MAX_EDITS_PER_S (each edit rebuilds the guidance)
+        self._edit_tokens = min(float(EDIT_BURST), self._edit_tokens + (now - self._last_edit) * MAX_EDITS_PER_S)
+        self._last_edit = now
+        if self._edit_tokens < 1.0:
+            raise ValueError(f"too many scene edits: at most {MAX_EDITS_PER_S} per second; this one was not applied")
+        self._edit_tokens -= 1.0
         boxes = list(self.scene.boxes)
+        if msg.type == "box_add" and len(boxes) >= MAX_BOXES:
+            raise ValueError(f"the scene has {len(boxes)} boxes, the most it may have ({MAX_BOXES}); delete one first")
         if msg.type == "box_delete":
             if msg.index >= len(boxes):
                 raise ValueError(f"no box {msg.index}; the scene has {len(boxes)}")
