@@ -298,3 +298,16 @@ def test_deeply_nested_json_is_refused_with_a_reason():
 
     with pytest.raises(ProtocolError, match=r"nested too deeply|not JSON"):
         parse_message("[" * 5000 + "]" * 5000)
+
+
+def test_a_goal_the_mujoco_arm_cannot_reach_is_refused_before_the_trial(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from importlib import resources
+
+    text = resources.files("dsguide.data").joinpath("default_scene.toml").read_text()
+    (tmp_path / "s.toml").write_text(text + "\n[robot]\nbase = [0.0, -0.5, 0.0]\n")  # the start in reach, the goal not
+    code, err = run_cli(
+        ["teleop", "--scene", str(tmp_path / "s.toml"), "--robot", "mujoco", "--log", str(tmp_path / "t")], capsys
+    )
+    assert code == 2 and "the arm cannot reach the goal [0.4, 0.1]" in err and "Traceback" not in err
+    assert not list(tmp_path.rglob("*.csv"))  # refused before the trial: no log

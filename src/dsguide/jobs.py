@@ -539,7 +539,12 @@ def _robot_factory(robot: str, scene: Scene):
         raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
     if robot == "ideal":
         return None
-    make_follower(robot, scene).reset(scene.starts["default"])
+    arm = make_follower(robot, scene)
+    arm.reset(scene.starts["default"])
+    if hasattr(arm, "check_reach"):  # every place a trial starts or must get to
+        points = {f"start {name!r}": p for name, p in scene.starts.items()}
+        points.update({"goal": scene.goal, **{f"waypoint {k + 1}": w for k, w in enumerate(scene.waypoints)}})
+        arm.check_reach(points)
     return lambda sc: make_follower(robot, sc)
 
 

@@ -27,6 +27,10 @@ PLOT_MARGIN = 0.1
 """Margin around the waypoints, goal and starts of the default plot bounds [m]."""
 
 BOX_KINDS = ("wall", "ground", "obstacle", "target")
+MAX_ROBOT_DEPTH = 5.0
+"""The largest ``[robot] depth`` [m]: a 2-D scene's boxes extruded across the plane, a table top's size at most."""
+MAX_ROBOT_OFFSET = 10.0
+"""``[robot] base`` lies within this many metres of the scene's origin."""
 """Box kinds; touching a ``target`` box is not a collision (the goal sits on it)."""
 COLLISION_SAMPLE = 0.002
 """Spacing of the samples a path collision check takes along each segment [m]."""
@@ -395,6 +399,11 @@ def _parse(data: dict, source: str) -> Scene:
     }
     if robot["base"].size != 3:
         raise _fail(source, "robot.base", f"must be (x, y, z), 3 entries, got {robot['base'].size}")
+    if not (0 < robot["depth"] <= MAX_ROBOT_DEPTH):
+        raise _fail(source, "robot.depth", f"must lie in (0, {MAX_ROBOT_DEPTH:g}] m (the boxes' extent across the plane), "
+                    f"got {robot['depth']:g}")  # fmt: skip
+    if not (np.isfinite(robot["base"]).all() and np.abs(robot["base"]).max() <= MAX_ROBOT_OFFSET):
+        raise _fail(source, "robot.base", f"must be within {MAX_ROBOT_OFFSET:g} m of the scene's origin")
     if n == 3 and ("plane" in robot_t or "depth" in robot_t):
         raise _fail(source, "robot", "'plane' and 'depth' place a 2-D scene; a 3-D scene has neither")
     out = Scene(

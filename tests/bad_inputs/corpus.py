@@ -577,6 +577,13 @@ CLI_CASES = [
         2,
         r"field 'grid\.population\.delay': 50 is outside the plausible range \[0, 1\]",
     ),
+    (
+        "robot_depth_huge",
+        {"s.toml": SCENE + "\n[robot]\ndepth = 1e9\n"},
+        ["guidance", "--scene", "{dir}/s.toml", "--out", "{dir}/o"],
+        2,
+        r"s\.toml: field 'robot\.depth': must lie in \(0, 5\] m",
+    ),
 ]
 
 

@@ -215,6 +215,19 @@ class MujocoArm(Follower):
                 break
         return q, err
 
+    def check_reach(self, points: dict) -> None:
+        """Raise ``ValueError`` naming the first of ``points`` (name -> scene point) the arm's tip cannot reach
+        (the inverse kinematics from the rest pose leaves more than 0.1 mm): a trial must not run toward a goal
+        the arm cannot touch (it would end in a tracking error taken for a collision)."""
+        for name, p in points.items():
+            target = self.to_base(p)
+            _, err = self.solve_ik(target)
+            if err > 1e-4:
+                raise ValueError(
+                    f"{self.scene.source}: the arm cannot reach the {name} {np.asarray(p).round(4).tolist()} "
+                    f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"
+                )
+
     # ------------------------------------------------------------ Follower
     def reset(self, x_r0) -> None:
         """Place the arm with its tip at the scene point ``x_r0`` (at rest); raises ``ValueError`` if it cannot reach it."""
