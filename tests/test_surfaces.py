@@ -311,3 +311,12 @@ def test_a_goal_the_mujoco_arm_cannot_reach_is_refused_before_the_trial(tmp_path
     )
     assert code == 2 and "the arm cannot reach the goal [0.4, 0.1]" in err and "Traceback" not in err
     assert not list(tmp_path.rglob("*.csv"))  # refused before the trial: no log
+
+
+@pytest.mark.slow
+def test_the_demos_progress_never_counts_past_its_total(tmp_path, capsys):
+    import re
+
+    assert main(["demo", "--out", str(tmp_path / "d")]) == 0
+    counts = [tuple(map(int, m)) for m in re.findall(r"\[(\d+)/(\d+)\]", capsys.readouterr().err)]
+    assert counts and all(k <= n for k, n in counts) and counts[-1][0] == counts[-1][1]

@@ -658,7 +658,9 @@ def demo(
     """
     scene, out, progress = _start_figures("demo", scene_path, out, progress, stages=0, dims=(2, 3),
                                           outputs=("report.html", "metrics.json"), overwrite=overwrite)  # fmt: skip
-    progress.total += 4 + (scene.dim == 2) + ("far" in scene.starts) + bool(scene.scenario_obstacles)
+    progress.total += (
+        5 + (scene.dim == 2) + ("far" in scene.starts) + bool(scene.scenario_obstacles)
+    )  # learn, check, guidance, normal, write
     factory = _robot_factory(robot, scene)
     with single_blas_thread():
         demos = _expert_demonstrations(scene, scene_path, progress, factory)
@@ -1373,7 +1375,15 @@ def teleop(
     rows = [
         ("outcome", result.outcome),
         ("duration", f"{log.t[-1] - log.t[0]:.2f} s ({t['ticks']} ticks)" if len(log) else "0 s"),
-        ("loop rate", f"{t['rate_hz']:.0f} Hz (device {rate_hz:g} Hz)"),
+        (
+            ("loop rate", f"{t['rate_hz']:.0f} Hz (device {rate_hz:g} Hz)")
+            if t.get("paced", True)
+            else (
+                "simulation speed",
+                f"{t['rate_hz'] / rate_hz:.1f}x real time (not paced: {t['rate_hz']:.0f} ticks of the "
+                f"{rate_hz:g} Hz device per second of wall time)",
+            )
+        ),
         (
             "lateness p50 / p99 / max",
             f"{1e6 * t.get('lateness_p50_s', 0):.0f} / {1e6 * t.get('lateness_p99_s', 0):.0f} / "

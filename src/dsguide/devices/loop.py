@@ -184,7 +184,7 @@ def run_loop(
         log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
     if engine and collision is not None:
         log.meta["collision"] = collision
-    return LoopResult(log, outcome, error, _timing(late, rows, period, wall0))
+    return LoopResult(log, outcome, error, {**_timing(late, rows, period, wall0), "paced": bool(realtime)})
 
 
 def _check_seconds(who: str, seconds, allow_inf: bool = False) -> None:
