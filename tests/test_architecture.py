@@ -12,6 +12,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dsguide"
 LAYER = {
     "defaults": 0,
     "errors": 0,
+    "_names": 0,
     "_version": 0,
     "_threads": 0,
     "_progress": 0,

@@ -320,3 +320,28 @@ def test_the_demos_progress_never_counts_past_its_total(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "d")]) == 0
     counts = [tuple(map(int, m)) for m in re.findall(r"\[(\d+)/(\d+)\]", capsys.readouterr().err)]
     assert counts and all(k <= n for k, n in counts) and counts[-1][0] == counts[-1][1]
+
+
+# ---------------------------------------------------------------- the newcomer
+def test_the_command_line_starts_without_loading_the_heavy_libraries():
+    code = (
+        "import sys; from dsguide.cli import build_parser; build_parser(); import dsguide; "
+        "print(','.join(m for m in ('scipy', 'matplotlib', 'dsguide.jobs', 'dsguide.control') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "", f"dsguide --help imports {out}"
+    import dsguide
+
+    assert dsguide.VSDS.__name__ == "VSDS" and "VSDS" in dir(dsguide)  # the public names still resolve
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = dsguide.nope
+
+
+def test_the_cli_choices_are_the_implementations():
+    from dsguide import _names, jobs
+    from dsguide.app import DEVICES
+    from dsguide.bench.lasa import METHODS, SHAPES
+    from dsguide.robots import ROBOTS
+
+    assert (ROBOTS, DEVICES, METHODS, SHAPES) == (_names.ROBOTS, _names.APP_DEVICES, _names.LASA_METHODS, _names.LASA_SHAPES)
+    assert jobs.TELEOP_CONTROLLERS == _names.TELEOP_CONTROLLERS

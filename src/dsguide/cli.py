@@ -26,14 +26,16 @@ import argparse
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
-from . import jobs
 from ._backend import backend
+from ._names import APP_DEVICES, LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._version import __version__
-from .app import DEVICES as APP_DEVICES
-from .bench.lasa import METHODS
 from .errors import LogLostError
+
+if TYPE_CHECKING:
+    from . import jobs
 
 __all__ = ["build_parser", "main"]
 
@@ -99,12 +101,16 @@ def _done(command: str, result: jobs.JobResult) -> int:
 
 
 def cmd_info(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     for label, value in jobs.info().items():
         print(f"{label:<16} {value}")
     return 0
 
 
 def cmd_demo(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.demo(
         args.out,
         scene_path=args.scene,
@@ -117,11 +123,15 @@ def cmd_demo(args) -> int:
 
 
 def cmd_guidance(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     job = jobs.guidance(args.out, scene_path=args.scene, progress=Progress(0, quiet=args.quiet), overwrite=args.force)
     return _done("guidance", job)
 
 
 def cmd_learn(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.learn_files(
         args.demos,
         args.out,
@@ -135,6 +145,8 @@ def cmd_learn(args) -> int:
 
 
 def cmd_study(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.study(
         args.out,
         subjects=args.subjects,
@@ -152,6 +164,8 @@ def cmd_study(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.calibrate(
         args.logdir,
         args.out,
@@ -166,6 +180,8 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.sweep(
         args.config,
         args.out,
@@ -178,6 +194,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_teleop(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     tty = sys.stderr.isatty()
     last = [0.0]
 
@@ -212,6 +230,8 @@ def cmd_teleop(args) -> int:
 
 
 def cmd_serve(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     def ready(url: str) -> None:
         print(f"dsguide serve: open {url} (Ctrl-C stops)", file=sys.stderr, flush=True)
 
@@ -239,10 +259,14 @@ def cmd_serve(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     return _done("export", jobs.export(args.log, args.out, fmt=args.format, axes=args.axes))
 
 
 def cmd_metrics(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.metrics(
         args.logdir,
         args.out,
@@ -255,6 +279,8 @@ def cmd_metrics(args) -> int:
 
 
 def cmd_analyze(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.analyze(
         args.trials,
         args.out,
@@ -268,6 +294,8 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_lasa(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
     result = jobs.lasa(
         args.out,
         shapes=args.shapes.split(",") if args.shapes else None,
@@ -310,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     def robot(p):
         p.add_argument(
             "--robot",
-            choices=list(jobs.ROBOTS),
+            choices=list(ROBOTS),
             default="ideal",
             help="the remote robot: ideal (default) or mujoco (a simulated KUKA iiwa 14; needs dsguide[mujoco])",
         )
@@ -357,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("teleop", help="the live loop: a device, a controller and the scene; records the trial log")
     p.add_argument("--device", default="sim", help="sim (the simulated master), forcedimension, or replay:LOG (default sim)")
-    p.add_argument("--controller", choices=list(jobs.TELEOP_CONTROLLERS), default="vsds", help="guidance (default vsds)")
+    p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), default="vsds", help="guidance (default vsds)")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
     p.add_argument("--operator", choices=["novice", "expert", "none"], default="novice",
                    help="who holds the simulated master (default novice)")  # fmt: skip
@@ -436,10 +464,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser(
-        "lasa", help=f"benchmark the motion generator on the LASA handwriting data ({len(METHODS)} methods; extra: dsguide[lasa])"
+        "lasa",
+        help=f"benchmark the motion generator on the LASA handwriting data ({len(LASA_METHODS)} methods; extra: dsguide[lasa])",
     )
     p.add_argument("--shapes", help="comma-separated shapes (default: the 26 single-pattern shapes)")
-    p.add_argument("--methods", help=f"comma-separated methods among {', '.join(METHODS)} (default: all {len(METHODS)})")
+    p.add_argument(
+        "--methods", help=f"comma-separated methods among {', '.join(LASA_METHODS)} (default: all {len(LASA_METHODS)})"
+    )
     p.add_argument("--resume", action="store_true", help="keep the shapes already finished in --out")
     p.add_argument("--out", default="dsguide-lasa", help="output folder (default: dsguide-lasa/)")
     quiet(p)

@@ -29,6 +29,7 @@ from scipy.spatial.distance import cdist
 
 from . import plot
 from ._backend import ENV_VAR, backend, native_core
+from ._names import TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._threads import single_blas_thread
 from ._version import __version__
@@ -1160,10 +1161,6 @@ def _write_dicts(path: Path, rows: list[dict]) -> Path:
     w.writeheader()
     w.writerows(rows)
     return atomic_write_text(path, buf.getvalue())
-
-
-TELEOP_CONTROLLERS = ("vsds", "flow", "impedance", "free")
-"""Controllers ``dsguide teleop`` can run."""
 
 
 def _teleop_controller(name: str, model, scene: Scene):

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-__all__ = ["DEVICES", "require_app"]
+from .._names import APP_DEVICES as DEVICES
 
-DEVICES = ("sim", "forcedimension")
-"""What the person holds in the app: the simulated master (through the mouse) or a Force Dimension device."""
+__all__ = ["DEVICES", "require_app"]
 
 
 def require_app():

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._names import LASA_METHODS, LASA_SHAPES
 from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
@@ -40,38 +41,10 @@ __all__ = [
     "run_benchmark",
 ]
 
-SHAPES = (
-    "Angle",
-    "BendedLine",
-    "CShape",
-    "DoubleBendedLine",
-    "GShape",
-    "heee",
-    "JShape",
-    "JShape_2",
-    "Khamesh",
-    "Leaf_1",
-    "Leaf_2",
-    "Line",
-    "LShape",
-    "NShape",
-    "PShape",
-    "RShape",
-    "Saeghe",
-    "Sharpc",
-    "Sine",
-    "Snake",
-    "Spoon",
-    "Sshape",
-    "Trapezoid",
-    "Worm",
-    "WShape",
-    "Zshape",
-)
+SHAPES = LASA_SHAPES
 """The 26 single-pattern shapes (the four ``Multi_Models_*`` are left out: several patterns each)."""
-METHODS = ("lmds", "lmds_unit", "linear", "gp", "gmr")
-"""LMDS (SPEC 3 angle targets), LMDS with the wrap-free unit-vector angle encoding, the plain
-linear DS, GP regression of the velocity, Gaussian mixture regression."""
+METHODS = LASA_METHODS
+"""LMDS, LMDS unit-angle, the linear DS, GP regression, GMR (:data:`dsguide._names.LASA_METHODS`)."""
 POINTS_PER_DEMO = 50
 """Training samples per demonstration (each of the 7 is resampled in time; 1000 raw samples)."""
 GRID = 10

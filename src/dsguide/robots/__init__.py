@@ -6,13 +6,11 @@ MuJoCo arm needs the extra ``mujoco`` and is imported only when asked for.
 
 from __future__ import annotations
 
+from .._names import ROBOTS
 from ..scene import Scene
 from ..teleop.trial import Follower, IdealFollower
 
 __all__ = ["ROBOTS", "make_follower"]
-
-ROBOTS = ("ideal", "mujoco")
-"""The remote robots :func:`make_follower` knows."""
 
 
 def make_follower(robot: str | None, scene: Scene) -> Follower:
