@@ -29,7 +29,7 @@ from dsguide.study.calibration import (
 from dsguide.study.protocol import Population
 from dsguide.teleop.trial import TrialLog
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_study_free" / "logs"
+REAL = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
 
 
 def line_log(rate: float, speed: float, offset: float, seconds: float = 3.0, rest: float = 0.5) -> TrialLog:
@@ -165,8 +165,7 @@ def test_calibration_refuses_guided_trials_other_tasks_and_empty_logs(tmp_path, 
 @pytest.mark.slow
 def test_calibrate_command_on_a_subset_of_the_real_study(tmp_path, capsys):
     files = sorted(REAL.glob("*.csv"))
-    if not files:
-        pytest.skip("the real study's logs are not beside the repository")
+    assert len(files) == 30, "data/real_study_free/logs (30 trials) is part of the project"
     subset = tmp_path / "logs"
     subset.mkdir()
     for f in files[::5]:  # 6 of the 30 trials
@@ -192,8 +191,7 @@ def test_the_builtin_calibrated_population_is_shipped_and_differs_from_the_textb
 
 def test_real_logs_features_are_finite_where_defined():
     files = sorted(REAL.glob("*.csv"))
-    if not files:
-        pytest.skip("the real study's logs are not beside the repository")
+    assert len(files) == 30, "data/real_study_free/logs (30 trials) is part of the project"
     rows = load_free_trials(REAL, default_scene())
     assert len(rows) == len(files) == 30
     assert sum(r["success"] for r in rows) == 16  # the authors' flags

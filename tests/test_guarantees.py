@@ -273,10 +273,9 @@ def test_trial_log_keeps_extra_columns_and_reads_legacy_names(tmp_path):
 def test_the_shipped_real_logs_score_with_their_outcomes():
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_study_free" / "logs"
+    folder = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
     files = sorted(folder.glob("*.csv"))
-    if not files:
-        pytest.skip("the real study's logs are not beside the repository")
+    assert len(files) == 30, "data/real_study_free/logs (30 trials) is part of the project"
     for f in files[:6]:
         log = TrialLog.load(f)
         m = trial_metrics(log)

@@ -146,11 +146,6 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
     paths = sorted(p for p in logdir.glob("*.csv") if p.name != "trials.csv")
     if not paths:
         raise ValueError(f"{logdir}: no trial logs (*.csv) found")
-    if len(paths) < MIN_TRIALS:
-        raise ValueError(
-            f"{logdir}: {len(paths)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
-            "(a distribution of times, paths and outcomes, not one trial)"
-        )
     demo = dense_curve(scene.waypoints)
     start = scene.mapping().x_r0
     rows = []
@@ -179,6 +174,11 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
         rows.append({"file": path.name, **trial_features(log, demo)})
+    if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
+        raise ValueError(
+            f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
+            "(a distribution of times, paths and outcomes, not one trial)"
+        )
     return rows
 
 
