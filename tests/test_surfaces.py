@@ -6,6 +6,7 @@ Tolerances: forces to 1e-12 N; "zero" is exactly 0.0.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -345,3 +346,45 @@ def test_the_cli_choices_are_the_implementations():
 
     assert (ROBOTS, DEVICES, METHODS, SHAPES) == (_names.ROBOTS, _names.APP_DEVICES, _names.LASA_METHODS, _names.LASA_SHAPES)
     assert jobs.TELEOP_CONTROLLERS == _names.TELEOP_CONTROLLERS
+
+
+@pytest.mark.slow
+def test_the_real_server_survives_a_burst_of_connections_and_binary_frames_without_a_traceback(tmp_path):
+    pytest.importorskip("uvicorn")
+    import re
+    import threading
+
+    from websockets.sync.client import connect
+
+    proc = subprocess.Popen([sys.executable, "-m", "dsguide", "serve", "--port", "0", "--out", str(tmp_path), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:
+        for line in proc.stderr:
+            lines.append(line)
+            if "open http://" in line:
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        assert ready.wait(120), "".join(lines)
+        url = re.search(r"open (http://\S+)/", "".join(lines)).group(1).replace("http://", "ws://") + "/ws"
+        with contextlib.ExitStack() as stack:  # 60 opened at once, closed at once, before their greeting is read
+            for _ in range(60):
+                stack.enter_context(connect(url, open_timeout=60))
+        with connect(url, open_timeout=60, max_size=None) as ws:
+            ws.send(b"\x00binary")
+            replies = [json.loads(ws.recv(timeout=60)) for _ in range(8)]
+            assert any(r["type"] == "error" and "binary frames" in r.get("message", "") for r in replies)
+            ws.send("x" * 100_000)  # over 16 kB: an error reply, and the connection goes on
+            seen = [json.loads(ws.recv(timeout=60)) for _ in range(8)]
+            assert any(r["type"] == "error" and "bytes refused" in r.get("message", "") for r in seen)
+            ws.send(json.dumps({"type": "ping", "t": 1.0}))
+            assert any(json.loads(ws.recv(timeout=60))["type"] == "pong" for _ in range(30))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    text = "".join(lines)
+    assert "Traceback" not in text and "Exception" not in text, text
