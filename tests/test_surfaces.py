@@ -388,3 +388,73 @@ def test_the_real_server_survives_a_burst_of_connections_and_binary_frames_witho
         proc.wait(timeout=60)
     text = "".join(lines)
     assert "Traceback" not in text and "Exception" not in text, text
+
+
+# ---------------------------------------------------------------- what a planted bug would break (issue 24's list)
+def test_a_rows_csv_cut_inside_its_last_field_has_that_task_recomputed(tmp_path):
+    from dsguide.study.sweep import ROWS_FILE, run_sweep
+
+    cfg = _tiny_sweep()
+    run_sweep(cfg, tmp_path, max_tasks=2)
+    rows = tmp_path / ROWS_FILE
+    text = rows.read_text()
+    whole = text.rstrip("\n").splitlines()[-1]
+    cut = text.rstrip("\n")[:-2]  # the last field cut short: the column count is still right, the newline is gone
+    assert len(cut.splitlines()[-1].split(",")) == len(whole.split(","))
+    rows.write_text(cut)
+    last_task = whole.split(",")[cfg_task_column(cut)]
+    path = run_sweep(cfg, tmp_path, resume=True)
+    table = path.read_text().splitlines()
+    header = table[0].split(",")
+    again = [r for r in table[1:] if r.split(",")[header.index("task")] == last_task]
+    assert again == [whole]  # the damaged task was run again (seeded: the same row), not kept cut short
+
+
+def cfg_task_column(text: str) -> int:
+    return text.splitlines()[0].split(",").index("task")
+
+
+def test_a_resume_without_sweep_json_is_refused(tmp_path):
+    from dsguide.study.sweep import CONFIG_FILE, run_sweep
+
+    run_sweep(_tiny_sweep(), tmp_path, max_tasks=1)
+    (tmp_path / CONFIG_FILE).unlink()
+    with pytest.raises(ValueError, match=r"has no sweep\.json beside it"):
+        run_sweep(_tiny_sweep(), tmp_path, resume=True)
+
+
+def test_export_stamps_are_exact_past_one_second():
+    from dsguide.export import messages
+    from dsguide.teleop import TrialLog
+
+    t = np.array([0.0, 0.999, 1.0, 1.001, 2.5, 3.0000004])
+    z = np.zeros((t.size, 2))
+    log = TrialLog(t, z, z, z, z, z, z, np.ones(t.size, bool), np.zeros(t.size), np.zeros(t.size), np.zeros(t.size, int))
+    stamped = [(ns, msg["header"]["stamp"]) for topic, _, ns, msg in messages(log) if topic == "/master/pose"]
+    assert [ns for ns, _ in stamped] == [round(x * 1e9) for x in t]  # rounded, not truncated (1.001 s differs)
+    for ns, stamp in stamped:
+        assert 0 <= stamp["nanosec"] < 1_000_000_000 and stamp["sec"] * 1_000_000_000 + stamp["nanosec"] == ns
+
+
+def test_an_atomic_write_that_fails_leaves_no_temporary_file_and_the_old_content(tmp_path, monkeypatch):
+    from dsguide import io as dio
+
+    target = tmp_path / "result.json"
+    target.write_text("old\n")
+    made = []
+    original = dio.tempfile.mkstemp
+
+    def spy(*args, **kwargs):
+        fd, name = original(*args, **kwargs)
+        made.append(name)
+        return fd, name
+
+    def broken_fsync(fd):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(dio.tempfile, "mkstemp", spy)
+    monkeypatch.setattr(dio.os, "fsync", broken_fsync)
+    with pytest.raises(OSError, match="Input/output error"):
+        atomic_write_bytes(target, b"new")
+    assert made and os.path.dirname(made[0]) == str(tmp_path)  # the temporary file is made in the target's folder
+    assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["result.json"]
