@@ -458,3 +458,11 @@ def test_an_atomic_write_that_fails_leaves_no_temporary_file_and_the_old_content
         atomic_write_bytes(target, b"new")
     assert made and os.path.dirname(made[0]) == str(tmp_path)  # the temporary file is made in the target's folder
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["result.json"]
+
+
+def test_every_command_says_what_an_interruption_left():
+    from dsguide.cli import RESUME_HINTS, build_parser
+
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    missing = sorted(set(sub.choices) - set(RESUME_HINTS) - {"info"})
+    assert not missing, f"Ctrl-C on {missing} would print 'interrupted; ' and nothing after it"
