@@ -7,6 +7,7 @@ import importlib.util
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,17 @@ def fake_lib(tmp_path_factory):
 def fake(fake_lib):
     fake_lib.fakeReset(33)
     return fake_lib
+
+
+def wait_until(done, seconds: float = 60.0) -> bool:
+    """Poll ``done()`` until it holds or ``seconds`` pass: the tests wait on conditions with generous bounds,
+    never a fixed sleep (a loaded machine only makes them wait longer)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if done():
+            return True
+        time.sleep(0.002)
+    return bool(done())
 
 
 def fake_state(lib) -> dict:

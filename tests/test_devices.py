@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import fake_state
+from conftest import fake_state, wait_until
 from dsguide import VSDS, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
 from dsguide.devices.forcedimension import DEFAULT_MAX_FORCE
@@ -32,16 +32,6 @@ from dsguide.teleop import Novice, run_trial
 def vsds(learned):
     scene = default_scene()
     return VSDS(learned.model, scene.mapping())
-
-
-def wait_until(done, seconds: float) -> bool:
-    """Poll ``done()`` until it holds or ``seconds`` pass (a generous bound: no fixed sleep)."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if done():
-            return True
-        time.sleep(0.005)
-    return bool(done())
 
 
 def recorded_log(vsds):

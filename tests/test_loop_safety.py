@@ -23,7 +23,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import fake_state
+from conftest import fake_state, wait_until
 from dsguide import VSDS, EnergyTank, FreeMode, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice
 from dsguide.errors import LogLostError
@@ -33,15 +33,6 @@ from dsguide.teleop import MasterDevice
 
 needs_native = pytest.mark.skipif(backend() != "native", reason="the native real-time loop needs the native core")
 FAULT_DEVICE = 8
-
-
-def wait_until(done, seconds: float = 60.0) -> bool:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if done():
-            return True
-        time.sleep(0.002)
-    return bool(done())
 
 
 def master(x0, dim=2):

@@ -8,25 +8,14 @@ same semi-implicit Euler); "zero" is exactly 0.0.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
+from conftest import wait_until
 from dsguide import VSDS, FreeMode, Tunnel, backend
 from dsguide.rt import FAULT_OVERRUN, PythonHapticLoop, make_loop
 from dsguide.scene import default_scene
 from dsguide.teleop import MasterDevice, Novice, run_trial
-
-
-def wait_until(done, seconds: float = 60.0) -> bool:
-    """Poll ``done()`` until it holds or ``seconds`` pass (no fixed sleep)."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if done():
-            return True
-        time.sleep(0.002)
-    return bool(done())
 
 
 def device(x0, dim=2):

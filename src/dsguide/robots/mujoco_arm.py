@@ -220,25 +220,24 @@ class MujocoArm(Follower):
         (the inverse kinematics from the rest pose leaves more than 0.1 mm): a trial must not run toward a goal
         the arm cannot touch (it would end in a tracking error taken for a collision)."""
         for name, p in points.items():
-            target = self.to_base(p)
-            _, err = self.solve_ik(target)
-            if err > 1e-4:
-                raise ValueError(
-                    f"{self.scene.source}: the arm cannot reach the {name} {np.asarray(p).round(4).tolist()} "
-                    f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"
-                )
+            self._reach(name, p)
+
+    def _reach(self, name: str, p) -> np.ndarray:
+        """The joint angles putting the tip at scene point ``p``; ``ValueError`` naming it when out of reach."""
+        target = self.to_base(p)
+        q, err = self.solve_ik(target)
+        if err > 1e-4:
+            raise ValueError(
+                f"{self.scene.source}: the arm cannot reach the {name} {np.asarray(p).round(4).tolist()} "
+                f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"
+            )
+        return q
 
     # ------------------------------------------------------------ Follower
     def reset(self, x_r0) -> None:
         """Place the arm with its tip at the scene point ``x_r0`` (at rest); raises ``ValueError`` if it cannot reach it."""
         mj, m, d = self._mj, self.model, self.data
-        target = self.to_base(x_r0)
-        q, err = self.solve_ik(target)
-        if err > 1e-4:
-            raise ValueError(
-                f"{self.scene.source}: the arm cannot reach the start {np.asarray(x_r0).tolist()} "
-                f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"
-            )
+        q = self._reach("start", x_r0)
         self._rest = q.copy()
         mj.mj_resetData(m, d)
         d.qpos[:] = q
