@@ -44,36 +44,29 @@ EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
 
 
-def _positive_int(text: str) -> int:
+def _option(text: str, cast, ok, wanted: str):
+    """``cast(text)`` if ``ok`` of it, else an ``ArgumentTypeError`` saying what the option wants."""
     try:
-        value = int(text)
+        value = cast(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer (1 or more), got {value}")
+        raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {wanted}, got {text}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _option(text, int, lambda v: v >= 1, "a positive integer (1 or more)")
 
 
 def _seconds(text: str) -> float:
     """A positive, finite number of seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive, finite number of seconds, got {text}")
-    return value
+    return _option(text, float, lambda v: 0 < v < float("inf"), "a positive, finite number of seconds")
 
 
 def _seed(text: str) -> int:
     """A seed: an integer in [0, 2**32)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if not 0 <= value < 2**32:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32), got {value}")
-    return value
+    return _option(text, int, lambda v: 0 <= v < 2**32, "an integer in [0, 2**32)")
 
 
 def _at_least_two(text: str) -> int:

@@ -357,7 +357,7 @@ CLI_CASES = [
         {},
         ["study", "--trials", "three", "--out", "{dir}/s"],
         2,
-        r"argument --trials: must be a positive integer, got 'three'",
+        r"argument --trials: must be a positive integer \(1 or more\), got 'three'",
     ),
     ("n_points_one", {}, ["demo", "--n-points", "1", "--out", "{dir}/o"], 2, r"argument --n-points: must be at least 2"),
     ("out_under_a_file", {"f": "x"}, ["demo", "--out", "{dir}/f/sub"], 2, r"cannot write to this output folder"),
