@@ -87,10 +87,44 @@ def test_control_never_imports_the_scene_or_the_teleop_layer():
         assert not imported(module) & {"scene", "teleop", "study", "jobs", "cli"}, module.name
 
 
+def _module_state(module: Path) -> list[str]:
+    """Module-level names bound to a mutable container (plain or annotated assignment), or to a
+    call that is not a :class:`~dsguide.study._cache.ProcessCache` (the one allowed kind of state)."""
+    found = []
+    for node in ast.parse(module.read_text()).body:
+        if isinstance(node, ast.Assign):
+            targets, value = [t.id for t in node.targets if isinstance(t, ast.Name)], node.value
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.value is not None:
+            targets, value = [node.target.id], node.value
+        else:
+            continue
+        mutable = isinstance(value, (ast.Dict, ast.List, ast.Set, ast.DictComp, ast.ListComp, ast.SetComp))
+        if isinstance(value, ast.Call) and getattr(value.func, "id", "") in ("dict", "list", "set", "defaultdict"):
+            mutable = True
+        if isinstance(value, ast.Call) and getattr(value.func, "id", "") == "ProcessCache":
+            mutable = False  # bounded, and it never changes an outcome (test_study: equal with and without it)
+        if mutable:
+            found += [n for n in targets if not (n.isupper() and not isinstance(node, ast.AnnAssign)) and not n.startswith("__")]
+    return found
+
+
 def test_no_module_level_mutable_state_in_the_study_and_job_layers():
-    for module in [*(SRC / "study").glob("*.py"), SRC / "jobs.py", SRC / "cli.py"]:
-        tree = ast.parse(module.read_text())
-        for node in tree.body:
-            if isinstance(node, ast.Assign) and isinstance(node.value, (ast.Dict, ast.List, ast.Set)):
-                names = [t.id for t in node.targets if isinstance(t, ast.Name)]
-                assert all(n.isupper() or n.startswith("__") for n in names), f"{module.name}: module-level mutable {names}"
+    for module in [*(SRC / "study").glob("*.py"), *(SRC / "jobs").glob("*.py"), SRC / "cli.py"]:
+        assert not _module_state(module), f"{module.relative_to(SRC)}: module-level mutable {_module_state(module)}"
+
+
+def test_the_state_check_catches_annotated_caches(tmp_path):
+    """The check itself: the annotated caches of the old tree (``_BUILT: dict = {}``) fail it."""
+    bad = tmp_path / "m.py"
+    bad.write_text("_BUILT: dict = {}\nCACHE: dict[str, int] = {}\nNAMES = ('a',)\nROWS = []\n_x = dict()\n")
+    assert _module_state(bad) == ["_BUILT", "CACHE", "_x"]  # an upper-case plain constant is allowed; annotated is not
+
+
+MAX_MODULE_LINES = 700
+"""No module of the package is longer (one room per idea); gp.py, one cohesive class, is the largest."""
+
+
+@pytest.mark.parametrize("module", MODULES, ids=[str(p.relative_to(SRC)) for p in MODULES])
+def test_no_module_is_a_house_of_its_own(module):
+    lines = len(module.read_text().splitlines())
+    assert lines <= MAX_MODULE_LINES, f"{module.relative_to(SRC)} has {lines} lines (at most {MAX_MODULE_LINES}): split it"

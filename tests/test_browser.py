@@ -26,7 +26,7 @@ import pytest
 pytest.importorskip("fastapi")
 pytest.importorskip("playwright")
 
-from dsguide import jobs
+from dsguide import backend, jobs
 from dsguide.teleop.trial import TrialLog
 
 CHROMIUM = os.environ.get("DSGUIDE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
@@ -129,7 +129,7 @@ def reference(page) -> np.ndarray:
     return np.vstack([ref[::4], goal, goal + [0.0, -0.015]])  # press a little into the target, as a person would
 
 
-@pytest.mark.skipif(jobs.backend() != "native", reason="the app on a Force Dimension device runs the native loop")
+@pytest.mark.skipif(backend() != "native", reason="the app on a Force Dimension device runs the native loop")
 def test_a_force_dimension_device_in_the_hand_moves_the_robot_on_the_page(page, fake_lib, tmp_path):
     # the server (a subprocess) loads the fake SDK through FDSDK, which the fixture set; the guidance alone moves
     # the fake's handle (no hand on it), and the page draws the robot where the device is

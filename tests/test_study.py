@@ -282,3 +282,23 @@ def test_wilson_interval_reference_values():
     lo, hi = wilson_interval(8, 10)
     assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
     assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0  # never beyond [0, 1]
+
+
+def test_the_per_process_controller_cache_never_changes_an_outcome(tmp_path, monkeypatch):
+    """A study whose controllers are rebuilt for every block equals one that reuses them (the cache is the one
+    module-level state the study layer keeps: tests/test_architecture.py allows it on this condition)."""
+    from dsguide.study import _cache, protocol
+
+    cached = run_study(tmp_path / "cached", subjects=2, trials=1, seed=6)
+    builds = []
+
+    def always_build(self, key, build):
+        builds.append(key)
+        return build()
+
+    monkeypatch.setattr(_cache.ProcessCache, "get", always_build)
+    protocol.CONTROLLERS.clear()
+    rebuilt = run_study(tmp_path / "rebuilt", subjects=2, trials=1, seed=6)
+    assert len(builds) >= 8  # every block built its own
+    assert (tmp_path / "cached" / "trials.csv").read_bytes() == (tmp_path / "rebuilt" / "trials.csv").read_bytes()
+    assert cached.name == rebuilt.name

@@ -217,9 +217,9 @@ def test_the_study_runs_on_a_dask_cluster_with_the_same_result(tmp_path):
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    import dsguide.jobs as jobs
+    import dsguide.jobs.simulated as study_jobs
 
-    monkeypatch.setattr(jobs, "DASK_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(study_jobs, "DASK_TIMEOUT_S", 1.0)
     cfg = tmp_path / "s.toml"
     cfg.write_text("[grid]\nk_perp = [600]\n")
     assert main(["sweep", str(cfg), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o"), "--quiet"]) == 2

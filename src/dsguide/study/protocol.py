@@ -47,6 +47,7 @@ from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
+from ._cache import ProcessCache
 from ._remote import Remote
 from .tables import CONDITIONS
 
@@ -279,9 +280,8 @@ def build_controller(condition: str, model, scene, start):
     raise ValueError(f"unknown condition {condition!r}; expected one of {list(CONDITIONS)}")
 
 
-_BUILT: dict[tuple[str, str], object] = {}
+CONTROLLERS = ProcessCache(16)
 """Controllers this process built, by (study token, condition): every block of a condition reuses one."""
-_BUILT_MAX = 16
 
 
 @dataclass
@@ -302,13 +302,8 @@ class StudyContext:
 
     def controller(self, condition: str):
         """The controller of ``condition`` for this study (built once per process)."""
-        key = (self.token, condition)
-        ctrl = _BUILT.get(key)
-        if ctrl is None:
-            if len(_BUILT) >= _BUILT_MAX:
-                _BUILT.clear()
-            ctrl = _BUILT[key] = build_controller(condition, self.model, self.scene, self.scene.starts["default"])
-        return ctrl
+        build = lambda: build_controller(condition, self.model, self.scene, self.scene.starts["default"])  # noqa: E731
+        return CONTROLLERS.get((self.token, condition), build)
 
     def run_block(self, specs: list[TrialSpec]) -> list[dict]:
         """Run consecutive trials of one subject and condition with one controller; rows in order."""

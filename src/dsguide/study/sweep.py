@@ -58,6 +58,7 @@ from ..scene import Scene, default_scene
 from ..teleop.metrics import trial_metrics
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
+from ._cache import ProcessCache
 from ._remote import Remote
 from .figures import wilson_interval
 from .protocol import POPULATION_RANGES, STUDY_PROFILE, Population
@@ -268,8 +269,8 @@ class SweepConfig:
         }
 
 
-_BUILT: dict = {}
-_BUILT_MAX = 8
+CONTROLLERS = ProcessCache(8)
+"""Controllers this process built, by (sweep token, condition, grid point)."""
 
 
 @dataclass
@@ -295,12 +296,7 @@ class SweepContext:
 
     def controller(self, condition: str, point: dict, scene: Scene):
         key = (self.token, condition, tuple(sorted(point.items())))
-        ctrl = _BUILT.get(key)
-        if ctrl is None:
-            if len(_BUILT) >= _BUILT_MAX:
-                _BUILT.clear()
-            ctrl = _BUILT[key] = build(condition, self.model, scene, point)
-        return ctrl
+        return CONTROLLERS.get(key, lambda: build(condition, self.model, scene, point))
 
     def run(self, task: SweepTask) -> list[dict]:
         """The rows of one task, in trial order."""

@@ -1,0 +1,283 @@
+"""``dsguide study``, ``dsguide calibrate`` and ``dsguide sweep``: simulated participants, at scale."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+
+from .. import plot
+from .._progress import Progress
+from .._threads import single_blas_thread
+from ..io import atomic_write_json, atomic_write_text, check_new_outputs, check_writable_dir
+from ..study.paper import compare_with_paper
+from ..study.protocol import Population, n_trials, run_study
+from ..study.stats import analyze as analyze_tables
+from ._common import JobResult, _stats_report, _use_agg, _write_dicts, load_scene
+
+DASK_TIMEOUT_S = 30.0
+"""How long ``--scheduler`` waits for the Dask scheduler to answer [s]."""
+
+
+def study(
+    out,
+    *,
+    subjects: int = 12,
+    trials: int = 3,
+    seed: int = 0,
+    scene_path=None,
+    population_path=None,
+    jobs: int = 1,
+    resume: bool = False,
+    failed_time: str = "longest",
+    scheduler: str | None = None,
+    progress: Progress | None = None,
+) -> JobResult:
+    """The paper's user study with simulated participants: ``trials.csv``, ``stats.json``, ``report.html``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (``trials.csv`` grows there as trials finish).
+    subjects, trials, seed : int
+        Participants, trials per condition after the familiarisation trial, seed.
+    scene_path : str or Path, optional
+    population_path : str or Path, optional
+        A population TOML file (default: the built-in population).
+    jobs : int
+        Worker processes.
+    resume : bool
+        Continue an interrupted study with the same parameters.
+    failed_time : {"longest", "successful"}
+        The failed-trial time rule (SPEC 14).
+    scheduler : str, optional
+        Address of a Dask scheduler: the blocks of trials run on its workers (extra ``cluster``).
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    _use_agg()
+    out = check_writable_dir(out)
+    population = Population.resolve(population_path)
+    total = n_trials(subjects, trials)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    t0 = time.perf_counter()
+    client, executor, workers = _dask(scheduler)
+    where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
+    try:
+        with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
+            path = run_study(
+                out,
+                subjects=subjects,
+                trials=trials,
+                seed=seed,
+                scene_path=scene_path,
+                population=population,
+                jobs=workers or jobs,
+                resume=resume,
+                progress=lambda done, n: progress.update(done, n, "trials"),
+                executor=executor,
+            )
+    finally:
+        if client is not None:
+            client.close()
+    with progress.stage("statistics and report"):
+        stats = analyze_tables(path, failed_time_rule=failed_time)
+        stats["protocol"] = {
+            "subjects": subjects,
+            "trials_per_condition": trials,
+            "seed": seed,
+            "total_trials": total,
+            "familiarisation_per_condition": 1,
+            "wall_time_s": time.perf_counter() - t0,
+        }
+        stats["population"] = str(population_path or "textbook")
+        paper = compare_with_paper(stats) if scene_path is None else None
+        if paper:
+            stats["paper_comparison"] = paper
+        atomic_write_json(out / "stats.json", stats)
+        report, rows = _stats_report(
+            stats,
+            out,
+            "dsguide study: simulated participants",
+            f"{subjects} simulated novices ({stats['population']} population), {trials} trials per condition after one "
+            "familiarisation trial each; VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
+            f"{failed_time} rule.",
+            paper,
+        )
+    return JobResult([path, out / "stats.json", report], rows, stats)
+
+
+def calibrate(
+    logdir,
+    out,
+    *,
+    scene_path=None,
+    budget: int = 120,
+    subjects: int = 40,
+    seed: int = 0,
+    progress: Progress | None = None,
+    overwrite: bool = False,
+) -> JobResult:
+    """Fit the simulated novices to recorded free-mode trials: ``population.toml``, ``calibration.json``, a figure.
+
+    Parameters
+    ----------
+    logdir : str or Path
+        Folder of free-mode trial logs with outcomes (e.g. the real study's ``real_study_free/logs``).
+    out : str or Path
+        Output folder.
+    scene_path : str or Path, optional
+        The task the logs were recorded on (default: the paper's).
+    budget : int
+        Evaluations of the fit's objective.
+    subjects : int
+        Simulated participants per evaluation (3 trials each).
+    seed : int
+    progress : Progress, optional
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
+    """
+    from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
+    from ..study.calibration import calibrate as fit
+    from ..study.figures import plot_calibration
+
+    _use_agg()
+    scene = load_scene(scene_path)
+    out = check_new_outputs(check_writable_dir(out), ("population.toml", "calibration.json"), overwrite)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 3
+    with progress.stage(f"features of the recorded trials in {logdir}"):
+        real = load_free_trials(logdir, scene)
+    with progress.stage(f"fit ({budget} evaluations x {subjects} simulated participants x 3 trials)"):
+        with single_blas_thread():
+            result = fit(real, scene, budget=budget, subjects=subjects, seed=seed,
+                         progress=lambda d, n: progress.update(d, n, "evaluations"))  # fmt: skip
+    with progress.stage("population file, figure"):
+        pop_path = atomic_write_text(out / "population.toml", population_toml(result, str(logdir)))
+        summary = {
+            "source": str(logdir),
+            "scene": scene.name,
+            "fitted": fitted_values(result.population),
+            "objective": result.objective,
+            "terms": result.terms,
+            "fit": result.fit,
+            "settings": result.settings,
+            "history": result.history,
+            "real": result.real,
+        }
+        json_path = atomic_write_json(out / "calibration.json", summary)
+        fig_path = out / "calibration.png"
+        plot.save_figure(plot_calibration(result), fig_path, 130)
+    rows = [("recorded trials", f"{len(real)} ({100 * result.fit['success']['real']:.0f} % successful)")]
+    rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted_values(result.population).items()]
+    rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
+    for f in FEATURES:
+        g = result.fit[f]
+        if "ks_p" in g:
+            rows.append((f"{f}: median recorded / simulated", f"{g['real_quartiles'][1]:.3g} / {g['sim_quartiles'][1]:.3g}  "
+                         f"(KS D {g['ks_statistic']:.2f}, p {g['ks_p']:.2g})"))  # fmt: skip
+    rows.append(
+        (
+            "success recorded / simulated",
+            f"{100 * result.fit['success']['real']:.0f} % / {100 * result.fit['success']['sim']:.0f} %",
+        )
+    )
+    notes = [
+        f"use it: dsguide study --population {pop_path}",
+        f"fitted: {', '.join(FITTED)}; the response to guidance keeps its literature values",
+    ]
+    return JobResult([pop_path, json_path, fig_path], rows, summary, notes)
+
+
+def sweep(
+    config_path,
+    out,
+    *,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """A parameter sweep of the simulated study (``dsguide.study.sweep``): ``sweep.csv``, ``summary.csv``, ``sweep.png``.
+
+    Parameters
+    ----------
+    config_path : str or Path
+        The sweep's TOML file.
+    out : str or Path
+        Output folder.
+    jobs : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``): the tasks run on its workers (extra ``cluster``).
+    resume : bool
+        Continue an interrupted sweep with the same parameters.
+    progress : Progress, optional
+    """
+    from ..study.figures import plot_sweep
+    from ..study.sweep import SweepConfig, run_sweep, summarize
+
+    _use_agg()
+    config = SweepConfig.load(config_path)
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    n_tasks = len(config.tasks())
+    client, executor, workers = _dask(scheduler)
+    where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
+    t0 = time.perf_counter()
+    try:
+        with progress.stage(f"{n_tasks} tasks x {config.trials} trials ({len(config.points())} grid points x "
+                            f"{config.subjects} subjects x {len(config.conditions)} conditions) on {where}"):  # fmt: skip
+            path = run_sweep(config, out, jobs=jobs, executor=executor, workers=workers, resume=resume,
+                             progress=lambda d, n: progress.update(d, n, "tasks"))  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+    wall = time.perf_counter() - t0
+    with progress.stage("summary and figures"):
+        with path.open(newline="") as fh:
+            table = [
+                {k: (v if k in ("condition", "outcome") else float(v)) for k, v in row.items()} for row in csv.DictReader(fh)
+            ]
+        by_point = summarize(table, config.grid)
+        summary_path = _write_dicts(out / "summary.csv", by_point)
+        marginals = {p: summarize(table, config.grid, by=[p]) for p in config.grid}
+        fig_path = out / "sweep.png"
+        plot.save_figure(plot_sweep(marginals, config.conditions), fig_path, 130)
+        n_trials = len(table)
+        summary = {
+            "name": config.name,
+            "trials": n_trials,
+            "tasks": n_tasks,
+            "wall_time_s": wall,
+            "trials_per_second": n_trials / wall if wall > 0 else math.nan,
+            "workers": workers or jobs,
+            "marginals": marginals,
+        }
+        atomic_write_json(out / "sweep_summary.json", summary)
+    rows = [
+        ("trials", f"{n_trials} in {wall:.1f} s ({summary['trials_per_second']:.1f} per second on {workers or jobs} workers)")
+    ]
+    for p, entries in marginals.items():
+        for c in config.conditions:
+            cells = [f"{e[p]:g}: {100 * e['success']:.0f} %" for e in entries if e["condition"] == c]
+            rows.append((f"success by {p} ({c})", "  ".join(cells)))
+    return JobResult([path, summary_path, fig_path, out / "sweep_summary.json"], rows, summary)
+
+
+def _dask(scheduler: str | None):
+    """``(client, executor, worker threads)`` of the Dask scheduler at ``scheduler`` (the executor is the client),
+    or ``(None, None, None)``."""
+    if not scheduler:
+        return None, None, None
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ImportError('--scheduler needs Dask\'s distributed scheduler: pip install "dsguide[cluster]"') from exc
+    try:
+        client = Client(scheduler, timeout=DASK_TIMEOUT_S)
+    except OSError as exc:
+        raise OSError(f"no Dask scheduler reachable at {scheduler} ({exc})") from exc
+    return client, client, max(1, sum(client.nthreads().values()))  # run_study/run_sweep drive the client's own futures

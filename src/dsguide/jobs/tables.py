@@ -1,0 +1,147 @@
+"""``dsguide metrics`` and ``dsguide analyze``: recorded trials to tables and the paper's statistics."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+from .._progress import Progress
+from ..io import atomic_write_json, atomic_write_text, check_new_output, check_new_outputs, check_writable_dir
+from ..scene import Scene
+from ..study.stats import analyze as analyze_tables
+from ..teleop.metrics import trial_metrics
+from ..teleop.trial import TrialLog
+from ._common import CONTROLLER_CONDITIONS, DEFAULT_SUBJECT, METRICS_COLUMNS, JobResult, _stats_report, _use_agg
+
+
+def metrics(
+    logdir,
+    out,
+    *,
+    scene_path=None,
+    condition: str | None = None,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """Per-trial metrics (SPEC 14) of every ``*.csv`` trial log in ``logdir``, written to ``out`` atomically.
+
+    The subject, condition and trial come from each log's ``# meta:`` line; a log without
+    a condition takes it from its controller, or from ``condition``; a log without a
+    subject gets :data:`DEFAULT_SUBJECT`, and one without a trial number its position in
+    the folder (the notes say how many). With ``scene_path`` every log is scored against
+    that scene's boxes, goal and time limit; otherwise the log's own outcome is used.
+    Every log is read before anything is written: a bad log leaves no partial table.
+
+    Parameters
+    ----------
+    logdir : str or Path
+        Folder of trial logs.
+    out : str or Path
+        Output CSV; never replaced unless ``overwrite``.
+    scene_path : str or Path, optional
+    condition : str, optional
+        For logs that name none.
+    overwrite : bool
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    """
+    logdir = Path(logdir)
+    if not logdir.is_dir():
+        raise ValueError(f"{logdir}: not a folder of trial logs")
+    files = sorted(logdir.glob("*.csv"))
+    if not files:
+        raise ValueError(f"{logdir}: no trial logs (*.csv)")
+    out = Path(out)
+    if out.resolve().parent == logdir.resolve() and out.suffix == ".csv":
+        raise ValueError(f"{out}: the output would be read as a trial log next time; write it outside {logdir}")
+    check_new_output(out, overwrite)
+    scene = Scene.load(scene_path) if scene_path else None
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 1
+    defaults_used = {"subject": 0, "trial": 0, "condition": 0}
+    rows = []
+    with progress.stage(f"scoring {len(files)} trial logs" + (f" against {scene_path}" if scene_path else "")):
+        for i, f in enumerate(files, start=1):
+            log = TrialLog.load(f)
+            try:
+                m = trial_metrics(log, scene=scene)
+            except ValueError as exc:
+                raise ValueError(f"{f}: {exc}") from exc
+            meta = log.meta
+            cond = meta.get("condition") or CONTROLLER_CONDITIONS.get(meta.get("controller", "")) or condition
+            if cond is None:
+                raise ValueError(f"{f}: no condition in the '# meta:' line and no known controller; pass --condition")
+            if "condition" not in meta:
+                defaults_used["condition"] += 1
+            for key in ("subject", "trial"):
+                if key not in meta:
+                    defaults_used[key] += 1
+            rows.append(
+                {
+                    "subject": meta.get("subject", DEFAULT_SUBJECT),
+                    "condition": cond,
+                    "trial": meta.get("trial", i),
+                    "file": f.name,
+                    **m,
+                    "success": int(m["success"]),
+                }
+            )
+            progress.update(i, len(files), "logs")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(METRICS_COLUMNS)
+    for row in rows:
+        w.writerow(["" if isinstance(row[c], float) and not math.isfinite(row[c]) else row[c] for c in METRICS_COLUMNS])
+    atomic_write_text(out, buf.getvalue())
+    notes = []
+    if defaults_used["subject"]:
+        notes.append(f"{defaults_used['subject']} log(s) name no subject: given subject {DEFAULT_SUBJECT!r}")
+    if defaults_used["trial"]:
+        notes.append(f"{defaults_used['trial']} log(s) have no trial number: numbered by their position in the folder")
+    if defaults_used["condition"]:
+        notes.append(f"{defaults_used['condition']} log(s) name no condition: taken from the controller or --condition")
+    n_ok = sum(r["success"] for r in rows)
+    summary = {"n_logs": len(rows), "n_success": n_ok, "scored_against": scene.source if scene else "the logs' outcomes"}
+    return JobResult([out], [("trial logs", len(rows)), ("successful", n_ok)], summary, notes)
+
+
+def analyze(
+    trials_path,
+    out,
+    *,
+    questionnaires=None,
+    preferences=None,
+    failed_time: str = "longest",
+    progress: Progress | None = None,
+    overwrite: bool = False,
+) -> JobResult:
+    """The paper's statistics (SPEC 14) on tidy CSV tables: ``stats.json``, ``study.png``, ``report.html``.
+
+    Parameters
+    ----------
+    trials_path : str or Path
+        The trials table.
+    out : str or Path
+        Output folder.
+    questionnaires, preferences : str or Path, optional
+        The questionnaire and preference tables.
+    failed_time : {"longest", "successful"}
+    progress : Progress, optional
+        Stages and counts on stderr (default: silent).
+    overwrite : bool
+        Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
+    """
+    _use_agg()
+    out = check_new_outputs(check_writable_dir(out), ("stats.json", "report.html"), overwrite)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 2
+    with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):
+        stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time)
+    with progress.stage("writing stats.json, the figure and the report"):
+        atomic_write_json(out / "stats.json", stats)
+        report, rows = _stats_report(
+            stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {trials_path}."
+        )
+    return JobResult([out / "stats.json", report], rows, stats)
