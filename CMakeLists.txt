@@ -22,7 +22,8 @@ else()
   find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(Threads REQUIRED)
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_core NB_STATIC src/native/core.cpp)
+  nanobind_add_module(_core NB_STATIC src/native/core.cpp src/native/bind_models.cpp src/native/bind_controllers.cpp
+                      src/native/bind_devices.cpp src/native/bind_loop.cpp src/native/bind_trial.cpp)
   target_include_directories(_core PRIVATE src/native)
   target_link_libraries(_core PRIVATE Threads::Threads ${CMAKE_DL_LIBS})  # dlopen: the Force Dimension SDK, loaded at run time
   # the same floating-point operations as the Python reference: no fused multiply-add contraction

@@ -1,0 +1,159 @@
+// Bindings: the LMDS query (the motion model) and the simulated operator's hand.
+#include "bind.hpp"
+#include "lmds.hpp"
+#include "operator.hpp"
+
+using namespace nb::literals;
+using dsguide::kMaxDim;
+
+namespace dsguide::bind {
+
+void models(nb::module_& m) {
+    using dsguide::LMDSConfig;
+    nb::class_<LMDSConfig>(m, "LMDSConfig", "The LMDS query's configuration, set field by field (ModulatedDS.native_core builds it).")
+        .def(nb::init<>())
+        .def_prop_rw(
+            "X", [](const LMDSConfig& c) { return array_copy(c.X.data(), {size_t(std::max(c.n_points, 0)), size_t(c.dim)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.X = flat(a);
+                c.n_points = static_cast<int>(a.shape(0));
+                c.dim = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "P", [](const LMDSConfig& c) { return array_copy(c.P.data(), {size_t(c.p_rows), size_t(c.p_cols)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.P = flat(a);
+                c.p_rows = static_cast<int>(a.shape(0));
+                c.p_cols = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "Y", [](const LMDSConfig& c) { return array_copy(c.Y.data(), {c.n_out ? c.Y.size() / size_t(c.n_out) : 0, size_t(c.n_out)}); },
+            [](LMDSConfig& c, In2 a) {
+                c.Y = flat(a);
+                c.n_out = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "attractor", [](const LMDSConfig& c) { return array_copy(c.attractor, {size_t(c.attractor_len)}); },
+            [](LMDSConfig& c, In1 a) {
+                need(a.shape(0) <= kMaxDim, "attractor has more than 3 entries");
+                copy_fixed(c.attractor, a.data(), a.shape(0));
+                c.attractor_len = static_cast<int>(a.shape(0));
+            })
+        .def_prop_rw(
+            "neg_AT", [](const LMDSConfig& c) { return array_copy(c.neg_AT, {size_t(c.neg_at_rows), size_t(c.neg_at_cols)}); },
+            [](LMDSConfig& c, In2 a) {
+                need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, "neg_AT is larger than 3 x 3");
+                copy_fixed(c.neg_AT, a.data(), a.size());
+                c.neg_at_rows = static_cast<int>(a.shape(0));
+                c.neg_at_cols = static_cast<int>(a.shape(1));
+            })
+        .def_prop_rw(
+            "unit", [](const LMDSConfig& c) { return c.unit == 1; }, [](LMDSConfig& c, bool on) { c.unit = on; })
+        .def_prop_rw(
+            "cap_base", [](const LMDSConfig& c) { return c.cap_base == 1; }, [](LMDSConfig& c, bool on) { c.cap_base = on; })
+        .def_rw("base_cap", &LMDSConfig::base_cap)
+        .def_rw("sf", &LMDSConfig::sf)
+        .def_rw("half_inv_l", &LMDSConfig::half_inv_l)
+        .def_rw("cut", &LMDSConfig::cut)
+        .def_rw("ramp", &LMDSConfig::ramp)
+        .def_rw("scale_min", &LMDSConfig::scale_min)
+        .def_rw("scale_max", &LMDSConfig::scale_max)
+        .def_rw("max_speed", &LMDSConfig::max_speed)
+        .def_rw("linear_r2", &LMDSConfig::linear_r2)
+        .def_rw("min_angle", &LMDSConfig::min_angle)
+        .def_rw("kernel_d2_cut", &LMDSConfig::kernel_d2_cut)
+        .def("check", &dsguide::check_lmds_config, "Raise ValueError naming the first unset or inconsistent field.");
+
+    nb::class_<dsguide::LMDSCore>(m, "LMDSCore")
+        .def(nb::init<LMDSConfig>(), "config"_a, "The query of a checked configuration (ValueError names an unset field).")
+        .def_prop_ro("dim", &dsguide::LMDSCore::dim)
+        .def_prop_ro("n_points", &dsguide::LMDSCore::n_points)
+        .def(
+            "velocity",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double out[kMaxDim];
+                c.velocity(x.data(), out);
+                return std::vector<double>(out, out + c.dim());
+            },
+            "x"_a, "f_r(x) [m/s] for one point.")
+        .def(
+            "variance",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                return c.variance(x.data());
+            },
+            "x"_a, "GP predictive variance at one point.")
+        .def(
+            "query",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double out[kMaxDim];
+                double var = c.query(x.data(), out);
+                return nb::make_tuple(std::vector<double>(out, out + c.dim()), var);
+            },
+            "x"_a, "(f_r(x), variance) of one point, sharing one pass over the near training points.")
+        .def(
+            "near_count",
+            [](dsguide::LMDSCore& c, In1 x) {
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                return c.near_count(x.data());
+            },
+            "x"_a, "How many training points a query at x visits (their rows of P are what it reads).")
+        .def(
+            "time_query",
+            [](dsguide::LMDSCore& c, In1 x, int repeats, int batches) {
+                // median seconds of one velocity + variance query, measured in C++
+                need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");
+                double xs[kMaxDim], out[kMaxDim];
+                return median_seconds(repeats, batches, [&](int r) {
+                    for (int j = 0; j < c.dim(); ++j) xs[j] = x.data()[j] + 1e-9 * (r & 7);
+                    return c.query(xs, out) + out[0];
+                });
+            },
+            "x"_a, "repeats"_a = 2000, "batches"_a = 15, "Median seconds of one query measured in C++: (wall, thread CPU).");
+
+    nb::class_<dsguide::OperatorCore>(m, "OperatorCore")
+        .def(
+            "__init__",
+            [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, double stiffness, double damping, double speed,
+               double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force) {
+                const size_t K = plan.shape(0), n = plan.shape(1);
+                need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
+                need_len(s, K, "s");
+                need(noise.shape(1) == n && noise.shape(0) >= 1, "noise must have shape (T, n)");
+                need(stiffness > 0 && dt > 0 && delay_ticks >= 0 && yield_force > 0, "stiffness, dt and yield_force positive");
+                for (size_t i = 1; i < K; ++i) need(s.data()[i] >= s.data()[i - 1], "s must not decrease");
+                dsguide::HandConfig c;
+                c.dim = static_cast<int>(n);
+                c.plan.assign(plan.data(), plan.data() + K * n);
+                c.s.assign(s.data(), s.data() + K);
+                c.noise.assign(noise.data(), noise.data() + noise.shape(0) * n);
+                c.stiffness = stiffness;
+                c.damping = damping;
+                c.speed = speed;
+                c.lead = lead;
+                c.dt = dt;
+                c.delay_ticks = delay_ticks;
+                c.yield = yield;
+                c.adapt_time = adapt_time;
+                c.yield_force = yield_force;
+                new (self) dsguide::OperatorCore(std::move(c));
+            },
+            "plan"_a, "s"_a, "noise"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a, "yield_"_a,
+            "adapt_time"_a, "yield_force"_a)
+        .def_prop_ro("dim", &dsguide::OperatorCore::dim)
+        .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)
+        .def(
+            "force",
+            [](dsguide::OperatorCore& o, In1 x, In1 v, In1 u_c) {
+                const size_t n = static_cast<size_t>(o.dim());
+                need(x.shape(0) == n && v.shape(0) == n && u_c.shape(0) == n, "x, v and u_c must have the operator's dimension");
+                double out[kMaxDim];
+                need(o.force(x.data(), v.data(), u_c.data(), out), "the operator's motor noise is used up (a longer trial)");
+                return std::vector<double>(out, out + n);
+            },
+            "x"_a, "v"_a, "u_c"_a, "The human force this tick [N] (u_c: the controller's force of the previous tick).");
+}
+
+}  // namespace dsguide::bind
