@@ -309,7 +309,9 @@ def test_a_refused_realtime_request_falls_back_to_the_normal_scheduler():
             "print(realtime_available())",
             "loop = HapticLoop(FreeMode(2), MasterDevice(2), rate_hz=1000.0, realtime=True)",
             "with loop:",
-            "    time.sleep(0.2)",
+            "    deadline = time.monotonic() + 60  # wait on the ticks, not a fixed time (a loaded machine)",
+            "    while loop.timing()['ticks'] <= 100 and time.monotonic() < deadline:",
+            "        time.sleep(0.005)",
             "t = loop.timing()",
             "print(t['priority'], t['ticks'] > 100, t['priority_error'])",
         ]

@@ -23,6 +23,7 @@ says how to resume (status 130).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -506,7 +507,13 @@ def _terminate_as_interrupt():
     if threading.current_thread() is not threading.main_thread():
         return None
 
+    owner = os.getpid()
+
     def interrupt(signum, frame):
+        if os.getpid() != owner:  # a forked worker (a pool shutting down terminates them): die as SIGTERM does
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
         raise KeyboardInterrupt
 
     return signal.signal(signal.SIGTERM, interrupt)

@@ -62,6 +62,8 @@ DEFAULT_LOG_SECONDS = 120.0
 DRAIN_PERIOD_S = 0.1
 """How often a running loop's log is drained into Python [s] (by a thread of the loop's own), so that a
 run of any length keeps every row; the ring holds ``log_seconds``, far more than this."""
+MAX_LOG_ROWS = 1e8
+"""The largest log ring a loop allocates (rows; 1e8 rows of a 2-D loop are 10 GB)."""
 WATCHDOG_PERIODS = 0.5
 """A tick whose computation takes longer than this share of the period has its force zeroed."""
 SPIN_SECONDS = None
@@ -262,8 +264,11 @@ class HapticLoop:
         rate = float(rate_hz if rate_hz is not None else (device.rate_hz if self.hardware else device.rate))
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
             raise ValueError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
-        if not (log_seconds > 0 and math.isfinite(log_seconds)):
-            raise ValueError(f"HapticLoop: log_seconds must be positive, got {log_seconds!r}")
+        if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
+            raise ValueError(
+                f"HapticLoop: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} rows "
+                f"({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
+            )
         self.dim = device.dim
         self.rate_hz = rate
         self.controller = controller
@@ -494,8 +499,11 @@ class PythonHapticLoop:
             raise ValueError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         self.dim, self.rate_hz, self.controller = device.dim, rate, controller
         self._device = device
-        if not (log_seconds > 0 and math.isfinite(log_seconds)):
-            raise ValueError(f"PythonHapticLoop: log_seconds must be positive, got {log_seconds!r}")
+        if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
+            raise ValueError(
+                f"PythonHapticLoop: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} "
+                f"rows ({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
+            )
         self._budget = _check_budget("PythonHapticLoop", budget, rate, 1.0)
         self._capacity = max(16, int(log_seconds * rate))
         self._lock = threading.Lock()

@@ -526,7 +526,7 @@ CLI_CASES = [
         {"p.toml": "[population]\nspeed = {mean = true, cv = 0.2}\n"},
         ["study", "--population", "{dir}/p.toml", "--subjects", "2", "--trials", "1", "--out", "{dir}/s"],
         2,
-        r"population\.speed\.mean': must be a finite number, got True",
+        r"population\.speed\.mean': must be a finite number, got true",
     ),
     (
         "population_unknown_key",
@@ -568,7 +568,7 @@ CLI_CASES = [
         {"s.toml": "[sweep]\nsubjects = 30000000\n[grid]\nk_perp = [1000]\n"},
         ["sweep", "{dir}/s.toml", "--out", "{dir}/o"],
         2,
-        r"1 grid points x 30000000 subjects x 1 conditions = 30,000,000 tasks .*at most 1,000,000: split it",
+        r"1 grid points x 30000000 subjects x 1 conditions = 30,000,000 tasks; one sweep runs at most 1,000,000 tasks: split it",
     ),
     (
         "sweep_population_grid_implausible",

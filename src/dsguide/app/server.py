@@ -143,7 +143,8 @@ def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAUL
         async def startup(sockets=None):
             await original(sockets=sockets)
             bound = server.servers[0].sockets[0].getsockname()[1] if server.servers else port
-            on_ready(f"http://{f'[{host}]' if ':' in host else host}:{bound}/")  # an IPv6 address in brackets
+            shown = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}.get(host, host)  # every interface: this machine's
+            on_ready(f"http://{f'[{shown}]' if ':' in shown else shown}:{bound}/")  # an IPv6 address in brackets
 
         server.startup = startup
     try:

@@ -31,8 +31,9 @@ from .base import Device, DeviceError
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
 
 INSTALL_HINT = (
-    "install the Force Dimension SDK (https://www.forcedimension.com/software/sdk; it needs libusb-1.0) and its "
-    'Python bindings (pip install "dsguide[forcedimension]"), then point FDSDK at the SDK folder; see docs/hardware.md'
+    "install the Force Dimension SDK (https://www.forcedimension.com/software/sdk; it needs libusb-1.0) and point FDSDK "
+    "at its folder (the native loop loads its C library); the Python loop (the Python backend, --robot mujoco) also "
+    'needs its Python bindings (pip install "dsguide[forcedimension]"); see docs/hardware.md'
 )
 OMEGA3_WORKSPACE = ((-0.05, -0.08, -0.06), (0.05, 0.08, 0.06))
 """A safe box inside the Omega.3's translational workspace (about 16 cm across, 12 cm high) [m], device frame."""

@@ -131,9 +131,8 @@ def _robot_factory(robot: str, scene: Scene):
     arm = make_follower(robot, scene)
     arm.reset(scene.starts["default"])
     if hasattr(arm, "check_reach"):  # every place a trial starts or must get to
-        points = {f"start {name!r}": p for name, p in scene.starts.items()}
-        points.update({"goal": scene.goal, **{f"waypoint {k + 1}": w for k, w in enumerate(scene.waypoints)}})
-        arm.check_reach(points)
+        arm.check_reach({f"start {name!r}": p for name, p in scene.starts.items()}, 1e-4)  # a trial starts exactly there
+        arm.check_reach({"goal": scene.goal}, scene.goal_tolerance)  # within the goal's own tolerance
     return lambda sc: make_follower(robot, sc)
 
 

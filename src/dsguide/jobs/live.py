@@ -210,7 +210,9 @@ def teleop(
         rate_hz, max_force = dev.rate_hz, dev.max_force
     else:
         with progress.stage(f"{controller} on the {dev.name} at {dev.rate_hz:g} Hz (Ctrl-C stops with zero force)"):
-            result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower)
+            # paced to the device's rate: teleop is a live loop, also on the simulated master with a simulated arm
+            result = run_loop(ctrl, dev, seconds=seconds, scene=scene, on_status=status, follower=follower,
+                              realtime=not device.startswith("replay:"))  # fmt: skip
         rate_hz, max_force = dev.rate_hz, dev.max_force
     log = result.log
     log.meta.update(scene=scene.name, device_spec=device, robot_spec=robot)
@@ -220,6 +222,8 @@ def teleop(
     while path.exists():  # never replace an earlier session's log
         k += 1
         path = log_dir / f"{stem}-{k}.csv"
+    if result.error and not len(log):  # the device never ran: no force was applied, no log is worth keeping
+        raise DeviceError(result.error)
     path = log.save(path)
     if result.error:
         raise DeviceError(f"{result.error}; the force was zeroed and the log up to then is in {path}")

@@ -215,18 +215,18 @@ class MujocoArm(Follower):
                 break
         return q, err
 
-    def check_reach(self, points: dict) -> None:
-        """Raise ``ValueError`` naming the first of ``points`` (name -> scene point) the arm's tip cannot reach
-        (the inverse kinematics from the rest pose leaves more than 0.1 mm): a trial must not run toward a goal
-        the arm cannot touch (it would end in a tracking error taken for a collision)."""
+    def check_reach(self, points: dict, tolerance: float) -> None:
+        """Raise ``ValueError`` naming the first of ``points`` (name -> scene point) the arm's tip cannot come
+        within ``tolerance`` [m] of (the inverse kinematics from the rest pose): a trial must not run toward a
+        goal the arm cannot touch (it would end in a tracking error taken for a collision)."""
         for name, p in points.items():
-            self._reach(name, p)
+            self._reach(name, p, tolerance)
 
-    def _reach(self, name: str, p) -> np.ndarray:
+    def _reach(self, name: str, p, tolerance: float = 1e-4) -> np.ndarray:
         """The joint angles putting the tip at scene point ``p``; ``ValueError`` naming it when out of reach."""
         target = self.to_base(p)
         q, err = self.solve_ik(target)
-        if err > 1e-4:
+        if err > tolerance:
             raise ValueError(
                 f"{self.scene.source}: the arm cannot reach the {name} {np.asarray(p).round(4).tolist()} "
                 f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"

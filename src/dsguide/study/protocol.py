@@ -163,7 +163,8 @@ class Population:
                 if value is None:
                     raise ValueError(f"{where}: needs {key} = <number>")
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                    raise ValueError(f"{at(key)}: must be a finite number, got {value!r}")
+                    got = str(value).lower() if isinstance(value, bool) else repr(value)  # as TOML spells it
+                    raise ValueError(f"{at(key)}: must be a finite number, got {got}")
             lo, hi = POPULATION_RANGES[k]
             if not lo <= v["mean"] <= hi:
                 raise ValueError(

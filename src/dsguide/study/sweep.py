@@ -222,8 +222,8 @@ class SweepConfig:
         if n_tasks > MAX_TASKS:
             raise fail(
                 "sweep.subjects",
-                f"{n_points} grid points x {config.subjects} subjects x {len(config.conditions)} conditions = {n_tasks:,} tasks "
-                f"({n_tasks * (1 + config.trials):,} trials); one sweep runs at most {MAX_TASKS:,}: split it",
+                f"{n_points} grid points x {config.subjects} subjects x {len(config.conditions)} conditions = {n_tasks:,} tasks; "
+                f"one sweep runs at most {MAX_TASKS:,} tasks: split it",
             )
         return config
 
