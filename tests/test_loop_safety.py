@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -325,3 +326,24 @@ def test_a_config_with_an_unset_field_is_refused_by_name(vsds):
     with pytest.raises(ValueError, match="log_capacity must be set"):
         loop_cfg.check()
     assert os.environ.get("DSGUIDE_BACKEND", "native") in ("native", "")
+
+
+@needs_native
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts the process's threads in /proc")
+def test_a_running_loop_nobody_holds_is_collected_and_its_threads_end():
+    import gc
+    import weakref
+
+    def threads() -> int:
+        return len(list(Path("/proc/self/task").iterdir()))
+
+    before = threads()
+    loop = HapticLoop(FreeMode(2), master(np.zeros(2)), 1000.0, budget=1.0)
+    loop.start()
+    assert wait_until(lambda lp=loop: lp.snapshot()["ticks"] >= 10)
+    assert threads() >= before + 2  # the native loop thread and the drainer
+    ref = weakref.ref(loop)
+    del loop
+    gc.collect()
+    # the drainer holds the loop weakly: collected, the native side stops (zero force) and both threads end
+    assert wait_until(lambda: ref() is None and threads() <= before, 30.0), f"{threads() - before} threads left"

@@ -35,6 +35,7 @@ import math
 import os
 import threading
 import time
+import weakref
 
 import numpy as np
 
@@ -157,10 +158,12 @@ def _check_budget(who: str, budget: float | None, rate: float, default_periods: 
 
 
 class _Drainer:
-    """Drains a running loop's log every :data:`DRAIN_PERIOD_S` from a thread of its own (daemon)."""
+    """Drains a running loop's log every :data:`DRAIN_PERIOD_S` from a thread of its own (daemon). It holds
+    the loop weakly: a loop nobody references any more is still collected (its native side then stops
+    with zero force), and the thread ends with it."""
 
     def __init__(self, drain, period: float = DRAIN_PERIOD_S):
-        self._drain, self._period = drain, period
+        self._drain, self._period = weakref.WeakMethod(drain), period
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -178,7 +181,11 @@ class _Drainer:
 
     def _run(self) -> None:
         while not self._stop.wait(self._period):
-            self._drain()
+            drain = self._drain()
+            if drain is None:  # the loop was collected
+                return
+            drain()
+            del drain
 
 
 def _lost_message(who: str, dropped: int, ticks: int, capacity: int, rate: float) -> str:
