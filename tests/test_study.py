@@ -298,7 +298,7 @@ def test_the_per_process_controller_cache_never_changes_an_outcome(tmp_path, mon
 
     monkeypatch.setattr(_cache.ProcessCache, "get", always_build)
     protocol.CONTROLLERS.clear()
-    rebuilt = run_study(tmp_path / "rebuilt", subjects=2, trials=1, seed=6)
+    run_study(tmp_path / "rebuilt", subjects=2, trials=1, seed=6)
     assert len(builds) >= 8  # every block built its own
     assert (tmp_path / "cached" / "trials.csv").read_bytes() == (tmp_path / "rebuilt" / "trials.csv").read_bytes()
-    assert cached.name == rebuilt.name
+    assert len(cached.read_text().splitlines()) > 8  # rows were compared, not two empty tables

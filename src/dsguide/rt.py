@@ -188,10 +188,27 @@ class _Drainer:
             del drain
 
 
-def _lost_message(who: str, dropped: int, ticks: int, capacity: int, rate: float) -> str:
-    return (
+def _log_capacity(who: str, log_seconds: float, rate: float) -> int:
+    """Rows of a loop's log ring for ``log_seconds`` at ``rate`` (a positive, finite time of at most MAX_LOG_ROWS rows)."""
+    if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
+        raise ValueError(
+            f"{who}: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} rows "
+            f"({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
+        )
+    return max(16, int(log_seconds * rate))
+
+
+def _complete(who: str, log: TrialLog, dropped: int, ticks: int, capacity: int) -> TrialLog:
+    """``log`` when no row was lost; else :class:`~dsguide.errors.LogLostError` carrying it (``meta["dropped_rows"]``)."""
+    if not dropped:
+        return log
+    log.meta["dropped_rows"] = int(dropped)
+    rate = float(log.meta["rate_hz"])
+    raise LogLostError(
         f"{who}: the log lost {dropped} of {ticks} rows (its ring holds {capacity} rows, {capacity / rate:g} s, and "
-        "filled because nothing drained it in time); the rows kept are the run's first. Drain more often or raise log_seconds"
+        "filled because nothing drained it in time); the rows kept are the run's first. Drain more often or raise log_seconds",
+        log,
+        dropped,
     )
 
 
@@ -271,18 +288,13 @@ class HapticLoop:
         rate = float(rate_hz if rate_hz is not None else (device.rate_hz if self.hardware else device.rate))
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
             raise ValueError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
-        if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
-            raise ValueError(
-                f"HapticLoop: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} rows "
-                f"({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
-            )
         self.dim = device.dim
         self.rate_hz = rate
         self.controller = controller
         self.device = device
         native_device = device.native_config() if self.hardware else device.native_core(rate)
         budget = _check_budget("HapticLoop", budget, rate, WATCHDOG_PERIODS)
-        self._capacity = max(16, int(log_seconds * rate))
+        self._capacity = _log_capacity("HapticLoop", log_seconds, rate)
         spin = 1.0 / rate if spin is None else float(spin)
         if not (math.isfinite(spin) and spin >= 0):
             raise ValueError(f"HapticLoop: spin must be a non-negative number of seconds, got {spin!r}")
@@ -383,7 +395,7 @@ class HapticLoop:
         try:
             self._loop.start()
         except RuntimeError as exc:
-            raise DeviceError(f"{self.device.name}: {exc}" if "watchdog" in str(exc) else str(exc)) from None
+            raise DeviceError(str(exc)) from None
         self._drainer.start()
         return self
 
@@ -442,11 +454,7 @@ class HapticLoop:
             if self.error:
                 log.meta["error"] = self.error
         stats = self._loop.stats()
-        if stats["dropped_rows"]:
-            log.meta["dropped_rows"] = int(stats["dropped_rows"])
-            message = _lost_message("HapticLoop", stats["dropped_rows"], stats["ticks"], self._capacity, self.rate_hz)
-            raise LogLostError(message, log, stats["dropped_rows"])
-        return log
+        return _complete("HapticLoop", log, stats["dropped_rows"], stats["ticks"], self._capacity)
 
     def timing(self) -> dict:
         """Ticks, overruns (ticks started more than a period late), watchdog trips, lateness p50/p99/max [s],
@@ -506,13 +514,8 @@ class PythonHapticLoop:
             raise ValueError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         self.dim, self.rate_hz, self.controller = device.dim, rate, controller
         self._device = device
-        if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
-            raise ValueError(
-                f"PythonHapticLoop: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} "
-                f"rows ({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
-            )
         self._budget = _check_budget("PythonHapticLoop", budget, rate, 1.0)
-        self._capacity = max(16, int(log_seconds * rate))
+        self._capacity = _log_capacity("PythonHapticLoop", log_seconds, rate)
         self._lock = threading.Lock()
         self._hand: tuple | None = None
         self._operator = None
@@ -649,12 +652,7 @@ class PythonHapticLoop:
         """The drained rows as a trial log (as :meth:`HapticLoop.log`)."""
         self.drain()
         log = _rows_to_log(self._drained, self.dim, self.controller, self.rate_hz, "dsguide.rt.PythonHapticLoop")
-        dropped = self._stats["dropped_rows"]
-        if dropped:
-            log.meta["dropped_rows"] = int(dropped)
-            message = _lost_message("PythonHapticLoop", dropped, self._stats["ticks"], self._capacity, self.rate_hz)
-            raise LogLostError(message, log, dropped)
-        return log
+        return _complete("PythonHapticLoop", log, self._stats["dropped_rows"], self._stats["ticks"], self._capacity)
 
     def timing(self) -> dict:
         stats = dict(self._stats)

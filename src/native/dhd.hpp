@@ -33,6 +33,7 @@ class DeviceIO {
     virtual ~DeviceIO() = default;
     virtual int dim() const = 0;
     virtual bool hardware() const = 0;
+    virtual const char* name() const = 0;  // as the Python adapter names it (error messages)
     virtual void open() {}
     virtual void arm() {}  // just before the first tick (the firmware watchdog, the force ramp)
     virtual void close() {}
@@ -54,6 +55,7 @@ class SimDevice final : public DeviceIO {
     explicit SimDevice(const DeviceCore& core) : core_(core) {}
     int dim() const override { return core_.dim(); }
     bool hardware() const override { return false; }
+    const char* name() const override { return "simulated master"; }
     bool read(double& t, double* x, double* v) override {
         logged(t, x, v);
         return true;
@@ -136,6 +138,7 @@ class DhdDevice final : public DeviceIO {
 
     int dim() const override { return c_.dim; }
     bool hardware() const override { return true; }
+    const char* name() const override { return "Force Dimension device"; }
 
     void open() override {
         if (id_ >= 0) return;

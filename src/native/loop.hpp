@@ -208,7 +208,7 @@ class HapticLoop {
             dev_->close();
             opened_ = false;
             throw std::runtime_error(
-                "the device's firmware watchdog is not armed (watchdog_s is 0, the SDK has no dhdSetWatchdog, or the call failed): "
+                std::string(dev_->name()) + ": the device's firmware watchdog is not armed (watchdog_s is 0, the SDK has no dhdSetWatchdog, or the call failed): "
                 "a loop that hangs would leave its last force on the hand; arm it, or pass allow_no_watchdog=True "
                 "(dsguide teleop --allow-no-watchdog) to run without it");
         }
@@ -307,7 +307,6 @@ class HapticLoop {
     int dim() const { return n_; }
     int width() const { return width_; }
     double period() const { return period_; }
-    const LoopConfig& config() const { return cfg_; }
     static constexpr size_t kLatenessSamples = 1u << 20;  // the last ~4 min at 4 kHz, for percentiles
     static constexpr double kCatchUpPeriods = 10.0;       // after a stall this long, restart the schedule from now
     static constexpr int kHandTries = 8;                  // seqlock reads of the hand per tick before keeping the last value

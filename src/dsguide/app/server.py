@@ -119,10 +119,8 @@ def create_app(session: "AppSession"):
                 replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
                 for reply in replies:
                     await send(ws, reply)
-        except (WebSocketDisconnect, ConnectionError):
-            pass  # the client went away (also before the greeting was sent): nothing to report
-        except RuntimeError:  # the socket closed under a send (e.g. the client left mid-greeting)
-            pass
+        except (WebSocketDisconnect, ConnectionError, RuntimeError):
+            pass  # the client went away (RuntimeError: under a send, e.g. mid-greeting): nothing to report
         finally:
             if streamer is not None:
                 streamer.cancel()
