@@ -148,6 +148,34 @@ inline nb::object array_copy(const double* data, std::initializer_list<size_t> s
 }
 
 
+// A config struct's fixed-size vector field (at most kMaxDim values) and the length it records: a
+// property whose setter copies an ndarray (the rest NaN) and whose getter returns a numpy copy.
+template <class C>
+void fixed_vector(nb::class_<C>& cls, const char* name, double (C::*field)[kMaxDim], int C::*len) {
+    std::string what = std::string(name) + " has more than 3 entries";
+    cls.def_prop_rw(
+        name, [field, len](const C& c) { return array_copy(c.*field, {size_t(c.*len)}); },
+        [field, len, what](C& c, In1 a) {
+            need(a.shape(0) <= kMaxDim, what);
+            copy_fixed(c.*field, a.data(), a.shape(0));
+            c.*len = static_cast<int>(a.shape(0));
+        });
+}
+
+// The same for a fixed-size matrix field (at most kMaxDim x kMaxDim) and its recorded rows and columns.
+template <class C>
+void fixed_matrix(nb::class_<C>& cls, const char* name, double (C::*field)[kMaxDim * kMaxDim], int C::*rows, int C::*cols) {
+    std::string what = std::string(name) + " is larger than 3 x 3";
+    cls.def_prop_rw(
+        name, [field, rows, cols](const C& c) { return array_copy(c.*field, {size_t(c.*rows), size_t(c.*cols)}); },
+        [field, rows, cols, what](C& c, In2 a) {
+            need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, what);
+            copy_fixed(c.*field, a.data(), a.size());
+            c.*rows = static_cast<int>(a.shape(0));
+            c.*cols = static_cast<int>(a.shape(1));
+        });
+}
+
 // One function per topic, called by NB_MODULE in core.cpp (the order registers base classes first).
 void models(nb::module_& m);       // bind_models.cpp: LMDSConfig, LMDSCore, OperatorCore
 void controllers(nb::module_& m);  // bind_controllers.cpp: the ControllerCore family and the VSDS timer

@@ -18,8 +18,8 @@ void controllers(nb::module_& m) {
         .def("reset", &dsguide::ControllerCore::reset);
 
     using dsguide::VSDSConfig;
-    nb::class_<VSDSConfig>(m, "VSDSConfig", "The VSDS tick's configuration, set field by field (dsguide.control.VSDS builds it).")
-        .def(nb::init<>())
+    nb::class_<VSDSConfig> vsds_config(m, "VSDSConfig", "The VSDS tick's configuration, set field by field (dsguide.control.VSDS builds it).");
+    vsds_config.def(nb::init<>())
         .def_prop_rw(
             "centers", [](const VSDSConfig& c) { return array_copy(c.centers.data(), {size_t(c.n_attractors), size_t(c.dim)}); },
             [](VSDSConfig& c, In2 a) {
@@ -37,28 +37,6 @@ void controllers(nb::module_& m) {
                 c.g_rows = static_cast<int>(a.shape(0));
                 c.g_cols = static_cast<int>(a.shape(1));
             })
-        .def_prop_rw(
-            "start", [](const VSDSConfig& c) { return array_copy(c.start, {size_t(c.start_len)}); },
-            [](VSDSConfig& c, In1 a) {
-                need(a.shape(0) <= kMaxDim, "start has more than 3 entries");
-                copy_fixed(c.start, a.data(), a.shape(0));
-                c.start_len = static_cast<int>(a.shape(0));
-            })
-        .def_prop_rw(
-            "goal", [](const VSDSConfig& c) { return array_copy(c.goal, {size_t(c.goal_len)}); },
-            [](VSDSConfig& c, In1 a) {
-                need(a.shape(0) <= kMaxDim, "goal has more than 3 entries");
-                copy_fixed(c.goal, a.data(), a.shape(0));
-                c.goal_len = static_cast<int>(a.shape(0));
-            })
-        .def_prop_rw(
-            "terminal_K", [](const VSDSConfig& c) { return array_copy(c.terminal_K, {size_t(c.terminal_rows), size_t(c.terminal_cols)}); },
-            [](VSDSConfig& c, In2 a) {
-                need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, "terminal_K is larger than 3 x 3");
-                copy_fixed(c.terminal_K, a.data(), a.size());
-                c.terminal_rows = static_cast<int>(a.shape(0));
-                c.terminal_cols = static_cast<int>(a.shape(1));
-            })
         .def_rw("start_radius", &VSDSConfig::start_radius)
         .def_rw("start_floor", &VSDSConfig::start_floor)
         .def_rw("asin_term", &VSDSConfig::asin_term)
@@ -73,6 +51,9 @@ void controllers(nb::module_& m) {
         .def_rw("threshold", &VSDSConfig::threshold)
         .def_rw("max_force", &VSDSConfig::max_force)
         .def("check", &dsguide::check_vsds_config, "Raise ValueError naming the first unset or inconsistent field.");
+    fixed_vector(vsds_config, "start", &VSDSConfig::start, &VSDSConfig::start_len);
+    fixed_vector(vsds_config, "goal", &VSDSConfig::goal, &VSDSConfig::goal_len);
+    fixed_matrix(vsds_config, "terminal_K", &VSDSConfig::terminal_K, &VSDSConfig::terminal_rows, &VSDSConfig::terminal_cols);
 
     nb::class_<dsguide::VSDSCore, dsguide::ControllerCore>(m, "VSDSCore")
         .def(nb::init<VSDSConfig>(), "config"_a, "The tick of a checked configuration (ValueError names an unset field).")

@@ -10,8 +10,8 @@ namespace dsguide::bind {
 
 void models(nb::module_& m) {
     using dsguide::LMDSConfig;
-    nb::class_<LMDSConfig>(m, "LMDSConfig", "The LMDS query's configuration, set field by field (ModulatedDS.native_core builds it).")
-        .def(nb::init<>())
+    nb::class_<LMDSConfig> lmds_config(m, "LMDSConfig", "The LMDS query's configuration, set field by field (ModulatedDS.native_core builds it).");
+    lmds_config.def(nb::init<>())
         .def_prop_rw(
             "X", [](const LMDSConfig& c) { return array_copy(c.X.data(), {size_t(std::max(c.n_points, 0)), size_t(c.dim)}); },
             [](LMDSConfig& c, In2 a) {
@@ -33,21 +33,6 @@ void models(nb::module_& m) {
                 c.n_out = static_cast<int>(a.shape(1));
             })
         .def_prop_rw(
-            "attractor", [](const LMDSConfig& c) { return array_copy(c.attractor, {size_t(c.attractor_len)}); },
-            [](LMDSConfig& c, In1 a) {
-                need(a.shape(0) <= kMaxDim, "attractor has more than 3 entries");
-                copy_fixed(c.attractor, a.data(), a.shape(0));
-                c.attractor_len = static_cast<int>(a.shape(0));
-            })
-        .def_prop_rw(
-            "neg_AT", [](const LMDSConfig& c) { return array_copy(c.neg_AT, {size_t(c.neg_at_rows), size_t(c.neg_at_cols)}); },
-            [](LMDSConfig& c, In2 a) {
-                need(a.shape(0) <= kMaxDim && a.shape(1) <= kMaxDim, "neg_AT is larger than 3 x 3");
-                copy_fixed(c.neg_AT, a.data(), a.size());
-                c.neg_at_rows = static_cast<int>(a.shape(0));
-                c.neg_at_cols = static_cast<int>(a.shape(1));
-            })
-        .def_prop_rw(
             "unit", [](const LMDSConfig& c) { return c.unit == 1; }, [](LMDSConfig& c, bool on) { c.unit = on; })
         .def_prop_rw(
             "cap_base", [](const LMDSConfig& c) { return c.cap_base == 1; }, [](LMDSConfig& c, bool on) { c.cap_base = on; })
@@ -63,6 +48,8 @@ void models(nb::module_& m) {
         .def_rw("min_angle", &LMDSConfig::min_angle)
         .def_rw("kernel_d2_cut", &LMDSConfig::kernel_d2_cut)
         .def("check", &dsguide::check_lmds_config, "Raise ValueError naming the first unset or inconsistent field.");
+    fixed_vector(lmds_config, "attractor", &LMDSConfig::attractor, &LMDSConfig::attractor_len);
+    fixed_matrix(lmds_config, "neg_AT", &LMDSConfig::neg_AT, &LMDSConfig::neg_at_rows, &LMDSConfig::neg_at_cols);
 
     nb::class_<dsguide::LMDSCore>(m, "LMDSCore")
         .def(nb::init<LMDSConfig>(), "config"_a, "The query of a checked configuration (ValueError names an unset field).")
