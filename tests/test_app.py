@@ -29,12 +29,13 @@ def msg(**fields):
     return parse_message(json.dumps(fields))
 
 
-def answers(level: float = 40.0) -> dict:
+def answers(level: float = 40.0, condition: str = "VS") -> dict:
     return {
         "type": "questionnaire",
+        "condition": condition,
         "ratings": dict.fromkeys(TLX_SCALES, level),
         "pairs": [a for a, _ in TLX_PAIRS],
-        "gq": [3.75, 1.25, 5.0],
+        "gq": None if condition == "FR" else [3.75, 1.25, 5.0],
     }
 
 
@@ -94,6 +95,8 @@ def test_every_message_type_parses_in_its_valid_form():
         "box_update": {"index": 2, "min": [0.1, 0.3], "max": [0.2, 0.4]},
         "box_delete": {"index": 0},
         "study_start": {"participant": "P-01"},
+        "study_trial": {},
+        "study_leave": {},
         "questionnaire": {k: v for k, v in answers().items() if k != "type"},
         "preference": {"preferred": "VS"},
         "ping": {"t": 12.0},
@@ -218,17 +221,18 @@ def run_study(session, code: str, stop_after_questionnaires: int | None = None) 
     replies = session.handle(msg(type="study_start", participant=code))
     answered = 0
     while True:
-        step = replies[-1]["step"]
+        step = [r for r in replies if r["type"] == "study"][-1]["step"]
         if step["kind"] == "trial":
-            assert session.handle(msg(type="start_trial", controller="FR"))[0]["type"] == "trial_started"
+            assert session.handle(msg(type="study_trial"))[0]["type"] == "trial_started"
             events = drag(session, ref, speed=0.3, hold=3.0)
             if not any(e["type"] == "trial_end" for e in events):
                 events = session.handle(msg(type="stop_trial"))
             replies = [e for e in events if e["type"] == "study"]
+            assert replies, f"no study step after a trial: {events}"
         elif step["kind"] == "questionnaire":
             if stop_after_questionnaires is not None and answered == stop_after_questionnaires:
                 return replies
-            replies = session.handle(parse_message(json.dumps(answers(30 + 10 * answered))))
+            replies = session.handle(parse_message(json.dumps(answers(30 + 10 * answered, step["condition"]))))
             assert replies[0]["type"] == "questionnaire_saved"
             answered += 1
         elif step["kind"] == "preference":
@@ -262,7 +266,7 @@ def test_a_complete_study_writes_tables_that_analyze_accepts_and_a_restart_resum
     )
     stats = json.loads((tmp_path / "analysis" / "stats.json").read_text())
     assert result.outputs and "success" in json.dumps(stats)
-    assert sorted(p.name for p in (folder / "logs").iterdir()) == sorted(f"P01_{r['condition']}_{r['trial']}.csv" for r in trials)
+    assert sorted(p.name for p in (folder / "logs").glob("*.csv")) == sorted(f"P01_{r['condition']}_{r['trial']}.csv" for r in trials)
 
 
 def test_a_torn_last_line_is_dropped_on_resume(tmp_path):
@@ -381,18 +385,18 @@ def test_the_websocket_refuses_bad_messages_and_keeps_serving(tmp_path):
     from dsguide.app.server import create_app
 
     s = AppSession(default_scene(), tmp_path)
-    with TestClient(create_app(s)) as client:
+    with TestClient(create_app(s), base_url="http://127.0.0.1:8765") as client:
         assert client.get("/api/status").json()["ok"] is True
         assert "<canvas" in client.get("/").text
         assert client.get("/static/../session.py").status_code == 404  # the page's folder only
-        with client.websocket_connect("/ws") as ws:
+        with client.websocket_connect("ws://127.0.0.1:8765/ws") as ws:
             hello = ws.receive_json()
             assert hello["type"] == "hello" and hello["scene"]["goal"] == [0.4, 0.1]
             assert ws.receive_json()["type"] == "guidance"
             for bad in ("{", '{"type": "rm", "path": "/"}', '{"type": "hand", "x": [NaN, 0]}', "x" * (MAX_MESSAGE_BYTES + 1)):
                 ws.send_text(bad)
                 reply = ws.receive_json()
-                while reply["type"] == "state":
+                while reply["type"] in ("state", "role"):
                     reply = ws.receive_json()
                 assert reply["type"] == "error", reply
             ws.send_text(json.dumps({"type": "ping", "t": 7.0}))

@@ -233,7 +233,8 @@ def cmd_serve(args) -> int:
         everywhere = args.host in ("0.0.0.0", "::", "")
         print(
             f"dsguide serve: warning: listening on {'every interface' if everywhere else args.host}: anyone who can reach "
-            "this machine can open the app and start trials (with forces, on a device); bind 127.0.0.1 unless you mean it",
+            "this machine and has the URL below (its token) can open the app and start trials (with forces, on a device); "
+            "share it only with the people at the study, or bind 127.0.0.1",
             file=sys.stderr,
             flush=True,
         )

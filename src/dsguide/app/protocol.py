@@ -7,15 +7,20 @@ Client to server (``type`` names the message; every other key is listed, nothing
                     ``t``: the client's clock [ms] (echoed for latency)
 ``start_trial``     ``controller``: VS, FL, OL or FR; ``start``: a start's name; ``refine``: record
                     the motion after a tunnel exit and teach it (Algorithm 1)
-``stop_trial``      end the running trial (outcome ``stopped``)
+``stop_trial``      end the running trial (outcome ``stopped``); ``void``: in a study, the trial did
+                    not happen as the protocol says (not recorded; the participant does it again)
 ``demonstrate``     start a demonstration from ``start`` in free mode (ends at the goal)
 ``reset_model``     forget every demonstration and refinement: back to the scene's own
 ``box_add``         ``name``, ``kind``, ``min``, ``max``: a new box
 ``box_update``      ``index``, ``min``, ``max``: move or resize a box
 ``box_delete``      ``index``
-``study_start``     ``participant``: a code (letters, digits, ``-``, ``_``); starts or resumes
-``questionnaire``   ``ratings`` (the six NASA-TLX sub-scales, 0-100), ``pairs`` (15 choices),
-                    ``gq`` (Q1-Q3, each 0, 1.25, 2.5, 3.75 or 5)
+``study_start``     ``participant``: a code (letters, digits, ``-``, ``_``; case-insensitive);
+                    starts or resumes
+``study_trial``     the study's next trial (the protocol picks the condition)
+``study_leave``     leave study mode (the participant can resume with the same code)
+``questionnaire``   ``condition``: the condition it answers for; ``ratings`` (the six NASA-TLX
+                    sub-scales, 0-100), ``pairs`` (15 choices), ``gq`` (Q1-Q3, each 0, 1.25, 2.5,
+                    3.75 or 5, after a guided condition; ``null`` after free mode)
 ``preference``      ``preferred``: VS, FL, OL or FR
 ``ping``            ``t``: echoed in a ``pong``
 ==================  =============================================================================
@@ -28,7 +33,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, field_validator
 
@@ -85,11 +90,12 @@ class StartTrial(_Message):
     type: Literal["start_trial"]
     controller: Condition
     start: Name = "default"
-    refine: bool = False
+    refine: Annotated[bool, Strict()] = False
 
 
 class StopTrial(_Message):
     type: Literal["stop_trial"]
+    void: Annotated[bool, Strict()] = False
 
 
 class Demonstrate(_Message):
@@ -126,11 +132,20 @@ class StudyStart(_Message):
     participant: Name
 
 
+class StudyTrial(_Message):
+    type: Literal["study_trial"]
+
+
+class StudyLeave(_Message):
+    type: Literal["study_leave"]
+
+
 class Questionnaire(_Message):
     type: Literal["questionnaire"]
+    condition: Condition
     ratings: dict[str, Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]]
     pairs: Annotated[list[str], Field(min_length=len(TLX_PAIRS), max_length=len(TLX_PAIRS))]
-    gq: Annotated[list[float], Field(min_length=3, max_length=3)]
+    gq: Annotated[list[float], Field(min_length=3, max_length=3)] | None
 
     @field_validator("ratings")
     @classmethod
@@ -150,7 +165,7 @@ class Questionnaire(_Message):
     @field_validator("gq")
     @classmethod
     def _gq(cls, v):
-        for q, x in enumerate(v, start=1):
+        for q, x in enumerate(v or (), start=1):
             if x not in GQ_VALUES:
                 raise ValueError(f"Q{q} must be one of {list(GQ_VALUES)}, got {x!r}")
         return v
@@ -176,15 +191,15 @@ _TYPES = (
     BoxUpdate,
     BoxDelete,
     StudyStart,
+    StudyTrial,
+    StudyLeave,
     Questionnaire,
     Preference,
     Ping,
 )
 MESSAGE_TYPES = tuple(t.model_fields["type"].annotation.__args__[0] for t in _TYPES)
 """Every message type a client may send."""
-_ADAPTER: TypeAdapter = TypeAdapter(Annotated[_TYPES[0] | _TYPES[1] | _TYPES[2] | _TYPES[3] | _TYPES[4] | _TYPES[5]
-                                               | _TYPES[6] | _TYPES[7] | _TYPES[8] | _TYPES[9] | _TYPES[10] | _TYPES[11],
-                                               Field(discriminator="type")])  # fmt: skip
+_ADAPTER: TypeAdapter = TypeAdapter(Annotated[Union[_TYPES], Field(discriminator="type")])  # noqa: UP007 - a runtime union of the tuple
 assert set(CONDITIONS) == {"VS", "FL", "OL", "FR"}
 
 

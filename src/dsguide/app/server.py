@@ -4,29 +4,45 @@
 build step), ``/static/...`` its files, ``GET /api/status`` a JSON health check, and ``/ws`` the
 websocket: the page sends validated messages (:mod:`dsguide.app.protocol`), the server replies and
 streams the live state at :data:`FRAME_HZ`. The haptic loop runs in its own thread at the device
-rate, never in the event loop. The server binds to 127.0.0.1 unless told otherwise; one session
-(one simulated device) is shared by the connected pages, as one device would be.
+rate, never in the event loop; a ticker of the server's own watches every trial for its goal,
+collision and time limit whether or not a page is connected.
+
+**Who may talk to it** (:class:`Access`): the server binds to 127.0.0.1 unless told otherwise. Every
+request's ``Host`` must name this machine when it listens on loopback (a page elsewhere cannot reach
+it by DNS rebinding), a websocket's ``Origin`` must be the app's own page (any other web page open in
+the browser is refused), and off loopback every request but the page's static files needs the token
+``dsguide serve`` prints in its URL. **Who controls**: one session (one device) is shared by the
+connected pages, as one device would be; the first page holds the controls, the others watch (they
+see everything and are told why their actions are refused) and the oldest takes over when it closes.
 """
 
 # no ``from __future__ import annotations`` here: FastAPI reads the endpoint's annotations (WebSocket)
 
 import asyncio
 import contextlib
+import hmac
 import json
+import logging
 import math
+import secrets
 from importlib import resources
 from pathlib import Path
+from urllib.parse import parse_qs
 
 from . import require_app
 from .protocol import MAX_FRAME_BYTES, ProtocolError, parse_message
 from .session import AppSession
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FRAME_HZ", "create_app", "serve"]
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FRAME_HZ", "LOOPBACK_HOSTS", "Access", "create_app", "new_token", "serve"]
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 FRAME_HZ = 60.0
-"""Rate of the state stream to the page [Hz] (the display rate; the loop runs at the device rate)."""
+"""Rate of the state stream to the pages and of the trial watcher [Hz] (the loop runs at the device rate)."""
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+_PRIVATE = ("error", "pong")
+"""Replies only the page that sent the message gets; every other reply is shown on every page."""
+_log = logging.getLogger("dsguide.app")
 
 
 def _clean(obj):
@@ -40,23 +56,146 @@ def _clean(obj):
     return obj
 
 
-def create_app(session: "AppSession"):
-    """The ASGI application around ``session``."""
+def new_token() -> str:
+    """A fresh access token (128 random bits, URL-safe)."""
+    return secrets.token_urlsafe(16)
+
+
+def _hostname(host_header: str) -> str:
+    """``Host`` without its port (``[::1]:8765`` -> ``::1``)."""
+    if host_header.startswith("["):
+        return host_header[1 : host_header.find("]")]
+    return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
+
+
+class Access:
+    """The checks every request passes (see the module).
+
+    Parameters
+    ----------
+    host : str
+        The interface the server binds.
+    token : str, optional
+        Required (``?token=``) on the page, the status and the websocket; default: a new one off
+        loopback, none on loopback.
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, token: str | None = None):
+        self.loopback = host in LOOPBACK_HOSTS or host.startswith("127.")
+        self.token = token if token is not None else (None if self.loopback else new_token())
+
+    def refuse(self, headers: dict, query: str, *, websocket: bool, static: bool = False) -> str | None:
+        """Why this request is refused, or None."""
+        host = headers.get("host", "")
+        if self.loopback and _hostname(host) not in LOOPBACK_HOSTS and not _hostname(host).startswith("127."):
+            return f"the Host {host!r} is not this machine: the app answers only requests for 127.0.0.1, localhost or [::1]"
+        origin = headers.get("origin")
+        if websocket and origin is not None and origin not in (f"http://{host}", f"https://{host}"):
+            return f"the page at {origin!r} is not this app's page: only the page the app serves may connect"
+        if self.token and not static:
+            given = parse_qs(query).get("token", [""])[0]
+            if not hmac.compare_digest(given.encode(), self.token.encode()):
+                return "this server needs its token: open the URL `dsguide serve` printed (it ends in ?token=...)"
+        return None
+
+    def middleware(self, app):
+        """An ASGI wrapper that applies :meth:`refuse` to every HTTP request and websocket."""
+
+        async def guarded(scope, receive, send):
+            if scope["type"] not in ("http", "websocket"):
+                return await app(scope, receive, send)
+            headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+            path = scope.get("path", "")
+            static = path.startswith("/static/") or path == "/favicon.ico"
+            why = self.refuse(headers, scope.get("query_string", b"").decode("latin-1"), websocket=scope["type"] == "websocket", static=static)
+            if why is None:
+                return await app(scope, receive, send)
+            _log.warning("refused %s %s: %s", scope["type"], path, why)
+            if scope["type"] == "websocket":
+                await receive()  # websocket.connect
+                return await send({"type": "websocket.close", "code": 1008, "reason": why[:120]})
+            body = (why + "\n").encode()
+            await send({"type": "http.response.start", "status": 403, "headers": [(b"content-type", b"text/plain; charset=utf-8")]})
+            await send({"type": "http.response.body", "body": body})
+
+        return guarded
+
+
+class _Client:
+    """One connected page: its outbox (events in order, the latest state) and its sender task."""
+
+    def __init__(self, ws):
+        self.ws = ws
+        self.events: list[dict] = []
+        self.state: dict | None = None
+        self.wake = asyncio.Event()
+        self.task: asyncio.Task | None = None
+
+    def push(self, payload: dict) -> None:
+        self.events.append(payload)
+        self.wake.set()
+
+    async def run(self) -> None:
+        while True:
+            await self.wake.wait()
+            self.wake.clear()
+            events, self.events = self.events, []
+            state, self.state = self.state, None
+            for payload in (*events, *((state,) if state is not None else ())):
+                await self.ws.send_text(json.dumps(_clean(payload), separators=(",", ":")))
+
+
+def create_app(session: "AppSession", *, access: "Access | None" = None):
+    """The ASGI application around ``session`` (``access``: default :class:`Access` on loopback)."""
     fastapi, _ = require_app()
     from fastapi import WebSocket, WebSocketDisconnect
     from fastapi.responses import HTMLResponse, JSONResponse, Response
     from fastapi.staticfiles import StaticFiles
 
+    access = access or Access()
     static = resources.files(__package__) / "static"
+    clients: list[_Client] = []  # in order of arrival; clients[0] holds the controls
+
+    def broadcast(payload: dict) -> None:
+        for c in clients:
+            c.push(payload)
+
+    async def ticker() -> None:
+        """Watch the trial at FRAME_HZ (its goal, collision, time limit, hands off) and stream the state."""
+        period, last_error = 1.0 / FRAME_HZ, None
+        while True:
+            try:
+                state, events = await asyncio.to_thread(session.frame)
+                for event in events:
+                    broadcast(event)
+                for c in clients:
+                    c.state = state
+                    c.wake.set()
+                last_error = None
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:  # never a silent freeze: the pages are told, the trial is void, the loop stopped
+                _log.exception("the trial watcher failed")
+                with contextlib.suppress(Exception):
+                    await asyncio.to_thread(session.close)
+                if str(exc) != last_error:
+                    broadcast({"type": "error", "message": f"the server's trial watcher failed ({exc}); the trial was stopped"})
+                last_error = str(exc)
+            await asyncio.sleep(period)
 
     @contextlib.asynccontextmanager
     async def lifespan(_app):
-        yield
-        session.close()  # the server stops: the loop stops with zero force
+        task = asyncio.create_task(ticker())
+        try:
+            yield
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            session.close()  # the server stops: the loop stops with zero force
 
     app = fastapi.FastAPI(title="dsguide", docs_url=None, redoc_url=None, openapi_url=None, lifespan=lifespan)
     app.mount("/static", StaticFiles(directory=str(static)), name="static")
-    clients: set = set()
 
     @app.get("/", response_class=HTMLResponse)
     def index() -> str:
@@ -70,69 +209,80 @@ def create_app(session: "AppSession"):
     def status() -> JSONResponse:
         return JSONResponse(_clean({"ok": True, "clients": len(clients), "trial": session.trial is not None, **session.timing()}))
 
-    async def send(ws, payload: dict) -> None:
-        await ws.send_text(json.dumps(_clean(payload), separators=(",", ":")))
+    def role(client: _Client) -> dict:
+        control = bool(clients) and clients[0] is client
+        text = "this page has the controls" if control else "another page has the controls: this one watches"
+        return {"type": "role", "role": "control" if control else "watch", "message": text}
+
+    async def handle(client: _Client, raw: str | None) -> None:
+        if raw is None:  # a binary frame: refused with a reply, the connection goes on
+            client.push({"type": "error", "message": "binary frames are not accepted: send JSON text messages"})
+            return
+        try:
+            msg = parse_message(raw)
+        except ProtocolError as exc:
+            client.push({"type": "error", "message": str(exc)})
+            return
+        if clients[0] is not client and msg.type != "ping":
+            client.push({"type": "error", "message": "another page has the controls: this page only watches (close the other to take over)"})
+            return
+        try:
+            replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
+        except Exception as exc:  # a fault of the server's, not the page's: said, logged, and the connection goes on
+            _log.exception("handling %s failed", msg.type)
+            replies = [{"type": "error", "message": f"the server failed on '{msg.type}' ({type(exc).__name__}: {exc}); nothing was changed"}]
+        for reply in replies:
+            (client.push if reply["type"] in _PRIVATE else broadcast)(reply)
 
     @app.websocket("/ws")
     async def websocket(ws: WebSocket) -> None:
-        streamer = None
+        client = _Client(ws)
         try:
             await ws.accept()
-            clients.add(ws)
-            await send(ws, session.hello())
-            await send(ws, await asyncio.to_thread(session.guidance))
+            clients.append(client)
+            client.task = asyncio.create_task(client.run())
+            client.push({**session.hello(), "role": role(client)["role"]})
+            client.push(await asyncio.to_thread(session.guidance))
+            client.push(role(client))
             if session.study is not None:
-                await send(ws, session.study_message())
-
-            async def stream() -> None:
-                period = 1.0 / FRAME_HZ
-                try:
-                    while True:
-                        state, events = await asyncio.to_thread(session.frame)
-                        await send(ws, state)
-                        for event in events:
-                            for other in list(clients):
-                                with contextlib.suppress(Exception):
-                                    await send(other, event)
-                        await asyncio.sleep(period)
-                except (asyncio.CancelledError, WebSocketDisconnect):
-                    raise
-                except Exception as exc:  # never a silent freeze: the page is told, and the connection closed
-                    with contextlib.suppress(Exception):
-                        await send(ws, {"type": "error", "message": f"the server's state stream failed ({exc}); reload the page"})
-                        await ws.close(code=1011)
-
-            streamer = asyncio.create_task(stream())
+                client.push(session.study_message())
+            if session.resume_error:
+                client.push({"type": "error", "message": session.resume_error})
             while True:
                 message = await ws.receive()
                 if message["type"] == "websocket.disconnect":
                     break
-                raw = message.get("text")
-                if raw is None:  # a binary frame: refused with a reply, the connection goes on
-                    await send(ws, {"type": "error", "message": "binary frames are not accepted: send JSON text messages"})
-                    continue
-                try:
-                    msg = parse_message(raw)
-                except ProtocolError as exc:
-                    await send(ws, {"type": "error", "message": str(exc)})
-                    continue
-                replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
-                for reply in replies:
-                    await send(ws, reply)
+                await handle(client, message.get("text"))
+                if client.task.done():  # the sender failed (the page went away mid-send)
+                    break
         except (WebSocketDisconnect, ConnectionError, RuntimeError):
             pass  # the client went away (RuntimeError: under a send, e.g. mid-greeting): nothing to report
         finally:
-            if streamer is not None:
-                streamer.cancel()
-            clients.discard(ws)
+            was_control = bool(clients) and clients[0] is client
+            with contextlib.suppress(ValueError):
+                clients.remove(client)
+            if client.task is not None:
+                client.task.cancel()
+            if was_control:  # its hand is released, its trial void; the oldest page left takes the controls
+                for event in await asyncio.to_thread(session.page_left):
+                    broadcast(event)
+                if clients:
+                    clients[0].push(role(clients[0]))
 
-    return app
+    return access.middleware(app)
 
 
-def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, on_ready=None) -> None:
+def page_url(host: str, port: int, token: str | None) -> str:
+    """The URL a browser opens (an IPv6 address in brackets; every interface: this machine's)."""
+    shown = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}.get(host, host)
+    return f"http://{f'[{shown}]' if ':' in shown else shown}:{port}/" + (f"?token={token}" if token else "")
+
+
+def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, token: str | None = None, on_ready=None) -> None:
     """Run the server until Ctrl-C (the loop is stopped with zero force on the way out)."""
     _, uvicorn = require_app()
-    app = create_app(session)
+    access = Access(host, token)
+    app = create_app(session, access=access)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning", ws_max_size=MAX_FRAME_BYTES, lifespan="on")
     server = uvicorn.Server(config)
     if on_ready is not None:
@@ -141,8 +291,7 @@ def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAUL
         async def startup(sockets=None):
             await original(sockets=sockets)
             bound = server.servers[0].sockets[0].getsockname()[1] if server.servers else port
-            shown = {"0.0.0.0": "127.0.0.1", "::": "::1", "": "127.0.0.1"}.get(host, host)  # every interface: this machine's
-            on_ready(f"http://{f'[{shown}]' if ':' in shown else shown}:{bound}/")  # an IPv6 address in brackets
+            on_ready(page_url(host, bound, access.token))
 
         server.startup = startup
     try:

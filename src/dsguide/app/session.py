@@ -1,9 +1,10 @@
 """The browser app's state, apart from any transport: the scene, the model, the live loop and the study.
 
 :class:`AppSession` takes validated messages (:mod:`dsguide.app.protocol`) and returns replies;
-:meth:`AppSession.frame` is called at display rate and returns the live state and the events
-(the tunnel left, a trial's end, a model update). The server (:mod:`dsguide.app.server`) only moves
-JSON between it and the page; the tests drive it directly too.
+:meth:`AppSession.frame` is called at display rate — by the server's own ticker, whether or not a
+page is connected — and returns the live state and the events (the tunnel left, a trial's end, a
+model update). The server (:mod:`dsguide.app.server`) only moves JSON between it and the pages; the
+tests drive it directly too.
 
 The person holds a **virtual handle** (the mouse): a spring-damper ``u_h = K (handle - x_m) - B xdot_m``
 between the handle, mapped to the master frame, and the simulated master carries the operator's
@@ -12,10 +13,23 @@ The loop is :class:`dsguide.rt.HapticLoop` (native, its own thread without the G
 Python backend, :class:`dsguide.rt.PythonHapticLoop`, at the scene's device rate, sharing the machine
 with the server and the browser (:data:`dsguide.rt.SHARED_SPIN_SECONDS`).
 
+**What a trial is** (the rules the page states):
+
+- A trial *begins when the hand holds the handle*: its loop starts at the first press within
+  :data:`GRAB_RADIUS` of the robot, not at *Start* (untouched, VSDS would carry the robot to the goal
+  alone in 3 s, a trial no one performed). A press elsewhere is ignored, with a message: a real
+  handle is grasped where it is.
+- A study trial whose hand was off the handle for more than :data:`HANDS_OFF_LIMIT_S` is **void**:
+  not a success, not a failure, not in ``trials.csv``; it is logged in ``void.csv`` and done again.
+  So is one whose controlling page went away, whose loop died, or that the experimenter voided.
+  Every log records when the hand held the handle (``meta.hand_held``).
+- When the controlling page goes away, the handle is released (no ghost hand pulls the next trial).
+
 With ``device="forcedimension"`` the person holds a Force Dimension device instead and *feels* the
-guidance: each trial's native loop opens the device, the controller is reset where the handle is
-(the robot starts at the trial's start), the mouse is not coupled to anything, and the page shows
-what the hand does. A failed SDK call ends the trial with zero force and an ``error`` event.
+guidance: each trial's native loop opens the device at *Start* (the hand is on the device, which
+cannot tell whether it is held: the experimenter watches), the controller is reset where the handle
+is, the mouse is not coupled to anything, and the page shows what the hand does. A failed SDK call
+ends the trial with zero force and an ``error`` event.
 """
 
 from __future__ import annotations
@@ -33,10 +47,10 @@ import numpy as np
 from .._version import __version__
 from ..control import VSDS
 from ..demos import Demonstration
-from ..devices.base import DeviceError
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.loop import open_native
-from ..errors import LogLostError
+from ..ds.store import model_digest
+from ..errors import DeviceError, LogLostError
 from ..learning import incremental_update, learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
@@ -47,18 +61,19 @@ from ..teleop.scenarios import RECORDING_RATE, expert_demonstration
 from ..teleop.trial import prepare_trial
 from . import DEVICES
 from . import protocol as P
-from .study import StudyRecorder
+from .study import StudyError, StudyRecorder, current_participant, frozen_study, normalise_code, set_current
+from .view import guidance_view, robot_frame, trial_mappings
 
-__all__ = ["HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
+__all__ = ["GRAB_RADIUS", "HANDS_OFF_LIMIT_S", "HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
 
 HAND_STIFFNESS = 800.0
 """Stiffness of the virtual coupling between the mouse handle and the master [N/m] (master frame)."""
 HAND_DAMPING = 16.0
 """Damping of the virtual coupling [N s/m] (0.5 of critical for the 0.3 kg master)."""
-FIELD_GRID = (26, 18)
-"""Arrows of the DS field drawn on the page (columns, rows over the scene's plot bounds)."""
-TUNNEL_GRID = (140, 100)
-"""Resolution of the grid the tunnel border is traced on."""
+GRAB_RADIUS = 0.03
+"""A press takes the handle when it is at most this far from the robot [m] (robot frame)."""
+HANDS_OFF_LIMIT_S = 1.0
+"""A study trial with the hand off the handle for longer than this [s] is void."""
 MAX_BOXES = 32
 """The most boxes the browser app's scene may hold (every page shares it)."""
 MAX_EDITS_PER_S = 10
@@ -73,7 +88,7 @@ _ASKED = {"trial": "a trial", "questionnaire": "a questionnaire", "preference": 
 
 @dataclass
 class _Trial:
-    """The running trial."""
+    """The running (or armed: waiting for the hand) trial."""
 
     kind: str  # "free play", "demonstration", "study"
     condition: str
@@ -83,25 +98,13 @@ class _Trial:
     loop: object
     refine: bool = False
     spec: object = None
-    wall0: float = field(default_factory=time.perf_counter)
+    label: str = ""
+    started: bool = False  # the loop runs (the hand took the handle; at once on a device)
+    wall0: float = 0.0  # perf_counter at the loop's start
     was_active: bool = False
     escaped_at: float | None = None
-    events: list = field(default_factory=list)
-
-
-def _robot_frame(scene: Scene) -> dict:
-    return {
-        "name": scene.name,
-        "axes": scene.axes,
-        "bounds": list(scene.plot_bounds),
-        "goal": scene.goal.tolist(),
-        "tolerance": scene.goal_tolerance,
-        "radius": scene.end_effector_radius,
-        "starts": {k: v.tolist() for k, v in scene.starts.items()},
-        "boxes": [{"name": b.name, "kind": b.kind, "min": b.lo.tolist(), "max": b.hi.tolist()} for b in scene.boxes],
-        "time_limit": scene.time_limit,
-        "max_force": scene.device["max_force"],
-    }
+    held: list = field(default_factory=list)  # [[from, to], ...] trial seconds the hand held the handle
+    off_since: float | None = None  # perf_counter when the hand let go (None: held, or not started)
 
 
 class AppSession:
@@ -112,7 +115,8 @@ class AppSession:
     scene : Scene
         2-D (the page draws a plane).
     out : Path
-        Where trial logs (``logs/``) and the study's tables (``study/``) go.
+        Where trial logs (``logs/``) and the study's tables (``study/``) go. A study folder with a
+        participant at the controls (``study/current.json``) is resumed at once.
     scene_path : str, optional
         The scene's file (the expert demonstrates its waypoints); None for the paper's task.
     study_trials : int
@@ -151,19 +155,29 @@ class AppSession:
         self.scene = self.base_scene = scene
         self._last_edit, self._edit_tokens = time.monotonic(), float(EDIT_BURST)
         self.out = Path(out)
-        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        (self.out / "logs" / "void").mkdir(parents=True, exist_ok=True)
         self.rate = float(rate_hz or scene.device["rate"])
         self.study_trials, self.seed = int(study_trials), int(seed)
         self._lock = threading.RLock()
-        self._base_demos = [expert_demonstration(scene)] if scene_path else None
-        self.model = learn(self._base_demos, attractor=scene.goal).model
-        self._guidance_cache: dict | None = None
+        self._scene_demos = [expert_demonstration(scene)] if scene_path else None  # what "back to the scene's" restores
+        self.model = learn(self._scene_demos, attractor=scene.goal).model
+        self._view: tuple | None = None  # (guidance message, mappings per start), rebuilt after a model or scene change
         self.trial: _Trial | None = None
         self.study: StudyRecorder | None = None
+        self._free_play: tuple | None = None  # the model and scene a study set aside, restored when it is left
         self.hand_seq = 0
         self.hand_t = 0.0
-        self._last_hand = None
+        self._hand: np.ndarray | None = None  # the handle while the mouse is pressed (robot frame), else None
+        self._grabbed = False  # the pressed handle holds the robot (it was pressed on it)
+        self._told_far = False
         self._late: list[float] = []
+        self.resume_error: str | None = None
+        code = current_participant(self.out / "study")
+        if code is not None:  # a restart mid-study: the participant goes on at their exact step
+            try:
+                self._enter_study(code)
+            except (StudyError, ValueError) as exc:
+                self.resume_error = f"the study of {code} was not resumed: {exc}"
 
     # ------------------------------------------------------------ what the page draws
     def hello(self) -> dict:
@@ -173,48 +187,32 @@ class AppSession:
             "type": "hello",
             "version": __version__,
             "backend": backend(),
-            "scene": _robot_frame(self.scene),
+            "scene": robot_frame(self.scene),
             "controllers": {c: NAMES[c] for c in CONDITIONS},
             "coupling": None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
             "device": "Force Dimension device" if self.hardware else "simulated master",
             "rate_hz": self.rate,
+            "grab_radius_m": GRAB_RADIUS,
+            "hands_off_limit_s": HANDS_OFF_LIMIT_S,
             "tlx_scales": list(P.TLX_SCALES),
             "tlx_pairs": [list(p) for p in P.TLX_PAIRS],
             "gq_values": list(P.GQ_VALUES),
         }
 
     def guidance(self) -> dict:
-        """The learned field, the VSDS reference of the default start and its tunnel border (robot frame)."""
+        """The learned field, the VSDS reference of the default start, its tunnel border and the workspaces (robot frame)."""
+        return self._views()[0]
+
+    def _views(self) -> tuple:
         with self._lock:
-            if self._guidance_cache is None:
-                self._guidance_cache = self._compute_guidance()
-            return self._guidance_cache
+            if self._view is None:
+                mappings = trial_mappings(self.scene, self.model)
+                self._view = (guidance_view(self.scene, self.model, mappings), mappings)
+            return self._view
 
-    def _compute_guidance(self) -> dict:
-        import contourpy
-
-        sc = self.scene
-        x0, x1, y0, y1 = sc.plot_bounds
-        xs, ys = np.linspace(x0, x1, FIELD_GRID[0]), np.linspace(y0, y1, FIELD_GRID[1])
-        G = np.array([[x, y] for y in ys for x in xs])
-        V = self.model(G)
-        speed = np.linalg.norm(V, axis=1, keepdims=True)
-        D = V / np.maximum(speed, 1e-12)
-        vsds = VSDS(self.model, sc.mapping(sc.starts["default"]))
-        pad = 0.1 * max(x1 - x0, y1 - y0)
-        gx, gy = np.linspace(x0 - pad, x1 + pad, TUNNEL_GRID[0]), np.linspace(y0 - pad, y1 + pad, TUNNEL_GRID[1])
-        GX, GY = np.meshgrid(gx, gy)
-        close = vsds.closeness(vsds.mapping.to_master(np.column_stack([GX.ravel(), GY.ravel()]))).reshape(GX.shape)
-        lines = contourpy.contour_generator(gx, gy, close).lines(vsds.threshold)
-        return {
-            "type": "guidance",
-            "reference": np.round(vsds.curve_remote, 5).tolist(),
-            "tunnel": [np.round(seg, 5).tolist() for seg in lines],
-            "field": np.round(np.column_stack([G, D]), 4).tolist(),
-            "points": self.model.n_points,
-            "reference_collides": sc.path_collides(vsds.curve_remote),
-            "k_perp_range": [float(vsds.k_perp.min()), float(vsds.k_perp.max())],
-        }
+    def _changed(self) -> None:
+        """The model or the scene changed: the page's drawing and the trials' mappings are rebuilt."""
+        self._view = None
 
     # ------------------------------------------------------------ messages
     def handle(self, msg) -> list[dict]:
@@ -230,57 +228,96 @@ class AppSession:
     def _dispatch(self, msg) -> list[dict]:
         kind = msg.type
         if kind == "hand":
-            return self._hand(msg)
+            return self._hand_message(msg)
         if kind == "ping":
             return [{"type": "pong", "t": msg.t}]
+        if kind == "stop_trial":
+            if self.trial is None:
+                return [{"type": "error", "message": "no trial is running"}]
+            if msg.void:
+                return self._end("void", void="the experimenter voided it")
+            return self._end("stopped")
+        if kind in ("study_start", "study_trial", "study_leave", "questionnaire", "preference"):
+            return self._study_message(msg)
+        if self.study is not None:  # free play is set aside while a study runs
+            raise ValueError(
+                f"a study is running (participant {self.study.participant}): the model, the scene and the trials are the "
+                "study's; press 'Leave the study' on the Study tab first"
+            )
         if kind == "start_trial":
-            step = self.study.step() if self.study is not None else None
-            if step is not None and step.kind != "done":  # in a study, the protocol picks the trial
-                return self._study_trial(step)
             return self._start(msg.controller, msg.start, kind="free play", refine=msg.refine)
         if kind == "demonstrate":
             return self._start("FR", msg.start, kind="demonstration")
-        if kind == "stop_trial":
-            return self._end("stopped") if self.trial else [{"type": "error", "message": "no trial is running"}]
         if kind == "reset_model":
             self._idle("the model")
-            self.model = learn(self._base_demos, attractor=self.scene.goal).model
-            self._guidance_cache = None
+            self.model = learn(self._scene_demos, attractor=self.scene.goal).model
+            self._changed()
             return [{"type": "model_reset", "points": self.model.n_points}, self.guidance()]
         if kind in ("box_add", "box_update", "box_delete"):
             return self._edit(msg)
-        if kind == "study_start":
-            self._idle("a study")
-            self.study = StudyRecorder(self.out / "study", msg.participant, trials=self.study_trials, seed=self.seed)
-            return [self.study_message()]
-        if kind == "questionnaire":
-            return self._questionnaire(msg)
-        if kind == "preference":
-            return self._preference(msg)
         raise ValueError(f"unhandled message type {kind!r}")  # pragma: no cover - the protocol lists them all
 
     def _idle(self, what: str) -> None:
         if self.trial is not None:
             raise ValueError(f"a trial is running: stop it before changing {what}")
 
-    def _hand(self, msg) -> list[dict]:
+    # ------------------------------------------------------------ the handle
+    def _hand_message(self, msg) -> list[dict]:
+        x = None if msg.x is None else np.asarray(msg.x, dtype=float)
+        if x is not None and x.shape != (self.scene.dim,):  # checked before anything keeps it
+            raise ValueError(f"the handle has {x.size} coordinates; the scene is {self.scene.dim}-D")
         self.hand_seq, self.hand_t = msg.seq, msg.t
-        self._last_hand = None if msg.x is None else np.asarray(msg.x, dtype=float)
+        if x is None:
+            self.release_hand()
+            return []
+        self._hand = x
         tr = self.trial
         if tr is None or self.hardware:  # on hardware the person's hand is on the device, not the mouse
             return []
-        if self._last_hand is None:
-            tr.loop.release_hand()
-        else:
-            if self._last_hand.shape != (self.scene.dim,):
-                raise ValueError(f"the handle has {self._last_hand.size} coordinates; the scene is {self.scene.dim}-D")
-            tr.loop.set_hand(tr.mapping.to_master(self._last_hand), HAND_STIFFNESS, HAND_DAMPING)
+        if not self._grabbed:
+            robot = tr.start if not tr.started else tr.mapping.to_remote(np.asarray(tr.loop.snapshot()["x"], dtype=float))
+            if float(np.linalg.norm(x - robot)) > GRAB_RADIUS:
+                if self._told_far:
+                    return []
+                self._told_far = True
+                return [{"type": "error", "message": "press on the robot (the blue disc) to take the handle"}]
+            self._grabbed, self._told_far = True, False
+            if not tr.started:
+                with self._lock:
+                    if self.trial is tr and not tr.started:
+                        self._begin(tr)
+            if tr.off_since is not None:
+                now = time.perf_counter()
+                tr.held.append([round(now - tr.wall0, 3), None])
+                tr.off_since = None
+        tr.loop.set_hand(tr.mapping.to_master(x), HAND_STIFFNESS, HAND_DAMPING)
         return []
 
+    def release_hand(self) -> None:
+        """The mouse let go of the handle (or its page went away): the coupling is released."""
+        self._hand, self._grabbed, self._told_far = None, False, False
+        tr = self.trial
+        if tr is None or self.hardware or not tr.started:
+            return
+        tr.loop.release_hand()
+        if tr.off_since is None:
+            now = time.perf_counter()
+            tr.off_since = now
+            if tr.held and tr.held[-1][1] is None:
+                tr.held[-1][1] = round(now - tr.wall0, 3)
+
+    def page_left(self) -> list[dict]:
+        """The controlling page went away: the handle is released, a running trial is void (nobody performs it)."""
+        with self._lock:
+            self.release_hand()
+            if self.trial is None:
+                return []
+            return self._end("void", void="the page that controlled the trial went away")
+
     # ------------------------------------------------------------ trials
-    def _start(self, condition: str, start_name: str, *, kind: str, refine: bool = False, spec=None) -> list[dict]:
+    def _start(self, condition: str, start_name: str, *, kind: str, refine: bool = False, spec=None, label: str = "") -> list[dict]:
         if self.trial is not None:
-            self._end("stopped")
+            raise ValueError("a trial is running: stop it first")
         sc = self.scene
         if start_name not in sc.starts:
             raise ValueError(f"unknown start {start_name!r}; the scene has {sorted(sc.starts)}")
@@ -291,15 +328,25 @@ class AppSession:
             ctrl = build_controller(condition, self.model, sc, start)  # the study's controllers (VSDS without tunnel)
         if self.hardware:
             mapping, loop = self._open_device(ctrl)
-        else:
-            mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0)
+        else:  # one placement of the master per start, whatever the condition (dsguide.app.view)
+            mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0, mapping=self._views()[1][start_name])
             loop = make_loop(ctrl, dev, self.rate, spin=SHARED_SPIN_SECONDS)
-            if self._last_hand is not None:
-                loop.set_hand(mapping.to_master(self._last_hand), HAND_STIFFNESS, HAND_DAMPING)
-        self.trial = _Trial(kind, condition, start, mapping, ctrl, loop, refine=refine and condition == "VS", spec=spec)
-        loop.start()
-        started = {"type": "trial_started", "kind": kind, "controller": condition, "name": NAMES[condition]}
-        return [{**started, "start": start.tolist(), "refine": self.trial.refine, "loop": type(loop).__name__}]
+        refine = refine and condition == "VS"
+        tr = self.trial = _Trial(kind, condition, start, mapping, ctrl, loop, refine=refine, spec=spec, label=label)
+        self._grabbed = False  # a new trial is taken by a new press on the robot, never by the last one's hand
+        if self.hardware:
+            self._begin(tr)
+        name = label or NAMES[condition]
+        started = {"type": "trial_started", "kind": kind, "controller": None if label else condition, "name": name}
+        return [{**started, "start": start.tolist(), "refine": refine, "loop": type(loop).__name__, "waiting": not tr.started}]
+
+    def _begin(self, tr: _Trial) -> None:
+        tr.wall0 = time.perf_counter()
+        tr.started = True
+        tr.held.append([0.0, None])
+        if not self.hardware and self._hand is not None:
+            tr.loop.set_hand(tr.mapping.to_master(self._hand), HAND_STIFFNESS, HAND_DAMPING)
+        tr.loop.start()
 
     def _open_device(self, ctrl):
         """A native loop on the Force Dimension device, the controller reset where the handle is
@@ -319,6 +366,12 @@ class AppSession:
             state = {"type": "state", "hand_seq": self.hand_seq, "hand_t": self.hand_t, "trial": None}
             if tr is None:
                 return state, events
+            study = tr.kind == "study"
+            state["trial"] = {"kind": tr.kind, "controller": None if study else tr.condition, "label": tr.label,
+                              "refine": tr.refine, "waiting": not tr.started}  # fmt: skip
+            if not tr.started:
+                state.update(t=0.0, robot=tr.start.tolist(), force=[0.0] * self.scene.dim, force_norm=0.0, active=False)
+                return state, events
             snap = tr.loop.snapshot()
             x_m = np.asarray(snap["x"], dtype=float)
             x_r = tr.mapping.to_remote(x_m)
@@ -335,33 +388,49 @@ class AppSession:
                 closeness=float(snap["closeness"]),
                 fault=int(snap["fault"]),
                 lateness_us=1e6 * float(snap["lateness"]),
-                trial={"kind": tr.kind, "controller": tr.condition, "refine": tr.refine},
+                held=tr.off_since is None,
             )
             tunnel = getattr(tr.controller, "tunnel_enabled", False)
             if tunnel and tr.was_active and not active and tr.escaped_at is None:
                 tr.escaped_at = float(snap["t"])
                 events.append({"type": "tunnel_left", "t": tr.escaped_at, "robot": state["robot"]})
             tr.was_active = tr.was_active or active
-            if self.hardware and not tr.loop.running:  # a failed SDK call ended the loop (zero force, forces off)
-                events.append({"type": "error", "message": f"{tr.loop.error}; the force was zeroed"})
-                events += self._end("stopped")
-                return state, events
+            if not tr.loop.running:  # the loop ended by itself (a failed device call, a dead thread): zero force
+                why = getattr(tr.loop, "error", None) or "the haptic loop stopped by itself"
+                events.append({"type": "error", "message": f"{why}; the force was zeroed"})
+                return state, events + self._end("void", void=f"the loop stopped: {why}")
+            if study and tr.off_since is not None and time.perf_counter() - tr.off_since > HANDS_OFF_LIMIT_S:
+                return state, events + self._end("void", void=f"the hand was off the handle for more than {HANDS_OFF_LIMIT_S:g} s")
             event = live_event(self.scene, x_r, snap["t"])
             if event is not None:
                 events += self._end(event)
             return state, events
 
-    def _end(self, reason: str) -> list[dict]:
+    def _end(self, reason: str, *, void: str | None = None) -> list[dict]:
+        """End the trial: ``reason`` is why the watcher stopped it; ``void`` says why it is no trial at all."""
         tr, self.trial = self.trial, None
         tr.loop.stop()
+        study = self.study if tr.kind == "study" else None
+        if not tr.started:  # armed, never begun: nothing happened, nothing is written
+            out = [{"type": "trial_end", "outcome": "cancelled", "success": False, "time_s": None, "duration_s": 0.0,
+                    "log": None, "kind": tr.kind, "void": void}]  # fmt: skip
+            return out + ([self.study_message()] if study is not None else [])
+        if tr.off_since is None and tr.held and tr.held[-1][1] is None:
+            tr.held[-1][1] = round(time.perf_counter() - tr.wall0, 3)
         lost = None
         try:
             log = tr.loop.log()
         except LogLostError as exc:  # the rows kept are saved; the trial cannot count
             log, lost = exc.log, str(exc)
         log.xr, log.vr = tr.mapping.to_remote(log.xm), tr.mapping.velocity_to_remote(log.vm)
-        log, outcome = cut_at_outcome(log, self.scene, reason)
-        study = self.study if tr.kind == "study" else None
+        if void is None:
+            log, outcome = cut_at_outcome(log, self.scene, reason)
+        else:
+            outcome = "void"
+        if lost is not None and void is None:
+            outcome, void = "void", lost
+        if not len(log) and void is None:
+            outcome, void = "void", "the trial ended before the loop's first sample"
         log.meta.update(
             controller=type(tr.controller).__name__,
             condition=tr.condition,
@@ -371,22 +440,33 @@ class AppSession:
             start=tr.start.tolist(),
             source="dsguide serve",
             kind=tr.kind,
+            model={"digest": model_digest(self.model), "points": self.model.n_points},
+            hand_held=None if self.hardware else tr.held,
             coupling=None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
             device="Force Dimension device" if self.hardware else "simulated master",
             timing={k: v for k, v in tr.loop.timing().items() if isinstance(v, (int, float))},
         )
+        if void is not None:
+            log.meta["void"] = void
         if study is not None:
             log.meta.update(subject=study.participant, trial=tr.spec.trial)
-            path = study.folder / "logs" / study.log_name(tr.spec)
+            if void is None:
+                path = study.folder / "logs" / study.log_name(tr.spec)
+            else:
+                path = study.folder / "logs" / "void" / study.void_log_name(tr.spec)
         else:
-            path = self._log_path(tr)
+            path = self._log_path(tr, void is not None)
         if len(log):
             log.save(path)
-        m = trial_metrics(log) if len(log) else {"success": False, "time_s": math.nan}
+        m = trial_metrics(log) if len(log) and void is None else {"success": False, "time_s": math.nan}
+        duration = float(log.t[-1]) if len(log) else 0.0
         out = [{"type": "trial_end", "outcome": outcome, "success": bool(m["success"]), "time_s": _num(m["time_s"]),
-                "duration_s": float(log.t[-1]) if len(log) else 0.0, "log": path.name, "kind": tr.kind}]  # fmt: skip
-        if lost is not None:  # an incomplete log is no trial: nothing is recorded, learned or refined from it
-            return [*out, {"type": "error", "message": f"{lost}; the trial was not recorded: run it again"}]
+                "duration_s": duration, "log": path.name if len(log) else None, "kind": tr.kind, "void": void}]  # fmt: skip
+        if void is not None:  # no trial: nothing is recorded, learned or refined from it
+            if study is not None:
+                study.record_void(tr.spec, void, duration, path.name if len(log) else "")
+                out.append(self.study_message())
+            return out
         if study is not None:
             study.record_trial(tr.spec, m, outcome)
             out.append(self.study_message())
@@ -396,36 +476,26 @@ class AppSession:
             out += self._refine(log, outcome, tr.escaped_at)
         return out
 
-    def _log_path(self, tr: _Trial) -> Path:
+    def _log_path(self, tr: _Trial, void: bool) -> Path:
+        folder = self.out / "logs" / ("void" if void else "")
         stem = f"{tr.kind.replace(' ', '-')}-{tr.condition}-{time.strftime('%Y%m%d-%H%M%S')}"
-        path, k = self.out / "logs" / f"{stem}.csv", 1
+        path, k = folder / f"{stem}.csv", 1
         while path.exists():
             k += 1
-            path = self.out / "logs" / f"{stem}-{k}.csv"
+            path = folder / f"{stem}-{k}.csv"
         return path
 
     def _learn_demonstration(self, log, outcome: str) -> list[dict]:
         if outcome != "goal":
-            return [
-                {
-                    "type": "error",
-                    "message": f"the demonstration ended in a {outcome}: nothing was learned (it must reach the goal)",
-                }
-            ]
+            return [{"type": "error", "message": f"the demonstration ended in a {outcome}: nothing was learned (it must reach the goal)"}]
         moved = np.linalg.norm(log.xr - log.xr[0], axis=1) > 0.002
         first = int(np.argmax(moved)) if moved.any() else 0
         demo = Demonstration(log.t[first:] - log.t[first], log.xr[first:].copy(), name="browser demonstration")
         length = float(np.sum(np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)))
         if length < MIN_DEMO_LENGTH or demo.duration <= 0.2:
-            return [
-                {
-                    "type": "error",
-                    "message": f"the demonstration is too short ({length * 100:.1f} cm); drag the robot along the way you want",
-                }
-            ]
+            return [{"type": "error", "message": f"the demonstration is too short ({length * 100:.1f} cm); drag the robot along the way you want"}]
         self.model = learn([demo], attractor=self.scene.goal).model
-        self._base_demos = [demo]
-        self._guidance_cache = None
+        self._changed()
         return [{"type": "model_learned", "points": self.model.n_points, "length_m": length}, self.guidance()]
 
     def _refine(self, log, outcome: str, escaped_at: float) -> list[dict]:
@@ -439,7 +509,7 @@ class AppSession:
         model = copy.deepcopy(self.model)
         report = incremental_update(model, demo)
         self.model = model
-        self._guidance_cache = None
+        self._changed()
         return [
             {"type": "model_updated", "removed": report.removed, "added": report.added, "points": model.n_points},
             self.guidance(),
@@ -478,43 +548,83 @@ class AppSession:
         scene = replace(self.scene, boxes=boxes)
         for name, p in {**scene.starts, "goal": scene.goal}.items():
             if scene.collides(p):
-                raise ValueError(
-                    f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged"
-                )
+                raise ValueError(f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged")
         self.scene = scene
-        self._guidance_cache = None
-        return [{"type": "scene", "scene": _robot_frame(scene)}, self.guidance()]
+        self._changed()
+        return [{"type": "scene", "scene": robot_frame(scene)}, self.guidance()]
 
     # ------------------------------------------------------------ study mode
+    def _enter_study(self, participant: str) -> None:
+        """Start or resume ``participant`` in the study of ``out/study`` (frozen at its first participant)."""
+        folder = self.out / "study"
+        base = self._free_play or (self.model, self.scene)
+        model, scene, _ = frozen_study(folder, model=base[0], scene=base[1], trials=self.study_trials, seed=self.seed)
+        recorder = StudyRecorder(folder, participant, trials=self.study_trials, seed=self.seed)
+        if self._free_play is None:
+            self._free_play = (self.model, self.scene)
+        self.model, self.scene, self.study = model, scene, recorder
+        self._changed()
+        set_current(folder, recorder.participant)
+
+    def _leave_study(self) -> None:
+        self.study = None
+        set_current(self.out / "study", None)
+        if self._free_play is not None:
+            self.model, self.scene = self._free_play
+            self._free_play = None
+            self._changed()
+
+    def _study_message(self, msg) -> list[dict]:
+        kind = msg.type
+        if kind == "study_start":
+            self._idle("the participant")
+            try:
+                self._enter_study(normalise_code(msg.participant))
+            except StudyError as exc:
+                raise ValueError(str(exc)) from None
+            return [self.study_message(), {"type": "scene", "scene": robot_frame(self.scene)}, self.guidance()]
+        if self.study is None:
+            raise ValueError("no study is running: start one with a participant code")
+        if kind == "study_leave":
+            self._idle("the study")
+            self._leave_study()
+            return [{"type": "study", "participant": None}, {"type": "scene", "scene": robot_frame(self.scene)}, self.guidance()]
+        if kind == "study_trial":
+            step = self.study.step()
+            if step.kind != "trial":
+                raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['trial']}")
+            label = f"condition {self.study.order.index(step.spec.condition) + 1}"
+            return self._start(step.spec.condition, "default", kind="study", spec=step.spec, label=label)
+        if kind == "questionnaire":
+            return self._questionnaire(msg)
+        return self._preference(msg)
+
     def study_message(self) -> dict:
         """The ``study`` message: the participant and the next step (read from the tables on disk)."""
         step = self.study.step()
         return {"type": "study", "participant": self.study.participant, "subject": self.study.subject,
-                "resumed": self.study.resumed, "step": step.as_dict(self.study.order)}  # fmt: skip
-
-    def _study_step(self, expected: str):
-        """The study's next step, which must be ``expected`` (else the error says what the study asks for)."""
-        if self.study is None:
-            raise ValueError("no study is running: start one with a participant code")
-        step = self.study.step()
-        if step.kind != expected:
-            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED[expected]}")
-        return step
-
-    def _study_trial(self, step) -> list[dict]:
-        if step.kind != "trial":
-            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['trial']}")
-        return self._start(step.spec.condition, "default", kind="study", spec=step.spec)
+                "resumed": self.study.resumed, "step": step.as_dict(self.study.order),
+                "model": {"digest": model_digest(self.model), "points": self.model.n_points}}  # fmt: skip
 
     def _questionnaire(self, msg) -> list[dict]:
-        step = self._study_step("questionnaire")
-        tlx = self.study.record_questionnaire(step.condition, dict(msg.ratings), list(msg.pairs), list(msg.gq))
+        study = self.study
+        if study.has_questionnaire(msg.condition):  # a retry of an answer already on disk: acknowledged, not doubled
+            return [{"type": "questionnaire_saved", "condition": msg.condition, "duplicate": True}, self.study_message()]
+        step = study.step()
+        if step.kind != "questionnaire" or step.condition != msg.condition:
+            now = f"the questionnaire of {step.condition}" if step.kind == "questionnaire" else f"the {step.kind}"
+            raise ValueError(f"the study asks for {now} now, not the questionnaire of {msg.condition}")
+        tlx = study.record_questionnaire(step.condition, dict(msg.ratings), list(msg.pairs), None if msg.gq is None else list(msg.gq))
         return [{"type": "questionnaire_saved", "condition": step.condition, "tlx": tlx}, self.study_message()]
 
     def _preference(self, msg) -> list[dict]:
-        self._study_step("preference")
+        if self.study.has_preference():  # a retry: acknowledged once more
+            return [{"type": "preference_saved", "duplicate": True}, self.study_message()]
+        step = self.study.step()
+        if step.kind != "preference":
+            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['preference']}")
         self.study.record_preference(msg.preferred)
-        return [self.study_message()]
+        return [{"type": "preference_saved"}, self.study_message()]
 
     # ------------------------------------------------------------ shutdown
     def timing(self) -> dict:
@@ -524,17 +634,21 @@ class AppSession:
         if a.size:
             out.update(frame_lateness_p50_s=float(np.percentile(a, 50)), frame_lateness_p99_s=float(np.percentile(a, 99)))
         tr = self.trial
-        if tr is not None:  # the running loop's own account: every tick's lateness
+        if tr is not None and tr.started:  # the running loop's own account: every tick's lateness
             out["loop"] = {"type": type(tr.loop).__name__, **tr.loop.timing()}
         return out
 
     def close(self) -> None:
-        """Stop the loop (zero force); a trial in progress is dropped, as the page's reload would."""
+        """Stop the loop (zero force); a trial in progress is void (its log kept, in a study in ``void.csv``)."""
         with self._lock:
-            if self.trial is not None:
-                with contextlib.suppress(Exception):
-                    self.trial.loop.stop()
-                self.trial = None
+            tr = self.trial
+            if tr is not None:
+                try:
+                    self._end("void", void="the server stopped")
+                except Exception:  # noqa: BLE001 - whatever failed, the loop is stopped with zero force
+                    with contextlib.suppress(Exception):
+                        tr.loop.stop()
+                    self.trial = None
 
 
 def _num(v) -> float | None:

@@ -1,34 +1,50 @@
 """Study mode of the browser app: the protocol of ``dsguide study`` with a person, written as it goes.
 
-Each participant (a code the experimenter types) gets a subject number in order of arrival and
-the counterbalanced schedule :func:`dsguide.study.protocol.iter_schedule` gives that subject for
-the study's seed: a familiarisation trial per condition, then the main trials condition by
-condition; after each condition's main trials the NASA-TLX (six ratings and the 15 pairwise
-comparisons) and the three guidance questions; at the end the preferred condition.
+Each participant (a code the experimenter types; codes are case-insensitive and kept in capitals,
+so ``p02`` and ``P02`` are one person) gets a subject number in order of arrival and the
+counterbalanced schedule :func:`dsguide.study.protocol.iter_schedule` gives that subject for the
+study's seed: a familiarisation trial per condition, then the main trials condition by condition;
+after each condition's main trials the NASA-TLX (six ratings and the 15 pairwise comparisons) and,
+after a guided condition, the three guidance questions; at the end the preferred condition.
+
+**A study is frozen when it starts.** The first participant fixes the study's model, boxes, seed and
+trials per condition (``study.json``, ``model.npz``): every later participant, and a server restarted
+on the folder, runs the same model in the same scene, whatever was taught or edited since; every
+trial log names the model's digest. ``current.json`` names the participant at the controls, so that
+a restarted server resumes them at their exact step.
 
 Everything is appended to the tidy tables ``dsguide analyze`` reads, one complete line per write,
 flushed and synced to disk before the next step is offered: ``trials.csv`` (the columns of
 ``dsguide study``, ``subject`` = the participant's code), ``questionnaires.csv``,
 ``preferences.csv``; ``participants.csv`` maps codes to subject numbers; the trial logs go to
-``logs/``. Closing the page or killing the server loses at most the trial in progress; the same
-code resumes where the participant stopped (a torn last line, from a kill in mid-write, is
-ignored and rewritten).
+``logs/``. A trial that did not happen as the protocol says (the hand off the handle, the page
+closed, the experimenter voided it) is not a trial: it goes to ``void.csv`` (its log to
+``logs/void/``) and the participant does it again. Closing the page or killing the server loses
+at most the trial in progress; a torn last line, from a kill in mid-write, is ignored and rewritten.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
+from .._version import __version__
+from ..ds.store import ModelFileError, load_model, model_digest, save_model
+from ..io import atomic_write_json
+from ..scene import Box, Scene
 from ..study.protocol import TRIAL_COLUMNS, TrialSpec, iter_schedule
 from ..study.questionnaires import TLX_PAIRS, TLX_SCALES, score_tlx
 from ..study.tables import CONDITIONS
 
-__all__ = ["PARTICIPANT_COLUMNS", "QUESTIONNAIRE_COLUMNS", "StudyRecorder", "StudyStep"]
+__all__ = ["PARTICIPANT_COLUMNS", "QUESTIONNAIRE_COLUMNS", "VOID_COLUMNS", "StudyError", "StudyRecorder", "StudyStep", "frozen_study"]
 
 PARTICIPANT_COLUMNS = ("participant", "subject")
 QUESTIONNAIRE_COLUMNS = (
@@ -42,6 +58,18 @@ QUESTIONNAIRE_COLUMNS = (
     "q3",
 )
 PREFERENCE_COLUMNS = ("subject", "preferred")
+VOID_COLUMNS = ("subject", "condition", "trial", "kind", "reason", "duration_s", "log", "when")
+GUIDED = ("VS", "FL", "OL")
+"""The conditions after which the guidance questions are asked (free mode has no guidance to judge)."""
+
+
+class StudyError(ValueError):
+    """A study folder that does not fit this server (another scene, seed or trial count), or is damaged."""
+
+
+def normalise_code(code: str) -> str:
+    """A participant's code as it is stored: capitals (codes are case-insensitive)."""
+    return code.strip().upper()
 
 
 def _read_rows(path: Path) -> list[dict]:
@@ -69,6 +97,69 @@ def _append(path: Path, columns, row: dict) -> None:
         os.fsync(f.fileno())
 
 
+def _scene_key(scene: Scene) -> dict:
+    """What a frozen study requires of the server's scene (the boxes are the study's own)."""
+    return {"name": scene.name, "goal": scene.goal.tolist(), "starts": {k: v.tolist() for k, v in scene.starts.items()}}
+
+
+def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
+    """The study's frozen model and scene: written by its first participant, read by every later one.
+
+    Returns ``(model, scene, created)``: the model and the scene (the server's, with the study's boxes)
+    the study runs, and whether this call froze them. Raises :class:`StudyError` when the folder's study
+    was started with another scene, seed or trial count, or its model file is damaged.
+    """
+    folder = Path(folder)
+    info_path, model_path = folder / "study.json", folder / "model.npz"
+    if not info_path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        save_model(model_path, model)
+        boxes = [{"name": b.name, "kind": b.kind, "min": b.lo.tolist(), "max": b.hi.tolist()} for b in scene.boxes]
+        info = {"format": "dsguide-browser-study-1", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "dsguide": __version__,
+                "trials": int(trials), "seed": int(seed), "scene": _scene_key(scene), "boxes": boxes,
+                "model": {"file": model_path.name, "digest": model_digest(model), "points": model.n_points}}  # fmt: skip
+        atomic_write_json(info_path, info)  # written last: a kill before it leaves no half-frozen study
+        return model, scene, True
+    try:
+        info = json.loads(info_path.read_text())
+        want = (int(info["trials"]), int(info["seed"]), info["scene"])
+        boxes = [Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float)) for b in info["boxes"]]
+        digest = info["model"]["digest"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+    have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
+    if want != have:
+        what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
+        raise StudyError(
+            f"{folder}: this folder holds a study started with --trials {want[0]} --seed {want[1]} on scene "
+            f"{want[2]['name']!r}; this server differs in {', '.join(what)}: serve it with the study's, or use another --out"
+        )
+    try:
+        frozen = load_model(model_path)
+    except ModelFileError as exc:
+        raise StudyError(str(exc)) from None
+    if model_digest(frozen) != digest:
+        raise StudyError(f"{model_path}: the model is not the one the study froze (digest {model_digest(frozen)}, study.json says {digest})")
+    return frozen, replace(scene, boxes=boxes), False
+
+
+def current_participant(folder: Path) -> str | None:
+    """The participant who was at the controls when the server last ran (None: nobody, or unreadable)."""
+    try:
+        return normalise_code(json.loads((Path(folder) / "current.json").read_text())["participant"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
+def set_current(folder: Path, participant: str | None) -> None:
+    """Name the participant at the controls (None: nobody; the file is removed)."""
+    path = Path(folder) / "current.json"
+    if participant is None:
+        path.unlink(missing_ok=True)
+    else:
+        atomic_write_json(path, {"participant": participant})
+
+
 @dataclass(frozen=True)
 class StudyStep:
     """What the participant does next: a ``trial`` (with its spec), a ``questionnaire`` (after a
@@ -89,6 +180,8 @@ class StudyStep:
         if self.spec is not None or self.condition is not None:
             c = self.spec.condition if self.spec is not None else self.condition
             out["condition_number"] = order.index(c) + 1
+            out["label"] = f"condition {out['condition_number']}"  # what the participant sees: no controller's name
+            out["guided"] = c in GUIDED  # the guidance questions are asked
         return out
 
 
@@ -111,7 +204,9 @@ class StudyRecorder:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         (self.folder / "logs").mkdir(exist_ok=True)
+        participant = normalise_code(participant)
         self.participant, self.trials, self.seed = participant, int(trials), int(seed)
+        (self.folder / "logs" / "void").mkdir(exist_ok=True)
         people = _read_rows(self.folder / "participants.csv")
         known = {r["participant"]: int(r["subject"]) for r in people}
         self.resumed = participant in known
@@ -128,8 +223,14 @@ class StudyRecorder:
     def _done_trials(self) -> set[tuple[str, str]]:
         return {(r["condition"], r["trial"]) for r in _read_rows(self.folder / "trials.csv") if r["subject"] == self.participant}
 
+    def has_questionnaire(self, condition: str) -> bool:
+        return condition in self._done_questionnaires()
+
     def _done_questionnaires(self) -> set[str]:
         return {r["condition"] for r in _read_rows(self.folder / "questionnaires.csv") if r["subject"] == self.participant}
+
+    def has_preference(self) -> bool:
+        return self._preferred()
 
     def _preferred(self) -> bool:
         return any(r["subject"] == self.participant for r in _read_rows(self.folder / "preferences.csv"))
@@ -171,12 +272,27 @@ class StudyRecorder:
         }
         _append(self.folder / "trials.csv", TRIAL_COLUMNS, row)
 
-    def record_questionnaire(self, condition: str, ratings: dict, pairs: list[str], gq: list[float]) -> float:
-        """Append the NASA-TLX and GQ answers of a condition; returns the weighted TLX."""
+    def record_void(self, spec: TrialSpec, reason: str, duration_s: float, log: str) -> None:
+        """Append a voided trial (not a trial of the study: the participant does it again)."""
+        row = {"subject": self.participant, "condition": spec.condition, "trial": spec.trial, "kind": spec.kind,
+               "reason": reason, "duration_s": round(float(duration_s), 3), "log": log, "when": time.strftime("%Y-%m-%dT%H:%M:%S")}  # fmt: skip
+        _append(self.folder / "void.csv", VOID_COLUMNS, row)
+
+    def void_log_name(self, spec: TrialSpec) -> str:
+        k = 1
+        while (self.folder / "logs" / "void" / f"{self.participant}_{spec.condition}_{spec.trial}_void{k}.csv").exists():
+            k += 1
+        return f"{self.participant}_{spec.condition}_{spec.trial}_void{k}.csv"
+
+    def record_questionnaire(self, condition: str, ratings: dict, pairs: list[str], gq: list[float] | None) -> float:
+        """Append the NASA-TLX and (after a guided condition) GQ answers of a condition; returns the weighted TLX."""
+        if (condition in GUIDED) != (gq is not None):
+            asked = "are asked" if condition in GUIDED else "are not asked after free mode"
+            raise ValueError(f"the guidance questions {asked} (condition {condition})")
         tlx = score_tlx(ratings, pairs)
         row = {"subject": self.participant, "condition": condition, **{s: ratings[s] for s in TLX_SCALES}, "tlx": tlx}
         row.update({f"pair_{k:02d}": c for k, c in enumerate(pairs, start=1)})
-        row.update({f"q{k}": v for k, v in enumerate(gq, start=1)})
+        row.update({f"q{k}": v for k, v in enumerate(gq or ("", "", ""), start=1)})
         _append(self.folder / "questionnaires.csv", QUESTIONNAIRE_COLUMNS, row)
         return tlx
 

@@ -86,8 +86,8 @@ def serve(
     scene_path : str or Path, optional
         A 2-D scene TOML file (default: the paper's task).
     host : str
-        Interface to bind (default 127.0.0.1: this machine only; ``0.0.0.0`` exposes the app
-        to the network, without authentication).
+        Interface to bind (default 127.0.0.1: this machine only; another, e.g. ``0.0.0.0``, exposes
+        the app to the network, and every request then needs the token of the URL ``on_ready`` gets).
     port : int
         TCP port (0: any free port).
     out : str or Path

@@ -185,6 +185,8 @@ def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule
     """
     if len(log) == 0:
         raise ValueError("the trial log has no samples")
+    if log.meta.get("outcome") == "void":
+        raise ValueError(f"a void trial ({log.meta.get('void', 'no reason given')}) is no trial: it is not scored")
     if scene is not None:
         outcome, last = scene_outcome(log, scene)
         T = last + 1

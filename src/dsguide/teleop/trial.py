@@ -83,8 +83,10 @@ _FIELDS = ("xm", "vm", "xr", "vr", "uc", "uh")
 _SCALARS = ("active", "closeness", "k_perp", "fault")
 _LEGACY = {"stiffness": "k_perp"}
 """Column names of earlier logs, read as their current names."""
-OUTCOMES = ("goal", "collision", "timeout", "stopped")
-"""Trial outcomes: the goal reached, a collision, the time limit, or stopped by the operator (real devices)."""
+OUTCOMES = ("goal", "collision", "timeout", "stopped", "void")
+"""Trial outcomes: the goal reached, a collision, the time limit, stopped by the operator (real devices), or
+void: not a trial at all (the browser app's hands-off rule, a page gone, a trial the experimenter voided;
+its log says why in ``meta.void`` and it is never scored)."""
 META_PREFIX = "# meta:"
 
 
