@@ -167,8 +167,8 @@ def test_the_page_loads_and_draws_the_guidance(page, server):
 def test_a_drag_along_the_reference_under_vsds_reaches_the_goal_and_metrics_score_it(page, server, tmp_path):
     open_page(page, server)
     page.click("#btn-start")
-    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.active")
-    page.wait_for_function("document.querySelector('#r-active').textContent === 'on'")
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.trial.waiting")
+    assert "press on the robot" in page.locator("#banner").inner_text().lower()  # nothing runs before the hand takes it
     got = drag(page, reference(page))
     assert "trial_end" in got
     end = page.evaluate("window.dsguide.events.filter(e => e.type === 'trial_end').pop()")
@@ -252,6 +252,18 @@ def open_study(page, server, code: str) -> None:
     click_then(page, "#btn-study", "study")
 
 
+def answer_questionnaire(page, step: dict, k: int) -> None:
+    """Move every TLX slider (to 20 + 10 k), choose in every pair, and answer the guidance questions when asked."""
+    for i in range(6):
+        page.locator("#tlx-scales input[type=range]").nth(i).fill(str(20 + 10 * k))
+    for j in range(15):
+        page.check(f"input[name=pair-{j}] >> nth={j % 2}")
+    assert page.locator("#gq-block").is_visible() == step["guided"]
+    if step["guided"]:
+        for q in range(3):
+            page.check(f"input[name=gq-{q}] >> nth={(q + k) % 5}")
+
+
 def _study_steps(page, until_questionnaires: int | None = None):
     """Do what the study page asks until it is done (or ``until_questionnaires`` have been answered)."""
     answered = 0
@@ -270,14 +282,7 @@ def _study_steps(page, until_questionnaires: int | None = None):
         elif step["kind"] == "questionnaire":
             if until_questionnaires is not None and answered == until_questionnaires:
                 return answered
-            page.evaluate(
-                "(v) => document.querySelectorAll('#tlx-scales input[type=range]').forEach(r => { r.value = v; })",
-                20 + 10 * answered,
-            )
-            for k in range(15):
-                page.check(f"input[name=pair-{k}] >> nth={k % 2}")
-            for q in range(3):
-                page.check(f"input[name=gq-{q}] >> nth={(q + answered) % 5}")
+            answer_questionnaire(page, step, answered)
             click_then(page, "#questionnaire button[type=submit]", "questionnaire_saved")
             answered += 1
         elif step["kind"] == "preference":

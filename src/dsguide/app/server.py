@@ -246,8 +246,10 @@ def create_app(session: "AppSession", *, access: "Access | None" = None):
             client.push(role(client))
             if session.study is not None:
                 client.push(session.study_message())
-            if session.resume_error:
-                client.push({"type": "error", "message": session.resume_error})
+            for note in (session.resume_error, session.notice):
+                if note:
+                    client.push({"type": "error", "message": note})
+            session.resume_error = session.notice = None  # said once
             while True:
                 message = await ws.receive()
                 if message["type"] == "websocket.disconnect":

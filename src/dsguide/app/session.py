@@ -172,6 +172,7 @@ class AppSession:
         self._told_far = False
         self._late: list[float] = []
         self.resume_error: str | None = None
+        self.notice: str | None = None  # said to the next page: a trial voided because the server was killed in it
         code = current_participant(self.out / "study")
         if code is not None:  # a restart mid-study: the participant goes on at their exact step
             try:
@@ -341,6 +342,8 @@ class AppSession:
         return [{**started, "start": start.tolist(), "refine": refine, "loop": type(loop).__name__, "waiting": not tr.started}]
 
     def _begin(self, tr: _Trial) -> None:
+        if tr.kind == "study":
+            self.study.begin_trial(tr.spec)
         tr.wall0 = time.perf_counter()
         tr.started = True
         tr.held.append([0.0, None])
@@ -411,6 +414,8 @@ class AppSession:
         tr, self.trial = self.trial, None
         tr.loop.stop()
         study = self.study if tr.kind == "study" else None
+        if study is not None:  # written below, whatever the outcome: no longer in progress
+            study.end_trial()
         if not tr.started:  # armed, never begun: nothing happened, nothing is written
             out = [{"type": "trial_end", "outcome": "cancelled", "success": False, "time_s": None, "duration_s": 0.0,
                     "log": None, "kind": tr.kind, "void": void}]  # fmt: skip
@@ -560,6 +565,7 @@ class AppSession:
         base = self._free_play or (self.model, self.scene)
         model, scene, _ = frozen_study(folder, model=base[0], scene=base[1], trials=self.study_trials, seed=self.seed)
         recorder = StudyRecorder(folder, participant, trials=self.study_trials, seed=self.seed)
+        self.notice = recorder.void_interrupted()
         if self._free_play is None:
             self._free_play = (self.model, self.scene)
         self.model, self.scene, self.study = model, scene, recorder
@@ -582,7 +588,9 @@ class AppSession:
                 self._enter_study(normalise_code(msg.participant))
             except StudyError as exc:
                 raise ValueError(str(exc)) from None
-            return [self.study_message(), {"type": "scene", "scene": robot_frame(self.scene)}, self.guidance()]
+            notice = [{"type": "error", "message": self.notice}] if self.notice else []
+            self.notice = None
+            return [*notice, self.study_message(), {"type": "scene", "scene": robot_frame(self.scene)}, self.guidance()]
         if self.study is None:
             raise ValueError("no study is running: start one with a participant code")
         if kind == "study_leave":

@@ -272,6 +272,32 @@ class StudyRecorder:
         }
         _append(self.folder / "trials.csv", TRIAL_COLUMNS, row)
 
+    def begin_trial(self, spec: TrialSpec) -> None:
+        """Mark ``spec`` as in progress (``inprogress.json``): a server killed during it voids it on restart."""
+        atomic_write_json(self.folder / "inprogress.json", {"participant": self.participant, "condition": spec.condition,
+                                                           "trial": spec.trial, "kind": spec.kind, "began": time.time()})  # fmt: skip
+
+    def end_trial(self) -> None:
+        (self.folder / "inprogress.json").unlink(missing_ok=True)
+
+    def void_interrupted(self) -> str | None:
+        """A trial this participant began that never ended (the server was killed in it): voided, and said."""
+        path = self.folder / "inprogress.json"
+        try:
+            mark = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if normalise_code(str(mark.get("participant", ""))) != self.participant:
+            return None
+        spec = next((s for s in self.plan if s.condition == mark.get("condition") and s.trial == mark.get("trial")), None)
+        if spec is None:
+            path.unlink(missing_ok=True)
+            return None
+        reason = "the server stopped during the trial (killed or crashed)"
+        self.record_void(spec, reason, time.time() - float(mark.get("began", time.time())), "")
+        path.unlink(missing_ok=True)
+        return f"{self.participant}'s trial {spec.trial} of {spec.condition} was interrupted by a server stop: it is void and comes again"
+
     def record_void(self, spec: TrialSpec, reason: str, duration_s: float, log: str) -> None:
         """Append a voided trial (not a trial of the study: the participant does it again)."""
         row = {"subject": self.participant, "condition": spec.condition, "trial": spec.trial, "kind": spec.kind,
