@@ -424,3 +424,21 @@ def test_a_failure_in_the_trial_watcher_is_said_and_stops_the_trial(client, monk
         assert "trial watcher failed (planted)" in err["message"]
         assert client.session.trial is None
 
+
+
+def test_a_study_trial_interrupted_by_a_server_kill_is_void_on_restart(tmp_path):
+    s = AppSession(default_scene(), tmp_path, study_trials=1)
+    s.handle(msg(type="study_start", participant="P01"))
+    step = s.study.step()
+    s.handle(msg(type="study_trial"))
+    s.handle(msg(type="hand", x=s.scene.starts["default"].tolist(), seq=1))
+    assert (tmp_path / "study" / "inprogress.json").exists()
+    s.trial.loop.stop()  # kill -9: nothing of the session's runs any more
+    s2 = AppSession(default_scene(), tmp_path, study_trials=1)
+    try:
+        assert "interrupted by a server stop" in s2.notice and not (tmp_path / "study" / "inprogress.json").exists()
+        (row,) = rows(tmp_path / "study" / "void.csv")
+        assert row["reason"] == "the server stopped during the trial (killed or crashed)" and row["condition"] == step.spec.condition
+        assert s2.study.step() == step and rows(tmp_path / "study" / "trials.csv") == []
+    finally:
+        s2.close()

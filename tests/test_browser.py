@@ -51,10 +51,10 @@ def browser_context_args():
 class Server:
     """``dsguide serve`` in a subprocess on a free port."""
 
-    def __init__(self, out: Path, *extra: str):
+    def __init__(self, out: Path, *extra: str, port: int = 0):
         self.out = out
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "dsguide", "serve", "--port", "0", "--out", str(out), "--trials", "1", *extra],
+            [sys.executable, "-m", "dsguide", "serve", "--port", str(port), "--out", str(out), "--trials", "1", *extra],
             stderr=subprocess.PIPE,
             text=True,
         )
@@ -264,9 +264,9 @@ def answer_questionnaire(page, step: dict, k: int) -> None:
             page.check(f"input[name=gq-{q}] >> nth={(q + k) % 5}")
 
 
-def _study_steps(page, until_questionnaires: int | None = None):
-    """Do what the study page asks until it is done (or ``until_questionnaires`` have been answered)."""
-    answered = 0
+def _study_steps(page, until_questionnaires: int | None = None, answered: int = 0):
+    """Do what the study page asks until it is done (or ``until_questionnaires`` have been answered; ``answered``
+    counts those answered before, which sets the answers given)."""
     ref = reference(page)
     for _ in range(40):
         page.wait_for_function("window.dsguide.study !== null")
@@ -274,10 +274,13 @@ def _study_steps(page, until_questionnaires: int | None = None):
         if step["kind"] == "trial":
             n = page.evaluate("window.dsguide.events.length")
             page.click("#btn-study-trial")
-            page.wait_for_function("window.dsguide.state && window.dsguide.state.trial")
+            try:
+                page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === 'trial_started')")
+            except Exception:
+                raise AssertionError(f"no trial started: {page.evaluate('[window.dsguide.errors, window.dsguide.role, window.dsguide.study]')}") from None
             got = drag(page, ref, speed=0.4, hold=10.0)
             if "trial_end" not in got:
-                page.click("#btn-stop")
+                page.click("#btn-study-stop")
             page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === 'study')")
         elif step["kind"] == "questionnaire":
             if until_questionnaires is not None and answered == until_questionnaires:
@@ -324,3 +327,239 @@ def test_a_short_study_killed_midway_resumes_and_its_tables_are_analysed(page, t
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "analysis" / "stats.json").read_text())
+
+
+# ---------------------------------------------------------------- issue 20: each finding, in a real browser
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def status(server) -> dict:
+    with urllib.request.urlopen(server.url + "api/status", timeout=5) as r:
+        return json.loads(r.read())
+
+
+def wait_for(check, seconds: float = 30.0, what: str = "condition"):
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"{what} not met within {seconds} s")
+
+
+def press_and_move(page, points, speed=0.3):
+    """Press on the first point and move through the others (robot frame); the button stays down."""
+    xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", np.asarray(points, dtype=float).tolist())
+    page.mouse.move(*xy[0])
+    page.mouse.down()
+    for a, b in zip(xy, xy[1:]):
+        for j in range(1, 6):
+            page.mouse.move(a[0] + j / 5 * (b[0] - a[0]), a[1] + j / 5 * (b[1] - a[1]))
+            time.sleep(0.01 / speed)
+
+
+def test_closing_the_tab_mid_trial_records_no_trial(page, server):
+    open_page(page, server)
+    page.click("#btn-start")
+    press_and_move(page, reference(page)[:6])
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && !window.dsguide.state.trial.waiting")
+    page.close()  # mid-drag, mid-trial
+    wait_for(lambda: not status(server)["trial"], what="the trial to end")
+    assert list((server.out / "logs").glob("*.csv")) == []  # no goal, no 3.33 s, no effort 0
+    (void,) = (server.out / "logs" / "void").glob("*.csv")
+    assert TrialLog.load(void).meta["void"] == "the page that controlled the trial went away"
+
+
+def test_hands_off_a_study_trial_does_not_begin_and_letting_go_voids_it(page, server):
+    open_study(page, server, "P01")
+    step = page.evaluate("window.dsguide.study.step")
+    page.click("#btn-study-trial")
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.trial.waiting")
+    start = page.evaluate("window.dsguide.scene.starts.default")
+    t0 = time.time()
+    while time.time() - t0 < 4.0:  # longer than VSDS alone needs to reach the goal (3.1-3.3 s): nothing moves
+        assert page.evaluate("window.dsguide.state.trial.waiting") and page.evaluate("window.dsguide.state.robot") == start
+        time.sleep(0.2)
+    assert "press on the robot" in page.locator("#banner").inner_text().lower()
+    press_and_move(page, [start, [start[0] + 0.01, start[1] + 0.01]])
+    page.wait_for_function("!window.dsguide.state.trial.waiting")
+    page.mouse.up()  # lets go, and stays off
+    page.wait_for_function("window.dsguide.events.some(e => e.type === 'trial_end' && e.outcome === 'void')", timeout=15000)
+    assert "void" in page.locator("#banner").inner_text().lower()
+    page.wait_for_function(f"window.dsguide.study.step.done === {step['done']}")  # the same step again
+    assert not (server.out / "study" / "trials.csv").exists()
+    (row,) = list(csv.DictReader(open(server.out / "study" / "void.csv")))
+    assert "off the handle" in row["reason"] and row["subject"] == "P01"
+
+
+def test_a_reload_mid_drag_leaves_no_ghost_handle(page, server):
+    open_page(page, server)
+    page.click("#btn-start")
+    ref = reference(page)
+    press_and_move(page, ref[:8])
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && !window.dsguide.state.trial.waiting")
+    page.reload()  # the mouse button still down on the old page
+    open_page(page, server)
+    page.wait_for_function("window.dsguide.role === 'control'")
+    page.mouse.up()
+    assert not status(server)["trial"]
+    page.click("#btn-start")
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial")
+    time.sleep(1.0)  # a second in which a ghost handle would pull the robot
+    assert page.evaluate("window.dsguide.state.trial.waiting") is True
+    assert page.evaluate("window.dsguide.state.robot") == page.evaluate("window.dsguide.scene.starts.default")
+    page.click("#btn-stop")
+    (void,) = (server.out / "logs" / "void").glob("*.csv")
+    assert "went away" in TrialLog.load(void).meta["void"]
+
+
+def test_two_tabs_one_controls_the_other_watches(page, server):
+    open_page(page, server)
+    page.wait_for_function("window.dsguide.role === 'control'")
+    other = page.context.new_page()
+    open_page(other, server)
+    other.wait_for_function("window.dsguide.role === 'watch'")
+    assert "watching" in other.locator("#role").inner_text()
+    assert other.locator("#btn-start").is_disabled()
+    page.click("#btn-start")
+    other.wait_for_function("window.dsguide.events.length >= 0 && window.dsguide.state && window.dsguide.state.trial")
+    other.evaluate("window.dsguide.send({type: 'stop_trial'})")  # around the disabled button: still refused
+    other.wait_for_function("window.dsguide.errors.some(e => e.includes('another page has the controls'))")
+    assert status(server)["trial"]  # A's trial goes on
+    page.click("#btn-stop")
+    page.close()
+    other.wait_for_function("window.dsguide.role === 'control'")
+    assert not other.locator("#btn-start").is_disabled()
+    other.close()
+
+
+def test_a_page_of_another_origin_cannot_connect(page, server, tmp_path):
+    import http.server
+    import threading
+
+    (tmp_path / "evil").mkdir()
+    (tmp_path / "evil" / "index.html").write_text("<!doctype html><title>elsewhere</title>")
+    handler = lambda *a, **k: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path / "evil"), **k)  # noqa: E731
+    evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    try:
+        page.goto(f"http://127.0.0.1:{evil.server_address[1]}/")
+        ws_url = server.url.replace("http://", "ws://") + "ws"
+        got = page.evaluate(
+            """(url) => new Promise((done) => {
+                const ws = new WebSocket(url); const seen = [];
+                ws.onmessage = (e) => { seen.push(JSON.parse(e.data).type);
+                  ws.send(JSON.stringify({type: "start_trial", controller: "VS"})); };
+                ws.onclose = () => done({opened: seen.length > 0, seen});
+                setTimeout(() => done({opened: seen.length > 0, seen, timeout: true}), 5000);
+            })""",
+            ws_url,
+        )
+    finally:
+        evil.shutdown()
+    assert got["opened"] is False and got["seen"] == [], got
+    assert server.alive() and not status(server)["trial"]
+
+
+def test_a_binary_frame_is_refused_and_the_page_goes_on(page, server):
+    open_page(page, server)
+    page.evaluate("window.dsguide.ws.send(new Uint8Array([1, 2, 3]))")
+    page.wait_for_function("window.dsguide.errors.some(e => e.includes('binary frames are not accepted'))")
+    n = len(page.evaluate("window.dsguide.rtts"))
+    page.wait_for_function(f"window.dsguide.rtts.length > {n}")
+    assert server.alive()
+
+
+def test_answers_given_while_the_server_is_down_are_kept_and_saved_when_it_is_back(page, tmp_path):
+    out, port = tmp_path / "app", free_port()
+    first = Server(out, port=port)
+    second = None
+    try:
+        open_study(page, first, "P01")
+        _study_steps(page, until_questionnaires=0)  # up to the first questionnaire
+        step = page.evaluate("window.dsguide.study.step")
+        assert step["kind"] == "questionnaire"
+        first.kill()
+        page.wait_for_function("document.querySelector('#conn').textContent.startsWith('disconnected')")
+        answer_questionnaire(page, step, 0)
+        page.click("#questionnaire button[type=submit]")
+        page.wait_for_function("!document.querySelector('#pending').classList.contains('hidden')")
+        assert "not yet saved" in page.locator("#pending").inner_text()
+        assert page.locator("#questionnaire").is_visible()  # the form is not cleared
+        assert not (out / "study" / "questionnaires.csv").exists()
+        second = Server(out, port=port)  # the same folder and port: the page reconnects by itself
+        page.wait_for_function("document.querySelector('#pending').classList.contains('hidden')", timeout=30000)
+        (row,) = list(csv.DictReader(open(out / "study" / "questionnaires.csv")))
+        assert row["subject"] == "P01" and row["condition"] == step["condition"] and row["mental"] == "20.0"
+        page.wait_for_function("window.dsguide.study.step.kind === 'trial'")  # the participant goes on from there
+        page.reload()  # and a reload shows the same step again
+        page.wait_for_function("window.dsguide.study && window.dsguide.study.step && window.dsguide.study.step.kind === 'trial'")
+    finally:
+        first.stop()
+        if second is not None:
+            second.stop()
+
+
+def _protocol(page, out: Path, *, faults: bool) -> None:
+    """A whole participant through the counterbalanced protocol (trials = 1); with ``faults`` a reload mid-trial
+    and a server kill on the way."""
+    port = free_port()
+    server = Server(out, port=port)
+    try:
+        open_study(page, server, "P07")
+        if faults:
+            _study_steps(page, until_questionnaires=0)
+            answer_questionnaire(page, page.evaluate("window.dsguide.study.step"), 0)
+            click_then(page, "#questionnaire button[type=submit]", "questionnaire_saved")
+            page.wait_for_function("window.dsguide.study.step.kind === 'trial'")
+            page.click("#btn-study-trial")  # a reload in the middle of a trial
+            press_and_move(page, reference(page)[:6])
+            page.wait_for_function("!window.dsguide.state.trial.waiting")
+            page.reload()
+            page.mouse.up()
+            open_page(page, server)
+            page.wait_for_function("window.dsguide.study && window.dsguide.study.participant === 'P07'")
+            page.click("#btn-study-trial")  # then a kill in the middle of the next one
+            press_and_move(page, reference(page)[:6])
+            page.wait_for_function("!window.dsguide.state.trial.waiting")
+            server.kill()
+            page.mouse.up()
+            server = Server(out, port=port)
+            page.wait_for_function("window.dsguide.study && window.dsguide.study.participant === 'P07' && window.dsguide.role === 'control'", timeout=30000)
+        _study_steps(page, answered=1 if faults else 0)
+        assert "complete" in page.locator("#study-step").inner_text()
+    finally:
+        server.stop()
+
+
+def test_a_whole_participant_with_a_reload_and_a_kill_gives_the_tables_of_a_run_without_faults(page, tmp_path):
+    clean, faulty = tmp_path / "clean", tmp_path / "faulty"
+    _protocol(page, clean, faults=False)
+    _protocol(page, faulty, faults=True)
+    design = ("subject", "condition", "trial", "kind", "order", "seed")
+
+    def table(folder, name, columns=None):
+        rows = list(csv.DictReader(open(folder / "study" / name)))
+        return sorted(tuple(r[c] for c in (columns or r)) for r in rows)
+
+    assert table(faulty, "trials.csv", design) == table(clean, "trials.csv", design)
+    assert len(table(clean, "trials.csv")) == 8
+    assert table(faulty, "questionnaires.csv") == table(clean, "questionnaires.csv")  # the same answers, none lost
+    assert table(faulty, "preferences.csv") == table(clean, "preferences.csv")
+    voids = list(csv.DictReader(open(faulty / "study" / "void.csv")))
+    assert sorted(v["reason"] for v in voids) == ["the page that controlled the trial went away",
+                                                   "the server stopped during the trial (killed or crashed)"]  # fmt: skip
+    assert not (clean / "study" / "void.csv").exists()
+    for folder in (clean, faulty):
+        study = folder / "study"
+        cmd = [sys.executable, "-m", "dsguide", "analyze", str(study / "trials.csv"), "--questionnaires",
+               str(study / "questionnaires.csv"), "--preferences", str(study / "preferences.csv"),
+               "--out", str(folder / "analysis"), "--quiet"]  # fmt: skip
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr

@@ -195,11 +195,15 @@ function onState(m) {
 }
 function setRole(role, text) {
   S.role = role;
-  const el = $("role"); el.textContent = role === "control" ? "you have the controls" : "watching: " + (text || "another page has the controls");
+  const el = $("role");
+  el.textContent = role === "control" ? "you have the controls" : role === "watch" ? "watching: " + (text || "another page has the controls") : (text || "");
   el.classList.toggle("off", role !== "control");
   document.querySelectorAll("aside button, aside input, aside select").forEach((e) => {
-    if (!e.closest("#tabs")) e.disabled = role !== "control";
+    if (e.closest("#tabs")) return;
+    const answer = e.closest("#questionnaire, #preference"); // answers may be given offline: they are queued
+    e.disabled = answer ? role === "watch" : role !== "control";
   });
+  if (S.study && S.study.step) $("gq-block").querySelectorAll("input").forEach((e) => { e.disabled = e.disabled || !S.study.step.guided; });
 }
 const handlers = {
   hello(m) {
@@ -223,7 +227,7 @@ const handlers = {
   scene(m) { S.scene = m.scene; invalidate(); sceneChanged(); },
   state: onState,
   trial_started(m) {
-    S.leftTunnel = false; banner(m.waiting ? "Press on the robot (blue disc) and hold it to begin" : "");
+    S.events.push(m); S.leftTunnel = false; banner(m.waiting ? "Press on the robot (blue disc) and hold it to begin" : "");
     $("loopinfo").textContent = `${S.hello.device} · ${S.hello.backend} backend · ${m.loop} at ${S.hello.rate_hz} Hz · v${S.hello.version}`;
     say(`Trial started: ${m.name} from (${m.start.map((x) => x.toFixed(3))})${m.refine ? ", refining" : ""}` +
         (m.waiting ? " — press on the robot to begin" : ""));
@@ -247,7 +251,10 @@ const handlers = {
   model_learned(m) { S.events.push(m); say(`Learned your demonstration (${(m.length_m * 100).toFixed(0)} cm): ${m.points} training points`, "good"); },
   model_updated(m) { S.events.push(m); say(`Model refined (Algorithm 1): ${m.removed} points removed, ${m.added} added; now ${m.points}`, "good"); },
   model_reset(m) { say(`Back to the scene's demonstration: ${m.points} training points`); },
-  study(m) { S.study = m; S.events.push(m); invalidate(); showStudy(m); },
+  study(m) {
+    const entering = m.participant && !inStudy(); S.study = m; S.events.push(m); invalidate(); showStudy(m);
+    if (entering) showTab("study"); // a reload or a reconnection lands on the participant's exact step
+  },
   questionnaire_saved(m) { S.events.push(m); settle((p) => p.msg.type === "questionnaire" && p.msg.condition === m.condition);
     say(`Answers saved${m.tlx !== undefined ? ` (TLX ${m.tlx.toFixed(1)})` : ""}`, "good"); },
   preference_saved(m) { S.events.push(m); settle((p) => p.msg.type === "preference"); say("Preference saved", "good"); },
@@ -260,7 +267,8 @@ function connect() {
   ws.onopen = () => { $("conn").textContent = "connected"; $("conn").classList.remove("off"); };
   ws.onclose = () => {
     $("conn").textContent = "disconnected: reconnecting…"; $("conn").classList.add("off");
-    S.dragging = false; S.handle = null; // the server releases the handle of a page that went away
+    S.dragging = false; S.handle = null; S.state = null; // the server releases the handle of a page that went away
+    setRole(null, "the server is not reachable"); // nothing can be sent: the controls say so instead of dropping clicks
     setTimeout(connect, 1000);
   };
   ws.onmessage = (ev) => { const m = JSON.parse(ev.data); (handlers[m.type] || (() => {}))(m); };
@@ -349,10 +357,11 @@ canvas.addEventListener("keydown", (ev) => { // keyboard: Space takes or lets go
 
 // ------------------------------------------------------------------ panels
 function activeTab() { return document.querySelector("#tabs button.active").dataset.tab; }
-document.querySelectorAll("#tabs button").forEach((b) => b.addEventListener("click", () => {
-  document.querySelectorAll("#tabs button").forEach((x) => { x.classList.toggle("active", x === b); x.setAttribute("aria-selected", x === b); });
-  document.querySelectorAll(".tab").forEach((t) => t.classList.toggle("hidden", t.id !== "tab-" + b.dataset.tab));
-}));
+function showTab(name) {
+  document.querySelectorAll("#tabs button").forEach((x) => { x.classList.toggle("active", x.dataset.tab === name); x.setAttribute("aria-selected", x.dataset.tab === name); });
+  document.querySelectorAll(".tab").forEach((t) => t.classList.toggle("hidden", t.id !== "tab-" + name));
+}
+document.querySelectorAll("#tabs button").forEach((b) => b.addEventListener("click", () => showTab(b.dataset.tab)));
 function sceneChanged() {
   for (const id of ["start", "demo-start"]) {
     const sel = $(id), old = sel.value; sel.innerHTML = "";
