@@ -442,3 +442,23 @@ def test_a_study_trial_interrupted_by_a_server_kill_is_void_on_restart(tmp_path)
         assert s2.study.step() == step and rows(tmp_path / "study" / "trials.csv") == []
     finally:
         s2.close()
+
+
+BLOCK = {"min": [0.10, 0.33], "max": [0.20, 0.45]}
+UNDER = [[-0.047, 0.151], [0.0, 0.21], [0.06, 0.25], [0.12, 0.27], [0.20, 0.275], [0.26, 0.30], [0.34, 0.31], [0.42, 0.29], [0.42, 0.20],
+         [0.40, 0.10], [0.40, 0.085]]  # fmt: skip
+"""A way under a block put on the reference (refinement case 2), drawn from the start."""
+
+
+def test_one_refinement_under_a_new_block_clears_the_reference(app):
+    """The demonstration starts where the path left the reference, not where the tunnel noticed (1.3 s later)."""
+    assert app.handle(msg(type="box_add", name="block", **BLOCK))[1]["reference_collides"] is True
+    app.handle(msg(type="start_trial", controller="VS", refine=True))
+    events = drag(app, UNDER, speed=0.2, hold=4.0)
+    upd = next(e for e in events if e["type"] == "model_updated")
+    assert upd["removed"] > 0 and upd["added"] > 0
+    g = app.guidance()
+    assert g["reference_collides"] is False and max(p[1] for p in g["reference"]) < BLOCK["min"][1]
+    app.handle(msg(type="start_trial", controller="VS"))  # guided along the new reference: the goal, no collision
+    events = drag(app, g["reference"] + [app.scene.goal.tolist(), (app.scene.goal - [0, 0.015]).tolist()], speed=0.25, hold=4.0)
+    assert next(e for e in events if e["type"] == "trial_end")["outcome"] == "goal"

@@ -563,3 +563,37 @@ def test_a_whole_participant_with_a_reload_and_a_kill_gives_the_tables_of_a_run_
                "--out", str(folder / "analysis"), "--quiet"]  # fmt: skip
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
+
+
+def test_teaching_a_way_under_a_new_block_in_the_browser_clears_the_reference(page, server):
+    open_page(page, server)
+    points0 = page.evaluate("window.dsguide.guidance.points")
+    page.click("#tabs button[data-tab=scene]")
+    page.click("#btn-add-box")
+    a, b = page.evaluate("[window.dsguide.toScreen([0.10, 0.45]), window.dsguide.toScreen([0.20, 0.33])]")
+    page.mouse.move(*a)
+    page.mouse.down()
+    page.mouse.move(*b, steps=8)
+    page.mouse.up()
+    page.wait_for_function("window.dsguide.guidance.reference_collides === true")
+    page.click("#tabs button[data-tab=guide]")
+    page.check("#refine")
+    under = [[-0.047, 0.151], [0.0, 0.21], [0.06, 0.25], [0.12, 0.27], [0.20, 0.275], [0.26, 0.30], [0.34, 0.31], [0.42, 0.29], [0.42, 0.20],
+             [0.40, 0.10], [0.40, 0.085]]  # fmt: skip
+    for attempt in range(3):  # as dsguide demo's refinement: teach again while the reference still touches something
+        page.click("#btn-start")
+        got = drag(page, under, speed=0.2, hold=8.0, until="model_updated")
+        if attempt == 0:
+            assert "model_updated" in got
+            page.wait_for_function("window.dsguide.events.filter(e => e.type === 'guidance').length >= 0")
+            # the finding: one try takes the reference out of the block (it climbed through it after three)
+            page.wait_for_function("Math.max(...window.dsguide.guidance.reference.map(p => p[1])) < 0.33")
+        if "model_updated" not in got or page.evaluate("window.dsguide.guidance.reference_collides") is False:
+            break
+    assert page.evaluate("window.dsguide.guidance.reference_collides") is False
+    page.click("#tabs button[data-tab=demo]")  # a demonstration, then back to the scene's
+    page.click("#btn-demo")
+    lower = [[-0.047, 0.151], [0.0, 0.30], [0.15, 0.30], [0.30, 0.30], [0.40, 0.25], [0.40, 0.10], [0.40, 0.085]]
+    assert "model_learned" in drag(page, lower, speed=0.25, hold=6.0, until="model_learned")
+    page.click("#btn-reset-model")
+    page.wait_for_function(f"window.dsguide.guidance.points === {points0}")

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from .._version import __version__
 from ..control import VSDS
@@ -80,6 +81,8 @@ MAX_EDITS_PER_S = 10
 """Scene edits applied per second at most after a burst of :data:`EDIT_BURST` (each rebuilds the guidance);
 faster ones are refused, not queued."""
 EDIT_BURST = 8
+DIVERGENCE_TOL = 0.01
+"""A refinement's demonstration starts where the person's path was last this close to the reference [m] (robot frame)."""
 MIN_DEMO_LENGTH = 0.05
 """A demonstration shorter than this [m] is refused (a click is not a demonstration)."""
 NAMES = {"VS": "VSDS", "FL": "flow", "OL": "open-loop impedance", "FR": "free mode"}
@@ -478,7 +481,7 @@ class AppSession:
         elif tr.kind == "demonstration":
             out += self._learn_demonstration(log, outcome)
         elif tr.refine and tr.escaped_at is not None:
-            out += self._refine(log, outcome, tr.escaped_at)
+            out += self._refine(log, outcome, tr.escaped_at, np.asarray(tr.controller.curve_remote))
         return out
 
     def _log_path(self, tr: _Trial, void: bool) -> Path:
@@ -503,10 +506,20 @@ class AppSession:
         self._changed()
         return [{"type": "model_learned", "points": self.model.n_points, "length_m": length}, self.guidance()]
 
-    def _refine(self, log, outcome: str, escaped_at: float) -> list[dict]:
+    def _refine(self, log, outcome: str, escaped_at: float, reference: np.ndarray) -> list[dict]:
+        """Algorithm 1 on the person's new way: from where it left the reference (not where the tunnel noticed) to the goal.
+
+        The tunnel is wide where the model is certain, so its exit is noticed centimetres after the person's
+        path parted from the reference; teaching only the motion after the exit left the old points between
+        the start and the exit in charge, and the regenerated reference climbed through the obstacle again.
+        The new demonstration starts at the last sample before the exit within :data:`DIVERGENCE_TOL` of the
+        reference (the trial's start when there is none).
+        """
         if outcome != "goal":
             return [{"type": "error", "message": f"the new path ended in a {outcome}: the model is unchanged"}]
-        k = int(np.searchsorted(log.t, escaped_at))
+        exit_k = int(np.searchsorted(log.t, escaped_at))
+        near = cdist(log.xr[: exit_k + 1], reference).min(axis=1) <= DIVERGENCE_TOL
+        k = int(np.flatnonzero(near)[-1]) if near.any() else 0
         if log.t.size - k <= 10:
             return [{"type": "error", "message": "too little motion after the tunnel exit to teach: the model is unchanged"}]
         rec = Demonstration(log.t[k:] - log.t[k], log.xr[k:].copy(), name="browser refinement")
