@@ -91,9 +91,10 @@ def main() -> None:
                 start = page.evaluate("window.dsguide.scene.starts.default")
                 c = np.asarray(start) + [0.03, 0.03]
                 page.evaluate("window.dsguide.latencies.length = 0; window.dsguide.rtts.length = 0")
-                xy0 = page.evaluate("(p) => window.dsguide.toScreen(p)", c.tolist())
-                page.mouse.move(*xy0)
-                page.mouse.down()
+                page.mouse.move(*page.evaluate("(p) => window.dsguide.toScreen(p)", start))  # the trial begins when the
+                page.mouse.down()  # hand takes the handle: press on the robot, then move to the circle
+                page.mouse.move(*page.evaluate("(p) => window.dsguide.toScreen(p)", c.tolist()), steps=10)
+                page.wait_for_function("!window.dsguide.state.trial.waiting")
                 t0 = time.time()
                 k = 0
                 while time.time() - t0 < seconds:  # a 2 cm circle at 0.5 Hz, a pointer event every ~8 ms

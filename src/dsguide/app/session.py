@@ -410,6 +410,7 @@ class AppSession:
             event = live_event(self.scene, x_r, snap["t"])
             if event is not None:
                 events += self._end(event)
+                state["trial"] = None  # sent after the events: the page must not draw the ended trial as running
             return state, events
 
     def _end(self, reason: str, *, void: str | None = None) -> list[dict]:

@@ -234,7 +234,7 @@ const handlers = {
   },
   tunnel_left(m) { S.leftTunnel = true; S.events.push(m); say(`You left the tunnel at t = ${m.t.toFixed(2)} s: guidance is off`); banner("Guidance off: you left the tunnel"); },
   trial_end(m) {
-    S.events.push(m); S.waitingShown = false;
+    S.events.push(m); S.waitingShown = false; S.leftTunnel = false;
     if (m.outcome === "void") {
       banner(`Trial void: ${m.void}` + (m.kind === "study" ? " — it will be done again" : ""));
       say(`Trial void (${m.void}); not recorded${m.kind === "study" ? ": the same trial comes again" : ""}`, "error");
