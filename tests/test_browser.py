@@ -597,3 +597,38 @@ def test_teaching_a_way_under_a_new_block_in_the_browser_clears_the_reference(pa
     assert "model_learned" in drag(page, lower, speed=0.25, hold=6.0, until="model_learned")
     page.click("#btn-reset-model")
     page.wait_for_function(f"window.dsguide.guidance.points === {points0}")
+
+
+def test_keyboard_alone_runs_a_trial_and_the_layout_fits_800x600(page, server):
+    page.set_viewport_size({"width": 800, "height": 600})
+    open_page(page, server)
+    for selector in ("#btn-start", "#canvas", "#tabs button[data-tab=study]"):  # reachable and visible at 800x600
+        box = page.locator(selector).bounding_box()
+        assert box and box["x"] >= 0 and box["x"] + box["width"] <= 800 and box["y"] < 600, (selector, box)
+    page.focus("input[name=ctrl][value=FR]")
+    page.keyboard.press("Space")  # free mode, from the keyboard: the keys alone move the robot
+    page.focus("#btn-start")
+    page.keyboard.press("Enter")  # Start trial
+    page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.trial.waiting")
+    page.focus("#canvas")
+    page.keyboard.press("Space")  # takes the handle where the robot is: the trial begins
+    page.wait_for_function("!window.dsguide.state.trial.waiting")
+    start = np.asarray(page.evaluate("window.dsguide.scene.starts.default"))
+    for _ in range(8):
+        page.keyboard.press("ArrowRight")
+    page.wait_for_function(f"window.dsguide.state.robot[0] > {start[0] + 0.02}")  # the robot follows the keys
+    page.keyboard.press("Space")  # lets go
+    page.focus("#btn-stop")
+    page.keyboard.press("Enter")
+    page.wait_for_function("window.dsguide.events.some(e => e.type === 'trial_end')")
+    page.click("#tabs button[data-tab=study]")
+    labelled = page.evaluate("[...document.querySelectorAll('#tlx-scales input')].every(i => document.getElementById(i.getAttribute('aria-labelledby')))")
+    assert labelled and page.locator("label[for=participant]").count() == 1
+
+
+def test_a_frame_beyond_the_limit_closes_only_that_connection(page, server):
+    open_page(page, server)
+    page.evaluate("window.dsguide.ws.send('x'.repeat(2 * 1024 * 1024))")  # beyond 1 MiB: uvicorn closes with 1009
+    page.wait_for_function("document.querySelector('#conn').textContent.startsWith('disconnected')", timeout=10000)
+    page.wait_for_function("document.querySelector('#conn').textContent === 'connected'", timeout=15000)  # and back
+    assert server.alive()
