@@ -266,7 +266,9 @@ def test_a_complete_study_writes_tables_that_analyze_accepts_and_a_restart_resum
     )
     stats = json.loads((tmp_path / "analysis" / "stats.json").read_text())
     assert result.outputs and "success" in json.dumps(stats)
-    assert sorted(p.name for p in (folder / "logs").glob("*.csv")) == sorted(f"P01_{r['condition']}_{r['trial']}.csv" for r in trials)
+    assert sorted(p.name for p in (folder / "logs").glob("*.csv")) == sorted(
+        f"P01_{r['condition']}_{r['trial']}.csv" for r in trials
+    )
 
 
 def test_a_torn_last_line_is_dropped_on_resume(tmp_path):

@@ -9,6 +9,7 @@ its own output folder). Playwright's browser download is not used: chromium is l
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
 import re
@@ -277,7 +278,9 @@ def _study_steps(page, until_questionnaires: int | None = None, answered: int = 
             try:
                 page.wait_for_function(f"window.dsguide.events.slice({n}).some(e => e.type === 'trial_started')")
             except Exception:
-                raise AssertionError(f"no trial started: {page.evaluate('[window.dsguide.errors, window.dsguide.role, window.dsguide.study]')}") from None
+                raise AssertionError(
+                    f"no trial started: {page.evaluate('[window.dsguide.errors, window.dsguide.role, window.dsguide.study]')}"
+                ) from None
             got = drag(page, ref, speed=0.4, hold=10.0)
             if "trial_end" not in got:
                 page.click("#btn-study-stop")
@@ -358,7 +361,7 @@ def press_and_move(page, points, speed=0.3):
     xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", np.asarray(points, dtype=float).tolist())
     page.mouse.move(*xy[0])
     page.mouse.down()
-    for a, b in zip(xy, xy[1:]):
+    for a, b in itertools.pairwise(xy):
         for j in range(1, 6):
             page.mouse.move(a[0] + j / 5 * (b[0] - a[0]), a[1] + j / 5 * (b[1] - a[1]))
             time.sleep(0.01 / speed)
@@ -531,7 +534,10 @@ def _protocol(page, out: Path, *, faults: bool) -> None:
             server.kill()
             page.mouse.up()
             server = Server(out, port=port)
-            page.wait_for_function("window.dsguide.study && window.dsguide.study.participant === 'P07' && window.dsguide.role === 'control'", timeout=30000)
+            page.wait_for_function(
+                "window.dsguide.study && window.dsguide.study.participant === 'P07' && window.dsguide.role === 'control'",
+                timeout=30000,
+            )
         _study_steps(page, answered=1 if faults else 0)
         assert "complete" in page.locator("#study-step").inner_text()
     finally:
@@ -578,19 +584,13 @@ def test_teaching_a_way_under_a_new_block_in_the_browser_clears_the_reference(pa
     page.wait_for_function("window.dsguide.guidance.reference_collides === true")
     page.click("#tabs button[data-tab=guide]")
     page.check("#refine")
-    under = [[-0.047, 0.151], [0.0, 0.21], [0.06, 0.25], [0.12, 0.27], [0.20, 0.275], [0.26, 0.30], [0.34, 0.31], [0.42, 0.29], [0.42, 0.20],
-             [0.40, 0.10], [0.40, 0.085]]  # fmt: skip
-    for attempt in range(3):  # as dsguide demo's refinement: teach again while the reference still touches something
-        page.click("#btn-start")
-        got = drag(page, under, speed=0.2, hold=8.0, until="model_updated")
-        if attempt == 0:
-            assert "model_updated" in got
-            page.wait_for_function("window.dsguide.events.filter(e => e.type === 'guidance').length >= 0")
-            # the finding: one try takes the reference out of the block (it climbed through it after three)
-            page.wait_for_function("Math.max(...window.dsguide.guidance.reference.map(p => p[1])) < 0.33")
-        if "model_updated" not in got or page.evaluate("window.dsguide.guidance.reference_collides") is False:
-            break
-    assert page.evaluate("window.dsguide.guidance.reference_collides") is False
+    under = [[-0.047, 0.151], [0.0, 0.21], [0.06, 0.25], [0.12, 0.27], [0.20, 0.275], [0.26, 0.30], [0.34, 0.31], [0.42, 0.29],
+             [0.42, 0.20],             [0.40, 0.10], [0.40, 0.085]]  # fmt: skip
+    page.click("#btn-start")
+    got = drag(page, under, speed=0.2, hold=8.0, until="model_updated")
+    assert "model_updated" in got
+    # the finding: one try takes the reference out of the block (taught from the tunnel exit, three left it through)
+    page.wait_for_function("Math.max(...window.dsguide.guidance.reference.map(p => p[1])) < 0.33 - 0.01")
     page.click("#tabs button[data-tab=demo]")  # a demonstration, then back to the scene's
     page.click("#btn-demo")
     lower = [[-0.047, 0.151], [0.0, 0.30], [0.15, 0.30], [0.30, 0.30], [0.40, 0.25], [0.40, 0.10], [0.40, 0.085]]
@@ -622,7 +622,8 @@ def test_keyboard_alone_runs_a_trial_and_the_layout_fits_800x600(page, server):
     page.keyboard.press("Enter")
     page.wait_for_function("window.dsguide.events.some(e => e.type === 'trial_end')")
     page.click("#tabs button[data-tab=study]")
-    labelled = page.evaluate("[...document.querySelectorAll('#tlx-scales input')].every(i => document.getElementById(i.getAttribute('aria-labelledby')))")
+    labels = page.evaluate("[...document.querySelectorAll('#tlx-scales input')].map(i => i.getAttribute('aria-labelledby'))")
+    labelled = len(labels) == 6 and all(page.locator(f"#{name}").count() == 1 for name in labels)
     assert labelled and page.locator("label[for=participant]").count() == 1
 
 

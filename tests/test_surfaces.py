@@ -202,13 +202,14 @@ def test_the_server_answers_binary_frames_and_boolean_coordinates_and_goes_on(tm
     from dsguide.scene import default_scene
 
     s = AppSession(default_scene(), tmp_path)
-    with TestClient(create_app(s)) as client, client.websocket_connect("/ws") as ws:
+    client = TestClient(create_app(s), base_url="http://127.0.0.1:8765")  # the Host of this machine
+    with client, client.websocket_connect("ws://127.0.0.1:8765/ws") as ws:
         assert ws.receive_json()["type"] == "hello"
 
         def reply_to(send) -> dict:
             send()
             reply = ws.receive_json()
-            while reply["type"] in ("state", "guidance"):
+            while reply["type"] in ("state", "guidance", "role"):
                 reply = ws.receive_json()
             return reply
 

@@ -107,7 +107,9 @@ class Access:
             headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
             path = scope.get("path", "")
             static = path.startswith("/static/") or path == "/favicon.ico"
-            why = self.refuse(headers, scope.get("query_string", b"").decode("latin-1"), websocket=scope["type"] == "websocket", static=static)
+            why = self.refuse(
+                headers, scope.get("query_string", b"").decode("latin-1"), websocket=scope["type"] == "websocket", static=static
+            )
             if why is None:
                 return await app(scope, receive, send)
             _log.warning("refused %s %s: %s", scope["type"], path, why)
@@ -115,7 +117,9 @@ class Access:
                 await receive()  # websocket.connect
                 return await send({"type": "websocket.close", "code": 1008, "reason": why[:120]})
             body = (why + "\n").encode()
-            await send({"type": "http.response.start", "status": 403, "headers": [(b"content-type", b"text/plain; charset=utf-8")]})
+            await send(
+                {"type": "http.response.start", "status": 403, "headers": [(b"content-type", b"text/plain; charset=utf-8")]}
+            )
             await send({"type": "http.response.body", "body": body})
 
         return guarded
@@ -224,13 +228,23 @@ def create_app(session: "AppSession", *, access: "Access | None" = None):
             client.push({"type": "error", "message": str(exc)})
             return
         if clients[0] is not client and msg.type != "ping":
-            client.push({"type": "error", "message": "another page has the controls: this page only watches (close the other to take over)"})
+            client.push(
+                {
+                    "type": "error",
+                    "message": "another page has the controls: this page only watches (close the other to take over)",
+                }
+            )
             return
         try:
             replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
         except Exception as exc:  # a fault of the server's, not the page's: said, logged, and the connection goes on
             _log.exception("handling %s failed", msg.type)
-            replies = [{"type": "error", "message": f"the server failed on '{msg.type}' ({type(exc).__name__}: {exc}); nothing was changed"}]
+            replies = [
+                {
+                    "type": "error",
+                    "message": f"the server failed on '{msg.type}' ({type(exc).__name__}: {exc}); nothing was changed",
+                }
+            ]
         for reply in replies:
             (client.push if reply["type"] in _PRIVATE else broadcast)(reply)
 
@@ -280,7 +294,9 @@ def page_url(host: str, port: int, token: str | None) -> str:
     return f"http://{f'[{shown}]' if ':' in shown else shown}:{port}/" + (f"?token={token}" if token else "")
 
 
-def serve(session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, token: str | None = None, on_ready=None) -> None:
+def serve(
+    session: "AppSession", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, token: str | None = None, on_ready=None
+) -> None:
     """Run the server until Ctrl-C (the loop is stopped with zero force on the way out)."""
     _, uvicorn = require_app()
     access = Access(host, token)

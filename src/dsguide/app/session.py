@@ -46,7 +46,6 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from .._version import __version__
-from ..control import VSDS
 from ..demos import Demonstration
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.loop import open_native
@@ -57,6 +56,7 @@ from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import BOX_KINDS, Box, Scene
 from ..study.protocol import build_controller
 from ..study.tables import CONDITIONS
+from ..teleop.conditions import CONDITION_NAMES, condition_controller
 from ..teleop.metrics import cut_at_outcome, live_event, trial_metrics
 from ..teleop.scenarios import RECORDING_RATE, expert_demonstration
 from ..teleop.trial import prepare_trial
@@ -85,7 +85,7 @@ DIVERGENCE_TOL = 0.01
 """A refinement's demonstration starts where the person's path was last this close to the reference [m] (robot frame)."""
 MIN_DEMO_LENGTH = 0.05
 """A demonstration shorter than this [m] is refused (a click is not a demonstration)."""
-NAMES = {"VS": "VSDS", "FL": "flow", "OL": "open-loop impedance", "FR": "free mode"}
+NAMES = CONDITION_NAMES
 _ASKED = {"trial": "a trial", "questionnaire": "a questionnaire", "preference": "the preference"}
 
 
@@ -319,21 +319,25 @@ class AppSession:
             return self._end("void", void="the page that controlled the trial went away")
 
     # ------------------------------------------------------------ trials
-    def _start(self, condition: str, start_name: str, *, kind: str, refine: bool = False, spec=None, label: str = "") -> list[dict]:
+    def _start(
+        self, condition: str, start_name: str, *, kind: str, refine: bool = False, spec=None, label: str = ""
+    ) -> list[dict]:
         if self.trial is not None:
             raise ValueError("a trial is running: stop it first")
         sc = self.scene
         if start_name not in sc.starts:
             raise ValueError(f"unknown start {start_name!r}; the scene has {sorted(sc.starts)}")
         start = sc.starts[start_name]
-        if condition == "VS" and kind != "study":
-            ctrl = VSDS(self.model, sc.mapping(start))  # tunnel on: the operator may overrule and teach
-        else:
+        if kind == "study":
             ctrl = build_controller(condition, self.model, sc, start)  # the study's controllers (VSDS without tunnel)
+        else:
+            ctrl = condition_controller(condition, self.model, sc, start)  # VSDS with its tunnel: overrule and teach
         if self.hardware:
             mapping, loop = self._open_device(ctrl)
         else:  # one placement of the master per start, whatever the condition (dsguide.app.view)
-            mapping, dev = prepare_trial(sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0, mapping=self._views()[1][start_name])
+            mapping, dev = prepare_trial(
+                sc, ctrl, None, start, seed=0, rate=self.rate, n_ticks=0, mapping=self._views()[1][start_name]
+            )
             loop = make_loop(ctrl, dev, self.rate, spin=SHARED_SPIN_SECONDS)
         refine = refine and condition == "VS"
         tr = self.trial = _Trial(kind, condition, start, mapping, ctrl, loop, refine=refine, spec=spec, label=label)
@@ -406,7 +410,9 @@ class AppSession:
                 events.append({"type": "error", "message": f"{why}; the force was zeroed"})
                 return state, events + self._end("void", void=f"the loop stopped: {why}")
             if study and tr.off_since is not None and time.perf_counter() - tr.off_since > HANDS_OFF_LIMIT_S:
-                return state, events + self._end("void", void=f"the hand was off the handle for more than {HANDS_OFF_LIMIT_S:g} s")
+                return state, events + self._end(
+                    "void", void=f"the hand was off the handle for more than {HANDS_OFF_LIMIT_S:g} s"
+                )
             event = live_event(self.scene, x_r, snap["t"])
             if event is not None:
                 events += self._end(event)
@@ -496,13 +502,23 @@ class AppSession:
 
     def _learn_demonstration(self, log, outcome: str) -> list[dict]:
         if outcome != "goal":
-            return [{"type": "error", "message": f"the demonstration ended in a {outcome}: nothing was learned (it must reach the goal)"}]
+            return [
+                {
+                    "type": "error",
+                    "message": f"the demonstration ended in a {outcome}: nothing was learned (it must reach the goal)",
+                }
+            ]
         moved = np.linalg.norm(log.xr - log.xr[0], axis=1) > 0.002
         first = int(np.argmax(moved)) if moved.any() else 0
         demo = Demonstration(log.t[first:] - log.t[first], log.xr[first:].copy(), name="browser demonstration")
         length = float(np.sum(np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)))
         if length < MIN_DEMO_LENGTH or demo.duration <= 0.2:
-            return [{"type": "error", "message": f"the demonstration is too short ({length * 100:.1f} cm); drag the robot along the way you want"}]
+            return [
+                {
+                    "type": "error",
+                    "message": f"the demonstration is too short ({length * 100:.1f} cm); drag the robot along the way you want",
+                }
+            ]
         self.model = learn([demo], attractor=self.scene.goal).model
         self._changed()
         return [{"type": "model_learned", "points": self.model.n_points, "length_m": length}, self.guidance()]
@@ -567,7 +583,9 @@ class AppSession:
         scene = replace(self.scene, boxes=boxes)
         for name, p in {**scene.starts, "goal": scene.goal}.items():
             if scene.collides(p):
-                raise ValueError(f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged")
+                raise ValueError(
+                    f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged"
+                )
         self.scene = scene
         self._changed()
         return [{"type": "scene", "scene": robot_frame(scene)}, self.guidance()]
@@ -636,7 +654,9 @@ class AppSession:
         if step.kind != "questionnaire" or step.condition != msg.condition:
             now = f"the questionnaire of {step.condition}" if step.kind == "questionnaire" else f"the {step.kind}"
             raise ValueError(f"the study asks for {now} now, not the questionnaire of {msg.condition}")
-        tlx = study.record_questionnaire(step.condition, dict(msg.ratings), list(msg.pairs), None if msg.gq is None else list(msg.gq))
+        tlx = study.record_questionnaire(
+            step.condition, dict(msg.ratings), list(msg.pairs), None if msg.gq is None else list(msg.gq)
+        )
         return [{"type": "questionnaire_saved", "condition": step.condition, "tlx": tlx}, self.study_message()]
 
     def _preference(self, msg) -> list[dict]:
@@ -667,7 +687,7 @@ class AppSession:
             if tr is not None:
                 try:
                     self._end("void", void="the server stopped")
-                except Exception:  # noqa: BLE001 - whatever failed, the loop is stopped with zero force
+                except Exception:
                     with contextlib.suppress(Exception):
                         tr.loop.stop()
                     self.trial = None

@@ -44,7 +44,15 @@ from ..study.protocol import TRIAL_COLUMNS, TrialSpec, iter_schedule
 from ..study.questionnaires import TLX_PAIRS, TLX_SCALES, score_tlx
 from ..study.tables import CONDITIONS
 
-__all__ = ["PARTICIPANT_COLUMNS", "QUESTIONNAIRE_COLUMNS", "VOID_COLUMNS", "StudyError", "StudyRecorder", "StudyStep", "frozen_study"]
+__all__ = [
+    "PARTICIPANT_COLUMNS",
+    "QUESTIONNAIRE_COLUMNS",
+    "VOID_COLUMNS",
+    "StudyError",
+    "StudyRecorder",
+    "StudyStep",
+    "frozen_study",
+]
 
 PARTICIPANT_COLUMNS = ("participant", "subject")
 QUESTIONNAIRE_COLUMNS = (
@@ -123,7 +131,9 @@ def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
     try:
         info = json.loads(info_path.read_text())
         want = (int(info["trials"]), int(info["seed"]), info["scene"])
-        boxes = [Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float)) for b in info["boxes"]]
+        boxes = [
+            Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float)) for b in info["boxes"]
+        ]
         digest = info["model"]["digest"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
@@ -139,7 +149,9 @@ def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
     except ModelFileError as exc:
         raise StudyError(str(exc)) from None
     if model_digest(frozen) != digest:
-        raise StudyError(f"{model_path}: the model is not the one the study froze (digest {model_digest(frozen)}, study.json says {digest})")
+        raise StudyError(
+            f"{model_path}: the model is not the one the study froze (digest {model_digest(frozen)}, study.json says {digest})"
+        )
     return frozen, replace(scene, boxes=boxes), False
 
 
@@ -274,8 +286,8 @@ class StudyRecorder:
 
     def begin_trial(self, spec: TrialSpec) -> None:
         """Mark ``spec`` as in progress (``inprogress.json``): a server killed during it voids it on restart."""
-        atomic_write_json(self.folder / "inprogress.json", {"participant": self.participant, "condition": spec.condition,
-                                                           "trial": spec.trial, "kind": spec.kind, "began": time.time()})  # fmt: skip
+        mark = {"participant": self.participant, "condition": spec.condition, "trial": spec.trial, "kind": spec.kind}
+        atomic_write_json(self.folder / "inprogress.json", {**mark, "began": time.time()})
 
     def end_trial(self) -> None:
         (self.folder / "inprogress.json").unlink(missing_ok=True)
@@ -296,12 +308,13 @@ class StudyRecorder:
         reason = "the server stopped during the trial (killed or crashed)"
         self.record_void(spec, reason, time.time() - float(mark.get("began", time.time())), "")
         path.unlink(missing_ok=True)
-        return f"{self.participant}'s trial {spec.trial} of {spec.condition} was interrupted by a server stop: it is void and comes again"
+        trial = f"{self.participant}'s trial {spec.trial} of {spec.condition}"
+        return f"{trial} was interrupted by a server stop: it is void and comes again"
 
     def record_void(self, spec: TrialSpec, reason: str, duration_s: float, log: str) -> None:
         """Append a voided trial (not a trial of the study: the participant does it again)."""
-        row = {"subject": self.participant, "condition": spec.condition, "trial": spec.trial, "kind": spec.kind,
-               "reason": reason, "duration_s": round(float(duration_s), 3), "log": log, "when": time.strftime("%Y-%m-%dT%H:%M:%S")}  # fmt: skip
+        row = {"subject": self.participant, "condition": spec.condition, "trial": spec.trial, "kind": spec.kind, "reason": reason,
+               "duration_s": round(float(duration_s), 3), "log": log, "when": time.strftime("%Y-%m-%dT%H:%M:%S")}  # fmt: skip
         _append(self.folder / "void.csv", VOID_COLUMNS, row)
 
     def void_log_name(self, spec: TrialSpec) -> str:

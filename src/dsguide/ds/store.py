@@ -24,7 +24,7 @@ from ..io import atomic_write_bytes
 from .linear import LinearDS
 from .modulated import ModulatedDS
 
-__all__ = ["FORMAT", "ModelFileError", "load_model", "model_digest", "model_arrays", "save_model"]
+__all__ = ["FORMAT", "ModelFileError", "load_model", "model_arrays", "model_digest", "save_model"]
 
 FORMAT = "dsguide-model-1"
 """The ``format`` entry of a model file."""
@@ -86,7 +86,13 @@ def load_model(path) -> ModulatedDS:
         raise ModelFileError(f"{path}: missing entries {missing}")
     X, Y = data["X"], data["Y"]
     dim = data["attractor"].size
-    if X.ndim != 2 or X.shape[1] != dim or Y.ndim != 2 or Y.shape[0] != X.shape[0] or not (np.isfinite(X).all() and np.isfinite(Y).all()):
+    if (
+        X.ndim != 2
+        or X.shape[1] != dim
+        or Y.ndim != 2
+        or Y.shape[0] != X.shape[0]
+        or not (np.isfinite(X).all() and np.isfinite(Y).all())
+    ):
         raise ModelFileError(f"{path}: training set of shapes {X.shape} and {Y.shape} does not fit a {dim}-D model")
     try:
         base = LinearDS(data["attractor"], gain=data["base_gain"], max_speed=float(data["base_max_speed"]))

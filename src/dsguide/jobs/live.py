@@ -10,7 +10,6 @@ import numpy as np
 from .._names import TELEOP_CONTROLLERS
 from .._progress import Progress
 from .._threads import single_blas_thread
-from ..control import VSDS
 from ..errors import LogLostError
 from ..io import check_writable_dir
 from ..learning import learn
@@ -22,18 +21,11 @@ from .environment import _scheduler
 
 
 def _teleop_controller(name: str, model, scene: Scene):
-    from ..control import FlowController, FreeMode, ImpedanceController
+    from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 
-    mapping = scene.mapping(scene.starts["default"])
-    if name == "vsds":
-        return VSDS(model, mapping)
-    if name == "flow":
-        return FlowController(model, mapping)
-    if name == "impedance":
-        return ImpedanceController(model, mapping, rate=scene.device["rate"])
-    if name == "free":
-        return FreeMode(scene.dim)
-    raise ValueError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+    if name not in TELEOP_CONDITIONS:
+        raise ValueError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+    return condition_controller(TELEOP_CONDITIONS[name], model, scene)
 
 
 def _teleop_operator(name: str):

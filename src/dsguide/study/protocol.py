@@ -38,11 +38,12 @@ import numpy as np
 from .. import __version__
 from .._backend import backend
 from .._threads import single_blas_thread
-from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
+from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
 from ..io import atomic_write_json, check_writable_dir, read_json, read_text
 from ..learning import learn
 from ..scene import Scene, default_scene
+from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from ..teleop.scenarios import expert_demonstration
@@ -269,16 +270,7 @@ WINDOW_PER_JOB = 4
 
 def build_controller(condition: str, model, scene, start):
     """The controller of a study condition (SPEC 10; tunnel off and constant stiffness for VS)."""
-    mapping = scene.mapping(start)
-    if condition == "VS":
-        return VSDS(model, mapping, tunnel=Tunnel(enabled=False), profile=STUDY_PROFILE)
-    if condition == "FL":
-        return FlowController(model, mapping)
-    if condition == "OL":
-        return ImpedanceController(model, mapping, profile=STUDY_PROFILE, rate=scene.device["rate"])
-    if condition == "FR":
-        return FreeMode(scene.dim)
-    raise ValueError(f"unknown condition {condition!r}; expected one of {list(CONDITIONS)}")
+    return condition_controller(condition, model, scene, start, tunnel=Tunnel(enabled=False), profile=STUDY_PROFILE)
 
 
 CONTROLLERS = ProcessCache(16)

@@ -50,11 +50,12 @@ from scipy import stats
 from .. import __version__
 from .._backend import backend
 from .._threads import single_blas_thread
-from ..control import VSDS, ConstantStiffness, FlowController, FreeMode, ImpedanceController, Tunnel
+from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
 from ..io import atomic_write_json, atomic_write_text, check_writable_dir, read_json, read_text
 from ..learning import learn
 from ..scene import Scene, default_scene
+from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
@@ -332,19 +333,12 @@ class SweepContext:
 
 def build(condition: str, model, scene: Scene, point: dict):
     """The controller of ``condition`` at a grid point."""
-    mapping = scene.mapping(scene.starts["default"])
     profile = ConstantStiffness(
         k_along=point.get("k_along", STUDY_PROFILE.k_along), k_perp=point.get("k_perp", STUDY_PROFILE.k_perp)
     )
-    if condition == "VS":
-        th = point.get("tunnel_threshold")
-        tunnel = Tunnel(enabled=False) if th is None else Tunnel(enabled=True, b1=th, b2=0.0)
-        return VSDS(model, mapping, tunnel=tunnel, profile=profile)
-    if condition == "FL":
-        return FlowController(model, mapping)
-    if condition == "OL":
-        return ImpedanceController(model, mapping, profile=profile, rate=scene.device["rate"])
-    return FreeMode(scene.dim)
+    th = point.get("tunnel_threshold")
+    tunnel = (Tunnel(enabled=False) if th is None else Tunnel(enabled=True, b1=th, b2=0.0)) if condition == "VS" else None
+    return condition_controller(condition, model, scene, tunnel=tunnel, profile=profile)
 
 
 def _run_task(context: SweepContext, task: SweepTask) -> list[dict]:
