@@ -29,9 +29,10 @@ def msg(**fields):
     return parse_message(json.dumps(fields))
 
 
-def answers(level: float = 40.0, condition: str = "VS") -> dict:
+def answers(level: float = 40.0, condition: str = "VS", study: str = "s1") -> dict:
     return {
         "type": "questionnaire",
+        "study": study,
         "condition": condition,
         "ratings": dict.fromkeys(TLX_SCALES, level),
         "pairs": [a for a, _ in TLX_PAIRS],
@@ -53,7 +54,7 @@ def answers(level: float = 40.0, condition: str = "VS") -> dict:
         ('{"type": "start_trial", "controller": "PID"}', "controller: Input should be 'VS', 'FL', 'OL' or 'FR'"),
         ('{"type": "start_trial", "controller": "VS", "start": "../x"}', "start: String should match pattern"),
         ('{"type": "study_start", "participant": "P 01; rm"}', "participant: String should match pattern"),
-        ('{"type": "box_add", "min": [0, 0], "max": [0.1, "a"]}', "max.1: Input should be a valid number"),
+        ('{"type": "box_add", "min": [0, 0], "max": [0.1, "a"]}', "max #2: Input should be a valid number"),
         ('{"type": "questionnaire", "ratings": {}, "pairs": [], "gq": []}', "needs exactly the sub-scales"),
         ('{"type": "preference", "preferred": "XX"}', "preferred: Input should be"),
         ('{"type": "ping"}', "t: Field required"),
@@ -74,7 +75,7 @@ def test_questionnaire_answers_are_checked_item_by_item():
     with pytest.raises(ProtocolError, match=r"Q2 must be one of \[0.0, 1.25, 2.5, 3.75, 5.0\]"):
         parse_message(json.dumps(bad))
     bad = answers()
-    bad["ratings"]["effort"] = 101
+    bad["ratings"]["effort"] = 105
     with pytest.raises(ProtocolError, match="less than or equal to 100"):
         parse_message(json.dumps(bad))
 
@@ -98,7 +99,8 @@ def test_every_message_type_parses_in_its_valid_form():
         "study_trial": {},
         "study_leave": {},
         "questionnaire": {k: v for k, v in answers().items() if k != "type"},
-        "preference": {"preferred": "VS"},
+        "preference": {"study": "s1", "preferred": "VS"},
+        "take_control": {},
         "ping": {"t": 12.0},
     }
     assert set(valid) == set(MESSAGE_TYPES)
@@ -232,11 +234,13 @@ def run_study(session, code: str, stop_after_questionnaires: int | None = None) 
         elif step["kind"] == "questionnaire":
             if stop_after_questionnaires is not None and answered == stop_after_questionnaires:
                 return replies
-            replies = session.handle(parse_message(json.dumps(answers(30 + 10 * answered, step["condition"]))))
+            sid = [r for r in replies if r["type"] == "study"][-1]["study_id"]
+            replies = session.handle(parse_message(json.dumps(answers(30 + 10 * answered, step["condition"], sid))))
             assert replies[0]["type"] == "questionnaire_saved"
             answered += 1
         elif step["kind"] == "preference":
-            replies = session.handle(msg(type="preference", preferred=step["order"][0]))
+            sid = [r for r in replies if r["type"] == "study"][-1]["study_id"]
+            replies = session.handle(msg(type="preference", study=sid, preferred=step["order"][0]))
         else:
             return replies
 
@@ -398,7 +402,7 @@ def test_the_websocket_refuses_bad_messages_and_keeps_serving(tmp_path):
             for bad in ("{", '{"type": "rm", "path": "/"}', '{"type": "hand", "x": [NaN, 0]}', "x" * (MAX_MESSAGE_BYTES + 1)):
                 ws.send_text(bad)
                 reply = ws.receive_json()
-                while reply["type"] in ("state", "role"):
+                while reply["type"] in ("state", "role", "study"):
                     reply = ws.receive_json()
                 assert reply["type"] == "error", reply
             ws.send_text(json.dumps({"type": "ping", "t": 7.0}))

@@ -240,13 +240,8 @@ def test_a_study_freezes_its_model_and_a_restart_resumes_the_exact_step(tmp_path
         assert model_digest(s2.model) != taught  # free play has the server's own model back
     finally:
         s2.close()
-    s3 = AppSession(default_scene(), tmp_path, study_trials=2)  # another trial count: refused, saying why
-    try:
-        (reply,) = s3.handle(msg(type="study_start", participant="P02"))
-        assert reply["type"] == "error" and "--trials 1" in reply["message"]
-        assert s3.resume_error is None or "--trials 1" in s3.resume_error
-    finally:
-        s3.close()
+    with pytest.raises(ValueError, match="--trials 1"):  # another trial count: refused at start, saying why
+        AppSession(default_scene(), tmp_path, study_trials=2)
 
 
 def test_questionnaire_answers_are_for_a_named_condition_and_a_retry_is_not_doubled(tmp_path):
@@ -259,14 +254,17 @@ def test_questionnaire_answers_are_for_a_named_condition_and_a_retry_is_not_doub
             s.study.record_trial(spec, metrics, "goal")
         step = s.study.step()
         assert step.kind == "questionnaire"
+        sid = s.study_message()["study_id"]
+        (err,) = s.handle(parse_message(json.dumps(answers(condition=step.condition, study="elsewhere"))))
+        assert err["type"] == "error" and "another study" in err["message"]  # a page's answer of another --out
         other = next(c for c in ("VS", "FL", "OL", "FR") if c != step.condition)
-        (err,) = s.handle(parse_message(json.dumps(answers(condition=other))))
+        (err,) = s.handle(parse_message(json.dumps(answers(condition=other, study=sid))))
         assert err["type"] == "error" and f"not the questionnaire of {other}" in err["message"]
-        wrong_gq = answers(condition=step.condition)
+        wrong_gq = answers(condition=step.condition, study=sid)
         wrong_gq["gq"] = None if step.condition != "FR" else [2.5, 2.5, 2.5]
         (err,) = s.handle(parse_message(json.dumps(wrong_gq)))
         assert err["type"] == "error" and "guidance questions" in err["message"]
-        good = parse_message(json.dumps(answers(condition=step.condition)))
+        good = parse_message(json.dumps(answers(condition=step.condition, study=sid)))
         assert s.handle(good)[0]["type"] == "questionnaire_saved"
         again = s.handle(good)  # the page retries after a lost acknowledgement
         assert again[0] == {"type": "questionnaire_saved", "condition": step.condition, "duplicate": True}
@@ -282,7 +280,8 @@ def test_questionnaire_answers_are_for_a_named_condition_and_a_retry_is_not_doub
         ('{"type": "box_add", "min": [0, 0], "max": [1e9, 0]}', "max: Value error, must be a finite coordinate"),
         ('{"type": "box_add", "min": [0, 0], "max": [NaN, 0]}', "max: Value error, must be a finite coordinate"),
         ('{"type": "box_update", "index": 0, "min": [0, 0], "max": [0.1, Infinity]}', "max: Value error"),
-        ('{"type": "questionnaire", "condition": "XX", "ratings": {}, "pairs": [], "gq": null}', "condition: Input should be"),
+        ('{"type": "questionnaire", "study": "s", "condition": "XX", "ratings": {}, "pairs": [], "gq": null}', "condition: "),
+        ('{"type": "hand", "x": [0, 0.1], "seq": "5"}', "seq: Input should be a valid integer"),
         ('{"type": "stop_trial", "void": "yes"}', "void: Input should be a valid boolean"),
     ],
 )
@@ -370,9 +369,9 @@ def test_off_loopback_every_request_needs_the_token(tmp_path):
 
 def test_one_page_controls_the_others_watch_and_the_oldest_takes_over(client):
     with client.websocket_connect(WS) as a:
-        assert receive_until(a, "hello")["role"] == "control"
+        assert receive_until(a, "role")["role"] == "control"
         with client.websocket_connect(WS) as b:
-            assert receive_until(b, "hello")["role"] == "watch"
+            assert receive_until(b, "role")["role"] == "watch"
             b.send_text(json.dumps({"type": "start_trial", "controller": "VS"}))
             err = receive_until(b, "error")
             assert "another page has the controls" in err["message"] and client.session.trial is None
@@ -474,3 +473,55 @@ def test_one_refinement_under_a_new_block_takes_the_reference_out_of_it(app):
     assert upd["removed"] > 0 and upd["added"] > 0
     g = app.guidance()
     assert block_clearance(app.scene, g["reference"]) > 0 and max(p[1] for p in g["reference"]) < BLOCK["min"][1]
+
+
+@pytest.mark.parametrize(("value", "pattern"), [("50", "valid number"), (True, "valid number"), (37.3, "multiple of 5")])
+def test_tlx_ratings_are_numbers_in_the_scale_s_steps(value, pattern):
+    bad = answers()
+    bad["ratings"]["mental"] = value
+    with pytest.raises(ProtocolError, match=pattern):
+        parse_message(json.dumps(bad))
+    bad = answers()
+    bad["gq"][0] = "3.75"
+    with pytest.raises(ProtocolError, match="gq #1: Input should be a valid number"):
+        parse_message(json.dumps(bad))
+
+
+def test_a_host_that_only_starts_with_127_is_not_this_machine(client):
+    r = client.get("http://127.evil.example:8765/api/status")
+    assert r.status_code == 403 and "not this machine" in r.text
+    assert client.get("http://127.1.2.3:8765/api/status").status_code == 200  # a loopback address is
+
+
+def test_a_server_on_a_study_folder_with_other_settings_is_refused_at_start(tmp_path):
+    s = AppSession(default_scene(), tmp_path, study_trials=1)
+    s.handle(msg(type="study_start", participant="P01"))
+    s.close()
+    with pytest.raises(ValueError, match="--trials 1 --seed 0"):
+        AppSession(default_scene(), tmp_path, study_trials=3)
+
+
+def test_the_page_that_held_the_controls_takes_them_back_and_a_watcher_may_take_them_between_trials(client):
+    a_url, b_url = WS + "?client=tab-a-000001", WS + "?client=tab-b-000002"
+    with client.websocket_connect(a_url) as a:
+        assert receive_until(a, "role")["role"] == "control"
+        assert receive_until(a, "study") == {"type": "study", "participant": None}  # no study: the page is told so
+        with client.websocket_connect(b_url) as b:
+            assert receive_until(b, "role")["role"] == "watch"
+            a.close()  # A reloads: B is given the controls meanwhile
+            assert receive_until(b, "role")["role"] == "control"
+            with client.websocket_connect(a_url) as a2:  # A is back (the same tab's id): it takes them again
+                assert receive_until(a2, "role")["role"] == "control"
+                assert "is back" in receive_until(b, "role")["message"]
+                b.send_text(json.dumps({"type": "take_control"}))  # B's person presses 'Take the controls'
+                assert receive_until(b, "role")["role"] == "control"
+                assert receive_until(a2, "role")["role"] == "watch"
+                a2.send_text(json.dumps({"type": "start_trial", "controller": "FR"}))
+                assert "only watches" in receive_until(a2, "error")["message"]
+                b.send_text(json.dumps({"type": "start_trial", "controller": "FR"}))
+                receive_until(b, "trial_started")
+                a2.send_text(json.dumps({"type": "take_control"}))  # never in the middle of a trial
+                assert "a trial is running" in receive_until(a2, "error")["message"]
+                b.send_text(json.dumps({"type": "stop_trial"}))
+                receive_until(b, "trial_end")
+    assert json.loads((client.session.out / "control.json").read_text()) == {"client": "tab-b-000002"}

@@ -633,3 +633,27 @@ def test_a_frame_beyond_the_limit_closes_only_that_connection(page, server):
     page.wait_for_function("document.querySelector('#conn').textContent.startsWith('disconnected')", timeout=10000)
     page.wait_for_function("document.querySelector('#conn').textContent === 'connected'", timeout=15000)  # and back
     assert server.alive()
+
+
+def test_an_unanswered_item_is_never_saved_as_an_answer(page, server):
+    open_study(page, server, "P03")
+    _study_steps(page, until_questionnaires=0)
+    step = page.evaluate("window.dsguide.study.step")
+    assert step["kind"] == "questionnaire" and step["guided"] == (step["condition"] != "FR")
+    for i in range(6):
+        page.locator("#tlx-scales input[type=range]").nth(i).fill("40")
+    for j in range(14):  # pair 15 left blank
+        page.check(f"input[name=pair-{j}] >> nth=0")
+    if step["guided"]:
+        page.check("input[name=gq-0] >> nth=3")  # Q2 and Q3 left blank
+    n = len(page.evaluate("window.dsguide.errors"))
+    page.click("#questionnaire button[type=submit]")
+    assert "pair 15" in page.locator(".msg.error").first.inner_text()
+    if step["guided"]:
+        assert "Q2, Q3" in page.locator(".msg.error").first.inner_text()
+    assert page.locator("#pending").is_hidden() and not (server.out / "study" / "questionnaires.csv").exists()
+    assert len(page.evaluate("window.dsguide.errors")) == n  # nothing was even sent
+    answer_questionnaire(page, step, 0)
+    click_then(page, "#questionnaire button[type=submit]", "questionnaire_saved")
+    (row,) = list(csv.DictReader(open(server.out / "study" / "questionnaires.csv")))
+    assert row["pair_15"] != "" and (row["q2"] != "") == step["guided"]

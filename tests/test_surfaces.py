@@ -209,7 +209,7 @@ def test_the_server_answers_binary_frames_and_boolean_coordinates_and_goes_on(tm
         def reply_to(send) -> dict:
             send()
             reply = ws.receive_json()
-            while reply["type"] in ("state", "guidance", "role"):
+            while reply["type"] in ("state", "guidance", "role", "study"):
                 reply = ws.receive_json()
             return reply
 

@@ -125,6 +125,11 @@ class Scene:
         ``depth`` of a 2-D scene [m]); used only by :class:`dsguide.robots.MujocoArm`.
     source : str
         Where the scene was read from (named in every error).
+    builtin : bool
+        The paper's task as embedded in the package (:func:`default_scene`): it is learned from the
+        built-in demonstration and compared with the paper's figures; a scene of the user's is learned
+        from the simulated expert demonstrating its waypoints. Kept by copies (a box added in the
+        browser app does not make it another task).
     """
 
     name: str
@@ -143,6 +148,7 @@ class Scene:
     scenario_obstacles: list[Box] = field(default_factory=list)
     source: str = "<scene>"
     robot: dict = field(default_factory=dict)
+    builtin: bool = False
 
     @property
     def dim(self) -> int:
@@ -478,4 +484,4 @@ def default_scene() -> Scene:
         Parsed from ``dsguide/data/default_scene.toml``.
     """
     text = resources.files("dsguide.data").joinpath("default_scene.toml").read_text()
-    return Scene.from_toml(text, source="default_scene.toml")
+    return replace(Scene.from_toml(text, source="default_scene.toml"), builtin=True)

@@ -18,10 +18,11 @@ Client to server (``type`` names the message; every other key is listed, nothing
                     starts or resumes
 ``study_trial``     the study's next trial (the protocol picks the condition)
 ``study_leave``     leave study mode (the participant can resume with the same code)
-``questionnaire``   ``condition``: the condition it answers for; ``ratings`` (the six NASA-TLX
+``questionnaire``   ``study``: the study's id; ``condition``: the condition it answers for; ``ratings`` (the six NASA-TLX
                     sub-scales, 0-100), ``pairs`` (15 choices), ``gq`` (Q1-Q3, each 0, 1.25, 2.5,
                     3.75 or 5, after a guided condition; ``null`` after free mode)
-``preference``      ``preferred``: VS, FL, OL or FR
+``preference``      ``study``: the study's id; ``preferred``: VS, FL, OL or FR
+``take_control``    a watching page takes the controls (between trials; the other page is told)
 ``ping``            ``t``: echoed in a ``pong``
 ==================  =============================================================================
 
@@ -82,7 +83,7 @@ class _Vectors(_Message):
 class Hand(_Vectors):
     type: Literal["hand"]
     x: Coord | None
-    seq: Annotated[int, Field(ge=0, le=2**53)] = 0
+    seq: Annotated[int, Strict(), Field(ge=0, le=2**53)] = 0
     t: Annotated[float, Field(allow_inf_nan=False)] = 0.0
 
 
@@ -140,12 +141,18 @@ class StudyLeave(_Message):
     type: Literal["study_leave"]
 
 
+Rating = Annotated[float, Strict(), Field(ge=0, le=100, multiple_of=5, allow_inf_nan=False)]
+"""A NASA-TLX rating: 0-100 in its 21 gradations (steps of 5); a number, not ``"50"`` or ``true``."""
+StudyId = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_-]+$")]
+
+
 class Questionnaire(_Message):
     type: Literal["questionnaire"]
+    study: StudyId
     condition: Condition
-    ratings: dict[str, Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]]
-    pairs: Annotated[list[str], Field(min_length=len(TLX_PAIRS), max_length=len(TLX_PAIRS))]
-    gq: Annotated[list[float], Field(min_length=3, max_length=3)] | None
+    ratings: dict[str, Rating]
+    pairs: Annotated[list[Annotated[str, Strict()]], Field(min_length=len(TLX_PAIRS), max_length=len(TLX_PAIRS))]
+    gq: Annotated[list[Annotated[float, Strict()]], Field(min_length=3, max_length=3)] | None
 
     @field_validator("ratings")
     @classmethod
@@ -173,7 +180,12 @@ class Questionnaire(_Message):
 
 class Preference(_Message):
     type: Literal["preference"]
+    study: StudyId
     preferred: Condition
+
+
+class TakeControl(_Message):
+    type: Literal["take_control"]
 
 
 class Ping(_Message):
@@ -195,6 +207,7 @@ _TYPES = (
     StudyLeave,
     Questionnaire,
     Preference,
+    TakeControl,
     Ping,
 )
 MESSAGE_TYPES = tuple(t.model_fields["type"].annotation.__args__[0] for t in _TYPES)
@@ -227,6 +240,6 @@ def parse_message(raw: str | bytes) -> BaseModel:
     except ValidationError as exc:
         problems = []
         for err in exc.errors()[:3]:
-            where = ".".join(str(p) for p in err["loc"][1:]) or "message"
+            where = "".join(f" #{p + 1}" if isinstance(p, int) else f".{p}" for p in err["loc"][1:]).lstrip(".") or "message"
             problems.append(f"{where}: {err['msg']}")
         raise ProtocolError(f"bad '{kind}' message: " + "; ".join(problems)) from exc

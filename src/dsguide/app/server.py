@@ -21,14 +21,17 @@ see everything and are told why their actions are refused) and the oldest takes 
 import asyncio
 import contextlib
 import hmac
+import ipaddress
 import json
 import logging
 import math
+import re
 import secrets
 from importlib import resources
 from pathlib import Path
 from urllib.parse import parse_qs
 
+from ..io import atomic_write_json
 from . import require_app
 from .protocol import MAX_FRAME_BYTES, ProtocolError, parse_message
 from .session import AppSession
@@ -68,6 +71,17 @@ def _hostname(host_header: str) -> str:
     return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
 
 
+def is_loopback(name: str) -> bool:
+    """``localhost`` or an IP literal of the loopback network (``127.0.0.1``, ``127.1.2.3``, ``::1``) — not a
+    name that merely starts with ``127.`` (``127.evil.example`` is anyone's)."""
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
 class Access:
     """The checks every request passes (see the module).
 
@@ -81,13 +95,13 @@ class Access:
     """
 
     def __init__(self, host: str = DEFAULT_HOST, token: str | None = None):
-        self.loopback = host in LOOPBACK_HOSTS or host.startswith("127.")
+        self.loopback = is_loopback(host)
         self.token = token if token is not None else (None if self.loopback else new_token())
 
     def refuse(self, headers: dict, query: str, *, websocket: bool, static: bool = False) -> str | None:
         """Why this request is refused, or None."""
         host = headers.get("host", "")
-        if self.loopback and _hostname(host) not in LOOPBACK_HOSTS and not _hostname(host).startswith("127."):
+        if self.loopback and not is_loopback(_hostname(host)):
             return f"the Host {host!r} is not this machine: the app answers only requests for 127.0.0.1, localhost or [::1]"
         origin = headers.get("origin")
         if websocket and origin is not None and origin not in (f"http://{host}", f"https://{host}"):
@@ -125,11 +139,24 @@ class Access:
         return guarded
 
 
-class _Client:
-    """One connected page: its outbox (events in order, the latest state) and its sender task."""
+_CLIENT_ID = re.compile(r"[A-Za-z0-9_-]{8,64}")
+"""A page's id (``?client=``: random, kept by the tab across its reloads)."""
 
-    def __init__(self, ws):
+
+def _kind(raw: str) -> str | None:
+    """The ``type`` of a refused message, if it has one (the page learns what was refused)."""
+    with contextlib.suppress(ValueError, TypeError, AttributeError, RecursionError):
+        kind = json.loads(raw).get("type")
+        return kind if isinstance(kind, str) and len(kind) <= 32 else None
+    return None
+
+
+class _Client:
+    """One connected page: its id, its outbox (events in order, the latest state) and its sender task."""
+
+    def __init__(self, ws, cid: str | None = None):
         self.ws = ws
+        self.cid = cid
         self.events: list[dict] = []
         self.state: dict | None = None
         self.wake = asyncio.Event()
@@ -213,10 +240,29 @@ def create_app(session: "AppSession", *, access: "Access | None" = None):
     def status() -> JSONResponse:
         return JSONResponse(_clean({"ok": True, "clients": len(clients), "trial": session.trial is not None, **session.timing()}))
 
-    def role(client: _Client) -> dict:
-        control = bool(clients) and clients[0] is client
-        text = "this page has the controls" if control else "another page has the controls: this one watches"
-        return {"type": "role", "role": "control" if control else "watch", "message": text}
+    owner_file = session.out / "control.json"  # the page (a tab's id) that holds the controls, across restarts
+    try:
+        owner = str(json.loads(owner_file.read_text())["client"])
+    except (OSError, ValueError, KeyError, TypeError):
+        owner = None
+    control = {"client": None, "owner": owner}
+
+    def role(client: _Client, text: str | None = None) -> dict:
+        has = control["client"] is client
+        text = text or ("this page has the controls" if has else "another page has the controls: this one watches")
+        return {"type": "role", "role": "control" if has else "watch", "message": text}
+
+    def grant(client: _Client, *, owner: bool, told: str | None = None) -> None:
+        """Give ``client`` the controls (``owner``: it keeps them across its reloads and the server's restarts)."""
+        before = control["client"]
+        control["client"] = client
+        if owner and client.cid is not None:
+            control["owner"] = client.cid
+            with contextlib.suppress(OSError):
+                atomic_write_json(owner_file, {"client": client.cid})
+        if before is not None and before is not client:
+            before.push(role(before, told or "another page took the controls: this one watches"))
+        client.push(role(client))
 
     async def handle(client: _Client, raw: str | None) -> None:
         if raw is None:  # a binary frame: refused with a reply, the connection goes on
@@ -225,41 +271,49 @@ def create_app(session: "AppSession", *, access: "Access | None" = None):
         try:
             msg = parse_message(raw)
         except ProtocolError as exc:
-            client.push({"type": "error", "message": str(exc)})
+            client.push({"type": "error", "message": str(exc), "for": _kind(raw)})
             return
-        if clients[0] is not client and msg.type != "ping":
-            client.push(
-                {
-                    "type": "error",
-                    "message": "another page has the controls: this page only watches (close the other to take over)",
-                }
-            )
+        if msg.type == "take_control":  # a person's deliberate choice on a watching page, never mid-trial
+            if control["client"] is client:
+                client.push(role(client))
+            elif session.trial is not None:
+                why = "a trial is running on the controlling page: take the controls after it"
+                client.push({"type": "error", "message": why, "for": "take_control"})
+            else:
+                grant(client, owner=True)
+            return
+        if control["client"] is not client and msg.type != "ping":
+            why = "another page has the controls: this page only watches (press 'Take the controls' between trials)"
+            client.push({"type": "error", "message": why, "for": msg.type, "watching": True})
             return
         try:
             replies = session.handle(msg) if msg.type in ("hand", "ping") else await asyncio.to_thread(session.handle, msg)
         except Exception as exc:  # a fault of the server's, not the page's: said, logged, and the connection goes on
             _log.exception("handling %s failed", msg.type)
-            replies = [
-                {
-                    "type": "error",
-                    "message": f"the server failed on '{msg.type}' ({type(exc).__name__}: {exc}); nothing was changed",
-                }
-            ]
+            why = f"the server failed on '{msg.type}' ({type(exc).__name__}: {exc}); nothing was changed"
+            replies = [{"type": "error", "message": why}]
         for reply in replies:
+            if reply["type"] == "error":
+                reply.setdefault("for", msg.type)
             (client.push if reply["type"] in _PRIVATE else broadcast)(reply)
 
     @app.websocket("/ws")
     async def websocket(ws: WebSocket) -> None:
-        client = _Client(ws)
+        cid = ws.query_params.get("client")
+        client = _Client(ws, cid if cid and _CLIENT_ID.fullmatch(cid) else None)
         try:
             await ws.accept()
             clients.append(client)
             client.task = asyncio.create_task(client.run())
-            client.push({**session.hello(), "role": role(client)["role"]})
+            client.push(session.hello())  # its role follows (a "role" message) once it is decided
             client.push(await asyncio.to_thread(session.guidance))
-            client.push(role(client))
-            if session.study is not None:
-                client.push(session.study_message())
+            if control["client"] is None:
+                grant(client, owner=control["owner"] is None or client.cid == control["owner"])
+            elif client.cid is not None and client.cid == control["owner"] and session.trial is None:
+                grant(client, owner=True, told="the page that holds the controls is back: this one watches")  # a reload
+            else:
+                client.push(role(client))
+            client.push(session.study_message() if session.study is not None else {"type": "study", "participant": None})
             for note in (session.resume_error, session.notice):
                 if note:
                     client.push({"type": "error", "message": note})
@@ -274,16 +328,17 @@ def create_app(session: "AppSession", *, access: "Access | None" = None):
         except (WebSocketDisconnect, ConnectionError, RuntimeError):
             pass  # the client went away (RuntimeError: under a send, e.g. mid-greeting): nothing to report
         finally:
-            was_control = bool(clients) and clients[0] is client
+            was_control = control["client"] is client
             with contextlib.suppress(ValueError):
                 clients.remove(client)
             if client.task is not None:
                 client.task.cancel()
             if was_control:  # its hand is released, its trial void; the oldest page left takes the controls
+                control["client"] = None
                 for event in await asyncio.to_thread(session.page_left):
                     broadcast(event)
                 if clients:
-                    clients[0].push(role(clients[0]))
+                    grant(clients[0], owner=False)  # the owner, when it comes back, takes them again
 
     return access.middleware(app)
 

@@ -39,7 +39,7 @@ import copy
 import math
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -53,17 +53,26 @@ from ..ds.store import model_digest
 from ..errors import DeviceError, LogLostError
 from ..learning import incremental_update, learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
-from ..scene import BOX_KINDS, Box, Scene
+from ..scene import Scene
 from ..study.protocol import build_controller
 from ..study.tables import CONDITIONS
 from ..teleop.conditions import CONDITION_NAMES, condition_controller
 from ..teleop.metrics import cut_at_outcome, live_event, trial_metrics
-from ..teleop.scenarios import RECORDING_RATE, expert_demonstration
+from ..teleop.scenarios import RECORDING_RATE, scene_demonstrations
 from ..teleop.trial import prepare_trial
 from . import DEVICES
 from . import protocol as P
-from .study import StudyError, StudyRecorder, current_participant, frozen_study, normalise_code, set_current
-from .view import guidance_view, robot_frame, trial_mappings
+from .study import (
+    StudyError,
+    StudyRecorder,
+    check_study_folder,
+    current_participant,
+    frozen_study,
+    normalise_code,
+    set_current,
+    study_id,
+)
+from .view import edited_scene, guidance_view, robot_frame, trial_mappings
 
 __all__ = ["GRAB_RADIUS", "HANDS_OFF_LIMIT_S", "HAND_DAMPING", "HAND_STIFFNESS", "AppSession"]
 
@@ -120,8 +129,6 @@ class AppSession:
     out : Path
         Where trial logs (``logs/``) and the study's tables (``study/``) go. A study folder with a
         participant at the controls (``study/current.json``) is resumed at once.
-    scene_path : str, optional
-        The scene's file (the expert demonstrates its waypoints); None for the paper's task.
     study_trials : int
         Main trials per condition in study mode.
     seed : int
@@ -138,7 +145,6 @@ class AppSession:
         scene: Scene,
         out,
         *,
-        scene_path=None,
         study_trials: int = 3,
         seed: int = 0,
         rate_hz: float | None = None,
@@ -162,7 +168,7 @@ class AppSession:
         self.rate = float(rate_hz or scene.device["rate"])
         self.study_trials, self.seed = int(study_trials), int(seed)
         self._lock = threading.RLock()
-        self._scene_demos = [expert_demonstration(scene)] if scene_path else None  # what "back to the scene's" restores
+        self._scene_demos = scene_demonstrations(scene)  # what "back to the scene's" restores
         self.model = learn(self._scene_demos, attractor=scene.goal).model
         self._view: tuple | None = None  # (guidance message, mappings per start), rebuilt after a model or scene change
         self.trial: _Trial | None = None
@@ -176,6 +182,7 @@ class AppSession:
         self._late: list[float] = []
         self.resume_error: str | None = None
         self.notice: str | None = None  # said to the next page: a trial voided because the server was killed in it
+        check_study_folder(self.out / "study", scene=scene, trials=self.study_trials, seed=self.seed)  # at start, not at a page
         code = current_participant(self.out / "study")
         if code is not None:  # a restart mid-study: the participant goes on at their exact step
             try:
@@ -559,33 +566,7 @@ class AppSession:
         if self._edit_tokens < 1.0:
             raise ValueError(f"too many scene edits: at most {MAX_EDITS_PER_S} per second; this one was not applied")
         self._edit_tokens -= 1.0
-        boxes = list(self.scene.boxes)
-        if msg.type == "box_add" and len(boxes) >= MAX_BOXES:
-            raise ValueError(f"the scene has {len(boxes)} boxes, the most it may have ({MAX_BOXES}); delete one first")
-        if msg.type == "box_delete":
-            if msg.index >= len(boxes):
-                raise ValueError(f"no box {msg.index}; the scene has {len(boxes)}")
-            del boxes[msg.index]
-        else:
-            lo, hi = np.asarray(msg.min, dtype=float), np.asarray(msg.max, dtype=float)
-            if lo.shape != (self.scene.dim,) or hi.shape != (self.scene.dim,):
-                raise ValueError(f"a box needs {self.scene.dim} coordinates per corner")
-            if not (lo < hi).all():
-                raise ValueError(f"a box's min must lie below its max on every axis, got {lo.tolist()} and {hi.tolist()}")
-            if msg.type == "box_add":
-                if msg.kind not in BOX_KINDS:  # pragma: no cover - the protocol checks it
-                    raise ValueError(f"unknown kind {msg.kind!r}")
-                boxes.append(Box(msg.name, msg.kind, lo, hi))
-            else:
-                if msg.index >= len(boxes):
-                    raise ValueError(f"no box {msg.index}; the scene has {len(boxes)}")
-                boxes[msg.index] = replace(boxes[msg.index], lo=lo, hi=hi)
-        scene = replace(self.scene, boxes=boxes)
-        for name, p in {**scene.starts, "goal": scene.goal}.items():
-            if scene.collides(p):
-                raise ValueError(
-                    f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged"
-                )
+        scene = edited_scene(self.scene, msg, MAX_BOXES)
         self.scene = scene
         self._changed()
         return [{"type": "scene", "scene": robot_frame(scene)}, self.guidance()]
@@ -643,10 +624,16 @@ class AppSession:
         """The ``study`` message: the participant and the next step (read from the tables on disk)."""
         step = self.study.step()
         return {"type": "study", "participant": self.study.participant, "subject": self.study.subject,
-                "resumed": self.study.resumed, "step": step.as_dict(self.study.order),
+                "resumed": self.study.resumed, "step": step.as_dict(self.study.order), "study_id": study_id(self.study.folder),
                 "model": {"digest": model_digest(self.model), "points": self.model.n_points}}  # fmt: skip
 
+    def _same_study(self, msg) -> None:
+        here = study_id(self.study.folder)
+        if msg.study != here:
+            raise ValueError(f"this answer was given in another study ({msg.study}; this one is {here}): it was not written")
+
     def _questionnaire(self, msg) -> list[dict]:
+        self._same_study(msg)
         study = self.study
         if study.has_questionnaire(msg.condition):  # a retry of an answer already on disk: acknowledged, not doubled
             return [{"type": "questionnaire_saved", "condition": msg.condition, "duplicate": True}, self.study_message()]
@@ -660,6 +647,7 @@ class AppSession:
         return [{"type": "questionnaire_saved", "condition": step.condition, "tlx": tlx}, self.study_message()]
 
     def _preference(self, msg) -> list[dict]:
+        self._same_study(msg)
         if self.study.has_preference():  # a retry: acknowledged once more
             return [{"type": "preference_saved", "duplicate": True}, self.study_message()]
         step = self.study.step()

@@ -31,6 +31,7 @@ import json
 import math
 import os
 import time
+import uuid
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -110,6 +111,36 @@ def _scene_key(scene: Scene) -> dict:
     return {"name": scene.name, "goal": scene.goal.tolist(), "starts": {k: v.tolist() for k, v in scene.starts.items()}}
 
 
+def study_id(folder: Path) -> str | None:
+    """The id of the study frozen in ``folder`` (None: none yet). Answers name it: a page's answer for
+    another study (another ``--out``) is refused, never written into this one."""
+    try:
+        info = json.loads((Path(folder) / "study.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return str(info.get("id") or info.get("model", {}).get("digest") or "") or None
+
+
+def check_study_folder(folder: Path, *, scene: Scene, trials: int, seed: int) -> None:
+    """Refuse a server whose ``--trials``, ``--seed`` or scene differ from the study frozen in ``folder``
+    (at start, not at the first page): :class:`StudyError` says what to serve it with."""
+    info_path = Path(folder) / "study.json"
+    if not info_path.exists():
+        return
+    try:
+        info = json.loads(info_path.read_text())
+        want = (int(info["trials"]), int(info["seed"]), info["scene"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+    have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
+    if want != have:
+        what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
+        raise StudyError(
+            f"{Path(folder).parent}: this folder holds a study started with --trials {want[0]} --seed {want[1]} on scene "
+            f"{want[2]['name']!r}; this server differs in {', '.join(what)}: serve it with the study's, or use another --out"
+        )
+
+
 def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
     """The study's frozen model and scene: written by its first participant, read by every later one.
 
@@ -123,27 +154,20 @@ def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
         folder.mkdir(parents=True, exist_ok=True)
         save_model(model_path, model)
         boxes = [{"name": b.name, "kind": b.kind, "min": b.lo.tolist(), "max": b.hi.tolist()} for b in scene.boxes]
-        info = {"format": "dsguide-browser-study-1", "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "dsguide": __version__,
+        info = {"format": "dsguide-browser-study-1", "id": uuid.uuid4().hex[:12],
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "dsguide": __version__,
                 "trials": int(trials), "seed": int(seed), "scene": _scene_key(scene), "boxes": boxes,
                 "model": {"file": model_path.name, "digest": model_digest(model), "points": model.n_points}}  # fmt: skip
         atomic_write_json(info_path, info)  # written last: a kill before it leaves no half-frozen study
         return model, scene, True
+    check_study_folder(folder, scene=scene, trials=trials, seed=seed)
     try:
         info = json.loads(info_path.read_text())
-        want = (int(info["trials"]), int(info["seed"]), info["scene"])
-        boxes = [
-            Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float)) for b in info["boxes"]
-        ]
+        boxes = [Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float))
+                 for b in info["boxes"]]  # fmt: skip
         digest = info["model"]["digest"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
-    have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
-    if want != have:
-        what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
-        raise StudyError(
-            f"{folder}: this folder holds a study started with --trials {want[0]} --seed {want[1]} on scene "
-            f"{want[2]['name']!r}; this server differs in {', '.join(what)}: serve it with the study's, or use another --out"
-        )
     try:
         frozen = load_model(model_path)
     except ModelFileError as exc:
@@ -306,7 +330,7 @@ class StudyRecorder:
             path.unlink(missing_ok=True)
             return None
         reason = "the server stopped during the trial (killed or crashed)"
-        self.record_void(spec, reason, time.time() - float(mark.get("began", time.time())), "")
+        self.record_void(spec, reason, math.nan, "")  # how long it ran before the kill is not known
         path.unlink(missing_ok=True)
         trial = f"{self.participant}'s trial {spec.trial} of {spec.condition}"
         return f"{trial} was interrupted by a server stop: it is void and comes again"

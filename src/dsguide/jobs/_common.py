@@ -17,7 +17,7 @@ from ..report import write_report
 from ..robots import ROBOTS, make_follower
 from ..scene import Scene, default_scene
 from ..study.figures import plot_study
-from ..teleop.scenarios import expert_demonstration
+from ..teleop.scenarios import scene_demonstrations
 
 GRID_POINTS = 20
 """Starts per axis of the convergence grid over the workspace."""
@@ -109,16 +109,16 @@ def _start_figures(command: str, scene_path, out, progress: Progress | None, sta
         raise ValueError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
     out = check_new_outputs(check_writable_dir(out), outputs, overwrite)
     progress = progress or Progress(0, quiet=True)
-    progress.total = stages + (1 if scene_path else 0)
+    progress.total = stages + (0 if scene.builtin else 1)
     return scene, out, progress
 
 
-def _expert_demonstrations(scene: Scene, scene_path, progress: Progress, robot=None) -> list[Demonstration] | None:
+def _expert_demonstrations(scene: Scene, progress: Progress, robot=None) -> list[Demonstration] | None:
     """The expert's demonstration of a scene file's waypoints; None (the built-in one) for the default task."""
-    if not scene_path:
+    if scene.builtin:
         return None
     with progress.stage("the simulated expert demonstrates the scene's waypoints"):
-        return [expert_demonstration(scene, robot=robot)]
+        return scene_demonstrations(scene, robot=robot)
 
 
 def _robot_factory(robot: str, scene: Scene):

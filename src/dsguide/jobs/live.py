@@ -14,7 +14,7 @@ from ..errors import LogLostError
 from ..io import check_writable_dir
 from ..learning import learn
 from ..scene import Scene
-from ..teleop.scenarios import expert_demonstration
+from ..teleop.scenarios import scene_demonstrations
 from ..teleop.trial import TrialLog, centred_mapping, controller_path
 from ._common import JobResult, _robot_factory, load_scene
 from .environment import _scheduler
@@ -119,7 +119,7 @@ def serve(
     progress = progress or Progress(0, quiet=True)
     progress.total = 1
     with progress.stage("learning the scene's demonstration"), single_blas_thread():
-        session = AppSession(scene, out, scene_path=scene_path, study_trials=trials, seed=seed, device=device)
+        session = AppSession(scene, out, study_trials=trials, seed=seed, device=device)
     run_server(session, host=host, port=port, on_ready=on_ready)
     return JobResult([out], [("trials logged in", str(out / "logs"))], {"out": str(out)})
 
@@ -184,7 +184,7 @@ def teleop(
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     with progress.stage("model and controller"), single_blas_thread():
-        demos = [expert_demonstration(scene)] if scene_path else None
+        demos = scene_demonstrations(scene)
         model = learn(demos, attractor=scene.goal).model
         ctrl = _teleop_controller(controller, model, scene)
         live = device == "sim" and robot == "ideal"  # the simulated master in the real-time loop

@@ -78,7 +78,7 @@ def demo(
     )  # learn, check, guidance, normal, write
     factory = _robot_factory(robot, scene)
     with single_blas_thread():
-        demos = _expert_demonstrations(scene, scene_path, progress, factory)
+        demos = _expert_demonstrations(scene, progress, factory)
         result, summary = _learn_stage(demos, scene.goal, n_points, False, progress, scene.plot_bounds)
         if scene.dim == 2:
             with progress.stage("drawing the motion figures"):
@@ -180,7 +180,7 @@ def guidance(out, *, scene_path=None, progress: Progress | None = None, overwrit
     scene, out, progress = _start_figures("guidance", scene_path, out, progress, stages=2, outputs=("guidance.json",),
                                           overwrite=overwrite)  # fmt: skip
     with single_blas_thread():
-        demos = _expert_demonstrations(scene, scene_path, progress)
+        demos = _expert_demonstrations(scene, progress)
         with progress.stage("learning the reshaped DS"):
             result = learn(demos, attractor=scene.goal)
         with progress.stage("building VSDS guidance and its figures"):

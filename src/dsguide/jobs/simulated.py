@@ -92,7 +92,7 @@ def study(
             "wall_time_s": time.perf_counter() - t0,
         }
         stats["population"] = str(population_path or "textbook")
-        paper = compare_with_paper(stats) if scene_path is None else None
+        paper = compare_with_paper(stats) if scene_path is None else None  # the paper's task only
         if paper:
             stats["paper_comparison"] = paper
         atomic_write_json(out / "stats.json", stats)

@@ -46,7 +46,7 @@ from ..scene import Scene, default_scene
 from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
-from ..teleop.scenarios import expert_demonstration
+from ..teleop.scenarios import scene_demonstrations
 from ..teleop.trial import run_trial
 from ._cache import ProcessCache
 from ._remote import Remote
@@ -474,7 +474,7 @@ def run_study(
     if count == total:
         return path
     with single_blas_thread():  # as in the workers: the same floating-point results in every process
-        demos = [expert_demonstration(scene)] if scene_path else None
+        demos = scene_demonstrations(scene)
         context = StudyContext(scene, learn(demos, attractor=scene.goal).model, population, seed)
     todo = blocks(itertools.islice(plan, max_trials) if max_trials is not None else plan)
     with path.open("a", newline="") as fh:

@@ -189,6 +189,12 @@ def refinement(
     return ScenarioResult(summary, trials, controllers, model)
 
 
+def scene_demonstrations(scene: Scene, *, robot: FollowerFactory | None = None) -> list[Demonstration] | None:
+    """What a scene's model is learned from: None (the built-in demonstration) for the paper's task, else the
+    simulated expert's demonstration of the scene's waypoints (:func:`expert_demonstration`)."""
+    return None if scene.builtin else [expert_demonstration(scene, robot=robot)]
+
+
 def expert_demonstration(scene: Scene, seed: int = 0, *, robot: FollowerFactory | None = None) -> Demonstration:
     """The expert demonstrates the scene's waypoints in free mode; returns the robot's recorded motion.
 

@@ -29,6 +29,11 @@ const S = {
 };
 window.dsguide = S; // for the tests and the latency benchmark
 const TOKEN = new URLSearchParams(location.search).get("token");
+const CLIENT = sessionStorage.getItem("dsguide-client") || (() => { // this tab's id: kept across its reloads
+  const id = Array.from(crypto.getRandomValues(new Uint8Array(12)), (b) => b.toString(16).padStart(2, "0")).join("");
+  sessionStorage.setItem("dsguide-client", id); return id;
+})();
+const KEY_IDLE_MS = 2000; // a keyboard-held handle lets go after this long without a key (hands off, as a mouse released)
 
 const canvas = document.getElementById("canvas");
 const ctx = canvas.getContext("2d");
@@ -218,7 +223,10 @@ const handlers = {
     });
     sceneChanged(); buildQuestionnaire(); setRole(m.role);
   },
-  role(m) { setRole(m.role, m.message); if (m.role === "control" && S.roleShown) say(m.message, "good"); S.roleShown = true; sendPending(); },
+  role(m) {
+    setRole(m.role, m.message); if (S.roleShown) say(m.message, m.role === "control" ? "good" : ""); S.roleShown = true;
+    $("btn-take").classList.toggle("hidden", m.role === "control"); sendPending();
+  },
   guidance(m) {
     S.guidance = m; invalidate();
     $("model-info").textContent = `Model: ${m.points} training points; stiffness ${m.k_perp_range.map((k) => k.toFixed(0)).join("–")} N/m` +
@@ -256,17 +264,30 @@ const handlers = {
     if (entering) showTab("study"); // a reload or a reconnection lands on the participant's exact step
   },
   questionnaire_saved(m) { S.events.push(m); settle((p) => p.msg.type === "questionnaire" && p.msg.condition === m.condition);
-    say(`Answers saved${m.tlx !== undefined ? ` (TLX ${m.tlx.toFixed(1)})` : ""}`, "good"); },
-  preference_saved(m) { S.events.push(m); settle((p) => p.msg.type === "preference"); say("Preference saved", "good"); },
+    say(m.duplicate ? "These answers were saved before: the ones on disk are kept" : `Answers saved (TLX ${m.tlx.toFixed(1)})`, "good"); },
+  preference_saved(m) { S.events.push(m); settle((p) => p.msg.type === "preference");
+    say(m.duplicate ? "The preference was saved before: the one on disk is kept" : "Preference saved", "good"); },
   pong(m) { S.rtts.push(performance.now() - m.t); if (S.rtts.length > 1000) S.rtts.shift(); },
-  error(m) { S.errors.push(m.message); say(m.message, "error"); },
+  error(m) {
+    S.errors.push(m.message); say(m.message, "error");
+    if ((m.for === "questionnaire" || m.for === "preference") && !m.watching && S.pending.some((p) => mine(p) && p.msg.type === m.for)) {
+      S.pending = S.pending.filter((p) => !(mine(p) && p.msg.type === m.for)); savePending(); // refused, not lost: not resent
+      say("Those answers were not saved (see above); the form is kept: correct it and save again", "error");
+    }
+  },
 };
 function connect() {
-  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws` + (TOKEN ? `?token=${encodeURIComponent(TOKEN)}` : ""));
-  S.ws = ws;
-  ws.onopen = () => { $("conn").textContent = "connected"; $("conn").classList.remove("off"); };
+  const query = `?client=${CLIENT}` + (TOKEN ? `&token=${encodeURIComponent(TOKEN)}` : "");
+  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws${query}`);
+  S.ws = ws; ws.opened = false;
+  ws.onopen = () => { ws.opened = true; $("conn").textContent = "connected"; $("conn").classList.remove("off"); };
   ws.onclose = () => {
     $("conn").textContent = "disconnected: reconnecting…"; $("conn").classList.add("off");
+    if (!ws.opened) { // refused, or down? a refusal (a new token after a restart) says so instead of retrying blind
+      fetch("/api/status" + (TOKEN ? `?token=${encodeURIComponent(TOKEN)}` : "")).then((r) => {
+        if (r.status === 403) r.text().then((t) => { $("conn").textContent = "refused: " + t.trim(); });
+      }).catch(() => {});
+    }
     S.dragging = false; S.handle = null; S.state = null; // the server releases the handle of a page that went away
     setRole(null, "the server is not reachable"); // nothing can be sent: the controls say so instead of dropping clicks
     setTimeout(connect, 1000);
@@ -282,18 +303,28 @@ function showPending() {
   el.classList.toggle("hidden", n === 0);
   el.textContent = n ? `${n} answer${n > 1 ? "s" : ""} not yet saved: waiting for the server (they are kept in this browser and sent when it answers; do not clear the browser's data)` : "";
 }
+// an answer names its study (the id in study.json) and participant: it is only ever sent to that study
+const mine = (p) => inStudy() && p.participant === S.study.participant && p.msg.study === S.study.study_id;
 function queue(msg) {
-  S.pending = S.pending.filter((p) => !(p.participant === S.study.participant && p.msg.type === msg.type && p.msg.condition === msg.condition));
+  S.pending = S.pending.filter((p) => !(mine(p) && p.msg.type === msg.type && p.msg.condition === msg.condition));
   S.pending.push({ participant: S.study.participant, msg }); savePending(); sendPending();
 }
 function sendPending() {
   if (S.role !== "control" || !inStudy()) return;
-  for (const p of S.pending) if (p.participant === S.study.participant) send(p.msg);
+  for (const p of S.pending) if (mine(p)) send(p.msg);
 }
 function settle(match) {
   const before = S.pending.length;
-  S.pending = S.pending.filter((p) => !(inStudy() && p.participant === S.study.participant && match(p)));
+  S.pending = S.pending.filter((p) => !(mine(p) && match(p)));
   if (S.pending.length !== before) savePending();
+}
+function fillForm(msg) { // a reload with an answer not yet saved: the form shows it again
+  const form = $("questionnaire");
+  for (const [s, v] of Object.entries(msg.ratings)) {
+    const input = form.querySelector(`input[name=tlx-${s}]`); input.value = v; input.dispatchEvent(new Event("input"));
+  }
+  msg.pairs.forEach((c, k) => { const r = form.querySelector(`input[name=pair-${k}][value=${c}]`); if (r) r.checked = true; });
+  (msg.gq || []).forEach((v, q) => { const r = form.querySelector(`input[name=gq-${q}][value="${v}"]`); if (r) r.checked = true; });
 }
 S.queue = queue; // sent again on every reconnection: the server acknowledges an answer it already has without writing it twice
 
@@ -341,14 +372,19 @@ function pointerUp() {
 }
 canvas.addEventListener("pointerup", pointerUp);
 canvas.addEventListener("pointercancel", pointerUp);
+function keyRelease() { if (S.keyHeld && S.handle) { S.handle = null; sendHand(null); } S.keyHeld = false; }
+canvas.addEventListener("blur", keyRelease); // focus elsewhere: the hand is off the handle
+setInterval(() => { if (S.keyHeld && performance.now() - S.lastKey > KEY_IDLE_MS) keyRelease(); }, 250);
 canvas.addEventListener("keydown", (ev) => { // keyboard: Space takes or lets go of the handle, the arrows move it
   if (!S.scene || S.role !== "control") return;
+  S.lastKey = performance.now();
   const step = ev.shiftKey ? KEY_STEP / 5 : KEY_STEP;
   const d = { ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, step], ArrowDown: [0, -step] }[ev.key];
   if (ev.key === " " || ev.key === "Enter") {
     ev.preventDefault();
-    if (S.handle) { S.handle = null; sendHand(null); } else {
+    if (S.handle) { keyRelease(); } else {
       const st = S.state; S.handle = (st && st.robot ? st.robot : S.scene.starts[currentStart()]).slice(); sendHand(S.handle);
+      S.keyHeld = true;
     }
   } else if (d && S.handle) {
     ev.preventDefault(); S.handle = [S.handle[0] + d[0], S.handle[1] + d[1]]; sendHand(S.handle);
@@ -389,6 +425,8 @@ $("btn-demo").onclick = () => send({ type: "demonstrate", start: $("demo-start")
 $("btn-reset-model").onclick = () => send({ type: "reset_model" });
 $("btn-add-box").onclick = () => { S.editing = { rect: null }; say("Drag a rectangle on the scene"); };
 $("btn-study").onclick = () => send({ type: "study_start", participant: $("participant").value.trim() });
+$("participant").addEventListener("keydown", (ev) => { if (ev.key === "Enter") $("btn-study").click(); });
+$("btn-take").onclick = () => send({ type: "take_control" });
 $("btn-study-trial").onclick = () => send({ type: "study_trial" });
 $("btn-study-stop").onclick = () => send({ type: "stop_trial" });
 $("btn-study-void").onclick = () => send({ type: "stop_trial", void: true });
@@ -442,7 +480,11 @@ function showStudy(m) {
     $("q-cond").textContent = `— ${step.label}`; $("gq-block").classList.toggle("hidden", !step.guided);
     $("gq-block").querySelectorAll("input").forEach((e) => { e.disabled = !step.guided || S.role !== "control"; }); // unasked: not required
     const form = $("questionnaire");
-    if (form.dataset.condition !== step.condition) { form.reset(); resetSliders(); form.dataset.condition = step.condition; }
+    if (form.dataset.condition !== step.condition) {
+      form.reset(); resetSliders(); form.dataset.condition = step.condition;
+      const waiting = S.pending.find((p) => mine(p) && p.msg.type === "questionnaire" && p.msg.condition === step.condition);
+      if (waiting) fillForm(waiting.msg);
+    }
     form.classList.remove("hidden");
   } else if (step.kind === "preference") {
     info.textContent = head + "The last question.";
@@ -450,7 +492,7 @@ function showStudy(m) {
       `<label><input type="radio" name="pref" value="${c}" ${i === 0 ? "required" : ""}> condition ${i + 1}</label>`).join("");
     $("preference").classList.remove("hidden");
   } else {
-    info.textContent = head.replace(/step \d+ of \d+\. $/, "") + "— the study is complete. Thank you!";
+    info.textContent = `Participant ${m.participant} (subject ${m.subject}): the study is complete. Thank you!`;
   }
   showPending(); sendPending();
 }
@@ -463,14 +505,21 @@ function resetSliders() {
 $("questionnaire").onsubmit = (ev) => {
   ev.preventDefault();
   const form = ev.target, f = new FormData(form), h = S.hello, step = S.study.step;
-  const unset = h.tlx_scales.filter((s) => form.querySelector(`input[name=tlx-${s}]`).dataset.set !== "1");
-  if (unset.length) { say(`Please answer every scale: ${unset.map((s) => TLX[s][0]).join(", ")} not answered yet`, "error"); return; }
+  const missing = h.tlx_scales.filter((s) => form.querySelector(`input[name=tlx-${s}]`).dataset.set !== "1").map((s) => TLX[s][0]);
+  h.tlx_pairs.forEach((_, k) => { if (f.get("pair-" + k) === null) missing.push(`pair ${k + 1}`); });
+  if (step.guided) [0, 1, 2].forEach((q) => { if (f.get("gq-" + q) === null) missing.push(`Q${q + 1}`); });
+  if (missing.length) { say(`Please answer every item: ${missing.join(", ")} not answered yet`, "error"); return; } // never 0 for a blank
   const ratings = Object.fromEntries(h.tlx_scales.map((s) => [s, Number(f.get("tlx-" + s))]));
   const pairs = h.tlx_pairs.map((_, k) => f.get("pair-" + k));
   const gq = step.guided ? [0, 1, 2].map((q) => Number(f.get("gq-" + q))) : null;
-  queue({ type: "questionnaire", condition: step.condition, ratings, pairs, gq });
+  queue({ type: "questionnaire", study: S.study.study_id, condition: step.condition, ratings, pairs, gq });
 };
-$("preference").onsubmit = (ev) => { ev.preventDefault(); queue({ type: "preference", preferred: new FormData(ev.target).get("pref") }); };
+$("preference").onsubmit = (ev) => {
+  ev.preventDefault();
+  const preferred = new FormData(ev.target).get("pref");
+  if (preferred === null) { say("Please choose a condition", "error"); return; }
+  queue({ type: "preference", study: S.study.study_id, preferred });
+};
 
 showPending();
 connect();
