@@ -525,3 +525,12 @@ def test_the_page_that_held_the_controls_takes_them_back_and_a_watcher_may_take_
                 b.send_text(json.dumps({"type": "stop_trial"}))
                 receive_until(b, "trial_end")
     assert json.loads((client.session.out / "control.json").read_text()) == {"client": "tab-b-000002"}
+
+
+def test_serve_keeps_a_given_token_and_refuses_a_weak_one(tmp_path, capsys):
+    from dsguide.app.server import Access
+    from dsguide.cli import main
+
+    assert main(["serve", "--host", "0.0.0.0", "--token", "short", "--out", str(tmp_path), "--port", "0"]) == 2
+    assert "--token must be 16 to 128 letters" in capsys.readouterr().err
+    assert Access("0.0.0.0", "abcdefghijklmnop1234").token == "abcdefghijklmnop1234"  # the same URL after a restart

@@ -247,6 +247,7 @@ def cmd_serve(args) -> int:
         trials=args.trials,
         seed=args.seed,
         device=args.device,
+        token=args.token,
         on_ready=ready,
         progress=Progress(0, quiet=args.quiet),
     )
@@ -400,6 +401,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="a 2-D scene TOML file (default: the paper's task)")
     p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1, this machine only)")
     p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0 picks a free one)")
+    p.add_argument(
+        "--token",
+        default=None,
+        help="the access token off 127.0.0.1 (default: a new random one each start; give one, at least 16 letters, "
+        "digits, - or _, to keep the pages' URL across restarts)",
+    )
     p.add_argument("--out", default="dsguide-app", help="folder for trial logs and study tables (default: dsguide-app/)")
     p.add_argument("--trials", type=_positive_int, default=3, help="main trials per condition in study mode (default 3)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the study's counterbalanced orders")

@@ -27,6 +27,7 @@ import logging
 import math
 import re
 import secrets
+import socket
 from importlib import resources
 from pathlib import Path
 from urllib.parse import parse_qs
@@ -365,6 +366,8 @@ def serve(
             await original(sockets=sockets)
             bound = server.servers[0].sockets[0].getsockname()[1] if server.servers else port
             on_ready(page_url(host, bound, access.token))
+            if host in ("0.0.0.0", "::", ""):  # from another machine: this one's name
+                on_ready(page_url(socket.gethostname(), bound, access.token) + " (from another machine)")
 
         server.startup = startup
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -65,6 +66,7 @@ def serve(
     trials: int = 3,
     seed: int = 0,
     device: str = "sim",
+    token: str | None = None,
     on_ready=None,
     progress: Progress | None = None,
 ) -> JobResult:
@@ -91,6 +93,9 @@ def serve(
     device : {"sim", "forcedimension"}
         Who the person holds: the simulated master through the mouse (default), or a Force
         Dimension device, in the native real-time loop (the page shows what the hand does).
+    token : str, optional
+        The access token required off loopback (default: a new random one; one given keeps the pages'
+        URL valid across restarts). At least 16 characters of ``[A-Za-z0-9_-]``.
     on_ready : callable, optional
         Called with the page's URL once the server listens.
     progress : Progress, optional
@@ -104,6 +109,8 @@ def serve(
 
     if not (isinstance(port, int) and 0 <= port <= 65535):
         raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
+    if token is not None and not re.fullmatch(r"[A-Za-z0-9_-]{16,128}", token):
+        raise ValueError("--token must be 16 to 128 letters, digits, '-' or '_' (a URL carries it as it is)")
     if not (isinstance(trials, int) and trials >= 1):
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
     scene = load_scene(scene_path)
@@ -120,7 +127,7 @@ def serve(
     progress.total = 1
     with progress.stage("learning the scene's demonstration"), single_blas_thread():
         session = AppSession(scene, out, study_trials=trials, seed=seed, device=device)
-    run_server(session, host=host, port=port, on_ready=on_ready)
+    run_server(session, host=host, port=port, token=token, on_ready=on_ready)
     return JobResult([out], [("trials logged in", str(out / "logs"))], {"out": str(out)})
 
 
