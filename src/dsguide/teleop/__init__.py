@@ -7,10 +7,11 @@ master device; the remote robot follows the mapped master position; a trial writ
 
 from ..scene import Box, Scene, SceneError, default_scene
 from .device import MasterDevice
+from .log import OUTCOMES, TrialLog
 from .metrics import OnsetRule, jerk_rms, trial_metrics
 from .operators import Escaper, Expert, HandParameters, Novice, Operator
 from .scenarios import ScenarioResult, expert_demonstration, normal_execution, refinement
-from .trial import OUTCOMES, Follower, IdealFollower, TrialLog, TrialResult, centred_mapping, release, run_trial
+from .trial import Follower, IdealFollower, TrialResult, centred_mapping, release, run_trial
 
 __all__ = [
     "OUTCOMES",
