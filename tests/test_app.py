@@ -398,7 +398,10 @@ def test_the_websocket_refuses_bad_messages_and_keeps_serving(tmp_path):
         with client.websocket_connect("ws://127.0.0.1:8765/ws") as ws:
             hello = ws.receive_json()
             assert hello["type"] == "hello" and hello["scene"]["goal"] == [0.4, 0.1]
-            assert ws.receive_json()["type"] == "guidance"
+            reply = ws.receive_json()
+            while reply["type"] == "state":  # the ticker's state may come before the guidance (it is computed first)
+                reply = ws.receive_json()
+            assert reply["type"] == "guidance"
             for bad in ("{", '{"type": "rm", "path": "/"}', '{"type": "hand", "x": [NaN, 0]}', "x" * (MAX_MESSAGE_BYTES + 1)):
                 ws.send_text(bad)
                 reply = ws.receive_json()
