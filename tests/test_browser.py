@@ -372,6 +372,7 @@ def test_closing_the_tab_mid_trial_records_no_trial(page, server):
     page.click("#btn-start")
     press_and_move(page, reference(page)[:6])
     page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && !window.dsguide.state.trial.waiting")
+    page.wait_for_function("window.dsguide.state.t > 0.3")  # it has logged: one ended before its first sample leaves no log
     page.close()  # mid-drag, mid-trial
     wait_for(lambda: not status(server)["trial"], what="the trial to end")
     assert list((server.out / "logs").glob("*.csv")) == []  # no goal, no 3.33 s, no effort 0
@@ -407,6 +408,7 @@ def test_a_reload_mid_drag_leaves_no_ghost_handle(page, server):
     ref = reference(page)
     press_and_move(page, ref[:8])
     page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && !window.dsguide.state.trial.waiting")
+    page.wait_for_function("window.dsguide.state.t > 0.3")
     page.reload()  # the mouse button still down on the old page
     open_page(page, server)
     page.wait_for_function("window.dsguide.role === 'control'")
