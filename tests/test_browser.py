@@ -375,6 +375,7 @@ def test_closing_the_tab_mid_trial_records_no_trial(page, server):
     page.wait_for_function("window.dsguide.state.t > 0.3")  # it has logged: one ended before its first sample leaves no log
     page.close()  # mid-drag, mid-trial
     wait_for(lambda: not status(server)["trial"], what="the trial to end")
+    wait_for(lambda: list((server.out / "logs" / "void").glob("*.csv")), what="its log (written after the trial ends)")
     assert list((server.out / "logs").glob("*.csv")) == []  # no goal, no 3.33 s, no effort 0
     (void,) = (server.out / "logs" / "void").glob("*.csv")
     assert TrialLog.load(void).meta["void"] == "the page that controlled the trial went away"
@@ -420,7 +421,7 @@ def test_a_reload_mid_drag_leaves_no_ghost_handle(page, server):
     assert page.evaluate("window.dsguide.state.trial.waiting") is True
     assert page.evaluate("window.dsguide.state.robot") == page.evaluate("window.dsguide.scene.starts.default")
     page.click("#btn-stop")
-    (void,) = (server.out / "logs" / "void").glob("*.csv")
+    (void,) = wait_for(lambda: list((server.out / "logs" / "void").glob("*.csv")), what="the reloaded trial's void log")
     assert "went away" in TrialLog.load(void).meta["void"]
 
 
