@@ -187,6 +187,12 @@ def cmd_sweep(args) -> int:
     return _done("sweep", result)
 
 
+def cmd_ros2(args) -> int:
+    from .ros2.run import run
+
+    return run(scene=args.scene, controller=args.controller, log_dir=args.log, realtime=args.realtime, ros_args=args.ros_args)
+
+
 def cmd_teleop(args) -> int:
     from . import jobs  # imported when a command runs: --help and --version stay fast
 
@@ -395,6 +401,16 @@ def build_parser() -> argparse.ArgumentParser:
     quiet(p)
     p.set_defaults(func=cmd_teleop)
 
+    p = sub.add_parser("ros2", help="the guidance as a ROS 2 node: device pose in, wrench out (needs rclpy: dsguide[ros2])",
+                       epilog="ROS arguments follow --ros-args: dsguide ros2 --ros-args -p controller:=flow -r __ns:=/lab "
+                              "(every parameter, topic and service: docs/ros2.md)")  # fmt: skip
+    p.add_argument("--scene", help="a scene TOML file (default: the paper's task); the node's `scene` parameter")
+    p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), help="guidance (default vsds); the `controller` parameter")
+    p.add_argument("--log", help="folder for the trial logs (default: dsguide-ros2/); the `log_dir` parameter")
+    p.add_argument("--realtime", choices=["auto", "on", "off"], default="auto",
+                   help="the device side and DDS threads at SCHED_FIFO (default auto: when the machine grants it)")  # fmt: skip
+    p.set_defaults(func=cmd_ros2)
+
     p = sub.add_parser(
         "serve", help="the browser app: feel, overrule and re-teach the guidance; run a study (extra: dsguide[app])"
     )
@@ -493,7 +509,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dsguide`` console script; returns the exit code."""
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # ROS's own arguments, passed to rclpy as they are
+        k = argv.index("--ros-args")
+        argv, ros_args = argv[:k], argv[k:]
     args = parser.parse_args(argv)
+    if ros_args and args.command != "ros2":
+        parser.error(f"--ros-args is for `dsguide ros2`, not `dsguide {args.command}`")
+    args.ros_args = ros_args
     previous = _terminate_as_interrupt()
     try:
         return args.func(args)

@@ -35,7 +35,6 @@ ends the trial with zero force and an ``error`` event.
 from __future__ import annotations
 
 import contextlib
-import copy
 import math
 import threading
 import time
@@ -43,22 +42,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
 from .._version import __version__
-from ..demos import Demonstration
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.loop import open_native
 from ..ds.store import model_digest
 from ..errors import DeviceError, LogLostError
-from ..learning import incremental_update, learn
+from ..learning import learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import Scene
 from ..study.protocol import build_controller
 from ..study.tables import CONDITIONS
 from ..teleop.conditions import CONDITION_NAMES, condition_controller
 from ..teleop.metrics import cut_at_outcome, live_event, trial_metrics
-from ..teleop.scenarios import RECORDING_RATE, scene_demonstrations
+from ..teleop.scenarios import scene_demonstrations
+from ..teleop.teach import TeachError, demonstration_from_log, refine_from_log
 from ..teleop.trial import prepare_trial
 from . import DEVICES
 from . import protocol as P
@@ -90,10 +88,6 @@ MAX_EDITS_PER_S = 10
 """Scene edits applied per second at most after a burst of :data:`EDIT_BURST` (each rebuilds the guidance);
 faster ones are refused, not queued."""
 EDIT_BURST = 8
-DIVERGENCE_TOL = 0.01
-"""A refinement's demonstration starts where the person's path was last this close to the reference [m] (robot frame)."""
-MIN_DEMO_LENGTH = 0.05
-"""A demonstration shorter than this [m] is refused (a click is not a demonstration)."""
 NAMES = CONDITION_NAMES
 _ASKED = {"trial": "a trial", "questionnaire": "a questionnaire", "preference": "the preference"}
 
@@ -508,52 +502,24 @@ class AppSession:
         return path
 
     def _learn_demonstration(self, log, outcome: str) -> list[dict]:
-        if outcome != "goal":
-            return [
-                {
-                    "type": "error",
-                    "message": f"the demonstration ended in a {outcome}: nothing was learned (it must reach the goal)",
-                }
-            ]
-        moved = np.linalg.norm(log.xr - log.xr[0], axis=1) > 0.002
-        first = int(np.argmax(moved)) if moved.any() else 0
-        demo = Demonstration(log.t[first:] - log.t[first], log.xr[first:].copy(), name="browser demonstration")
+        try:
+            demo = demonstration_from_log(log, outcome, name="browser demonstration")
+        except TeachError as exc:
+            return [{"type": "error", "message": str(exc)}]
         length = float(np.sum(np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)))
-        if length < MIN_DEMO_LENGTH or demo.duration <= 0.2:
-            return [
-                {
-                    "type": "error",
-                    "message": f"the demonstration is too short ({length * 100:.1f} cm); drag the robot along the way you want",
-                }
-            ]
         self.model = learn([demo], attractor=self.scene.goal).model
         self._changed()
         return [{"type": "model_learned", "points": self.model.n_points, "length_m": length}, self.guidance()]
 
     def _refine(self, log, outcome: str, escaped_at: float, reference: np.ndarray) -> list[dict]:
-        """Algorithm 1 on the person's new way: from where it left the reference (not where the tunnel noticed) to the goal.
-
-        The tunnel is wide where the model is certain, so its exit is noticed centimetres after the person's
-        path parted from the reference; teaching only the motion after the exit left the old points between
-        the start and the exit in charge, and the regenerated reference climbed through the obstacle again.
-        The new demonstration starts at the last sample before the exit within :data:`DIVERGENCE_TOL` of the
-        reference (the trial's start when there is none).
-        """
-        if outcome != "goal":
-            return [{"type": "error", "message": f"the new path ended in a {outcome}: the model is unchanged"}]
-        exit_k = int(np.searchsorted(log.t, escaped_at))
-        near = cdist(log.xr[: exit_k + 1], reference).min(axis=1) <= DIVERGENCE_TOL
-        k = int(np.flatnonzero(near)[-1]) if near.any() else 0
-        if log.t.size - k <= 10:
-            return [{"type": "error", "message": "too little motion after the tunnel exit to teach: the model is unchanged"}]
-        rec = Demonstration(log.t[k:] - log.t[k], log.xr[k:].copy(), name="browser refinement")
-        demo = rec.preprocess(n_points=max(20, round(RECORDING_RATE * rec.duration)))
-        model = copy.deepcopy(self.model)
-        report = incremental_update(model, demo)
-        self.model = model
+        """Algorithm 1 on the person's new way (:func:`~dsguide.teleop.teach.refine_from_log`)."""
+        try:
+            self.model, report = refine_from_log(self.model, log, outcome, escaped_at, reference, name="browser refinement")
+        except TeachError as exc:
+            return [{"type": "error", "message": str(exc)}]
         self._changed()
         return [
-            {"type": "model_updated", "removed": report.removed, "added": report.added, "points": model.n_points},
+            {"type": "model_updated", "removed": report.removed, "added": report.added, "points": self.model.n_points},
             self.guidance(),
         ]
 

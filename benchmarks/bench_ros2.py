@@ -1,0 +1,143 @@
+"""Benchmark: pose-to-wrench over loopback DDS at 1 kHz -- dsguide's ROS 2 node beside a plain rclpy echo node.
+
+A device-simulating node (:class:`dsguide.ros2.SimulatedDeviceNode`, this process, SCHED_FIFO when the
+machine grants it, as a ros2_control driver runs) publishes the simulated master's pose at 1 kHz by
+the wall clock and takes back the wrench stamped with each pose's stamp. The peers, each a process of
+its own, interleaved round by round:
+
+* ``dsguide`` -- ``dsguide ros2`` (VSDS, force by the native core when built; device side and DDS
+  threads at SCHED_FIFO where granted);
+* ``echo`` -- the plain rclpy answer: a subscription callback that publishes a wrench, ``rclpy.spin``;
+* ``echo-fifo`` -- the same echo with its whole process at SCHED_FIFO (what the real-time priority
+  alone buys).
+
+Reported per peer: share of poses answered, pose-to-wrench latency p50 / p99 / max [ms] (medians over
+rounds and the spread). Run: ``python benchmarks/bench_ros2.py [--seconds S] [--rounds R] [--quick]``;
+writes ``benchmarks/results/bench_ros2.json``. Needs rclpy (``pip install "dsguide[ros2]"``); without it
+the benchmark says "not measured" and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _timing import machine_info, save
+
+ECHO = """
+import os, sys
+if sys.argv[1] == "fifo":
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+import rclpy
+from rclpy.node import Node
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from dsguide.ros2 import DEVICE_QOS
+rclpy.init()
+node = Node("echo")
+pub = node.create_publisher(WrenchStamped, "/dsguide/wrench", DEVICE_QOS)
+out = WrenchStamped()
+def answer(msg):
+    out.header.stamp = msg.header.stamp
+    out.wrench.force.x = -msg.pose.position.x
+    pub.publish(out)
+node.create_subscription(PoseStamped, "/fd/ee_pose", answer, DEVICE_QOS)
+try:
+    rclpy.spin(node)
+except BaseException:
+    pass
+"""
+
+
+def _fifo() -> str:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(60))
+        return "SCHED_FIFO 60"
+    except (PermissionError, OSError, AttributeError) as exc:
+        return f"normal (SCHED_FIFO refused: {exc})"
+
+
+def _peer(kind: str, script: Path, log: Path):
+    if kind == "dsguide":
+        cmd = [sys.executable, "-m", "dsguide", "ros2", "--log", str(log), "--realtime", "auto",
+               "--ros-args", "-p", "twist_topic:=/fd/ee_twist"]  # fmt: skip
+    else:
+        cmd = [sys.executable, str(script), "fifo" if kind == "echo-fifo" else "normal"]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of one measured run [s] (default 10)")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds; each runs every peer once (default 3)")
+    ap.add_argument("--rate", type=float, default=1000.0, help="pose rate [Hz] (default 1000)")
+    ap.add_argument("--quick", action="store_true", help="1 round of 1 s (the smoke test)")
+    args = ap.parse_args()
+    if args.quick:
+        args.seconds, args.rounds = 1.0, 1
+    try:
+        import rclpy
+    except ImportError:
+        print("bench_ros2: not measured (no rclpy: pip install 'dsguide[ros2]' or source a ROS 2 installation)")
+        return 0
+    from dsguide import backend
+    from dsguide.devices import SimulatedDevice
+    from dsguide.ros2 import SimulatedDeviceNode
+    from dsguide.scene import default_scene
+
+    os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    harness = _fifo()  # before rclpy.init: the DDS threads of the device side inherit it
+    rclpy.init()
+    scene = default_scene()
+    peers = ["dsguide", "echo", "echo-fifo"]
+    runs: dict[str, list[dict]] = {p: [] for p in peers}
+    with tempfile.TemporaryDirectory() as tmp:
+        script = Path(tmp) / "echo.py"
+        script.write_text(ECHO)
+        for r in range(args.rounds):
+            for kind in peers:
+                proc = _peer(kind, script, Path(tmp) / "logs")
+                sim = SimulatedDeviceNode(SimulatedDevice(scene), node_name=f"bench_device_{r}_{kind.replace('-', '_')}")
+                try:
+                    if not sim.wait_for_peer(60):
+                        raise RuntimeError(f"{kind}: the peer did not come up in 60 s")
+                    sim.run_timed(0.3, args.rate)  # warm-up: discovery settles, the first samples are not measured
+                    res = sim.run_timed(args.seconds, args.rate)
+                finally:
+                    sim.destroy_node()
+                    proc.terminate()
+                    proc.wait(timeout=30)
+                runs[kind].append(res)
+                print(f"round {r + 1} {kind:10s} answered {100 * res['answered']:6.2f} %  p50 {res['latency_p50_ms']:.3f} ms  "
+                      f"p99 {res['latency_p99_ms']:.3f} ms  max {res['latency_max_ms']:.2f} ms", flush=True)  # fmt: skip
+    rclpy.shutdown()
+    summary = {}
+    for kind, rs in runs.items():
+        summary[kind] = {
+            key: {"median": float(np.median([x[key] for x in rs])), "min": float(np.min([x[key] for x in rs])),
+                  "max": float(np.max([x[key] for x in rs]))}
+            for key in ("answered", "latency_p50_ms", "latency_p99_ms", "latency_max_ms")
+        }  # fmt: skip
+    print("\npeer        answered   p50 [ms]  p99 [ms]   (medians over rounds)")
+    for kind, s in summary.items():
+        print(
+            f"{kind:10s} {100 * s['answered']['median']:8.2f} %  {s['latency_p50_ms']['median']:8.3f}  {s['latency_p99_ms']['median']:8.3f}"
+        )
+    ratio = summary["echo"]["latency_p99_ms"]["median"] / summary["dsguide"]["latency_p99_ms"]["median"]
+    print(f"p99 latency: the plain echo's is {ratio:.1f}x dsguide's (same run)")
+    payload = {"machine": machine_info(), "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,
+               "rounds": args.rounds, "load_avg": os.getloadavg(), "runs": runs, "summary": summary,
+               "echo_p99_over_dsguide_p99": ratio, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+    print(save("bench_ros2", payload))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

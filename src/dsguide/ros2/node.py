@@ -1,0 +1,643 @@
+"""The guidance as a ROS 2 node: the device's pose in, the guidance wrench out, the robot's target out.
+
+One thread owns the device side (the *pump*): it waits on the pose subscriptions itself (an rcl wait
+set, not an executor: a Python executor builds its wait set anew on every spin and answered 73 % of
+1 kHz poses in ``benchmarks/bench_ros2.py``), ticks the controller (the native core where built) on
+each pose and publishes the wrench for that pose's stamp. Everything else -- services, parameters --
+runs on the executor the node is added to; a service hands its request to the pump through a queue
+and waits for the answer, so the controller, the trial and the log are touched by one thread only.
+
+Safety over a network: a pose older than ``stale_timeout_s`` (no message), a non-finite one or one
+whose stamp does not advance gives a zero wrench and a fault on the state topic; destroying the node,
+stopping a trial and every error leave a zero wrench published.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_srvs.srv import Trigger
+
+from .._names import TELEOP_CONTROLLERS
+from ..learning import learn
+from ..scene import Scene, default_scene
+from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
+from ..teleop.log import TrialLog
+from ..teleop.metrics import cut_at_outcome, live_event
+from ..teleop.scenarios import scene_demonstrations
+from ..teleop.teach import TeachError, demonstration_from_log, refine_from_log
+
+__all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PARAMETERS", "STATE_FIELDS", "GuidanceNode"]
+
+DEVICE_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE
+)
+"""The QoS of every 1 kHz topic (pose, twist, wrench, command, robot target and pose, state): best effort,
+depth 1. A late sample is worth nothing to a force loop: a reliable topic would resend it and queue the
+next one behind it; the newest one is all that matters. A reliable publisher matches it too."""
+EVENT_QOS = QoSProfile(
+    depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE
+)
+"""The QoS of the event topic (trial started, ended, model learned): reliable, each event counts."""
+
+STATE_FIELDS = ("t", "phase", "active", "closeness", "k_perp", "tunnel", "fault", "force_n", "poses", "faults")
+"""The entries of the state topic's ``Float64MultiArray`` (its layout's label lists them, comma-separated)."""
+PHASES = {"idle": 0, "trial": 1, "recording": 2}
+"""``phase`` on the state topic."""
+FAULTS = {"none": 0, "controller_input": 1, "controller_output": 2, "stale_pose": 8, "bad_pose": 16, "stale_twist": 32}
+"""``fault`` on the state topic (bits): the controller's own (input, output), no pose for ``stale_timeout_s``,
+a pose that is not finite or whose stamp did not advance, a twist topic that stopped."""
+
+PARAMETERS = {
+    "scene": ("", "scene TOML file ('' = the paper's task)"),
+    "model": ("", "a model file saved by dsguide (.npz; '' = learn from the scene's demonstrations)"),
+    "controller": ("vsds", f"guidance controller: one of {', '.join(TELEOP_CONTROLLERS)} (settable while idle)"),
+    "start": ("default", "the scene's named robot start the trials begin at"),
+    "beta": (0.0, "master/remote scale of eq. 6 (0 = the scene's)"),
+    "axes": ([0, 1, 2], "device axes that carry the task's axes, in order (the first `dim` are used)"),
+    "pose_topic": ("/fd/ee_pose", "the device's handle pose (geometry_msgs/PoseStamped)"),
+    "twist_topic": ("", "the device's handle twist (geometry_msgs/TwistStamped; '' = differentiate the pose)"),
+    "wrench_topic": ("~/wrench", "the guidance wrench (geometry_msgs/WrenchStamped, stamped with its pose's stamp)"),
+    "command_topic": ("/fd/fd_controller/commands", "the force as std_msgs/Float64MultiArray [fx, fy, fz] ('' = off)"),
+    "robot_target_topic": ("~/robot_target", "the remote robot's target pose, eq. 6 (geometry_msgs/PoseStamped)"),
+    "robot_pose_topic": ("~/robot_pose", "the robot's measured pose (geometry_msgs/PoseStamped; goal and collisions use it)"),
+    "state_topic": ("~/state", "guidance state (std_msgs/Float64MultiArray, fields in its layout label)"),
+    "event_topic": ("~/events", "trial and teaching events (std_msgs/String, JSON)"),
+    "frame_id": ("fd_base", "frame of the wrench"),
+    "robot_frame_id": ("world", "frame of the robot's target pose"),
+    "robot_fixed": ([0.0, 0.0, 0.0], "robot target coordinates on the axes a 2-D task does not use [m]"),
+    "stale_timeout_s": (0.02, "no pose for this long -> zero wrench and a stale_pose fault [s]"),
+    "robot_pose_timeout_s": (0.1, "an older measured robot pose is not used; the mapped master is [s]"),
+    "velocity_cutoff_hz": (100.0, "low-pass of the pose's finite difference when there is no twist topic [Hz]"),
+    "hold_stiffness": (500.0, "spring holding device axes the task does not use, during a trial [N/m]"),
+    "hold_damping": (5.0, "damping of that hold [N s/m]"),
+    "state_rate_hz": (50.0, "state topic rate [Hz]"),
+    "log_dir": ("dsguide-ros2", "folder of the trial logs"),
+}
+"""Every ROS parameter of :class:`GuidanceNode`: default and meaning (``docs/ros2.md``)."""
+_FIXED_WHILE_RUNNING = frozenset(PARAMETERS) - {"controller"}
+_MAX_AXES = 3
+_WAIT_NS = 2_000_000  # the pump checks staleness and requests at least every 2 ms
+_PAIR_WAIT_S = 0.0005  # a pose waits this long at most for the twist of its stamp [s]
+
+
+def _unused(msg) -> None:  # pragma: no cover - the pump takes these messages; no executor calls it
+    """The callback of the pump's subscriptions."""
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+class _Trial:
+    """What the pump records of a trial or a demonstration recording (lists: appended at 1 kHz)."""
+
+    def __init__(self, kind: str, controller, mapping, x0: np.ndarray, hold: np.ndarray, t0: float):
+        self.kind, self.controller, self.mapping = kind, controller, mapping
+        self.x0, self.hold, self.t0 = x0, hold, t0
+        self.rows: list[tuple] = []
+        self.escaped_at: float | None = None
+        self.was_active = False
+        self.outcome: str | None = None
+        self.log: TrialLog | None = None
+
+
+class GuidanceNode(Node):
+    """The guidance controller as an rclpy node (compose it into your executor, or run ``dsguide ros2``).
+
+    Parameters
+    ----------
+    node_name : str
+        Default ``dsguide``; its private topics (``~/wrench``, ...) are under ``/<node_name>/``.
+    scene : Scene, optional
+        Overrides the ``scene`` parameter (a Python user's own scene object).
+    model : ModulatedDS, optional
+        Overrides the ``model`` parameter.
+    **node_options
+        Passed to :class:`rclpy.node.Node` (``namespace``, ``parameter_overrides``, ``context``, ...).
+
+    Services (``std_srvs/Trigger``, all under ``~/``): ``start_trial``, ``stop_trial``,
+    ``start_recording``, ``stop_recording`` (learns the model anew from the recorded way), ``refine``
+    (Algorithm 1 on the last guided trial that left the tunnel and reached the goal).
+    """
+
+    def __init__(self, node_name: str = "dsguide", *, scene: Scene | None = None, model=None, **node_options):
+        super().__init__(node_name, **node_options)
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self._p = p
+        self.scene = scene if scene is not None else (Scene.load(p["scene"]) if p["scene"] else default_scene())
+        if p["beta"]:
+            self.scene = dataclasses.replace(self.scene, beta=float(p["beta"]))
+        if p["start"] not in self.scene.starts:
+            raise ValueError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
+        self.start = np.asarray(self.scene.starts[p["start"]], dtype=float)
+        self.dim = self.scene.dim
+        axes = [int(a) for a in p["axes"]][: self.dim]
+        if len(axes) != self.dim or len(set(axes)) != self.dim or not all(0 <= a < _MAX_AXES for a in axes):
+            raise ValueError(f"ros2: axes must name {self.dim} different device axes out of 0, 1, 2; got {list(p['axes'])}")
+        self.axes = axes
+        self._free_axes = [a for a in range(_MAX_AXES) if a not in axes]
+        fixed = np.asarray(p["robot_fixed"], dtype=float)
+        if fixed.shape != (_MAX_AXES,) or not np.isfinite(fixed).all():
+            raise ValueError(f"ros2: robot_fixed must be three finite numbers, got {list(p['robot_fixed'])}")
+        self._robot_fixed = fixed
+        for key in ("stale_timeout_s", "robot_pose_timeout_s", "velocity_cutoff_hz", "state_rate_hz"):
+            if not (p[key] > 0 and math.isfinite(p[key])):
+                raise ValueError(f"ros2: {key} must be positive, got {p[key]!r}")
+        if p["hold_stiffness"] < 0 or p["hold_damping"] < 0:
+            raise ValueError("ros2: hold_stiffness and hold_damping must be non-negative")
+        self.max_force = float(self.scene.device["max_force"])
+        self.log_dir = Path(p["log_dir"])
+        if model is None:
+            if p["model"]:
+                from ..ds.store import load_model
+
+                model = load_model(p["model"])
+            else:
+                model = learn(scene_demonstrations(self.scene), attractor=self.scene.goal).model
+        if model.dim != self.dim:
+            raise ValueError(f"ros2: the model has dimension {model.dim}, the scene {self.dim}")
+        self.model = model
+        self.controller_name = self._checked_controller(p["controller"])
+        self._last_guided: _Trial | None = None
+
+        # device side: the pump takes these itself. They belong to a node of their own that no executor spins
+        # (an executor spinning this node would take the poses first).
+        self._pump_node = rclpy.create_node(f"{self.get_name()}_pump", namespace=self.get_namespace(), context=self.context)
+
+        def sub(kind, name):
+            return self._pump_node.create_subscription(kind, self.resolve_topic_name(name), _unused, DEVICE_QOS)
+
+        self._pose_sub = sub(PoseStamped, p["pose_topic"])
+        self._twist_sub = sub(TwistStamped, p["twist_topic"]) if p["twist_topic"] else None
+        self._robot_sub = sub(PoseStamped, p["robot_pose_topic"])
+        self._wrench_pub = self.create_publisher(WrenchStamped, p["wrench_topic"], DEVICE_QOS)
+        self._command_pub = (
+            self.create_publisher(Float64MultiArray, p["command_topic"], DEVICE_QOS) if p["command_topic"] else None
+        )
+        self._target_pub = self.create_publisher(PoseStamped, p["robot_target_topic"], DEVICE_QOS)
+        self._state_pub = self.create_publisher(Float64MultiArray, p["state_topic"], DEVICE_QOS)
+        self._event_pub = self.create_publisher(String, p["event_topic"], EVENT_QOS)
+        self._wrench = WrenchStamped()
+        self._wrench.header.frame_id = p["frame_id"]
+        self._command = Float64MultiArray()
+        self._target = PoseStamped()
+        self._target.header.frame_id = p["robot_frame_id"]
+        self._target.pose.orientation.w = 1.0
+        self._state = Float64MultiArray()
+        self._state.layout.dim = [
+            MultiArrayDimension(label=",".join(STATE_FIELDS), size=len(STATE_FIELDS), stride=len(STATE_FIELDS))
+        ]
+        self._state.data = [0.0] * len(STATE_FIELDS)
+
+        # pump state: touched by the pump thread only
+        self._x = np.zeros(self.dim)
+        self._v = np.zeros(self.dim)
+        self._p3 = np.zeros(_MAX_AXES)
+        self._v3 = np.zeros(_MAX_AXES)
+        self._f3 = np.zeros(_MAX_AXES)
+        self._t_pose = -math.inf  # stamp of the last good pose
+        self._wall_pose = -math.inf  # when it arrived (monotonic)
+        self._have_pose = False
+        self._x3_prev = np.zeros(_MAX_AXES)
+        self._pending: tuple | None = None  # a pose waiting for its twist: (message, arrival)
+        self._twists: collections.OrderedDict[float, np.ndarray] = collections.OrderedDict()
+        self._wall_twist = -math.inf
+        self._robot_x: np.ndarray | None = None
+        self._wall_robot = -math.inf
+        self._trial: _Trial | None = None
+        self._fault = 0
+        self._faults = 0
+        self._poses = 0
+        self._stale_sent = -math.inf
+        self._next_state = 0.0
+        self._cmd = None
+
+        self._requests: collections.deque = collections.deque()
+        self._wake = GuardCondition(None, None, context=self.context)  # wakes the pump; no executor waits on it
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dsguide-ros2-finish")
+        self._running = True
+        for name, handler in (
+            ("start_trial", self._srv_start_trial),
+            ("stop_trial", self._srv_stop),
+            ("start_recording", self._srv_start_recording),
+            ("stop_recording", self._srv_stop),
+            ("refine", self._srv_refine),
+        ):
+            self.create_service(Trigger, f"~/{name}", handler)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self._pump_thread = threading.Thread(target=self._pump, name="dsguide-ros2-pump", daemon=True)
+        self._pump_thread.start()
+        self.get_logger().info(
+            f"guidance ({self.controller_name}) on {p['pose_topic']} -> {self._wrench_pub.topic_name}"
+            f"{' and ' + p['command_topic'] if p['command_topic'] else ''}; scene {self.scene.name!r}, axes {self.axes}"
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+    def destroy_node(self):
+        """Stop the pump (a zero wrench is the last thing it publishes), then the node."""
+        if self._running:
+            self._running = False
+            self._wake.trigger()
+            self._pump_thread.join(timeout=5.0)
+            self._worker.shutdown(wait=True)
+            self._pump_node.destroy_node()
+            self._wake.destroy()
+        return super().destroy_node()
+
+    # ------------------------------------------------------------------ the pump (device side)
+    def _pump(self) -> None:
+        subs = [s for s in (self._pose_sub, self._twist_sub, self._robot_sub) if s is not None]
+        ws = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, self.context.handle)
+        try:
+            while self._running and self.context.ok():
+                ws.clear_entities()
+                for s in subs:
+                    ws.add_subscription(s.handle)
+                ws.add_guard_condition(self._wake.handle)
+                ws.wait(_WAIT_NS)
+                now = time.monotonic()
+                if self._robot_sub is not None and ws.is_ready("subscription", subs.index(self._robot_sub)):
+                    self._take_robot(now)
+                if self._twist_sub is not None and ws.is_ready("subscription", subs.index(self._twist_sub)):
+                    self._take_twists(now)
+                if ws.is_ready("subscription", 0):
+                    self._take_poses(now)
+                if self._pending is not None and now - self._pending[1] > _PAIR_WAIT_S:  # its twist never came
+                    self._on_pose(*self._pending)
+                while self._requests:
+                    self._serve(*self._requests.popleft())
+                self._check_stale(time.monotonic())
+        except Exception as exc:  # the pump must never leave a force behind
+            self.get_logger().error(f"the guidance pump failed ({type(exc).__name__}: {exc}); the wrench is zero")
+            raise
+        finally:
+            self._end_trial("stopped", publish=False)
+            try:
+                self._publish_zero()
+            except Exception as exc:  # rclpy.shutdown() came first: nothing can be published any more
+                self.get_logger().error(
+                    f"no zero wrench could be published ({exc}): call destroy_node() before rclpy.shutdown(); "
+                    "the device driver's own command timeout must stop the force"
+                )
+            while self._requests:  # nobody is left to serve them
+                _, done, answer = self._requests.popleft()
+                answer.update(success=False, message="the node is shutting down")
+                done.set()
+
+    def _take_robot(self, now: float) -> None:
+        while (got := self._robot_sub.handle.take_message(PoseStamped, False)) is not None:
+            p = got[0].pose.position
+            x = np.array((p.x, p.y, p.z))[self.axes]
+            if np.isfinite(x).all():
+                self._robot_x, self._wall_robot = x, now
+
+    def _take_twists(self, now: float) -> None:
+        while (got := self._twist_sub.handle.take_message(TwistStamped, False)) is not None:
+            lin = got[0].twist.linear
+            v = np.array((lin.x, lin.y, lin.z))
+            if np.isfinite(v).all():
+                self._twists[_stamp(got[0])] = v
+                self._wall_twist = now
+                while len(self._twists) > 8:
+                    self._twists.popitem(last=False)
+        if self._pending is not None and _stamp(self._pending[0]) in self._twists:  # the pose was waiting for this twist
+            self._on_pose(*self._pending)
+
+    def _take_poses(self, now: float) -> None:
+        while (got := self._pose_sub.handle.take_message(PoseStamped, False)) is not None:
+            msg = got[0]
+            if self._twist_sub is None or _stamp(msg) in self._twists:
+                self._on_pose(msg, now)
+                continue
+            if self._pending is not None:  # a newer pose came before the older one's twist: answer the older one now
+                self._on_pose(*self._pending)
+            self._pending = (msg, now)  # its twist (same stamp) is on its way: tick when it is here
+
+    def _on_pose(self, msg, now: float) -> None:
+        if self._pending is not None and self._pending[0] is msg:
+            self._pending = None
+        t = _stamp(msg)
+        pos = msg.pose.position
+        p3 = self._p3
+        p3[0], p3[1], p3[2] = pos.x, pos.y, pos.z
+        if not (math.isfinite(t) and np.isfinite(p3).all()) or t <= self._t_pose:
+            why = "not finite" if not np.isfinite(p3).all() or not math.isfinite(t) else "a stamp that did not advance"
+            self._bad_pose(f"a pose with {why} (stamp {t!r}): zero wrench", t)
+            return
+        v3 = self._v3
+        if self._twist_sub is not None:
+            tw = self._twists.get(t)
+            if tw is None:  # its own twist did not come in time: the newest one
+                tw = next(reversed(self._twists.values())) if self._twists else None
+            if tw is None:
+                self._bad_pose("no twist yet on the twist topic: zero wrench", t)
+                return
+            v3[:] = tw
+        elif self._have_pose and now - self._wall_pose <= self._p["stale_timeout_s"]:
+            dt = t - self._t_pose
+            alpha = dt / (dt + 1.0 / (2 * math.pi * self._p["velocity_cutoff_hz"]))
+            raw = (p3 - self._x3_prev) / dt
+            v3 += alpha * (raw - v3)
+        else:
+            v3[:] = 0.0
+        self._x3_prev = p3.copy()
+        self._t_pose, self._wall_pose, self._have_pose = t, now, True
+        self._poses += 1
+        x = p3[self.axes]
+        v = v3[self.axes]
+        self._x, self._v = x, v
+        f3 = self._f3
+        f3[:] = 0.0
+        tr = self._trial
+        self._fault &= ~(FAULTS["stale_pose"] | FAULTS["bad_pose"] | FAULTS["controller_input"] | FAULTS["controller_output"])
+        if tr is not None:
+            tt = t - tr.t0
+            if tr.kind == "trial":
+                cmd = tr.controller.tick(tt, x, v)
+                self._cmd = cmd
+                f3[self.axes] = cmd.force
+                if cmd.fault:
+                    self._fault |= cmd.fault
+                    self._faults += 1
+                if tr.controller.tunnel_enabled:
+                    if cmd.active:
+                        tr.was_active = True
+                    elif tr.was_active and tr.escaped_at is None:
+                        tr.escaped_at = tt
+                row = (tt, *x, *v, *cmd.force, cmd.active, cmd.closeness, cmd.k_perp, cmd.fault)
+            else:
+                row = (tt, *x, *v, *np.zeros(self.dim), False, 0.0, 0.0, 0)
+            if self._free_axes and (self._p["hold_stiffness"] or self._p["hold_damping"]):
+                fa = self._free_axes
+                f3[fa] = self._p["hold_stiffness"] * (tr.hold[fa] - p3[fa]) - self._p["hold_damping"] * v3[fa]
+            tr.rows.append(row)
+            x_r = tr.mapping.to_remote(x)
+            self._publish_target(x_r, msg)
+            robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
+            event = live_event(self.scene, robot, tt)
+            if event is not None:
+                self._publish_force(self._guard(f3), t)
+                self._end_trial(event)
+                return
+        self._publish_force(self._guard(f3), t)
+        if now >= self._next_state:
+            self._next_state = now + 1.0 / self._p["state_rate_hz"]
+            self._publish_state(t)
+
+    def _guard(self, f3: np.ndarray) -> np.ndarray:
+        n2 = float(f3 @ f3)
+        if not math.isfinite(n2):
+            f3[:] = 0.0
+            self._fault |= FAULTS["controller_output"]
+        elif n2 > self.max_force**2:
+            f3 *= self.max_force / math.sqrt(n2)
+        return f3
+
+    def _bad_pose(self, message: str, t: float) -> None:
+        self._fault |= FAULTS["bad_pose"]
+        self._faults += 1
+        self._publish_zero()
+        self.get_logger().warning(message, throttle_duration_sec=1.0)
+
+    def _check_stale(self, now: float) -> None:
+        if not self._have_pose or now - self._wall_pose <= self._p["stale_timeout_s"]:
+            return
+        if not self._fault & FAULTS["stale_pose"]:
+            self._fault |= FAULTS["stale_pose"]
+            self._faults += 1
+            self.get_logger().warning(f"no pose on {self._pose_sub.topic_name} for {self._p['stale_timeout_s']} s: zero wrench")
+            self._v3[:] = 0.0
+        if now - self._stale_sent >= 0.1:  # the zero again ten times a second, for a driver that joins late
+            self._stale_sent = now
+            self._publish_zero()
+            self._publish_state(self._t_pose)
+
+    def _publish_zero(self) -> None:
+        """A zero wrench not in answer to a pose: stamped with the device's clock now (the last pose's stamp plus the
+        time since it came, at least 1 ns later), never with a stamp a real answer carried."""
+        if not math.isfinite(self._t_pose):
+            self._publish_force(np.zeros(_MAX_AXES), 0.0)
+            return
+        elapsed = max(time.monotonic() - self._wall_pose, 1e-9)
+        self._publish_force(np.zeros(_MAX_AXES), self._t_pose + elapsed)
+
+    def _publish_force(self, f3: np.ndarray, t: float) -> None:
+        w = self._wrench
+        sec = math.floor(t)
+        w.header.stamp.sec, w.header.stamp.nanosec = int(sec), min(int(round((t - sec) * 1e9)), 999_999_999)
+        fo = w.wrench.force
+        fo.x, fo.y, fo.z = float(f3[0]), float(f3[1]), float(f3[2])
+        self._wrench_pub.publish(w)
+        if self._command_pub is not None:
+            self._command.data = [fo.x, fo.y, fo.z]
+            self._command_pub.publish(self._command)
+
+    def _publish_target(self, x_r: np.ndarray, pose_msg) -> None:
+        q = self._robot_fixed.copy()
+        q[: self.dim] = x_r
+        tg = self._target
+        tg.header.stamp = pose_msg.header.stamp
+        pp = tg.pose.position
+        pp.x, pp.y, pp.z = float(q[0]), float(q[1]), float(q[2])
+        self._target_pub.publish(tg)
+
+    def _publish_state(self, t: float) -> None:
+        tr, cmd = self._trial, self._cmd
+        guided = tr is not None and tr.kind == "trial" and cmd is not None
+        d = self._state.data
+        d[0] = (t - tr.t0) if tr is not None else 0.0
+        d[1] = float(PHASES[tr.kind if tr is not None else "idle"])
+        d[2] = float(guided and cmd.active)
+        d[3] = float(cmd.closeness) if guided else 0.0
+        d[4] = float(cmd.k_perp) if guided else 0.0
+        d[5] = float(guided and tr.controller.tunnel_enabled)
+        d[6] = float(self._fault)
+        d[7] = float(np.linalg.norm(self._f3))
+        d[8] = float(self._poses)
+        d[9] = float(self._faults)
+        self._state_pub.publish(self._state)
+
+    # ------------------------------------------------------------------ trials (pump thread)
+    def _serve(self, action: str, done: threading.Event, answer: dict) -> None:
+        try:
+            answer.update(getattr(self, f"_do_{action}")(answer.pop("arg", None)))
+        except Exception as exc:  # an answer, never a dead pump
+            answer.update(success=False, message=f"{type(exc).__name__}: {exc}")
+        done.set()
+
+    def _fresh(self) -> str | None:
+        if not self._have_pose:
+            return f"no pose from the device yet on {self._pose_sub.topic_name}"
+        if time.monotonic() - self._wall_pose > self._p["stale_timeout_s"]:
+            return f"the device's pose on {self._pose_sub.topic_name} is stale (none for {self._p['stale_timeout_s']} s)"
+        return None
+
+    def _do_start(self, arg) -> dict:
+        kind, controller = arg
+        if self._trial is not None:
+            return {"success": False, "message": f"a {self._trial.kind} is running; stop it first"}
+        if (why := self._fresh()) is not None:
+            return {"success": False, "message": why}
+        x0 = self._x.copy()
+        hold = self._p3.copy()
+        if controller is not None:
+            controller.reset(x0, 0.0)
+            mapping = controller.mapping if controller.mapping is not None else self.scene.mapping(self.start, x_m0=x0)
+        else:
+            mapping = self.scene.mapping(self.start, x_m0=x0)
+        self._cmd = None
+        self._trial = _Trial(kind, controller, mapping, x0, hold, self._t_pose)
+        self._event({"type": f"{kind}_started", "controller": self.controller_name if kind == "trial" else None,
+                     "start": self.start.tolist(), "master": x0.tolist()})  # fmt: skip
+        return {"success": True, "message": f"{kind} started at the master's {np.round(x0, 4).tolist()} m"}
+
+    def _do_stop(self, arg) -> dict:
+        if self._trial is None:
+            return {"success": False, "message": "no trial or recording is running"}
+        kind = self._trial.kind
+        self._end_trial("stopped")
+        return {"success": True, "message": f"{kind} stopped"}
+
+    def _end_trial(self, outcome: str, publish: bool = True) -> None:
+        tr, self._trial = self._trial, None
+        if tr is None:
+            return
+        tr.outcome = outcome
+        self._f3[:] = 0.0
+        if publish:
+            self._publish_zero()
+        if tr.rows:
+            self._worker.submit(self._finish, tr)
+
+    def _finish(self, tr: _Trial) -> None:
+        """Worker thread: the log of an ended trial, saved; a recording learned from."""
+        try:
+            log = self._log(tr)
+            log, outcome = cut_at_outcome(log, self.scene, tr.outcome) if len(log) else (log, tr.outcome)
+            log.meta["outcome"] = outcome
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            stem = f"{tr.kind}-{self.controller_name if tr.kind == 'trial' else 'free'}-{time.strftime('%Y%m%d-%H%M%S')}"
+            path, k = self.log_dir / f"{stem}.csv", 1
+            while path.exists():
+                k += 1
+                path = self.log_dir / f"{stem}-{k}.csv"
+            log.save(path)
+            event = {"type": f"{tr.kind}_ended", "outcome": outcome, "duration_s": float(log.t[-1]), "log": str(path)}
+            if tr.kind == "trial":
+                event["left_tunnel_at"] = tr.escaped_at
+                tr.log = log
+                self._last_guided = tr
+            else:
+                event.update(self._learn(log, outcome))
+            self._event(event)
+        except Exception as exc:
+            self.get_logger().error(f"the {tr.kind}'s log could not be saved: {type(exc).__name__}: {exc}")
+            self._event({"type": "error", "message": f"the {tr.kind}'s log could not be saved: {exc}"})
+
+    def _log(self, tr: _Trial) -> TrialLog:
+        n = self.dim
+        a = np.array(tr.rows, dtype=float)
+        t, xm, vm, uc = a[:, 0], a[:, 1 : 1 + n], a[:, 1 + n : 1 + 2 * n], a[:, 1 + 2 * n : 1 + 3 * n]
+        m = tr.mapping
+        meta = {"source": "ros2", "kind": tr.kind, "controller": self.controller_name if tr.kind == "trial" else "free",
+                "scene": self.scene.name, "start": self.start.tolist(), "beta": m.beta, "x_m0": m.x_m0.tolist(),
+                "stamp0": tr.t0, "hand_force": "not measured (zero)", "robot": "the target of eq. 6"}  # fmt: skip
+        return TrialLog(t=t, xm=xm, vm=vm, xr=m.to_remote(xm), vr=m.velocity_to_remote(vm), uc=uc, uh=np.zeros_like(uc),
+                        active=a[:, 1 + 3 * n].astype(bool), closeness=a[:, 2 + 3 * n], k_perp=a[:, 3 + 3 * n],
+                        fault=a[:, 4 + 3 * n].astype(int), meta=meta)  # fmt: skip
+
+    def _learn(self, log: TrialLog, outcome: str) -> dict:
+        try:
+            demo = demonstration_from_log(log, outcome, name="ROS 2 demonstration")
+        except TeachError as exc:
+            return {"learned": False, "message": str(exc)}
+        self.model = learn([demo], attractor=self.scene.goal).model
+        return {"learned": True, "points": self.model.n_points}
+
+    def _event(self, event: dict) -> None:
+        self._event_pub.publish(String(data=json.dumps(event)))
+
+    # ------------------------------------------------------------------ services (executor thread)
+    def _ask(self, action: str, arg=None, timeout: float = 5.0) -> dict:
+        done, answer = threading.Event(), {"arg": arg}
+        self._requests.append((action, done, answer))
+        self._wake.trigger()
+        if not done.wait(timeout):
+            return {"success": False, "message": f"the guidance pump did not answer within {timeout} s"}
+        return answer
+
+    @staticmethod
+    def _reply(response, answer: dict):
+        response.success, response.message = bool(answer["success"]), str(answer["message"])
+        return response
+
+    def _checked_controller(self, name: str) -> str:
+        if name not in TELEOP_CONDITIONS:
+            raise ValueError(f"ros2: unknown controller {name!r}; expected one of {list(TELEOP_CONDITIONS)}")
+        return name
+
+    def build_controller(self):
+        """A fresh controller of the ``controller`` parameter for a trial from ``start`` (the native core where built)."""
+        return condition_controller(TELEOP_CONDITIONS[self.controller_name], self.model, self.scene, self.start)
+
+    def _srv_start_trial(self, request, response):
+        return self._reply(response, self._ask("start", ("trial", self.build_controller())))
+
+    def _srv_start_recording(self, request, response):
+        return self._reply(response, self._ask("start", ("recording", None)))
+
+    def _srv_stop(self, request, response):
+        return self._reply(response, self._ask("stop"))
+
+    def _srv_refine(self, request, response):
+        self._worker.submit(lambda: None).result()  # the last trial's log is saved first
+        tr = self._last_guided
+        if tr is None:
+            return self._reply(response, {"success": False, "message": "no guided trial to refine from yet"})
+        if tr.escaped_at is None:
+            return self._reply(response, {"success": False, "message": "the last trial never left the tunnel: nothing to teach"})
+        try:
+            reference = np.asarray(tr.controller.curve_remote)
+            self.model, report = refine_from_log(
+                self.model, tr.log, tr.log.meta["outcome"], tr.escaped_at, reference, name="ROS 2 refinement"
+            )
+        except TeachError as exc:
+            return self._reply(response, {"success": False, "message": str(exc)})
+        self._last_guided = None
+        event = {"type": "model_refined", "removed": report.removed, "added": report.added, "points": self.model.n_points}
+        self._event(event)
+        return self._reply(response, {"success": True, "message": json.dumps(event)})
+
+    def _on_parameters(self, params) -> SetParametersResult:
+        for prm in params:
+            if prm.name in _FIXED_WHILE_RUNNING:
+                return SetParametersResult(successful=False, reason=f"{prm.name} is read at start: restart the node to change it")
+            if prm.name == "controller":
+                if self._trial is not None:
+                    return SetParametersResult(
+                        successful=False, reason="a trial is running: stop it before switching the controller"
+                    )
+                try:
+                    self.controller_name = self._checked_controller(str(prm.value))
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)

@@ -1,0 +1,91 @@
+"""``dsguide ros2``: the guidance node in a process of its own, real-time where the machine allows it."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from . import require_rclpy
+
+__all__ = ["REALTIME_PRIORITY", "run"]
+
+REALTIME_PRIORITY = 50
+"""SCHED_FIFO priority of the node's device side and its DDS threads (ros2_control's controller manager uses 50)."""
+
+
+def _realtime(mode: str) -> str:
+    """Make this thread (and every thread it starts from now on: DDS's, the pump) SCHED_FIFO; say what happened."""
+    if mode == "off" or not hasattr(os, "sched_setscheduler"):
+        return "off"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+    except (PermissionError, OSError) as exc:
+        if mode == "on":
+            raise PermissionError(
+                f"--realtime on: SCHED_FIFO priority {REALTIME_PRIORITY} was refused ({exc}); run as a user with an rtprio "
+                "limit (/etc/security/limits.conf) or CAP_SYS_NICE, or use --realtime auto"
+            ) from exc
+        return f"refused ({exc.strerror or exc}): the node runs at normal priority"
+    return f"SCHED_FIFO priority {REALTIME_PRIORITY}"
+
+
+def _normal() -> None:
+    if hasattr(os, "sched_setscheduler"):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ros_args=None) -> int:
+    """Run a :class:`~dsguide.ros2.GuidanceNode` until Ctrl-C / SIGTERM / ROS shutdown; the wrench is zero after it.
+
+    Parameters
+    ----------
+    scene, controller, log_dir : str, optional
+        Set the node's parameters of those names (``--ros-args -p`` sets any).
+    realtime : {"auto", "on", "off"}
+        The device side and the DDS threads at SCHED_FIFO (``auto``: when granted). The executor
+        thread (services, learning, saving logs) runs at normal priority.
+    ros_args : list of str, optional
+        ROS arguments (``--ros-args -p name:=value -r from:=to``).
+    """
+    if realtime not in ("auto", "on", "off"):
+        raise ValueError(f"realtime must be auto, on or off, got {realtime!r}")
+    rclpy = require_rclpy()
+    import rclpy.executors
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.parameter import Parameter
+
+    from .node import GuidanceNode
+
+    rt = _realtime(realtime)  # before rclpy.init: the DDS threads inherit it
+    from rclpy.signals import SignalHandlerOptions
+
+    # Ctrl-C / SIGTERM reach Python, not rclpy: rclpy's handler would shut the context down before the node
+    # could publish its zero wrench.
+    rclpy.init(args=["dsguide-ros2", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
+    node = executor = None
+    try:
+        overrides = [Parameter(k, value=str(v)) for k, v in (("scene", scene), ("controller", controller), ("log_dir", log_dir))
+                     if v is not None]  # fmt: skip
+        node = GuidanceNode(parameter_overrides=overrides)
+        if rt != "off":
+            node.get_logger().info(f"real-time: {rt}")
+        if rt.startswith("SCHED_FIFO"):
+            _normal()  # the executor (services, learning) at normal priority; the pump keeps SCHED_FIFO
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)  # a bounded wait: Python sees a Ctrl-C within 0.1 s
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()  # the pump's last message is a zero wrench
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run(ros_args=sys.argv[1:]))

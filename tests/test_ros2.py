@@ -1,0 +1,363 @@
+"""The ROS 2 node on a real DDS graph, in this process: pose in, the controller's force out, services drive trials.
+
+Each test module gets a ROS domain of its own (two pytest workers never hear each other) on loopback
+only. The device is the simulated master in lock-step (:meth:`SimulatedDeviceNode.step`): simulated
+time only advances when the node answered, so the trial is the same on a loaded machine. Skipped only
+when rclpy cannot be imported; ``.ci/run`` installs the Jazzy wheels so they run there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="no rclpy: source a ROS 2 installation or pip install 'dsguide[ros2]'")
+from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from dsguide.devices import SimulatedDevice  # noqa: E402
+from dsguide.jobs.live import _teleop_device  # noqa: E402
+from dsguide.ros2 import DEVICE_QOS, GuidanceNode, SimulatedDeviceNode  # noqa: E402
+from dsguide.ros2.node import FAULTS, STATE_FIELDS  # noqa: E402
+from dsguide.scene import default_scene  # noqa: E402
+
+FORCE_ATOL = 1e-9
+"""The wrench published equals the controller's force for the same state to this [N] (both are doubles)."""
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    """An rclpy context on a domain of this worker's own, loopback only."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    os.environ["ROS_DOMAIN_ID"] = str(100 + (int(worker[2:]) if worker[2:].isdigit() else 0) * 7 + os.getpid() % 7)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+class Graph:
+    """A guidance node and a test client spun by an executor thread; a lock-step simulated device."""
+
+    def __init__(self, ctx, tmp_path, *, device=None, name="dsguide", twist=True, **params):
+        self.ctx = ctx
+        overrides = {
+            "log_dir": str(tmp_path / "logs"),
+            "twist_topic": "/fd/ee_twist" if twist else "",
+            "stale_timeout_s": 0.5,
+            **params,
+        }  # fmt: skip  (lock-step: a loaded machine may pause the device; the stale test sets its own)
+        self.node = GuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.client = rclpy.create_node("test_client", context=ctx)
+        self.events: list[dict] = []
+        self.states: list[list[float]] = []
+        self.wrenches: list[WrenchStamped] = []
+        self.targets: list[PoseStamped] = []
+        ns = f"/{name}"
+        self.client.create_subscription(String, f"{ns}/events", lambda m: self.events.append(json.loads(m.data)), 50)
+        self.client.create_subscription(Float64MultiArray, f"{ns}/state", lambda m: self.states.append(list(m.data)), DEVICE_QOS)
+        self.client.create_subscription(WrenchStamped, f"{ns}/wrench", self.wrenches.append, DEVICE_QOS)
+        self.client.create_subscription(PoseStamped, f"{ns}/robot_target", self.targets.append, DEVICE_QOS)
+        self.robot_pub = self.client.create_publisher(PoseStamped, f"{ns}/robot_pose", DEVICE_QOS)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
+        scene = self.node.scene
+        if device is None:
+            device = _teleop_device("sim", scene, self.node.build_controller(), "novice", seed=3)
+        self.device = SimulatedDeviceNode(
+            device, context=ctx, twist_topic="/fd/ee_twist" if twist else "", wrench_topic=f"{ns}/wrench"
+        )
+        assert self.device.wait_for_peer(20.0), "the guidance node and the simulated device did not discover each other"
+
+    def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
+        """Call a service while the device keeps publishing where it is (a device streams whether a trial runs or not)."""
+        cli = self.client.create_client(Trigger, f"/{self.node.get_name()}/{service}")
+        assert cli.wait_for_service(timeout), f"{service} is not offered"
+        future = cli.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            self.device.hold(1)
+        assert future.done(), f"{service} did not answer in {timeout} s"
+        return future.result()
+
+    def wait_event(self, kind: str, timeout: float = 30.0) -> dict:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for e in self.events:
+                if e["type"] == kind:
+                    return e
+            time.sleep(0.005)
+        raise AssertionError(f"no {kind} event in {timeout} s; events: {self.events}")
+
+    def run_trial(self, max_steps: int = 30000) -> dict:
+        assert (r := self.call("start_trial")).success, r.message
+        for _ in range(max_steps):
+            assert self.device.step(), "a pose went unanswered in lock-step"
+            if any(e["type"] == "trial_ended" for e in self.events):
+                break
+        return self.wait_event("trial_ended")
+
+    def close(self):
+        self.executor.shutdown()
+        self.spinner.join(timeout=10)
+        self.device.destroy_node()
+        self.node.destroy_node()
+        self.client.destroy_node()
+
+
+@pytest.fixture
+def graph(ros, tmp_path):
+    made = []
+
+    def make(**kw):
+        g = Graph(ros, tmp_path, **kw)
+        made.append(g)
+        return g
+
+    yield make
+    for g in made:
+        g.close()
+
+
+def _padded(f, n=3):
+    out = np.zeros(n)
+    out[: len(f)] = f
+    return out
+
+
+def test_services_drive_a_guided_trial_to_the_goal_and_every_wrench_is_the_controllers_force(graph):
+    g = graph()
+    end = g.run_trial()
+    assert end["outcome"] == "goal", end
+    from dsguide.teleop.log import TrialLog
+
+    log = TrialLog.load(end["log"])
+    assert log.meta["source"] == "ros2" and log.meta["controller"] == "vsds"
+    # every wrench the device applied is the logged controller force of that pose, to the last bit
+    sent = {round(s, 6): (x, v) for s, x, v in g.device.sent}
+    got = {round(s, 6): f for s, f in g.device.received}
+    for k, t in enumerate(log.t):
+        stamp = round(log.meta["stamp0"] + t, 6)
+        x, v = sent[stamp]
+        np.testing.assert_allclose(log.xm[k], x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(log.vm[k], v, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[stamp], log.uc[k], rtol=0, atol=FORCE_ATOL)
+    # a fresh controller ticked over the same states gives the same forces
+    ctrl = g.node.build_controller()
+    ctrl.reset(np.asarray(log.meta["x_m0"]), 0.0)
+    forces = np.array([ctrl.tick(t, x, v).force.copy() for t, x, v in zip(log.t, log.xm, log.vm, strict=True)])
+    np.testing.assert_allclose(forces, log.uc, rtol=0, atol=FORCE_ATOL)
+    assert np.abs(forces).max() > 0.5, "the trial was guided"
+    # the robot's target is the mapping of the master (eq. 6)
+    assert g.targets, "no robot target was published"
+    last = g.targets[-1].pose.position
+    beta = log.meta["beta"]
+    expected = (log.xm[-1] - np.asarray(log.meta["x_m0"])) / beta + np.asarray(log.meta["start"])
+    np.testing.assert_allclose([last.x, last.y], expected, atol=0.01)  # a target or two before the last logged one
+    # after the trial the wrench is zero
+    assert g.device.step()
+    np.testing.assert_array_equal(g.device.received[-1][1], 0.0)
+
+
+def test_a_stale_pose_stream_gives_zero_wrench_and_a_fault(graph):
+    g = graph(stale_timeout_s=0.2)
+    g.device.hold(5)
+    assert g.call("start_trial").success
+    for _ in range(300):
+        assert g.device.step()
+    assert any(np.abs(f).max() > 0 for _, f in g.device.received[-100:]), "the trial is guided before the stream stops"
+    n = len(g.wrenches)
+    end = time.monotonic() + 20
+    fault = FAULTS["stale_pose"]
+    while time.monotonic() < end:  # the device is silent now
+        if any(int(s[STATE_FIELDS.index("fault")]) & fault for s in g.states[-5:]) and len(g.wrenches) > n:
+            break
+        time.sleep(0.01)
+    else:
+        raise AssertionError("no stale fault on the state topic after the poses stopped")
+    w = g.wrenches[-1].wrench.force
+    assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
+    # a fresh pose resumes the guidance (the trial was not ended by the gap)
+    assert g.device.step()
+    assert g.call("stop_trial").success
+
+
+@pytest.mark.parametrize("bad", ["nan", "repeated stamp"])
+def test_a_malformed_pose_gives_zero_wrench_and_a_fault(graph, bad):
+    g = graph(twist=False)
+    g.device.hold(5)
+    assert g.call("start_trial").success
+    for _ in range(200):
+        assert g.device.step()
+    pub = g.client.create_publisher(PoseStamped, "/fd/ee_pose", DEVICE_QOS)
+    msg = PoseStamped()
+    last = g.device.sent[-1][0]
+    sec = math.floor(last)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(sec), int(round((last - sec) * 1e9))
+    if bad == "nan":
+        msg.header.stamp.nanosec += 1_000_000
+        msg.pose.position.x = math.nan
+    n = len(g.wrenches)
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not (len(g.wrenches) > n and any(int(s[6]) & FAULTS["bad_pose"] for s in g.states[-3:])):
+        pub.publish(msg)
+        time.sleep(0.02)
+    assert len(g.wrenches) > n, "no wrench after the bad pose"
+    w = g.wrenches[-1].wrench.force
+    assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
+    assert any(int(s[STATE_FIELDS.index("fault")]) & FAULTS["bad_pose"] for s in g.states), "no bad_pose fault on the state"
+    g.call("stop_trial")
+
+
+def test_services_refuse_what_they_cannot_do_and_say_why(graph):
+    g = graph()
+    r = g.call("stop_trial")
+    assert not r.success and "no trial" in r.message
+    r = g.call("refine")
+    assert not r.success and "no guided trial" in r.message
+    g.device.hold(3)
+    assert g.call("start_trial").success
+    r = g.call("start_recording")
+    assert not r.success and "running" in r.message
+    params = g.client.create_client(SetParameters, "/dsguide/set_parameters")
+    assert params.wait_for_service(10)
+
+    def set_param(name, value):
+        fut = params.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        end = time.monotonic() + 10
+        while not fut.done() and time.monotonic() < end:
+            time.sleep(0.005)
+        return fut.result().results[0]
+
+    res = set_param("controller", "flow")
+    assert not res.successful and "trial is running" in res.reason
+    assert g.call("stop_trial").success
+    res = set_param("controller", "teleport")
+    assert not res.successful and "unknown controller" in res.reason
+    res = set_param("stale_timeout_s", 1.0)
+    assert not res.successful and "restart" in res.reason
+    assert set_param("controller", "flow").successful
+    assert g.node.controller_name == "flow"
+
+
+def test_a_start_without_a_device_is_refused(ros, tmp_path):
+    node = GuidanceNode("lonely", context=ros, parameter_overrides=[Parameter("pose_topic", value="/nobody/pose")])
+    client = rclpy.create_node("lonely_client", context=ros)
+    ex = MultiThreadedExecutor(context=ros)
+    ex.add_node(node)
+    ex.add_node(client)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        cli = client.create_client(Trigger, "/lonely/start_trial")
+        assert cli.wait_for_service(10)
+        fut = cli.call_async(Trigger.Request())
+        end = time.monotonic() + 10
+        while not fut.done() and time.monotonic() < end:
+            time.sleep(0.005)
+        r = fut.result()
+        assert not r.success and "no pose from the device" in r.message and "/nobody/pose" in r.message
+    finally:
+        ex.shutdown()
+        th.join(10)
+        node.destroy_node()
+        client.destroy_node()
+
+
+def test_a_recorded_demonstration_teaches_a_new_model(graph):
+    scene = default_scene()
+    from dsguide.teleop.operators import Expert
+    from dsguide.teleop.trial import centred_mapping
+
+    start = scene.starts["default"]
+    op = Expert()
+    plan = op.preview_plan(scene, start, 1, None)
+    mapping = centred_mapping(scene, start, plan)
+    dev = SimulatedDevice(scene, x0=mapping.x_m0)
+    op.reset(scene, mapping, scene.device["rate"], int(scene.time_limit * scene.device["rate"]) + 2, None,
+             np.random.default_rng(1), start=start)  # fmt: skip
+    dev.attach(op)
+    g = graph(device=dev)
+    before = g.node.model.n_points
+    g.device.hold(3)
+    assert g.call("start_recording").success
+    for _ in range(30000):
+        assert g.device.step()
+        if any(e["type"] == "recording_ended" for e in g.events):
+            break
+    end = g.wait_event("recording_ended")
+    assert end["outcome"] == "goal" and end["learned"], end
+    assert g.node.model is not None and g.node.model.n_points > 0
+    assert np.abs(np.array([f for _, f in g.device.received])).max() == 0.0, "a recording is free mode: no guidance force"
+    del before
+
+
+def test_the_node_leaves_a_zero_wrench_when_destroyed_mid_trial(graph):
+    g = graph()
+    g.device.hold(3)
+    assert g.call("start_trial").success
+    for _ in range(400):
+        assert g.device.step()
+    assert np.abs(g.device.received[-1][1]).max() > 0, "guided before the node goes"
+    probe = rclpy.create_node("probe", context=g.ctx)
+    last: list[WrenchStamped] = []
+    probe.create_subscription(WrenchStamped, "/dsguide/wrench", last.append, DEVICE_QOS)
+    g.executor.add_node(probe)
+    time.sleep(0)  # let the executor take the new node on its next wait
+    n = len(g.wrenches)
+    g.executor.remove_node(g.node)
+    g.node.destroy_node()
+    end = time.monotonic() + 10
+    while time.monotonic() < end and len(g.wrenches) <= n:
+        time.sleep(0.01)
+    assert len(g.wrenches) > n, "no wrench after destroy_node"
+    w = g.wrenches[-1].wrench.force
+    assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
+    g.node = type("Gone", (), {"destroy_node": lambda self: None})()
+    g.executor.remove_node(probe)
+    probe.destroy_node()
+
+
+@pytest.mark.slow
+def test_dsguide_ros2_runs_as_a_process_and_stops_on_sigint_at_zero_force(ros, tmp_path):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dsguide", "ros2", "--log", str(tmp_path / "logs"), "--realtime", "off",
+         "--ros-args", "-r", "__node:=cli_guidance"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )  # fmt: skip
+    try:
+        device = _teleop_device("sim", default_scene(), None, "none", seed=0)
+        sim = SimulatedDeviceNode(device, context=ros, twist_topic="", wrench_topic="/cli_guidance/wrench", node_name="cli_sim")
+        assert sim.wait_for_peer(60), "the dsguide ros2 process did not come up"
+        sim.hold(20)
+        assert sim.timeouts <= 10, f"the process answered {20 - sim.timeouts} of 20 poses"  # the first may precede the match
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+        assert proc.returncode == 0, out
+        assert "guidance (vsds)" in out, out
+        last = sim._take(int(2e8))  # what the process published last before it went
+        assert last, "nothing was published after the device's last pose"
+        f = last[-1].wrench.force
+        assert (f.x, f.y, f.z) == (0.0, 0.0, 0.0)
+        sim.destroy_node()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
