@@ -127,9 +127,8 @@ def main() -> int:
         }  # fmt: skip
     print("\npeer        answered   p50 [ms]  p99 [ms]   (medians over rounds)")
     for kind, s in summary.items():
-        print(
-            f"{kind:10s} {100 * s['answered']['median']:8.2f} %  {s['latency_p50_ms']['median']:8.3f}  {s['latency_p99_ms']['median']:8.3f}"
-        )
+        p50, p99 = s["latency_p50_ms"]["median"], s["latency_p99_ms"]["median"]
+        print(f"{kind:10s} {100 * s['answered']['median']:8.2f} %  {p50:8.3f}  {p99:8.3f}")
     ratio = summary["echo"]["latency_p99_ms"]["median"] / summary["dsguide"]["latency_p99_ms"]["median"]
     print(f"p99 latency: the plain echo's is {ratio:.1f}x dsguide's (same run)")
     payload = {"machine": machine_info(), "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,

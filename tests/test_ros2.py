@@ -31,7 +31,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from dsguide.devices import SimulatedDevice  # noqa: E402
 from dsguide.jobs.live import _teleop_device  # noqa: E402
 from dsguide.ros2 import DEVICE_QOS, GuidanceNode, SimulatedDeviceNode  # noqa: E402
-from dsguide.ros2.node import FAULTS, STATE_FIELDS  # noqa: E402
+from dsguide.ros2.node import FAULTS, STATE_FIELDS, split_stamp  # noqa: E402
 from dsguide.scene import default_scene  # noqa: E402
 
 FORCE_ATOL = 1e-9
@@ -209,8 +209,7 @@ def test_a_malformed_pose_gives_zero_wrench_and_a_fault(graph, bad):
     pub = g.client.create_publisher(PoseStamped, "/fd/ee_pose", DEVICE_QOS)
     msg = PoseStamped()
     last = g.device.sent[-1][0]
-    sec = math.floor(last)
-    msg.header.stamp.sec, msg.header.stamp.nanosec = int(sec), int(round((last - sec) * 1e9))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = split_stamp(last)
     if bad == "nan":
         msg.header.stamp.nanosec += 1_000_000
         msg.pose.position.x = math.nan

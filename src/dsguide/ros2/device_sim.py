@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..devices.base import Device
-from .node import DEVICE_QOS
+from .node import DEVICE_QOS, split_stamp
 
 __all__ = ["SimulatedDeviceNode"]
 
@@ -96,8 +96,7 @@ class SimulatedDeviceNode(Node):
 
     # ------------------------------------------------------------------ publishing
     def _publish(self, stamp: float, x: np.ndarray, v: np.ndarray) -> tuple[int, int]:
-        sec = math.floor(stamp)
-        key = int(sec), min(int(round((stamp - sec) * 1e9)), 999_999_999)
+        key = split_stamp(stamp)
         p3 = np.zeros(3)
         p3[: x.size] = x
         v3 = np.zeros(3)
@@ -163,7 +162,7 @@ class SimulatedDeviceNode(Node):
         The device steps once per period whatever came back (a real device does not wait).
         """
         period = 1.0 / rate_hz
-        n = int(round(seconds * rate_hz))
+        n = round(seconds * rate_hz)
         sent: dict[tuple[int, int], float] = {}
         latency: list[float] = []
         force = np.zeros(self.device.dim)

@@ -101,6 +101,12 @@ def _unused(msg) -> None:  # pragma: no cover - the pump takes these messages; n
     """The callback of the pump's subscriptions."""
 
 
+def split_stamp(t: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a time [s] (nanoseconds rounded, never 1e9)."""
+    sec = math.floor(t)
+    return int(sec), min(round((t - sec) * 1e9), 999_999_999)
+
+
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
@@ -442,8 +448,7 @@ class GuidanceNode(Node):
 
     def _publish_force(self, f3: np.ndarray, t: float) -> None:
         w = self._wrench
-        sec = math.floor(t)
-        w.header.stamp.sec, w.header.stamp.nanosec = int(sec), min(int(round((t - sec) * 1e9)), 999_999_999)
+        w.header.stamp.sec, w.header.stamp.nanosec = split_stamp(t)
         fo = w.wrench.force
         fo.x, fo.y, fo.z = float(f3[0]), float(f3[1]), float(f3[2])
         self._wrench_pub.publish(w)

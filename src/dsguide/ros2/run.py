@@ -50,8 +50,7 @@ def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ro
     if realtime not in ("auto", "on", "off"):
         raise ValueError(f"realtime must be auto, on or off, got {realtime!r}")
     rclpy = require_rclpy()
-    import rclpy.executors
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from .node import GuidanceNode
@@ -71,7 +70,7 @@ def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ro
             node.get_logger().info(f"real-time: {rt}")
         if rt.startswith("SCHED_FIFO"):
             _normal()  # the executor (services, learning) at normal priority; the pump keeps SCHED_FIFO
-        executor = rclpy.executors.SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)  # a bounded wait: Python sees a Ctrl-C within 0.1 s
