@@ -63,13 +63,42 @@ def _fifo() -> str:
         return f"normal (SCHED_FIFO refused: {exc})"
 
 
+class Hand:
+    """A hand holding the handle on a 1 cm circle around ``x0`` at 0.5 Hz (stiff, damped): the guided trial neither
+    ends at the goal nor stands still during the measurement."""
+
+    def __init__(self, x0, radius: float = 0.01, hz: float = 0.5, stiffness: float = 3000.0, damping: float = 30.0):
+        self.x0, self.radius, self.w, self.k, self.d = np.asarray(x0, dtype=float), radius, 2 * np.pi * hz, stiffness, damping
+
+    def force(self, t, x, v, u_prev):
+        target = self.x0 + self.radius * np.array([np.cos(self.w * t) - 1.0, np.sin(self.w * t)])
+        return self.k * (target - x) - self.d * v
+
+
+def _start_trial(sim, rate: float):
+    from std_srvs.srv import Trigger
+
+    client = sim.create_client(Trigger, "/dsguide/start_trial")
+    if not client.wait_for_service(60):
+        raise RuntimeError("dsguide: no start_trial service")
+    import rclpy
+
+    future = client.call_async(Trigger.Request())
+    end = time.monotonic() + 30
+    while not future.done() and time.monotonic() < end:
+        sim.run_timed(0.05, rate)  # the device streams meanwhile (a trial starts on a fresh pose)
+        rclpy.spin_once(sim, timeout_sec=0)
+    if not future.done():
+        raise RuntimeError("dsguide: start_trial did not answer in 30 s")
+    return future.result()
+
+
 def _peer(kind: str, script: Path, log: Path):
     if kind == "dsguide":
-        cmd = [sys.executable, "-m", "dsguide", "ros2", "--log", str(log), "--realtime", "auto",
-               "--ros-args", "-p", "twist_topic:=/fd/ee_twist"]  # fmt: skip
+        cmd = [sys.executable, "-m", "dsguide", "ros2", "--log", str(log), "--realtime", "auto"]
     else:
         cmd = [sys.executable, str(script), "fifo" if kind == "echo-fifo" else "normal"]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=open(log.parent / f"{kind}.err", "w"))
 
 
 def main() -> int:
@@ -96,20 +125,30 @@ def main() -> int:
     harness = _fifo()  # before rclpy.init: the DDS threads of the device side inherit it
     rclpy.init()
     scene = default_scene()
+    from dsguide.teleop.trial import centred_mapping
+
+    mapping = centred_mapping(scene, scene.starts["default"])
     peers = ["dsguide", "echo", "echo-fifo"]
     runs: dict[str, list[dict]] = {p: [] for p in peers}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(dir=os.environ.get("DSGUIDE_BENCH_TMP")) as tmp:
         script = Path(tmp) / "echo.py"
         script.write_text(ECHO)
         for r in range(args.rounds):
             for kind in peers:
                 proc = _peer(kind, script, Path(tmp) / "logs")
-                sim = SimulatedDeviceNode(SimulatedDevice(scene), node_name=f"bench_device_{r}_{kind.replace('-', '_')}")
+                device = SimulatedDevice(scene, x0=mapping.x_m0).attach(Hand(mapping.x_m0))
+                name = f"bench_device_{r}_{kind.replace('-', '_')}"
+                sim = SimulatedDeviceNode(device, node_name=name, twist_topic="")  # as forcedimension_ros2: a pose only
                 try:
                     if not sim.wait_for_peer(60):
                         raise RuntimeError(f"{kind}: the peer did not come up in 60 s")
+                    if kind == "dsguide":  # a guided trial: every answer is the VSDS force of that pose
+                        started = _start_trial(sim, args.rate)
+                        if not started.success:
+                            raise RuntimeError(f"dsguide: start_trial refused: {started.message}")
                     sim.run_timed(0.3, args.rate)  # warm-up: discovery settles, the first samples are not measured
                     res = sim.run_timed(args.seconds, args.rate)
+                    res["forces_nonzero"] = bool(np.abs(device.applied).max() > 0)
                 finally:
                     sim.destroy_node()
                     proc.terminate()

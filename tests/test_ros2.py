@@ -304,7 +304,8 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
     end = g.wait_event("recording_ended")
     assert end["outcome"] == "goal" and end["learned"], end
     assert g.node.model is not None and g.node.model.n_points > 0
-    assert np.abs(np.array([f for _, f in g.device.received])).max() == 0.0, "a recording is free mode: no guidance force"
+    answered = np.array([f for _, f in g.device.received if np.isfinite(f).all()])  # a hold before the match may go unanswered
+    assert len(answered) > 100 and np.abs(answered).max() == 0.0, "a recording is free mode: no guidance force"
     del before
 
 

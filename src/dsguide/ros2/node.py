@@ -39,11 +39,11 @@ from ..learning import learn
 from ..scene import Scene, default_scene
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
-from ..teleop.metrics import cut_at_outcome, live_event
+from ..teleop.metrics import cut_at_outcome
 from ..teleop.scenarios import scene_demonstrations
 from ..teleop.teach import TeachError, demonstration_from_log, refine_from_log
 
-__all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PARAMETERS", "STATE_FIELDS", "GuidanceNode"]
+__all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PARAMETERS", "START_WAIT_S", "STATE_FIELDS", "GuidanceNode", "split_stamp"]
 
 DEVICE_QOS = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE
@@ -94,11 +94,19 @@ PARAMETERS = {
 _FIXED_WHILE_RUNNING = frozenset(PARAMETERS) - {"controller"}
 _MAX_AXES = 3
 _WAIT_NS = 2_000_000  # the pump checks staleness and requests at least every 2 ms
+_LISTEN_PERIOD_S = 0.1
+START_WAIT_S = 1.0
+"""A start asked while the pose stream pauses waits this long for the next pose [s] before it is refused."""
 _PAIR_WAIT_S = 0.0005  # a pose waits this long at most for the twist of its stamp [s]
 
 
 def _unused(msg) -> None:  # pragma: no cover - the pump takes these messages; no executor calls it
     """The callback of the pump's subscriptions."""
+
+
+def arg_deadline(arg) -> float:
+    """The time by which a deferred start gives up (its request's last entry)."""
+    return arg[-1]
 
 
 def split_stamp(t: float) -> tuple[int, int]:
@@ -112,16 +120,34 @@ def _stamp(msg) -> float:
 
 
 class _Trial:
-    """What the pump records of a trial or a demonstration recording (lists: appended at 1 kHz)."""
+    """What the pump records of a trial or a demonstration recording: rows in a preallocated array that doubles
+    when full (no Python object per row for the garbage collector to walk at 1 kHz)."""
 
     def __init__(self, kind: str, controller, mapping, x0: np.ndarray, hold: np.ndarray, t0: float):
         self.kind, self.controller, self.mapping = kind, controller, mapping
+        self.map = (mapping.x_m0.tolist(), mapping.x_r0.tolist(), mapping.beta)
+        self.tunnel = controller is not None and controller.tunnel_enabled
         self.x0, self.hold, self.t0 = x0, hold, t0
-        self.rows: list[tuple] = []
+        self._buf = np.empty((8192, 0))
+        self.n = 0
         self.escaped_at: float | None = None
         self.was_active = False
         self.outcome: str | None = None
         self.log: TrialLog | None = None
+
+    def append(self, row: tuple) -> None:
+        buf = self._buf
+        if self.n == buf.shape[0] or buf.shape[1] != len(row):
+            grown = np.empty((max(8192, 2 * buf.shape[0]), len(row)))
+            if self.n:
+                grown[: self.n] = buf[: self.n]
+            self._buf = buf = grown
+        buf[self.n] = row
+        self.n += 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._buf[: self.n]
 
 
 class GuidanceNode(Node):
@@ -171,6 +197,11 @@ class GuidanceNode(Node):
         if p["hold_stiffness"] < 0 or p["hold_damping"] < 0:
             raise ValueError("ros2: hold_stiffness and hold_damping must be non-negative")
         self.max_force = float(self.scene.device["max_force"])
+        self._max_force2 = self.max_force**2
+        self._touches = self.scene.collision_check()
+        self._goal = self.scene.goal.tolist()
+        self._zeros = [0.0] * self.dim
+        self._tau = 1.0 / (2 * math.pi * p["velocity_cutoff_hz"])
         self.log_dir = Path(p["log_dir"])
         if model is None:
             if p["model"]:
@@ -187,7 +218,9 @@ class GuidanceNode(Node):
 
         # device side: the pump takes these itself. They belong to a node of their own that no executor spins
         # (an executor spinning this node would take the poses first).
-        self._pump_node = rclpy.create_node(f"{self.get_name()}_pump", namespace=self.get_namespace(), context=self.context)
+        self._pump_node = rclpy.create_node(  # not remapped by the process's --ros-args (a __node:= would name it as this one)
+            f"{self.get_name()}_pump", namespace=self.get_namespace(), context=self.context, use_global_arguments=False
+        )
 
         def sub(kind, name):
             return self._pump_node.create_subscription(kind, self.resolve_topic_name(name), _unused, DEVICE_QOS)
@@ -217,17 +250,16 @@ class GuidanceNode(Node):
         # pump state: touched by the pump thread only
         self._x = np.zeros(self.dim)
         self._v = np.zeros(self.dim)
-        self._p3 = np.zeros(_MAX_AXES)
         self._v3 = np.zeros(_MAX_AXES)
         self._f3 = np.zeros(_MAX_AXES)
         self._t_pose = -math.inf  # stamp of the last good pose
         self._wall_pose = -math.inf  # when it arrived (monotonic)
         self._have_pose = False
-        self._x3_prev = np.zeros(_MAX_AXES)
+        self._x3_prev = (0.0, 0.0, 0.0)
         self._pending: tuple | None = None  # a pose waiting for its twist: (message, arrival)
         self._twists: collections.OrderedDict[float, np.ndarray] = collections.OrderedDict()
         self._wall_twist = -math.inf
-        self._robot_x: np.ndarray | None = None
+        self._robot_x: list[float] | None = None
         self._wall_robot = -math.inf
         self._trial: _Trial | None = None
         self._fault = 0
@@ -237,7 +269,10 @@ class GuidanceNode(Node):
         self._next_state = 0.0
         self._cmd = None
 
+        self._heard = [True, self._command_pub is not None, True]  # wrench, command, target: who listens (see _listen)
+        self._next_listen = 0.0
         self._requests: collections.deque = collections.deque()
+        self._deferred: list = []
         self._wake = GuardCondition(None, None, context=self.context)  # wakes the pump; no executor waits on it
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dsguide-ros2-finish")
         self._running = True
@@ -291,7 +326,13 @@ class GuidanceNode(Node):
                     self._on_pose(*self._pending)
                 while self._requests:
                     self._serve(*self._requests.popleft())
-                self._check_stale(time.monotonic())
+                if self._deferred:  # starts waiting for a fresh pose
+                    waiting, self._deferred = self._deferred, []
+                    for request in waiting:
+                        self._serve(*request)
+                now = time.monotonic()
+                self._check_stale(now)
+                self._listen(now)
         except Exception as exc:  # the pump must never leave a force behind
             self.get_logger().error(f"the guidance pump failed ({type(exc).__name__}: {exc}); the wrench is zero")
             raise
@@ -304,6 +345,7 @@ class GuidanceNode(Node):
                     f"no zero wrench could be published ({exc}): call destroy_node() before rclpy.shutdown(); "
                     "the device driver's own command timeout must stop the force"
                 )
+            self._requests.extend(self._deferred)
             while self._requests:  # nobody is left to serve them
                 _, done, answer = self._requests.popleft()
                 answer.update(success=False, message="the node is shutting down")
@@ -312,8 +354,9 @@ class GuidanceNode(Node):
     def _take_robot(self, now: float) -> None:
         while (got := self._robot_sub.handle.take_message(PoseStamped, False)) is not None:
             p = got[0].pose.position
-            x = np.array((p.x, p.y, p.z))[self.axes]
-            if np.isfinite(x).all():
+            p3 = (p.x, p.y, p.z)
+            x = [p3[a] for a in self.axes]
+            if math.isfinite(sum(x)):
                 self._robot_x, self._wall_robot = x, now
 
     def _take_twists(self, now: float) -> None:
@@ -339,14 +382,17 @@ class GuidanceNode(Node):
             self._pending = (msg, now)  # its twist (same stamp) is on its way: tick when it is here
 
     def _on_pose(self, msg, now: float) -> None:
+        """One pose: its velocity, the controller's force (a trial) or zero, the wrench for its stamp, the robot's target.
+
+        Python floats and preallocated arrays: at 1 kHz every numpy call on a 3-vector costs a microsecond.
+        """
         if self._pending is not None and self._pending[0] is msg:
             self._pending = None
         t = _stamp(msg)
         pos = msg.pose.position
-        p3 = self._p3
-        p3[0], p3[1], p3[2] = pos.x, pos.y, pos.z
-        if not (math.isfinite(t) and np.isfinite(p3).all()) or t <= self._t_pose:
-            why = "not finite" if not np.isfinite(p3).all() or not math.isfinite(t) else "a stamp that did not advance"
+        p3 = (pos.x, pos.y, pos.z)
+        if not math.isfinite(t + p3[0] + p3[1] + p3[2]) or t <= self._t_pose:
+            why = "a stamp that did not advance" if math.isfinite(t + p3[0] + p3[1] + p3[2]) else "a value that is not finite"
             self._bad_pose(f"a pose with {why} (stamp {t!r}): zero wrench", t)
             return
         v3 = self._v3
@@ -357,64 +403,77 @@ class GuidanceNode(Node):
             if tw is None:
                 self._bad_pose("no twist yet on the twist topic: zero wrench", t)
                 return
-            v3[:] = tw
+            v3[0], v3[1], v3[2] = tw
         elif self._have_pose and now - self._wall_pose <= self._p["stale_timeout_s"]:
             dt = t - self._t_pose
-            alpha = dt / (dt + 1.0 / (2 * math.pi * self._p["velocity_cutoff_hz"]))
-            raw = (p3 - self._x3_prev) / dt
-            v3 += alpha * (raw - v3)
+            alpha = dt / (dt + self._tau)
+            prev = self._x3_prev
+            for j in range(3):
+                v3[j] += alpha * ((p3[j] - prev[j]) / dt - v3[j])
         else:
-            v3[:] = 0.0
-        self._x3_prev = p3.copy()
+            v3[0] = v3[1] = v3[2] = 0.0
+        self._x3_prev = p3
         self._t_pose, self._wall_pose, self._have_pose = t, now, True
         self._poses += 1
-        x = p3[self.axes]
-        v = v3[self.axes]
-        self._x, self._v = x, v
+        x, v = self._x, self._v
+        for i, a in enumerate(self.axes):
+            x[i] = p3[a]
+            v[i] = v3[a]
         f3 = self._f3
-        f3[:] = 0.0
-        tr = self._trial
+        f3[0] = f3[1] = f3[2] = 0.0
         self._fault &= ~(FAULTS["stale_pose"] | FAULTS["bad_pose"] | FAULTS["controller_input"] | FAULTS["controller_output"])
-        if tr is not None:
-            tt = t - tr.t0
-            if tr.kind == "trial":
-                cmd = tr.controller.tick(tt, x, v)
-                self._cmd = cmd
-                f3[self.axes] = cmd.force
-                if cmd.fault:
-                    self._fault |= cmd.fault
-                    self._faults += 1
-                if tr.controller.tunnel_enabled:
-                    if cmd.active:
-                        tr.was_active = True
-                    elif tr.was_active and tr.escaped_at is None:
-                        tr.escaped_at = tt
-                row = (tt, *x, *v, *cmd.force, cmd.active, cmd.closeness, cmd.k_perp, cmd.fault)
-            else:
-                row = (tt, *x, *v, *np.zeros(self.dim), False, 0.0, 0.0, 0)
-            if self._free_axes and (self._p["hold_stiffness"] or self._p["hold_damping"]):
-                fa = self._free_axes
-                f3[fa] = self._p["hold_stiffness"] * (tr.hold[fa] - p3[fa]) - self._p["hold_damping"] * v3[fa]
-            tr.rows.append(row)
-            x_r = tr.mapping.to_remote(x)
-            self._publish_target(x_r, msg)
-            robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
-            event = live_event(self.scene, robot, tt)
-            if event is not None:
-                self._publish_force(self._guard(f3), t)
-                self._end_trial(event)
-                return
+        tr = self._trial
+        if tr is None:
+            self._answer(f3, t, now)
+            return
+        tt = t - tr.t0
+        xl, vl = x.tolist(), v.tolist()
+        if tr.kind == "trial":
+            cmd = tr.controller.tick(tt, x, v)
+            self._cmd = cmd
+            fl = cmd.force.tolist()
+            for i, a in enumerate(self.axes):
+                f3[a] = fl[i]
+            if cmd.fault:
+                self._fault |= cmd.fault
+                self._faults += 1
+            if tr.tunnel:
+                if cmd.active:
+                    tr.was_active = True
+                elif tr.was_active and tr.escaped_at is None:
+                    tr.escaped_at = tt
+            tr.append((tt, *xl, *vl, *fl, cmd.active, cmd.closeness, cmd.k_perp, cmd.fault))
+        else:
+            tr.append((tt, *xl, *vl, *self._zeros, False, 0.0, 0.0, 0))
+        k, d = self._p["hold_stiffness"], self._p["hold_damping"]
+        for a in self._free_axes:
+            f3[a] = k * (tr.hold[a] - p3[a]) - d * v3[a]
+        self._answer(f3, t, now)
+        m = tr.map  # x_r = (x_m - x_m0) / beta + x_r0 (eq. 6), in floats
+        x_r = [(xl[i] - m[0][i]) / m[2] + m[1][i] for i in range(self.dim)]
+        self._publish_target(x_r, msg)
+        robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
+        goal, tol2 = self._goal, self.scene.goal_tolerance**2
+        if sum((robot[i] - goal[i]) ** 2 for i in range(self.dim)) <= tol2:
+            self._end_trial("goal")
+        elif self._touches(robot):
+            self._end_trial("collision")
+        elif tt >= self.scene.time_limit:
+            self._end_trial("timeout")
+
+    def _answer(self, f3: np.ndarray, t: float, now: float) -> None:
         self._publish_force(self._guard(f3), t)
         if now >= self._next_state:
             self._next_state = now + 1.0 / self._p["state_rate_hz"]
             self._publish_state(t)
 
     def _guard(self, f3: np.ndarray) -> np.ndarray:
-        n2 = float(f3 @ f3)
+        """``f3`` finite and within the device's force limit (in place)."""
+        n2 = f3[0] * f3[0] + f3[1] * f3[1] + f3[2] * f3[2]
         if not math.isfinite(n2):
-            f3[:] = 0.0
+            f3[0] = f3[1] = f3[2] = 0.0
             self._fault |= FAULTS["controller_output"]
-        elif n2 > self.max_force**2:
+        elif n2 > self._max_force2:
             f3 *= self.max_force / math.sqrt(n2)
         return f3
 
@@ -423,6 +482,15 @@ class GuidanceNode(Node):
         self._faults += 1
         self._publish_zero()
         self.get_logger().warning(message, throttle_duration_sec=1.0)
+
+    def _listen(self, now: float) -> None:
+        """Which 1 kHz topics anyone subscribes to, ten times a second: turning a message into its C form costs
+        ~30 us in rclpy, so a topic nobody hears is not published (a new subscriber is heard within 0.1 s)."""
+        if now < self._next_listen:
+            return
+        self._next_listen = now + _LISTEN_PERIOD_S
+        pubs = (self._wrench_pub, self._command_pub, self._target_pub)
+        self._heard = [p is not None and p.get_subscription_count() > 0 for p in pubs]
 
     def _check_stale(self, now: float) -> None:
         if not self._have_pose or now - self._wall_pose <= self._p["stale_timeout_s"]:
@@ -451,19 +519,22 @@ class GuidanceNode(Node):
         w.header.stamp.sec, w.header.stamp.nanosec = split_stamp(t)
         fo = w.wrench.force
         fo.x, fo.y, fo.z = float(f3[0]), float(f3[1]), float(f3[2])
-        self._wrench_pub.publish(w)
-        if self._command_pub is not None:
+        heard = self._heard
+        if heard[0]:
+            self._wrench_pub.publish(w)
+        if heard[1]:
             self._command.data = [fo.x, fo.y, fo.z]
             self._command_pub.publish(self._command)
 
-    def _publish_target(self, x_r: np.ndarray, pose_msg) -> None:
-        q = self._robot_fixed.copy()
+    def _publish_target(self, x_r, pose_msg) -> None:
+        q = self._robot_fixed.tolist()
         q[: self.dim] = x_r
         tg = self._target
         tg.header.stamp = pose_msg.header.stamp
         pp = tg.pose.position
         pp.x, pp.y, pp.z = float(q[0]), float(q[1]), float(q[2])
-        self._target_pub.publish(tg)
+        if self._heard[2]:
+            self._target_pub.publish(tg)
 
     def _publish_state(self, t: float) -> None:
         tr, cmd = self._trial, self._cmd
@@ -484,9 +555,13 @@ class GuidanceNode(Node):
     # ------------------------------------------------------------------ trials (pump thread)
     def _serve(self, action: str, done: threading.Event, answer: dict) -> None:
         try:
-            answer.update(getattr(self, f"_do_{action}")(answer.pop("arg", None)))
+            result = getattr(self, f"_do_{action}")(answer["arg"])
         except Exception as exc:  # an answer, never a dead pump
-            answer.update(success=False, message=f"{type(exc).__name__}: {exc}")
+            result = {"success": False, "message": f"{type(exc).__name__}: {exc}"}
+        if result is None:  # not yet: asked again on the pump's next turn
+            self._deferred.append((action, done, answer))
+            return
+        answer.update(result)
         done.set()
 
     def _fresh(self) -> str | None:
@@ -496,14 +571,16 @@ class GuidanceNode(Node):
             return f"the device's pose on {self._pose_sub.topic_name} is stale (none for {self._p['stale_timeout_s']} s)"
         return None
 
-    def _do_start(self, arg) -> dict:
-        kind, controller = arg
+    def _do_start(self, arg) -> dict | None:
+        kind, controller, _ = arg
         if self._trial is not None:
             return {"success": False, "message": f"a {self._trial.kind} is running; stop it first"}
         if (why := self._fresh()) is not None:
+            if self._have_pose and time.monotonic() < arg_deadline(arg):  # a pause in the stream: wait for the next pose
+                return None
             return {"success": False, "message": why}
         x0 = self._x.copy()
-        hold = self._p3.copy()
+        hold = self._x3_prev
         if controller is not None:
             controller.reset(x0, 0.0)
             mapping = controller.mapping if controller.mapping is not None else self.scene.mapping(self.start, x_m0=x0)
@@ -530,7 +607,7 @@ class GuidanceNode(Node):
         self._f3[:] = 0.0
         if publish:
             self._publish_zero()
-        if tr.rows:
+        if tr.n:
             self._worker.submit(self._finish, tr)
 
     def _finish(self, tr: _Trial) -> None:
@@ -560,7 +637,7 @@ class GuidanceNode(Node):
 
     def _log(self, tr: _Trial) -> TrialLog:
         n = self.dim
-        a = np.array(tr.rows, dtype=float)
+        a = tr.rows.copy()
         t, xm, vm, uc = a[:, 0], a[:, 1 : 1 + n], a[:, 1 + n : 1 + 2 * n], a[:, 1 + 2 * n : 1 + 3 * n]
         m = tr.mapping
         meta = {"source": "ros2", "kind": tr.kind, "controller": self.controller_name if tr.kind == "trial" else "free",
@@ -605,10 +682,11 @@ class GuidanceNode(Node):
         return condition_controller(TELEOP_CONDITIONS[self.controller_name], self.model, self.scene, self.start)
 
     def _srv_start_trial(self, request, response):
-        return self._reply(response, self._ask("start", ("trial", self.build_controller())))
+        controller = self.build_controller()
+        return self._reply(response, self._ask("start", ("trial", controller, time.monotonic() + START_WAIT_S)))
 
     def _srv_start_recording(self, request, response):
-        return self._reply(response, self._ask("start", ("recording", None)))
+        return self._reply(response, self._ask("start", ("recording", None, time.monotonic() + START_WAIT_S)))
 
     def _srv_stop(self, request, response):
         return self._reply(response, self._ask("stop"))

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import gc
 import os
+import signal
 import sys
+import threading
 
 from . import require_rclpy
 
 __all__ = ["REALTIME_PRIORITY", "run"]
 
+_SWITCH_INTERVAL_S = 2e-4
+"""The interpreter's thread switch interval in the node's process (default 5 ms): the pump waits at most this long
+for the interpreter lock when the executor thread holds it."""
 REALTIME_PRIORITY = 50
 """SCHED_FIFO priority of the node's device side and its DDS threads (ros2_control's controller manager uses 50)."""
 
@@ -27,6 +33,16 @@ def _realtime(mode: str) -> str:
             ) from exc
         return f"refused ({exc.strerror or exc}): the node runs at normal priority"
     return f"SCHED_FIFO priority {REALTIME_PRIORITY}"
+
+
+def _on_signals(stop: list) -> dict:
+    """SIGINT and SIGTERM append to ``stop`` (main thread only); returns the previous handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, lambda signum, frame: stop.append(signum))
+    return previous
 
 
 def _normal() -> None:
@@ -62,19 +78,23 @@ def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ro
     # could publish its zero wrench.
     rclpy.init(args=["dsguide-ros2", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
+    stop: list[int] = []
+    previous = _on_signals(stop)  # Ctrl-C / SIGTERM set a flag: no exception unwinds through rclpy's C++ frames
+    sys.setswitchinterval(_SWITCH_INTERVAL_S)
     try:
         overrides = [Parameter(k, value=str(v)) for k, v in (("scene", scene), ("controller", controller), ("log_dir", log_dir))
                      if v is not None]  # fmt: skip
         node = GuidanceNode(parameter_overrides=overrides)
+        gc.freeze()  # what exists now (the model, the scene, rclpy) is never walked by a collection during a trial
         if rt != "off":
             node.get_logger().info(f"real-time: {rt}")
         if rt.startswith("SCHED_FIFO"):
             _normal()  # the executor (services, learning) at normal priority; the pump keeps SCHED_FIFO
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)  # a bounded wait: Python sees a Ctrl-C within 0.1 s
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while rclpy.ok() and not stop:
+            executor.spin_once(timeout_sec=0.1)  # a bounded wait: the stop flag is seen within 0.1 s
+    except ExternalShutdownException:
         pass
     finally:
         if executor is not None:
@@ -83,6 +103,9 @@ def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ro
             node.destroy_node()  # the pump's last message is a zero wrench
         if rclpy.ok():
             rclpy.shutdown()
+        gc.unfreeze()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 
