@@ -106,6 +106,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="length of one measured run [s] (default 10)")
     ap.add_argument("--rounds", type=int, default=3, help="rounds; each runs every peer once (default 3)")
     ap.add_argument("--rate", type=float, default=1000.0, help="pose rate [Hz] (default 1000)")
+    ap.add_argument("--harness", choices=["fifo", "normal"], default="fifo",
+                    help="the device side's priority: fifo (default, as a ros2_control driver runs) or normal")  # fmt: skip
     ap.add_argument("--quick", action="store_true", help="1 round of 1 s (the smoke test)")
     args = ap.parse_args()
     if args.quick:
@@ -122,7 +124,7 @@ def main() -> int:
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    harness = _fifo()  # before rclpy.init: the DDS threads of the device side inherit it
+    harness = _fifo() if args.harness == "fifo" else "normal"  # before rclpy.init: the device's DDS threads inherit it
     rclpy.init()
     scene = default_scene()
     from dsguide.teleop.trial import centred_mapping
@@ -173,7 +175,7 @@ def main() -> int:
     payload = {"machine": machine_info(), "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,
                "rounds": args.rounds, "load_avg": os.getloadavg(), "runs": runs, "summary": summary,
                "echo_p99_over_dsguide_p99": ratio, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
-    print(save("bench_ros2", payload))
+    print(save("bench_ros2" if args.harness == "fifo" else "bench_ros2_normal_harness", payload))
     return 0
 
 

@@ -170,7 +170,7 @@ def test_services_drive_a_guided_trial_to_the_goal_and_every_wrench_is_the_contr
     last = g.targets[-1].pose.position
     beta = log.meta["beta"]
     expected = (log.xm[-1] - np.asarray(log.meta["x_m0"])) / beta + np.asarray(log.meta["start"])
-    np.testing.assert_allclose([last.x, last.y], expected, atol=0.01)  # a target or two before the last logged one
+    np.testing.assert_allclose([last.y, last.z], expected, atol=0.01)  # a target or two before the last logged one
     # after the trial the wrench is zero
     assert g.device.step()
     np.testing.assert_array_equal(g.device.received[-1][1], 0.0)

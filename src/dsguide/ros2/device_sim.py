@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..devices.base import Device
-from .node import DEVICE_QOS, split_stamp
+from .node import DEVICE_QOS, default_axes, split_stamp
 
 __all__ = ["SimulatedDeviceNode"]
 
@@ -47,6 +47,8 @@ class SimulatedDeviceNode(Node):
         Where the state goes and the wrench comes from (``twist_topic=""``: no twist).
     rate_hz : float, optional
         Period of a lock-step step and of the stamps (default the device's rate).
+    axes : sequence of int, optional
+        The pose axes that carry the device's axes (default :func:`~dsguide.ros2.node.default_axes`, as the node).
     """
 
     def __init__(
@@ -59,10 +61,12 @@ class SimulatedDeviceNode(Node):
         wrench_topic: str = "/dsguide/wrench",
         frame_id: str = "fd_base",
         rate_hz: float | None = None,
+        axes=None,
         **node_options,
     ):
         super().__init__(node_name, **node_options)
         self.device = device.open()
+        self.axes = list(default_axes(device.dim) if axes is None else axes)
         self.period = 1.0 / float(rate_hz or device.rate_hz)
         self._pose_pub = self.create_publisher(PoseStamped, pose_topic, DEVICE_QOS)
         self._twist_pub = self.create_publisher(TwistStamped, twist_topic, DEVICE_QOS) if twist_topic else None
@@ -98,9 +102,9 @@ class SimulatedDeviceNode(Node):
     def _publish(self, stamp: float, x: np.ndarray, v: np.ndarray) -> tuple[int, int]:
         key = split_stamp(stamp)
         p3 = np.zeros(3)
-        p3[: x.size] = x
+        p3[self.axes] = x
         v3 = np.zeros(3)
-        v3[: v.size] = v
+        v3[self.axes] = v
         if self._twist_pub is not None:  # the twist first: the node pairs them by stamp
             tw = self._twist
             tw.header.stamp.sec, tw.header.stamp.nanosec = key
@@ -140,7 +144,7 @@ class SimulatedDeviceNode(Node):
             for m in self._take(int(left * 1e9)):
                 if _stamp_key(m) == key:
                     fo = m.wrench.force
-                    force = np.array((fo.x, fo.y, fo.z))[: self.device.dim]
+                    force = np.array((fo.x, fo.y, fo.z))[self.axes]
         if force is None:
             self.timeouts += 1
         self.received.append((stamp, force if force is not None else np.full(self.device.dim, np.nan)))
@@ -179,7 +183,7 @@ class SimulatedDeviceNode(Node):
                     if k in sent:
                         latency.append(time.perf_counter() - sent.pop(k))
                         fo = m.wrench.force
-                        force = np.array((fo.x, fo.y, fo.z))[: self.device.dim]
+                        force = np.array((fo.x, fo.y, fo.z))[self.axes]
             if -left > period:
                 late += 1
             self.device.write_force(force)

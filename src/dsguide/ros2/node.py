@@ -43,7 +43,17 @@ from ..teleop.metrics import cut_at_outcome
 from ..teleop.scenarios import scene_demonstrations
 from ..teleop.teach import TeachError, demonstration_from_log, refine_from_log
 
-__all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PARAMETERS", "START_WAIT_S", "STATE_FIELDS", "GuidanceNode", "split_stamp"]
+__all__ = [
+    "DEVICE_QOS",
+    "EVENT_QOS",
+    "FAULTS",
+    "PARAMETERS",
+    "START_WAIT_S",
+    "STATE_FIELDS",
+    "GuidanceNode",
+    "default_axes",
+    "split_stamp",
+]
 
 DEVICE_QOS = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE
@@ -70,7 +80,11 @@ PARAMETERS = {
     "controller": ("vsds", f"guidance controller: one of {', '.join(TELEOP_CONTROLLERS)} (settable while idle)"),
     "start": ("default", "the scene's named robot start the trials begin at"),
     "beta": (0.0, "master/remote scale of eq. 6 (0 = the scene's)"),
-    "axes": ([0, 1, 2], "device axes that carry the task's axes, in order (the first `dim` are used)"),
+    "axes": (
+        [-1],
+        "device axes (0 x toward the user, 1 y right, 2 z up) of the task's axes, in order; [-1]: [1, 2] for a "
+        "2-D task (the paper's y-z plane on an Omega.3), [0, 1, 2] in 3-D",
+    ),
     "pose_topic": ("/fd/ee_pose", "the device's handle pose (geometry_msgs/PoseStamped)"),
     "twist_topic": ("", "the device's handle twist (geometry_msgs/TwistStamped; '' = differentiate the pose)"),
     "wrench_topic": ("~/wrench", "the guidance wrench (geometry_msgs/WrenchStamped, stamped with its pose's stamp)"),
@@ -81,6 +95,7 @@ PARAMETERS = {
     "event_topic": ("~/events", "trial and teaching events (std_msgs/String, JSON)"),
     "frame_id": ("fd_base", "frame of the wrench"),
     "robot_frame_id": ("world", "frame of the robot's target pose"),
+    "robot_axes": ([-1], "axes of the robot's frame that carry the task's axes ([-1]: as `axes`' default)"),
     "robot_fixed": ([0.0, 0.0, 0.0], "robot target coordinates on the axes a 2-D task does not use [m]"),
     "stale_timeout_s": (0.02, "no pose for this long -> zero wrench and a stale_pose fault [s]"),
     "robot_pose_timeout_s": (0.1, "an older measured robot pose is not used; the mapped master is [s]"),
@@ -102,6 +117,11 @@ _PAIR_WAIT_S = 0.0005  # a pose waits this long at most for the twist of its sta
 
 def _unused(msg) -> None:  # pragma: no cover - the pump takes these messages; no executor calls it
     """The callback of the pump's subscriptions."""
+
+
+def default_axes(dim: int) -> list[int]:
+    """The device axes a ``dim``-dimensional task uses by default: y and z in 2-D (as the Force Dimension adapter), all in 3-D."""
+    return [1, 2][:dim] if dim < 3 else [0, 1, 2]
 
 
 def arg_deadline(arg) -> float:
@@ -182,10 +202,14 @@ class GuidanceNode(Node):
             raise ValueError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
         self.start = np.asarray(self.scene.starts[p["start"]], dtype=float)
         self.dim = self.scene.dim
-        axes = [int(a) for a in p["axes"]][: self.dim]
+        axes = default_axes(self.dim) if list(p["axes"]) == [-1] else [int(a) for a in p["axes"]]
         if len(axes) != self.dim or len(set(axes)) != self.dim or not all(0 <= a < _MAX_AXES for a in axes):
             raise ValueError(f"ros2: axes must name {self.dim} different device axes out of 0, 1, 2; got {list(p['axes'])}")
         self.axes = axes
+        robot_axes = default_axes(self.dim) if list(p["robot_axes"]) == [-1] else [int(a) for a in p["robot_axes"]]
+        if len(robot_axes) != self.dim or len(set(robot_axes)) != self.dim or not all(0 <= a < _MAX_AXES for a in robot_axes):
+            raise ValueError(f"ros2: robot_axes must name {self.dim} different axes out of 0, 1, 2; got {list(p['robot_axes'])}")
+        self.robot_axes = robot_axes
         self._free_axes = [a for a in range(_MAX_AXES) if a not in axes]
         fixed = np.asarray(p["robot_fixed"], dtype=float)
         if fixed.shape != (_MAX_AXES,) or not np.isfinite(fixed).all():
@@ -355,7 +379,7 @@ class GuidanceNode(Node):
         while (got := self._robot_sub.handle.take_message(PoseStamped, False)) is not None:
             p = got[0].pose.position
             p3 = (p.x, p.y, p.z)
-            x = [p3[a] for a in self.axes]
+            x = [p3[a] for a in self.robot_axes]
             if math.isfinite(sum(x)):
                 self._robot_x, self._wall_robot = x, now
 
@@ -528,7 +552,8 @@ class GuidanceNode(Node):
 
     def _publish_target(self, x_r, pose_msg) -> None:
         q = self._robot_fixed.tolist()
-        q[: self.dim] = x_r
+        for i, a in enumerate(self.robot_axes):
+            q[a] = x_r[i]
         tg = self._target
         tg.header.stamp = pose_msg.header.stamp
         pp = tg.pose.position
