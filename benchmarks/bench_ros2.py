@@ -172,7 +172,13 @@ def main() -> int:
         print(f"{kind:10s} {100 * s['answered']['median']:8.2f} %  {p50:8.3f}  {p99:8.3f}")
     ratio = summary["echo"]["latency_p99_ms"]["median"] / summary["dsguide"]["latency_p99_ms"]["median"]
     print(f"p99 latency: the plain echo's is {ratio:.1f}x dsguide's (same run)")
-    payload = {"machine": machine_info(), "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,
+    goals = {"answered": ">= 0.999", "latency_p99_ms": "< 1.0"}
+    held = {"answered": summary["dsguide"]["answered"]["median"] >= 0.999,
+            "latency_p99_ms": summary["dsguide"]["latency_p99_ms"]["median"] < 1.0}  # fmt: skip
+    print(f"goals (dsguide, medians): answered >= 99.9 % {'holds' if held['answered'] else 'MISSED'}; "
+          f"p99 < 1 ms {'holds' if held['latency_p99_ms'] else 'MISSED'}")  # fmt: skip
+    payload = {"machine": machine_info(), "goals": goals, "goals_held": held,
+                "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,
                "rounds": args.rounds, "load_avg": os.getloadavg(), "runs": runs, "summary": summary,
                "echo_p99_over_dsguide_p99": ratio, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
     print(save("bench_ros2" if args.harness == "fifo" else "bench_ros2_normal_harness", payload))

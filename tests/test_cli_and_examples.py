@@ -70,6 +70,16 @@ def test_cli_errors_are_clear_and_exit_2(tmp_path, capsys):
     assert main(["learn", str(tmp_path / "missing.csv"), "--quiet"]) == 2
 
 
+def test_ros_arguments_belong_to_dsguide_ros2_and_a_missing_rclpy_is_one_clear_line(capsys, monkeypatch):
+    with pytest.raises(SystemExit) as exc:
+        main(["teleop", "--ros-args", "-p", "x:=1"])
+    assert exc.value.code == 2 and "--ros-args is for `dsguide ros2`" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # as on a machine without ROS 2
+    assert main(["ros2", "--realtime", "off"]) == 2
+    err = capsys.readouterr().err
+    assert "needs rclpy" in err and "dsguide[ros2]" in err and "Traceback" not in err
+
+
 def test_console_script_runs():
     res = subprocess.run([sys.executable, "-m", "dsguide", "--version"], capture_output=True, text=True, check=True)
     assert res.stdout.startswith("dsguide ")

@@ -361,3 +361,25 @@ def test_dsguide_ros2_runs_as_a_process_and_stops_on_sigint_at_zero_force(ros, t
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_the_launch_file_sets_only_parameters_the_node_has():
+    """The example launch file is Python that a ROS 2 install runs; here: it parses, and every `-p name:=` is a parameter."""
+    import ast
+    from pathlib import Path
+
+    from dsguide.ros2.node import PARAMETERS
+
+    path = Path(__file__).parent.parent / "examples" / "ros2" / "dsguide_forcedimension.launch.py"
+    tree = ast.parse(path.read_text())
+    body = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description")
+    names = set()
+    for node in ast.walk(body):
+        if isinstance(node, ast.List) and node.elts and isinstance(node.elts[0], ast.Constant):
+            first = node.elts[0].value
+            if isinstance(first, str) and first.endswith(":="):
+                names.add(first[:-2])
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and ":=" in node.value and "/" not in node.value[:1]:
+            names.add(node.value.split(":=")[0])
+    assert names, "no parameter found in the launch file"
+    assert names <= set(PARAMETERS), f"the launch file sets unknown parameters: {sorted(names - set(PARAMETERS))}"
