@@ -36,6 +36,7 @@ LAYER = {
     "export": 8,
     "robots": 8,
     "app": 9,
+    "ros2": 9,
     "_backend": 0,
     "_core": 0,
     "jobs": 9,
