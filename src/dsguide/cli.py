@@ -322,6 +322,7 @@ RESUME_HINTS = {
     "calibrate": "nothing is half-written; run the command again",
     "teleop": "the loop stopped with zero force",
     "serve": "the server stopped; every recorded trial and answer is on disk",
+    "ros2": "the node published a zero wrench and stopped; every finished trial is logged",
 }
 """What Ctrl-C leaves behind, per command."""
 

@@ -68,7 +68,6 @@ from .study import (
     frozen_study,
     normalise_code,
     set_current,
-    study_id,
 )
 from .view import edited_scene, guidance_view, robot_frame, trial_mappings
 
@@ -590,11 +589,11 @@ class AppSession:
         """The ``study`` message: the participant and the next step (read from the tables on disk)."""
         step = self.study.step()
         return {"type": "study", "participant": self.study.participant, "subject": self.study.subject,
-                "resumed": self.study.resumed, "step": step.as_dict(self.study.order), "study_id": study_id(self.study.folder),
+                "resumed": self.study.resumed, "step": step.as_dict(self.study.order), "study_id": self.study.study_id,
                 "model": {"digest": model_digest(self.model), "points": self.model.n_points}}  # fmt: skip
 
     def _same_study(self, msg) -> None:
-        here = study_id(self.study.folder)
+        here = self.study.study_id
         if msg.study != here:
             raise ValueError(f"this answer was given in another study ({msg.study}; this one is {here}): it was not written")
 

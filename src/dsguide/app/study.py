@@ -121,24 +121,36 @@ def study_id(folder: Path) -> str | None:
     return str(info.get("id") or info.get("model", {}).get("digest") or "") or None
 
 
-def check_study_folder(folder: Path, *, scene: Scene, trials: int, seed: int) -> None:
-    """Refuse a server whose ``--trials``, ``--seed`` or scene differ from the study frozen in ``folder``
-    (at start, not at the first page): :class:`StudyError` says what to serve it with."""
-    info_path = Path(folder) / "study.json"
-    if not info_path.exists():
-        return
+def _read_info(info_path: Path) -> dict:
     try:
         info = json.loads(info_path.read_text())
+        if not isinstance(info, dict):
+            raise ValueError("not a JSON object")
+        return info
+    except (OSError, ValueError) as exc:
+        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+
+
+def _check_info(info: dict, info_path: Path, *, scene: Scene, trials: int, seed: int) -> None:
+    try:
         want = (int(info["trials"]), int(info["seed"]), info["scene"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError) as exc:
         raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
     have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
     if want != have:
         what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
         raise StudyError(
-            f"{Path(folder).parent}: this folder holds a study started with --trials {want[0]} --seed {want[1]} on scene "
+            f"{info_path.parent.parent}: this folder holds a study started with --trials {want[0]} --seed {want[1]} on scene "
             f"{want[2]['name']!r}; this server differs in {', '.join(what)}: serve it with the study's, or use another --out"
         )
+
+
+def check_study_folder(folder: Path, *, scene: Scene, trials: int, seed: int) -> None:
+    """Refuse a server whose ``--trials``, ``--seed`` or scene differ from the study frozen in ``folder``
+    (at start, not at the first page): :class:`StudyError` says what to serve it with."""
+    info_path = Path(folder) / "study.json"
+    if info_path.exists():
+        _check_info(_read_info(info_path), info_path, scene=scene, trials=trials, seed=seed)
 
 
 def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
@@ -160,13 +172,13 @@ def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
                 "model": {"file": model_path.name, "digest": model_digest(model), "points": model.n_points}}  # fmt: skip
         atomic_write_json(info_path, info)  # written last: a kill before it leaves no half-frozen study
         return model, scene, True
-    check_study_folder(folder, scene=scene, trials=trials, seed=seed)
+    info = _read_info(info_path)  # read once: checked, then its boxes and digest used
+    _check_info(info, info_path, scene=scene, trials=trials, seed=seed)
     try:
-        info = json.loads(info_path.read_text())
         boxes = [Box(str(b["name"]), str(b["kind"]), np.asarray(b["min"], float), np.asarray(b["max"], float))
                  for b in info["boxes"]]  # fmt: skip
         digest = info["model"]["digest"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError) as exc:
         raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
     try:
         frozen = load_model(model_path)
@@ -238,6 +250,7 @@ class StudyRecorder:
 
     def __init__(self, folder: Path, participant: str, *, trials: int, seed: int):
         self.folder = Path(folder)
+        self._study_id: str | None = None
         self.folder.mkdir(parents=True, exist_ok=True)
         (self.folder / "logs").mkdir(exist_ok=True)
         participant = normalise_code(participant)
@@ -256,6 +269,13 @@ class StudyRecorder:
         self.order = [s.condition for s in self.plan if s.kind == "main"][:: self.trials]
 
     # ------------------------------------------------------------ progress on disk
+    @property
+    def study_id(self) -> str | None:
+        """The id of the study frozen in :attr:`folder` (:func:`study_id`), read from disk until it exists, then kept."""
+        if self._study_id is None:
+            self._study_id = study_id(self.folder)
+        return self._study_id
+
     def _done_trials(self) -> set[tuple[str, str]]:
         return {(r["condition"], r["trial"]) for r in _read_rows(self.folder / "trials.csv") if r["subject"] == self.participant}
 
