@@ -383,3 +383,20 @@ def test_the_launch_file_sets_only_parameters_the_node_has():
             names.add(node.value.split(":=")[0])
     assert names, "no parameter found in the launch file"
     assert names <= set(PARAMETERS), f"the launch file sets unknown parameters: {sorted(names - set(PARAMETERS))}"
+
+
+def test_a_pose_without_a_fresh_twist_gets_zero_wrench_and_a_fault(graph):
+    g = graph(stale_timeout_s=0.2)
+    assert g.call("start_trial").success
+    for _ in range(200):
+        assert g.device.step()
+    g.device._twist_pub = None  # the driver's twist stops; its poses go on, and its last twist ages past stale_timeout_s
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        assert g.device.step()
+        if any(int(s[STATE_FIELDS.index("fault")]) & FAULTS["stale_twist"] for s in g.states[-5:]):
+            break
+    else:
+        raise AssertionError("no stale_twist fault while the poses came without twists")
+    np.testing.assert_array_equal(g.device.received[-1][1], 0.0)
+    g.call("stop_trial")

@@ -196,11 +196,20 @@ class DeviceSide:
         v3 = self._v3
         if self._twist_sub is not None:
             tw = self._twists.get(t)
-            if tw is None:  # its own twist did not come in time: the newest one
-                tw = next(reversed(self._twists.values())) if self._twists else None
+            if tw is None:  # its own twist did not come in time: the newest one, if it is fresh
+                fresh = self._twists and now - self._wall_twist <= self._p["stale_timeout_s"]
+                tw = next(reversed(self._twists.values())) if fresh else None
             if tw is None:
-                self._bad_pose("no twist yet on the twist topic: zero wrench", t)
+                self._fault |= FAULTS["stale_twist"]
+                self._faults += 1
+                self._f3[:] = 0.0
+                self._t_pose, self._wall_pose, self._have_pose = t, now, True  # the pose stream itself is alive
+                self._answer(self._f3, t, now)  # the answer to this pose: zero
+                where = self._twist_sub.topic_name
+                message = f"no fresh twist on {where} for the pose at {t:.3f}: zero wrench"
+                self.get_logger().warning(message, throttle_duration_sec=1.0)
                 return
+            self._fault &= ~FAULTS["stale_twist"]
             v3[0], v3[1], v3[2] = tw
         elif self._have_pose and now - self._wall_pose <= self._p["stale_timeout_s"]:
             dt = t - self._t_pose
