@@ -181,7 +181,8 @@ def main() -> int:
                 "backend": backend(), "harness": harness, "rate_hz": args.rate, "seconds": args.seconds,
                "rounds": args.rounds, "load_avg": os.getloadavg(), "runs": runs, "summary": summary,
                "echo_p99_over_dsguide_p99": ratio, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
-    print(save("bench_ros2" if args.harness == "fifo" else "bench_ros2_normal_harness", payload))
+    name = "bench_ros2" if args.harness == "fifo" else "bench_ros2_normal_harness"
+    print(save(name + ("_quick" if args.quick else ""), payload))  # a smoke run never replaces the recorded one
     return 0
 
 

@@ -39,7 +39,7 @@ def generate_launch_description():
     return LaunchDescription(
         [
             DeclareLaunchArgument("controller", default_value="vsds", description="vsds, flow, impedance or free"),
-            DeclareLaunchArgument("scene", default_value="", description="a scene TOML file ('' = the paper's task)"),
+            DeclareLaunchArgument("scene", default_value="default", description="a scene TOML file (default: the paper's task)"),
             DeclareLaunchArgument("log_dir", default_value="dsguide-ros2", description="folder of the trial logs"),
             driver,
             guidance,

@@ -190,7 +190,8 @@ def cmd_sweep(args) -> int:
 def cmd_ros2(args) -> int:
     from .ros2.run import run
 
-    return run(scene=args.scene, controller=args.controller, log_dir=args.log, realtime=args.realtime, ros_args=args.ros_args)
+    return run(scene=args.scene, controller=args.controller, log_dir=args.log, model=args.model, realtime=args.realtime,
+               ros_args=args.ros_args)  # fmt: skip
 
 
 def cmd_teleop(args) -> int:
@@ -403,11 +404,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_teleop)
 
     p = sub.add_parser("ros2", help="the guidance as a ROS 2 node: device pose in, wrench out (needs rclpy: dsguide[ros2])",
+                       description="The guidance controller as an rclpy node: the haptic device's pose in, the guidance "
+                                   "force out (forcedimension_ros2's topics by default), the remote robot's target out, "
+                                   "services to run trials, record demonstrations and refine the model.",
                        epilog="ROS arguments follow --ros-args: dsguide ros2 --ros-args -p controller:=flow -r __ns:=/lab "
                               "(every parameter, topic and service: docs/ros2.md)")  # fmt: skip
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task); the node's `scene` parameter")
     p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), help="guidance (default vsds); the `controller` parameter")
     p.add_argument("--log", help="folder for the trial logs (default: dsguide-ros2/); the `log_dir` parameter")
+    p.add_argument("--model", help="a model file saved by dsguide (.npz; default: learned from the scene); the `model` parameter")
     p.add_argument("--realtime", choices=["auto", "on", "off"], default="auto",
                    help="the device side and DDS threads at SCHED_FIFO (default auto: when the machine grants it)")  # fmt: skip
     p.set_defaults(func=cmd_ros2)

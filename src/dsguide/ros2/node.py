@@ -21,7 +21,6 @@ import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -33,6 +32,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
 from .._names import TELEOP_CONTROLLERS
+from ..io import check_writable_dir
 from ..learning import learn
 from ..scene import Scene, default_scene
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
@@ -59,7 +59,7 @@ __all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PARAMETERS", "PHASES", "START_W
            "default_axes", "split_stamp"]  # fmt: skip
 
 PARAMETERS = {
-    "scene": ("", "scene TOML file ('' = the paper's task)"),
+    "scene": ("", "scene TOML file ('' or 'default': the paper's task)"),
     "model": ("", "a model file saved by dsguide (.npz; '' = learn from the scene's demonstrations)"),
     "controller": ("vsds", f"guidance controller: one of {', '.join(TELEOP_CONTROLLERS)} (settable while idle)"),
     "start": ("default", "the scene's named robot start the trials begin at"),
@@ -77,6 +77,11 @@ PARAMETERS = {
     "robot_pose_topic": ("~/robot_pose", "the robot's measured pose (geometry_msgs/PoseStamped; goal and collisions use it)"),
     "state_topic": ("~/state", "guidance state (std_msgs/Float64MultiArray, fields in its layout label)"),
     "event_topic": ("~/events", "trial and teaching events (std_msgs/String, JSON)"),
+    "command_size": (
+        3,
+        "entries of the command array: 3 for an Omega.3; 6 or 7 for the joint group of an Omega.6/7 "
+        "(torques and gripper sent as zero)",
+    ),
     "frame_id": ("fd_base", "frame of the wrench"),
     "robot_frame_id": ("world", "frame of the robot's target pose"),
     "robot_axes": ([-1], "axes of the robot's frame that carry the task's axes ([-1]: as `axes`' default)"),
@@ -91,6 +96,26 @@ PARAMETERS = {
 }
 """Every ROS parameter of :class:`GuidanceNode`: default and meaning (``docs/ros2.md``)."""
 _FIXED_WHILE_RUNNING = frozenset(PARAMETERS) - {"controller"}
+
+
+def _coerce(name: str, value, default):
+    """``value`` as the kind of ``default`` (a float, a list of floats or of integers), or a clear ``ValueError``."""
+
+    def one(v, kind):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"ros2: parameter {name!r} must be {'an integer' if kind is int else 'a number'}, got {v!r}")
+        if kind is int:
+            if float(v) != int(v):
+                raise ValueError(f"ros2: parameter {name!r} must hold integers, got {v!r}")
+            return int(v)
+        return float(v)
+
+    if isinstance(default, list):
+        if not isinstance(value, (list, tuple)) and not hasattr(value, "tolist"):
+            raise ValueError(f"ros2: parameter {name!r} must be a list like {default}, got {value!r}")
+        kind = int if isinstance(default[0], int) else float
+        return [one(v, kind) for v in list(value)]
+    return one(value, float)
 
 
 class GuidanceNode(Node, DeviceSide):
@@ -114,12 +139,14 @@ class GuidanceNode(Node, DeviceSide):
 
     def __init__(self, node_name: str = "dsguide", *, scene: Scene | None = None, model=None, **node_options):
         super().__init__(node_name, **node_options)
-        for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = self._declare()
         self._p = p
-        self.scene = scene if scene is not None else (Scene.load(p["scene"]) if p["scene"] else default_scene())
+        self.scene = (
+            scene if scene is not None else (Scene.load(p["scene"]) if p["scene"] not in ("", "default") else default_scene())
+        )
         if p["beta"]:
+            if not (p["beta"] > 0 and math.isfinite(p["beta"])):
+                raise ValueError(f"ros2: beta must be positive and finite (0: the scene's), got {p['beta']!r}")
             self.scene = dataclasses.replace(self.scene, beta=float(p["beta"]))
         if p["start"] not in self.scene.starts:
             raise ValueError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
@@ -149,7 +176,9 @@ class GuidanceNode(Node, DeviceSide):
         self._goal = self.scene.goal.tolist()
         self._zeros = [0.0] * self.dim
         self._tau = 1.0 / (2 * math.pi * p["velocity_cutoff_hz"])
-        self.log_dir = Path(p["log_dir"])
+        if not isinstance(p["command_size"], int) or p["command_size"] < 3:
+            raise ValueError(f"ros2: command_size must be an integer >= 3, got {p['command_size']!r}")
+        self.log_dir = check_writable_dir(p["log_dir"])  # at start: a trial's log must have a place to go
         if model is None:
             if p["model"]:
                 from ..ds.store import load_model
@@ -185,6 +214,7 @@ class GuidanceNode(Node, DeviceSide):
         self._wrench = WrenchStamped()
         self._wrench.header.frame_id = p["frame_id"]
         self._command = Float64MultiArray()
+        self._command_pad = [0.0] * (p["command_size"] - 3)
         self._target = PoseStamped()
         self._target.header.frame_id = p["robot_frame_id"]
         self._target.pose.orientation.w = 1.0
@@ -225,9 +255,9 @@ class GuidanceNode(Node, DeviceSide):
         self._running = True
         for name, handler in (
             ("start_trial", self._srv_start_trial),
-            ("stop_trial", self._srv_stop),
+            ("stop_trial", self._srv_stop_trial),
             ("start_recording", self._srv_start_recording),
-            ("stop_recording", self._srv_stop),
+            ("stop_recording", self._srv_stop_recording),
             ("refine", self._srv_refine),
         ):
             self.create_service(Trigger, f"~/{name}", handler)
@@ -238,6 +268,20 @@ class GuidanceNode(Node, DeviceSide):
             f"guidance ({self.controller_name}) on {p['pose_topic']} -> {self._wrench_pub.topic_name}"
             f"{' and ' + p['command_topic'] if p['command_topic'] else ''}; scene {self.scene.name!r}, axes {self.axes}"
         )
+
+    def _declare(self) -> dict:
+        """Declare every parameter; numbers are taken as written (``3`` for a float parameter is 3.0). An unknown
+        parameter (a typo such as ``stale_timout_s``) or a value of the wrong kind is a one-line ``ValueError``."""
+        unknown = sorted(set(self._parameter_overrides) - set(PARAMETERS) - {"use_sim_time"})
+        if unknown:
+            raise ValueError(f"ros2: unknown parameter(s) {unknown}; the node has {sorted(PARAMETERS)} (docs/ros2.md)")
+        out = {}
+        for name, (default, text) in PARAMETERS.items():
+            numeric = isinstance(default, float) or (isinstance(default, list) and default)
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, dynamic_typing=bool(numeric)))
+            value = self.get_parameter(name).value
+            out[name] = _coerce(name, value, default) if numeric else value
+        return out
 
     # ------------------------------------------------------------------ lifecycle
     def destroy_node(self):
@@ -293,8 +337,10 @@ class GuidanceNode(Node, DeviceSide):
 
     def _do_stop(self, arg) -> dict:
         if self._trial is None:
-            return {"success": False, "message": "no trial or recording is running"}
+            return {"success": False, "message": f"no {arg} is running (a trial or recording ends by itself at the goal)"}
         kind = self._trial.kind
+        if kind != arg:
+            return {"success": False, "message": f"a {kind} is running, not a {arg}: stop it with stop_{kind}"}
         self._end_trial("stopped")
         return {"success": True, "message": f"{kind} stopped"}
 
@@ -310,11 +356,20 @@ class GuidanceNode(Node, DeviceSide):
             self._worker.submit(self._finish, tr)
 
     def _finish(self, tr: _Trial) -> None:
-        """Worker thread: the log of an ended trial, saved; a recording learned from."""
+        """Worker thread: the log of an ended trial, saved; a recording learned from. The end event is sent
+        whatever happens to the log (with ``log: null`` and the error when it could not be saved)."""
+        event: dict = {"type": f"{tr.kind}_ended", "outcome": tr.outcome, "log": None}
         try:
             log = self._log(tr)
             log, outcome = cut_at_outcome(log, self.scene, tr.outcome) if len(log) else (log, tr.outcome)
-            log.meta["outcome"] = outcome
+            log.meta["outcome"] = event["outcome"] = outcome
+            event["duration_s"] = float(log.t[-1])
+            if tr.kind == "trial":
+                event["left_tunnel_at"] = tr.escaped_at
+                tr.log = log
+                self._last_guided = tr
+            else:
+                event.update(self._learn(log, outcome))
             self.log_dir.mkdir(parents=True, exist_ok=True)
             stem = f"{tr.kind}-{self.controller_name if tr.kind == 'trial' else 'free'}-{time.strftime('%Y%m%d-%H%M%S')}"
             path, k = self.log_dir / f"{stem}.csv", 1
@@ -322,17 +377,11 @@ class GuidanceNode(Node, DeviceSide):
                 k += 1
                 path = self.log_dir / f"{stem}-{k}.csv"
             log.save(path)
-            event = {"type": f"{tr.kind}_ended", "outcome": outcome, "duration_s": float(log.t[-1]), "log": str(path)}
-            if tr.kind == "trial":
-                event["left_tunnel_at"] = tr.escaped_at
-                tr.log = log
-                self._last_guided = tr
-            else:
-                event.update(self._learn(log, outcome))
-            self._event(event)
+            event["log"] = str(path)
         except Exception as exc:
             self.get_logger().error(f"the {tr.kind}'s log could not be saved: {type(exc).__name__}: {exc}")
-            self._event({"type": "error", "message": f"the {tr.kind}'s log could not be saved: {exc}"})
+            event["error"] = f"the log could not be saved: {exc}"
+        self._event(event)
 
     def _log(self, tr: _Trial) -> TrialLog:
         n = self.dim
@@ -381,16 +430,28 @@ class GuidanceNode(Node, DeviceSide):
         return condition_controller(TELEOP_CONDITIONS[self.controller_name], self.model, self.scene, self.start)
 
     def _srv_start_trial(self, request, response):
-        controller = self.build_controller()
+        try:
+            controller = self.build_controller()
+        except Exception as exc:  # a service answers; it never takes the node down
+            return self._reply(response, {"success": False, "message": f"the controller could not be built: {exc}"})
         return self._reply(response, self._ask("start", ("trial", controller, time.monotonic() + START_WAIT_S)))
 
     def _srv_start_recording(self, request, response):
         return self._reply(response, self._ask("start", ("recording", None, time.monotonic() + START_WAIT_S)))
 
-    def _srv_stop(self, request, response):
-        return self._reply(response, self._ask("stop"))
+    def _srv_stop_trial(self, request, response):
+        return self._reply(response, self._ask("stop", "trial"))
+
+    def _srv_stop_recording(self, request, response):
+        return self._reply(response, self._ask("stop", "recording"))
 
     def _srv_refine(self, request, response):
+        try:
+            return self._refine(response)
+        except Exception as exc:  # a service answers; it never takes the node down
+            return self._reply(response, {"success": False, "message": f"{type(exc).__name__}: {exc}"})
+
+    def _refine(self, response):
         self._worker.submit(lambda: None).result()  # the last trial's log is saved first
         tr = self._last_guided
         if tr is None:
@@ -410,6 +471,8 @@ class GuidanceNode(Node, DeviceSide):
         return self._reply(response, {"success": True, "message": json.dumps(event)})
 
     def _on_parameters(self, params) -> SetParametersResult:
+        """All or nothing: every parameter of the request is checked before any is applied."""
+        chosen = None
         for prm in params:
             if prm.name in _FIXED_WHILE_RUNNING:
                 return SetParametersResult(successful=False, reason=f"{prm.name} is read at start: restart the node to change it")
@@ -419,7 +482,9 @@ class GuidanceNode(Node, DeviceSide):
                         successful=False, reason="a trial is running: stop it before switching the controller"
                     )
                 try:
-                    self.controller_name = self._checked_controller(str(prm.value))
+                    chosen = self._checked_controller(str(prm.value))
                 except ValueError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
+        if chosen is not None:
+            self.controller_name = chosen
         return SetParametersResult(successful=True)

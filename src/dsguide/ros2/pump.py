@@ -172,12 +172,12 @@ class DeviceSide:
     def _take_poses(self, now: float) -> None:
         while (got := self._pose_sub.handle.take_message(PoseStamped, False)) is not None:
             msg = got[0]
+            if self._pending is not None:  # a newer pose came before the older one's twist: the older one first
+                self._on_pose(*self._pending)
             if self._twist_sub is None or _stamp(msg) in self._twists:
                 self._on_pose(msg, now)
-                continue
-            if self._pending is not None:  # a newer pose came before the older one's twist: answer the older one now
-                self._on_pose(*self._pending)
-            self._pending = (msg, now)  # its twist (same stamp) is on its way: tick when it is here
+            else:
+                self._pending = (msg, now)  # its twist (same stamp) is on its way: tick when it is here
 
     def _on_pose(self, msg, now: float) -> None:
         """One pose: its velocity, the controller's force (a trial) or zero, the wrench for its stamp, the robot's target.
@@ -228,7 +228,7 @@ class DeviceSide:
             v[i] = v3[a]
         f3 = self._f3
         f3[0] = f3[1] = f3[2] = 0.0
-        self._fault &= ~(FAULTS["stale_pose"] | FAULTS["bad_pose"] | FAULTS["controller_input"] | FAULTS["controller_output"])
+        self._fault &= ~FAULTS["stale_pose"]  # the others stay until a state message has shown them
         tr = self._trial
         if tr is None:
             self._answer(f3, t, now)
@@ -285,6 +285,7 @@ class DeviceSide:
         return f3
 
     def _bad_pose(self, message: str, t: float) -> None:
+        self._f3[:] = 0.0
         self._fault |= FAULTS["bad_pose"]
         self._faults += 1
         self._publish_zero()
@@ -307,6 +308,7 @@ class DeviceSide:
             self._faults += 1
             self.get_logger().warning(f"no pose on {self._pose_sub.topic_name} for {self._p['stale_timeout_s']} s: zero wrench")
             self._v3[:] = 0.0
+            self._f3[:] = 0.0
         if now - self._stale_sent >= 0.1:  # the zero again ten times a second, for a driver that joins late
             self._stale_sent = now
             self._publish_zero()
@@ -330,7 +332,7 @@ class DeviceSide:
         if heard[0]:
             self._wrench_pub.publish(w)
         if heard[1]:
-            self._command.data = [fo.x, fo.y, fo.z]
+            self._command.data = [fo.x, fo.y, fo.z, *self._command_pad]
             self._command_pub.publish(self._command)
 
     def _publish_target(self, x_r, pose_msg) -> None:
@@ -359,3 +361,4 @@ class DeviceSide:
         d[8] = float(self._poses)
         d[9] = float(self._faults)
         self._state_pub.publish(self._state)
+        self._fault &= FAULTS["stale_pose"] | FAULTS["stale_twist"]  # shown once; the conditions that last stay

@@ -50,12 +50,12 @@ def _normal() -> None:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ros_args=None) -> int:
+def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str = "auto", ros_args=None) -> int:
     """Run a :class:`~dsguide.ros2.GuidanceNode` until Ctrl-C / SIGTERM / ROS shutdown; the wrench is zero after it.
 
     Parameters
     ----------
-    scene, controller, log_dir : str, optional
+    scene, controller, log_dir, model : str, optional
         Set the node's parameters of those names (``--ros-args -p`` sets any).
     realtime : {"auto", "on", "off"}
         The device side and the DDS threads at SCHED_FIFO (``auto``: when granted). The executor
@@ -76,15 +76,23 @@ def run(*, scene=None, controller=None, log_dir=None, realtime: str = "auto", ro
 
     # Ctrl-C / SIGTERM reach Python, not rclpy: rclpy's handler would shut the context down before the node
     # could publish its zero wrench.
-    rclpy.init(args=["dsguide-ros2", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=["dsguide-ros2", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's own parser: a malformed --ros-args, a missing --params-file
+        raise ValueError(f"the ROS arguments {' '.join(ros_args or [])!r} were refused: {exc}") from None
     node = executor = None
     stop: list[int] = []
     previous = _on_signals(stop)  # Ctrl-C / SIGTERM set a flag: no exception unwinds through rclpy's C++ frames
     sys.setswitchinterval(_SWITCH_INTERVAL_S)
     try:
-        overrides = [Parameter(k, value=str(v)) for k, v in (("scene", scene), ("controller", controller), ("log_dir", log_dir))
-                     if v is not None]  # fmt: skip
-        node = GuidanceNode(parameter_overrides=overrides)
+        given = {"scene": scene, "controller": controller, "log_dir": log_dir, "model": model}
+        overrides = [Parameter(k, value=str(v)) for k, v in given.items() if v is not None]
+        try:
+            node = GuidanceNode(parameter_overrides=overrides)
+        except (ValueError, OSError, ImportError):
+            raise
+        except Exception as exc:  # rclpy's: a topic name it cannot resolve, a parameter of the wrong type
+            raise ValueError(f"{type(exc).__name__}: {exc}") from None
         gc.freeze()  # what exists now (the model, the scene, rclpy) is never walked by a collection during a trial
         if rt != "off":
             node.get_logger().info(f"real-time: {rt}")
