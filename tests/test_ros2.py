@@ -294,7 +294,7 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
              np.random.default_rng(1), start=start)  # fmt: skip
     dev.attach(op)
     g = graph(device=dev, twist=False)  # with a twist topic a pose of this run goes unanswered: open in issue 21
-    before = g.node.model.n_points
+    before = g.node.model
     g.device.hold(3)
     assert g.call("start_recording").success
     for _ in range(30000):
@@ -303,10 +303,9 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
             break
     end = g.wait_event("recording_ended")
     assert end["outcome"] == "goal" and end["learned"], end
-    assert g.node.model is not None and g.node.model.n_points > 0
+    assert g.node.model is not before and end["points"] == g.node.model.n_points, "the recorded way is the new model"
     answered = np.array([f for _, f in g.device.received if np.isfinite(f).all()])  # a hold before the match may go unanswered
     assert len(answered) > 100 and np.abs(answered).max() == 0.0, "a recording is free mode: no guidance force"
-    del before
 
 
 def test_the_node_leaves_a_zero_wrench_when_destroyed_mid_trial(graph):
@@ -316,11 +315,6 @@ def test_the_node_leaves_a_zero_wrench_when_destroyed_mid_trial(graph):
     for _ in range(400):
         assert g.device.step()
     assert np.abs(g.device.received[-1][1]).max() > 0, "guided before the node goes"
-    probe = rclpy.create_node("probe", context=g.ctx)
-    last: list[WrenchStamped] = []
-    probe.create_subscription(WrenchStamped, "/dsguide/wrench", last.append, DEVICE_QOS)
-    g.executor.add_node(probe)
-    time.sleep(0)  # let the executor take the new node on its next wait
     n = len(g.wrenches)
     g.executor.remove_node(g.node)
     g.node.destroy_node()
@@ -331,8 +325,6 @@ def test_the_node_leaves_a_zero_wrench_when_destroyed_mid_trial(graph):
     w = g.wrenches[-1].wrench.force
     assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
     g.node = type("Gone", (), {"destroy_node": lambda self: None})()
-    g.executor.remove_node(probe)
-    probe.destroy_node()
 
 
 @pytest.mark.slow

@@ -141,6 +141,11 @@ DEVICE_WORKSPACE = (0.16, 0.11, 0.11)
 """Extent of the master workspace per axis [m] (about 160 x 110 mm for the task plane)."""
 CONTROL_RATE = 1000.0
 """Control and simulation rate [Hz] (reference implementation: 500 Hz; both work)."""
+HOLD_STIFFNESS = 500.0
+"""Spring holding a real device's axes that a 2-D task does not use, to where they were at the start [N/m]
+(a dsguide choice: the Force Dimension adapter and the ROS 2 node)."""
+HOLD_DAMPING = 5.0
+"""Damping of that hold [N s/m]."""
 
 # --- SPEC 13: the task's optional scene fields ------------------------------------------
 GOAL_REACHED_TOLERANCE = 0.01

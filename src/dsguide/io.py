@@ -28,6 +28,7 @@ __all__ = [
     "parse_numeric_rows",
     "read_json",
     "read_text",
+    "unique_path",
 ]
 
 
@@ -226,4 +227,20 @@ def check_writable_dir(path: str | Path) -> Path:
         probe.close()
     except OSError as exc:
         raise ValueError(f"{path}: cannot write to this output folder ({exc.strerror or exc})") from exc
+    return path
+
+
+def unique_path(folder: str | Path, stem: str, suffix: str = ".csv") -> Path:
+    """``folder/stem.suffix``, or ``stem-2``, ``stem-3``, ... when taken: a new log never replaces an earlier one.
+
+    Parameters
+    ----------
+    folder : str or Path
+    stem, suffix : str
+    """
+    folder = Path(folder)
+    path, k = folder / f"{stem}{suffix}", 1
+    while path.exists():
+        k += 1
+        path = folder / f"{stem}-{k}{suffix}"
     return path

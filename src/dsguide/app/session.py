@@ -48,6 +48,7 @@ from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.loop import open_native
 from ..ds.store import model_digest
 from ..errors import DeviceError, LogLostError
+from ..io import unique_path
 from ..learning import learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
 from ..scene import Scene
@@ -493,19 +494,14 @@ class AppSession:
 
     def _log_path(self, tr: _Trial, void: bool) -> Path:
         folder = self.out / "logs" / ("void" if void else "")
-        stem = f"{tr.kind.replace(' ', '-')}-{tr.condition}-{time.strftime('%Y%m%d-%H%M%S')}"
-        path, k = folder / f"{stem}.csv", 1
-        while path.exists():
-            k += 1
-            path = folder / f"{stem}-{k}.csv"
-        return path
+        return unique_path(folder, f"{tr.kind.replace(' ', '-')}-{tr.condition}-{time.strftime('%Y%m%d-%H%M%S')}")
 
     def _learn_demonstration(self, log, outcome: str) -> list[dict]:
         try:
             demo = demonstration_from_log(log, outcome, name="browser demonstration")
         except TeachError as exc:
             return [{"type": "error", "message": str(exc)}]
-        length = float(np.sum(np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)))
+        length = demo.path_length
         self.model = learn([demo], attractor=self.scene.goal).model
         self._changed()
         return [{"type": "model_learned", "points": self.model.n_points, "length_m": length}, self.guidance()]

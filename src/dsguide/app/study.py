@@ -121,6 +121,10 @@ def study_id(folder: Path) -> str | None:
     return str(info.get("id") or info.get("model", {}).get("digest") or "") or None
 
 
+def _damaged(info_path: Path, exc: Exception) -> StudyError:
+    return StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out")
+
+
 def _read_info(info_path: Path) -> dict:
     try:
         info = json.loads(info_path.read_text())
@@ -128,14 +132,14 @@ def _read_info(info_path: Path) -> dict:
             raise ValueError("not a JSON object")
         return info
     except (OSError, ValueError) as exc:
-        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+        raise _damaged(info_path, exc) from None
 
 
 def _check_info(info: dict, info_path: Path, *, scene: Scene, trials: int, seed: int) -> None:
     try:
         want = (int(info["trials"]), int(info["seed"]), info["scene"])
     except (ValueError, KeyError, TypeError) as exc:
-        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+        raise _damaged(info_path, exc) from None
     have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
     if want != have:
         what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
@@ -179,7 +183,7 @@ def frozen_study(folder: Path, *, model, scene: Scene, trials: int, seed: int):
                  for b in info["boxes"]]  # fmt: skip
         digest = info["model"]["digest"]
     except (ValueError, KeyError, TypeError) as exc:
-        raise StudyError(f"{info_path}: damaged study file ({exc}); move the folder away or serve with another --out") from None
+        raise _damaged(info_path, exc) from None
     try:
         frozen = load_model(model_path)
     except ModelFileError as exc:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import defaults
 from .base import Device, DeviceError
 
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
@@ -131,8 +132,8 @@ class ForceDimensionDevice(Device):
         workspace=None,
         rate_hz: float = 1000.0,
         ramp_s: float = 1.0,
-        hold_stiffness: float = 500.0,
-        hold_damping: float = 5.0,
+        hold_stiffness: float = defaults.HOLD_STIFFNESS,
+        hold_damping: float = defaults.HOLD_DAMPING,
         watchdog_s: float = 0.01,
         device_id: int | None = None,
         library: str | os.PathLike | None = None,

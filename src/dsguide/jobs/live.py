@@ -12,7 +12,7 @@ from .._names import TELEOP_CONTROLLERS
 from .._progress import Progress
 from .._threads import single_blas_thread
 from ..errors import LogLostError
-from ..io import check_writable_dir
+from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene
 from ..teleop.scenarios import scene_demonstrations
@@ -215,12 +215,7 @@ def teleop(
         rate_hz, max_force = dev.rate_hz, dev.max_force
     log = result.log
     log.meta.update(scene=scene.name, device_spec=device, robot_spec=robot)
-    stem = f"teleop-{controller}-{time.strftime('%Y%m%d-%H%M%S')}"
-    path = log_dir / f"{stem}.csv"
-    k = 1
-    while path.exists():  # never replace an earlier session's log
-        k += 1
-        path = log_dir / f"{stem}-{k}.csv"
+    path = unique_path(log_dir, f"teleop-{controller}-{time.strftime('%Y%m%d-%H%M%S')}")  # never an earlier session's log
     if result.error and not len(log):  # the device never ran: no force was applied, no log is worth keeping
         raise DeviceError(result.error)
     path = log.save(path)

@@ -17,7 +17,6 @@ import math
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -77,7 +76,6 @@ class SimulatedDeviceNode(Node):
         self._pose.header.frame_id = self._twist.header.frame_id = frame_id
         self._pose.pose.orientation.w = 1.0
         self.offset = 0.0  # stamp = offset + device time (a hold advances the stamps, not the device)
-        self.ticks = 0
         self.timeouts = 0
         self.sent: list[tuple[float, np.ndarray, np.ndarray]] = []
         """Every state published by :meth:`step`: (stamp, position, velocity)."""
@@ -116,6 +114,11 @@ class SimulatedDeviceNode(Node):
         self._pose_pub.publish(ps)
         return key
 
+    def _force(self, msg) -> np.ndarray:
+        """A wrench message's force on the device's axes."""
+        fo = msg.wrench.force
+        return np.array((fo.x, fo.y, fo.z))[self.axes]
+
     def _take(self, timeout_ns: int):
         ws = self._ws
         ws.clear_entities()
@@ -143,8 +146,7 @@ class SimulatedDeviceNode(Node):
         while force is None and (left := end - time.monotonic()) > 0:
             for m in self._take(int(left * 1e9)):
                 if _stamp_key(m) == key:
-                    fo = m.wrench.force
-                    force = np.array((fo.x, fo.y, fo.z))[self.axes]
+                    force = self._force(m)
         if force is None:
             self.timeouts += 1
         self.received.append((stamp, force if force is not None else np.full(self.device.dim, np.nan)))
@@ -156,7 +158,6 @@ class SimulatedDeviceNode(Node):
         t, x, v = self.device.read()
         force = self._exchange(self.offset + t, x, v, timeout)
         self.device.write_force(force if force is not None else np.zeros(self.device.dim))
-        self.ticks += 1
         return force is not None
 
     def run_timed(self, seconds: float, rate_hz: float = 1000.0) -> dict:
@@ -182,8 +183,7 @@ class SimulatedDeviceNode(Node):
                     k = _stamp_key(m)
                     if k in sent:
                         latency.append(time.perf_counter() - sent.pop(k))
-                        fo = m.wrench.force
-                        force = np.array((fo.x, fo.y, fo.z))[self.axes]
+                        force = self._force(m)
             if -left > period:
                 late += 1
             self.device.write_force(force)
@@ -201,10 +201,3 @@ class SimulatedDeviceNode(Node):
             "latency_max_ms": float(lat.max()) if lat.size else math.nan,
             "late_periods": late,
         }
-
-
-def spin_briefly(node: Node, seconds: float = 0.05) -> None:
-    """Let ``node``'s executor work for ``seconds`` (a helper for scripts that call services)."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.01)

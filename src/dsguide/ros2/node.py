@@ -31,13 +31,14 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
+from .. import defaults
 from .._names import TELEOP_CONTROLLERS
-from ..io import check_writable_dir
+from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene, default_scene
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
-from ..teleop.metrics import cut_at_outcome
+from ..teleop.metrics import cut_at_outcome, event_check
 from ..teleop.scenarios import scene_demonstrations
 from ..teleop.teach import TeachError, demonstration_from_log, refine_from_log
 from .pump import (
@@ -89,8 +90,8 @@ PARAMETERS = {
     "stale_timeout_s": (0.02, "no pose for this long -> zero wrench and a stale_pose fault [s]"),
     "robot_pose_timeout_s": (0.1, "an older measured robot pose is not used; the mapped master is [s]"),
     "velocity_cutoff_hz": (100.0, "low-pass of the pose's finite difference when there is no twist topic [Hz]"),
-    "hold_stiffness": (500.0, "spring holding device axes the task does not use, during a trial [N/m]"),
-    "hold_damping": (5.0, "damping of that hold [N s/m]"),
+    "hold_stiffness": (defaults.HOLD_STIFFNESS, "spring holding device axes the task does not use, during a trial [N/m]"),
+    "hold_damping": (defaults.HOLD_DAMPING, "damping of that hold [N s/m]"),
     "state_rate_hz": (50.0, "state topic rate [Hz]"),
     "log_dir": ("dsguide-ros2", "folder of the trial logs"),
 }
@@ -116,6 +117,14 @@ def _coerce(name: str, value, default):
         kind = int if isinstance(default[0], int) else float
         return [one(v, kind) for v in list(value)]
     return one(value, float)
+
+
+def _axes(name: str, value, dim: int) -> list[int]:
+    """The axes a parameter names (``[-1]``: :func:`default_axes`), checked: ``dim`` different ones of 0, 1, 2."""
+    axes = default_axes(dim) if list(value) == [-1] else [int(a) for a in value]
+    if len(axes) != dim or len(set(axes)) != dim or not all(0 <= a < _MAX_AXES for a in axes):
+        raise ValueError(f"ros2: {name} must name {dim} different axes out of 0, 1, 2; got {list(value)}")
+    return axes
 
 
 class GuidanceNode(Node, DeviceSide):
@@ -152,15 +161,9 @@ class GuidanceNode(Node, DeviceSide):
             raise ValueError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
         self.start = np.asarray(self.scene.starts[p["start"]], dtype=float)
         self.dim = self.scene.dim
-        axes = default_axes(self.dim) if list(p["axes"]) == [-1] else [int(a) for a in p["axes"]]
-        if len(axes) != self.dim or len(set(axes)) != self.dim or not all(0 <= a < _MAX_AXES for a in axes):
-            raise ValueError(f"ros2: axes must name {self.dim} different device axes out of 0, 1, 2; got {list(p['axes'])}")
-        self.axes = axes
-        robot_axes = default_axes(self.dim) if list(p["robot_axes"]) == [-1] else [int(a) for a in p["robot_axes"]]
-        if len(robot_axes) != self.dim or len(set(robot_axes)) != self.dim or not all(0 <= a < _MAX_AXES for a in robot_axes):
-            raise ValueError(f"ros2: robot_axes must name {self.dim} different axes out of 0, 1, 2; got {list(p['robot_axes'])}")
-        self.robot_axes = robot_axes
-        self._free_axes = [a for a in range(_MAX_AXES) if a not in axes]
+        self.axes = _axes("axes", p["axes"], self.dim)
+        self.robot_axes = _axes("robot_axes", p["robot_axes"], self.dim)
+        self._free_axes = [a for a in range(_MAX_AXES) if a not in self.axes]
         fixed = np.asarray(p["robot_fixed"], dtype=float)
         if fixed.shape != (_MAX_AXES,) or not np.isfinite(fixed).all():
             raise ValueError(f"ros2: robot_fixed must be three finite numbers, got {list(p['robot_fixed'])}")
@@ -172,8 +175,8 @@ class GuidanceNode(Node, DeviceSide):
             raise ValueError("ros2: hold_stiffness and hold_damping must be non-negative")
         self.max_force = float(self.scene.device["max_force"])
         self._max_force2 = self.max_force**2
-        self._touches = self.scene.collision_check()
-        self._goal = self.scene.goal.tolist()
+        self._event_at = event_check(self.scene)
+        self._hold_gains = (p["hold_stiffness"], p["hold_damping"])
         self._zeros = [0.0] * self.dim
         self._tau = 1.0 / (2 * math.pi * p["velocity_cutoff_hz"])
         if not isinstance(p["command_size"], int) or p["command_size"] < 3:
@@ -330,7 +333,7 @@ class GuidanceNode(Node, DeviceSide):
         else:
             mapping = self.scene.mapping(self.start, x_m0=x0)
         self._cmd = None
-        self._trial = _Trial(kind, controller, mapping, x0, hold, self._t_pose)
+        self._trial = _Trial(kind, controller, mapping, hold, self._t_pose)
         self._event({"type": f"{kind}_started", "controller": self.controller_name if kind == "trial" else None,
                      "start": self.start.tolist(), "master": x0.tolist()})  # fmt: skip
         return {"success": True, "message": f"{kind} started at the master's {np.round(x0, 4).tolist()} m"}
@@ -371,12 +374,8 @@ class GuidanceNode(Node, DeviceSide):
             else:
                 event.update(self._learn(log, outcome))
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            stem = f"{tr.kind}-{self.controller_name if tr.kind == 'trial' else 'free'}-{time.strftime('%Y%m%d-%H%M%S')}"
-            path, k = self.log_dir / f"{stem}.csv", 1
-            while path.exists():
-                k += 1
-                path = self.log_dir / f"{stem}-{k}.csv"
-            log.save(path)
+            who = self.controller_name if tr.kind == "trial" else "free"
+            path = log.save(unique_path(self.log_dir, f"{tr.kind}-{who}-{time.strftime('%Y%m%d-%H%M%S')}"))
             event["log"] = str(path)
         except Exception as exc:
             self.get_logger().error(f"the {tr.kind}'s log could not be saved: {type(exc).__name__}: {exc}")

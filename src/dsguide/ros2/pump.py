@@ -72,12 +72,13 @@ class _Trial:
     """What the pump records of a trial or a demonstration recording: rows in a preallocated array that doubles
     when full (no Python object per row for the garbage collector to walk at 1 kHz)."""
 
-    def __init__(self, kind: str, controller, mapping, x0: np.ndarray, hold: np.ndarray, t0: float):
+    def __init__(self, kind: str, controller, mapping, hold, t0: float):
         self.kind, self.controller, self.mapping = kind, controller, mapping
         self.map = (mapping.x_m0.tolist(), mapping.x_r0.tolist(), mapping.beta)
         self.tunnel = controller is not None and controller.tunnel_enabled
-        self.x0, self.hold, self.t0 = x0, hold, t0
-        self._buf = np.empty((8192, 0))
+        self.hold, self.t0 = hold, t0
+        n = mapping.dim
+        self._buf = np.empty((8192, 1 + 3 * n + 4))  # t, x_m, v_m, u_c, active, closeness, k_perp, fault
         self.n = 0
         self.escaped_at: float | None = None
         self.was_active = False
@@ -86,10 +87,9 @@ class _Trial:
 
     def append(self, row: tuple) -> None:
         buf = self._buf
-        if self.n == buf.shape[0] or buf.shape[1] != len(row):
-            grown = np.empty((max(8192, 2 * buf.shape[0]), len(row)))
-            if self.n:
-                grown[: self.n] = buf[: self.n]
+        if self.n == buf.shape[0]:
+            grown = np.empty((2 * buf.shape[0], buf.shape[1]))
+            grown[: self.n] = buf
             self._buf = buf = grown
         buf[self.n] = row
         self.n += 1
@@ -252,7 +252,7 @@ class DeviceSide:
             tr.append((tt, *xl, *vl, *fl, cmd.active, cmd.closeness, cmd.k_perp, cmd.fault))
         else:
             tr.append((tt, *xl, *vl, *self._zeros, False, 0.0, 0.0, 0))
-        k, d = self._p["hold_stiffness"], self._p["hold_damping"]
+        k, d = self._hold_gains
         for a in self._free_axes:
             f3[a] = k * (tr.hold[a] - p3[a]) - d * v3[a]
         self._answer(f3, t, now)
@@ -260,13 +260,8 @@ class DeviceSide:
         x_r = [(xl[i] - m[0][i]) / m[2] + m[1][i] for i in range(self.dim)]
         self._publish_target(x_r, msg)
         robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
-        goal, tol2 = self._goal, self.scene.goal_tolerance**2
-        if sum((robot[i] - goal[i]) ** 2 for i in range(self.dim)) <= tol2:
-            self._end_trial("goal")
-        elif self._touches(robot):
-            self._end_trial("collision")
-        elif tt >= self.scene.time_limit:
-            self._end_trial("timeout")
+        if (event := self._event_at(robot, tt)) is not None:
+            self._end_trial(event)
 
     def _answer(self, f3: np.ndarray, t: float, now: float) -> None:
         self._publish_force(self._guard(f3), t)
@@ -355,7 +350,7 @@ class DeviceSide:
         d[2] = float(guided and cmd.active)
         d[3] = float(cmd.closeness) if guided else 0.0
         d[4] = float(cmd.k_perp) if guided else 0.0
-        d[5] = float(guided and tr.controller.tunnel_enabled)
+        d[5] = float(guided and tr.tunnel)
         d[6] = float(self._fault)
         d[7] = float(np.linalg.norm(self._f3))
         d[8] = float(self._poses)

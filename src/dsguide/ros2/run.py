@@ -83,6 +83,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
     node = executor = None
     stop: list[int] = []
     previous = _on_signals(stop)  # Ctrl-C / SIGTERM set a flag: no exception unwinds through rclpy's C++ frames
+    interval = sys.getswitchinterval()
     sys.setswitchinterval(_SWITCH_INTERVAL_S)
     try:
         given = {"scene": scene, "controller": controller, "log_dir": log_dir, "model": model}
@@ -112,6 +113,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
         if rclpy.ok():
             rclpy.shutdown()
         gc.unfreeze()
+        sys.setswitchinterval(interval)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0

@@ -106,21 +106,40 @@ def jerk_rms(t: np.ndarray, positions: np.ndarray) -> tuple[float, float]:
     return math.sqrt(float(mag2.mean())), ldj
 
 
+def event_check(scene: Scene, time_limit: float | None = None):
+    """The test :func:`live_event` makes, built once for a loop that asks it every tick: ``event(x_r, t)``
+    with ``x_r`` a list of floats (no numpy call per tick; the collision test is :meth:`Scene.collision_check`).
+
+    Parameters
+    ----------
+    scene : Scene
+    time_limit : float, optional
+        [s] (default the scene's).
+    """
+    goal, tol2, n = scene.goal.tolist(), scene.goal_tolerance**2, scene.dim
+    touches = scene.collision_check()
+    limit = scene.time_limit if time_limit is None else time_limit
+
+    def event(x_r, t: float) -> str | None:
+        if sum((x_r[i] - goal[i]) ** 2 for i in range(n)) <= tol2:
+            return "goal"
+        if touches(x_r):
+            return "collision"
+        if t >= limit:
+            return "timeout"
+        return None
+
+    return event
+
+
 def live_event(scene: Scene, x_r, t: float, time_limit: float | None = None) -> str | None:
     """What ends a live trial now: ``goal``, ``collision``, ``timeout`` or None.
 
     A watcher of a running loop calls it at display rate with the robot position ``x_r`` [m] and
     the loop time ``t`` [s] (the time limit defaults to the scene's); :func:`cut_at_outcome` then
-    scores the whole log.
+    scores the whole log. A loop that asks every tick builds :func:`event_check` once instead.
     """
-    x_r = np.asarray(x_r, dtype=float)
-    if float(np.sum((x_r - scene.goal) ** 2)) <= scene.goal_tolerance**2:
-        return "goal"
-    if scene.collides(x_r):
-        return "collision"
-    if t >= (scene.time_limit if time_limit is None else time_limit):
-        return "timeout"
-    return None
+    return event_check(scene, time_limit)(np.asarray(x_r, dtype=float).tolist(), t)
 
 
 def cut_at_outcome(log: TrialLog, scene: Scene, reason: str) -> tuple[TrialLog, str]:

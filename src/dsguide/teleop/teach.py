@@ -42,7 +42,7 @@ def demonstration_from_log(log: TrialLog, outcome: str, name: str = "recorded de
     moved = np.linalg.norm(log.xr - log.xr[0], axis=1) > _ONSET
     first = int(np.argmax(moved)) if moved.any() else 0
     demo = Demonstration(log.t[first:] - log.t[first], log.xr[first:].copy(), name=name)
-    length = float(np.sum(np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)))
+    length = demo.path_length
     if length < MIN_DEMO_LENGTH or demo.duration <= 0.2:
         raise TeachError(f"the demonstration is too short ({length * 100:.1f} cm); move the robot along the way you want")
     return demo
