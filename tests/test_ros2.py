@@ -438,3 +438,15 @@ def test_numbers_are_taken_as_written_and_a_refused_parameter_set_changes_nothin
     r = g.call("stop_recording")
     assert not r.success and "stop it with stop_trial" in r.message
     assert g.call("stop_trial").success
+
+
+def test_dsguide_ros2_keeps_discovery_on_this_machine_unless_told_otherwise():
+    from dsguide.ros2.run import local_discovery
+
+    env: dict = {}
+    assert "this machine only" in local_discovery(env) and env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {"ROS_DISTRO": "humble"}
+    local_discovery(env)
+    assert env["ROS_LOCALHOST_ONLY"] == "1" and "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    assert "as set" in local_discovery(env) and env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}

@@ -35,6 +35,20 @@ def _realtime(mode: str) -> str:
     return f"SCHED_FIFO priority {REALTIME_PRIORITY}"
 
 
+def local_discovery(env) -> str:
+    """Keep DDS discovery on this machine unless the user chose otherwise (as a server binds to 127.0.0.1): sets
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (Jazzy and later; ``ROS_LOCALHOST_ONLY=1`` on Humble) in ``env``
+    when neither variable is set. Returns what the node's graph reaches."""
+    if "ROS_AUTOMATIC_DISCOVERY_RANGE" in env or "ROS_LOCALHOST_ONLY" in env:
+        return f"as set (ROS_AUTOMATIC_DISCOVERY_RANGE={env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')!s}, " \
+               f"ROS_LOCALHOST_ONLY={env.get('ROS_LOCALHOST_ONLY', '')!s})"  # fmt: skip
+    if env.get("ROS_DISTRO", "") in ("humble", "iron"):
+        env["ROS_LOCALHOST_ONLY"] = "1"
+    else:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return "this machine only (set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET to reach others)"
+
+
 def _on_signals(stop: list) -> dict:
     """SIGINT and SIGTERM append to ``stop`` (main thread only); returns the previous handlers."""
     if threading.current_thread() is not threading.main_thread():
@@ -72,6 +86,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
     from .node import GuidanceNode
 
     rt = _realtime(realtime)  # before rclpy.init: the DDS threads inherit it
+    reach = local_discovery(os.environ)  # before rclpy.init: DDS reads it there
     from rclpy.signals import SignalHandlerOptions
 
     # Ctrl-C / SIGTERM reach Python, not rclpy: rclpy's handler would shut the context down before the node
@@ -95,6 +110,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
         except Exception as exc:  # rclpy's: a topic name it cannot resolve, a parameter of the wrong type
             raise ValueError(f"{type(exc).__name__}: {exc}") from None
         gc.freeze()  # what exists now (the model, the scene, rclpy) is never walked by a collection during a trial
+        node.get_logger().info(f"discovery: {reach}")
         if rt != "off":
             node.get_logger().info(f"real-time: {rt}")
         if rt.startswith("SCHED_FIFO"):
