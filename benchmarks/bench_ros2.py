@@ -182,7 +182,9 @@ def main() -> int:
                "rounds": args.rounds, "load_avg": os.getloadavg(), "runs": runs, "summary": summary,
                "echo_p99_over_dsguide_p99": ratio, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
     name = "bench_ros2" if args.harness == "fifo" else "bench_ros2_normal_harness"
-    print(save(name + ("_quick" if args.quick else ""), payload))  # a smoke run never replaces the recorded one
+    # a quick run never replaces the recorded result; the smoke test names its own folder and reads name.json
+    quick = args.quick and "DSGUIDE_BENCH_OUT" not in os.environ
+    print(save(name + ("_quick" if quick else ""), payload))
     return 0
 
 
