@@ -388,7 +388,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("teleop", help="the live loop: a device, a controller and the scene; records the trial log")
-    p.add_argument("--device", default="sim", help="sim (the simulated master), forcedimension, or replay:LOG (default sim)")
+    p.add_argument("--device", default="sim",
+                   help="sim (the simulated master), forcedimension, haply (an Inverse3 through the Inverse Service; "
+                        "haply:ws://HOST:PORT elsewhere), or replay:LOG (default sim)")  # fmt: skip
     p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), default="vsds", help="guidance (default vsds)")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
     p.add_argument("--operator", choices=["novice", "expert", "none"], default="novice",

@@ -1,4 +1,4 @@
-"""Haptic master devices behind one interface (:class:`Device`): simulated, replayed, Force Dimension.
+"""Haptic master devices behind one interface (:class:`Device`): simulated, replayed, Force Dimension, Haply.
 
 Every adapter saturates the force to its ``max_force``, replaces non-finite forces by zero, keeps a
 workspace guard and writes zero force when it is closed (also on an exception inside ``with``).
@@ -9,6 +9,7 @@ in it. See ``docs/hardware.md``.
 
 from .base import Device, DeviceError
 from .forcedimension import ForceDimensionDevice
+from .haply import HaplyDevice
 from .loop import LoopResult, run_live, run_loop, run_native
 from .replay import ReplayDevice
 from .simulated import SimulatedDevice
@@ -17,6 +18,7 @@ __all__ = [
     "Device",
     "DeviceError",
     "ForceDimensionDevice",
+    "HaplyDevice",
     "LoopResult",
     "ReplayDevice",
     "SimulatedDevice",

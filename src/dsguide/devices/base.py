@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DeviceError
 
-__all__ = ["Device", "DeviceError"]
+__all__ = ["Device", "DeviceError", "held_axes_force"]
 
 
 class Device:
@@ -149,3 +149,22 @@ class Device:
 
     def _write(self, f: np.ndarray) -> None:  # pragma: no cover - interface
         raise NotImplementedError
+
+
+def held_axes_force(f, axes, p, v, hold, stiffness: float, damping: float, ramp: float, max_force: float) -> np.ndarray:
+    """The 3-D force a 3-axis device is sent for the (guarded) task force ``f`` on its ``axes``.
+
+    ``f`` goes on the task axes; the others get a spring-damper to ``hold`` (their position when the
+    device was opened: a 2-D task feels like a plane); the whole is scaled by ``min(1, ramp)`` (the
+    ramp-in after ``open()``, ``ramp >= 1`` when there is none) and limited to ``max_force`` in norm.
+    ``p``, ``v``: the device's 3-D position [m] and velocity [m/s]. The Force Dimension and Haply
+    adapters apply this law (and the native Force Dimension loop the same, tested equal).
+    """
+    p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
+    full = -stiffness * (p - np.asarray(hold, dtype=float)) - damping * v
+    full[list(axes)] = f
+    full *= min(1.0, ramp)
+    n = float(np.linalg.norm(full))
+    if n > max_force:
+        full *= max_force / n
+    return full

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import defaults
-from .base import Device, DeviceError
+from .base import Device, DeviceError, held_axes_force
 
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
 
@@ -286,15 +286,8 @@ class ForceDimensionDevice(Device):
         position ``p`` and velocity ``v``: ``f`` on the task axes, a spring-damper to ``hold`` on
         the others, times ``min(1, ramp)`` (``ramp``: time since the forces started over ``ramp_s``),
         limited to :attr:`max_force`. The native loop applies the same law (tested equal)."""
-        p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
-        full = -self.hold_stiffness * (p - np.asarray(hold, dtype=float)) - self.hold_damping * v  # the held axes: a spring
-        full[list(self.axes)] = f
-        if self.ramp_s > 0:
-            full *= min(1.0, ramp)
-        n = float(np.linalg.norm(full))
-        if n > self.max_force:
-            full *= self.max_force / n
-        return full
+        return held_axes_force(f, self.axes, p, v, hold, self.hold_stiffness, self.hold_damping,
+                               ramp if self.ramp_s > 0 else 1.0, self.max_force)  # fmt: skip
 
     def _write(self, f):
         dhd, ident = self._dhd, self._id

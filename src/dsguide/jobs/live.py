@@ -37,7 +37,7 @@ def _teleop_operator(name: str):
 
 
 def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int, allow_no_watchdog: bool = False):
-    from ..devices import ForceDimensionDevice, ReplayDevice, SimulatedDevice
+    from ..devices import ForceDimensionDevice, HaplyDevice, ReplayDevice, SimulatedDevice
 
     if spec == "sim":
         start = scene.starts["default"]
@@ -52,9 +52,11 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
         return dev
     if spec == "forcedimension":
         return ForceDimensionDevice.for_scene(scene, allow_no_watchdog=allow_no_watchdog)
+    if spec == "haply" or spec.startswith("haply:"):
+        return HaplyDevice.for_scene(scene, **({"url": spec[len("haply:") :]} if spec != "haply" else {}))
     if spec.startswith("replay:"):
         return ReplayDevice(spec[len("replay:") :], max_force=scene.device["max_force"])
-    raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension or replay:LOG")
+    raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension, haply[:URL] or replay:LOG")
 
 
 def serve(
@@ -145,7 +147,7 @@ def teleop(
     progress: Progress | None = None,
     allow_no_watchdog: bool = False,
 ) -> JobResult:
-    """Run the live loop: a device (simulated, Force Dimension, a replayed log), a controller, the scene.
+    """Run the live loop: a device (simulated, Force Dimension, Haply, a replayed log), a controller, the scene.
 
     The loop runs until the goal, a collision, ``seconds``, the end of a replay or Ctrl-C; every
     way out leaves zero force on the device. ``sim`` with the ideal robot runs in the real-time
@@ -158,7 +160,9 @@ def teleop(
     Parameters
     ----------
     device : str
-        ``sim`` (the simulated master, held by ``operator``), ``forcedimension`` or ``replay:LOG``.
+        ``sim`` (the simulated master, held by ``operator``), ``forcedimension``, ``haply`` (a Haply
+        Inverse3 through the Inverse Service on this machine; ``haply:ws://HOST:PORT`` for another
+        address) or ``replay:LOG``.
     controller : str
         One of :data:`TELEOP_CONTROLLERS`.
     scene_path : str or Path, optional
