@@ -173,3 +173,21 @@ class MockInverseService:
                 self.force_at_disconnect = self.force.copy()
                 self.force = np.zeros(3)  # the service drops a client's force when the client goes
             self._sockets.remove(ws)
+
+
+def main() -> None:
+    """``python tests/mock_inverse_service.py [PORT]``: serve on 127.0.0.1 until stdin closes (the benchmark's service)."""
+    import sys
+
+    svc = MockInverseService()
+    port = int(sys.argv[1]) if len(sys.argv) > 1 else 0
+    svc._server = serve(svc._handle, "127.0.0.1", port, compression=None)
+    svc._thread = threading.Thread(target=svc._server.serve_forever, daemon=True)
+    svc._thread.start()
+    print(svc.url, flush=True)
+    sys.stdin.read()  # the parent closes stdin (or dies) to stop it
+    svc.stop()
+
+
+if __name__ == "__main__":
+    main()

@@ -237,3 +237,66 @@ def test_teleop_on_the_mock_with_a_simulated_operator_reaches_the_goal(service, 
     assert result.summary["timing"]["ticks"] > 500 and service.errors == []
     assert wait_until(lambda: service.force_at_disconnect is not None)
     np.testing.assert_array_equal(service.force_at_disconnect, np.zeros(3))
+
+
+# ---------------------------------------------------------------- dsguide serve --device haply
+def _frames_until_end(session, enough_ticks: int = 10**9, seconds: float = 60.0) -> list[dict]:
+    """Watch the session as the server does until a trial_end (or the loop's ticks reach ``enough_ticks``)."""
+    import time
+
+    events: list[dict] = []
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and not any(e["type"] == "trial_end" for e in events):
+        if session.timing().get("loop", {}).get("ticks", 0) >= enough_ticks:
+            break
+        time.sleep(0.01)
+        events += session.frame()[1]
+    return events
+
+
+def _app_msg(**fields):
+    from dsguide.app.protocol import parse_message
+
+    return parse_message(json.dumps(fields))
+
+
+def test_a_person_on_a_haply_device_in_the_app_feels_the_guidance_and_a_stop_leaves_zero(service, tmp_path):
+    from dsguide.app.session import AppSession
+    from dsguide.teleop.trial import TrialLog
+
+    scene = default_scene()
+    s = AppSession(scene, tmp_path, device=f"haply:{service.url}")
+    hello = s.hello()
+    assert hello["device"] == "Haply Inverse3" and hello["coupling"] is None
+    (started,) = s.handle(_app_msg(type="start_trial", controller="VS", start="default"))
+    assert started["type"] == "trial_started" and started["loop"] == "DeviceLoop"
+    state, _ = s.frame()
+    np.testing.assert_allclose(state["robot"], scene.starts["default"], atol=2e-3)  # the robot starts at the start
+    events = _frames_until_end(s, enough_ticks=300)
+    assert not [e for e in events if e["type"] == "error"], events
+    ended = [e for e in events if e["type"] == "trial_end"]
+    (end,) = ended or s.handle(_app_msg(type="stop_trial"))
+    assert end["outcome"] in ("stopped", "goal", "collision")
+    log = TrialLog.load(tmp_path / "logs" / end["log"])
+    assert log.meta["device"] == "Haply Inverse3" and log.meta["operator"] == "person (Haply Inverse3)"
+    assert len(log) > 200 and np.linalg.norm(log.uc, axis=1).max() > 0
+    assert np.linalg.norm(np.array(service.commands), axis=1).max() <= min(6.0, scene.device["max_force"]) + 1e-9
+    assert wait_until(lambda: service.force_at_disconnect is not None)
+    np.testing.assert_array_equal(service.force_at_disconnect, np.zeros(3))
+    s.close()
+
+
+def test_a_lost_service_in_the_app_voids_the_trial_and_says_why(service, tmp_path):
+    from dsguide.app.session import AppSession
+
+    s = AppSession(default_scene(), tmp_path, device=f"haply:{service.url}")
+    s.handle(_app_msg(type="start_trial", controller="VS", start="default"))
+    assert wait_until(lambda: s.timing().get("loop", {}).get("ticks", 0) >= 50)
+    service.hang_up()
+    events = _frames_until_end(s)
+    kinds = [e["type"] for e in events]
+    assert kinds[-2:] == ["error", "trial_end"] and "Inverse Service" in events[-2]["message"], events
+    assert events[-1]["outcome"] == "void" and s.trial is None
+    (reply,) = s.handle(_app_msg(type="start_trial", controller="VS", start="default"))  # no service: no trial
+    assert reply["type"] == "error" and "cannot reach the Inverse Service" in reply["message"] and s.trial is None
+    s.close()

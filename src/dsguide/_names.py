@@ -12,7 +12,7 @@ ROBOTS = ("ideal", "mujoco")
 """The remote robots: the ideal follower and the MuJoCo KUKA LBR iiwa 14 (extra ``mujoco``)."""
 TELEOP_CONTROLLERS = ("vsds", "flow", "impedance", "free")
 """Controllers ``dsguide teleop`` can run."""
-APP_DEVICES = ("sim", "forcedimension")
+APP_DEVICES = ("sim", "forcedimension", "haply")
 """The devices the browser app can put in the hand: the mouse on the simulated master, a Force Dimension device."""
 LASA_METHODS = ("lmds", "lmds_unit", "linear", "gp", "gmr")
 """LMDS (SPEC 3 angle targets), LMDS with the wrap-free unit-vector angle encoding, the plain

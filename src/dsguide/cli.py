@@ -30,7 +30,7 @@ import threading
 from typing import TYPE_CHECKING
 
 from ._backend import backend
-from ._names import APP_DEVICES, LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
+from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._version import __version__
 from .errors import LogLostError
@@ -436,9 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="seed of the study's counterbalanced orders")
     p.add_argument(
         "--device",
-        choices=list(APP_DEVICES),
         default="sim",
-        help="sim: the simulated master, moved with the mouse (default); forcedimension: a Force Dimension device in the hand",
+        help="sim: the simulated master, moved with the mouse (default); forcedimension: a Force Dimension device in the "
+        "hand; haply: a Haply Inverse3 through the Inverse Service (haply:ws://HOST:PORT for another address)",
     )
     quiet(p)
     p.set_defaults(func=cmd_serve)

@@ -29,7 +29,9 @@ With ``device="forcedimension"`` the person holds a Force Dimension device inste
 guidance: each trial's native loop opens the device at *Start* (the hand is on the device, which
 cannot tell whether it is held: the experimenter watches), the controller is reset where the handle
 is, the mouse is not coupled to anything, and the page shows what the hand does. A failed SDK call
-ends the trial with zero force and an ``error`` event.
+ends the trial with zero force and an ``error`` event. With ``device="haply"`` (or
+``"haply:ws://HOST:PORT"``) it is a Haply Inverse3 through the Inverse Service, the same way, in a
+Python loop thread (:class:`dsguide.devices.DeviceLoop`): a lost service ends the trial likewise.
 """
 
 from __future__ import annotations
@@ -44,7 +46,9 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
+from ..devices.device_loop import open_device_loop
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
+from ..devices.haply import HaplyDevice
 from ..devices.loop import open_native
 from ..ds.store import model_digest
 from ..errors import DeviceError, LogLostError
@@ -129,9 +133,10 @@ class AppSession:
         The study's seed (the counterbalanced orders).
     rate_hz : float, optional
         Loop rate (default the scene's device rate).
-    device : {"sim", "forcedimension"}
-        The simulated master moved by the mouse, or a Force Dimension device in the person's hand
-        (needs the native core and the SDK: checked here).
+    device : {"sim", "forcedimension", "haply"} or "haply:ws://HOST:PORT"
+        The simulated master moved by the mouse, a Force Dimension device in the person's hand
+        (needs the native core and the SDK: checked here), or a Haply Inverse3 through the Inverse
+        Service (default address, or the one given; reached at each trial's start).
     """
 
     def __init__(
@@ -146,10 +151,15 @@ class AppSession:
     ):
         if scene.dim != 2:
             raise ValueError(f"{scene.source}: the browser app draws 2-D scenes; this one is {scene.dim}-D")
-        if device not in DEVICES:
-            raise ValueError(f"unknown device {device!r}; expected one of {list(DEVICES)}")
-        self.hardware = device == "forcedimension"
-        if self.hardware:
+        if device not in DEVICES and not device.startswith("haply:ws://"):
+            raise ValueError(f"unknown device {device!r}; expected one of {list(DEVICES)} or haply:ws://HOST:PORT")
+        self.haply_url = device[len("haply:") :] if device.startswith("haply:") else None
+        self.device_kind = "haply" if device.startswith("haply") else device
+        self.hardware = self.device_kind != "sim"
+        self.device_name = {"sim": "simulated master", "forcedimension": "Force Dimension device", "haply": HaplyDevice.name}[
+            self.device_kind
+        ]
+        if self.device_kind == "forcedimension":
             from .._backend import native_core
 
             if native_core() is None:
@@ -195,7 +205,7 @@ class AppSession:
             "scene": robot_frame(self.scene),
             "controllers": {c: NAMES[c] for c in CONDITIONS},
             "coupling": None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
-            "device": "Force Dimension device" if self.hardware else "simulated master",
+            "device": self.device_name,
             "rate_hz": self.rate,
             "grab_radius_m": GRAB_RADIUS,
             "hands_off_limit_s": HANDS_OFF_LIMIT_S,
@@ -360,11 +370,16 @@ class AppSession:
         tr.loop.start()
 
     def _open_device(self, ctrl):
-        """A native loop on the Force Dimension device, the controller reset where the handle is
-        (the robot starts at the trial's start wherever the handle is)."""
-        device = ForceDimensionDevice.for_scene(self.scene, rate_hz=self.rate)
+        """The loop on the hardware device, the controller reset where the handle is (the robot starts
+        at the trial's start wherever the handle is): native on a Force Dimension device, a Python
+        thread on a Haply Inverse3."""
         try:
-            loop, mapping = open_native(ctrl, device, spin=SHARED_SPIN_SECONDS)
+            if self.device_kind == "haply":
+                url = {"url": self.haply_url} if self.haply_url else {}
+                loop, mapping = open_device_loop(ctrl, HaplyDevice.for_scene(self.scene, rate_hz=self.rate, **url))
+            else:
+                device = ForceDimensionDevice.for_scene(self.scene, rate_hz=self.rate)
+                loop, mapping = open_native(ctrl, device, spin=SHARED_SPIN_SECONDS)
         except DeviceError as exc:
             raise RuntimeError(f"{exc} (the trial did not start)") from None
         return mapping, loop
@@ -450,7 +465,7 @@ class AppSession:
         log.meta.update(
             controller=type(tr.controller).__name__,
             condition=tr.condition,
-            operator="person (Force Dimension device)" if self.hardware else "person (browser)",
+            operator=f"person ({self.device_name})" if self.hardware else "person (browser)",
             outcome=outcome,
             scene=self.scene.name,
             start=tr.start.tolist(),
@@ -459,7 +474,7 @@ class AppSession:
             model={"digest": model_digest(self.model), "points": self.model.n_points},
             hand_held=None if self.hardware else tr.held,
             coupling=None if self.hardware else {"stiffness_N_m": HAND_STIFFNESS, "damping_N_s_m": HAND_DAMPING},
-            device="Force Dimension device" if self.hardware else "simulated master",
+            device=self.device_name,
             timing={k: v for k, v in tr.loop.timing().items() if isinstance(v, (int, float))},
         )
         if void is not None:

@@ -134,8 +134,9 @@ class HaplyDevice(Device):
         self.handedness = ""
         self.exchanges = 0
         """Commands sent and answered since ``open()``."""
-        self.round_trip_s: list[float] = []
-        """Send-to-reply time of each answered command [s] (the service's and the network's share of a tick)."""
+        self.reply_wait_s: list[float] = []
+        """How long each ``read()`` blocked for the service's reply [s]: ~0 when the reply came while the
+        loop slept to its next tick, the whole round trip when the loop runs unpaced."""
         self._sock: socket.socket | None = None
         self._proto = None
         self._pending = False
@@ -265,7 +266,7 @@ class HaplyDevice(Device):
         sock.settimeout(None)  # deadlines are select()'s
         self._sock, self._proto = sock, ClientProtocol(uri, max_size=1 << 22)
         self._inbox, self._partial, self._pending, self._first = [], [], False, True
-        self.exchanges, self.round_trip_s = 0, []
+        self.exchanges, self.reply_wait_s = 0, []
         try:
             self._handshake()
             p, v = self._state(self._receive(self.connect_timeout_s, "inventory"), inventory=True)
@@ -344,8 +345,9 @@ class HaplyDevice(Device):
     # ------------------------------------------------------------------ I/O
     def _answer(self) -> None:
         """Take the reply to the outstanding command (the state the next tick uses)."""
+        t = time.perf_counter()
         text = self._receive(self.timeout_s, "reply")
-        self.round_trip_s.append(time.perf_counter() - self._sent_at)
+        self.reply_wait_s.append(time.perf_counter() - t)
         self._pending = False
         self.exchanges += 1
         self._p3, self._v3 = self._state(text)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._names import TELEOP_CONTROLLERS
+from .._names import APP_DEVICES, TELEOP_CONTROLLERS
 from .._progress import Progress
 from .._threads import single_blas_thread
 from ..errors import LogLostError
@@ -92,9 +92,11 @@ def serve(
         Main trials per condition in study mode.
     seed : int
         The study's seed (the counterbalanced orders of the conditions).
-    device : {"sim", "forcedimension"}
-        Who the person holds: the simulated master through the mouse (default), or a Force
-        Dimension device, in the native real-time loop (the page shows what the hand does).
+    device : str
+        Who the person holds: ``sim``, the simulated master through the mouse (default);
+        ``forcedimension``, a Force Dimension device in the native real-time loop; ``haply`` (or
+        ``haply:ws://HOST:PORT``), a Haply Inverse3 through the Inverse Service in a Python loop
+        thread. On a device the page shows what the hand does.
     token : str, optional
         The access token required off loopback (default: a new random one; one given keeps the pages'
         URL valid across restarts). At least 16 characters of ``[A-Za-z0-9_-]``.
@@ -115,6 +117,8 @@ def serve(
         raise ValueError("--token must be 16 to 128 letters, digits, '-' or '_' (a URL carries it as it is)")
     if not (isinstance(trials, int) and trials >= 1):
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    if device not in APP_DEVICES and not device.startswith("haply:ws://"):
+        raise ValueError(f"unknown device {device!r}; expected one of {list(APP_DEVICES)} or haply:ws://HOST:PORT")
     scene = load_scene(scene_path)
     out = check_writable_dir(out)
     import socket
