@@ -199,7 +199,12 @@ def main(argv=None) -> int:
     )
     print(f"dsguide unpaced (the service's round trip): {u['exchanges_per_s']:.0f} exchanges/s, "
           f"a read waits p50/p99 {u['reply_wait_p50_us']:.0f}/{u['reply_wait_p99_us']:.0f} us")  # fmt: skip
-    payload = {"machine": machine_info(), "backend": backend(), "rate_hz": args.rate, "seconds": seconds, "rounds": rounds,
+    goals = {"exchanges_per_s": f">= 99.9 % of {args.rate:g}", "lateness_p99_us": f"< one period ({1e6 / args.rate:.0f} us)"}
+    held = {"exchanges_per_s": d["exchanges_per_s"] >= 0.999 * args.rate,
+            "lateness_p99_us": d["lateness_p99_us"] < 1e6 / args.rate}  # fmt: skip
+    print(f"goals (dsguide, medians): {', '.join(f'{k} {goals[k]} ' + ('holds' if held[k] else 'MISSED') for k in goals)}")
+    payload = {"machine": machine_info(), "goals": goals, "goals_held": held, "backend": backend(), "rate_hz": args.rate,
+               "seconds": seconds, "rounds": rounds,
                "service": "tests/mock_inverse_service.py (own process, loopback)", "runs": runs, "summary": summary,
                "dsguide_over_asyncio_exchange_rate": ratio}  # fmt: skip
     quick = args.quick and "DSGUIDE_BENCH_OUT" not in os.environ  # a quick run never replaces the recorded result
