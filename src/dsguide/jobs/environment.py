@@ -40,6 +40,7 @@ def info() -> dict:
         "native core": core.__file__ if core else "-",
         "real-time loop": realtime_available()[1] if core else "- (the Python loop has no real-time promise)",
         "Force Dimension SDK": _sdk_found(),
+        "Haply Inverse Service": _haply_found(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
@@ -57,3 +58,20 @@ def _sdk_found() -> str:
         return str(sdk_library())
     except DeviceError:
         return "not found (set FDSDK to the SDK's folder; docs/hardware.md)"
+
+
+def _haply_found(timeout_s: float = 0.2) -> str:
+    """Whether ``--device haply`` can run: the websockets library, and something listening where the
+    Inverse Service would (a TCP connect to 127.0.0.1:10001, nothing sent)."""
+    import importlib.util
+    import socket
+
+    from ..devices.haply import DEFAULT_URL
+
+    if importlib.util.find_spec("websockets") is None:
+        return 'no websockets library (pip install "dsguide[haply]")'
+    try:
+        with socket.create_connection(("127.0.0.1", 10001), timeout=timeout_s):
+            return f"listening at {DEFAULT_URL}"
+    except OSError:
+        return f"not running at {DEFAULT_URL} (start it: docs/hardware.md)"
