@@ -8,6 +8,7 @@ when rclpy cannot be imported; ``.ci/run`` installs the Jazzy wheels so they run
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -450,3 +451,117 @@ def test_dsguide_ros2_keeps_discovery_on_this_machine_unless_told_otherwise():
     assert env["ROS_LOCALHOST_ONLY"] == "1" and "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
     assert "as set" in local_discovery(env) and env == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+
+
+# ---------------------------------------------------------------- the device in dsguide's loop (LoopGuidanceNode)
+class LoopGraph:
+    """A LoopGuidanceNode (the device in dsguide's own loop) and a test client, spun by an executor thread."""
+
+    def __init__(self, ctx, tmp_path, *, name="dsguide_loop", **params):
+        from dsguide.ros2 import LoopGuidanceNode
+
+        overrides = {"log_dir": str(tmp_path / "logs"), **params}
+        self.node = LoopGuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.client = rclpy.create_node("test_loop_client", context=ctx)
+        self.events: list[dict] = []
+        self.targets: list[PoseStamped] = []
+        self.wrenches: list[WrenchStamped] = []
+        ns = f"/{name}"
+        self.client.create_subscription(String, f"{ns}/events", lambda m: self.events.append(json.loads(m.data)), 50)
+        self.client.create_subscription(PoseStamped, f"{ns}/robot_target", self.targets.append, DEVICE_QOS)
+        self.client.create_subscription(WrenchStamped, f"{ns}/wrench", self.wrenches.append, DEVICE_QOS)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
+
+    def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
+        cli = self.client.create_client(Trigger, f"/{self.node.get_name()}/{service}")
+        assert cli.wait_for_service(timeout), f"{service} is not offered"
+        future = cli.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            time.sleep(0.005)
+        assert future.done(), f"{service} did not answer in {timeout} s"
+        return future.result()
+
+    def wait_event(self, kind: str, timeout: float = 60.0) -> dict:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for e in self.events:
+                if e["type"] == kind:
+                    return e
+            time.sleep(0.01)
+        raise AssertionError(f"no {kind} event in {timeout} s; events: {self.events}")
+
+    def close(self):
+        self.executor.shutdown()
+        self.spinner.join(timeout=10)
+        self.node.destroy_node()
+        self.client.destroy_node()
+
+
+def test_the_simulated_master_in_dsguides_loop_gives_ros2_the_robots_target_to_the_goal(ros, tmp_path):
+    from dsguide.teleop.log import TrialLog
+
+    g = LoopGraph(ros, tmp_path, device="sim", operator="expert", target_rate_hz=500.0)
+    try:
+        assert (r := g.call("start_trial")).success, r.message
+        end = g.wait_event("trial_ended")
+        assert end["outcome"] == "goal", end
+        log = TrialLog.load(end["log"])
+        assert log.meta["source"] == "ros2" and log.meta["device_spec"] == "sim" and log.meta["operator"] == "expert"
+        assert len(log) > 500 and np.abs(log.uc).max() > 0.5  # guided, at the loop's rate
+        assert len(g.targets) > 100, "the robot's target was not streamed"
+        scene = g.node.scene
+        last = g.targets[-1].pose.position
+        assert np.linalg.norm(np.array([last.y, last.z]) - scene.goal) < scene.goal_tolerance + 0.01  # at the goal
+        stamps = [t.header.stamp.sec + 1e-9 * t.header.stamp.nanosec for t in g.targets]
+        assert all(b > a for a, b in itertools.pairwise(stamps)), "target stamps must advance"
+        assert wait_until_true(lambda: g.wrenches and g.wrenches[-1].wrench.force.y == g.wrenches[-1].wrench.force.z == 0.0)
+    finally:
+        g.close()
+
+
+def test_a_haply_device_in_dsguides_loop_that_loses_its_service_ends_the_trial_with_zero_force(ros, tmp_path):
+    pytest.importorskip("websockets")
+    sys.path.insert(0, os.path.dirname(__file__))
+    from mock_inverse_service import MockInverseService
+
+    with MockInverseService() as svc:
+        g = LoopGraph(ros, tmp_path, name="dsguide_haply", device=f"haply:{svc.url}")
+        try:
+            assert (r := g.call("start_trial")).success, r.message
+            assert wait_until_true(lambda: len(g.targets) > 20), "no robot target while the Haply loop ran"
+            svc.hang_up()
+            err = g.wait_event("error")
+            assert "Inverse Service" in err["message"] and "zeroed" in err["message"]
+            end = g.wait_event("trial_ended")
+            assert end["outcome"] == "stopped"
+            assert not svc.force.any()
+            r = g.call("start_trial")  # the service is gone: refused, with the reason
+            assert not r.success and "cannot reach the Inverse Service" in r.message
+        finally:
+            g.close()
+
+
+def test_the_two_ways_to_hold_the_device_refuse_each_others_device_parameter(ros, tmp_path):
+    from dsguide.ros2 import LoopGuidanceNode
+
+    with pytest.raises(ValueError, match="LoopGuidanceNode"):
+        GuidanceNode("a", context=ros, parameter_overrides=[Parameter("device", value="sim")])
+    with pytest.raises(ValueError, match="device must be one of"):
+        LoopGuidanceNode("b", context=ros, parameter_overrides=[Parameter("device", value="")])
+    with pytest.raises(ValueError, match="target_rate_hz"):
+        LoopGuidanceNode("c", context=ros, parameter_overrides=[Parameter("device", value="sim"),
+                                                                 Parameter("target_rate_hz", value=0.0)])  # fmt: skip
+
+
+def wait_until_true(done, seconds: float = 30.0) -> bool:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if done():
+            return True
+        time.sleep(0.01)
+    return bool(done())

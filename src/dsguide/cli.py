@@ -190,8 +190,8 @@ def cmd_sweep(args) -> int:
 def cmd_ros2(args) -> int:
     from .ros2.run import run
 
-    return run(scene=args.scene, controller=args.controller, log_dir=args.log, model=args.model, realtime=args.realtime,
-               ros_args=args.ros_args)  # fmt: skip
+    return run(scene=args.scene, controller=args.controller, log_dir=args.log, model=args.model, device=args.device,
+               realtime=args.realtime, ros_args=args.ros_args)  # fmt: skip
 
 
 def cmd_teleop(args) -> int:
@@ -415,6 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), help="guidance (default vsds); the `controller` parameter")
     p.add_argument("--log", help="folder for the trial logs (default: dsguide-ros2/); the `log_dir` parameter")
     p.add_argument("--model", help="a model file saved by dsguide (.npz; default: learned from the scene); the `model` parameter")
+    p.add_argument("--device", help="keep the device in dsguide's own loop and give ROS 2 the robot's target: sim, "
+                                    "forcedimension, haply or haply:ws://HOST:PORT (default: the device is on ROS 2, "
+                                    "its pose on pose_topic); the `device` parameter")  # fmt: skip
     p.add_argument("--realtime", choices=["auto", "on", "off"], default="auto",
                    help="the device side and DDS threads at SCHED_FIFO (default auto: when the machine grants it)")  # fmt: skip
     p.set_defaults(func=cmd_ros2)

@@ -9,15 +9,18 @@ in dsguide imports this package; importing it without rclpy raises an ``ImportEr
   pose (eq. 6) out, the robot's measured pose in; services start and stop a trial, record a
   demonstration and refine the model (Algorithm 1). ``docs/ros2.md`` has the graph, topics,
   parameters and QoS.
+* :class:`LoopGuidanceNode` -- the other way to hold the device: it stays in dsguide's own loop (the
+  simulated master or a Force Dimension device in the native loop, a Haply Inverse3), and the node
+  publishes the remote robot's target, the force and the state, with the same services.
 * :class:`SimulatedDeviceNode` -- the simulated master (and, optionally, a simulated person holding it)
   as a device driver on the graph: what the tests and the benchmark drive the node with.
 """
 
 from __future__ import annotations
 
-__all__ = ["DEVICE_QOS", "GuidanceNode", "SimulatedDeviceNode", "require_rclpy"]
+__all__ = ["DEVICE_QOS", "GuidanceNode", "LoopGuidanceNode", "SimulatedDeviceNode", "require_rclpy"]
 
-_NAMES = {"GuidanceNode": "node", "DEVICE_QOS": "node", "SimulatedDeviceNode": "device_sim"}
+_NAMES = {"GuidanceNode": "node", "DEVICE_QOS": "node", "LoopGuidanceNode": "loop_node", "SimulatedDeviceNode": "device_sim"}
 
 
 def require_rclpy():

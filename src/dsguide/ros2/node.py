@@ -94,6 +94,13 @@ PARAMETERS = {
     "hold_damping": (defaults.HOLD_DAMPING, "damping of that hold [N s/m]"),
     "state_rate_hz": (50.0, "state topic rate [Hz]"),
     "log_dir": ("dsguide-ros2", "folder of the trial logs"),
+    "device": (
+        "",
+        "'' = the device is on ROS 2 (pose_topic in, the force out); sim, forcedimension, haply or haply:ws://HOST:PORT = "
+        "the device in dsguide's own loop, ROS 2 gets the robot's target (LoopGuidanceNode, dsguide ros2 --device)",
+    ),
+    "operator": ("novice", "who holds the simulated master with device sim: novice, expert or none"),
+    "target_rate_hz": (1000.0, "with the device in dsguide's loop: the robot target, wrench and state rate [Hz]"),
 }
 """Every ROS parameter of :class:`GuidanceNode`: default and meaning (``docs/ros2.md``)."""
 _FIXED_WHILE_RUNNING = frozenset(PARAMETERS) - {"controller"}
@@ -194,6 +201,7 @@ class GuidanceNode(Node, DeviceSide):
         self.model = model
         self.controller_name = self._checked_controller(p["controller"])
         self._last_guided: _Trial | None = None
+        self._check_device(p["device"])
 
         # device side: the pump takes these itself. They belong to a node of their own that no executor spins
         # (an executor spinning this node would take the poses first).
@@ -204,13 +212,10 @@ class GuidanceNode(Node, DeviceSide):
         def sub(kind, name):
             return self._pump_node.create_subscription(kind, self.resolve_topic_name(name), _unused, DEVICE_QOS)
 
-        self._pose_sub = sub(PoseStamped, p["pose_topic"])
-        self._twist_sub = sub(TwistStamped, p["twist_topic"]) if p["twist_topic"] else None
-        self._robot_sub = sub(PoseStamped, p["robot_pose_topic"])
+        self._subscribe(sub)
         self._wrench_pub = self.create_publisher(WrenchStamped, p["wrench_topic"], DEVICE_QOS)
-        self._command_pub = (
-            self.create_publisher(Float64MultiArray, p["command_topic"], DEVICE_QOS) if p["command_topic"] else None
-        )
+        command = p["command_topic"] and not p["device"]  # a device in dsguide's loop takes no command from ROS
+        self._command_pub = self.create_publisher(Float64MultiArray, p["command_topic"], DEVICE_QOS) if command else None
         self._target_pub = self.create_publisher(PoseStamped, p["robot_target_topic"], DEVICE_QOS)
         self._state_pub = self.create_publisher(Float64MultiArray, p["state_topic"], DEVICE_QOS)
         self._event_pub = self.create_publisher(String, p["event_topic"], EVENT_QOS)
@@ -267,10 +272,27 @@ class GuidanceNode(Node, DeviceSide):
         self.add_on_set_parameters_callback(self._on_parameters)
         self._pump_thread = threading.Thread(target=self._pump, name="dsguide-ros2-pump", daemon=True)
         self._pump_thread.start()
-        self.get_logger().info(
-            f"guidance ({self.controller_name}) on {p['pose_topic']} -> {self._wrench_pub.topic_name}"
-            f"{' and ' + p['command_topic'] if p['command_topic'] else ''}; scene {self.scene.name!r}, axes {self.axes}"
-        )
+        self.get_logger().info(self._describe())
+
+    def _check_device(self, device: str) -> None:
+        if device:
+            raise ValueError(
+                f"ros2: device {device!r} runs the device in dsguide's own loop: use dsguide.ros2.LoopGuidanceNode "
+                f"(dsguide ros2 --device {device}); GuidanceNode takes the device's pose from ROS 2 (device '')"
+            )
+
+    def _subscribe(self, sub) -> None:
+        """The device side's subscriptions (the pump takes them): the pose, the twist, the robot's measured pose."""
+        p = self._p
+        self._pose_sub = sub(PoseStamped, p["pose_topic"])
+        self._twist_sub = sub(TwistStamped, p["twist_topic"]) if p["twist_topic"] else None
+        self._robot_sub = sub(PoseStamped, p["robot_pose_topic"])
+
+    def _describe(self) -> str:
+        p = self._p
+        command = f" and {p['command_topic']}" if p["command_topic"] else ""
+        return (f"guidance ({self.controller_name}) on {p['pose_topic']} -> {self._wrench_pub.topic_name}{command}; "
+                f"scene {self.scene.name!r}, axes {self.axes}")  # fmt: skip
 
     def _declare(self) -> dict:
         """Declare every parameter; numbers are taken as written (``3`` for a float parameter is 3.0). An unknown

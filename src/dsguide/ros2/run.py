@@ -64,13 +64,24 @@ def _normal() -> None:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str = "auto", ros_args=None) -> int:
+def _device_in_args(ros_args) -> str:
+    """The ``device`` parameter a ``--ros-args -p device:=X`` sets ('' when none does)."""
+    args = list(ros_args or [])
+    for i, a in enumerate(args[:-1]):
+        if a in ("-p", "--param") and args[i + 1].startswith("device:="):
+            return args[i + 1][len("device:=") :]
+    return ""
+
+
+def run(*, scene=None, controller=None, log_dir=None, model=None, device=None, realtime: str = "auto", ros_args=None) -> int:
     """Run a :class:`~dsguide.ros2.GuidanceNode` until Ctrl-C / SIGTERM / ROS shutdown; the wrench is zero after it.
 
     Parameters
     ----------
-    scene, controller, log_dir, model : str, optional
-        Set the node's parameters of those names (``--ros-args -p`` sets any).
+    scene, controller, log_dir, model, device : str, optional
+        Set the node's parameters of those names (``--ros-args -p`` sets any). A ``device`` (``sim``,
+        ``forcedimension``, ``haply[:URL]``) runs :class:`~dsguide.ros2.LoopGuidanceNode`: the device in
+        dsguide's own loop, ROS 2 gets the robot's target.
     realtime : {"auto", "on", "off"}
         The device side and the DDS threads at SCHED_FIFO (``auto``: when granted). The executor
         thread (services, learning, saving logs) runs at normal priority.
@@ -83,6 +94,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
+    from .loop_node import LoopGuidanceNode
     from .node import GuidanceNode
 
     rt = _realtime(realtime)  # before rclpy.init: the DDS threads inherit it
@@ -101,10 +113,11 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, realtime: str 
     interval = sys.getswitchinterval()
     sys.setswitchinterval(_SWITCH_INTERVAL_S)
     try:
-        given = {"scene": scene, "controller": controller, "log_dir": log_dir, "model": model}
+        given = {"scene": scene, "controller": controller, "log_dir": log_dir, "model": model, "device": device}
         overrides = [Parameter(k, value=str(v)) for k, v in given.items() if v is not None]
+        kind = LoopGuidanceNode if (device or _device_in_args(ros_args)) else GuidanceNode
         try:
-            node = GuidanceNode(parameter_overrides=overrides)
+            node = kind(parameter_overrides=overrides)
         except (ValueError, OSError, ImportError):
             raise
         except Exception as exc:  # rclpy's: a topic name it cannot resolve, a parameter of the wrong type
