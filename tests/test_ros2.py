@@ -47,7 +47,10 @@ def ros(tmp_path_factory):
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(2e-4)  # as `dsguide ros2` runs: with the default 5 ms the pump waits behind the executor's threads
     yield ctx
+    sys.setswitchinterval(interval)
     rclpy.shutdown(context=ctx)
 
 
@@ -86,6 +89,7 @@ class Graph:
             device, context=ctx, twist_topic="/fd/ee_twist" if twist else "", wrench_topic=f"{ns}/wrench"
         )
         assert self.device.wait_for_peer(20.0), "the guidance node and the simulated device did not discover each other"
+        assert wait_until_true(lambda: self.node._target_pub.get_subscription_count() > 0), "the client never heard the target"
 
     def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
         """Call a service while the device keeps publishing where it is (a device streams whether a trial runs or not)."""
@@ -294,7 +298,7 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
     op.reset(scene, mapping, scene.device["rate"], int(scene.time_limit * scene.device["rate"]) + 2, None,
              np.random.default_rng(1), start=start)  # fmt: skip
     dev.attach(op)
-    g = graph(device=dev, twist=False)  # with a twist topic a pose of this run goes unanswered: open in issue 21
+    g = graph(device=dev, twist=True)
     before = g.node.model
     g.device.hold(3)
     assert g.call("start_recording").success
@@ -307,6 +311,7 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
     assert g.node.model is not before and end["points"] == g.node.model.n_points, "the recorded way is the new model"
     answered = np.array([f for _, f in g.device.received if np.isfinite(f).all()])  # a hold before the match may go unanswered
     assert len(answered) > 100 and np.abs(answered).max() == 0.0, "a recording is free mode: no guidance force"
+    assert g.device.resends <= 0.01 * len(g.device.sent), "more than 1 % of the poses had to be sent again"
 
 
 def test_the_node_leaves_a_zero_wrench_when_destroyed_mid_trial(graph):
@@ -565,3 +570,47 @@ def wait_until_true(done, seconds: float = 30.0) -> bool:
             return True
         time.sleep(0.01)
     return bool(done())
+
+
+def test_the_robots_target_is_held_in_its_limits_and_the_state_says_so(graph):
+    scene = default_scene()
+    start = scene.starts["default"]
+    lo, hi = start - 0.002, start + 0.002  # a box the guided trial soon leaves
+    g = graph(robot_limits=[*lo.tolist(), *hi.tolist()])
+    g.device.hold(3)
+    assert g.call("start_trial").success
+    for _ in range(1500):
+        assert g.device.step()
+    g.call("stop_trial")
+    assert wait_until_true(lambda: len(g.targets) > 100), (len(g.targets), g.events, g.node._heard)
+    got = np.array([[t.pose.position.y, t.pose.position.z] for t in g.targets])
+    assert (got >= lo - 1e-12).all() and (got <= hi + 1e-12).all(), "a target left robot_limits"
+    assert np.isclose(got, hi).any() or np.isclose(got, lo).any(), "the trial never reached the limits"
+    assert any(int(s[STATE_FIELDS.index("fault")]) & FAULTS["target_limited"] for s in g.states)
+
+
+def test_a_device_clock_that_restarts_ends_the_trial_and_is_followed_from_then_on(graph):
+    g = graph(twist=False)
+    g.device.hold(5)
+    assert g.call("start_trial").success
+    for _ in range(100):
+        assert g.device.step()
+    pub = g.client.create_publisher(PoseStamped, "/fd/ee_pose", DEVICE_QOS)
+    msg = PoseStamped()
+    x = g.device.sent[-1][1]
+    msg.pose.position.y, msg.pose.position.z = float(x[0]), float(x[1])
+    back = g.device.sent[-1][0] - 10.0  # a simulator reset: the stamps start over
+    k = 0
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not any(e["type"] == "device_clock_restarted" for e in g.events):
+        k += 1
+        msg.header.stamp.sec, msg.header.stamp.nanosec = split_stamp(back + 1e-3 * k)
+        pub.publish(msg)
+        time.sleep(0.01)
+    restart = g.wait_event("device_clock_restarted")
+    assert restart["to"] < restart["from"] - 5
+    assert g.wait_event("trial_ended")["outcome"] == "stopped"
+    stamps = {round(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec, 6) for w in list(g.wrenches)}
+    assert wait_until_true(lambda: any(round(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec, 6) < back + 1
+                                       for w in list(g.wrenches))), "the poses after the restart were not answered"  # fmt: skip
+    assert stamps is not None

@@ -6,7 +6,10 @@ and measured without hardware. Two ways to run it:
 
 * :meth:`SimulatedDeviceNode.step` -- lock-step: publish the state, wait for the wrench stamped with that
   state's stamp, apply it for one period. Deterministic on a loaded machine (simulated time only
-  advances when the node answered): what the tests use to drive a trial to the goal.
+  advances when the node answered): what the tests use to drive a trial to the goal. A pose with no
+  answer after :data:`RESEND_S` is published again (``resends`` counts them): best-effort DDS may
+  lose a sample or deliver it seconds late on a loaded machine, and a streaming driver would have
+  sent the next pose a millisecond later anyway.
 * :meth:`SimulatedDeviceNode.run_timed` -- real time: publish at a rate by the wall clock, apply the newest
   wrench each period, and measure how many poses were answered and how late (the benchmark).
 """
@@ -25,7 +28,10 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ..devices.base import Device
 from .node import DEVICE_QOS, default_axes, split_stamp
 
-__all__ = ["SimulatedDeviceNode"]
+__all__ = ["RESEND_S", "SimulatedDeviceNode"]
+
+RESEND_S = 0.25
+"""In lock-step, a pose that got no answer in this long is published again [s]."""
 
 _ANSWER_QOS = QoSProfile(depth=16, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
 
@@ -77,6 +83,8 @@ class SimulatedDeviceNode(Node):
         self._pose.pose.orientation.w = 1.0
         self.offset = 0.0  # stamp = offset + device time (a hold advances the stamps, not the device)
         self.timeouts = 0
+        self.resends = 0
+        """Poses published again in lock-step because no answer came in :data:`RESEND_S` (see :meth:`step`)."""
         self.sent: list[tuple[float, np.ndarray, np.ndarray]] = []
         """Every state published by :meth:`step`: (stamp, position, velocity)."""
         self.received: list[tuple[float, np.ndarray]] = []
@@ -141,12 +149,17 @@ class SimulatedDeviceNode(Node):
     def _exchange(self, stamp: float, x: np.ndarray, v: np.ndarray, timeout: float) -> np.ndarray | None:
         key = self._publish(stamp, x, v)
         self.sent.append((stamp, x.copy(), v.copy()))
-        end = time.monotonic() + timeout
+        now = time.monotonic()
+        end, again = now + timeout, now + RESEND_S
         force = None
         while force is None and (left := end - time.monotonic()) > 0:
-            for m in self._take(int(left * 1e9)):
+            for m in self._take(int(min(left, max(0.0, again - time.monotonic())) * 1e9)):
                 if _stamp_key(m) == key:
                     force = self._force(m)
+            if force is None and time.monotonic() >= again:  # lost or held up on the way: publish it again
+                self._publish(stamp, x, v)
+                self.resends += 1
+                again += RESEND_S
         if force is None:
             self.timeouts += 1
         self.received.append((stamp, force if force is not None else np.full(self.device.dim, np.nan)))

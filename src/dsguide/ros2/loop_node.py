@@ -27,7 +27,7 @@ from ..errors import DeviceError, LogLostError
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
 from .node import GuidanceNode
-from .pump import _MAX_AXES, FAULTS, _Trial, split_stamp
+from .pump import _MAX_AXES, _Trial, split_stamp
 
 __all__ = ["LOOP_DEVICES", "LoopGuidanceNode"]
 
@@ -73,8 +73,7 @@ class LoopGuidanceNode(GuidanceNode):
                 ws.add_guard_condition(self._wake.handle)
                 ws.wait(max(0, int(1e9 * min(next_pub - time.monotonic(), 0.002))))
                 now = time.monotonic()
-                if ws.is_ready("subscription", 0):
-                    self._take_robot(now)
+                self._take_robot(now)  # ready or not (the pump's reason: a wait set can miss a sample)
                 while self._requests:
                     self._serve(*self._requests.popleft())
                 if now >= next_pub:
@@ -103,7 +102,6 @@ class LoopGuidanceNode(GuidanceNode):
             why = loop.error or "the loop stopped by itself"
             self.get_logger().error(f"{why}; the force is zero")
             self._event({"type": "error", "message": f"{why}; the force was zeroed"})
-            self._fault |= FAULTS["bad_pose"]
             self._end_trial("stopped")
             return
         t, x = float(snap["t"]), np.asarray(snap["x"], dtype=float)

@@ -18,6 +18,7 @@ import collections
 import dataclasses
 import json
 import math
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -87,6 +88,12 @@ PARAMETERS = {
     "robot_frame_id": ("world", "frame of the robot's target pose"),
     "robot_axes": ([-1], "axes of the robot's frame that carry the task's axes ([-1]: as `axes`' default)"),
     "robot_fixed": ([0.0, 0.0, 0.0], "robot target coordinates on the axes a 2-D task does not use [m]"),
+    "robot_limits": (
+        [0.0],
+        "the box the robot's target is held in, [lower..., upper...] on the task's axes [m]; [0]: the scene's starts, goal, "
+        "waypoints and boxes with robot_margin around them",
+    ),
+    "robot_margin": (0.1, "margin of the default robot_limits box [m]"),
     "stale_timeout_s": (0.02, "no pose for this long -> zero wrench and a stale_pose fault [s]"),
     "robot_pose_timeout_s": (0.1, "an older measured robot pose is not used; the mapped master is [s]"),
     "velocity_cutoff_hz": (100.0, "low-pass of the pose's finite difference when there is no twist topic [Hz]"),
@@ -104,6 +111,8 @@ PARAMETERS = {
 }
 """Every ROS parameter of :class:`GuidanceNode`: default and meaning (``docs/ros2.md``)."""
 _FIXED_WHILE_RUNNING = frozenset(PARAMETERS) - {"controller"}
+SWITCH_INTERVAL_WARN_S = 1e-3
+"""A process whose thread switch interval is longer than this gets a warning from the node (``dsguide ros2`` sets 0.2 ms)."""
 
 
 def _coerce(name: str, value, default):
@@ -175,6 +184,7 @@ class GuidanceNode(Node, DeviceSide):
         if fixed.shape != (_MAX_AXES,) or not np.isfinite(fixed).all():
             raise ValueError(f"ros2: robot_fixed must be three finite numbers, got {list(p['robot_fixed'])}")
         self._robot_fixed = fixed
+        self._robot_lo, self._robot_hi = self._robot_box(p["robot_limits"], p["robot_margin"])
         for key in ("stale_timeout_s", "robot_pose_timeout_s", "velocity_cutoff_hz", "state_rate_hz"):
             if not (p[key] > 0 and math.isfinite(p[key])):
                 raise ValueError(f"ros2: {key} must be positive, got {p[key]!r}")
@@ -273,6 +283,32 @@ class GuidanceNode(Node, DeviceSide):
         self._pump_thread = threading.Thread(target=self._pump, name="dsguide-ros2-pump", daemon=True)
         self._pump_thread.start()
         self.get_logger().info(self._describe())
+        if sys.getswitchinterval() > SWITCH_INTERVAL_WARN_S:
+            self.get_logger().warning(
+                f"the interpreter's thread switch interval is {1e3 * sys.getswitchinterval():g} ms: the device side may wait "
+                "that long for the interpreter lock behind the executor's callbacks (in lock-step tests a 5 ms interval made "
+                "trials 5x slower and held poses for seconds); call sys.setswitchinterval(2e-4) as `dsguide ros2` does"
+            )
+
+    def _robot_box(self, limits, margin: float) -> tuple[list[float], list[float]]:
+        """The box the robot's target is held in (``robot_limits``, or the scene's extent with ``robot_margin``)."""
+        n = self.dim
+        if list(limits) == [0.0]:
+            if not (margin >= 0 and math.isfinite(margin)):
+                raise ValueError(f"ros2: robot_margin must be a non-negative number of metres, got {margin!r}")
+            sc = self.scene
+            pts = [np.asarray(sc.goal, dtype=float)[None], *(np.asarray(s, dtype=float)[None] for s in sc.starts.values())]
+            if len(sc.waypoints):
+                pts.append(np.asarray(sc.waypoints, dtype=float).reshape(-1, n))
+            for b in sc.boxes:
+                pts.append(np.vstack([np.asarray(b.lo, dtype=float), np.asarray(b.hi, dtype=float)]))
+            allp = np.vstack(pts)
+            return (allp.min(0) - margin).tolist(), (allp.max(0) + margin).tolist()
+        lim = np.asarray(limits, dtype=float)
+        if lim.shape != (2 * n,) or not np.isfinite(lim).all() or not (lim[n:] > lim[:n]).all():
+            raise ValueError(f"ros2: robot_limits must be {2 * n} finite numbers [lower..., upper...] with upper > lower, "
+                             f"got {list(limits)}")  # fmt: skip
+        return lim[:n].tolist(), lim[n:].tolist()
 
     def _check_device(self, device: str) -> None:
         if device:

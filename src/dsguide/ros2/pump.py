@@ -19,8 +19,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..teleop.log import TrialLog
 
-__all__ = ["DEVICE_QOS", "EVENT_QOS", "FAULTS", "PHASES", "START_WAIT_S", "STATE_FIELDS", "DeviceSide", "default_axes",
-           "split_stamp"]  # fmt: skip
+__all__ = ["CLOCK_RESTART_S", "DEVICE_QOS", "EVENT_QOS", "FAULTS", "PHASES", "START_WAIT_S", "STATE_FIELDS", "DeviceSide",
+           "default_axes", "split_stamp"]  # fmt: skip
 
 DEVICE_QOS = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE
@@ -37,9 +37,14 @@ STATE_FIELDS = ("t", "phase", "active", "closeness", "k_perp", "tunnel", "fault"
 """The entries of the state topic's ``Float64MultiArray`` (its layout's label lists them, comma-separated)."""
 PHASES = {"idle": 0, "trial": 1, "recording": 2}
 """``phase`` on the state topic."""
-FAULTS = {"none": 0, "controller_input": 1, "controller_output": 2, "stale_pose": 8, "bad_pose": 16, "stale_twist": 32}
+FAULTS = {"none": 0, "controller_input": 1, "controller_output": 2, "stale_pose": 8, "bad_pose": 16, "stale_twist": 32,
+          "target_limited": 64}  # fmt: skip
 """``fault`` on the state topic (bits): the controller's own (input, output), no pose for ``stale_timeout_s``,
-a pose that is not finite or whose stamp did not advance, a twist topic that stopped."""
+a pose that is not finite or whose stamp did not advance, a twist topic that stopped, a robot target held
+at the edge of ``robot_limits``."""
+CLOCK_RESTART_S = 1.0
+"""A pose stamped this much before the last one is a device clock that restarted (a simulator reset), not a
+stale message: a running trial ends, and the stamps are followed from the new one on [s]."""
 
 _MAX_AXES = 3
 _WAIT_NS = 2_000_000  # the pump checks staleness and requests at least every 2 ms
@@ -114,12 +119,14 @@ class DeviceSide:
                 ws.add_guard_condition(self._wake.handle)
                 ws.wait(_WAIT_NS)
                 now = time.monotonic()
-                if self._robot_sub is not None and ws.is_ready("subscription", subs.index(self._robot_sub)):
+                # every subscription is taken from after every wake, ready or not: the wait set can miss a sample that
+                # arrives as it is being built (seen in lock-step: a pose and its twist sat untaken until the stream
+                # went stale); an empty take costs a few microseconds
+                if self._robot_sub is not None:
                     self._take_robot(now)
-                if self._twist_sub is not None and ws.is_ready("subscription", subs.index(self._twist_sub)):
+                if self._twist_sub is not None:
                     self._take_twists(now)
-                if ws.is_ready("subscription", 0):
-                    self._take_poses(now)
+                self._take_poses(now)
                 if self._pending is not None and now - self._pending[1] > _PAIR_WAIT_S:  # its twist never came
                     self._on_pose(*self._pending)
                 while self._requests:
@@ -189,6 +196,12 @@ class DeviceSide:
         t = _stamp(msg)
         pos = msg.pose.position
         p3 = (pos.x, pos.y, pos.z)
+        if math.isfinite(t) and t < self._t_pose - CLOCK_RESTART_S:  # the driver's clock restarted
+            self.get_logger().warning(f"the device's clock went back from {self._t_pose:.3f} to {t:.3f} s: a restart")
+            if self._trial is not None:
+                self._end_trial("stopped")
+            self._event({"type": "device_clock_restarted", "from": self._t_pose, "to": t})
+            self._t_pose, self._have_pose, self._twists = -math.inf, False, type(self._twists)()
         if not math.isfinite(t + p3[0] + p3[1] + p3[2]) or t <= self._t_pose:
             why = "a stamp that did not advance" if math.isfinite(t + p3[0] + p3[1] + p3[2]) else "a value that is not finite"
             self._bad_pose(f"a pose with {why} (stamp {t!r}): zero wrench", t)
@@ -331,9 +344,15 @@ class DeviceSide:
             self._command_pub.publish(self._command)
 
     def _publish_target(self, x_r, pose_msg) -> None:
+        """The robot's target, held in ``robot_limits`` (the fault bit ``target_limited`` says when it was)."""
         q = self._robot_fixed.tolist()
+        lo, hi = self._robot_lo, self._robot_hi
         for i, a in enumerate(self.robot_axes):
-            q[a] = x_r[i]
+            x = x_r[i]
+            if x < lo[i] or x > hi[i]:
+                x = lo[i] if x < lo[i] else hi[i]
+                self._fault |= FAULTS["target_limited"]
+            q[a] = x
         tg = self._target
         tg.header.stamp = pose_msg.header.stamp
         pp = tg.pose.position
