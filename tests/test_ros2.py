@@ -361,14 +361,15 @@ def test_dsguide_ros2_runs_as_a_process_and_stops_on_sigint_at_zero_force(ros, t
             proc.kill()
 
 
-def test_the_launch_file_sets_only_parameters_the_node_has():
-    """The example launch file is Python that a ROS 2 install runs; here: it parses, and every `-p name:=` is a parameter."""
+@pytest.mark.parametrize("launch", ["dsguide_forcedimension.launch.py", "dsguide_device_loop.launch.py"])
+def test_the_launch_file_sets_only_parameters_the_node_has(launch):
+    """The example launch files are Python that a ROS 2 install runs; here: they parse, and every `-p name:=` is a parameter."""
     import ast
     from pathlib import Path
 
     from dsguide.ros2.node import PARAMETERS
 
-    path = Path(__file__).parent.parent / "examples" / "ros2" / "dsguide_forcedimension.launch.py"
+    path = Path(__file__).parent.parent / "examples" / "ros2" / launch
     tree = ast.parse(path.read_text())
     body = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description")
     names = set()
