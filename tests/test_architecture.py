@@ -129,3 +129,25 @@ MAX_MODULE_LINES = 700
 def test_no_module_is_a_house_of_its_own(module):
     lines = len(module.read_text().splitlines())
     assert lines <= MAX_MODULE_LINES, f"{module.relative_to(SRC)} has {lines} lines (at most {MAX_MODULE_LINES}): split it"
+
+
+def test_the_project_raises_user_errors_not_bare_value_errors():
+    """What the user gave is refused with a ``UserError`` (the CLI prints one line); a bare ``ValueError`` is left to
+    mean a bug (the CLI shows its traceback). So no module raises ``ValueError(...)`` itself, and every error class of
+    the project that is a ``ValueError`` is a ``UserError``."""
+    import importlib
+    import inspect
+
+    from dsguide.errors import UserError
+
+    bare = []
+    for path in sorted(SRC.rglob("*.py")):
+        for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if "raise ValueError(" in line or "return ValueError(" in line:
+                bare.append(f"{path.relative_to(SRC)}:{k}")
+    assert not bare, f"raise UserError (dsguide.errors) for what the user gave: {bare}"
+    for name in ("scene", "ds.store", "teleop.teach", "study.tables", "app.protocol", "app.study"):
+        module = importlib.import_module(f"dsguide.{name}")
+        for _, cls in inspect.getmembers(module, inspect.isclass):
+            if issubclass(cls, ValueError) and cls.__module__ == module.__name__:
+                assert issubclass(cls, UserError), f"{cls.__qualname__} in dsguide.{name} is a ValueError but not a UserError"

@@ -70,6 +70,27 @@ def test_cli_errors_are_clear_and_exit_2(tmp_path, capsys):
     assert main(["learn", str(tmp_path / "missing.csv"), "--quiet"]) == 2
 
 
+def test_a_user_error_is_one_line_and_a_bug_shows_its_traceback(capsys, monkeypatch):
+    from dsguide import jobs
+    from dsguide.errors import UserError
+
+    def refuse(**_):
+        raise UserError("scene.toml: field 'beta': must be positive")
+
+    monkeypatch.setattr(jobs, "teleop", refuse)
+    assert main(["teleop", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == "dsguide teleop: error: scene.toml: field 'beta': must be positive"
+
+    def bug(**_):
+        return [1, 2][0] + int("not a number")  # a ValueError of dsguide's own making
+
+    monkeypatch.setattr(jobs, "teleop", bug)
+    assert main(["teleop", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err and "This is a bug in dsguide" in err
+
+
 def test_ros_arguments_belong_to_dsguide_ros2_and_a_missing_rclpy_is_one_clear_line(capsys, monkeypatch):
     with pytest.raises(SystemExit) as exc:
         main(["teleop", "--ros-args", "-p", "x:=1"])

@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 from types import ModuleType
 
+from .errors import UserError
+
 __all__ = ["BACKENDS", "ENV_VAR", "backend", "native_config", "native_core"]
 
 BACKENDS = ("native", "python")
@@ -84,7 +86,7 @@ def native_config(kind: str, **fields):
     known = {n for n in dir(cfg) if not n.startswith("_") and n != "check"}
     for name, value in fields.items():
         if name not in known:
-            raise ValueError(f"native_config: {kind} has no field {name!r} (fields: {', '.join(sorted(known))})")
+            raise UserError(f"native_config: {kind} has no field {name!r} (fields: {', '.join(sorted(known))})")
         setattr(cfg, name, value)
     cfg.check()
     return cfg

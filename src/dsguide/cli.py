@@ -27,13 +27,14 @@ import os
 import signal
 import sys
 import threading
+import traceback
 from typing import TYPE_CHECKING
 
 from ._backend import backend
 from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._version import __version__
-from .errors import LogLostError
+from .errors import LogLostError, UserError
 
 if TYPE_CHECKING:
     from . import jobs
@@ -42,6 +43,7 @@ __all__ = ["build_parser", "main"]
 
 DEFAULT_OUT = "dsguide-out"
 EXIT_USER_ERROR = 2
+EXIT_INTERNAL_ERROR = 1
 EXIT_INTERRUPTED = 130
 
 
@@ -536,9 +538,14 @@ def main(argv: list[str] | None = None) -> int:
         hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=getattr(args, "out", ""))
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, OSError, ImportError, LogLostError) as exc:
+    except (UserError, OSError, ImportError, LogLostError) as exc:  # what was given, the machine, an extra: one line
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
+    except ValueError as exc:  # not a UserError: dsguide's own failure, shown whole
+        traceback.print_exc()
+        print(f"dsguide {args.command}: internal error: {exc}\nThis is a bug in dsguide, not in what you gave it: please "
+              "report it with the traceback above.", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERNAL_ERROR
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

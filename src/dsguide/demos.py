@@ -25,6 +25,7 @@ import numpy as np
 from scipy import interpolate
 
 from . import defaults
+from .errors import UserError
 from .filtering import zero_phase_lowpass
 from .io import atomic_write_bytes, atomic_write_text, parse_numeric_rows, read_text
 
@@ -35,7 +36,7 @@ _UNIFORM_RTOL = 0.01
 
 
 def _fail(name: str, problem: str) -> ValueError:
-    return ValueError(f"demonstration {name!r}: {problem}")
+    return UserError(f"demonstration {name!r}: {problem}")
 
 
 @dataclass
@@ -219,7 +220,7 @@ class Demonstration:
             np.savez(buf, **arrays)
             atomic_write_bytes(path, buf.getvalue())
         else:
-            raise ValueError(f"Demonstration.save: unknown file type {path.suffix!r} (use .csv or .npz)")
+            raise UserError(f"Demonstration.save: unknown file type {path.suffix!r} (use .csv or .npz)")
         return path
 
     def to_csv(self) -> str:
@@ -253,40 +254,40 @@ class Demonstration:
             return cls.from_csv(read_text(path, "demonstration file"), name=name, source=str(path), default_name=path.stem)
         if suffix == ".npz":
             return cls._load_npz(path, name)
-        raise ValueError(f"{path}: unknown demonstration file type {suffix!r} (use .csv or .npz)")
+        raise UserError(f"{path}: unknown demonstration file type {suffix!r} (use .csv or .npz)")
 
     @classmethod
     def _load_npz(cls, path: Path, name: str | None) -> Demonstration:
         try:
             head = path.read_bytes()[:4]
         except OSError as exc:
-            raise ValueError(f"{path}: cannot read the demonstration file ({exc.strerror or exc})") from exc
+            raise UserError(f"{path}: cannot read the demonstration file ({exc.strerror or exc})") from exc
         if head[:2] != b"PK":
-            raise ValueError(f"{path}: not an NPZ archive (a .npz file is a zip of .npy arrays, as numpy.savez writes it)")
+            raise UserError(f"{path}: not an NPZ archive (a .npz file is a zip of .npy arrays, as numpy.savez writes it)")
         try:
             with np.load(path, allow_pickle=False) as data:
                 missing = {"times", "positions"} - set(data.files)
                 if missing:
-                    raise ValueError(f"{path}: missing array(s) {sorted(missing)}; expected times, positions[, velocities, name]")
+                    raise UserError(f"{path}: missing array(s) {sorted(missing)}; expected times, positions[, velocities, name]")
                 arrays = {}
                 for key in ("times", "positions", "velocities", "name"):
                     if key in data.files:
                         try:
                             arrays[key] = data[key]
                         except ValueError as exc:  # object arrays need pickle: refused, never suggested
-                            raise ValueError(
+                            raise UserError(
                                 f"{path}: array '{key}' is not plain numeric data (object arrays are refused)"
                             ) from exc
         except (zipfile.BadZipFile, EOFError, OSError) as exc:
-            raise ValueError(f"{path}: corrupt NPZ archive ({exc})") from exc
+            raise UserError(f"{path}: corrupt NPZ archive ({exc})") from exc
         for key in ("times", "positions", "velocities"):
             if key in arrays and not np.issubdtype(arrays[key].dtype, np.number):
-                raise ValueError(f"{path}: array '{key}' must be numeric, got dtype {arrays[key].dtype}")
+                raise UserError(f"{path}: array '{key}' must be numeric, got dtype {arrays[key].dtype}")
         stored = str(arrays["name"]) if "name" in arrays else path.stem
         try:
             return cls(arrays["times"], arrays["positions"], arrays.get("velocities"), name=name or stored)
         except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
+            raise UserError(f"{path}: {exc}") from exc
 
     @classmethod
     def from_csv(cls, text: str, name: str | None = None, source: str = "<csv>", default_name: str = "demo") -> Demonstration:
@@ -309,28 +310,28 @@ class Demonstration:
                 continue
             body.append((lineno, stripped))
         if not body:
-            raise ValueError(f"{source}: empty demonstration file")
+            raise UserError(f"{source}: empty demonstration file")
         header = [h.strip() for h in body[0][1].split(",")]
         if not header or header[0] != "t":
-            raise ValueError(f"{source}, line {body[0][0]}: the header must start with 't', got {header[:3]}")
+            raise UserError(f"{source}, line {body[0][0]}: the header must start with 't', got {header[:3]}")
         xs = [h for h in header if h.startswith("x")]
         vs = [h for h in header if h.startswith("v")]
         n = len(xs)
         if n == 0 or xs != [f"x{i}" for i in range(n)]:
-            raise ValueError(f"{source}, line {body[0][0]}: position columns must be x0..x{{n-1}}, got {xs}")
+            raise UserError(f"{source}, line {body[0][0]}: position columns must be x0..x{{n-1}}, got {xs}")
         if vs and vs != [f"v{i}" for i in range(n)]:
-            raise ValueError(f"{source}, line {body[0][0]}: velocity columns must be v0..v{n - 1}, got {vs}")
+            raise UserError(f"{source}, line {body[0][0]}: velocity columns must be v0..v{n - 1}, got {vs}")
         if len(header) != 1 + n + len(vs):
             extra = [h for h in header[1:] if h not in xs and h not in vs]
-            raise ValueError(f"{source}, line {body[0][0]}: unknown column(s) {extra}")
+            raise UserError(f"{source}, line {body[0][0]}: unknown column(s) {extra}")
         if len(body) < 2:
-            raise ValueError(f"{source}: no samples after the header")
+            raise UserError(f"{source}: no samples after the header")
         data = parse_numeric_rows(body[1:], header, source)
         vel = data[:, 1 + n :] if vs else None
         try:
             return cls(data[:, 0], data[:, 1 : 1 + n], vel, name=name or stored or default_name)
         except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from exc
+            raise UserError(f"{source}: {exc}") from exc
 
 
 def load_demonstrations(paths) -> list[Demonstration]:
@@ -353,7 +354,7 @@ def load_demonstrations(paths) -> list[Demonstration]:
         if path.is_dir():
             files = sorted(list(path.glob("*.csv")) + list(path.glob("*.npz")))
             if not files:
-                raise ValueError(f"{path}: no .csv or .npz demonstrations in this directory")
+                raise UserError(f"{path}: no .csv or .npz demonstrations in this directory")
             out.extend(Demonstration.load(f) for f in files)
         else:
             out.append(Demonstration.load(path))

@@ -6,7 +6,14 @@ one that usually does (``dsguide.devices`` re-exports :class:`DeviceError`).
 
 from __future__ import annotations
 
-__all__ = ["DeviceError", "LogLostError"]
+__all__ = ["DeviceError", "LogLostError", "UserError"]
+
+
+class UserError(ValueError):
+    """What the user gave — an argument, a file, a scene, a parameter — cannot be used; the message says what
+    is wrong and where. The command line prints it as one line. A ``ValueError``: code that catches
+    ``ValueError`` keeps working; a ``ValueError`` that is not a ``UserError`` is dsguide's own failure
+    (a bug), and the command line shows its traceback."""
 
 
 class DeviceError(OSError):

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import UserError
 from .teleop.trial import TrialLog
 
 __all__ = ["FORMATS", "MSGDEFS", "TOPICS", "export_log", "messages", "sample_count"]
@@ -97,10 +98,10 @@ def _axes(log: TrialLog, axes) -> list[int]:
         axes = ("y", "z") if log.dim == 2 else ("x", "y", "z")[: log.dim]
     bad = [a for a in axes if a not in ("x", "y", "z")]
     if bad:
-        raise ValueError(f"export: unknown axis name(s) {bad}; axes are x, y and z (e.g. --axes y,z)")
+        raise UserError(f"export: unknown axis name(s) {bad}; axes are x, y and z (e.g. --axes y,z)")
     idx = ["xyz".index(a) for a in axes]
     if len(idx) != log.dim or len(set(idx)) != len(idx):
-        raise ValueError(f"export: axes {list(axes)} do not name {log.dim} distinct axes among x, y, z")
+        raise UserError(f"export: axes {list(axes)} do not name {log.dim} distinct axes among x, y, z")
     return idx
 
 
@@ -114,7 +115,7 @@ def _check_fits(log: TrialLog) -> None:
     bad = np.flatnonzero(~np.isfinite(t) | (t < 0) | (t >= INT32_MAX))
     if bad.size:
         k = int(bad[0])
-        raise ValueError(
+        raise UserError(
             f"export: the log's time at row {k + 1} is {float(t[k])!r} s: a ROS 2 stamp holds times from 0 to {INT32_MAX} s "
             f"({bad.size} rows out of range; shift the log's times to start at 0)"
         )
@@ -122,7 +123,7 @@ def _check_fits(log: TrialLog) -> None:
     bad = np.flatnonzero((fault < -(2**31)) | (fault > INT32_MAX))
     if bad.size:
         k = int(bad[0])
-        raise ValueError(f"export: the fault at row {k + 1} is {int(fault[k])}, which does not fit an int32 (std_msgs/Int32)")
+        raise UserError(f"export: the fault at row {k + 1} is {int(fault[k])}, which does not fit an int32 (std_msgs/Int32)")
 
 
 def _vec(row, idx) -> dict:
@@ -180,12 +181,12 @@ def export_log(log: TrialLog, out, fmt: str, *, axes=None) -> Path:
         When the ``ros`` extra is not installed.
     """
     if fmt not in FORMATS:
-        raise ValueError(f"export: unknown format {fmt!r}; expected one of {list(FORMATS)}")
+        raise UserError(f"export: unknown format {fmt!r}; expected one of {list(FORMATS)}")
     out = Path(out)
     if out.exists():
-        raise ValueError(f"export: {out} exists; choose another --out (nothing is replaced)")
+        raise UserError(f"export: {out} exists; choose another --out (nothing is replaced)")
     if not out.parent.is_dir():
-        raise ValueError(f"export: the folder {out.parent} does not exist; create it or choose another --out")
+        raise UserError(f"export: the folder {out.parent} does not exist; create it or choose another --out")
     _axes(log, axes)
     _check_fits(log)
     if fmt == "mcap":

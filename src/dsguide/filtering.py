@@ -13,6 +13,7 @@ import numpy as np
 from scipy import signal
 
 from . import defaults
+from .errors import UserError
 
 __all__ = ["matlab_padlen", "zero_phase_lowpass"]
 
@@ -51,9 +52,9 @@ def zero_phase_lowpass(
         If the cut-off is not in ``(0, fs / 2)`` or ``order`` is not a positive integer.
     """
     if not (isinstance(order, (int, np.integer)) and order >= 1):
-        raise ValueError(f"{who}: the filter order must be a positive integer, got {order!r}")
+        raise UserError(f"{who}: the filter order must be a positive integer, got {order!r}")
     if not 0 < cutoff < fs / 2:
-        raise ValueError(f"{who}: filter cut-off {cutoff:g} Hz must lie in (0, {fs / 2:g}) Hz (half the sample rate {fs:g} Hz)")
+        raise UserError(f"{who}: filter cut-off {cutoff:g} Hz must lie in (0, {fs / 2:g}) Hz (half the sample rate {fs:g} Hz)")
     b, a = signal.butter(int(order), cutoff, fs=fs)
     pad = min(matlab_padlen(order), x.shape[0] - 1)
     return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=pad)

@@ -24,6 +24,7 @@ from scipy.linalg.blas import dtrsv
 from scipy.spatial.distance import cdist
 
 from . import defaults
+from .errors import UserError
 
 __all__ = ["GaussianProcess"]
 
@@ -36,7 +37,7 @@ _HEADROOM = 1.25
 def _check_positive(name: str, value: float) -> float:
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"GaussianProcess: {name} must be a positive finite number, got {value!r}")
+        raise UserError(f"GaussianProcess: {name} must be a positive finite number, got {value!r}")
     return value
 
 
@@ -267,14 +268,14 @@ class GaussianProcess:
         if X.ndim == 1:
             X = X[:, None]
         if X.ndim != 2:
-            raise ValueError(f"GaussianProcess.{where}: X must have shape (M, n), got {X.shape}")
+            raise UserError(f"GaussianProcess.{where}: X must have shape (M, n), got {X.shape}")
         y1d = Y.ndim == 1
         if Y.ndim == 1:
             Y = Y[:, None] if Y.shape[0] == X.shape[0] else Y[None, :]
         if Y.ndim != 2 or Y.shape[0] != X.shape[0]:
-            raise ValueError(f"GaussianProcess.{where}: Y must have shape (M,) or (M, p) with M = {X.shape[0]}, got {Y.shape}")
+            raise UserError(f"GaussianProcess.{where}: Y must have shape (M,) or (M, p) with M = {X.shape[0]}, got {Y.shape}")
         if not (np.isfinite(X).all() and np.isfinite(Y).all()):
-            raise ValueError(f"GaussianProcess.{where}: X and Y must be finite (found NaN or inf)")
+            raise UserError(f"GaussianProcess.{where}: X and Y must be finite (found NaN or inf)")
         return np.ascontiguousarray(X), np.ascontiguousarray(Y), y1d
 
     def _check_query(self, X) -> tuple[np.ndarray, bool]:
@@ -283,7 +284,7 @@ class GaussianProcess:
         single = X.ndim == 1
         Xq = X[None, :] if single else X
         if Xq.ndim != 2 or Xq.shape[1] != self.dim:
-            raise ValueError(f"GaussianProcess: query points must have shape (n,) or (k, n) with n = {self.dim}, got {X.shape}")
+            raise UserError(f"GaussianProcess: query points must have shape (n,) or (k, n) with n = {self.dim}, got {X.shape}")
         return Xq, single
 
     # ------------------------------------------------------------------ fitting
@@ -309,7 +310,7 @@ class GaussianProcess:
         """
         X, Y, y1d = self._check_xy(X, Y, "fit")
         if X.shape[0] == 0:
-            raise ValueError("GaussianProcess.fit: need at least one training point")
+            raise UserError("GaussianProcess.fit: need at least one training point")
         self._X, self._Y, self._y_was_1d = X, Y, y1d
         self._factorise()
         if optimize:
@@ -348,7 +349,7 @@ class GaussianProcess:
             Y = Y.reshape(1, -1)
         X, Y, _ = self._check_xy(X, Y, "add")
         if X.shape[1] != self.dim or Y.shape[1] != self._Y.shape[1]:
-            raise ValueError(
+            raise UserError(
                 f"GaussianProcess.add: expected inputs of dimension {self.dim} and {self._Y.shape[1]} outputs, "
                 f"got {X.shape[1]} and {Y.shape[1]}"
             )
@@ -602,7 +603,7 @@ class GaussianProcess:
         if bounds:
             unknown = set(bounds) - set(default_bounds)
             if unknown:
-                raise ValueError(f"GaussianProcess.optimize: unknown bound(s) {sorted(unknown)}; use sf, l, sn2")
+                raise UserError(f"GaussianProcess.optimize: unknown bound(s) {sorted(unknown)}; use sf, l, sn2")
             default_bounds.update(bounds)
         log_bounds = [(math.log(lo), math.log(hi)) for lo, hi in (default_bounds[k] for k in ("sf", "l", "sn2"))]
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import UserError
+
 __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
@@ -45,16 +47,16 @@ def read_text(path: str | Path, what: str = "file") -> str:
     try:
         data = path.read_bytes()
     except IsADirectoryError as exc:
-        raise ValueError(f"{path}: is a folder, expected a {what}") from exc
+        raise UserError(f"{path}: is a folder, expected a {what}") from exc
     except FileNotFoundError as exc:
-        raise ValueError(f"{path}: no such {what}") from exc
+        raise UserError(f"{path}: no such {what}") from exc
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from exc
+        raise UserError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from exc
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        raise ValueError(
+        raise UserError(
             f"{path}, line {line}: the {what} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r}); "
             "save it as UTF-8 (CSV/TOML)"
         ) from exc
@@ -93,17 +95,17 @@ def parse_numeric_rows(rows: list[tuple[int, str]], header: list[str], source, f
     for r, (lineno, line) in enumerate(rows):
         fields = line.split(",")
         if len(fields) != width:
-            raise ValueError(f"{source}, line {lineno}: expected {width} values, got {len(fields)}")
+            raise UserError(f"{source}, line {lineno}: expected {width} values, got {len(fields)}")
         try:
             data[r] = [float(f) for f in fields]
         except ValueError:
             bad = next(f for f in fields if not is_number(f))
-            raise ValueError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
+            raise UserError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
     cols = list(range(width)) if finite is None else [header.index(c) for c in finite]
     nonfinite = ~np.isfinite(data[:, cols])
     if nonfinite.any():
         r, c = np.argwhere(nonfinite)[0]
-        raise ValueError(f"{source}, line {rows[r][0]}: column '{header[cols[c]]}' is NaN or infinite")
+        raise UserError(f"{source}, line {rows[r][0]}: column '{header[cols[c]]}' is NaN or infinite")
     return data
 
 
@@ -157,7 +159,7 @@ def read_json(path: str | Path, what: str = "JSON file"):
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}, line {exc.lineno}: the {what} is not JSON ({exc.msg})") from exc
+        raise UserError(f"{path}, line {exc.lineno}: the {what} is not JSON ({exc.msg})") from exc
 
 
 def atomic_write_json(path: str | Path, data, *, sort_keys: bool = False) -> Path:
@@ -226,7 +228,7 @@ def check_writable_dir(path: str | Path) -> Path:
         probe = tempfile.NamedTemporaryFile(dir=path, prefix=".dsguide-write-test-", delete=True)
         probe.close()
     except OSError as exc:
-        raise ValueError(f"{path}: cannot write to this output folder ({exc.strerror or exc})") from exc
+        raise UserError(f"{path}: cannot write to this output folder ({exc.strerror or exc})") from exc
     return path
 
 

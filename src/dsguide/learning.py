@@ -14,6 +14,7 @@ from .data import default_demonstration
 from .demos import Demonstration
 from .ds.linear import LinearDS
 from .ds.modulated import ModulatedDS
+from .errors import UserError
 from .gp import GaussianProcess
 from .task import ATTRACTOR
 
@@ -57,10 +58,10 @@ def learn(
         Passed to :meth:`ModulatedDS.fit`.
     """
     if not (isinstance(n_points, int) and n_points >= 2):
-        raise ValueError(f"learn: n_points must be an integer of at least 2, got {n_points!r}")
+        raise UserError(f"learn: n_points must be an integer of at least 2, got {n_points!r}")
     raw = [default_demonstration()] if demos is None else list(demos)
     if not raw:
-        raise ValueError("learn: no demonstrations given")
+        raise UserError("learn: no demonstrations given")
     if attractor is None:
         attractor = ATTRACTOR if demos is None else np.mean([d.positions[-1] for d in raw], axis=0)
     t0 = time.perf_counter()
@@ -129,11 +130,11 @@ def incremental_update(
     LearningReport
     """
     if speed_test not in ("relative", "difference"):
-        raise ValueError(f"incremental_update: speed_test must be 'relative' or 'difference', got {speed_test!r}")
+        raise UserError(f"incremental_update: speed_test must be 'relative' or 'difference', got {speed_test!r}")
     if speed_threshold is None:
         speed_threshold = defaults.SPEED_ERROR_THRESHOLD if speed_test == "relative" else defaults.SPEED_DIFFERENCE_THRESHOLD
     if demo.dim != model.dim:
-        raise ValueError(f"demonstration {demo.name!r}: has dimension {demo.dim}, the model has {model.dim}")
+        raise UserError(f"demonstration {demo.name!r}: has dimension {demo.dim}, the model has {model.dim}")
     X = demo.positions
     V = demo.velocity_estimate()
     removed = 0

@@ -14,6 +14,7 @@ import numpy as np
 from .control.stiffness import VarianceStiffness
 from .demos import Demonstration
 from .ds.integrate import integrate, velocity_grid
+from .errors import UserError
 from .io import atomic_write_bytes
 
 __all__ = [
@@ -48,7 +49,7 @@ def _axes(ax):
 
 def _require_2d(ds, who: str) -> None:
     if getattr(ds, "dim", 2) != 2:
-        raise ValueError(f"{who}: this figure is drawn for 2-D systems; got dimension {ds.dim}")
+        raise UserError(f"{who}: this figure is drawn for 2-D systems; got dimension {ds.dim}")
 
 
 def draw_boxes(ax, boxes: Mapping[str, tuple] | None, color: str = BOX_COLOR):
@@ -444,7 +445,7 @@ def plot_execution_3d(scene, curves, *, fig=None, axes=None, title=None):
     import matplotlib.pyplot as plt
 
     if scene.dim != 3:
-        raise ValueError(f"plot_execution_3d: the scene is {scene.dim}-D; use plot_execution")
+        raise UserError(f"plot_execution_3d: the scene is {scene.dim}-D; use plot_execution")
     if axes is None:
         fig = fig or plt.figure(figsize=(15, 4.6), constrained_layout=True)
         axes = [fig.add_subplot(1, 3, 1, projection="3d"), fig.add_subplot(1, 3, 2), fig.add_subplot(1, 3, 3)]

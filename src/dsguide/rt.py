@@ -41,7 +41,7 @@ import numpy as np
 
 from ._backend import backend, native_config, native_core
 from .control import FreeMode
-from .errors import DeviceError, LogLostError
+from .errors import DeviceError, LogLostError, UserError
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
@@ -130,16 +130,16 @@ def _hand_coupling(who: str, dim: int, mass: float, rate: float, target, stiffne
     the simulated master can integrate stably (semi-implicit Euler: ``K dt^2 / m <= 1`` and ``B dt / m <= 1``)."""
     raw = np.asarray(target)
     if raw.dtype == bool:
-        raise ValueError(f"{who}.set_hand: target must be a position in metres, got booleans {raw.tolist()!r}")
+        raise UserError(f"{who}.set_hand: target must be a position in metres, got booleans {raw.tolist()!r}")
     target = np.ascontiguousarray(raw, dtype=float)
     if target.shape != (dim,) or not np.isfinite(target).all():
-        raise ValueError(f"{who}.set_hand: target must be a finite vector of shape ({dim},), got {target!r}")
+        raise UserError(f"{who}.set_hand: target must be a finite vector of shape ({dim},), got {target!r}")
     for name, value in (("stiffness", stiffness), ("damping", damping)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
-            raise ValueError(f"{who}.set_hand: {name} must be a finite, non-negative number, got {value!r}")
+            raise UserError(f"{who}.set_hand: {name} must be a finite, non-negative number, got {value!r}")
     mass, dt = float(mass), 1.0 / float(rate)
     if stiffness * dt * dt / mass > 1.0 or damping * dt / mass > 1.0:
-        raise ValueError(
+        raise UserError(
             f"{who}.set_hand: a coupling of {stiffness:g} N/m and {damping:g} N s/m is unstable on the simulated master "
             f"({mass:g} kg at {1 / dt:g} Hz): at most {mass / dt**2:g} N/m and {mass / dt:g} N s/m"
         )
@@ -150,7 +150,7 @@ def _check_budget(who: str, budget: float | None, rate: float, default_periods: 
     """The watchdog's budget for one tick [s]: a finite positive number of seconds (default ``default_periods`` periods)."""
     value = default_periods / rate if budget is None else budget
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < math.inf):
-        raise ValueError(
+        raise UserError(
             f"{who}: budget must be a finite positive number of seconds, got {budget!r} (NaN would disable the "
             "watchdog, zero or a negative budget zero the force on every tick)"
         )
@@ -191,7 +191,7 @@ class _Drainer:
 def _log_capacity(who: str, log_seconds: float, rate: float) -> int:
     """Rows of a loop's log ring for ``log_seconds`` at ``rate`` (a positive, finite time of at most MAX_LOG_ROWS rows)."""
     if not (log_seconds > 0 and math.isfinite(log_seconds)) or log_seconds * rate > MAX_LOG_ROWS:
-        raise ValueError(
+        raise UserError(
             f"{who}: log_seconds must be a positive, finite number of seconds of at most {MAX_LOG_ROWS:g} rows "
             f"({MAX_LOG_ROWS / rate:g} s at {rate:g} Hz), got {log_seconds!r}"
         )
@@ -282,12 +282,12 @@ class HapticLoop:
                 f"got {type(device).__name__} (other devices run in dsguide.devices.run_loop)"
             )
         if self.hardware and getattr(device, "is_open", False):
-            raise ValueError("HapticLoop: the ForceDimensionDevice is open in Python; close it, the loop opens it itself")
+            raise UserError("HapticLoop: the ForceDimensionDevice is open in Python; close it, the loop opens it itself")
         if device.dim != controller.dim:
-            raise ValueError(f"HapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
+            raise UserError(f"HapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
         rate = float(rate_hz if rate_hz is not None else (device.rate_hz if self.hardware else device.rate))
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
-            raise ValueError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
+            raise UserError(f"HapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         self.dim = device.dim
         self.rate_hz = rate
         self.controller = controller
@@ -297,11 +297,11 @@ class HapticLoop:
         self._capacity = _log_capacity("HapticLoop", log_seconds, rate)
         spin = 1.0 / rate if spin is None else float(spin)
         if not (math.isfinite(spin) and spin >= 0):
-            raise ValueError(f"HapticLoop: spin must be a non-negative number of seconds, got {spin!r}")
+            raise UserError(f"HapticLoop: spin must be a non-negative number of seconds, got {spin!r}")
         if cpu is not None:
             allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
             if isinstance(cpu, bool) or not isinstance(cpu, int) or cpu not in allowed:
-                raise ValueError(f"HapticLoop: cpu must be one of the CPUs this process may run on {allowed}, got {cpu!r}")
+                raise UserError(f"HapticLoop: cpu must be one of the CPUs this process may run on {allowed}, got {cpu!r}")
         self.realtime = bool(realtime)
         config = native_config(
             "LoopConfig",
@@ -508,10 +508,10 @@ class PythonHapticLoop:
         budget: float | None = None,
     ):
         if device.dim != controller.dim:
-            raise ValueError(f"PythonHapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
+            raise UserError(f"PythonHapticLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
         rate = float(rate_hz if rate_hz is not None else device.rate)
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
-            raise ValueError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
+            raise UserError(f"PythonHapticLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         self.dim, self.rate_hz, self.controller = device.dim, rate, controller
         self._device = device
         self._budget = _check_budget("PythonHapticLoop", budget, rate, 1.0)

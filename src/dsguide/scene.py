@@ -19,6 +19,7 @@ from scipy import interpolate
 from . import defaults
 from ._backend import native_core
 from .control.mapping import WorkspaceMapping
+from .errors import UserError
 from .io import read_text
 
 __all__ = ["BOX_KINDS", "PATH_SAMPLE", "Box", "Scene", "SceneError", "chord_pchip", "default_scene", "dense_curve"]
@@ -59,7 +60,7 @@ def dense_curve(points: np.ndarray, spacing: float = PATH_SAMPLE) -> np.ndarray:
     return curve(np.linspace(0.0, length, max(10, math.ceil(length / spacing))))
 
 
-class SceneError(ValueError):
+class SceneError(UserError):
     """A malformed scene; the message names the source and the field."""
 
 

@@ -405,7 +405,7 @@ CLI_CASES = [
         {},
         ["teleop", "--device", "phantom", "--log", "{dir}/t"],
         2,
-        r"unknown device 'phantom'; expected sim, forcedimension or replay:LOG",
+        r"unknown device 'phantom'; expected sim, forcedimension, haply\[:URL\] or replay:LOG",
     ),
     (
         "teleop_replay_missing",

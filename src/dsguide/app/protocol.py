@@ -38,6 +38,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError, field_validator
 
+from ..errors import UserError
 from ..study.questionnaires import GQ_VALUES, TLX_PAIRS, TLX_SCALES
 from ..study.tables import CONDITIONS
 
@@ -58,7 +59,7 @@ Label = Annotated[str, Field(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9 
 
 def _finite(v: float) -> float:
     if not math.isfinite(v) or abs(v) > COORD_LIMIT:
-        raise ValueError(f"must be a finite coordinate within {COORD_LIMIT:g} m, got {v!r}")
+        raise UserError(f"must be a finite coordinate within {COORD_LIMIT:g} m, got {v!r}")
     return v
 
 
@@ -158,7 +159,7 @@ class Questionnaire(_Message):
     @classmethod
     def _six(cls, v):
         if set(v) != set(TLX_SCALES):
-            raise ValueError(f"needs exactly the sub-scales {list(TLX_SCALES)}, got {sorted(v)}")
+            raise UserError(f"needs exactly the sub-scales {list(TLX_SCALES)}, got {sorted(v)}")
         return v
 
     @field_validator("pairs")
@@ -166,7 +167,7 @@ class Questionnaire(_Message):
     def _pairs(cls, v):
         for k, ((a, b), c) in enumerate(zip(TLX_PAIRS, v, strict=True), start=1):
             if c not in (a, b):
-                raise ValueError(f"pair {k} compares {a} and {b}; {c!r} is neither")
+                raise UserError(f"pair {k} compares {a} and {b}; {c!r} is neither")
         return v
 
     @field_validator("gq")
@@ -174,7 +175,7 @@ class Questionnaire(_Message):
     def _gq(cls, v):
         for q, x in enumerate(v or (), start=1):
             if x not in GQ_VALUES:
-                raise ValueError(f"Q{q} must be one of {list(GQ_VALUES)}, got {x!r}")
+                raise UserError(f"Q{q} must be one of {list(GQ_VALUES)}, got {x!r}")
         return v
 
 
@@ -216,7 +217,7 @@ _ADAPTER: TypeAdapter = TypeAdapter(Annotated[Union[_TYPES], Field(discriminator
 assert set(CONDITIONS) == {"VS", "FL", "OL", "FR"}
 
 
-class ProtocolError(ValueError):
+class ProtocolError(UserError):
     """A message the server refuses; the text says why (it is sent back to the client)."""
 
 

@@ -51,7 +51,7 @@ from ..devices.forcedimension import ForceDimensionDevice, sdk_library
 from ..devices.haply import HaplyDevice
 from ..devices.loop import open_native
 from ..ds.store import model_digest
-from ..errors import DeviceError, LogLostError
+from ..errors import DeviceError, LogLostError, UserError
 from ..io import unique_path
 from ..learning import learn
 from ..rt import SHARED_SPIN_SECONDS, make_loop
@@ -150,9 +150,9 @@ class AppSession:
         device: str = "sim",
     ):
         if scene.dim != 2:
-            raise ValueError(f"{scene.source}: the browser app draws 2-D scenes; this one is {scene.dim}-D")
+            raise UserError(f"{scene.source}: the browser app draws 2-D scenes; this one is {scene.dim}-D")
         if device not in DEVICES and not device.startswith("haply:ws://"):
-            raise ValueError(f"unknown device {device!r}; expected one of {list(DEVICES)} or haply:ws://HOST:PORT")
+            raise UserError(f"unknown device {device!r}; expected one of {list(DEVICES)} or haply:ws://HOST:PORT")
         self.haply_url = device[len("haply:") :] if device.startswith("haply:") else None
         self.device_kind = "haply" if device.startswith("haply") else device
         self.hardware = self.device_kind != "sim"
@@ -255,7 +255,7 @@ class AppSession:
         if kind in ("study_start", "study_trial", "study_leave", "questionnaire", "preference"):
             return self._study_message(msg)
         if self.study is not None:  # free play is set aside while a study runs
-            raise ValueError(
+            raise UserError(
                 f"a study is running (participant {self.study.participant}): the model, the scene and the trials are the "
                 "study's; press 'Leave the study' on the Study tab first"
             )
@@ -270,17 +270,17 @@ class AppSession:
             return [{"type": "model_reset", "points": self.model.n_points}, self.guidance()]
         if kind in ("box_add", "box_update", "box_delete"):
             return self._edit(msg)
-        raise ValueError(f"unhandled message type {kind!r}")  # pragma: no cover - the protocol lists them all
+        raise UserError(f"unhandled message type {kind!r}")  # pragma: no cover - the protocol lists them all
 
     def _idle(self, what: str) -> None:
         if self.trial is not None:
-            raise ValueError(f"a trial is running: stop it before changing {what}")
+            raise UserError(f"a trial is running: stop it before changing {what}")
 
     # ------------------------------------------------------------ the handle
     def _hand_message(self, msg) -> list[dict]:
         x = None if msg.x is None else np.asarray(msg.x, dtype=float)
         if x is not None and x.shape != (self.scene.dim,):  # checked before anything keeps it
-            raise ValueError(f"the handle has {x.size} coordinates; the scene is {self.scene.dim}-D")
+            raise UserError(f"the handle has {x.size} coordinates; the scene is {self.scene.dim}-D")
         self.hand_seq, self.hand_t = msg.seq, msg.t
         if x is None:
             self.release_hand()
@@ -334,10 +334,10 @@ class AppSession:
         self, condition: str, start_name: str, *, kind: str, refine: bool = False, spec=None, label: str = ""
     ) -> list[dict]:
         if self.trial is not None:
-            raise ValueError("a trial is running: stop it first")
+            raise UserError("a trial is running: stop it first")
         sc = self.scene
         if start_name not in sc.starts:
-            raise ValueError(f"unknown start {start_name!r}; the scene has {sorted(sc.starts)}")
+            raise UserError(f"unknown start {start_name!r}; the scene has {sorted(sc.starts)}")
         start = sc.starts[start_name]
         if kind == "study":
             ctrl = build_controller(condition, self.model, sc, start)  # the study's controllers (VSDS without tunnel)
@@ -540,7 +540,7 @@ class AppSession:
         self._edit_tokens = min(float(EDIT_BURST), self._edit_tokens + (now - self._last_edit) * MAX_EDITS_PER_S)
         self._last_edit = now
         if self._edit_tokens < 1.0:
-            raise ValueError(f"too many scene edits: at most {MAX_EDITS_PER_S} per second; this one was not applied")
+            raise UserError(f"too many scene edits: at most {MAX_EDITS_PER_S} per second; this one was not applied")
         self._edit_tokens -= 1.0
         scene = edited_scene(self.scene, msg, MAX_BOXES)
         self.scene = scene
@@ -576,12 +576,12 @@ class AppSession:
             try:
                 self._enter_study(normalise_code(msg.participant))
             except StudyError as exc:
-                raise ValueError(str(exc)) from None
+                raise UserError(str(exc)) from None
             notice = [{"type": "error", "message": self.notice}] if self.notice else []
             self.notice = None
             return [*notice, self.study_message(), {"type": "scene", "scene": robot_frame(self.scene)}, self.guidance()]
         if self.study is None:
-            raise ValueError("no study is running: start one with a participant code")
+            raise UserError("no study is running: start one with a participant code")
         if kind == "study_leave":
             self._idle("the study")
             self._leave_study()
@@ -589,7 +589,7 @@ class AppSession:
         if kind == "study_trial":
             step = self.study.step()
             if step.kind != "trial":
-                raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['trial']}")
+                raise UserError(f"the study asks for the {step.kind} now, not {_ASKED['trial']}")
             label = f"condition {self.study.order.index(step.spec.condition) + 1}"
             return self._start(step.spec.condition, "default", kind="study", spec=step.spec, label=label)
         if kind == "questionnaire":
@@ -606,7 +606,7 @@ class AppSession:
     def _same_study(self, msg) -> None:
         here = self.study.study_id
         if msg.study != here:
-            raise ValueError(f"this answer was given in another study ({msg.study}; this one is {here}): it was not written")
+            raise UserError(f"this answer was given in another study ({msg.study}; this one is {here}): it was not written")
 
     def _questionnaire(self, msg) -> list[dict]:
         self._same_study(msg)
@@ -616,7 +616,7 @@ class AppSession:
         step = study.step()
         if step.kind != "questionnaire" or step.condition != msg.condition:
             now = f"the questionnaire of {step.condition}" if step.kind == "questionnaire" else f"the {step.kind}"
-            raise ValueError(f"the study asks for {now} now, not the questionnaire of {msg.condition}")
+            raise UserError(f"the study asks for {now} now, not the questionnaire of {msg.condition}")
         tlx = study.record_questionnaire(
             step.condition, dict(msg.ratings), list(msg.pairs), None if msg.gq is None else list(msg.gq)
         )
@@ -628,7 +628,7 @@ class AppSession:
             return [{"type": "preference_saved", "duplicate": True}, self.study_message()]
         step = self.study.step()
         if step.kind != "preference":
-            raise ValueError(f"the study asks for the {step.kind} now, not {_ASKED['preference']}")
+            raise UserError(f"the study asks for the {step.kind} now, not {_ASKED['preference']}")
         self.study.record_preference(msg.preferred)
         return [{"type": "preference_saved"}, self.study_message()]
 

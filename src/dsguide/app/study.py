@@ -39,6 +39,7 @@ import numpy as np
 
 from .._version import __version__
 from ..ds.store import ModelFileError, load_model, model_digest, save_model
+from ..errors import UserError
 from ..io import atomic_write_json
 from ..scene import Box, Scene
 from ..study.protocol import TRIAL_COLUMNS, TrialSpec, iter_schedule
@@ -72,7 +73,7 @@ GUIDED = ("VS", "FL", "OL")
 """The conditions after which the guidance questions are asked (free mode has no guidance to judge)."""
 
 
-class StudyError(ValueError):
+class StudyError(UserError):
     """A study folder that does not fit this server (another scene, seed or trial count), or is damaged."""
 
 
@@ -129,7 +130,7 @@ def _read_info(info_path: Path) -> dict:
     try:
         info = json.loads(info_path.read_text())
         if not isinstance(info, dict):
-            raise ValueError("not a JSON object")
+            raise UserError("not a JSON object")
         return info
     except (OSError, ValueError) as exc:
         raise _damaged(info_path, exc) from None
@@ -375,7 +376,7 @@ class StudyRecorder:
         """Append the NASA-TLX and (after a guided condition) GQ answers of a condition; returns the weighted TLX."""
         if (condition in GUIDED) != (gq is not None):
             asked = "are asked" if condition in GUIDED else "are not asked after free mode"
-            raise ValueError(f"the guidance questions {asked} (condition {condition})")
+            raise UserError(f"the guidance questions {asked} (condition {condition})")
         tlx = score_tlx(ratings, pairs)
         row = {"subject": self.participant, "condition": condition, **{s: ratings[s] for s in TLX_SCALES}, "tlx": tlx}
         row.update({f"pair_{k:02d}": c for k, c in enumerate(pairs, start=1)})

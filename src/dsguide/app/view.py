@@ -17,6 +17,7 @@ import numpy as np
 
 from ..control import VSDS
 from ..control.mapping import WorkspaceMapping
+from ..errors import UserError
 from ..scene import BOX_KINDS, Box, Scene
 from ..teleop.trial import centred_mapping
 
@@ -92,27 +93,27 @@ def edited_scene(scene: Scene, msg, max_boxes: int) -> Scene:
     unchanged) for a box that would cover a start or the goal, one too many, or a corner pair out of order."""
     boxes = list(scene.boxes)
     if msg.type == "box_add" and len(boxes) >= max_boxes:
-        raise ValueError(f"the scene has {len(boxes)} boxes, the most it may have ({max_boxes}); delete one first")
+        raise UserError(f"the scene has {len(boxes)} boxes, the most it may have ({max_boxes}); delete one first")
     if msg.type == "box_delete":
         if msg.index >= len(boxes):
-            raise ValueError(f"no box {msg.index}; the scene has {len(boxes)}")
+            raise UserError(f"no box {msg.index}; the scene has {len(boxes)}")
         del boxes[msg.index]
     else:
         lo, hi = np.asarray(msg.min, dtype=float), np.asarray(msg.max, dtype=float)
         if lo.shape != (scene.dim,) or hi.shape != (scene.dim,):
-            raise ValueError(f"a box needs {scene.dim} coordinates per corner")
+            raise UserError(f"a box needs {scene.dim} coordinates per corner")
         if not (lo < hi).all():
-            raise ValueError(f"a box's min must lie below its max on every axis, got {lo.tolist()} and {hi.tolist()}")
+            raise UserError(f"a box's min must lie below its max on every axis, got {lo.tolist()} and {hi.tolist()}")
         if msg.type == "box_add":
             if msg.kind not in BOX_KINDS:  # pragma: no cover - the protocol checks it
-                raise ValueError(f"unknown kind {msg.kind!r}")
+                raise UserError(f"unknown kind {msg.kind!r}")
             boxes.append(Box(msg.name, msg.kind, lo, hi))
         else:
             if msg.index >= len(boxes):
-                raise ValueError(f"no box {msg.index}; the scene has {len(boxes)}")
+                raise UserError(f"no box {msg.index}; the scene has {len(boxes)}")
             boxes[msg.index] = replace(boxes[msg.index], lo=lo, hi=hi)
     new = replace(scene, boxes=boxes)
     for name, p in {**new.starts, "goal": new.goal}.items():
         if new.collides(p):
-            raise ValueError(f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged")
+            raise UserError(f"the box would cover the {'goal' if name == 'goal' else f'start {name!r}'}; the scene is unchanged")
     return new

@@ -20,6 +20,7 @@ from .._names import LASA_METHODS, LASA_SHAPES
 from ..demos import Demonstration
 from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
+from ..errors import UserError
 from ..gp import GaussianProcess
 from ..io import atomic_write_json, atomic_write_text, read_json
 from ..plot import save_figure
@@ -87,7 +88,7 @@ def load_shape(name: str, folder: Path | None = None) -> list[Demonstration]:
     folder = folder or lasa_directory()
     path = folder / f"{name}.mat"
     if not path.exists():
-        raise ValueError(f"unknown LASA shape {name!r}; available: {', '.join(SHAPES)}")
+        raise UserError(f"unknown LASA shape {name!r}; available: {', '.join(SHAPES)}")
     data = loadmat(str(path), simplify_cells=True)
     demos = []
     for i, d in enumerate(data["demos"]):
@@ -186,7 +187,7 @@ def fit_method(method: str, demos: list[Demonstration], *, points: int = POINTS_
     elif method == "gmr":
         ds = _GMR(X, V, GMR_COMPONENTS, attractor)
     else:
-        raise ValueError(f"unknown method {method!r}; expected one of {list(METHODS)}")
+        raise UserError(f"unknown method {method!r}; expected one of {list(METHODS)}")
     return Fitted(method, ds, time.perf_counter() - t0)
 
 
@@ -274,7 +275,7 @@ def run_benchmark(
     out_dir.mkdir(parents=True, exist_ok=True)
     per_shape = out_dir / "shapes"
     if per_shape.exists() and any(per_shape.glob("*.json")) and not resume:
-        raise ValueError(f"{per_shape} holds results of an earlier run: pass --resume to continue it, or choose another --out")
+        raise UserError(f"{per_shape} holds results of an earlier run: pass --resume to continue it, or choose another --out")
     per_shape.mkdir(exist_ok=True)
     results = {
         "protocol": {
@@ -294,7 +295,7 @@ def run_benchmark(
         if done.exists():
             stored = read_json(done, "LASA result file")
             if stored.get("protocol") != results["protocol"] or stored.get("methods") != list(methods):
-                raise ValueError(f"{done}: computed with other methods or protocol; use another --out")
+                raise UserError(f"{done}: computed with other methods or protocol; use another --out")
             results["shapes"][shape] = stored["results"]
         else:
             demos = load(shape)

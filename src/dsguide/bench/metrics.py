@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import UserError
+
 __all__ = ["cosine_error", "dtw_distance", "frechet_distance", "swept_error_area", "velocity_rmse"]
 
 
@@ -36,7 +38,7 @@ def swept_error_area(demo: np.ndarray, repro: np.ndarray) -> float:
     """
     demo, repro = np.asarray(demo, dtype=float), np.asarray(repro, dtype=float)
     if demo.shape != repro.shape or demo.shape[1] != 2:
-        raise ValueError(f"swept_error_area: need two (T, 2) curves of equal length, got {demo.shape} and {repro.shape}")
+        raise UserError(f"swept_error_area: need two (T, 2) curves of equal length, got {demo.shape} and {repro.shape}")
     quads = np.stack([demo[:-1], demo[1:], repro[1:], repro[:-1]], axis=1)
     return float(np.sum(_shoelace(quads)))
 

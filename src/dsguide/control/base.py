@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import defaults
 from .._backend import backend, native_core
+from ..errors import UserError
 from .mapping import WorkspaceMapping
 
 __all__ = ["FAULT_INPUT", "FAULT_NONE", "FAULT_OUTPUT", "Command", "Controller", "FreeMode"]
@@ -89,7 +90,7 @@ class Controller:
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
         if not (max_force > 0 and math.isfinite(max_force)):
-            raise ValueError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
+            raise UserError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
         self.dim = int(dim)
         self._max_force = float(max_force)
         self._max_force2 = self._max_force**2
@@ -106,9 +107,9 @@ class Controller:
         """Start a trial at master position ``x_m0`` [m] and time ``t0`` [s]."""
         x = np.asarray(x_m0, dtype=float)
         if x.shape != (self.dim,) or not np.isfinite(x).all():
-            raise ValueError(f"{type(self).__name__}.reset: x_m0 must be a finite vector of shape ({self.dim},), got {x_m0!r}")
+            raise UserError(f"{type(self).__name__}.reset: x_m0 must be a finite vector of shape ({self.dim},), got {x_m0!r}")
         if not math.isfinite(t0):
-            raise ValueError(f"{type(self).__name__}.reset: t0 must be finite")
+            raise UserError(f"{type(self).__name__}.reset: t0 must be finite")
         self._t0 = float(t0)
         cmd = self._cmd
         cmd.force[:] = 0.0
@@ -173,12 +174,12 @@ class Controller:
             return
         mismatch = own.frame_mismatch(mapping)
         if mismatch == "beta":
-            raise ValueError(
+            raise UserError(
                 f"{who}: {type(self).__name__} was built for a mapping with beta = {own.beta:g}, but the trial uses "
                 f"beta = {mapping.beta:g} (the scene's); build it with scene.mapping(start) or a WorkspaceMapping of that beta"
             )
         if mismatch == "start":
-            raise ValueError(
+            raise UserError(
                 f"{who}: {type(self).__name__} was built for the robot start {own.x_r0.tolist()}, but the trial starts at "
                 f"{mapping.x_r0.tolist()}; build the controller for that start (or regenerate it)"
             )
@@ -264,7 +265,7 @@ class FreeMode(Controller):
 
     def __init__(self, dim: int = 2, *, native: bool | None = None):
         if not (isinstance(dim, int) and dim >= 1):
-            raise ValueError(f"FreeMode: dim must be a positive integer, got {dim!r}")
+            raise UserError(f"FreeMode: dim must be a positive integer, got {dim!r}")
         super().__init__(dim)
         core = self._select_core(native, dim, "FreeMode")
         self._native = core.FreeCore(dim) if core is not None else None

@@ -12,6 +12,7 @@ from .._backend import native_core
 from ..ds.integrate import point_function
 from ..ds.linear import LinearDS
 from ..ds.modulated import ModulatedDS
+from ..errors import UserError
 from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping
@@ -186,7 +187,7 @@ class ImpedanceController(Controller):
         super().__init__(mapping.dim, max_force)
         for name, value in (("rate", rate), ("tolerance", tolerance), ("max_duration", max_duration)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
-                raise ValueError(f"ImpedanceController: {name} must be positive, got {value!r}")
+                raise UserError(f"ImpedanceController: {name} must be positive, got {value!r}")
         profile = profile if profile is not None else ConstantStiffness()
         if not isinstance(profile, ConstantStiffness):
             raise TypeError(f"ImpedanceController: profile must be a ConstantStiffness, got {profile!r}")

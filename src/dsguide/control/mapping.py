@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 
 __all__ = ["FRAME_BETA_RTOL", "FRAME_START_ATOL", "WorkspaceMapping"]
 
@@ -37,13 +38,13 @@ class WorkspaceMapping:
     def __init__(self, beta: float = defaults.MAPPING_SCALE, x_r0=None, x_m0=None):
         beta = float(beta)
         if not (beta > 0 and math.isfinite(beta)):
-            raise ValueError(f"WorkspaceMapping: beta must be positive and finite, got {beta!r}")
+            raise UserError(f"WorkspaceMapping: beta must be positive and finite, got {beta!r}")
         if x_r0 is None:
-            raise ValueError("WorkspaceMapping: x_r0 (the remote start) is required")
+            raise UserError("WorkspaceMapping: x_r0 (the remote start) is required")
         x_r0 = np.asarray(x_r0, dtype=float)
         x_m0 = np.zeros_like(x_r0) if x_m0 is None else np.asarray(x_m0, dtype=float)
         if x_r0.ndim != 1 or x_r0.shape != x_m0.shape or not (np.isfinite(x_r0).all() and np.isfinite(x_m0).all()):
-            raise ValueError(f"WorkspaceMapping: x_r0 and x_m0 must be finite vectors of one shape, got {x_r0!r} and {x_m0!r}")
+            raise UserError(f"WorkspaceMapping: x_r0 and x_m0 must be finite vectors of one shape, got {x_r0!r} and {x_m0!r}")
         self.beta = beta
         self.x_r0 = x_r0
         self.x_m0 = x_m0

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 from .. import defaults
+from ..errors import UserError
 from .stiffness import sine_step
 
 __all__ = ["Damping", "StartActivation", "TerminalBlend", "Tunnel"]
@@ -34,7 +35,7 @@ def _check(cls: str, name: str, value: float, *, positive: bool = False, unit: b
         ok = value <= 1
     if not ok:
         want = "in [0, 1]" if unit else "positive" if positive else "non-negative"
-        raise ValueError(f"{cls}: {name} must be a finite {want} number, got {value!r}")
+        raise UserError(f"{cls}: {name} must be a finite {want} number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,9 @@ class Tunnel:
             raise TypeError(f"Tunnel: enabled must be True or False, got {self.enabled!r}")
         _check("Tunnel", "b2", self.b2)
         if not (0 < self.b1 - self.b2 and self.b1 + self.b2 <= 1):
-            raise ValueError(f"Tunnel: the threshold range [b1 - b2, b1 + b2] must lie in (0, 1], got b1={self.b1}, b2={self.b2}")
+            raise UserError(f"Tunnel: the threshold range [b1 - b2, b1 + b2] must lie in (0, 1], got b1={self.b1}, b2={self.b2}")
         if not self.s2_high > self.s2_low:
-            raise ValueError(f"Tunnel: need s2_high > s2_low, got {self.s2_low}, {self.s2_high}")
+            raise UserError(f"Tunnel: need s2_high > s2_low, got {self.s2_low}, {self.s2_high}")
 
     def threshold(self, s2_mean: float) -> float:
         """``omega_th`` for the mean attractor variance (goal-region attractors excluded by the caller)."""

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 
 __all__ = ["ConstantStiffness", "StiffnessProfile", "VarianceStiffness", "sine_step"]
 
@@ -31,7 +32,7 @@ def sine_step(s2, low: float, high: float):
         The transition's range (``high > low``).
     """
     if not high > low:
-        raise ValueError(f"sine_step: need high > low, got low={low!r}, high={high!r}")
+        raise UserError(f"sine_step: need high > low, got low={low!r}, high={high!r}")
     t = np.clip((np.asarray(s2, dtype=float) - low) / (high - low), 0.0, 1.0)
     out = np.sin(np.pi * t - np.pi / 2)
     return float(out) if out.ndim == 0 else out
@@ -61,7 +62,7 @@ class StiffnessProfile:
 
 def _check_k_along(cls: str, k_along: float) -> float:
     if not (isinstance(k_along, (int, float)) and math.isfinite(k_along) and k_along > 0):
-        raise ValueError(f"{cls}: k_along must be a positive number of N/m, got {k_along!r}")
+        raise UserError(f"{cls}: k_along must be a positive number of N/m, got {k_along!r}")
     return float(k_along)
 
 
@@ -92,9 +93,9 @@ class VarianceStiffness(StiffnessProfile):
     ):
         self.k_along = _check_k_along("VarianceStiffness", k_along)
         if not (a1 - abs(a2) > 0):
-            raise ValueError(f"VarianceStiffness: need a1 > |a2| > 0 so that the stiffness stays positive, got a1={a1}, a2={a2}")
+            raise UserError(f"VarianceStiffness: need a1 > |a2| > 0 so that the stiffness stays positive, got a1={a1}, a2={a2}")
         if not s2_high > s2_low:
-            raise ValueError("VarianceStiffness: need s2_high > s2_low")
+            raise UserError("VarianceStiffness: need s2_high > s2_low")
         self.a1, self.a2, self.s2_low, self.s2_high = float(a1), float(a2), float(s2_low), float(s2_high)
 
     @property
@@ -125,7 +126,7 @@ class ConstantStiffness(StiffnessProfile):
     def __init__(self, *, k_along: float = defaults.K_ALONG, k_perp: float = defaults.CONSTANT_K_PERP):
         self.k_along = _check_k_along("ConstantStiffness", k_along)
         if not (isinstance(k_perp, (int, float)) and math.isfinite(k_perp) and k_perp > 0):
-            raise ValueError(f"ConstantStiffness: k_perp must be a positive number of N/m, got {k_perp!r}")
+            raise UserError(f"ConstantStiffness: k_perp must be a positive number of N/m, got {k_perp!r}")
         self.k_perp = float(k_perp)
 
     @property

@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import defaults
 from .._backend import native_core
+from ..errors import UserError
 from .base import FAULT_INPUT, Command, Controller
 from .vsds import VSDS
 
@@ -58,12 +59,12 @@ class EnergyTank(Controller):
         if not isinstance(vsds, VSDS):
             raise TypeError("EnergyTank wraps a VSDS controller")
         if not (0 < low and 0 <= initial <= maximum and 2 * low <= maximum):
-            raise ValueError(
+            raise UserError(
                 f"EnergyTank: need 0 < low, 2 low <= maximum and 0 <= initial <= maximum; got {low}, {maximum}, {initial}"
             )
         for name, value in (("mass", mass), ("rate", rate)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"EnergyTank: {name} must be positive, got {value!r}")
+                raise UserError(f"EnergyTank: {name} must be positive, got {value!r}")
         super().__init__(vsds.dim, vsds.max_force)
         self._half_inv_mass = 0.5 / float(mass)
         self._default_dt = 1.0 / float(rate)

@@ -10,6 +10,7 @@ import numpy as np
 from .. import defaults
 from .._backend import native_config, native_core
 from ..ds.integrate import ds_attractor
+from ..errors import UserError
 from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping, StartActivation, TerminalBlend, Tunnel
@@ -155,11 +156,11 @@ class VSDS(Controller):
         check_mapping("VSDS", mapping)
         attractor = ds_attractor(ds, None, "VSDS")
         if mapping.x_r0.shape != np.shape(attractor):
-            raise ValueError(f"VSDS: the mapping is {mapping.dim}-D, the DS is {np.size(attractor)}-D")
+            raise UserError(f"VSDS: the mapping is {mapping.dim}-D, the DS is {np.size(attractor)}-D")
         super().__init__(mapping.dim, max_force)
         for name, value in (("spacing", spacing), ("width_scale", width_scale), ("path_dt", path_dt)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
-                raise ValueError(f"VSDS: {name} must be positive, got {value!r}")
+                raise UserError(f"VSDS: {name} must be positive, got {value!r}")
         checks: tuple[tuple[str, object, type], ...] = (
             ("activation", activation, StartActivation),
             ("damping", damping, Damping),
@@ -226,7 +227,7 @@ class VSDS(Controller):
         if x_r0 is not None:
             x_r0 = np.asarray(x_r0, dtype=float)
             if x_r0.shape != (self.dim,) or not np.isfinite(x_r0).all():
-                raise ValueError(f"VSDS.regenerate: x_r0 must be a finite vector of shape ({self.dim},)")
+                raise UserError(f"VSDS.regenerate: x_r0 must be a finite vector of shape ({self.dim},)")
             self.mapping = self.mapping.anchored(x_r0=x_r0)
         points, curve = reference_path(self.ds, self.x_r0, spacing=self.spacing, dt=self.path_dt)
         self.path_remote, self.curve_remote = points, curve

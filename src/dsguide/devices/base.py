@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..errors import DeviceError
+from ..errors import DeviceError, UserError
 
 __all__ = ["Device", "DeviceError", "held_axes_force"]
 
@@ -42,11 +42,11 @@ class Device:
     def __init__(self, dim: int, workspace, max_force: float, rate_hz: float, guard_margin: float = 0.0):
         lo, hi = (np.asarray(w, dtype=float) for w in workspace)
         if lo.shape != (dim,) or hi.shape != (dim,) or not (hi > lo).all():
-            raise ValueError(f"{type(self).__name__}: workspace must be two corners of shape ({dim},) with upper > lower")
+            raise UserError(f"{type(self).__name__}: workspace must be two corners of shape ({dim},) with upper > lower")
         if not (max_force > 0 and math.isfinite(max_force)):
-            raise ValueError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
+            raise UserError(f"{type(self).__name__}: max_force must be a positive number of newtons, got {max_force!r}")
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"{type(self).__name__}: rate_hz must be positive, got {rate_hz!r}")
+            raise UserError(f"{type(self).__name__}: rate_hz must be positive, got {rate_hz!r}")
         self.dim = int(dim)
         lo.flags.writeable = hi.flags.writeable = False
         self.workspace = (lo, hi)

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from ..errors import UserError
 from ..rt import wait_for
 from .base import Device, DeviceError
 from .loop import PACE_SPIN_S, _log, _timing
@@ -44,9 +45,9 @@ class DeviceLoop:
     def __init__(self, controller, device: Device, rate_hz: float | None = None):
         rate = float(rate_hz if rate_hz is not None else device.rate_hz)
         if not (math.isfinite(rate) and 1.0 <= rate <= 20_000.0):
-            raise ValueError(f"DeviceLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
+            raise UserError(f"DeviceLoop: rate_hz must lie in [1, 20000] Hz, got {rate_hz!r}")
         if controller.dim != device.dim:
-            raise ValueError(f"DeviceLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
+            raise UserError(f"DeviceLoop: the controller is {controller.dim}-D, the device {device.dim}-D")
         self.controller, self.device, self.rate_hz, self.dim = controller, device, rate, device.dim
         self._lock = threading.Lock()
         self._stop = threading.Event()

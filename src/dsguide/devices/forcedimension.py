@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 from .base import Device, DeviceError, held_axes_force
 
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
@@ -141,23 +142,23 @@ class ForceDimensionDevice(Device):
     ):
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
-            raise ValueError(f"ForceDimensionDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
+            raise UserError(f"ForceDimensionDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
         if workspace is None:
             lo, hi = (np.array(c)[list(axes)] for c in OMEGA3_WORKSPACE)
             workspace = (lo, hi)
         super().__init__(len(axes), workspace, max_force, rate_hz)
         if not (ramp_s >= 0 and hold_stiffness >= 0 and hold_damping >= 0):
-            raise ValueError("ForceDimensionDevice: ramp_s, hold_stiffness and hold_damping must be non-negative")
+            raise UserError("ForceDimensionDevice: ramp_s, hold_stiffness and hold_damping must be non-negative")
         self.axes = axes
         self.ramp_s = float(ramp_s)
         self.hold_stiffness, self.hold_damping = float(hold_stiffness), float(hold_damping)
         if not (0.0 <= watchdog_s <= 255 * 125e-6):
-            raise ValueError(f"ForceDimensionDevice: watchdog_s must lie in [0, {255 * 125e-6:g}] s, got {watchdog_s!r}")
+            raise UserError(f"ForceDimensionDevice: watchdog_s must lie in [0, {255 * 125e-6:g}] s, got {watchdog_s!r}")
         self.watchdog_s = float(watchdog_s)
         self.watchdog_active = False
         self.allow_no_watchdog = bool(allow_no_watchdog)
         if device_id is not None and not (isinstance(device_id, int) and 0 <= device_id <= 127):
-            raise ValueError(f"ForceDimensionDevice: device_id must be an integer in [0, 127], got {device_id!r}")
+            raise UserError(f"ForceDimensionDevice: device_id must be an integer in [0, 127], got {device_id!r}")
         self.device_id = device_id
         self.library = library
         self.system = ""

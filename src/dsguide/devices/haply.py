@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 from .base import Device, DeviceError, held_axes_force
 
 __all__ = ["DEFAULT_MAX_FORCE", "DEFAULT_URL", "INSTALL_HINT", "WORKSPACE_HALF_WIDTH", "HaplyDevice"]
@@ -110,20 +111,20 @@ class HaplyDevice(Device):
     ):
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
-            raise ValueError(f"HaplyDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
+            raise UserError(f"HaplyDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
         self._relative = workspace is None
         if workspace is None:  # placed around the handle at open(); a placeholder until then
             workspace = (-WORKSPACE_HALF_WIDTH * np.ones(len(axes)), WORKSPACE_HALF_WIDTH * np.ones(len(axes)))
         super().__init__(len(axes), workspace, max_force, rate_hz)
         if not isinstance(url, str) or not url.startswith("ws://"):
-            raise ValueError(f"HaplyDevice: url must be a ws:// address of the Inverse Service, got {url!r}")
+            raise UserError(f"HaplyDevice: url must be a ws:// address of the Inverse Service, got {url!r}")
         if service_version not in _FORCE_FIELD:
-            raise ValueError(f"HaplyDevice: service_version must be one of {sorted(_FORCE_FIELD)}, got {service_version!r}")
+            raise UserError(f"HaplyDevice: service_version must be one of {sorted(_FORCE_FIELD)}, got {service_version!r}")
         for name, value, low in (("timeout_s", timeout_s, 0.0), ("connect_timeout_s", connect_timeout_s, 0.0)):
             if not (math.isfinite(value) and value > low):
-                raise ValueError(f"HaplyDevice: {name} must be a positive number of seconds, got {value!r}")
+                raise UserError(f"HaplyDevice: {name} must be a positive number of seconds, got {value!r}")
         if not (ramp_s >= 0 and hold_stiffness >= 0 and hold_damping >= 0):
-            raise ValueError("HaplyDevice: ramp_s, hold_stiffness and hold_damping must be non-negative")
+            raise UserError("HaplyDevice: ramp_s, hold_stiffness and hold_damping must be non-negative")
         self.axes, self.url = axes, url
         self.timeout_s, self.connect_timeout_s = float(timeout_s), float(connect_timeout_s)
         self.device_id = device_id

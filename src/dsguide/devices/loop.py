@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import LogLostError
+from ..errors import LogLostError, UserError
 from ..rt import wait_for
 from ..teleop.trial import TrialLog
 from .base import Device, DeviceError
@@ -195,7 +195,7 @@ def _check_seconds(who: str, seconds, allow_inf: bool = False) -> None:
     ok = ok and (math.isfinite(seconds) or (allow_inf and seconds == math.inf))
     if not ok:
         bound = "a positive number of seconds (inf: until Ctrl-C)" if allow_inf else "a positive, finite number of seconds"
-        raise ValueError(f"{who}: seconds must be {bound}, got {seconds!r}")
+        raise UserError(f"{who}: seconds must be {bound}, got {seconds!r}")
 
 
 def _status(rows, late, f, cmd, outcome, wall0, period) -> dict:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UserError
 from ..teleop.trial import TrialLog
 from .base import Device
 
@@ -33,7 +34,7 @@ class ReplayDevice(Device):
     def __init__(self, log, max_force: float = 12.0):
         self.log = log if isinstance(log, TrialLog) else TrialLog.load(Path(log))
         if len(self.log) < 2:
-            raise ValueError("ReplayDevice: the log needs at least two samples")
+            raise UserError("ReplayDevice: the log needs at least two samples")
         x = self.log.xm
         span = np.maximum(x.max(0) - x.min(0), 1e-3)
         rate = 1.0 / float(np.median(np.diff(self.log.t)))

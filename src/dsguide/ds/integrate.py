@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 
 __all__ = ["ConvergenceError", "converges", "ds_attractor", "integrate", "point_function", "rk4_step", "velocity_grid"]
 
@@ -58,10 +59,10 @@ def ds_attractor(ds: Callable, attractor=None, who: str = "dsguide") -> np.ndarr
     if attractor is None:
         attractor = getattr(ds, "attractor", None)
         if attractor is None:
-            raise ValueError(f"{who}: the DS has no 'attractor' attribute; pass attractor=...")
+            raise UserError(f"{who}: the DS has no 'attractor' attribute; pass attractor=...")
     out = np.asarray(attractor, dtype=float)
     if out.ndim != 1 or not np.isfinite(out).all():
-        raise ValueError(f"{who}: the attractor must be a finite vector, got {attractor!r}")
+        raise UserError(f"{who}: the attractor must be a finite vector, got {attractor!r}")
     return out
 
 
@@ -71,13 +72,13 @@ def _resolve(ds: Callable, attractor, who: str) -> tuple[np.ndarray, Callable]:
 
 def _check_common(dt: float, tol: float, max_steps: int, method: str, who: str) -> None:
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"{who}: dt must be a positive number of seconds, got {dt!r}")
+        raise UserError(f"{who}: dt must be a positive number of seconds, got {dt!r}")
     if not tol > 0:
-        raise ValueError(f"{who}: tol must be positive, got {tol!r}")
+        raise UserError(f"{who}: tol must be positive, got {tol!r}")
     if int(max_steps) < 1:
-        raise ValueError(f"{who}: max_steps must be at least 1, got {max_steps!r}")
+        raise UserError(f"{who}: max_steps must be at least 1, got {max_steps!r}")
     if method not in _METHODS:
-        raise ValueError(f"{who}: method must be one of {_METHODS}, got {method!r}")
+        raise UserError(f"{who}: method must be one of {_METHODS}, got {method!r}")
 
 
 def integrate(
@@ -130,9 +131,9 @@ def integrate(
     xstar, f = _resolve(ds, attractor, who)
     x = np.array(x0, dtype=float)
     if x.shape != xstar.shape:
-        raise ValueError(f"{who}: x0 must have shape {xstar.shape}, got {x.shape}")
+        raise UserError(f"{who}: x0 must have shape {xstar.shape}, got {x.shape}")
     if not np.isfinite(x).all():
-        raise ValueError(f"{who}: x0 must be finite, got {x!r}")
+        raise UserError(f"{who}: x0 must be finite, got {x!r}")
     stop = max(tol, float(getattr(ds, "straight_radius", 0.0)) if shortcut else tol)
     stop2 = stop * stop
     cap = float(getattr(ds, "max_speed", math.inf) or math.inf)
@@ -198,7 +199,7 @@ def converges(
     xstar, _ = _resolve(ds, attractor, who)
     X = np.array(X0, dtype=float)
     if X.ndim != 2 or X.shape[1] != xstar.size:
-        raise ValueError(f"{who}: X0 must have shape (k, {xstar.size}), got {X.shape}")
+        raise UserError(f"{who}: X0 must have shape (k, {xstar.size}), got {X.shape}")
     done = np.zeros(X.shape[0], dtype=bool)
     tol2 = tol * tol
     for _ in range(int(max_steps)):
@@ -232,7 +233,7 @@ def velocity_grid(ds: Callable, bounds, resolution: int = 60) -> tuple[np.ndarra
     """
     xmin, xmax, ymin, ymax = map(float, bounds)
     if not (xmin < xmax and ymin < ymax):
-        raise ValueError(f"velocity_grid: bounds must be (xmin, xmax, ymin, ymax) with min < max, got {bounds}")
+        raise UserError(f"velocity_grid: bounds must be (xmin, xmax, ymin, ymax) with min < max, got {bounds}")
     xs, ys = np.linspace(xmin, xmax, resolution), np.linspace(ymin, ymax, resolution)
     gx, gy = np.meshgrid(xs, ys)
     V = np.asarray(ds(np.column_stack([gx.ravel(), gy.ravel()])))

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 
 __all__ = ["LinearDS", "as_points"]
 
@@ -21,7 +22,7 @@ def as_points(x, dim: int, who: str) -> tuple[np.ndarray, bool]:
     single = x.ndim == 1
     X = x[None, :] if single else x
     if X.ndim != 2 or X.shape[1] != dim:
-        raise ValueError(f"{who}: positions must have shape ({dim},) or (k, {dim}), got {x.shape}")
+        raise UserError(f"{who}: positions must have shape ({dim},) or (k, {dim}), got {x.shape}")
     return X, single
 
 
@@ -50,30 +51,30 @@ class LinearDS:
     def __init__(self, attractor, gain=defaults.LINEAR_GAIN, max_speed: float | None = defaults.MAX_SPEED):
         attractor = np.asarray(attractor, dtype=float)
         if attractor.ndim != 1 or attractor.size < 1 or not np.isfinite(attractor).all():
-            raise ValueError(f"LinearDS: attractor must be a finite vector of shape (n,), got {attractor!r}")
+            raise UserError(f"LinearDS: attractor must be a finite vector of shape (n,), got {attractor!r}")
         n = attractor.size
         gain_arr = np.asarray(gain, dtype=float)
         if gain_arr.ndim == 0:
             if not (math.isfinite(float(gain_arr)) and float(gain_arr) > 0):
-                raise ValueError(f"LinearDS: a scalar gain must be positive and finite, got {float(gain_arr)!r}")
+                raise UserError(f"LinearDS: a scalar gain must be positive and finite, got {float(gain_arr)!r}")
             A = float(gain_arr) * np.eye(n)
         elif gain_arr.shape == (n, n):
             if not np.isfinite(gain_arr).all():
-                raise ValueError("LinearDS: the gain matrix must be finite")
+                raise UserError("LinearDS: the gain matrix must be finite")
             eig = np.linalg.eigvals(gain_arr)
             if not (eig.real > 0).all():
-                raise ValueError(
+                raise UserError(
                     "LinearDS: the gain matrix A must have eigenvalues with positive real parts "
                     f"(f_o = -A (x - x*) is then stable); its eigenvalues are {np.round(eig, 6).tolist()}"
                 )
             A = gain_arr.copy()
         else:
-            raise ValueError(f"LinearDS: gain must be a scalar or a ({n}, {n}) matrix, got shape {gain_arr.shape}")
+            raise UserError(f"LinearDS: gain must be a scalar or a ({n}, {n}) matrix, got shape {gain_arr.shape}")
         if max_speed is None:
             max_speed = math.inf
         max_speed = float(max_speed)
         if not max_speed > 0:
-            raise ValueError(f"LinearDS: max_speed must be positive (or None for no cap), got {max_speed!r}")
+            raise UserError(f"LinearDS: max_speed must be positive (or None for no cap), got {max_speed!r}")
         self.attractor = attractor
         self.A = A
         self.max_speed = max_speed

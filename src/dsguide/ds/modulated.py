@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import defaults
 from ..demos import Demonstration
+from ..errors import UserError
 from ..gp import GaussianProcess
 from .integrate import ds_attractor, point_function
 from .linear import LinearDS, as_points
@@ -100,9 +101,9 @@ class ModulatedDS:
         self.dim = self.attractor.size
         self._n_rot = rotation_dim(self.dim)
         if angle_encoding not in ("angle", "unit"):
-            raise ValueError(f"ModulatedDS: angle_encoding must be 'angle' or 'unit', got {angle_encoding!r}")
+            raise UserError(f"ModulatedDS: angle_encoding must be 'angle' or 'unit', got {angle_encoding!r}")
         if angle_encoding == "unit" and self.dim != 2:
-            raise ValueError("ModulatedDS: angle_encoding='unit' is for 2-D tasks (3-D uses rotation vectors)")
+            raise UserError("ModulatedDS: angle_encoding='unit' is for 2-D tasks (3-D uses rotation vectors)")
         self.angle_encoding = angle_encoding
         self._unit = angle_encoding == "unit"
         if self._unit:
@@ -112,7 +113,7 @@ class ModulatedDS:
         self.base = base
         self.gp = gp if gp is not None else GaussianProcess()
         if not 0 < speed_scale_min <= 1 <= speed_scale_max:
-            raise ValueError("ModulatedDS: need 0 < speed_scale_min <= 1 <= speed_scale_max")
+            raise UserError("ModulatedDS: need 0 < speed_scale_min <= 1 <= speed_scale_max")
         if max_speed is None:
             max_speed = getattr(base, "max_speed", defaults.MAX_SPEED)
         self.max_speed = math.inf if max_speed is None else float(max_speed)
@@ -201,7 +202,7 @@ class ModulatedDS:
         """
         demos = [demos] if isinstance(demos, Demonstration) else list(demos)
         if not demos:
-            raise ValueError("ModulatedDS.fit: no demonstrations given")
+            raise UserError("ModulatedDS.fit: no demonstrations given")
         for d in demos:
             if not isinstance(d, Demonstration):
                 raise TypeError(f"ModulatedDS.fit: expected Demonstration objects, got {type(d).__name__}")
@@ -212,12 +213,12 @@ class ModulatedDS:
         model = cls(base, gp, attractor=attractor, **kwargs)
         for d in demos:
             if d.dim != model.dim:
-                raise ValueError(f"demonstration {d.name!r}: has dimension {d.dim}, the DS has dimension {model.dim}")
+                raise UserError(f"demonstration {d.name!r}: has dimension {d.dim}, the DS has dimension {model.dim}")
         X = np.concatenate([d.positions for d in demos])
         V = np.concatenate([d.velocity_estimate() for d in demos])
         Xt, Yt = model.training_targets(X, V)
         if Xt.shape[0] == 0:
-            raise ValueError(
+            raise UserError(
                 "ModulatedDS.fit: no training point remains after dropping points within "
                 f"r_goal = {model.r_goal} m of the attractor and points without a direction"
             )
@@ -244,9 +245,9 @@ class ModulatedDS:
         X, _ = as_points(X, self.dim, "ModulatedDS")
         V, _ = as_points(V, self.dim, "ModulatedDS")
         if X.shape != V.shape:
-            raise ValueError(f"ModulatedDS: positions {X.shape} and velocities {V.shape} differ in shape")
+            raise UserError(f"ModulatedDS: positions {X.shape} and velocities {V.shape} differ in shape")
         if not (np.isfinite(X).all() and np.isfinite(V).all()):
-            raise ValueError("ModulatedDS: positions and velocities must be finite")
+            raise UserError("ModulatedDS: positions and velocities must be finite")
         F = np.asarray(self.base(X), dtype=float).reshape(X.shape)
         sf, sv = np.linalg.norm(F, axis=1), np.linalg.norm(V, axis=1)
         keep = (np.linalg.norm(X - self.attractor, axis=1) >= self.r_goal) & (sf >= self.min_speed) & (sv >= self.min_speed)
@@ -410,7 +411,7 @@ class ModulatedDS:
         if not isinstance(self.base, LinearDS):
             raise TypeError(f"ModulatedDS.native_core: the core knows LinearDS bases only, got {type(self.base).__name__}")
         if not (0.0 < kernel_eps < 1.0):
-            raise ValueError(f"ModulatedDS.native_core: kernel_eps must lie in (0, 1), got {kernel_eps!r}")
+            raise UserError(f"ModulatedDS.native_core: kernel_eps must lie in (0, 1), got {kernel_eps!r}")
         self._prepare()
         M = self.n_points
         X = np.ascontiguousarray(self.gp.X) if M else np.zeros((0, self.dim))

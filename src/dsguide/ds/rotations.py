@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 
 __all__ = ["rotate", "rotation_dim", "rotation_targets"]
 
@@ -15,7 +16,7 @@ def rotation_dim(n: int) -> int:
         return 1
     if n == 3:
         return 3
-    raise ValueError(f"the modulated DS supports 2-D and 3-D tasks, got dimension {n}")
+    raise UserError(f"the modulated DS supports 2-D and 3-D tasks, got dimension {n}")
 
 
 def rotation_targets(F: np.ndarray, V: np.ndarray, min_angle: float = defaults.MIN_ROTATION_ANGLE) -> np.ndarray:

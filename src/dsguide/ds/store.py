@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UserError
 from ..gp import GaussianProcess
 from ..io import atomic_write_bytes
 from .linear import LinearDS
@@ -31,7 +32,7 @@ FORMAT = "dsguide-model-1"
 _SCALARS = ("r_goal", "max_speed", "speed_scale_min", "speed_scale_max", "weight_cut", "weight_ramp", "min_speed")
 
 
-class ModelFileError(ValueError):
+class ModelFileError(UserError):
     """A model file that is not one, or is damaged; the message names the file and the entry."""
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from .. import plot
 from .._progress import Progress
 from ..demos import Demonstration
+from ..errors import UserError
 from ..io import atomic_write_text, check_new_outputs, check_writable_dir
 from ..report import write_report
 from ..robots import ROBOTS, make_follower
@@ -106,7 +107,7 @@ def _start_figures(command: str, scene_path, out, progress: Progress | None, sta
     _use_agg()
     scene = load_scene(scene_path)
     if scene.dim not in dims:
-        raise ValueError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
+        raise UserError(f"{scene.source}: dsguide {command} draws 2-D figures; this scene is {scene.dim}-D")
     out = check_new_outputs(check_writable_dir(out), outputs, overwrite)
     progress = progress or Progress(0, quiet=True)
     progress.total = stages + (0 if scene.builtin else 1)
@@ -125,7 +126,7 @@ def _robot_factory(robot: str, scene: Scene):
     """``None`` for the ideal follower, else a builder of the named robot (built once here: a missing
     package or an unreachable start fails before the long work)."""
     if robot not in ROBOTS:
-        raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
+        raise UserError(f"unknown robot {robot!r}; expected one of {list(ROBOTS)}")
     if robot == "ideal":
         return None
     arm = make_follower(robot, scene)

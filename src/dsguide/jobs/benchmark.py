@@ -5,6 +5,7 @@ from __future__ import annotations
 from .._progress import Progress
 from .._threads import single_blas_thread
 from ..bench.lasa import METHODS, SHAPES, lasa_directory, run_benchmark
+from ..errors import UserError
 from ..io import check_writable_dir
 from ._common import JobResult, _use_agg
 
@@ -29,10 +30,10 @@ def lasa(out, *, shapes=None, methods=None, resume: bool = False, progress: Prog
     methods = list(methods) if methods else list(METHODS)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
-        raise ValueError(f"unknown method(s) {unknown}; expected some of {list(METHODS)}")
+        raise UserError(f"unknown method(s) {unknown}; expected some of {list(METHODS)}")
     bad = [s for s in shapes if s not in SHAPES]
     if bad:
-        raise ValueError(f"unknown shape(s) {bad}; expected some of {list(SHAPES)}")
+        raise UserError(f"unknown shape(s) {bad}; expected some of {list(SHAPES)}")
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
     progress.total = 1

@@ -11,7 +11,7 @@ import numpy as np
 from .._names import APP_DEVICES, TELEOP_CONTROLLERS
 from .._progress import Progress
 from .._threads import single_blas_thread
-from ..errors import LogLostError
+from ..errors import LogLostError, UserError
 from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene
@@ -25,7 +25,7 @@ def _teleop_controller(name: str, model, scene: Scene):
     from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 
     if name not in TELEOP_CONDITIONS:
-        raise ValueError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+        raise UserError(f"unknown controller {name!r}; expected one of {list(TELEOP_CONTROLLERS)}")
     return condition_controller(TELEOP_CONDITIONS[name], model, scene)
 
 
@@ -56,7 +56,7 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
         return HaplyDevice.for_scene(scene, **({"url": spec[len("haply:") :]} if spec != "haply" else {}))
     if spec.startswith("replay:"):
         return ReplayDevice(spec[len("replay:") :], max_force=scene.device["max_force"])
-    raise ValueError(f"unknown device {spec!r}; expected sim, forcedimension, haply[:URL] or replay:LOG")
+    raise UserError(f"unknown device {spec!r}; expected sim, forcedimension, haply[:URL] or replay:LOG")
 
 
 def serve(
@@ -112,13 +112,13 @@ def serve(
     from ..app.session import AppSession
 
     if not (isinstance(port, int) and 0 <= port <= 65535):
-        raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
+        raise UserError(f"port must be an integer in [0, 65535], got {port!r}")
     if token is not None and not re.fullmatch(r"[A-Za-z0-9_-]{16,128}", token):
-        raise ValueError("--token must be 16 to 128 letters, digits, '-' or '_' (a URL carries it as it is)")
+        raise UserError("--token must be 16 to 128 letters, digits, '-' or '_' (a URL carries it as it is)")
     if not (isinstance(trials, int) and trials >= 1):
-        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+        raise UserError(f"trials must be a positive integer, got {trials!r}")
     if device not in APP_DEVICES and not device.startswith("haply:ws://"):
-        raise ValueError(f"unknown device {device!r}; expected one of {list(APP_DEVICES)} or haply:ws://HOST:PORT")
+        raise UserError(f"unknown device {device!r}; expected one of {list(APP_DEVICES)} or haply:ws://HOST:PORT")
     scene = load_scene(scene_path)
     out = check_writable_dir(out)
     import socket
@@ -128,7 +128,7 @@ def serve(
         try:
             probe.bind((host, port))
         except OSError as exc:
-            raise ValueError(f"cannot listen on {host}:{port}: {exc.strerror or exc}; choose another --port or --host") from exc
+            raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}; choose another --port or --host") from exc
     progress = progress or Progress(0, quiet=True)
     progress.total = 1
     with progress.stage("learning the scene's demonstration"), single_blas_thread():
@@ -190,9 +190,9 @@ def teleop(
     from ..rt import native_ready
 
     if operator not in ("novice", "expert", "none"):
-        raise ValueError(f"unknown operator {operator!r}; expected novice, expert or none")
+        raise UserError(f"unknown operator {operator!r}; expected novice, expert or none")
     if controller not in TELEOP_CONTROLLERS:
-        raise ValueError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
+        raise UserError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
     scene = load_scene(scene_path)
     factory = _robot_factory(robot, scene)  # an unknown robot or an unreachable start fails here
     log_dir = check_writable_dir(log_dir)

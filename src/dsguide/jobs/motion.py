@@ -12,6 +12,7 @@ from .._version import __version__
 from ..control import VSDS
 from ..demos import load_demonstrations
 from ..ds import LinearDS
+from ..errors import UserError
 from ..io import atomic_write_json, check_new_outputs, check_writable_dir
 from ..learning import DEFAULT_N_POINTS, learn
 from ..report import write_report
@@ -222,11 +223,11 @@ def learn_files(
     demos = load_demonstrations(paths)
     dims = {d.dim for d in demos}
     if len(dims) != 1:
-        raise ValueError(f"all demonstrations must have the same dimension, got {sorted(dims)}")
+        raise UserError(f"all demonstrations must have the same dimension, got {sorted(dims)}")
     if attractor is not None:
         attractor = np.asarray(attractor, dtype=float)
         if attractor.size != demos[0].dim:
-            raise ValueError(f"the attractor has {attractor.size} values, the demonstrations have dimension {demos[0].dim}")
+            raise UserError(f"the attractor has {attractor.size} values, the demonstrations have dimension {demos[0].dim}")
     out = check_new_outputs(check_writable_dir(out), ("learn.json",), overwrite)
     allpos = np.concatenate([d.positions for d in demos])
     lo, hi = allpos.min(axis=0), allpos.max(axis=0)

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from .._progress import Progress
+from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_new_output, check_new_outputs, check_writable_dir
 from ..scene import Scene
 from ..study.stats import analyze as analyze_tables
@@ -49,13 +50,13 @@ def metrics(
     """
     logdir = Path(logdir)
     if not logdir.is_dir():
-        raise ValueError(f"{logdir}: not a folder of trial logs")
+        raise UserError(f"{logdir}: not a folder of trial logs")
     files = sorted(logdir.glob("*.csv"))
     if not files:
-        raise ValueError(f"{logdir}: no trial logs (*.csv)")
+        raise UserError(f"{logdir}: no trial logs (*.csv)")
     out = Path(out)
     if out.resolve().parent == logdir.resolve() and out.suffix == ".csv":
-        raise ValueError(f"{out}: the output would be read as a trial log next time; write it outside {logdir}")
+        raise UserError(f"{out}: the output would be read as a trial log next time; write it outside {logdir}")
     check_new_output(out, overwrite)
     scene = Scene.load(scene_path) if scene_path else None
     progress = progress or Progress(0, quiet=True)
@@ -68,11 +69,11 @@ def metrics(
             try:
                 m = trial_metrics(log, scene=scene)
             except ValueError as exc:
-                raise ValueError(f"{f}: {exc}") from exc
+                raise UserError(f"{f}: {exc}") from exc
             meta = log.meta
             cond = meta.get("condition") or CONTROLLER_CONDITIONS.get(meta.get("controller", "")) or condition
             if cond is None:
-                raise ValueError(f"{f}: no condition in the '# meta:' line and no known controller; pass --condition")
+                raise UserError(f"{f}: no condition in the '# meta:' line and no known controller; pass --condition")
             if "condition" not in meta:
                 defaults_used["condition"] += 1
             for key in ("subject", "trial"):

@@ -7,6 +7,7 @@ MuJoCo arm needs the extra ``mujoco`` and is imported only when asked for.
 from __future__ import annotations
 
 from .._names import ROBOTS
+from ..errors import UserError
 from ..scene import Scene
 from ..teleop.trial import Follower, IdealFollower
 
@@ -36,4 +37,4 @@ def make_follower(robot: str | None, scene: Scene) -> Follower:
         from .mujoco_arm import MujocoArm
 
         return MujocoArm(scene)
-    raise ValueError(f"unknown robot {robot!r}; choose one of {list(ROBOTS)}")
+    raise UserError(f"unknown robot {robot!r}; choose one of {list(ROBOTS)}")

@@ -27,6 +27,7 @@ from importlib import resources
 import numpy as np
 
 from .. import defaults
+from ..errors import UserError
 from ..scene import Scene
 from ..teleop.trial import Follower
 
@@ -56,7 +57,7 @@ def _world_axes(scene: Scene) -> list[int]:
     index = {"x": 0, "y": 1, "z": 2}
     names = [a.lower() for a in scene.axes]
     if not set(names) <= set(index) or len(set(names)) != len(names):
-        raise ValueError(f"{scene.source}: the MuJoCo arm needs scene axes among x, y, z (each once), got {scene.axes}")
+        raise UserError(f"{scene.source}: the MuJoCo arm needs scene axes among x, y, z (each once), got {scene.axes}")
     return [index[a] for a in names]
 
 
@@ -227,7 +228,7 @@ class MujocoArm(Follower):
         target = self.to_base(p)
         q, err = self.solve_ik(target)
         if err > tolerance:
-            raise ValueError(
+            raise UserError(
                 f"{self.scene.source}: the arm cannot reach the {name} {np.asarray(p).round(4).tolist()} "
                 f"(base frame {np.round(target, 4).tolist()}, error {err * 1000:.1f} mm); move [robot] base or plane"
             )

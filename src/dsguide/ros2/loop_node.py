@@ -23,7 +23,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-from ..errors import DeviceError, LogLostError
+from ..errors import DeviceError, LogLostError, UserError
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
 from .node import GuidanceNode
@@ -45,12 +45,12 @@ class LoopGuidanceNode(GuidanceNode):
 
     def _check_device(self, device: str) -> None:
         if not (device in LOOP_DEVICES or device.startswith("haply:ws://")):
-            raise ValueError(f"ros2: device must be one of {list(LOOP_DEVICES)} or haply:ws://HOST:PORT, got {device!r}")
+            raise UserError(f"ros2: device must be one of {list(LOOP_DEVICES)} or haply:ws://HOST:PORT, got {device!r}")
         if self._p["operator"] not in ("novice", "expert", "none"):
-            raise ValueError(f"ros2: operator must be novice, expert or none, got {self._p['operator']!r}")
+            raise UserError(f"ros2: operator must be novice, expert or none, got {self._p['operator']!r}")
         rate = self._p["target_rate_hz"]
         if not (math.isfinite(rate) and 1.0 <= rate <= 4000.0):
-            raise ValueError(f"ros2: target_rate_hz must lie in [1, 4000] Hz, got {rate!r}")
+            raise UserError(f"ros2: target_rate_hz must lie in [1, 4000] Hz, got {rate!r}")
 
     def _subscribe(self, sub) -> None:
         """Only the robot's measured pose: the loop reads the device."""

@@ -34,6 +34,7 @@ from std_srvs.srv import Trigger
 
 from .. import defaults
 from .._names import TELEOP_CONTROLLERS
+from ..errors import UserError
 from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene, default_scene
@@ -120,16 +121,16 @@ def _coerce(name: str, value, default):
 
     def one(v, kind):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"ros2: parameter {name!r} must be {'an integer' if kind is int else 'a number'}, got {v!r}")
+            raise UserError(f"ros2: parameter {name!r} must be {'an integer' if kind is int else 'a number'}, got {v!r}")
         if kind is int:
             if float(v) != int(v):
-                raise ValueError(f"ros2: parameter {name!r} must hold integers, got {v!r}")
+                raise UserError(f"ros2: parameter {name!r} must hold integers, got {v!r}")
             return int(v)
         return float(v)
 
     if isinstance(default, list):
         if not isinstance(value, (list, tuple)) and not hasattr(value, "tolist"):
-            raise ValueError(f"ros2: parameter {name!r} must be a list like {default}, got {value!r}")
+            raise UserError(f"ros2: parameter {name!r} must be a list like {default}, got {value!r}")
         kind = int if isinstance(default[0], int) else float
         return [one(v, kind) for v in list(value)]
     return one(value, float)
@@ -139,7 +140,7 @@ def _axes(name: str, value, dim: int) -> list[int]:
     """The axes a parameter names (``[-1]``: :func:`default_axes`), checked: ``dim`` different ones of 0, 1, 2."""
     axes = default_axes(dim) if list(value) == [-1] else [int(a) for a in value]
     if len(axes) != dim or len(set(axes)) != dim or not all(0 <= a < _MAX_AXES for a in axes):
-        raise ValueError(f"ros2: {name} must name {dim} different axes out of 0, 1, 2; got {list(value)}")
+        raise UserError(f"ros2: {name} must name {dim} different axes out of 0, 1, 2; got {list(value)}")
     return axes
 
 
@@ -171,10 +172,10 @@ class GuidanceNode(Node, DeviceSide):
         )
         if p["beta"]:
             if not (p["beta"] > 0 and math.isfinite(p["beta"])):
-                raise ValueError(f"ros2: beta must be positive and finite (0: the scene's), got {p['beta']!r}")
+                raise UserError(f"ros2: beta must be positive and finite (0: the scene's), got {p['beta']!r}")
             self.scene = dataclasses.replace(self.scene, beta=float(p["beta"]))
         if p["start"] not in self.scene.starts:
-            raise ValueError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
+            raise UserError(f"ros2: start {p['start']!r} is not a start of the scene (it has {sorted(self.scene.starts)})")
         self.start = np.asarray(self.scene.starts[p["start"]], dtype=float)
         self.dim = self.scene.dim
         self.axes = _axes("axes", p["axes"], self.dim)
@@ -182,14 +183,14 @@ class GuidanceNode(Node, DeviceSide):
         self._free_axes = [a for a in range(_MAX_AXES) if a not in self.axes]
         fixed = np.asarray(p["robot_fixed"], dtype=float)
         if fixed.shape != (_MAX_AXES,) or not np.isfinite(fixed).all():
-            raise ValueError(f"ros2: robot_fixed must be three finite numbers, got {list(p['robot_fixed'])}")
+            raise UserError(f"ros2: robot_fixed must be three finite numbers, got {list(p['robot_fixed'])}")
         self._robot_fixed = fixed
         self._robot_lo, self._robot_hi = self._robot_box(p["robot_limits"], p["robot_margin"])
         for key in ("stale_timeout_s", "robot_pose_timeout_s", "velocity_cutoff_hz", "state_rate_hz"):
             if not (p[key] > 0 and math.isfinite(p[key])):
-                raise ValueError(f"ros2: {key} must be positive, got {p[key]!r}")
+                raise UserError(f"ros2: {key} must be positive, got {p[key]!r}")
         if p["hold_stiffness"] < 0 or p["hold_damping"] < 0:
-            raise ValueError("ros2: hold_stiffness and hold_damping must be non-negative")
+            raise UserError("ros2: hold_stiffness and hold_damping must be non-negative")
         self.max_force = float(self.scene.device["max_force"])
         self._max_force2 = self.max_force**2
         self._event_at = event_check(self.scene)
@@ -197,7 +198,7 @@ class GuidanceNode(Node, DeviceSide):
         self._zeros = [0.0] * self.dim
         self._tau = 1.0 / (2 * math.pi * p["velocity_cutoff_hz"])
         if not isinstance(p["command_size"], int) or p["command_size"] < 3:
-            raise ValueError(f"ros2: command_size must be an integer >= 3, got {p['command_size']!r}")
+            raise UserError(f"ros2: command_size must be an integer >= 3, got {p['command_size']!r}")
         self.log_dir = check_writable_dir(p["log_dir"])  # at start: a trial's log must have a place to go
         if model is None:
             if p["model"]:
@@ -207,7 +208,7 @@ class GuidanceNode(Node, DeviceSide):
             else:
                 model = learn(scene_demonstrations(self.scene), attractor=self.scene.goal).model
         if model.dim != self.dim:
-            raise ValueError(f"ros2: the model has dimension {model.dim}, the scene {self.dim}")
+            raise UserError(f"ros2: the model has dimension {model.dim}, the scene {self.dim}")
         self.model = model
         self.controller_name = self._checked_controller(p["controller"])
         self._last_guided: _Trial | None = None
@@ -295,7 +296,7 @@ class GuidanceNode(Node, DeviceSide):
         n = self.dim
         if list(limits) == [0.0]:
             if not (margin >= 0 and math.isfinite(margin)):
-                raise ValueError(f"ros2: robot_margin must be a non-negative number of metres, got {margin!r}")
+                raise UserError(f"ros2: robot_margin must be a non-negative number of metres, got {margin!r}")
             sc = self.scene
             pts = [np.asarray(sc.goal, dtype=float)[None], *(np.asarray(s, dtype=float)[None] for s in sc.starts.values())]
             if len(sc.waypoints):
@@ -306,13 +307,13 @@ class GuidanceNode(Node, DeviceSide):
             return (allp.min(0) - margin).tolist(), (allp.max(0) + margin).tolist()
         lim = np.asarray(limits, dtype=float)
         if lim.shape != (2 * n,) or not np.isfinite(lim).all() or not (lim[n:] > lim[:n]).all():
-            raise ValueError(f"ros2: robot_limits must be {2 * n} finite numbers [lower..., upper...] with upper > lower, "
+            raise UserError(f"ros2: robot_limits must be {2 * n} finite numbers [lower..., upper...] with upper > lower, "
                              f"got {list(limits)}")  # fmt: skip
         return lim[:n].tolist(), lim[n:].tolist()
 
     def _check_device(self, device: str) -> None:
         if device:
-            raise ValueError(
+            raise UserError(
                 f"ros2: device {device!r} runs the device in dsguide's own loop: use dsguide.ros2.LoopGuidanceNode "
                 f"(dsguide ros2 --device {device}); GuidanceNode takes the device's pose from ROS 2 (device '')"
             )
@@ -335,7 +336,7 @@ class GuidanceNode(Node, DeviceSide):
         parameter (a typo such as ``stale_timout_s``) or a value of the wrong kind is a one-line ``ValueError``."""
         unknown = sorted(set(self._parameter_overrides) - set(PARAMETERS) - {"use_sim_time"})
         if unknown:
-            raise ValueError(f"ros2: unknown parameter(s) {unknown}; the node has {sorted(PARAMETERS)} (docs/ros2.md)")
+            raise UserError(f"ros2: unknown parameter(s) {unknown}; the node has {sorted(PARAMETERS)} (docs/ros2.md)")
         out = {}
         for name, (default, text) in PARAMETERS.items():
             numeric = isinstance(default, float) or (isinstance(default, list) and default)
@@ -479,7 +480,7 @@ class GuidanceNode(Node, DeviceSide):
 
     def _checked_controller(self, name: str) -> str:
         if name not in TELEOP_CONDITIONS:
-            raise ValueError(f"ros2: unknown controller {name!r}; expected one of {list(TELEOP_CONDITIONS)}")
+            raise UserError(f"ros2: unknown controller {name!r}; expected one of {list(TELEOP_CONDITIONS)}")
         return name
 
     def build_controller(self):

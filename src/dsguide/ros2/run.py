@@ -8,6 +8,7 @@ import signal
 import sys
 import threading
 
+from ..errors import UserError
 from . import require_rclpy
 
 __all__ = ["REALTIME_PRIORITY", "run"]
@@ -89,7 +90,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, device=None, r
         ROS arguments (``--ros-args -p name:=value -r from:=to``).
     """
     if realtime not in ("auto", "on", "off"):
-        raise ValueError(f"realtime must be auto, on or off, got {realtime!r}")
+        raise UserError(f"realtime must be auto, on or off, got {realtime!r}")
     rclpy = require_rclpy()
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -106,7 +107,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, device=None, r
     try:
         rclpy.init(args=["dsguide-ros2", *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl's own parser: a malformed --ros-args, a missing --params-file
-        raise ValueError(f"the ROS arguments {' '.join(ros_args or [])!r} were refused: {exc}") from None
+        raise UserError(f"the ROS arguments {' '.join(ros_args or [])!r} were refused: {exc}") from None
     node = executor = None
     stop: list[int] = []
     previous = _on_signals(stop)  # Ctrl-C / SIGTERM set a flag: no exception unwinds through rclpy's C++ frames
@@ -121,7 +122,7 @@ def run(*, scene=None, controller=None, log_dir=None, model=None, device=None, r
         except (ValueError, OSError, ImportError):
             raise
         except Exception as exc:  # rclpy's: a topic name it cannot resolve, a parameter of the wrong type
-            raise ValueError(f"{type(exc).__name__}: {exc}") from None
+            raise UserError(f"{type(exc).__name__}: {exc}") from None
         gc.freeze()  # what exists now (the model, the scene, rclpy) is never walked by a collection during a trial
         node.get_logger().info(f"discovery: {reach}")
         if rt != "off":

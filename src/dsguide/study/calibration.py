@@ -34,6 +34,7 @@ from scipy.spatial import cKDTree
 
 from .. import __version__
 from ..control import FreeMode
+from ..errors import UserError
 from ..filtering import zero_phase_lowpass
 from ..scene import Scene, dense_curve
 from ..teleop.metrics import OnsetRule, jerk_rms
@@ -142,10 +143,10 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
     """
     logdir = Path(logdir)
     if not logdir.is_dir():
-        raise ValueError(f"{logdir}: not a folder of trial logs")
+        raise UserError(f"{logdir}: not a folder of trial logs")
     paths = sorted(p for p in logdir.glob("*.csv") if p.name != "trials.csv")
     if not paths:
-        raise ValueError(f"{logdir}: no trial logs (*.csv) found")
+        raise UserError(f"{logdir}: no trial logs (*.csv) found")
     demo = dense_curve(scene.waypoints)
     start = scene.mapping().x_r0
     rows = []
@@ -153,29 +154,29 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
         log = TrialLog.load(path)
         meta = log.meta
         if log.dim != scene.dim:
-            raise ValueError(f"{path}: a {log.dim}-D log, but the scene is {scene.dim}-D")
+            raise UserError(f"{path}: a {log.dim}-D log, but the scene is {scene.dim}-D")
         if meta.get("outcome") is None:
-            raise ValueError(f"{path}: no outcome in its '# meta:' line; calibration needs to know which trials succeeded")
+            raise UserError(f"{path}: no outcome in its '# meta:' line; calibration needs to know which trials succeeded")
         if len(log) < 2:
-            raise ValueError(f"{path}: {len(log)} samples: not a trial (an empty log cannot be a success or a failure)")
+            raise UserError(f"{path}: {len(log)} samples: not a trial (an empty log cannot be a success or a failure)")
         controller, condition = meta.get("controller"), meta.get("condition")
         if (controller is not None and controller != "FreeMode") or (condition is not None and condition != "FR"):
-            raise ValueError(
+            raise UserError(
                 f"{path}: a {controller or condition} trial; calibration fits free-mode trials only (a guided trial "
                 "would fit the guidance as if it were the person)"
             )
         if meta.get("scene") is not None and meta["scene"] != scene.name:
-            raise ValueError(f"{path}: a trial of the scene {meta['scene']!r}, not of {scene.name!r} (pass --scene)")
+            raise UserError(f"{path}: a trial of the scene {meta['scene']!r}, not of {scene.name!r} (pass --scene)")
         if meta.get("start") is not None:
             gap = float(np.linalg.norm(np.asarray(meta["start"], dtype=float) - start))
             if not gap <= START_TOLERANCE_M:
-                raise ValueError(
+                raise UserError(
                     f"{path}: the trial started at {meta['start']}, {gap * 1e3:.0f} mm from the scene's start "
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
         rows.append({"file": path.name, **trial_features(log, demo)})
     if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
-        raise ValueError(
+        raise UserError(
             f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
             "(a distribution of times, paths and outcomes, not one trial)"
         )
@@ -326,12 +327,12 @@ def calibrate(
         Called with ``(done, budget)`` after each evaluation.
     """
     if not (isinstance(budget, int) and budget >= 2):
-        raise ValueError(f"calibrate: budget must be an integer >= 2, got {budget!r}")
+        raise UserError(f"calibrate: budget must be an integer >= 2, got {budget!r}")
     for name, value in (("subjects", subjects), ("trials", trials)):
         if not (isinstance(value, int) and value >= 1):
-            raise ValueError(f"calibrate: {name} must be a positive integer, got {value!r}")
+            raise UserError(f"calibrate: {name} must be a positive integer, got {value!r}")
     if not real:
-        raise ValueError("calibrate: no recorded trials")
+        raise UserError("calibrate: no recorded trials")
     base = start or Population()
     t0 = time.perf_counter()
     history: list[float] = []

@@ -40,6 +40,7 @@ from .._backend import backend
 from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
+from ..errors import UserError
 from ..io import atomic_write_json, check_writable_dir, read_json, read_text
 from ..learning import learn
 from ..scene import Scene, default_scene
@@ -136,10 +137,10 @@ class Population:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+            raise UserError(f"{path}: not valid TOML: {exc}") from exc
         table = data.get("population")
         if not isinstance(table, dict):
-            raise ValueError(f"{path}: needs a [population] table")
+            raise UserError(f"{path}: needs a [population] table")
         names = {f.name for f in fields(cls)}
         kwargs = {}
         for k, v in table.items():
@@ -151,28 +152,28 @@ class Population:
             if k not in names:
                 near = difflib.get_close_matches(k, sorted(names), n=1)
                 hint = f"did you mean '{near[0]}'?" if near else f"expected one of {sorted(names)}"
-                raise ValueError(f"{where}: unknown parameter; {hint}")
+                raise UserError(f"{where}: unknown parameter; {hint}")
             if not isinstance(v, dict):
-                raise ValueError(f"{where}: must be {{mean = <number>, cv = <number>}}")
+                raise UserError(f"{where}: must be {{mean = <number>, cv = <number>}}")
             for key in v:
                 if key not in ("mean", "cv"):
                     near = difflib.get_close_matches(key, ["mean", "cv"], n=1)
                     hint = f"did you mean '{near[0]}'?" if near else "expected mean and cv"
-                    raise ValueError(f"{at(key)}: unknown key; {hint}")
+                    raise UserError(f"{at(key)}: unknown key; {hint}")
             for key in ("mean", "cv"):
                 value = v.get(key)
                 if value is None:
-                    raise ValueError(f"{where}: needs {key} = <number>")
+                    raise UserError(f"{where}: needs {key} = <number>")
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                     got = str(value).lower() if isinstance(value, bool) else repr(value)  # as TOML spells it
-                    raise ValueError(f"{at(key)}: must be a finite number, got {got}")
+                    raise UserError(f"{at(key)}: must be a finite number, got {got}")
             lo, hi = POPULATION_RANGES[k]
             if not lo <= v["mean"] <= hi:
-                raise ValueError(
+                raise UserError(
                     f"{at('mean')}: {v['mean']:g} is outside the plausible range [{lo:g}, {hi:g}] ({POPULATION_UNITS[k]})"
                 )
             if not 0 <= v["cv"] <= MAX_CV:
-                raise ValueError(f"{at('cv')}: {v['cv']:g} must lie in [0, {MAX_CV:g}] (a coefficient of variation)")
+                raise UserError(f"{at('cv')}: {v['cv']:g} must lie in [0, {MAX_CV:g}] (a coefficient of variation)")
             kwargs[k] = (float(v["mean"]), float(v["cv"]))
         return cls(**kwargs)
 
@@ -188,7 +189,7 @@ class Population:
                 return cls.load(path)
         path = Path(spec)
         if not path.exists():
-            raise ValueError(f"population {str(spec)!r}: neither 'textbook', 'calibrated' nor an existing file")
+            raise UserError(f"population {str(spec)!r}: neither 'textbook', 'calibrated' nor an existing file")
         return cls.load(path)
 
     def draw(self, rng: np.random.Generator) -> dict:
@@ -231,7 +232,7 @@ def n_trials(subjects: int, trials: int, conditions=CONDITIONS) -> int:
 def _check_size(subjects, trials) -> None:
     for name, value in (("subjects", subjects), ("trials", trials)):
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"a study needs at least 1 subject and 1 trial per condition; got {name} = {value!r}")
+            raise UserError(f"a study needs at least 1 subject and 1 trial per condition; got {name} = {value!r}")
 
 
 def schedule(subjects: int, trials: int, seed: int, conditions=CONDITIONS) -> list[TrialSpec]:
@@ -353,7 +354,7 @@ def _read_done(path: Path) -> list[list[str]]:
     if not rows:
         return []
     if tuple(rows[0]) != TRIAL_COLUMNS:
-        raise ValueError(f"{path}: not a dsguide study file (header {rows[0]}); use another --out or remove it")
+        raise UserError(f"{path}: not a dsguide study file (header {rows[0]}); use another --out or remove it")
     return [r for r in rows[1:] if len(r) == len(TRIAL_COLUMNS)]
 
 
@@ -388,12 +389,12 @@ def _check_parameters(out_dir: Path, params: dict, resume: bool) -> None:
         atomic_write_json(path, params, sort_keys=True)
         return
     if not path.exists():
-        raise ValueError(f"{out_dir}: trials.csv has no {PARAMETERS_FILE} beside it, so a resume cannot check its parameters")
+        raise UserError(f"{out_dir}: trials.csv has no {PARAMETERS_FILE} beside it, so a resume cannot check its parameters")
     stored = read_json(path, "study parameters file")
     differ = [k for k in params if stored.get(k) != params[k]]
     if differ:
         details = "; ".join(f"{k}: {_short(stored.get(k))} in the study, {_short(params[k])} now" for k in differ)
-        raise ValueError(f"{out_dir}: cannot resume with other parameters ({details}); use the study's or another --out")
+        raise UserError(f"{out_dir}: cannot resume with other parameters ({details}); use the study's or another --out")
 
 
 def _short(value) -> str:
@@ -447,14 +448,14 @@ def run_study(
         Stop after this many new trials (used to test interruptions).
     """
     if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+        raise UserError(f"jobs must be a positive integer, got {jobs!r}")
     out_dir = Path(out_dir)
     check_writable_dir(out_dir)
     path = out_dir / "trials.csv"
     population = population or Population()
     total = n_trials(subjects, trials)
     if path.exists() and not resume:
-        raise ValueError(f"{path} exists: pass --resume to continue that study, or choose another --out")
+        raise UserError(f"{path} exists: pass --resume to continue that study, or choose another --out")
     scene_text = read_text(scene_path, "scene file") if scene_path else "default"
     scene = Scene.from_toml(scene_text, source=str(scene_path)) if scene_path else default_scene()
     _check_parameters(out_dir, study_parameters(subjects, trials, seed, scene_text, population), resume)
@@ -463,7 +464,7 @@ def run_study(
     for k, row in enumerate(done):
         spec = next(plan, None)
         if spec is None or tuple(row[:3]) != spec.key:
-            raise ValueError(f"{path}, line {k + 2}: row {row[:3]} is not trial {k + 1} of this study's plan; use another --out")
+            raise UserError(f"{path}, line {k + 2}: row {row[:3]} is not trial {k + 1} of this study's plan; use another --out")
     with path.open("w", newline="") as fh:  # rewrite the complete rows we keep (drops a torn line)
         w = csv.writer(fh)
         w.writerow(TRIAL_COLUMNS)

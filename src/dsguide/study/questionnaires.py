@@ -5,6 +5,8 @@ from __future__ import annotations
 import itertools
 import math
 
+from ..errors import UserError
+
 __all__ = ["GQ_VALUES", "TLX_PAIRS", "TLX_SCALES", "score_tlx"]
 
 TLX_SCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
@@ -37,19 +39,19 @@ def score_tlx(ratings: dict, choices=None) -> float:
     r = {}
     for s in TLX_SCALES:
         if s not in ratings:
-            raise ValueError(f"missing TLX rating '{s}'")
+            raise UserError(f"missing TLX rating '{s}'")
         v = float(ratings[s])
         if not (math.isfinite(v) and 0 <= v <= 100):
-            raise ValueError(f"TLX rating '{s}' must lie in [0, 100], got {ratings[s]!r}")
+            raise UserError(f"TLX rating '{s}' must lie in [0, 100], got {ratings[s]!r}")
         r[s] = v
     if choices is None:
         return sum(r.values()) / len(TLX_SCALES)
     choices = list(choices)
     if len(choices) != len(TLX_PAIRS):
-        raise ValueError(f"the weighted TLX needs {len(TLX_PAIRS)} pairwise choices, got {len(choices)}")
+        raise UserError(f"the weighted TLX needs {len(TLX_PAIRS)} pairwise choices, got {len(choices)}")
     weights = dict.fromkeys(TLX_SCALES, 0)
     for k, ((a, b), c) in enumerate(zip(TLX_PAIRS, choices, strict=True), start=1):
         if c not in (a, b):
-            raise ValueError(f"pair_{k:02d} compares {a} and {b}; the choice {c!r} is neither")
+            raise UserError(f"pair_{k:02d} compares {a} and {b}; the choice {c!r} is neither")
         weights[c] += 1
     return sum(weights[s] * r[s] for s in TLX_SCALES) / len(TLX_PAIRS)

@@ -18,6 +18,7 @@ from collections import defaultdict
 import numpy as np
 from scipy import stats
 
+from ..errors import UserError
 from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
 __all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "subject_means"]
@@ -57,7 +58,7 @@ def mark(p) -> str:
 def subject_means(trials: list[dict], metric: str, failed_time_rule: str = "longest") -> dict:
     """Per-subject means per condition: ``{subject: {condition: mean}}`` (NaN where undefined)."""
     if failed_time_rule not in FAILED_TIME_RULES:
-        raise ValueError(f"failed_time_rule must be one of {FAILED_TIME_RULES}, got {failed_time_rule!r}")
+        raise UserError(f"failed_time_rule must be one of {FAILED_TIME_RULES}, got {failed_time_rule!r}")
     groups = defaultdict(list)
     for r in trials:
         groups[(r["subject"], r["condition"])].append(r)

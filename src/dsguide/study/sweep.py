@@ -52,6 +52,7 @@ from .._backend import backend
 from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
+from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_writable_dir, read_json, read_text
 from ..learning import learn
 from ..scene import Scene, default_scene
@@ -142,13 +143,13 @@ class SweepConfig:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+            raise UserError(f"{path}: not valid TOML: {exc}") from exc
         return cls.from_dict(data, str(path), base=str(path.parent))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<sweep>", base: str = ".") -> SweepConfig:
         def fail(where: str, problem: str) -> ValueError:
-            return ValueError(f"{source}: field '{where}': {problem}")
+            return UserError(f"{source}: field '{where}': {problem}")
 
         unknown = set(data) - {"sweep", "grid"}
         if unknown:
@@ -373,7 +374,7 @@ def _read_rows(path: Path, header: list[str], trials: int) -> dict[int, list[lis
     if not rows:
         return {}
     if rows[0] != header:
-        raise ValueError(f"{path}: its columns {rows[0][:4]}... are not this sweep's; use another --out")
+        raise UserError(f"{path}: its columns {rows[0][:4]}... are not this sweep's; use another --out")
     col = header.index("task")
     tasks: dict[int, list[list[str]]] = {}
     for line, r in enumerate(rows[1:], start=2):
@@ -381,7 +382,7 @@ def _read_rows(path: Path, header: list[str], trials: int) -> dict[int, list[lis
             try:
                 task = int(r[col])
             except ValueError:
-                raise ValueError(f"{path}, line {line}: task {r[col]!r} is not a task number; the file is damaged") from None
+                raise UserError(f"{path}, line {line}: task {r[col]!r} is not a task number; the file is damaged") from None
             tasks.setdefault(task, []).append(r)
     return {k: v for k, v in tasks.items() if len(v) == trials}
 
@@ -420,21 +421,21 @@ def run_sweep(
         Stop after this many new tasks (tests of interruptions).
     """
     if not (isinstance(jobs, int) and jobs >= 1):
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+        raise UserError(f"jobs must be a positive integer, got {jobs!r}")
     out = check_writable_dir(out)
     scene, scene_text = config.load_scene()
     population = config.load_population()
     params = config.parameters(scene_text, population)
     rows_path, cfg_path = out / ROWS_FILE, out / CONFIG_FILE
     if rows_path.exists() and not resume and _has_rows(rows_path):
-        raise ValueError(f"{rows_path} exists: pass --resume to continue that sweep, or choose another --out")
+        raise UserError(f"{rows_path} exists: pass --resume to continue that sweep, or choose another --out")
     if resume and rows_path.exists():
         if not cfg_path.exists():
-            raise ValueError(f"{out}: {ROWS_FILE} has no {CONFIG_FILE} beside it; a resume cannot check its parameters")
+            raise UserError(f"{out}: {ROWS_FILE} has no {CONFIG_FILE} beside it; a resume cannot check its parameters")
         stored = read_json(cfg_path, "sweep parameters file")
         differ = [k for k in params if stored.get(k) != params[k]]
         if differ:
-            raise ValueError(f"{out}: cannot resume with other parameters ({', '.join(differ)} differ); use another --out")
+            raise UserError(f"{out}: cannot resume with other parameters ({', '.join(differ)} differ); use another --out")
     else:
         atomic_write_json(cfg_path, params, sort_keys=True)
     header = [*config.grid, *ROW_COLUMNS]

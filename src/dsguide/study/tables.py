@@ -21,6 +21,7 @@ import csv
 import math
 from pathlib import Path
 
+from ..errors import UserError
 from ..io import read_text
 from .questionnaires import TLX_SCALES, score_tlx
 
@@ -46,7 +47,7 @@ OTHER_METRIC_BOUND = 1e100
 """Other metric columns must be finite with a magnitude below this (their squares must not overflow)."""
 
 
-class TableError(ValueError):
+class TableError(UserError):
     """A malformed study table; the message names the file, the line and the problem."""
 
 

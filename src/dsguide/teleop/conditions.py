@@ -9,6 +9,7 @@ no tunnel and constant stiffness; the app's free play and ``dsguide teleop`` kee
 from __future__ import annotations
 
 from ..control import VSDS, FlowController, FreeMode, ImpedanceController
+from ..errors import UserError
 from ..scene import Scene
 
 __all__ = ["CONDITION_NAMES", "TELEOP_CONDITIONS", "condition_controller"]
@@ -46,4 +47,4 @@ def condition_controller(condition: str, model, scene: Scene, start=None, *, tun
         return ImpedanceController(model, mapping, rate=scene.device["rate"], **stiffness)
     if condition == "FR":
         return FreeMode(scene.dim)
-    raise ValueError(f"unknown condition {condition!r}; expected one of {list(CONDITION_NAMES)}")
+    raise UserError(f"unknown condition {condition!r}; expected one of {list(CONDITION_NAMES)}")

@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import defaults
 from .._backend import native_core
+from ..errors import UserError
 
 __all__ = ["MasterDevice"]
 
@@ -54,16 +55,16 @@ class MasterDevice:
     ):
         for name, value in (("mass", mass), ("rate", rate), ("max_force", max_force)):
             if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"MasterDevice: {name} must be positive, got {value!r}")
+                raise UserError(f"MasterDevice: {name} must be positive, got {value!r}")
         if friction < 0:
-            raise ValueError(f"MasterDevice: friction must be non-negative, got {friction!r}")
+            raise UserError(f"MasterDevice: friction must be non-negative, got {friction!r}")
         self.dim = int(dim)
         self.mass, self.friction, self.max_force, self.rate = float(mass), float(friction), float(max_force), float(rate)
         self.dt = 1.0 / self.rate
         extent = np.asarray(defaults.DEVICE_WORKSPACE[: self.dim] if workspace is None else workspace, dtype=float)
         c = np.zeros(self.dim) if center is None else np.asarray(center, dtype=float)
         if extent.shape != (self.dim,) or c.shape != (self.dim,):
-            raise ValueError(f"MasterDevice: workspace and center must have {self.dim} entries")
+            raise UserError(f"MasterDevice: workspace and center must have {self.dim} entries")
         self.lower, self.upper = c - extent / 2, c + extent / 2
         self._lo, self._hi = self.lower.tolist(), self.upper.tolist()
         self._x = c.tolist()  # the state is kept as Python floats: cheaper than numpy for 2-3 axes
@@ -113,12 +114,12 @@ class MasterDevice:
         """Place the device at ``x0`` [m] (at rest unless ``v0`` is given)."""
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (self.dim,) or not np.isfinite(x0).all():
-            raise ValueError(f"MasterDevice.reset: x0 must be a finite vector of shape ({self.dim},), got {x0!r}")
+            raise UserError(f"MasterDevice.reset: x0 must be a finite vector of shape ({self.dim},), got {x0!r}")
         v0 = np.zeros(self.dim) if v0 is None else np.asarray(v0, dtype=float)
         if v0.shape != (self.dim,) or not np.isfinite(v0).all():
-            raise ValueError(f"MasterDevice.reset: v0 must be a finite vector of shape ({self.dim},), got {v0!r}")
+            raise UserError(f"MasterDevice.reset: v0 must be a finite vector of shape ({self.dim},), got {v0!r}")
         if not math.isfinite(t0):
-            raise ValueError(f"MasterDevice.reset: t0 must be finite, got {t0!r}")
+            raise UserError(f"MasterDevice.reset: t0 must be finite, got {t0!r}")
         self._x[:] = x0.tolist()  # in place: x_live / v_live stay valid
         self._v[:] = v0.tolist()
         self.t = float(t0)

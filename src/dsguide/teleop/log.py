@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UserError
 from ..io import atomic_write_text, parse_numeric_rows, read_text
 
 __all__ = ["META_PREFIX", "OUTCOMES", "TrialLog"]
@@ -126,35 +127,35 @@ class TrialLog:
             try:
                 meta = json.loads(text[len(META_PREFIX) :])
             except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}, line {lineno}: the '# meta:' line is not JSON ({exc.msg})") from exc
+                raise UserError(f"{path}, line {lineno}: the '# meta:' line is not JSON ({exc.msg})") from exc
             if not isinstance(meta, dict):
-                raise ValueError(f"{path}, line {lineno}: the '# meta:' line must hold a JSON object")
+                raise UserError(f"{path}, line {lineno}: the '# meta:' line must hold a JSON object")
         numbered = [(i, ln) for i, ln in numbered if not ln.lstrip().startswith("#")]
         if not numbered:
-            raise ValueError(f"{path}: empty trial log (no header line)")
+            raise UserError(f"{path}: empty trial log (no header line)")
         head_line, head = numbered[0]
         header = [_LEGACY.get(h.strip(), h.strip()) for h in head.split(",")]
         n = sum(1 for h in header if h.startswith("xm") and h[2:].isdigit())
         if n == 0:
-            raise ValueError(f"{path}, line {head_line}: no position columns xm0..; the header is {header[:6]}...")
+            raise UserError(f"{path}, line {head_line}: no position columns xm0..; the header is {header[:6]}...")
         expected = cls.columns(n)
         missing = [h for h in expected if h not in header]
         if missing:
-            raise ValueError(f"{path}, line {head_line}: missing column(s) {missing}")
+            raise UserError(f"{path}, line {head_line}: missing column(s) {missing}")
         if len(set(header)) != len(header):
             dup = sorted({h for h in header if header.count(h) > 1})
-            raise ValueError(f"{path}, line {head_line}: duplicate column(s) {dup}")
+            raise UserError(f"{path}, line {head_line}: duplicate column(s) {dup}")
         vectors = ["t", *(f"{f}{i}" for f in _FIELDS for i in range(n))]  # closeness, k_perp may be NaN
         data = parse_numeric_rows(numbered[1:], header, path, finite=vectors)
         col = {h: data[:, i] for i, h in enumerate(header)}
         t = col["t"]
         if t.size > 1 and (np.diff(t) <= 0).any():
             lineno = numbered[2 + int(np.argmax(np.diff(t) <= 0))][0]
-            raise ValueError(f"{path}, line {lineno}: time must increase strictly")
+            raise UserError(f"{path}, line {lineno}: time must increase strictly")
         fields = {f: np.column_stack([col[f"{f}{i}"] for i in range(n)]) if t.size else np.zeros((0, n)) for f in _FIELDS}
         outcome = meta.get("outcome")
         if outcome is not None and outcome not in OUTCOMES:
-            raise ValueError(f"{path}: meta 'outcome' must be one of {list(OUTCOMES)}, got {outcome!r}")
+            raise UserError(f"{path}: meta 'outcome' must be one of {list(OUTCOMES)}, got {outcome!r}")
         return cls(
             t=t,
             **fields,

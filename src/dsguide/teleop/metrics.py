@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import UserError
 from ..filtering import zero_phase_lowpass
 from ..scene import Scene
 from .trial import OUTCOMES, TrialLog
@@ -61,7 +62,7 @@ class OnsetRule:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.distance) and self.distance > 0):
-            raise ValueError(f"OnsetRule: distance must be a positive number of metres, got {self.distance!r}")
+            raise UserError(f"OnsetRule: distance must be a positive number of metres, got {self.distance!r}")
 
     def index(self, positions: np.ndarray) -> int:
         """Index of the first sample farther than ``distance`` from the first one (0 if it never moves that far)."""
@@ -162,7 +163,7 @@ def scene_outcome(log: TrialLog, scene: Scene) -> tuple[str, int]:
     trial is a ``"timeout"``; a log that ends before any of these was ``"stopped"``.
     """
     if log.dim != scene.dim:
-        raise ValueError(f"the log is {log.dim}-D, the scene {scene.source} is {scene.dim}-D")
+        raise UserError(f"the log is {log.dim}-D, the scene {scene.source} is {scene.dim}-D")
     touches = scene.collision_check()
     tol2 = scene.goal_tolerance**2
     t0 = float(log.t[0]) if len(log) else 0.0
@@ -203,21 +204,21 @@ def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule
         If the log has no outcome and no scene is given, or is empty.
     """
     if len(log) == 0:
-        raise ValueError("the trial log has no samples")
+        raise UserError("the trial log has no samples")
     if log.meta.get("outcome") == "void":
-        raise ValueError(f"a void trial ({log.meta.get('void', 'no reason given')}) is no trial: it is not scored")
+        raise UserError(f"a void trial ({log.meta.get('void', 'no reason given')}) is no trial: it is not scored")
     if scene is not None:
         outcome, last = scene_outcome(log, scene)
         T = last + 1
     else:
         outcome = log.meta.get("outcome")
         if outcome is None:
-            raise ValueError(
+            raise UserError(
                 "the trial log has no outcome (its '# meta:' line is missing or has no 'outcome'); "
                 "score it against a scene instead (dsguide metrics --scene FILE)"
             )
         if outcome not in OUTCOMES:
-            raise ValueError(f"unknown outcome {outcome!r}; expected one of {list(OUTCOMES)}")
+            raise UserError(f"unknown outcome {outcome!r}; expected one of {list(OUTCOMES)}")
         T = len(log)
     success = outcome == "goal"
     t, xr = log.t[:T], log.xr[:T]

@@ -8,6 +8,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..errors import UserError
 from ..scene import PATH_SAMPLE, Scene, dense_curve
 
 __all__ = ["PLAN_CLEARANCE", "PLAN_RESOLUTION", "plan_path", "smooth_path"]
@@ -81,7 +82,7 @@ def plan_path(
     g_idx = int(np.argmin(np.where(free.ravel(), np.linalg.norm(flat - goal, axis=1), np.inf)))
     dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
     if not math.isfinite(dist[g_idx]):
-        raise ValueError(
+        raise UserError(
             f"plan_path: no path from {start.tolist()} to {goal.tolist()} keeping {clearance} m clearance in {scene.name!r}"
         )
     chain = [g_idx]

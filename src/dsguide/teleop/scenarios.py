@@ -12,6 +12,7 @@ import numpy as np
 from ..control import VSDS, FreeMode
 from ..demos import Demonstration
 from ..ds import ModulatedDS
+from ..errors import UserError
 from ..learning import incremental_update
 from ..scene import Scene, dense_curve
 from .operators import Escaper, Expert, Novice
@@ -222,7 +223,7 @@ def expert_demonstration(scene: Scene, seed: int = 0, *, robot: FollowerFactory 
     start = scene.waypoints[0]
     trial = run_trial(scene, FreeMode(scene.dim), expert, start=start, seed=seed, record=False, follower=_follower(robot, scene))
     if not trial.success:
-        raise ValueError(f"{scene.source}: the expert's demonstration through the waypoints ended in a {trial.outcome}")
+        raise UserError(f"{scene.source}: the expert's demonstration through the waypoints ended in a {trial.outcome}")
     return Demonstration(trial.log.t, trial.log.xr, name="expert")
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from ..demos import Demonstration
+from ..errors import UserError
 from ..learning import LearningReport, incremental_update
 from .log import TrialLog
 from .scenarios import RECORDING_RATE
@@ -25,7 +26,7 @@ MIN_DEMO_LENGTH = 0.05
 _ONSET = 0.002  # a recorded demonstration starts at its first sample this far from where it began [m]
 
 
-class TeachError(ValueError):
+class TeachError(UserError):
     """A trial that cannot teach anything (it did not reach the goal, it hardly moved); the model is unchanged."""
 
 

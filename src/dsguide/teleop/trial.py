@@ -13,6 +13,7 @@ import numpy as np
 from .._backend import native_core
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
+from ..errors import UserError
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
@@ -236,18 +237,18 @@ def run_trial(
     """
     start = np.asarray(scene.starts["default"] if start is None else start, dtype=float)
     if start.shape != (scene.dim,) or not np.isfinite(start).all():
-        raise ValueError(f"run_trial: start must be a finite vector of shape ({scene.dim},), got {start!r}")
+        raise UserError(f"run_trial: start must be a finite vector of shape ({scene.dim},), got {start!r}")
     if controller.dim != scene.dim:
-        raise ValueError(f"run_trial: the controller is {controller.dim}-D, the scene is {scene.dim}-D")
+        raise UserError(f"run_trial: the controller is {controller.dim}-D, the scene is {scene.dim}-D")
     rate = float(rate or scene.device["rate"])
     limit = float(time_limit or scene.time_limit)
     frame = scene.mapping(start)
     if mapping is not None:
         mismatch = frame.frame_mismatch(mapping)
         if mismatch == "beta":
-            raise ValueError(f"run_trial: the mapping has beta = {mapping.beta:g}, the scene {scene.beta:g}")
+            raise UserError(f"run_trial: the mapping has beta = {mapping.beta:g}, the scene {scene.beta:g}")
         if mismatch == "start":
-            raise ValueError(f"run_trial: the mapping starts the robot at {mapping.x_r0.tolist()}, the trial at {start.tolist()}")
+            raise UserError(f"run_trial: the mapping starts the robot at {mapping.x_r0.tolist()}, the trial at {start.tolist()}")
     controller.check_frame(mapping or frame, "run_trial")
     n_ticks = int(limit * rate)
     mapping, dev = prepare_trial(scene, controller, operator, start, seed=seed, rate=rate, n_ticks=n_ticks, mapping=mapping)
@@ -357,7 +358,7 @@ def _native_twins(scene, controller, operator, device, ideal: bool, rate: float,
             missing = "a native collision check"
     if missing is not None:
         if native:
-            raise ValueError(f"run_trial(native=True): the trial needs {missing}")
+            raise UserError(f"run_trial(native=True): the trial needs {missing}")
         return None
     return core, tick, hand, device.native_core(rate), collider
 
