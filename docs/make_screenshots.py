@@ -8,7 +8,6 @@ page watching at 800x600, and the study's questionnaire.
 
 from __future__ import annotations
 
-import itertools
 import re
 import shutil
 import signal
@@ -21,16 +20,12 @@ from pathlib import Path
 from playwright.sync_api import sync_playwright
 
 IMG = Path(__file__).parent / "img"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from page_pointer import press_along  # noqa: E402
 
 
 def move(page, points, speed=0.25):
-    xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", points)
-    page.mouse.move(*xy[0])
-    page.mouse.down()
-    for a, b in itertools.pairwise(xy):
-        for j in range(1, 11):
-            page.mouse.move(a[0] + j / 10 * (b[0] - a[0]), a[1] + j / 10 * (b[1] - a[1]))
-            time.sleep(0.008 / speed)
+    press_along(page, points, speed)  # the browser tests' scripted mouse (tests/page_pointer.py)
 
 
 def main() -> None:

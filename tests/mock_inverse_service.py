@@ -176,7 +176,8 @@ class MockInverseService:
 
 
 def main() -> None:
-    """``python tests/mock_inverse_service.py [PORT]``: serve on 127.0.0.1 until stdin closes (the benchmark's service)."""
+    """``python tests/mock_inverse_service.py [PORT]``: print the ``ws://`` URL, serve on 127.0.0.1 (PORT, default any
+    free port) until stdin closes or Ctrl-C (the benchmark's service)."""
     import sys
 
     svc = MockInverseService()
@@ -185,7 +186,10 @@ def main() -> None:
     svc._thread = threading.Thread(target=svc._server.serve_forever, daemon=True)
     svc._thread.start()
     print(svc.url, flush=True)
-    sys.stdin.read()  # the parent closes stdin (or dies) to stop it
+    try:
+        sys.stdin.read()  # the parent closes stdin (or dies) to stop it
+    except KeyboardInterrupt:
+        pass
     svc.stop()
 
 

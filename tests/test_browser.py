@@ -29,6 +29,7 @@ pytest.importorskip("playwright")
 
 from dsguide import backend, jobs
 from dsguide.teleop.trial import TrialLog
+from page_pointer import press_along
 
 CHROMIUM = os.environ.get("DSGUIDE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 if not Path(CHROMIUM).exists():
@@ -106,17 +107,8 @@ def events(page) -> list[str]:
 
 def drag(page, points, speed=0.3, hold=6.0, until="trial_end"):
     """Press on the first point and move through ``points`` (robot frame) at ``speed`` [m/s]; hold the last."""
-    points = np.asarray(points, dtype=float)
     n0 = len(events(page))
-    xy = page.evaluate("(ps) => ps.map(p => window.dsguide.toScreen(p))", points.tolist())
-    page.mouse.move(*xy[0])
-    page.mouse.down()
-    for k in range(1, len(points)):
-        steps = max(1, int(np.linalg.norm(points[k] - points[k - 1]) / 0.004))
-        for j in range(1, steps + 1):
-            a = j / steps
-            page.mouse.move(xy[k - 1][0] + a * (xy[k][0] - xy[k - 1][0]), xy[k - 1][1] + a * (xy[k][1] - xy[k - 1][1]))
-            time.sleep(0.004 / speed)
+    press_along(page, points, speed)
     deadline = time.time() + hold
     while time.time() < deadline and until not in events(page)[n0:]:
         time.sleep(0.05)

@@ -25,6 +25,15 @@ from dsguide.teleop.operators import Expert
 from mock_inverse_service import MockInverseService
 
 
+@pytest.fixture(autouse=True)
+def patient_reads(monkeypatch):
+    """The mock runs in this process and shares the interpreter lock with the loop: on a loaded machine it may
+    answer later than the 50 ms a real service gets. The tests that time the service out set their own."""
+    import dsguide.devices.haply as haply
+
+    monkeypatch.setattr(haply, "DEFAULT_TIMEOUT_S", 2.0)
+
+
 @pytest.fixture
 def service():
     svc = MockInverseService().start()
@@ -172,7 +181,7 @@ def test_an_unknown_device_id_and_an_absent_service_are_clear_errors(service):
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    with pytest.raises(DeviceError, match=r"cannot reach the Inverse Service.*dsguide\[haply\]"):
+    with pytest.raises(DeviceError, match=r"nothing answers at ws://127.0.0.1:\d+ .*Inverse Service running there"):
         HaplyDevice(url=f"ws://127.0.0.1:{port}", connect_timeout_s=0.5).open()
 
 
@@ -202,6 +211,10 @@ def test_bad_arguments_are_refused_with_their_name():
     for kwargs, what in [
         (dict(axes=(0, 0)), "axes"),
         (dict(url="http://127.0.0.1:10001"), "ws://"),
+        (dict(url="ws://"), "names no host"),
+        (dict(url="ws://:10001"), "names no host"),
+        (dict(url="ws://127.0.0.1:99999"), "bad port"),
+        (dict(url="ws://127.0.0.1:abc"), "bad port"),
         (dict(service_version="2.0"), "service_version"),
         (dict(timeout_s=0.0), "timeout_s"),
         (dict(max_force=-1.0), "max_force"),
@@ -298,5 +311,31 @@ def test_a_lost_service_in_the_app_voids_the_trial_and_says_why(service, tmp_pat
     assert kinds[-2:] == ["error", "trial_end"] and "Inverse Service" in events[-2]["message"], events
     assert events[-1]["outcome"] == "void" and s.trial is None
     (reply,) = s.handle(_app_msg(type="start_trial", controller="VS", start="default"))  # no service: no trial
-    assert reply["type"] == "error" and "cannot reach the Inverse Service" in reply["message"] and s.trial is None
+    assert reply["type"] == "error" and "nothing answers at" in reply["message"] and s.trial is None
     s.close()
+
+
+def test_the_probe_reads_the_inventory_without_commanding_anything(service):
+    from dsguide.devices.haply import probe
+
+    assert probe(service.url) == f"at {service.url}: Inverse3 049D"
+    assert service.commands == [] and service.messages == 0  # nothing was sent on the channel
+    with socket.socket() as s:  # something that listens but is not the service: it never answers the handshake
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        said = probe(f"ws://127.0.0.1:{s.getsockname()[1]}", timeout_s=0.2)
+    assert said.startswith("not at ws://127.0.0.1:") and "handshake" in said
+
+
+def test_a_force_of_the_wrong_shape_and_a_malformed_address_are_one_line_errors(service, capsys):
+    from dsguide.cli import main
+    from dsguide.errors import UserError
+
+    with HaplyDevice(url=service.url) as dev:
+        dev.read()
+        with pytest.raises(UserError, match=r"a force of shape \(3,\) for a 2-D device"):
+            dev.write_force([1.0, 0.0, 0.0])
+    for url, what in [("ws://", "names no host"), ("ws://127.0.0.1:99999", "bad port")]:
+        assert main(["teleop", "--device", f"haply:{url}", "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert what in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

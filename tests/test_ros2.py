@@ -547,7 +547,7 @@ def test_a_haply_device_in_dsguides_loop_that_loses_its_service_ends_the_trial_w
             assert end["outcome"] == "stopped"
             assert not svc.force.any()
             r = g.call("start_trial")  # the service is gone: refused, with the reason
-            assert not r.success and "cannot reach the Inverse Service" in r.message
+            assert not r.success and "nothing answers at" in r.message
         finally:
             g.close()
 

@@ -48,7 +48,7 @@ import numpy as np
 from .._version import __version__
 from ..devices.device_loop import open_device_loop
 from ..devices.forcedimension import ForceDimensionDevice, sdk_library
-from ..devices.haply import HaplyDevice
+from ..devices.haply import HaplyDevice, check_url
 from ..devices.loop import open_native
 from ..ds.store import model_digest
 from ..errors import DeviceError, LogLostError, UserError
@@ -154,6 +154,8 @@ class AppSession:
         if device not in DEVICES and not device.startswith("haply:ws://"):
             raise UserError(f"unknown device {device!r}; expected one of {list(DEVICES)} or haply:ws://HOST:PORT")
         self.haply_url = device[len("haply:") :] if device.startswith("haply:") else None
+        if self.haply_url is not None:
+            check_url(self.haply_url)  # a malformed address: refused at start, not at the first trial
         self.device_kind = "haply" if device.startswith("haply") else device
         self.hardware = self.device_kind != "sim"
         self.device_name = {"sim": "simulated master", "forcedimension": "Force Dimension device", "haply": HaplyDevice.name}[

@@ -100,7 +100,10 @@ class Device:
 
     def guard(self, f) -> np.ndarray:
         """The force this adapter would apply for ``f`` at the last read position (saturated, guarded)."""
-        f = np.array(f, dtype=float).reshape(self.dim)
+        f = np.array(f, dtype=float)
+        if f.size != self.dim:
+            raise UserError(f"{self.name}: a force of shape {f.shape} for a {self.dim}-D device (one component per task axis)")
+        f = f.reshape(self.dim)
         with np.errstate(over="ignore"):
             n2 = float(f @ f)
         if not math.isfinite(n2):

@@ -37,7 +37,8 @@ from .. import defaults
 from ..errors import UserError
 from .base import Device, DeviceError, held_axes_force
 
-__all__ = ["DEFAULT_MAX_FORCE", "DEFAULT_URL", "INSTALL_HINT", "WORKSPACE_HALF_WIDTH", "HaplyDevice"]
+__all__ = ["DEFAULT_MAX_FORCE", "DEFAULT_TIMEOUT_S", "DEFAULT_URL", "INSTALL_HINT", "WORKSPACE_HALF_WIDTH", "HaplyDevice",
+           "check_url", "probe"]  # fmt: skip
 
 DEFAULT_URL = "ws://127.0.0.1:10001"
 """The Inverse Service's simulation channel on this machine (the vendor's default port)."""
@@ -47,10 +48,49 @@ vendor's rating; raise it (``max_force=``) only within what your device's docume
 WORKSPACE_HALF_WIDTH = 0.08
 """Half-width of the default guard box [m], centred where the handle is at ``open()`` (the Inverse3's
 reach is not a box and its origin sits at the base, so no fixed box fits every mounting)."""
-INSTALL_HINT = (
-    'the Haply adapter needs the websockets library (pip install "dsguide[haply]") and the Haply Inverse Service '
-    "running on this machine (Haply Hub installs it; on Linux: systemctl start haply-inverse-service); see docs/hardware.md"
+DEFAULT_TIMEOUT_S = 0.05
+"""How long a ``read()`` waits for the service's reply by default [s] (50 periods at 1 kHz)."""
+INSTALL_HINT = 'the Haply adapter needs the websockets library: pip install "dsguide[haply]"'
+SERVICE_HINT = (
+    "is the Haply Inverse Service running there? (Haply Hub installs and starts it; on Linux: "
+    "systemctl start haply-inverse-service; docs/hardware.md)"
 )
+
+
+def check_url(url) -> tuple[str, int]:
+    """``(host, port)`` of a ``ws://HOST[:PORT]`` address of the Inverse Service (port 10001 by default), or a
+    :class:`~dsguide.errors.UserError` that says what is wrong with it."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(url, str) or not url.startswith("ws://"):
+        raise UserError(f"Haply Inverse3: the service address must be ws://HOST[:PORT], got {url!r}")
+    parts = urlsplit(url)
+    try:
+        port = parts.port if parts.port is not None else 10001
+    except ValueError as exc:
+        raise UserError(f"Haply Inverse3: the service address {url!r} has a bad port ({exc})") from None
+    if not parts.hostname:
+        raise UserError(f"Haply Inverse3: the service address {url!r} names no host (ws://127.0.0.1:10001 on this machine)")
+    if port == 0:
+        raise UserError(f"Haply Inverse3: the service address {url!r} has port 0")
+    return parts.hostname, port
+
+
+def probe(url: str = DEFAULT_URL, timeout_s: float = 0.3) -> str:
+    """What the service at ``url`` says without being asked anything: its inventory's Inverse3 devices, read
+    after the handshake (no command is sent, so nothing moves). A sentence; never raises."""
+    dev = HaplyDevice(url=url, connect_timeout_s=timeout_s)
+    try:
+        dev._connect()
+        msg = json.loads(dev._receive(timeout_s, "inventory"))
+        ids = [d.get("device_id") for d in msg.get("inverse3", []) if isinstance(d, dict)]
+        return f"at {url}: " + (f"Inverse3 {', '.join(map(str, ids))}" if ids else "no Inverse3 listed")
+    except (DeviceError, ValueError, AttributeError) as exc:
+        return f"not at {url} ({exc})"
+    finally:
+        dev._drop()
+
+
 PROFILE = "dsguide"
 """The session profile name dsguide registers with the service (Haply Hub shows it)."""
 
@@ -77,9 +117,9 @@ class HaplyDevice(Device):
         side of the handle's position at ``open()``); the guard removes forces pushing farther out.
     rate_hz : float
         The control rate the loop runs at (the exchange rate: one command and one state per tick).
-    timeout_s : float
-        The longest a ``read()`` waits for the service's reply [s] (default 50 ms: 50 periods at
-        1 kHz); past it the service is taken as lost (:class:`DeviceError`).
+    timeout_s : float, optional
+        The longest a ``read()`` waits for the service's reply [s] (default :data:`DEFAULT_TIMEOUT_S`,
+        50 ms: 50 periods at 1 kHz); past it the service is taken as lost (:class:`DeviceError`).
     connect_timeout_s : float
         For the TCP connection, the WebSocket handshake and the inventory [s].
     device_id : str, optional
@@ -101,7 +141,7 @@ class HaplyDevice(Device):
         max_force: float = DEFAULT_MAX_FORCE,
         workspace=None,
         rate_hz: float = 1000.0,
-        timeout_s: float = 0.05,
+        timeout_s: float | None = None,
         connect_timeout_s: float = 2.0,
         device_id: str | None = None,
         service_version: str = "3.5",
@@ -116,10 +156,10 @@ class HaplyDevice(Device):
         if workspace is None:  # placed around the handle at open(); a placeholder until then
             workspace = (-WORKSPACE_HALF_WIDTH * np.ones(len(axes)), WORKSPACE_HALF_WIDTH * np.ones(len(axes)))
         super().__init__(len(axes), workspace, max_force, rate_hz)
-        if not isinstance(url, str) or not url.startswith("ws://"):
-            raise UserError(f"HaplyDevice: url must be a ws:// address of the Inverse Service, got {url!r}")
+        check_url(url)
         if service_version not in _FORCE_FIELD:
             raise UserError(f"HaplyDevice: service_version must be one of {sorted(_FORCE_FIELD)}, got {service_version!r}")
+        timeout_s = DEFAULT_TIMEOUT_S if timeout_s is None else timeout_s
         for name, value, low in (("timeout_s", timeout_s, 0.0), ("connect_timeout_s", connect_timeout_s, 0.0)):
             if not (math.isfinite(value) and value > low):
                 raise UserError(f"HaplyDevice: {name} must be a positive number of seconds, got {value!r}")
@@ -250,26 +290,34 @@ class HaplyDevice(Device):
         return msg
 
     # ------------------------------------------------------------------ lifecycle
-    def _open(self) -> None:
+    def _connect(self) -> None:
+        """The TCP connection and the WebSocket handshake (nothing sent on the channel yet)."""
         try:
             from websockets.client import ClientProtocol
             from websockets.uri import parse_uri
         except ImportError as exc:
             raise DeviceError(f"{self.name}: {exc}; {INSTALL_HINT}") from exc
-        uri = parse_uri(self.url)
+        host, port = check_url(self.url)
         try:
-            sock = socket.create_connection((uri.host, uri.port), timeout=self.connect_timeout_s)
+            sock = socket.create_connection((host, port), timeout=self.connect_timeout_s)
         except OSError as exc:
             why = exc.strerror or exc
-            raise DeviceError(f"{self.name}: cannot reach the Inverse Service at {self.url} ({why}); {INSTALL_HINT}") from exc
+            raise DeviceError(f"{self.name}: nothing answers at {self.url} ({why}); {SERVICE_HINT}") from exc
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # one small frame per tick: never wait to coalesce
         sock.setblocking(True)
         sock.settimeout(None)  # deadlines are select()'s
-        self._sock, self._proto = sock, ClientProtocol(uri, max_size=1 << 22)
+        self._sock, self._proto = sock, ClientProtocol(parse_uri(self.url), max_size=1 << 22)
         self._inbox, self._partial, self._pending, self._first = [], [], False, True
-        self.exchanges, self.reply_wait_s = 0, []
         try:
             self._handshake()
+        except BaseException:
+            self._drop()
+            raise
+
+    def _open(self) -> None:
+        self._connect()
+        self.exchanges, self.reply_wait_s = 0, []
+        try:
             p, v = self._state(self._receive(self.connect_timeout_s, "inventory"), inventory=True)
             self._hold, self._p3, self._v3 = p.copy(), p, v
             if self._relative:

@@ -61,8 +61,8 @@ def _sdk_found() -> str:
 
 
 def _haply_found(timeout_s: float = 0.2) -> str:
-    """Whether ``--device haply`` can run: the websockets library, and something listening where the
-    Inverse Service would (a TCP connect to 127.0.0.1:10001, nothing sent)."""
+    """Whether ``--device haply`` can run: the websockets library, and the Inverse Service at 127.0.0.1:10001
+    (its inventory, read after the handshake; no command is sent)."""
     import importlib.util
     import socket
 
@@ -72,6 +72,9 @@ def _haply_found(timeout_s: float = 0.2) -> str:
         return 'no websockets library (pip install "dsguide[haply]")'
     try:
         with socket.create_connection(("127.0.0.1", 10001), timeout=timeout_s):
-            return f"listening at {DEFAULT_URL}"
+            pass
     except OSError:
         return f"not running at {DEFAULT_URL} (start it: docs/hardware.md)"
+    from ..devices.haply import probe
+
+    return probe(DEFAULT_URL, timeout_s)  # the handshake and the inventory it sends unasked; no command

@@ -118,7 +118,11 @@ def serve(
     if not (isinstance(trials, int) and trials >= 1):
         raise UserError(f"trials must be a positive integer, got {trials!r}")
     if device not in APP_DEVICES and not device.startswith("haply:ws://"):
-        raise UserError(f"unknown device {device!r}; expected one of {list(APP_DEVICES)} or haply:ws://HOST:PORT")
+        raise UserError(f"unknown device {device!r}; expected sim, forcedimension, haply or haply:ws://HOST:PORT")
+    if device.startswith("haply:"):
+        from ..devices.haply import check_url
+
+        check_url(device[len("haply:") :])
     scene = load_scene(scene_path)
     out = check_writable_dir(out)
     import socket

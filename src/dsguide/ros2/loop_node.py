@@ -45,7 +45,11 @@ class LoopGuidanceNode(GuidanceNode):
 
     def _check_device(self, device: str) -> None:
         if not (device in LOOP_DEVICES or device.startswith("haply:ws://")):
-            raise UserError(f"ros2: device must be one of {list(LOOP_DEVICES)} or haply:ws://HOST:PORT, got {device!r}")
+            raise UserError(f"ros2: device must be sim, forcedimension, haply or haply:ws://HOST:PORT, got {device!r}")
+        if device.startswith("haply:"):
+            from ..devices.haply import check_url
+
+            check_url(device[len("haply:") :])  # a malformed address: refused at start
         if self._p["operator"] not in ("novice", "expert", "none"):
             raise UserError(f"ros2: operator must be novice, expert or none, got {self._p['operator']!r}")
         rate = self._p["target_rate_hz"]
