@@ -557,7 +557,7 @@ def test_the_two_ways_to_hold_the_device_refuse_each_others_device_parameter(ros
 
     with pytest.raises(ValueError, match="LoopGuidanceNode"):
         GuidanceNode("a", context=ros, parameter_overrides=[Parameter("device", value="sim")])
-    with pytest.raises(ValueError, match="device must be one of"):
+    with pytest.raises(ValueError, match="device must be sim, forcedimension, haply"):
         LoopGuidanceNode("b", context=ros, parameter_overrides=[Parameter("device", value="")])
     with pytest.raises(ValueError, match="target_rate_hz"):
         LoopGuidanceNode("c", context=ros, parameter_overrides=[Parameter("device", value="sim"),
