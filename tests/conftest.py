@@ -87,6 +87,16 @@ def fake(fake_lib):
     return fake_lib
 
 
+def as_from_a_shell() -> None:
+    """``preexec_fn`` for a command the tests interrupt: Ctrl-C and SIGTERM as a shell leaves them (default action,
+    not blocked), whatever this test process inherited or a library in it set (an ignored signal survives exec)."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT, signal.SIGTERM])
+
+
 def wait_until(done, seconds: float = 60.0) -> bool:
     """Poll ``done()`` until it holds or ``seconds`` pass: the tests wait on conditions with generous bounds,
     never a fixed sleep (a loaded machine only makes them wait longer)."""

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import fake_state, wait_until
+from conftest import as_from_a_shell, fake_state, wait_until
 from dsguide import VSDS, backend
 from dsguide.devices import DeviceError, ForceDimensionDevice, ReplayDevice, SimulatedDevice, run_loop
 from dsguide.devices.forcedimension import DEFAULT_MAX_FORCE
@@ -493,7 +493,7 @@ def test_ctrl_c_stops_teleop_with_zero_force_and_a_complete_log(tmp_path):
 
     cmd = [sys.executable, "-m", "dsguide", "teleop", "--controller", "free", "--operator", "none", "--seconds", "100000",
            "--log", str(tmp_path)]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_shell)
     # the log is written at the end only: wait for the loop to have ticked a while (its status line)
     ticking = threading.Event()
 

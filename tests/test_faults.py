@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import as_from_a_shell
 from dsguide.study.protocol import run_study
 
 pytestmark = pytest.mark.slow
@@ -23,9 +24,8 @@ STOP_WITHIN_S = 3.0
 
 def start(argv: list[str], cwd: Path) -> subprocess.Popen:
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen(
-        [sys.executable, "-m", "dsguide", *argv], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    return subprocess.Popen([sys.executable, "-m", "dsguide", *argv], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_shell)  # fmt: skip
 
 
 def wait_for(predicate, timeout: float = 120.0) -> None:

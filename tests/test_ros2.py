@@ -29,6 +29,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from conftest import as_from_a_shell  # noqa: E402
 from dsguide.devices import SimulatedDevice  # noqa: E402
 from dsguide.jobs.live import _teleop_device  # noqa: E402
 from dsguide.ros2 import DEVICE_QOS, GuidanceNode, SimulatedDeviceNode  # noqa: E402
@@ -339,7 +340,7 @@ def test_dsguide_ros2_runs_as_a_process_and_stops_on_sigint_at_zero_force(ros, t
     proc = subprocess.Popen(
         [sys.executable, "-m", "dsguide", "ros2", "--log", str(tmp_path / "logs"), "--realtime", "off",
          "--ros-args", "-r", "__node:=cli_guidance"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, preexec_fn=as_from_a_shell,
     )  # fmt: skip
     try:
         device = _teleop_device("sim", default_scene(), None, "none", seed=0)
