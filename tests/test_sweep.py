@@ -224,3 +224,37 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch
     cfg.write_text("[grid]\nk_perp = [600]\n")
     assert main(["sweep", str(cfg), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "no Dask scheduler reachable at tcp://127.0.0.1:9" in capsys.readouterr().err
+
+
+def test_key_value_overrides_change_the_file_and_are_checked_like_it(tmp_path, capsys):
+    """Reference: the overridden config equals the config written with those values; invariants: a grid scalar is a
+    one-value grid, a bare word is a string; a bad override is one line naming it."""
+    from dsguide.study.sweep import apply_overrides
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('[sweep]\nsubjects = 2\ntrials = 1\nconditions = ["VS"]\n[grid]\nk_perp = [600, 1800]\n')
+    got = SweepConfig.load(cfg, ["sweep.subjects=3", "grid.k_perp=[900, 1200, 1500]", "grid.beta=0.5"])
+    want = SweepConfig.from_dict(
+        {"sweep": {"subjects": 3, "trials": 1, "conditions": ["VS"]}, "grid": {"k_perp": [900, 1200, 1500], "beta": [0.5]}},
+        "want",
+        base=str(tmp_path),
+    )
+    assert got.subjects == want.subjects == 3 and got.grid == want.grid and got.points() == want.points()
+    assert apply_overrides({"sweep": {}}, ["sweep.population=calibrated"]) == {"sweep": {"population": "calibrated"}}
+    assert apply_overrides({}, ["grid.population.speed=[0.8, 1.2]"]) == {"grid": {"population.speed": [0.8, 1.2]}}
+    for bad, message in [
+        ("subjects=3", "expected sweep.KEY=VALUE"),
+        ("sweep.subjects", "expected sweep.KEY=VALUE"),
+        ("grid.k_prep=[1]", "unknown parameter; did you mean 'k_perp'"),
+        ("sweep.subjects=-1", "sweep.subjects"),
+    ]:
+        out = tmp_path / f"out-{abs(hash(bad))}"
+        assert main(["sweep", str(cfg), bad, "--out", str(out), "--quiet"]) == 2, bad
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    out = tmp_path / "run"
+    assert main(["sweep", str(cfg), "grid.k_perp=[700]", "--out", str(out), "--quiet"]) == 0
+    assert len((out / "sweep.csv").read_text().splitlines()) == 1 + 2  # one grid point x 2 subjects x 1 trial
+    capsys.readouterr()
+    assert main(["sweep", str(cfg), "grid.k_perp=[800]", "--out", str(out), "--resume", "--quiet"]) == 2  # other settings
+    assert "cannot resume with other parameters (grid differ)" in capsys.readouterr().err

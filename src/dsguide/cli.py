@@ -185,6 +185,7 @@ def cmd_sweep(args) -> int:
         scheduler=args.scheduler,
         resume=args.resume,
         progress=Progress(0, quiet=args.quiet),
+        overrides=args.overrides,
     )
     return _done("sweep", result)
 
@@ -457,6 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="the simulated study over a grid of parameters (a process pool or a Dask cluster)")
     p.add_argument("config", help="the sweep's TOML file ([sweep] settings, [grid] parameter = [values]; docs/study.md)")
+    p.add_argument("overrides", nargs="*", metavar="table.key=value",
+                   help="settings over the file's: sweep.subjects=4 grid.beta=[0.5,1] grid.population.speed=[0.8,1.2] "
+                        "(TOML values; a grid value that is not a list is a one-value grid)")  # fmt: skip
     p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:port); needs dsguide[cluster]")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out (same parameters)")

@@ -198,6 +198,7 @@ def sweep(
     scheduler: str | None = None,
     resume: bool = False,
     progress: Progress | None = None,
+    overrides=(),
 ) -> JobResult:
     """A parameter sweep of the simulated study (``dsguide.study.sweep``): ``sweep.csv``, ``summary.csv``, ``sweep.png``.
 
@@ -214,12 +215,15 @@ def sweep(
     resume : bool
         Continue an interrupted sweep with the same parameters.
     progress : Progress, optional
+    overrides : sequence of str
+        ``table.key=value`` over the file (``sweep.subjects=4``, ``grid.beta=[0.5,1]``): what they set is part
+        of the sweep's parameters, so a resume needs the same ones.
     """
     from ..study.figures import plot_sweep
     from ..study.sweep import SweepConfig, run_sweep, summarize
 
     _use_agg()
-    config = SweepConfig.load(config_path)
+    config = SweepConfig.load(config_path, overrides)
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2

@@ -136,15 +136,25 @@ class SweepConfig:
     """Folder that relative ``population`` and ``scene`` paths are read from."""
 
     @classmethod
-    def load(cls, path) -> SweepConfig:
-        """Read and validate a sweep file; errors name the file and the field."""
+    def load(cls, path, overrides=()) -> SweepConfig:
+        """Read and validate a sweep file; errors name the file and the field.
+
+        ``overrides``: ``"table.key=value"`` strings applied over the file before it is checked (the
+        command line's ``dsguide sweep FILE sweep.subjects=4 grid.beta=[0.5,1]``): the value is read as a
+        TOML value (a bare word that is not one is a string), a ``grid`` value that is not a list becomes
+        a one-value list, and ``grid.population.speed`` names a population parameter.
+        """
         path = Path(path)
         text = read_text(path, "sweep file")
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise UserError(f"{path}: not valid TOML: {exc}") from exc
-        return cls.from_dict(data, str(path), base=str(path.parent))
+        source = str(path)
+        if overrides:
+            data = apply_overrides(data, overrides)
+            source += f" (with {' '.join(overrides)})"
+        return cls.from_dict(data, source, base=str(path.parent))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<sweep>", base: str = ".") -> SweepConfig:
@@ -345,6 +355,27 @@ def build(condition: str, model, scene: Scene, point: dict):
 def _run_task(context: SweepContext, task: SweepTask) -> list[dict]:
     with single_blas_thread():
         return context.run(task)
+
+
+def apply_overrides(data: dict, overrides) -> dict:
+    """``data`` (a sweep file's tables) with ``"table.key=value"`` overrides applied (see :meth:`SweepConfig.load`)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for item in overrides:
+        key, sep, text = str(item).partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) < 2 or not all(parts) or parts[0] not in ("sweep", "grid"):
+            raise UserError(f"override {item!r}: expected sweep.KEY=VALUE or grid.PARAMETER=VALUE (e.g. grid.beta=[0.5,1])")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word: a string (a population name, a scene path)
+        if parts[0] == "grid" and not isinstance(value, list):
+            value = [value]
+        table = out.setdefault(parts[0], {})
+        if not isinstance(table, dict):
+            raise UserError(f"override {item!r}: [{parts[0]}] in the file is not a table")
+        table[".".join(parts[1:])] = value
+    return out
 
 
 def _worker_init() -> None:
