@@ -124,19 +124,24 @@ def test_the_force_field_follows_the_service_version(version):
         assert svc.errors and "set_cursor_force without" in svc.errors[0]
 
 
-def test_a_service_that_stops_answering_mid_trial_ends_the_run_with_zero_force_and_a_clear_error(service, learned):
-    """Loss of service (hung): the read times out, the run ends with the error, the last command is zero."""
+def _guided_run_that_loses_the_service(service, learned, lose, **options):
+    """A guided VSDS run on the mock whose service is lost (``lose()``) at the loop's third status call."""
     scene = default_scene()
     ctrl = VSDS(learned.model, scene.mapping())
-    dev = HaplyDevice.for_scene(scene, url=service.url, timeout_s=0.05)
+    dev = HaplyDevice.for_scene(scene, url=service.url, **options)
     calls = [0]
 
     def status(_):
         calls[0] += 1
         if calls[0] == 3:
-            service.stall()
+            lose()
 
-    res = run_loop(ctrl, dev, scene=scene, seconds=20.0, on_status=status, status_every=0.05)
+    return run_loop(ctrl, dev, scene=scene, seconds=20.0, on_status=status, status_every=0.05), dev
+
+
+def test_a_service_that_stops_answering_mid_trial_ends_the_run_with_zero_force_and_a_clear_error(service, learned):
+    """Loss of service (hung): the read times out, the run ends with the error, the last command is zero."""
+    res, dev = _guided_run_that_loses_the_service(service, learned, service.stall, timeout_s=0.05)
     assert res.error is not None and "no reply from the Inverse Service" in res.error and "within 50 ms" in res.error
     assert len(res.log) > 10 and not dev.is_open
     np.testing.assert_array_equal(dev.applied, np.zeros(2))
@@ -145,17 +150,7 @@ def test_a_service_that_stops_answering_mid_trial_ends_the_run_with_zero_force_a
 
 def test_a_service_that_goes_away_mid_trial_is_a_clear_error_and_the_force_is_zero(service, learned):
     """Loss of service (killed): the connection drops; the run ends with the error; nothing pushes."""
-    scene = default_scene()
-    ctrl = VSDS(learned.model, scene.mapping())
-    dev = HaplyDevice.for_scene(scene, url=service.url)
-    calls = [0]
-
-    def status(_):
-        calls[0] += 1
-        if calls[0] == 3:
-            service.hang_up()
-
-    res = run_loop(ctrl, dev, scene=scene, seconds=20.0, on_status=status, status_every=0.05)
+    res, dev = _guided_run_that_loses_the_service(service, learned, service.hang_up)
     assert res.error is not None and "Inverse Service" in res.error
     assert any(w in res.error for w in ("closed the connection", "failed", "no reply"))
     np.testing.assert_array_equal(dev.applied, np.zeros(2))

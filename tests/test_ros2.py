@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from conftest import as_from_a_shell  # noqa: E402
+from conftest import as_from_a_shell, wait_until  # noqa: E402
 from dsguide.devices import SimulatedDevice  # noqa: E402
 from dsguide.jobs.live import _teleop_device  # noqa: E402
 from dsguide.ros2 import DEVICE_QOS, GuidanceNode, SimulatedDeviceNode  # noqa: E402
@@ -55,51 +55,38 @@ def ros(tmp_path_factory):
     rclpy.shutdown(context=ctx)
 
 
-class Graph:
-    """A guidance node and a test client spun by an executor thread; a lock-step simulated device."""
+class _Spun:
+    """A guidance node and a test client spun by an executor thread; the client hears the node's topics."""
 
-    def __init__(self, ctx, tmp_path, *, device=None, name="dsguide", twist=True, **params):
-        self.ctx = ctx
-        overrides = {
-            "log_dir": str(tmp_path / "logs"),
-            "twist_topic": "/fd/ee_twist" if twist else "",
-            "stale_timeout_s": 0.5,
-            **params,
-        }  # fmt: skip  (lock-step: a loaded machine may pause the device; the stale test sets its own)
-        self.node = GuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.client = rclpy.create_node("test_client", context=ctx)
+    def __init__(self, ctx, node, client_name: str):
+        self.ctx, self.node = ctx, node
+        self.client = rclpy.create_node(client_name, context=ctx)
         self.events: list[dict] = []
         self.states: list[list[float]] = []
         self.wrenches: list[WrenchStamped] = []
         self.targets: list[PoseStamped] = []
-        ns = f"/{name}"
+        ns = f"/{node.get_name()}"
         self.client.create_subscription(String, f"{ns}/events", lambda m: self.events.append(json.loads(m.data)), 50)
         self.client.create_subscription(Float64MultiArray, f"{ns}/state", lambda m: self.states.append(list(m.data)), DEVICE_QOS)
         self.client.create_subscription(WrenchStamped, f"{ns}/wrench", self.wrenches.append, DEVICE_QOS)
         self.client.create_subscription(PoseStamped, f"{ns}/robot_target", self.targets.append, DEVICE_QOS)
-        self.robot_pub = self.client.create_publisher(PoseStamped, f"{ns}/robot_pose", DEVICE_QOS)
         self.executor = MultiThreadedExecutor(num_threads=2, context=ctx)
-        self.executor.add_node(self.node)
+        self.executor.add_node(node)
         self.executor.add_node(self.client)
         self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
         self.spinner.start()
-        scene = self.node.scene
-        if device is None:
-            device = _teleop_device("sim", scene, self.node.build_controller(), "novice", seed=3)
-        self.device = SimulatedDeviceNode(
-            device, context=ctx, twist_topic="/fd/ee_twist" if twist else "", wrench_topic=f"{ns}/wrench"
-        )
-        assert self.device.wait_for_peer(20.0), "the guidance node and the simulated device did not discover each other"
-        assert wait_until_true(lambda: self.node._target_pub.get_subscription_count() > 0), "the client never heard the target"
+
+    def _waiting(self) -> None:
+        """What happens while a service call is under way."""
+        time.sleep(0.005)
 
     def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
-        """Call a service while the device keeps publishing where it is (a device streams whether a trial runs or not)."""
         cli = self.client.create_client(Trigger, f"/{self.node.get_name()}/{service}")
         assert cli.wait_for_service(timeout), f"{service} is not offered"
         future = cli.call_async(Trigger.Request())
         end = time.monotonic() + timeout
         while not future.done() and time.monotonic() < end:
-            self.device.hold(1)
+            self._waiting()
         assert future.done(), f"{service} did not answer in {timeout} s"
         return future.result()
 
@@ -112,6 +99,43 @@ class Graph:
             time.sleep(0.005)
         raise AssertionError(f"no {kind} event in {timeout} s; events: {self.events}")
 
+    def _destroy_others(self) -> None:
+        """Nodes of the graph other than the guidance node and the client (destroyed before them)."""
+
+    def close(self):
+        self.executor.shutdown()
+        self.spinner.join(timeout=10)
+        self._destroy_others()
+        self.node.destroy_node()
+        self.client.destroy_node()
+
+
+class Graph(_Spun):
+    """A GuidanceNode, the test client and a lock-step simulated device."""
+
+    def __init__(self, ctx, tmp_path, *, device=None, name="dsguide", twist=True, **params):
+        overrides = {
+            "log_dir": str(tmp_path / "logs"),
+            "twist_topic": "/fd/ee_twist" if twist else "",
+            "stale_timeout_s": 0.5,
+            **params,
+        }  # fmt: skip  (lock-step: a loaded machine may pause the device; the stale test sets its own)
+        node = GuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        super().__init__(ctx, node, "test_client")
+        self.robot_pub = self.client.create_publisher(PoseStamped, f"/{name}/robot_pose", DEVICE_QOS)
+        scene = self.node.scene
+        if device is None:
+            device = _teleop_device("sim", scene, self.node.build_controller(), "novice", seed=3)
+        self.device = SimulatedDeviceNode(
+            device, context=ctx, twist_topic="/fd/ee_twist" if twist else "", wrench_topic=f"/{name}/wrench"
+        )
+        assert self.device.wait_for_peer(20.0), "the guidance node and the simulated device did not discover each other"
+        assert wait_until(lambda: self.node._target_pub.get_subscription_count() > 0), "the client never heard the target"
+
+    def _waiting(self) -> None:
+        """The device keeps publishing where it is (a device streams whether a trial runs or not)."""
+        self.device.hold(1)
+
     def run_trial(self, max_steps: int = 30000) -> dict:
         assert (r := self.call("start_trial")).success, r.message
         for _ in range(max_steps):
@@ -120,12 +144,8 @@ class Graph:
                 break
         return self.wait_event("trial_ended")
 
-    def close(self):
-        self.executor.shutdown()
-        self.spinner.join(timeout=10)
+    def _destroy_others(self) -> None:
         self.device.destroy_node()
-        self.node.destroy_node()
-        self.client.destroy_node()
 
 
 @pytest.fixture
@@ -461,52 +481,18 @@ def test_dsguide_ros2_keeps_discovery_on_this_machine_unless_told_otherwise():
 
 
 # ---------------------------------------------------------------- the device in dsguide's loop (LoopGuidanceNode)
-class LoopGraph:
-    """A LoopGuidanceNode (the device in dsguide's own loop) and a test client, spun by an executor thread."""
+class LoopGraph(_Spun):
+    """A LoopGuidanceNode (the device in dsguide's own loop) and the test client."""
 
     def __init__(self, ctx, tmp_path, *, name="dsguide_loop", **params):
         from dsguide.ros2 import LoopGuidanceNode
 
         overrides = {"log_dir": str(tmp_path / "logs"), **params}
-        self.node = LoopGuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.client = rclpy.create_node("test_loop_client", context=ctx)
-        self.events: list[dict] = []
-        self.targets: list[PoseStamped] = []
-        self.wrenches: list[WrenchStamped] = []
-        ns = f"/{name}"
-        self.client.create_subscription(String, f"{ns}/events", lambda m: self.events.append(json.loads(m.data)), 50)
-        self.client.create_subscription(PoseStamped, f"{ns}/robot_target", self.targets.append, DEVICE_QOS)
-        self.client.create_subscription(WrenchStamped, f"{ns}/wrench", self.wrenches.append, DEVICE_QOS)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=ctx)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.client)
-        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
-        self.spinner.start()
-
-    def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
-        cli = self.client.create_client(Trigger, f"/{self.node.get_name()}/{service}")
-        assert cli.wait_for_service(timeout), f"{service} is not offered"
-        future = cli.call_async(Trigger.Request())
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            time.sleep(0.005)
-        assert future.done(), f"{service} did not answer in {timeout} s"
-        return future.result()
+        node = LoopGuidanceNode(name, context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        super().__init__(ctx, node, "test_loop_client")
 
     def wait_event(self, kind: str, timeout: float = 60.0) -> dict:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for e in self.events:
-                if e["type"] == kind:
-                    return e
-            time.sleep(0.01)
-        raise AssertionError(f"no {kind} event in {timeout} s; events: {self.events}")
-
-    def close(self):
-        self.executor.shutdown()
-        self.spinner.join(timeout=10)
-        self.node.destroy_node()
-        self.client.destroy_node()
+        return super().wait_event(kind, timeout)
 
 
 def test_the_simulated_master_in_dsguides_loop_gives_ros2_the_robots_target_to_the_goal(ros, tmp_path):
@@ -526,7 +512,7 @@ def test_the_simulated_master_in_dsguides_loop_gives_ros2_the_robots_target_to_t
         assert np.linalg.norm(np.array([last.y, last.z]) - scene.goal) < scene.goal_tolerance + 0.01  # at the goal
         stamps = [t.header.stamp.sec + 1e-9 * t.header.stamp.nanosec for t in g.targets]
         assert all(b > a for a, b in itertools.pairwise(stamps)), "target stamps must advance"
-        assert wait_until_true(lambda: g.wrenches and g.wrenches[-1].wrench.force.y == g.wrenches[-1].wrench.force.z == 0.0)
+        assert wait_until(lambda: g.wrenches and g.wrenches[-1].wrench.force.y == g.wrenches[-1].wrench.force.z == 0.0)
     finally:
         g.close()
 
@@ -540,7 +526,7 @@ def test_a_haply_device_in_dsguides_loop_that_loses_its_service_ends_the_trial_w
         g = LoopGraph(ros, tmp_path, name="dsguide_haply", device=f"haply:{svc.url}")
         try:
             assert (r := g.call("start_trial")).success, r.message
-            assert wait_until_true(lambda: len(g.targets) > 20), "no robot target while the Haply loop ran"
+            assert wait_until(lambda: len(g.targets) > 20), "no robot target while the Haply loop ran"
             svc.hang_up()
             err = g.wait_event("error")
             assert "Inverse Service" in err["message"] and "zeroed" in err["message"]
@@ -565,15 +551,6 @@ def test_the_two_ways_to_hold_the_device_refuse_each_others_device_parameter(ros
                                                                  Parameter("target_rate_hz", value=0.0)])  # fmt: skip
 
 
-def wait_until_true(done, seconds: float = 30.0) -> bool:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        if done():
-            return True
-        time.sleep(0.01)
-    return bool(done())
-
-
 def test_the_robots_target_is_held_in_its_limits_and_the_state_says_so(graph):
     scene = default_scene()
     start = scene.starts["default"]
@@ -584,10 +561,11 @@ def test_the_robots_target_is_held_in_its_limits_and_the_state_says_so(graph):
     for _ in range(1500):
         assert g.device.step()
     g.call("stop_trial")
-    assert wait_until_true(lambda: len(g.targets) > 100), (len(g.targets), g.events, g.node._heard)
+    assert wait_until(lambda: len(g.targets) > 100), (len(g.targets), g.events, g.node._heard)
     got = np.array([[t.pose.position.y, t.pose.position.z] for t in g.targets])
     assert (got >= lo - 1e-12).all() and (got <= hi + 1e-12).all(), "a target left robot_limits"
-    assert np.isclose(got, hi).any() or np.isclose(got, lo).any(), "the trial never reached the limits"
+    edge = np.isclose(got, hi, rtol=0, atol=1e-12).any() or np.isclose(got, lo, rtol=0, atol=1e-12).any()
+    assert edge, "the trial never reached the limits"
     assert any(int(s[STATE_FIELDS.index("fault")]) & FAULTS["target_limited"] for s in g.states)
 
 
@@ -612,7 +590,5 @@ def test_a_device_clock_that_restarts_ends_the_trial_and_is_followed_from_then_o
     restart = g.wait_event("device_clock_restarted")
     assert restart["to"] < restart["from"] - 5
     assert g.wait_event("trial_ended")["outcome"] == "stopped"
-    stamps = {round(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec, 6) for w in list(g.wrenches)}
-    assert wait_until_true(lambda: any(round(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec, 6) < back + 1
+    assert wait_until(lambda: any(round(w.header.stamp.sec + 1e-9 * w.header.stamp.nanosec, 6) < back + 1
                                        for w in list(g.wrenches))), "the poses after the restart were not answered"  # fmt: skip
-    assert stamps is not None

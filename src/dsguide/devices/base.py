@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DeviceError, UserError
 
-__all__ = ["Device", "DeviceError", "held_axes_force"]
+__all__ = ["Device", "DeviceError", "device_axes", "held_axes_force"]
 
 
 class Device:
@@ -152,6 +152,14 @@ class Device:
 
     def _write(self, f: np.ndarray) -> None:  # pragma: no cover - interface
         raise NotImplementedError
+
+
+def device_axes(who: str, axes) -> tuple[int, ...]:
+    """``axes`` as the distinct device axes (0, 1, 2) a 3-axis device's task uses, or a one-line ``UserError``."""
+    axes = tuple(int(a) for a in axes)
+    if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
+        raise UserError(f"{who}: axes must be distinct device axes among 0, 1, 2, got {axes}")
+    return axes
 
 
 def held_axes_force(f, axes, p, v, hold, stiffness: float, damping: float, ramp: float, max_force: float) -> np.ndarray:

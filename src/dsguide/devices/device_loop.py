@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import UserError
 from ..rt import wait_for
 from .base import Device, DeviceError
-from .loop import PACE_SPIN_S, _log, _timing
+from .loop import PACE_SPIN_S, _log, _row, _timing
 
 __all__ = ["DeviceLoop", "open_device_loop"]
 
@@ -113,7 +113,8 @@ class DeviceLoop:
 
     # ------------------------------------------------------------------ the tick
     def _run(self) -> None:
-        period, dev, n = 1.0 / self.rate_hz, self.device, self.dim
+        period, dev = 1.0 / self.rate_hz, self.device
+        no_hand = np.zeros(self.dim)  # a person holds the device: the hand's force is not measured
         deadline = time.perf_counter()
         try:
             while not self._stop.is_set():
@@ -129,7 +130,7 @@ class DeviceLoop:
                 mapping = getattr(ctrl, "mapping", None)
                 x_r = mapping.to_remote(x) if mapping is not None else x
                 v_r = mapping.velocity_to_remote(v) if mapping is not None else v
-                row = [t, *x, *v, *x_r, *v_r, *f, *np.zeros(n), float(cmd.active), cmd.closeness, cmd.k_perp, cmd.fault, lateness]
+                row = _row(t, x, v, x_r, v_r, f, no_hand, cmd, lateness)
                 with self._lock:
                     self._rows.append(row)
                     self._late.append(lateness)

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import UserError
-from .base import Device, DeviceError, held_axes_force
+from .base import Device, DeviceError, device_axes, held_axes_force
 
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
 
@@ -140,9 +140,7 @@ class ForceDimensionDevice(Device):
         library: str | os.PathLike | None = None,
         allow_no_watchdog: bool = False,
     ):
-        axes = tuple(int(a) for a in axes)
-        if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
-            raise UserError(f"ForceDimensionDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
+        axes = device_axes("ForceDimensionDevice", axes)
         if workspace is None:
             lo, hi = (np.array(c)[list(axes)] for c in OMEGA3_WORKSPACE)
             workspace = (lo, hi)

@@ -24,6 +24,7 @@ held by a spring to where it was at ``open()``, as on a Force Dimension device.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import math
@@ -35,12 +36,14 @@ import numpy as np
 
 from .. import defaults
 from ..errors import UserError
-from .base import Device, DeviceError, held_axes_force
+from .base import Device, DeviceError, device_axes, held_axes_force
 
-__all__ = ["DEFAULT_MAX_FORCE", "DEFAULT_TIMEOUT_S", "DEFAULT_URL", "INSTALL_HINT", "WORKSPACE_HALF_WIDTH", "HaplyDevice",
-           "check_url", "probe"]  # fmt: skip
+__all__ = ["DEFAULT_MAX_FORCE", "DEFAULT_PORT", "DEFAULT_TIMEOUT_S", "DEFAULT_URL", "INSTALL_HINT", "REPLY_WAITS_KEPT",
+           "WORKSPACE_HALF_WIDTH", "HaplyDevice", "check_url", "probe"]  # fmt: skip
 
-DEFAULT_URL = "ws://127.0.0.1:10001"
+DEFAULT_PORT = 10001
+"""The Inverse Service's simulation-channel port (the vendor's default)."""
+DEFAULT_URL = f"ws://127.0.0.1:{DEFAULT_PORT}"
 """The Inverse Service's simulation channel on this machine (the vendor's default port)."""
 DEFAULT_MAX_FORCE = 6.0
 """dsguide's force cap on an Inverse3 by default [N]: a conservative guard chosen by dsguide, not the
@@ -58,7 +61,7 @@ SERVICE_HINT = (
 
 
 def check_url(url) -> tuple[str, int]:
-    """``(host, port)`` of a ``ws://HOST[:PORT]`` address of the Inverse Service (port 10001 by default), or a
+    """``(host, port)`` of a ``ws://HOST[:PORT]`` address of the Inverse Service (:data:`DEFAULT_PORT` if none), or a
     :class:`~dsguide.errors.UserError` that says what is wrong with it."""
     from urllib.parse import urlsplit
 
@@ -66,11 +69,11 @@ def check_url(url) -> tuple[str, int]:
         raise UserError(f"Haply Inverse3: the service address must be ws://HOST[:PORT], got {url!r}")
     parts = urlsplit(url)
     try:
-        port = parts.port if parts.port is not None else 10001
+        port = parts.port if parts.port is not None else DEFAULT_PORT
     except ValueError as exc:
         raise UserError(f"Haply Inverse3: the service address {url!r} has a bad port ({exc})") from None
     if not parts.hostname:
-        raise UserError(f"Haply Inverse3: the service address {url!r} names no host (ws://127.0.0.1:10001 on this machine)")
+        raise UserError(f"Haply Inverse3: the service address {url!r} names no host ({DEFAULT_URL} on this machine)")
     if port == 0:
         raise UserError(f"Haply Inverse3: the service address {url!r} has port 0")
     return parts.hostname, port
@@ -91,6 +94,8 @@ def probe(url: str = DEFAULT_URL, timeout_s: float = 0.3) -> str:
         dev._drop()
 
 
+REPLY_WAITS_KEPT = 100_000
+"""Reply waits kept for :attr:`HaplyDevice.reply_wait_s` (100 s at 1 kHz: a long run does not grow without bound)."""
 PROFILE = "dsguide"
 """The session profile name dsguide registers with the service (Haply Hub shows it)."""
 
@@ -149,9 +154,7 @@ class HaplyDevice(Device):
         hold_stiffness: float = defaults.HOLD_STIFFNESS,
         hold_damping: float = defaults.HOLD_DAMPING,
     ):
-        axes = tuple(int(a) for a in axes)
-        if not axes or len(set(axes)) != len(axes) or not all(0 <= a <= 2 for a in axes):
-            raise UserError(f"HaplyDevice: axes must be distinct device axes among 0, 1, 2, got {axes}")
+        axes = device_axes("HaplyDevice", axes)
         self._relative = workspace is None
         if workspace is None:  # placed around the handle at open(); a placeholder until then
             workspace = (-WORKSPACE_HALF_WIDTH * np.ones(len(axes)), WORKSPACE_HALF_WIDTH * np.ones(len(axes)))
@@ -160,12 +163,13 @@ class HaplyDevice(Device):
         if service_version not in _FORCE_FIELD:
             raise UserError(f"HaplyDevice: service_version must be one of {sorted(_FORCE_FIELD)}, got {service_version!r}")
         timeout_s = DEFAULT_TIMEOUT_S if timeout_s is None else timeout_s
-        for name, value, low in (("timeout_s", timeout_s, 0.0), ("connect_timeout_s", connect_timeout_s, 0.0)):
-            if not (math.isfinite(value) and value > low):
+        for name, value in (("timeout_s", timeout_s), ("connect_timeout_s", connect_timeout_s)):
+            if not (math.isfinite(value) and value > 0):
                 raise UserError(f"HaplyDevice: {name} must be a positive number of seconds, got {value!r}")
         if not (ramp_s >= 0 and hold_stiffness >= 0 and hold_damping >= 0):
             raise UserError("HaplyDevice: ramp_s, hold_stiffness and hold_damping must be non-negative")
         self.axes, self.url = axes, url
+        self._ix = list(axes)  # the task axes as an index, made once (read every tick)
         self.timeout_s, self.connect_timeout_s = float(timeout_s), float(connect_timeout_s)
         self.device_id = device_id
         self.service_version = service_version
@@ -175,11 +179,12 @@ class HaplyDevice(Device):
         self.handedness = ""
         self.exchanges = 0
         """Commands sent and answered since ``open()``."""
-        self.reply_wait_s: list[float] = []
-        """How long each ``read()`` blocked for the service's reply [s]: ~0 when the reply came while the
-        loop slept to its next tick, the whole round trip when the loop runs unpaced."""
+        self.reply_wait_s: collections.deque[float] = collections.deque(maxlen=REPLY_WAITS_KEPT)
+        """How long each of the last :data:`REPLY_WAITS_KEPT` ``read()`` calls blocked for the service's reply [s]:
+        ~0 when the reply came while the loop slept to its next tick, the whole round trip when it runs unpaced."""
         self._sock: socket.socket | None = None
         self._proto = None
+        self._send_errors: tuple = (OSError, RuntimeError)  # with websockets' InvalidState once connected
         self._pending = False
         self._sent_at = 0.0
         self._inbox: list[str] = []
@@ -207,7 +212,7 @@ class HaplyDevice(Device):
         try:
             self._proto.send_text(json.dumps(payload, separators=(",", ":")).encode())
             self._flush()
-        except (OSError, RuntimeError) as exc:  # RuntimeError: websockets refuses to send on a closing connection
+        except self._send_errors as exc:  # the socket's, and websockets' refusal to send on a closed connection
             raise DeviceError(f"{self.name}: sending to the Inverse Service at {self.url} failed ({exc}): it is lost") from exc
         self._sent_at = time.perf_counter()
         self._pending = True
@@ -294,9 +299,11 @@ class HaplyDevice(Device):
         """The TCP connection and the WebSocket handshake (nothing sent on the channel yet)."""
         try:
             from websockets.client import ClientProtocol
+            from websockets.exceptions import InvalidState
             from websockets.uri import parse_uri
         except ImportError as exc:
             raise DeviceError(f"{self.name}: {exc}; {INSTALL_HINT}") from exc
+        self._send_errors = (OSError, RuntimeError, InvalidState)
         host, port = check_url(self.url)
         try:
             sock = socket.create_connection((host, port), timeout=self.connect_timeout_s)
@@ -316,16 +323,17 @@ class HaplyDevice(Device):
 
     def _open(self) -> None:
         self._connect()
-        self.exchanges, self.reply_wait_s = 0, []
+        self.exchanges = 0
+        self.reply_wait_s.clear()
         try:
             p, v = self._state(self._receive(self.connect_timeout_s, "inventory"), inventory=True)
             self._hold, self._p3, self._v3 = p.copy(), p, v
             if self._relative:
-                c = p[list(self.axes)]
+                c = p[self._ix]
                 lo, hi = c - WORKSPACE_HALF_WIDTH, c + WORKSPACE_HALF_WIDTH
                 lo.flags.writeable = hi.flags.writeable = False
                 self.workspace = (lo, hi)
-            self._last_x = p[list(self.axes)]
+            self._last_x = p[self._ix]
             self._t0 = time.perf_counter()
             self._send(self._command(np.zeros(3)))  # the exchange starts with zero force
         except BaseException:
@@ -370,10 +378,9 @@ class HaplyDevice(Device):
     def _emergency(self) -> None:
         """After a failure: one zero-force command without waiting for its reply (a hung service may still
         take it), then the connection is closed; the original error is the one to report."""
-        if self._sock is not None and self._proto is not None:
-            with contextlib.suppress(Exception):
-                self._proto.send_text(json.dumps(self._command(np.zeros(3))).encode())
-                self._flush()
+        if self._sock is not None:
+            with contextlib.suppress(DeviceError):
+                self._send(self._command(np.zeros(3)))
         self._drop()
 
     def _drop(self) -> None:
@@ -412,7 +419,7 @@ class HaplyDevice(Device):
             self._emergency()  # a lost service: zero if it still listens; close() then finds the socket gone
             raise
         t = time.perf_counter() - self._t0
-        return t, self._p3[list(self.axes)], self._v3[list(self.axes)]
+        return t, self._p3[self._ix], self._v3[self._ix]
 
     def device_force(self, f, p, v, hold, ramp: float) -> np.ndarray:
         """The 3-D force sent for the guarded task force ``f`` (:func:`~dsguide.devices.base.held_axes_force`)."""

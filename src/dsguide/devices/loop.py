@@ -150,7 +150,7 @@ def run_loop(
             x_r_prev = x_r
             u_h = getattr(device, "hand_force", None)
             u_h = np.zeros(n) if u_h is None else u_h
-            rows.append([t, *x, *v, *x_r, *v_r, *f, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, cmd.fault, lateness])
+            rows.append(_row(t, x, v, x_r, v_r, f, u_h, cmd, lateness))
             late.append(lateness)
             if touches is not None:
                 hit = follower.contact() if engine else ("geometry" if touches(x_r.tolist()) else None)
@@ -225,6 +225,11 @@ def _timing(late, rows, period, wall0) -> dict:
             overruns=int((a > period).sum()),
         )
     return out
+
+
+def _row(t, x, v, x_r, v_r, f, u_h, cmd, lateness: float) -> list[float]:
+    """One tick of a Python loop's log, in the layout :func:`_log` reads."""
+    return [t, *x, *v, *x_r, *v_r, *f, *u_h, float(cmd.active), cmd.closeness, cmd.k_perp, cmd.fault, lateness]
 
 
 def _log(rows, n, controller, device, outcome, error) -> TrialLog:

@@ -61,20 +61,12 @@ def _sdk_found() -> str:
 
 
 def _haply_found(timeout_s: float = 0.2) -> str:
-    """Whether ``--device haply`` can run: the websockets library, and the Inverse Service at 127.0.0.1:10001
+    """Whether ``--device haply`` can run: the websockets library, and the Inverse Service at its default address
     (its inventory, read after the handshake; no command is sent)."""
     import importlib.util
-    import socket
-
-    from ..devices.haply import DEFAULT_URL
 
     if importlib.util.find_spec("websockets") is None:
         return 'no websockets library (pip install "dsguide[haply]")'
-    try:
-        with socket.create_connection(("127.0.0.1", 10001), timeout=timeout_s):
-            pass
-    except OSError:
-        return f"not running at {DEFAULT_URL} (start it: docs/hardware.md)"
-    from ..devices.haply import probe
+    from ..devices.haply import DEFAULT_URL, probe
 
-    return probe(DEFAULT_URL, timeout_s)  # the handshake and the inventory it sends unasked; no command
+    return probe(DEFAULT_URL, timeout_s)

@@ -27,7 +27,7 @@ from ..errors import DeviceError, LogLostError, UserError
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
 from .node import GuidanceNode
-from .pump import _MAX_AXES, _Trial, split_stamp
+from .pump import _MAX_AXES, _Trial
 
 __all__ = ["LOOP_DEVICES", "LoopGuidanceNode"]
 
@@ -116,18 +116,15 @@ class LoopGuidanceNode(GuidanceNode):
         self._f3[self.axes] = f
         self._cmd = _Snap(snap)
         x_r = tr.mapping.to_remote(x).tolist()
-        stamp = self.get_clock().now().nanoseconds * 1e-9
-        self._publish_force(self._f3, stamp)
-        self._publish_target(x_r, _Stamped(stamp))
+        now_msg = self.get_clock().now().to_msg()
+        self._publish_force(self._f3, now_msg.sec + 1e-9 * now_msg.nanosec)
+        self._publish_target(x_r, now_msg)
         if now >= self._next_state:
             self._next_state = now + 1.0 / self._p["state_rate_hz"]
             self._publish_state(t + tr.t0)
         robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
         if (event := self._event_at(robot, t)) is not None:
             self._end_trial(event)
-
-    def _listen(self, now: float) -> None:  # every topic is published at the target rate (no per-pose cost to save)
-        pass
 
     # ------------------------------------------------------------------ trials (watcher thread)
     def _do_start(self, arg) -> dict:
@@ -182,8 +179,10 @@ class LoopGuidanceNode(GuidanceNode):
             loop, mapping = open_device_loop(controller, HaplyDevice.for_scene(scene, **url))
         return loop, mapping, mapping.x_m0.copy()
 
+    _trials_run = 0  # trials started on the simulated master: each one's operator seed
+
     def _seed(self) -> int:
-        self._trials_run = getattr(self, "_trials_run", 0) + 1
+        self._trials_run += 1
         return self._trials_run
 
     def _end_trial(self, outcome: str, publish: bool = True) -> None:
@@ -231,14 +230,3 @@ class _Snap:
     def __init__(self, snap: dict):
         self.active, self.closeness = bool(snap["active"]), float(snap["closeness"])
         self.k_perp, self.fault = float(snap["k_perp"]), int(snap["fault"])
-
-
-class _Stamped:
-    """What :meth:`_publish_target` reads of a pose message: its header's stamp."""
-
-    __slots__ = ("header",)
-
-    def __init__(self, t: float):
-        msg = PoseStamped()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = split_stamp(t)
-        self.header = msg.header

@@ -201,7 +201,8 @@ class DeviceSide:
             if self._trial is not None:
                 self._end_trial("stopped")
             self._event({"type": "device_clock_restarted", "from": self._t_pose, "to": t})
-            self._t_pose, self._have_pose, self._twists = -math.inf, False, type(self._twists)()
+            self._t_pose, self._have_pose = -math.inf, False
+            self._twists.clear()
         if not math.isfinite(t + p3[0] + p3[1] + p3[2]) or t <= self._t_pose:
             why = "a stamp that did not advance" if math.isfinite(t + p3[0] + p3[1] + p3[2]) else "a value that is not finite"
             self._bad_pose(f"a pose with {why} (stamp {t!r}): zero wrench", t)
@@ -271,7 +272,7 @@ class DeviceSide:
         self._answer(f3, t, now)
         m = tr.map  # x_r = (x_m - x_m0) / beta + x_r0 (eq. 6), in floats
         x_r = [(xl[i] - m[0][i]) / m[2] + m[1][i] for i in range(self.dim)]
-        self._publish_target(x_r, msg)
+        self._publish_target(x_r, msg.header.stamp)
         robot = self._robot_x if now - self._wall_robot <= self._p["robot_pose_timeout_s"] else x_r
         if (event := self._event_at(robot, tt)) is not None:
             self._end_trial(event)
@@ -343,7 +344,7 @@ class DeviceSide:
             self._command.data = [fo.x, fo.y, fo.z, *self._command_pad]
             self._command_pub.publish(self._command)
 
-    def _publish_target(self, x_r, pose_msg) -> None:
+    def _publish_target(self, x_r, stamp) -> None:
         """The robot's target, held in ``robot_limits`` (the fault bit ``target_limited`` says when it was)."""
         q = self._robot_fixed.tolist()
         lo, hi = self._robot_lo, self._robot_hi
@@ -354,7 +355,7 @@ class DeviceSide:
                 self._fault |= FAULTS["target_limited"]
             q[a] = x
         tg = self._target
-        tg.header.stamp = pose_msg.header.stamp
+        tg.header.stamp = stamp
         pp = tg.pose.position
         pp.x, pp.y, pp.z = float(q[0]), float(q[1]), float(q[2])
         if self._heard[2]:
