@@ -24,6 +24,7 @@ from dsguide.ds.store import load_model, model_digest
 from dsguide.scene import default_scene
 from dsguide.study.questionnaires import TLX_PAIRS, TLX_SCALES
 from dsguide.teleop.trial import TrialLog
+from conftest import wait_until
 from test_app import answers, drag, msg
 
 
@@ -407,11 +408,16 @@ def test_the_server_watches_a_trial_with_no_page_connected(client):
     for k, p in enumerate(path):  # the hand moves; no frame() is called by the test
         s.handle(msg(type="hand", x=p, seq=k + 1))
         time.sleep(0.03)
-    deadline = time.monotonic() + 15
-    while s.trial is not None and time.monotonic() < deadline:
+
+    def ended() -> bool:  # the watcher ends a trial under the session's lock: seen under it, its log is written
+        with s._lock:
+            if s.trial is None:
+                return True
         s.handle(msg(type="hand", x=path[-1], seq=1000))
         time.sleep(0.05)
-    assert s.trial is None, "nothing watched the trial"
+        return False
+
+    assert wait_until(ended, 15), "nothing watched the trial"
     (log,) = (s.out / "logs").glob("*.csv")
     assert TrialLog.load(log).meta["outcome"] == "goal"
 
