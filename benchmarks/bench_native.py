@@ -19,8 +19,8 @@ import numpy as np
 
 from _timing import fmt, machine_info, measure, save
 from dsguide import VSDS, LinearDS, Tunnel, WorkspaceMapping, backend
-from dsguide._backend import native_core
 from dsguide.learning import learn
+from dsguide.native import native_core
 from dsguide.rt import HapticLoop
 from dsguide.scene import default_scene
 from dsguide.teleop import MasterDevice
@@ -45,7 +45,7 @@ def straight_vsds(n_attractors: int, native: bool) -> VSDS:
 
 def tick_times(ctrl_native: VSDS, ctrl_python: VSDS, x, v, quick: bool) -> dict:
     core = native_core()
-    in_loop, in_loop_cpu = core.time_vsds_tick(ctrl_native.native_tick, x, v, 2000 if quick else 20000, 5 if quick else 15)
+    in_loop, in_loop_cpu = core.time_vsds_tick(ctrl_native.native_twin(), x, v, 2000 if quick else 20000, 5 if quick else 15)
     call = measure(lambda: ctrl_native.tick(0.0, x, v), repeat=7 if quick else 15, number=200 if quick else 2000)
     ref = measure(lambda: ctrl_python.tick(0.0, x, v), repeat=7 if quick else 15, number=50 if quick else 500)
     return {"in_loop_s": in_loop, "in_loop_cpu_s": in_loop_cpu, "python_call": call, "python_reference": ref}
@@ -80,7 +80,7 @@ def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
 
 def lmds_query_times(model, quick: bool, bandwidth: float) -> dict:
     """One-point velocity + variance: native, Python, and the dense ``P k`` product alone (numpy) as a floor."""
-    core = model.native_core()
+    core = model.native_twin()
     xq = model.X[model.n_points // 3] + np.array([0.003, -0.002])
     native_s, native_cpu_s = core.time_query(xq, 200 if quick else 2000, 5 if quick else 15)
     ref = measure(lambda: (model(xq), model.variance(xq)), repeat=5 if quick else 15, number=50 if quick else 300)

@@ -17,6 +17,7 @@ import pytest
 
 pytest.importorskip("fastapi")
 
+from conftest import wait_until
 from dsguide.app.protocol import ProtocolError, parse_message
 from dsguide.app.session import GRAB_RADIUS, HANDS_OFF_LIMIT_S, AppSession
 from dsguide.app.study import StudyRecorder
@@ -24,7 +25,6 @@ from dsguide.ds.store import load_model, model_digest
 from dsguide.scene import default_scene
 from dsguide.study.questionnaires import TLX_PAIRS, TLX_SCALES
 from dsguide.teleop.trial import TrialLog
-from conftest import wait_until
 from test_app import answers, drag, msg
 
 

@@ -37,7 +37,7 @@ LAYER = {
     "robots": 8,
     "app": 9,
     "ros2": 9,
-    "_backend": 0,
+    "native": 0,
     "_core": 0,
     "jobs": 9,
     "cli": 10,
@@ -151,3 +151,23 @@ def test_the_project_raises_user_errors_not_bare_value_errors():
         for _, cls in inspect.getmembers(module, inspect.isclass):
             if issubclass(cls, ValueError) and cls.__module__ == module.__name__:
                 assert issubclass(cls, UserError), f"{cls.__qualname__} in dsguide.{name} is a ValueError but not a UserError"
+
+
+TWIN_WORDS = {"native_twin", "native_ready"}
+"""A twin's builder, and the real-time loop's question whether a controller has one."""
+
+
+def test_the_native_boundary_is_one_module():
+    """Only ``dsguide.native`` imports the core; a twin is built by a method called ``native_twin`` and nothing
+    else (once there were five names: native_core, native_tick, native_hand, native_collision_check, native_config)."""
+    importers, other_names = [], []
+    for path in sorted(SRC.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and "_core" in {a.name for a in node.names} | {node.module or ""}:
+                importers.append(str(path.relative_to(SRC)))
+            if isinstance(node, ast.FunctionDef) and node.name.startswith("native_") and node.name not in TWIN_WORDS:
+                if path.name != "native.py":  # the boundary's own functions: native_core(), native_config()
+                    other_names.append(f"{path.relative_to(SRC)}:{node.lineno} {node.name}")
+    assert not other_names, f"a twin is built by native_twin(): {other_names}"
+    assert importers == ["native.py"], f"the core is imported outside dsguide.native: {importers}"

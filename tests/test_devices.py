@@ -219,14 +219,14 @@ def test_native_force_law_equals_the_python_adapter():
     """The native adapter's force law (saturation, workspace guard, held axes, ramp, limit) against the
     Python adapter's (Device.guard + ForceDimensionDevice.device_force), on seeded random states: equal
     to 1e-12 N, including non-finite and huge forces and handles outside the workspace."""
-    from dsguide._backend import native_core
+    from dsguide.native import native_core
 
     core = native_core()
     rng = np.random.default_rng(11)
     for axes in [(1, 2), (0, 1, 2), (2, 0), (0,)]:
         kw = {"max_force": 8.0, "ramp_s": 0.5, "hold_stiffness": 400.0, "hold_damping": 4.0}
         dev = ForceDimensionDevice(axes=axes, library=__file__, **kw)  # the library is not loaded here
-        cfg = dev.native_config()
+        cfg = dev.native_twin()
         for _ in range(300):
             p, v, hold = rng.normal(0, 0.06, 3), rng.normal(0, 0.3, 3), rng.normal(0, 0.02, 3)
             f = rng.normal(0, 6.0, len(axes)) * rng.choice([0.1, 1.0, 100.0])

@@ -240,39 +240,9 @@ def test_applied_is_the_saturated_force_write_force_returned(fake):
 
 
 # ---------------------------------------------------------------- twins and bindings
-@pytest.mark.parametrize("native", [True, False])
-def test_what_a_native_twin_copies_cannot_be_changed_behind_its_back(learned, native):
-    if native and backend() != "native":
-        pytest.skip("needs the native core")
-    mapping = default_scene().mapping(x_m0=np.zeros(2))
-    ctrl = VSDS(learned.model, mapping, native=native)
-    with pytest.raises(AttributeError):
-        ctrl.threshold = 0.9
-    with pytest.raises(AttributeError):
-        ctrl.max_force = 1.0
-    for name in ("centers", "attractors", "stiffness_matrices", "k_perp", "widths"):
-        with pytest.raises(ValueError, match="read-only"):
-            getattr(ctrl, name)[0] = 0.0
-    dev = ForceDimensionDevice()
-    for name, value in (("max_force", 1.0), ("watchdog_s", 0.0), ("hold_stiffness", 0.0), ("axes", (0, 1))):
-        with pytest.raises(AttributeError):
-            setattr(dev, name, value)
-    # the rule holds because both backends then tick the same: equal forces on the tunnel's edge
-    other = VSDS(learned.model, mapping, native=not native) if backend() == "native" else None
-    if other is not None:
-        rng = np.random.default_rng(7)
-        for _ in range(200):
-            x = ctrl.attractors[rng.integers(ctrl.n_attractors)] + rng.normal(0, 0.02, 2)
-            ctrl.reset(mapping.x_m0)
-            other.reset(mapping.x_m0)
-            a, b = ctrl.tick(0.0, x, np.zeros(2)), other.tick(0.0, x, np.zeros(2))
-            np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-9)
-            assert a.active == b.active
-
-
 @needs_native
 def test_every_binding_refuses_arrays_of_the_wrong_size(vsds, learned):
-    from dsguide._backend import native_core
+    from dsguide.native import native_core
 
     core = native_core()
     loop = HapticLoop(FreeMode(2), master(np.zeros(2)), 1000.0)
@@ -287,12 +257,12 @@ def test_every_binding_refuses_arrays_of_the_wrong_size(vsds, learned):
         scene.touches(np.zeros(1))
     with pytest.raises(ValueError):
         core.SceneCore(4, np.zeros((1, 8)), 0.01)
-    tick = vsds.native_tick
+    tick = vsds.native_twin()
     with pytest.raises(ValueError):
         tick.tick(0.0, np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError):
         tick.tick(0.0, np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(2), np.zeros(2))
-    lmds = learned.model.native_core()
+    lmds = learned.model.native_twin()
     for bad in (np.zeros(1), np.zeros(3)):
         for fn in (lmds.velocity, lmds.variance, lmds.query, lmds.near_count):
             with pytest.raises(ValueError):
@@ -301,7 +271,7 @@ def test_every_binding_refuses_arrays_of_the_wrong_size(vsds, learned):
 
 @needs_native
 def test_a_config_with_an_unset_field_is_refused_by_name(vsds):
-    from dsguide._backend import native_config, native_core
+    from dsguide.native import native_config, native_core
 
     core = native_core()
     cfg = core.VSDSConfig()

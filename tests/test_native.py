@@ -116,7 +116,7 @@ def test_energy_tank_over_a_native_vsds_equals_the_python_one(learned):
 
 
 def test_native_device_equals_the_python_device_bitwise():
-    from dsguide._backend import native_core
+    from dsguide.native import native_core
 
     core = native_core()
     rng = np.random.default_rng(3)
@@ -138,7 +138,7 @@ def test_native_device_equals_the_python_device_bitwise():
 
 
 def test_native_collision_check_equals_the_scene():
-    from dsguide._backend import native_core
+    from dsguide.native import native_core
 
     scene = default_scene()
     boxes = np.array([np.concatenate([b.lo, b.hi]) for b in scene.colliders])
@@ -237,7 +237,7 @@ def test_open_gives_the_simulated_masters_state():
 
 
 def test_watchdog_zeroes_an_overrunning_tick(learned):
-    from dsguide._backend import native_core
+    from dsguide.native import native_core
 
     mapping = default_scene().mapping(x_m0=np.zeros(2))
     vsds = VSDS(learned.model, mapping, tunnel=Tunnel(enabled=False))
@@ -385,7 +385,7 @@ def test_native_lmds_query_equals_the_python_model_2d(learned, encoding):
         if encoding == "angle"
         else ModulatedDS.fit(learned.demos, LinearDS(learned.model.attractor), angle_encoding="unit")
     )
-    core = model.native_core()
+    core = model.native_twin()
     rng = np.random.default_rng(6)
     far = linear = 0
     for _ in range(2000):
@@ -403,7 +403,7 @@ def test_native_lmds_query_equals_the_python_model_2d(learned, encoding):
 
 def test_native_lmds_query_equals_the_python_model_3d(learned_3d):
     model, _ = learned_3d
-    core = model.native_core()
+    core = model.native_twin()
     rng = np.random.default_rng(7)
     for _ in range(1000):
         x = model.X[rng.integers(model.n_points)] + rng.normal(0, 0.01, 3)
@@ -418,7 +418,7 @@ def test_native_lmds_query_on_a_dense_model_equals_the_python_model():
     from dsguide.learning import learn
 
     model = learn(n_points=420).model
-    core = model.native_core()
+    core = model.native_twin()
     rng = np.random.default_rng(16)
     Q = model.X[rng.integers(model.n_points, size=300)] + rng.normal(0, 0.01, (300, 2))
     native = np.array([np.r_[core.query(x)[0], core.query(x)[1]] for x in Q])
@@ -431,7 +431,7 @@ def test_native_lmds_caps_and_clamps(learned):
     from dsguide import LinearDS, ModulatedDS
 
     capped = ModulatedDS.fit(learned.demos, LinearDS(learned.model.attractor), max_speed=0.05)
-    core = capped.native_core()
+    core = capped.native_twin()
     for x in ([1.2, -0.6], [-0.8, 0.9], capped.X[10] + 0.001):
         assert np.linalg.norm(core.velocity(np.array(x))) <= 0.05 + 1e-15
         np.testing.assert_allclose(core.velocity(np.array(x)), capped(np.array(x)), rtol=0, atol=LMDS_TOL)
@@ -448,7 +448,7 @@ def test_native_flow_controller_equals_the_python_one(learned, learned_3d):
     rng = np.random.default_rng(8)
     for ds, mapping in cases:
         a, b = FlowController(ds, mapping), FlowController(ds, mapping, native=False)
-        assert a.native_tick is not None and b.native_tick is None
+        assert a.native_twin() is not None and b.native_twin() is None
         for ctrl in (a, b):
             ctrl.reset(mapping.x_m0)
         for k in range(1500):
@@ -484,7 +484,7 @@ def test_native_impedance_controller_equals_the_python_one(learned):
 
     mapping = default_scene().mapping(x_m0=np.array([0.01, 0.0]))
     a, b = ImpedanceController(learned.model, mapping), ImpedanceController(learned.model, mapping, native=False)
-    assert a.native_tick is not None and b.native_tick is None
+    assert a.native_twin() is not None and b.native_twin() is None
     for ctrl in (a, b):
         ctrl.reset(mapping.x_m0, t0=0.25)
     rng = np.random.default_rng(9)
@@ -528,7 +528,7 @@ def test_native_controllers_copy_and_pickle(learned):
     vsds.tick(0.0, vsds.attractors[3] + 0.3, np.zeros(2))  # leave the tunnel: latched
     for ctrl in (vsds, FlowController(learned.model, mapping), ImpedanceController(learned.model, mapping)):
         for twin in (copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
-            assert twin.native_tick is not None and twin.native_tick is not ctrl.native_tick
+            assert twin.native_twin() is not None and twin.native_twin() is not ctrl.native_twin()
             x, v = mapping.x_m0 + 0.01, np.array([0.02, 0.0])
             np.testing.assert_allclose(twin.tick(0.5, x, v).force, ctrl.tick(0.5, x, v).force, rtol=0, atol=0)
     assert not copy.deepcopy(vsds).active  # the latch survives the copy
@@ -541,7 +541,7 @@ def test_native_energy_tank_equals_the_python_one_over_a_release(learned):
     for native in (True, False):
         tank = EnergyTank(VSDS(learned.model, mapping, native=native), initial=2e-3, maximum=0.01, low=1e-4)
         tank.reset(np.zeros(2))
-        assert (tank.native_tick is not None) == native
+        assert (tank.native_twin() is not None) == native
         runs.append(
             release(
                 tank,
@@ -601,7 +601,7 @@ def operator_twins(scene, ctrl, op, seed, n_ticks):
     """An operator reset for a trial and its native hand."""
     mapping = ctrl.mapping if hasattr(ctrl, "mapping") else scene.mapping()
     op.reset(scene, mapping, 1000.0, n_ticks, ctrl, np.random.default_rng(seed))
-    return op.native_hand()
+    return op.native_twin()
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -631,7 +631,7 @@ def test_native_free_mode_equals_the_python_one():
     from dsguide.control import FAULT_INPUT
 
     a, b = FreeMode(2), FreeMode(2, native=False)
-    assert a.native_tick is not None and b.native_tick is None
+    assert a.native_twin() is not None and b.native_twin() is None
     for x in (np.array([0.1, 0.2]), np.array([np.nan, 0.0])):
         ca, cb = a.tick(0.0, x, np.zeros(2)).copy(), b.tick(0.0, x, np.zeros(2)).copy()
         assert np.array_equal(ca.force, cb.force) and (ca.active, ca.fault) == (cb.active, cb.fault)

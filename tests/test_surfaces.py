@@ -153,9 +153,9 @@ def test_a_huge_finite_force_is_saturated_in_its_direction_not_zeroed(fake):
         np.testing.assert_allclose(out / np.linalg.norm(out), np.array([-10.0, 3.0]) / math.sqrt(109), rtol=0, atol=1e-12)
         assert not dev.write_force([math.inf, 0.0]).any() and dev.faults == 1  # inf is not a force: zeroed
     if backend() == "native":  # the native adapter's force law: the same
-        from dsguide._backend import native_core
+        from dsguide.native import native_core
 
-        cfg = ForceDimensionDevice(max_force=8.0, ramp_s=0.0).native_config()
+        cfg = ForceDimensionDevice(max_force=8.0, ramp_s=0.0).native_twin()
         applied, _, flags = native_core().dhd_force(cfg, np.zeros(3), np.zeros(3), np.zeros(3), np.array([1e300, 1e300]), 1.0)
         np.testing.assert_allclose(applied, [8.0 / math.sqrt(2)] * 2, rtol=0, atol=1e-12)
         assert flags == 0

@@ -12,8 +12,8 @@ from importlib import import_module
 from typing import TYPE_CHECKING
 
 from . import defaults
-from ._backend import backend
 from ._version import __version__
+from .native import backend
 
 _LAZY = {
     "VSDS": "control",

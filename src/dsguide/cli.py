@@ -30,11 +30,11 @@ import threading
 import traceback
 from typing import TYPE_CHECKING
 
-from ._backend import backend
 from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._version import __version__
 from .errors import LogLostError, UserError
+from .native import backend
 
 if TYPE_CHECKING:
     from . import jobs

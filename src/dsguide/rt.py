@@ -39,9 +39,9 @@ import weakref
 
 import numpy as np
 
-from ._backend import backend, native_config, native_core
 from .control import FreeMode
 from .errors import DeviceError, LogLostError, UserError
+from .native import backend, native_config, native_core, twin
 from .teleop.device import MasterDevice
 from .teleop.trial import TrialLog
 
@@ -276,7 +276,7 @@ class HapticLoop:
         if core is None:
             raise ImportError(f"HapticLoop needs dsguide's native core (the active backend is {backend()!r}); see `dsguide info`")
         self.hardware = not isinstance(device, MasterDevice)
-        if self.hardware and getattr(device, "native_config", None) is None:
+        if self.hardware and getattr(device, "native_twin", None) is None:
             raise TypeError(
                 "HapticLoop: device must be a MasterDevice (the simulated master) or a ForceDimensionDevice, "
                 f"got {type(device).__name__} (other devices run in dsguide.devices.run_loop)"
@@ -292,7 +292,7 @@ class HapticLoop:
         self.rate_hz = rate
         self.controller = controller
         self.device = device
-        native_device = device.native_config() if self.hardware else device.native_core(rate)
+        native_device = device.native_twin() if self.hardware else device.native_twin(rate)
         budget = _check_budget("HapticLoop", budget, rate, WATCHDOG_PERIODS)
         self._capacity = _log_capacity("HapticLoop", log_seconds, rate)
         spin = 1.0 / rate if spin is None else float(spin)
@@ -330,7 +330,7 @@ class HapticLoop:
         if isinstance(controller, FreeMode):
             self._loop.set_controller(None)
         else:
-            tick = getattr(controller, "native_tick", None)
+            tick = twin(controller)
             if tick is None:
                 raise TypeError(
                     f"HapticLoop: the {type(controller).__name__} has no native tick: VSDS, FlowController, ImpedanceController "
@@ -362,7 +362,7 @@ class HapticLoop:
             self._loop.set_operator(None)
             return
         self._simulated_only("set_operator")
-        hand = operator.native_hand()
+        hand = twin(operator)
         if hand is None:
             raise TypeError(f"HapticLoop: the {type(operator).__name__} has no native hand (it overrides the hand model)")
         self._loop.set_operator(hand)
@@ -685,7 +685,7 @@ def native_ready(controller) -> bool:
     """:class:`HapticLoop` can tick ``controller``: the native core is active and the controller has a native tick."""
     if native_core() is None:
         return False
-    return isinstance(controller, FreeMode) or getattr(controller, "native_tick", None) is not None
+    return isinstance(controller, FreeMode) or twin(controller) is not None
 
 
 def make_loop(controller, device: MasterDevice, rate_hz: float | None = None, **options):

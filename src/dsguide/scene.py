@@ -17,10 +17,10 @@ import numpy as np
 from scipy import interpolate
 
 from . import defaults
-from ._backend import native_core
 from .control.mapping import WorkspaceMapping
 from .errors import UserError
 from .io import read_text
+from .native import SNAPSHOT, native_core
 
 __all__ = ["BOX_KINDS", "PATH_SAMPLE", "Box", "Scene", "SceneError", "chord_pchip", "default_scene", "dense_curve"]
 
@@ -151,6 +151,10 @@ class Scene:
     robot: dict = field(default_factory=dict)
     builtin: bool = False
 
+    NATIVE_POLICY = SNAPSHOT
+    NATIVE_COPIES = ("dim", "colliders", "end_effector_radius")
+    """What :meth:`native_twin` copies (at each trial start)."""
+
     @property
     def dim(self) -> int:
         return self.goal.size
@@ -211,8 +215,9 @@ class Scene:
 
         return touches
 
-    def native_collision_check(self):
-        """The native twin of :meth:`collision_check` (``dsguide._core.SceneCore``), or None on the Python backend."""
+    def native_twin(self):
+        """The native twin of :meth:`collision_check` (``dsguide._core.SceneCore``), or None on the Python backend.
+        A :data:`~dsguide.native.SNAPSHOT` of the colliders, taken at each trial start."""
         core = native_core()
         if core is None or self.dim > core.MAX_DIM:
             return None

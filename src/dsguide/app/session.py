@@ -162,7 +162,7 @@ class AppSession:
             self.device_kind
         ]
         if self.device_kind == "forcedimension":
-            from .._backend import native_core
+            from ..native import native_core
 
             if native_core() is None:
                 raise ImportError("the app on a Force Dimension device runs the native real-time loop: see `dsguide info`")
@@ -198,7 +198,7 @@ class AppSession:
 
     # ------------------------------------------------------------ what the page draws
     def hello(self) -> dict:
-        from .._backend import backend
+        from ..native import backend
 
         return {
             "type": "hello",

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
-from .._backend import backend, native_core
 from ..errors import UserError
+from ..native import Twinned, select_core
 from .mapping import WorkspaceMapping
 
 __all__ = ["FAULT_INPUT", "FAULT_NONE", "FAULT_OUTPUT", "Command", "Controller", "FreeMode"]
@@ -59,7 +59,7 @@ class Command:
         return Command(self.force.copy(), self.active, self.closeness, self.k_perp, self.fault, self.saturated, self.tank)
 
 
-class Controller:
+class Controller(Twinned):
     """Base class of master-side guidance controllers.
 
     Use: :meth:`reset` at the trial's start with the master's initial position, then
@@ -74,6 +74,10 @@ class Controller:
     its ``x_r0`` is the robot's start. :attr:`mapping` is ``None`` for controllers that
     need no frame (free mode). The table of controllers is in ``docs/guidance.md``.
 
+    What a controller's native tick copies (``NATIVE_COPIES``) is fixed when it is built
+    (:data:`dsguide.native.FROZEN`): an assignment raises ``AttributeError``, the arrays are
+    read-only, and only :meth:`reset` re-anchors them (and the tick) in the new frame.
+
     Parameters
     ----------
     dim : int
@@ -85,8 +89,9 @@ class Controller:
     mapping: WorkspaceMapping | None = None
     """The controller's :class:`~dsguide.control.WorkspaceMapping` (``None``: frame-free)."""
     _native: Any = None  # the configured native tick (dsguide._core), when the subclass has one
-    _core: ModuleType | None = None  # the native module the subclass builds its tick with
+    _core: Any = None  # the native module the subclass builds its tick with
     _native_outputs: tuple = ()  # arrays the native tick fills besides the force
+    NATIVE_COPIES = frozenset({"dim", "mapping", "max_force", "_max_force", "_max_force2"})
 
     def __init__(self, dim: int, max_force: float = defaults.MAX_FORCE):
         if not (max_force > 0 and math.isfinite(max_force)):
@@ -99,8 +104,8 @@ class Controller:
 
     @property
     def max_force(self) -> float:
-        """Force saturation [N]. Fixed at construction, as everything a native tick copies: the Python
-        reference and the native twin can never disagree (build a new controller to change it)."""
+        """Force saturation [N]. Fixed at construction, as everything a native tick copies
+        (``NATIVE_COPIES``): build a new controller to change it."""
         return self._max_force
 
     def reset(self, x_m0, t0: float = 0.0) -> None:
@@ -114,7 +119,8 @@ class Controller:
         cmd = self._cmd
         cmd.force[:] = 0.0
         cmd.active, cmd.fault, cmd.saturated = True, FAULT_NONE, False
-        self._reset(x, float(t0))
+        with self._rebuilding_twin():  # re-anchoring moves the frame the tick was built in
+            self._reset(x, float(t0))
 
     def restart(self) -> None:
         """:meth:`reset` again at the last reset's anchor and start time (a trial restarted: a left tunnel
@@ -127,35 +133,25 @@ class Controller:
 
     def __getstate__(self) -> dict:
         """Copy and pickle without the native objects; :meth:`_restore_native` rebuilds them on load."""
-        state = {k: v for k, v in self.__dict__.items() if not _is_native(v)}
+        state = {k: v for k, v in self.__dict__.items() if not _is_native(v) and k != "_twin_building"}
         state["_native_wanted"] = self._native is not None
         return state
 
     def __setstate__(self, state: dict) -> None:
         wanted = state.pop("_native_wanted", False)
-        self.__dict__.update(state)
-        self._native = None
-        if wanted:
-            self._restore_native()
+        state.pop("_twin_building", None)
+        with self._rebuilding_twin():  # on the way out the copies are sealed again (a copied array is writeable)
+            self.__dict__.update(state)
+            self._native = None
+            if wanted:
+                self._restore_native()
 
     def _restore_native(self) -> None:
         """Subclass hook: rebuild the native tick after a copy or unpickling."""
 
-    @staticmethod
-    def _select_core(native: bool | None, dim: int, who: str) -> ModuleType | None:
-        """The native module a controller builds its tick with, or None (the Python reference).
-
-        ``native=None`` follows the backend; ``True`` requires the core (``ImportError``
-        otherwise); ``False`` always gives None.
-        """
-        core = native_core()
-        if native and core is None:
-            raise ImportError(f"{who}(native=True): the native core is not available (backend: {backend()})")
-        return core if native is not False and core is not None and dim <= core.MAX_DIM else None
-
-    @property
-    def native_tick(self):
-        """The configured native tick (a ``dsguide._core.ControllerCore``) the real-time loop copies, or None."""
+    def native_twin(self):
+        """The configured native tick (a ``dsguide._core.ControllerCore``) the real-time loop copies, or None
+        (the Python reference ticks). Built with the controller (:data:`dsguide.native.FROZEN`)."""
         return self._native
 
     @property
@@ -198,7 +194,7 @@ class Controller:
         -------
         Command
             The updated command (reused between ticks). In the native core when the controller
-            has a native tick (:attr:`native_tick`).
+            has a native tick (:meth:`native_twin`).
         """
         cmd = self._cmd
         nat = self._native
@@ -267,12 +263,12 @@ class FreeMode(Controller):
         if not (isinstance(dim, int) and dim >= 1):
             raise UserError(f"FreeMode: dim must be a positive integer, got {dim!r}")
         super().__init__(dim)
-        core = self._select_core(native, dim, "FreeMode")
+        core = select_core(native, dim, "FreeMode")
         self._native = core.FreeCore(dim) if core is not None else None
 
     def _restore_native(self) -> None:
-        core = native_core()
-        self._native = core.FreeCore(self.dim) if core is not None and self.dim <= core.MAX_DIM else None
+        core = select_core(None, self.dim, "FreeMode")
+        self._native = core.FreeCore(self.dim) if core is not None else None
 
     def _compute(self, t, x, v, cmd):
         cmd.force[:] = 0.0

@@ -8,11 +8,11 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from .._backend import native_core
 from ..ds.integrate import point_function
 from ..ds.linear import LinearDS
 from ..ds.modulated import ModulatedDS
 from ..errors import UserError
+from ..native import native_core, select_core
 from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping
@@ -30,7 +30,7 @@ def _native_ds(ds):
     if isinstance(ds, LinearDS) and ds.dim >= 2:
         ds = ModulatedDS(ds)  # untrained: exactly the linear DS with its speed cap
     if isinstance(ds, ModulatedDS) and isinstance(ds.base, LinearDS):
-        return ds.native_core()
+        return ds.native_twin()
     return None
 
 
@@ -65,6 +65,7 @@ class FlowController(Controller):
 
     mapping: WorkspaceMapping
     _lmds = None  # the native LMDS the native tick runs on
+    NATIVE_COPIES = Controller.NATIVE_COPIES | {"ds", "damping", "_f", "_lmds"}
 
     def __init__(
         self,
@@ -86,7 +87,7 @@ class FlowController(Controller):
         self._u = np.eye(self.dim)[0]
         self.desired_velocity = np.zeros(self.dim)
         self._native_outputs = (self.desired_velocity,)
-        self._lmds = _native_ds(ds) if self._select_core(native, mapping.dim, "FlowController") is not None else None
+        self._lmds = _native_ds(ds) if select_core(native, mapping.dim, "FlowController") is not None else None
         if native and self._lmds is None:
             who = type(ds).__name__
             raise ImportError(f"FlowController(native=True): the native core needs a ModulatedDS or LinearDS, got {who}")
@@ -168,6 +169,7 @@ class ImpedanceController(Controller):
     """
 
     mapping: WorkspaceMapping
+    NATIVE_COPIES = Controller.NATIVE_COPIES | {"ds", "rate", "profile", "damping", "reference_remote", "reference", "_dirs"}
 
     def __init__(
         self,
@@ -183,7 +185,7 @@ class ImpedanceController(Controller):
         native: bool | None = None,
     ):
         check_mapping("ImpedanceController", mapping)
-        self._core = self._select_core(native, mapping.dim, "ImpedanceController")
+        self._core = select_core(native, mapping.dim, "ImpedanceController")
         super().__init__(mapping.dim, max_force)
         for name, value in (("rate", rate), ("tolerance", tolerance), ("max_duration", max_duration)):
             if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from .. import defaults
-from .._backend import native_core
 from ..errors import UserError
+from ..native import native_core
 from .base import FAULT_INPUT, Command, Controller
 from .vsds import VSDS
 
@@ -45,6 +45,10 @@ class EnergyTank(Controller):
     rate : float
         Control rate [Hz], the tick length before two ticks have been seen.
     """
+
+    NATIVE_COPIES = Controller.NATIVE_COPIES | {
+        "vsds", "initial", "maximum", "low", "_mass", "_rate", "_half_inv_mass", "_default_dt"
+    }  # fmt: skip
 
     def __init__(
         self,
@@ -89,7 +93,7 @@ class EnergyTank(Controller):
 
     def _build_native(self, x_m0, t0) -> None:
         """The native tank around the VSDS's native tick (when the VSDS has one)."""
-        inner = self.vsds.native_tick
+        inner = self.vsds.native_twin()
         core = native_core()
         self._native = None
         if inner is not None and core is not None:

@@ -8,9 +8,9 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import defaults
-from .._backend import native_config, native_core
 from ..ds.integrate import ds_attractor
 from ..errors import UserError
+from ..native import native_config, native_core, select_core
 from .base import Command, Controller, check_mapping
 from .mapping import WorkspaceMapping
 from .params import Damping, StartActivation, TerminalBlend, Tunnel
@@ -42,11 +42,6 @@ def stiffness_matrices(directions: np.ndarray, k_along, k_perp) -> np.ndarray:
     k_perp = np.broadcast_to(np.asarray(k_perp, dtype=float), (N,))
     outer = directions[:, :, None] * directions[:, None, :]
     return k_perp[:, None, None] * np.eye(n) + (k_along - k_perp)[:, None, None] * outer
-
-
-_TICK_ARRAYS = ("attractors", "centers", "widths", "start", "goal", "stiffness_matrices", "k_perp", "variances", "directions",
-                "_neg_half_inv_w2", "_G")  # fmt: skip
-"""The arrays a VSDS tick reads, frozen (read-only) once prepared."""
 
 
 class VSDS(Controller):
@@ -134,6 +129,15 @@ class VSDS(Controller):
     """
 
     mapping: WorkspaceMapping
+    NATIVE_COPIES = Controller.NATIVE_COPIES | {
+        "ds", "profile", "variance_fn", "spacing", "width_scale", "activation", "damping", "tunnel", "terminal", "goal_radius",
+        "path_dt", "path_remote", "curve_remote", "length_remote", "variances", "k_perp", "in_goal_region", "directions",
+        "stiffness_matrices", "mean_variance", "attractors", "centers", "widths", "start", "goal", "threshold",
+        "_ds_attractor", "_attractors_r", "_centers_r", "_widths_r", "_threshold", "_neg_half_inv_w2", "_start_radius",
+        "_start_floor", "_asin", "_G", "_start_list", "_goal_list", "_terminal_K", "_terminal_on", "_neg_half_inv_t2",
+        "_damping", "_blend_force", "_tunnel_on",
+    }  # fmt: skip
+    """What the native tick is built from: set by the constructor, :meth:`regenerate` and :meth:`reset` only."""
 
     def __init__(
         self,
@@ -185,7 +189,7 @@ class VSDS(Controller):
         self.terminal = terminal
         self.goal_radius = float(goal_radius if goal_radius is not None else getattr(ds, "r_goal", defaults.GOAL_RADIUS))
         self.path_dt = float(path_dt)
-        self._core = self._select_core(native, self.dim, "VSDS")
+        self._core = select_core(native, self.dim, "VSDS")
         self._spring = np.zeros(self.dim)  # alpha * sum w_i K_i (x_i - x), last tick
         self._damp = np.zeros(self.dim)  # -D xdot, last tick
         self.spring_term = self._spring.view()
@@ -222,8 +226,13 @@ class VSDS(Controller):
     def regenerate(self, x_r0=None) -> VSDS:
         """Rebuild the path from a new start, or from the same start after the DS changed.
 
-        Keeps the current master anchor; call :meth:`reset` to start a trial.
+        Keeps the current master anchor; call :meth:`reset` to start a trial. With :meth:`reset`, the
+        only way a change reaches the native tick (``NATIVE_COPIES`` are read-only otherwise).
         """
+        with self._rebuilding_twin():
+            return self._regenerate(x_r0)
+
+    def _regenerate(self, x_r0) -> VSDS:
         if x_r0 is not None:
             x_r0 = np.asarray(x_r0, dtype=float)
             if x_r0.shape != (self.dim,) or not np.isfinite(x_r0).all():
@@ -286,8 +295,6 @@ class VSDS(Controller):
         self._blend_force = self.damping.blend_force
         self._tunnel_on = self.tunnel.enabled
         self._latched_off = False
-        for name in _TICK_ARRAYS:  # what the tick (and its native twin) reads cannot change in place
-            getattr(self, name).flags.writeable = False
         self._build_native()
 
     def _build_native(self) -> None:

@@ -10,7 +10,7 @@ free and the gripper is read (``gripper_gap``) but not actuated.
 The same device also runs in the native real-time loop (``dsguide.rt.HapticLoop(controller,
 ForceDimensionDevice(...))``): the loop loads the SDK's C library itself (:meth:`sdk_library`,
 the same search as the bindings') and calls ``dhdGetPosition``/``dhdSetForce`` from its own thread,
-with the same force law (:meth:`native_config`), so no tick waits for Python.
+with the same force law (:meth:`native_twin`), so no tick waits for Python.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import UserError
+from ..native import Twinned
 from .base import Device, DeviceError, device_axes, held_axes_force
 
 __all__ = ["DEFAULT_MAX_FORCE", "INSTALL_HINT", "OMEGA3_WORKSPACE", "ForceDimensionDevice", "sdk_library"]
@@ -85,7 +86,7 @@ def sdk_library(library: str | os.PathLike | None = None) -> Path:
     raise DeviceError(f"Force Dimension device: no SDK library ({pattern}) in {where}; {INSTALL_HINT}")
 
 
-class ForceDimensionDevice(Device):
+class ForceDimensionDevice(Twinned, Device):
     """A Force Dimension device as a :class:`Device` (translation; forces on, gravity compensated).
 
     Parameters
@@ -168,18 +169,10 @@ class ForceDimensionDevice(Device):
         self._hold = np.zeros(3)
         self._p = [0.0, 0.0, 0.0]
         self._v = [0.0, 0.0, 0.0]
-        self._sealed = True
 
-    _FIXED = frozenset({"axes", "workspace", "guard_margin", "ramp_s", "hold_stiffness", "hold_damping", "watchdog_s", "rate_hz",
-                        "device_id", "library", "allow_no_watchdog"})  # fmt: skip
-    """What :meth:`native_config` copies into the native loop: fixed once constructed."""
-
-    def __setattr__(self, name, value) -> None:
-        if name in self._FIXED and getattr(self, "_sealed", False):
-            raise AttributeError(
-                f"ForceDimensionDevice.{name} is fixed at construction (the native loop copies it); make a new device"
-            )
-        super().__setattr__(name, value)
+    NATIVE_COPIES = frozenset({"axes", "workspace", "guard_margin", "ramp_s", "hold_stiffness", "hold_damping", "watchdog_s",
+                               "rate_hz", "device_id", "library", "allow_no_watchdog", "max_force"})  # fmt: skip
+    """What :meth:`native_twin` copies into the native loop: fixed once constructed (:data:`~dsguide.native.FROZEN`)."""
 
     @classmethod
     def for_scene(cls, scene, **options) -> ForceDimensionDevice:
@@ -190,12 +183,12 @@ class ForceDimensionDevice(Device):
         options.setdefault("rate_hz", float(scene.device["rate"]))
         return cls(axes=(1, 2) if scene.dim == 2 else (0, 1, 2), **options)
 
-    def native_config(self):
+    def native_twin(self):
         """This device for the native loop (``dsguide._core.DhdConfig``): the SDK's library and the
         parameters of the force law :meth:`write_force` applies (saturation, workspace guard, the
         held axes' spring, the ramp, the limit). Raises ``ImportError`` without the native core and
         :class:`DeviceError` when the SDK is not found."""
-        from .._backend import native_core
+        from ..native import native_core
 
         core = native_core()
         if core is None:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LogLostError, UserError
+from ..native import twin
 from ..rt import wait_for
 from ..teleop.trial import TrialLog
 from .base import Device, DeviceError
@@ -313,7 +314,7 @@ def run_live(
     mapping, dev = prepare_trial(scene, controller, operator, start, seed=seed, rate=rate, n_ticks=int(limit * rate))
     loop = make_loop(controller, dev, rate, spin=SHARED_SPIN_SECONDS, budget=budget)
     if operator is not None:
-        if isinstance(loop, HapticLoop) and operator.native_hand() is None:
+        if isinstance(loop, HapticLoop) and twin(operator) is None:
             loop = PythonHapticLoop(controller, dev, rate, budget=budget)
         loop.set_operator(operator)
     wall0 = time.perf_counter()

@@ -11,6 +11,7 @@ from .. import defaults
 from ..demos import Demonstration
 from ..errors import UserError
 from ..gp import GaussianProcess
+from ..native import SNAPSHOT, backend, native_config, native_core
 from .integrate import ds_attractor, point_function
 from .linear import LinearDS, as_points
 from .rotations import rotate, rotation_dim, rotation_targets
@@ -81,6 +82,11 @@ class ModulatedDS:
         plain angle average of pi - e and -pi + e is ~0, the opposite direction). Zero
         targets are still the identity, so locality is unchanged.
     """
+
+    NATIVE_POLICY = SNAPSHOT
+    NATIVE_COPIES = ("base", "gp", "attractor", "weight_cut", "weight_ramp", "speed_scale_min", "speed_scale_max", "max_speed",
+                     "_precision", "_cap_base", "_linear_r2", "_unit")  # fmt: skip
+    """What :meth:`native_twin` copies: a snapshot of the model (build it again after :meth:`add`/:meth:`remove`)."""
 
     def __init__(
         self,
@@ -383,7 +389,7 @@ class ModulatedDS:
         return self.gp.variance(X[0] if single else X)
 
     # ------------------------------------------------------------------ native core
-    def native_core(self, kernel_eps: float = NATIVE_KERNEL_EPS):
+    def native_twin(self, kernel_eps: float = NATIVE_KERNEL_EPS):
         """The model as a native one-point evaluator (``dsguide._core.LMDSCore``: ``velocity``, ``variance``).
 
         A snapshot of the current model (rebuild it after :meth:`add`/:meth:`remove`); tested equal to
@@ -403,15 +409,13 @@ class ModulatedDS:
         TypeError
             When the base DS is not a :class:`LinearDS` (the core knows only that one).
         """
-        from .._backend import backend, native_config, native_core
-
         core = native_core()
         if core is None:
-            raise ImportError(f"ModulatedDS.native_core: the native core is not available (backend: {backend()})")
+            raise ImportError(f"ModulatedDS.native_twin: the native core is not available (backend: {backend()})")
         if not isinstance(self.base, LinearDS):
-            raise TypeError(f"ModulatedDS.native_core: the core knows LinearDS bases only, got {type(self.base).__name__}")
+            raise TypeError(f"ModulatedDS.native_twin: the core knows LinearDS bases only, got {type(self.base).__name__}")
         if not (0.0 < kernel_eps < 1.0):
-            raise UserError(f"ModulatedDS.native_core: kernel_eps must lie in (0, 1), got {kernel_eps!r}")
+            raise UserError(f"ModulatedDS.native_twin: kernel_eps must lie in (0, 1), got {kernel_eps!r}")
         self._prepare()
         M = self.n_points
         X = np.ascontiguousarray(self.gp.X) if M else np.zeros((0, self.dim))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._backend import ENV_VAR, backend, native_core
 from .._version import __version__
+from ..native import ENV_VAR, backend, native_core
 
 
 def _scheduler(timing: dict) -> str:

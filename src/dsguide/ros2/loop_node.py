@@ -24,6 +24,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from ..errors import DeviceError, LogLostError, UserError
+from ..native import twin
 from ..teleop.conditions import TELEOP_CONDITIONS, condition_controller
 from ..teleop.log import TrialLog
 from .node import GuidanceNode
@@ -164,7 +165,7 @@ class LoopGuidanceNode(GuidanceNode):
             mapping, dev = prepare_trial(scene, controller, op, self.start, seed=self._seed(), rate=rate, n_ticks=ticks)
             loop = make_loop(controller, dev, rate, spin=SHARED_SPIN_SECONDS)
             if op is not None:
-                if isinstance(loop, HapticLoop) and op.native_hand() is None:
+                if isinstance(loop, HapticLoop) and twin(op) is None:
                     loop = PythonHapticLoop(controller, dev, rate)
                 loop.set_operator(op)
             return loop, mapping, mapping.x_m0.copy()

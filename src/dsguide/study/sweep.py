@@ -48,13 +48,13 @@ import numpy as np
 from scipy import stats
 
 from .. import __version__
-from .._backend import backend
 from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
 from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_writable_dir, read_json, read_text
 from ..learning import learn
+from ..native import backend
 from ..scene import Scene, default_scene
 from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics

@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from .. import defaults
-from .._backend import native_core
 from ..errors import UserError
+from ..native import SNAPSHOT, native_core
 
 __all__ = ["MasterDevice"]
 
@@ -41,6 +41,10 @@ class MasterDevice:
         Extent per axis [m] (default :data:`~dsguide.defaults.DEVICE_WORKSPACE`); ``None``
         entries or ``inf`` mean unbounded.
     """
+
+    NATIVE_POLICY = SNAPSHOT
+    NATIVE_COPIES = ("dim", "mass", "friction", "max_force", "rate", "lower", "upper", "x", "v", "t")
+    """What :meth:`native_twin` copies (at each loop or trial start)."""
 
     def __init__(
         self,
@@ -157,8 +161,10 @@ class MasterDevice:
             v[j], x[j] = vj, xj
         self.t += dt
 
-    def native_core(self, rate: float | None = None):
+    def native_twin(self, rate: float | None = None):
         """The device's native twin (``dsguide._core.DeviceCore``) in its current state, or None on the Python backend.
+
+        A :data:`~dsguide.native.SNAPSHOT`: the loop that takes it owns the state until it ends.
 
         Parameters
         ----------

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from .._backend import native_core
+from ..native import SNAPSHOT, native_core
 from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
 
@@ -116,6 +116,10 @@ class Operator:
 
     name = "operator"
 
+    NATIVE_POLICY = SNAPSHOT
+    NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_speed", "_lead", "_dt", "_delay_ticks")
+    """What :meth:`native_twin` copies (after each :meth:`reset`)."""
+
     def __init__(self, hand: HandParameters | None = None):
         self.hand = hand or HandParameters()
         self.plan_remote: np.ndarray | None = None
@@ -164,7 +168,7 @@ class Operator:
     def _extra_reset(self, rng) -> None:
         """Subclass hook."""
 
-    def native_hand(self):
+    def native_twin(self):
         """The hand of this trial in the native core (``dsguide._core.OperatorCore``), or None.
 
         Call right after :meth:`reset`: the plan, the motor noise and the random draws are
@@ -177,7 +181,7 @@ class Operator:
         if core is None or cls.force is not Operator.force or cls._hand_force is not Operator._hand_force:
             return None
         if self.plan_remote is None or self._k != 0:
-            raise RuntimeError(f"{cls.__name__}.native_hand: call it right after reset(), before the first force()")
+            raise RuntimeError(f"{cls.__name__}.native_twin: call it right after reset(), before the first force()")
         h = self.hand
         return core.OperatorCore(
             self._plan,

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._backend import native_core
 from ..control import Controller, WorkspaceMapping
 from ..demos import Demonstration
 from ..errors import UserError
+from ..native import native_core, twin
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
@@ -345,9 +345,9 @@ def _native_twins(scene, controller, operator, device, ideal: bool, rate: float,
     missing = "the native core (backend: python)" if core is None else None
     tick = hand = collider = None
     if core is not None:
-        tick = controller.native_tick
-        hand = operator.native_hand() if ideal else None
-        collider = scene.native_collision_check()
+        tick = twin(controller)
+        hand = twin(operator) if ideal else None
+        collider = twin(scene)
         if tick is None:
             missing = f"a native tick of the {type(controller).__name__}"
         elif not ideal:
@@ -360,7 +360,7 @@ def _native_twins(scene, controller, operator, device, ideal: bool, rate: float,
         if native:
             raise UserError(f"run_trial(native=True): the trial needs {missing}")
         return None
-    return core, tick, hand, device.native_core(rate), collider
+    return core, tick, hand, twin(device, rate=rate), collider
 
 
 def _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record) -> TrialResult:
