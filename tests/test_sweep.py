@@ -11,6 +11,8 @@ import math
 import multiprocessing
 import os
 import signal
+import subprocess
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -213,6 +215,51 @@ def test_the_study_runs_on_a_dask_cluster_with_the_same_result(tmp_path):
         assert main(["study", "--subjects", "2", "--trials", "1", "--scheduler", client.scheduler_info()["address"],
                      "--out", str(tmp_path / "cli"), "--quiet"]) == 0  # fmt: skip
     assert remote == local == (tmp_path / "cli" / "trials.csv").read_bytes()
+
+
+@contextlib.contextmanager
+def separate_cluster(tmp_path, workers: int = 2):
+    """A Dask scheduler and ``workers`` workers, each its own process started from the command line on
+    127.0.0.1, as a cluster's job script would start them; yields the scheduler's address."""
+    distributed = pytest.importorskip("distributed")
+    from conftest import as_from_a_shell, wait_until
+
+    file = tmp_path / "scheduler.json"
+    common = ["--no-dashboard"]
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--scheduler-file", str(file), *common], preexec_fn=as_from_a_shell)]  # fmt: skip
+    try:
+        assert wait_until(lambda: file.exists() and file.stat().st_size > 0, 60), "the scheduler did not start"
+        for _ in range(workers):
+            worker = [sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file", str(file), "--nthreads", "1"]
+            procs.append(subprocess.Popen([*worker, "--host", "127.0.0.1", *common], preexec_fn=as_from_a_shell))
+        with distributed.Client(scheduler_file=str(file), timeout=60) as client:
+            assert wait_until(lambda: len(client.scheduler_info(n_workers=-1)["workers"]) == workers, 120), "workers missing"
+            yield client.scheduler.address, client
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_cluster_of_separate_processes_equals_the_serial_one(serial, tmp_path):
+    """The path a SLURM user takes: scheduler and workers are separate processes (dask-jobqueue starts them the
+    same way in its job scripts), and ``dsguide sweep --scheduler ADDRESS`` drives them."""
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(
+        '[sweep]\nname = "small"\nsubjects = 2\ntrials = 2\nconditions = ["VS", "FR"]\npopulation = "calibrated"\n'
+        "[grid]\nk_perp = [600.0, 1800.0]\ndevice_mass = [0.3, 1.0]\n"
+    )
+    with separate_cluster(tmp_path) as (address, client):
+        assert main(["sweep", str(cfg), "--scheduler", address, "--out", str(tmp_path / "out"), "--quiet"]) == 0
+        held = client.run(lambda: len(__import__("dsguide.study._remote", fromlist=["SHARED"]).SHARED))  # left with the run
+    assert (tmp_path / "out" / "sweep.csv").read_bytes() == serial
+    assert set(held.values()) == {0}, held
 
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):

@@ -30,6 +30,7 @@ import threading
 import traceback
 from typing import TYPE_CHECKING
 
+from ._memory import keep_freed_memory
 from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._version import __version__
@@ -190,6 +191,21 @@ def cmd_sweep(args) -> int:
     return _done("sweep", result)
 
 
+def cmd_tune(args) -> int:
+    from . import jobs
+
+    result = jobs.tune(
+        args.config,
+        args.out,
+        n_trials=args.trials,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        progress=Progress(0, quiet=args.quiet),
+        overrides=args.overrides,
+    )
+    return _done("tune", result)
+
+
 def cmd_ros2(args) -> int:
     from .ros2.run import run
 
@@ -316,6 +332,7 @@ def cmd_lasa(args) -> int:
 RESUME_HINTS = {
     "study": "finished trials are in {out}/trials.csv; run the same command with --resume to continue",
     "sweep": "finished tasks are in {out}/rows.csv; run the same command with --resume to continue",
+    "tune": "finished candidates are in {out}/tune.journal; run the same command to continue (a cut-off one runs again)",
     "lasa": "finished shapes are in {out}/shapes/; run the same command with --resume to continue",
     "demo": "nothing is half-written; run the command again to redo the demo",
     "guidance": "nothing is half-written; run the command again",
@@ -468,6 +485,17 @@ def build_parser() -> argparse.ArgumentParser:
     quiet(p)
     p.set_defaults(func=cmd_sweep)
 
+    p = sub.add_parser("tune", help="search the sweep's parameters with Optuna for the best success (or time, jerk, ...)")
+    p.add_argument("config", help="the tune's TOML file ([sweep] settings, [search] parameter = [low, high]; docs/study.md)")
+    p.add_argument("overrides", nargs="*", metavar="table.key=value",
+                   help="settings over the file's: search.k_perp=[600,2000] tune.objective='jerk' sweep.subjects=6")  # fmt: skip
+    p.add_argument("--trials", type=_positive_int, default=40, help="finished candidates to reach (default 40)")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:port); needs dsguide[cluster]")
+    p.add_argument("--out", default="dsguide-tune", help="output folder, also the study's storage (default: dsguide-tune/)")
+    quiet(p)
+    p.set_defaults(func=cmd_tune)
+
     p = sub.add_parser("calibrate", help="fit the simulated novices to recorded free-mode trials (population.toml)")
     p.add_argument("logdir", help="folder of free-mode trial logs with outcomes (docs/study.md)")
     p.add_argument("--scene", help="the task the logs were recorded on (default: the paper's)")
@@ -536,6 +564,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--ros-args is for `dsguide ros2`, not `dsguide {args.command}`")
     args.ros_args = ros_args
     previous = _terminate_as_interrupt()
+    keep_freed_memory()  # this process is dsguide's: freed trial arrays stay on the heap (dsguide._memory)
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -14,6 +14,7 @@ job                  what                                                 module
 :func:`study`        the user study with simulated participants           ``jobs.simulated``
 :func:`calibrate`    fit the simulated novices to recorded trials         ``jobs.simulated``
 :func:`sweep`        the simulated study over a parameter grid            ``jobs.simulated``
+:func:`tune`         an Optuna search over the sweep's parameters        ``jobs.simulated``
 :func:`teleop`       a device in the live loop                            ``jobs.live``
 :func:`serve`        the browser app                                      ``jobs.live``
 :func:`export`       a trial log as MCAP or rosbag2                       ``jobs.live``
@@ -44,7 +45,7 @@ from .environment import info
 from .figures import guidance_summary, motion_summary
 from .live import export, serve, teleop
 from .motion import demo, guidance, learn_files
-from .simulated import DASK_TIMEOUT_S, calibrate, study, sweep
+from .simulated import DASK_TIMEOUT_S, calibrate, study, sweep, tune
 from .tables import analyze, metrics
 
 __all__ = [
@@ -73,4 +74,5 @@ __all__ = [
     "study",
     "sweep",
     "teleop",
+    "tune",
 ]

@@ -1,4 +1,4 @@
-"""``dsguide study``, ``dsguide calibrate`` and ``dsguide sweep``: simulated participants, at scale."""
+"""``dsguide study``, ``calibrate``, ``sweep`` and ``tune``: simulated participants, at scale."""
 
 from __future__ import annotations
 
@@ -269,6 +269,92 @@ def sweep(
             cells = [f"{e[p]:g}: {100 * e['success']:.0f} %" for e in entries if e["condition"] == c]
             rows.append((f"success by {p} ({c})", "  ".join(cells)))
     return JobResult([path, summary_path, fig_path, out / "sweep_summary.json"], rows, summary)
+
+
+def tune(
+    config_path,
+    out,
+    *,
+    n_trials: int,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    progress: Progress | None = None,
+    overrides=(),
+) -> JobResult:
+    """An Optuna search over the sweep's objective (``dsguide.study.tune``): ``tune.csv``, ``best.json``, ``tune.png``.
+
+    Parameters
+    ----------
+    config_path : str or Path
+        The tune's TOML file ([sweep] settings, [search] parameter = [low, high], optional [tune]).
+    out : str or Path
+        Output folder; the study's journal is kept there, and the same command continues it.
+    n_trials : int
+        Finished candidates to reach (a continued tune counts the ones it has).
+    jobs : int
+        Local worker processes for each candidate's participants (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``).
+    progress : Progress, optional
+    overrides : sequence of str
+        ``table.key=value`` over the file (``search.k_perp=[600,2000]``, ``tune.objective="time_s"``).
+    """
+    from ..study.figures import plot_tune
+    from ..study.tune import TuneConfig, run_tune
+
+    _use_agg()
+    config = TuneConfig.load(config_path, overrides)
+    out = check_writable_dir(out)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = 3
+    client, executor, workers = _dask(scheduler)
+    where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
+    per = config.sweep.subjects * len(config.sweep.conditions) * config.sweep.trials
+    t0 = time.perf_counter()
+    pool = None
+    try:
+        if executor is None and jobs > 1:  # one pool for every candidate (not one each)
+            import concurrent.futures as cf
+            import multiprocessing
+
+            from ..study.sweep import _worker_init
+
+            pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+            executor, workers = pool, jobs
+        with progress.stage(f"{n_trials} candidates x {per} trials, then best and default on "
+                            f"{config.holdout_subjects} new participants, on {where}"):  # fmt: skip
+            result = run_tune(config, out, n_trials=n_trials, jobs=jobs, executor=executor, workers=workers,
+                              progress=lambda d, n: progress.update(d, n, "candidates"))  # fmt: skip
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        if client is not None:
+            client.close()
+    wall = time.perf_counter() - t0
+    with progress.stage("table and figure"):
+        csv_path = _write_dicts(out / "tune.csv", result.trials)
+        best_path = atomic_write_json(out / "best.json", {"best": result.best, "held_out": result.comparison})
+        fig_path = out / "tune.png"
+        plot.save_figure(plot_tune(result.trials, config.search, config.objective, result.best, result.comparison),
+                         fig_path, 130)  # fmt: skip
+    c, d = result.comparison, result.comparison["difference"]
+    scale, unit = (100.0, " points") if config.objective == "success" else (1.0, "")
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(result.best["params"].items()))
+    rows = [
+        ("candidates", f"{len(result.trials)} finished in {wall:.1f} s"),
+        ("best", f"{params}: {config.objective} {scale * result.best['value']:.1f} on the tuning participants"),
+        (
+            "held out",
+            f"{c['subjects']} new participants: best {scale * c['best']:.1f}, default {scale * c['default']:.1f} "
+            f"({c['default_is']})",
+        ),
+        (
+            "difference",
+            f"{scale * d['mean']:+.1f}{unit}, 95 % paired bootstrap [{scale * d['low']:+.1f}, {scale * d['high']:+.1f}]",
+        ),
+    ]
+    summary = {"wall_time_s": wall, "best": result.best, "held_out": c}
+    return JobResult([csv_path, best_path, fig_path, result.paths["journal"]], rows, summary)
 
 
 def _dask(scheduler: str | None):

@@ -30,6 +30,15 @@ class ProcessCache:
             value = self._items[key] = build()
         return value
 
+    def put(self, key: Hashable, value) -> None:
+        """Hold ``value`` under ``key`` (a value shared with this process's tasks)."""
+        if key not in self._items and len(self._items) >= self.maximum:
+            self._items.clear()
+        self._items[key] = value
+
+    def discard(self, key: Hashable) -> None:
+        self._items.pop(key, None)
+
     def clear(self) -> None:
         self._items.clear()
 

@@ -9,7 +9,7 @@ import numpy as np
 from ..plot import save_figure
 from .stats import TENDENCY
 
-__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "plot_sweep", "wilson_interval"]
+__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "plot_sweep", "plot_tune", "wilson_interval"]
 
 LABELS = {
     "success": "success rate [%]",
@@ -194,4 +194,48 @@ def plot_sweep(marginals: dict, conditions, metrics=("success", "time_s", "effor
             ax.grid(alpha=0.3)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(conditions), fontsize=9, frameon=False)
+    return fig
+
+
+def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comparison: dict):
+    """A tune at a glance: each candidate's score in order with the best so far (left); the candidates over
+    the first two searched parameters, coloured by score, the best one ringed (right); the held-out
+    comparison with the default in the title."""
+    import matplotlib.pyplot as plt
+
+    scale = 100.0 if objective == "success" else 1.0
+    label = LABELS.get(objective, objective)
+    maximize = comparison["direction"] == "maximize"
+    values = scale * np.array([t[objective] for t in trials], float)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    numbers = [t["number"] for t in trials]
+    a.plot(numbers, values, "o", ms=4, color="tab:blue", alpha=0.7, label="candidate")
+    running = np.maximum.accumulate(values) if maximize else np.minimum.accumulate(values)
+    a.step(numbers, running, where="post", color="k", lw=1.2, label="best so far")
+    a.set_xlabel("candidate", fontsize=9)
+    a.set_ylabel(label, fontsize=9)
+    a.legend(fontsize=8, frameon=False)
+    a.grid(alpha=0.3)
+    names = sorted(search)
+    x = np.array([t[names[0]] for t in trials], float)
+    y = np.array([t[names[1]] for t in trials], float) if len(names) > 1 else values
+    sc = b.scatter(x, y, c=values, cmap="viridis", s=28, edgecolor="none")
+    bx = best["params"][names[0]]
+    by = best["params"][names[1]] if len(names) > 1 else scale * best["value"]
+    b.scatter([bx], [by], s=140, facecolor="none", edgecolor="tab:red", lw=1.5, label="best")
+    b.set_xlabel(names[0], fontsize=9)
+    b.set_ylabel(names[1] if len(names) > 1 else label, fontsize=9)
+    b.set_xlim(*search[names[0]])
+    if len(names) > 1:
+        b.set_ylim(*search[names[1]])
+        fig.colorbar(sc, ax=b, label=label)
+    b.legend(fontsize=8, frameon=False)
+    b.grid(alpha=0.3)
+    d = comparison["difference"]
+    fig.suptitle(
+        f"held out ({comparison['subjects']} new participants): best {scale * comparison['best']:.1f} vs default "
+        f"{scale * comparison['default']:.1f}; difference {scale * d['mean']:+.1f} [{scale * d['low']:+.1f}, "
+        f"{scale * d['high']:+.1f}] (95 % paired bootstrap)",
+        fontsize=9,
+    )
     return fig

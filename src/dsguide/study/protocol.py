@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from .._memory import keep_freed_memory
 from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
@@ -50,7 +51,7 @@ from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParamet
 from ..teleop.scenarios import scene_demonstrations
 from ..teleop.trial import run_trial
 from ._cache import ProcessCache
-from ._remote import Remote
+from ._remote import Remote, Shared, resolve, sharing
 from .tables import CONDITIONS
 
 __all__ = [
@@ -325,12 +326,15 @@ class StudyContext:
 
 
 def _worker_init() -> None:
-    """Worker processes: leave Ctrl-C to the parent (which terminates them) and use one BLAS thread."""
+    """Worker processes: leave Ctrl-C to the parent (which terminates them), use one BLAS thread and keep freed
+    memory for the next trial (:mod:`dsguide._memory`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     single_blas_thread()
+    keep_freed_memory()
 
 
-def _run_block(context: StudyContext, specs: list[TrialSpec]) -> list[dict]:
+def _run_block(context: StudyContext | Shared, specs: list[TrialSpec]) -> list[dict]:
+    context = resolve(context)  # the worker's copy of the study's context
     with single_blas_thread():  # also on executors whose workers dsguide did not start
         return context.run_block(specs)
 
@@ -496,27 +500,34 @@ def _execute(context: StudyContext, todo: Iterator[list[TrialSpec]], jobs: int, 
     if executor is not None:
         remote = Remote(executor)
         futures: collections.deque = collections.deque()
-        try:
-            for block in todo:
-                futures.append(remote.submit(_run_block, context, block))
-                if len(futures) >= WINDOW_PER_JOB * jobs:
+        with sharing(context, context.token, remote) as shared:  # the context reaches each worker once
+            try:
+                for block in todo:
+                    futures.append(remote.submit(_run_block, shared, block))
+                    if len(futures) >= WINDOW_PER_JOB * jobs:
+                        yield remote.result(futures.popleft())
+                while futures:
                     yield remote.result(futures.popleft())
-            while futures:
-                yield remote.result(futures.popleft())
-        finally:
-            for f in futures:
-                f.cancel()
+            finally:
+                for f in futures:
+                    f.cancel()
         return
     if jobs == 1:
         with single_blas_thread():
             for block in todo:
                 yield context.run_block(block)
         return
-    pool = multiprocessing.get_context().Pool(jobs, initializer=_worker_init)
+    ctx = multiprocessing.get_context()
+    with sharing(context, context.token, start_method=ctx.get_start_method()) as shared:  # forked workers inherit it
+        yield from _pooled(ctx, shared, todo, jobs)
+
+
+def _pooled(ctx, shared, todo: Iterator[list[TrialSpec]], jobs: int) -> Iterator[list[dict]]:
+    pool = ctx.Pool(jobs, initializer=_worker_init)
     try:
         window: collections.deque = collections.deque()
         for block in todo:
-            window.append(pool.apply_async(_run_block, (context, block)))
+            window.append(pool.apply_async(_run_block, (shared, block)))
             if len(window) >= WINDOW_PER_JOB * jobs:
                 yield window.popleft().get()
         while window:

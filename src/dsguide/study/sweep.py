@@ -48,6 +48,7 @@ import numpy as np
 from scipy import stats
 
 from .. import __version__
+from .._memory import keep_freed_memory
 from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
@@ -61,7 +62,7 @@ from ..teleop.metrics import trial_metrics
 from ..teleop.scenarios import expert_demonstration
 from ..teleop.trial import run_trial
 from ._cache import ProcessCache
-from ._remote import Remote
+from ._remote import Remote, Shared, resolve, sharing
 from .figures import wilson_interval
 from .protocol import POPULATION_RANGES, STUDY_PROFILE, Population
 from .tables import CONDITIONS
@@ -108,6 +109,10 @@ ROWS_FILE = "rows.csv"
 WINDOW_PER_WORKER = 4
 RETRIES = 3
 """A task whose worker died is submitted again up to this many times."""
+MAX_BATCH = 8
+"""Most tasks per submission to a pool or a cluster."""
+BATCHES_PER_WORKER = 6
+"""Fewest batches per worker (smaller batches below it): the end of a sweep keeps every worker busy."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +123,8 @@ class SweepTask:
     point: int
     subject: int
     condition: str
+    values: tuple = ()
+    """The point's ``(parameter, value)`` pairs when it is not one of the grid's (a tune's candidate)."""
 
 
 @dataclass(frozen=True)
@@ -313,7 +320,7 @@ class SweepContext:
     def run(self, task: SweepTask) -> list[dict]:
         """The rows of one task, in trial order."""
         cfg = self.config
-        point = cfg.points()[task.point]
+        point = dict(task.values) if task.values else cfg.points()[task.point]
         scene = self.point_scene(point)
         population = self.point_population(point)
         ctrl = self.controller(task.condition, point, scene)
@@ -352,9 +359,18 @@ def build(condition: str, model, scene: Scene, point: dict):
     return condition_controller(condition, model, scene, tunnel=tunnel, profile=profile)
 
 
-def _run_task(context: SweepContext, task: SweepTask) -> list[dict]:
+def _run_tasks(context: SweepContext | Shared, tasks: list[SweepTask]) -> list[list[dict]]:
+    """The rows of each of ``tasks`` (one submission: a batch of tasks, so the per-task overhead of
+    an executor is paid once per batch)."""
+    context = resolve(context)
     with single_blas_thread():
-        return context.run(task)
+        return [context.run(task) for task in tasks]
+
+
+def batch_size(todo: int, workers: int) -> int:
+    """Tasks per submission: at most :data:`MAX_BATCH`, and at least :data:`BATCHES_PER_WORKER` batches per
+    worker so that the last ones still spread over all workers."""
+    return max(1, min(MAX_BATCH, todo // (BATCHES_PER_WORKER * max(1, workers))))
 
 
 def apply_overrides(data: dict, overrides) -> dict:
@@ -379,9 +395,11 @@ def apply_overrides(data: dict, overrides) -> dict:
 
 
 def _worker_init() -> None:
-    """Pool workers: leave Ctrl-C to the parent; one BLAS thread from the start (as in the parent's run)."""
+    """Pool workers: leave Ctrl-C to the parent; one BLAS thread from the start (as in the parent's run); freed memory
+    kept for the next trial (:mod:`dsguide._memory`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     single_blas_thread()
+    keep_freed_memory()
 
 
 def _fmt(v) -> str:
@@ -507,53 +525,61 @@ def run_sweep(
 
 
 def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, workers):
-    """``(task, rows)`` as tasks finish; a task lost with a dead worker is submitted again."""
+    """``(task, rows)`` as batches of tasks finish; a batch lost with a dead worker is submitted again.
+
+    The context reaches each worker once (:func:`~dsguide.study._remote.sharing`); a submission is a
+    batch of :func:`batch_size` tasks.
+    """
     if executor is None and jobs == 1:
         for task in todo:
-            yield task, _run_task(context, task)
+            yield task, _run_tasks(context, [task])[0]
         return
     own = executor is None
-    width = WINDOW_PER_WORKER * (workers or jobs)
+    n_workers = workers or jobs
+    width = WINDOW_PER_WORKER * n_workers
+    size = batch_size(len(todo), n_workers)
 
     def new_pool():
         return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
 
-    ex = executor or new_pool()
-    remote = Remote(ex)
-    pending: deque[SweepTask] = deque(todo)
+    remote: Remote | None = None if own else Remote(executor)
+    pending: deque[list[SweepTask]] = deque(todo[i : i + size] for i in range(0, len(todo), size))
     inflight: dict = {}
     tries: dict[int, int] = {}
-    try:
-        while pending or inflight:
-            while pending and len(inflight) < width:
-                t = pending.popleft()
-                inflight[remote.submit(_run_task, context, t)] = t
-            for f in remote.wait_first(inflight):
-                t = inflight.pop(f, None)
-                if t is None:  # re-queued with the rest of a broken pool's tasks
-                    continue
-                try:
-                    rows = remote.result(f)
-                except Exception as exc:  # a worker died (BrokenProcessPool, KilledWorker): run the task again
-                    if not _lost_worker(exc) or tries.get(t.index, 0) >= RETRIES:
-                        raise
-                    tries[t.index] = tries.get(t.index, 0) + 1
-                    pending.appendleft(t)
-                    if own and isinstance(exc, cf.process.BrokenProcessPool):
-                        for g, u in inflight.items():  # the pool is gone: everything in flight goes again
-                            g.cancel()
-                            pending.appendleft(u)
-                        inflight.clear()
-                        ex.shutdown(wait=False, cancel_futures=True)
-                        ex = new_pool()
-                        remote = Remote(ex)
-                    continue
-                yield t, rows
-    finally:
-        for f in inflight:
-            f.cancel()
-        if own:
-            ex.shutdown(wait=False, cancel_futures=True)
+    with sharing(context, context.token, remote) as shared:  # before the pool forks: its workers inherit it
+        ex = executor or new_pool()
+        remote = Remote(ex)
+        try:
+            while pending or inflight:
+                while pending and len(inflight) < width:
+                    batch = pending.popleft()
+                    inflight[remote.submit(_run_tasks, shared, batch)] = batch
+                for f in remote.wait_first(inflight):
+                    batch = inflight.pop(f, None)
+                    if batch is None:  # re-queued with the rest of a broken pool's batches
+                        continue
+                    try:
+                        results = remote.result(f)
+                    except Exception as exc:  # a worker died (BrokenProcessPool, KilledWorker): run the batch again
+                        if not _lost_worker(exc) or tries.get(batch[0].index, 0) >= RETRIES:
+                            raise
+                        tries[batch[0].index] = tries.get(batch[0].index, 0) + 1
+                        pending.appendleft(batch)
+                        if own and isinstance(exc, cf.process.BrokenProcessPool):
+                            for g, u in inflight.items():  # the pool is gone: everything in flight goes again
+                                g.cancel()
+                                pending.appendleft(u)
+                            inflight.clear()
+                            ex.shutdown(wait=False, cancel_futures=True)
+                            ex = new_pool()
+                            remote = Remote(ex)
+                        continue
+                    yield from zip(batch, results, strict=True)
+        finally:
+            for f in inflight:
+                f.cancel()
+            if own:
+                ex.shutdown(wait=False, cancel_futures=True)
 
 
 def _lost_worker(exc: BaseException) -> bool:
