@@ -262,6 +262,25 @@ def test_a_sweep_on_a_cluster_of_separate_processes_equals_the_serial_one(serial
     assert set(held.values()) == {0}, held
 
 
+def test_the_slurm_example_submits_one_core_one_thread_workers(capsys):
+    """The documented SLURM path (examples/sweeps/slurm_sweep.py): its batch script, written by dask-jobqueue
+    without submitting anything, starts one single-threaded worker per one-core job."""
+    pytest.importorskip("dask_jobqueue", reason="the SLURM example needs dask-jobqueue (the slurm extra; the test extra has it)")
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "sweeps" / "slurm_sweep.py"
+    spec = importlib.util.spec_from_file_location("slurm_sweep", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    argv = ["cfg.toml", "--print-job-script", "--queue", "short", "--account", "lab", "--walltime", "00:30:00"]
+    assert module.main([*argv, "--extra=--qos=low"]) == 0
+    script = capsys.readouterr().out
+    for line in ("#SBATCH -p short", "#SBATCH -A lab", "#SBATCH -t 00:30:00", "#SBATCH --qos=low", "#SBATCH --cpus-per-task=1"):
+        assert line in script, line
+    assert "distributed.cli.dask_worker" in script and "--nthreads 1" in script
+
+
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
     import dsguide.jobs.simulated as study_jobs
@@ -290,8 +309,8 @@ def test_key_value_overrides_change_the_file_and_are_checked_like_it(tmp_path, c
     assert apply_overrides({"sweep": {}}, ["sweep.population=calibrated"]) == {"sweep": {"population": "calibrated"}}
     assert apply_overrides({}, ["grid.population.speed=[0.8, 1.2]"]) == {"grid": {"population.speed": [0.8, 1.2]}}
     for bad, message in [
-        ("subjects=3", "expected sweep.KEY=VALUE"),
-        ("sweep.subjects", "expected sweep.KEY=VALUE"),
+        ("subjects=3", "expected TABLE.KEY=VALUE"),
+        ("sweep.subjects", "expected TABLE.KEY=VALUE"),
         ("grid.k_prep=[1]", "unknown parameter; did you mean 'k_perp'"),
         ("sweep.subjects=-1", "sweep.subjects"),
     ]:

@@ -335,8 +335,8 @@ def tune(
         csv_path = _write_dicts(out / "tune.csv", result.trials)
         best_path = atomic_write_json(out / "best.json", {"best": result.best, "held_out": result.comparison})
         fig_path = out / "tune.png"
-        plot.save_figure(plot_tune(result.trials, config.search, config.objective, result.best, result.comparison),
-                         fig_path, 130)  # fmt: skip
+        fig = plot_tune(result.trials, config.search, config.objective, result.best, result.comparison, config.log)
+        plot.save_figure(fig, fig_path, 130)
     c, d = result.comparison, result.comparison["difference"]
     scale, unit = (100.0, " points") if config.objective == "success" else (1.0, "")
     params = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(result.best["params"].items()))
@@ -353,6 +353,11 @@ def tune(
             f"{scale * d['mean']:+.1f}{unit}, 95 % paired bootstrap [{scale * d['low']:+.1f}, {scale * d['high']:+.1f}]",
         ),
     ]
+    for m, e in c["metrics"].items():  # the other metrics on the same held-out trials
+        if m != config.objective:
+            k, md = (100.0, "%") if m == "success" else (1.0, ""), e["difference"]
+            rows.append((f"  {m}", f"best {k[0] * e['best']:.3g}{k[1]} vs default {k[0] * e['default']:.3g}{k[1]}: "
+                                   f"{k[0] * md['mean']:+.3g} [{k[0] * md['low']:+.3g}, {k[0] * md['high']:+.3g}]"))  # fmt: skip
     summary = {"wall_time_s": wall, "best": result.best, "held_out": c}
     return JobResult([csv_path, best_path, fig_path, result.paths["journal"]], rows, summary)
 

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import math
 import pickle
+import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -27,6 +29,8 @@ from ._cache import ProcessCache
 
 __all__ = ["SHARED", "Remote", "Shared", "dask_client", "resolve", "sharing"]
 
+THREADS_EVERY_S = 1.0
+"""How often :meth:`Remote.threads` asks the scheduler [s]."""
 SHARED = ProcessCache(4)
 """The values shared with this process's tasks (:func:`sharing`), by key."""
 
@@ -52,6 +56,7 @@ class Remote:
     def __init__(self, executor: Any):
         self.client = dask_client(executor)
         self.executor = executor
+        self._asked, self._threads = -math.inf, 0
 
     def submit(self, fn: Callable, *args: Any) -> Any:
         if self.client is not None:
@@ -66,6 +71,18 @@ class Remote:
 
             return set(wait(futures, return_when="FIRST_COMPLETED").done)
         return set(cf.wait(futures, return_when=cf.FIRST_COMPLETED)[0])
+
+    def threads(self) -> int | None:
+        """The Dask cluster's worker threads now (a SLURM cluster grows as its jobs start), else None.
+        Asked of the scheduler at most once per :data:`THREADS_EVERY_S`."""
+        if self.client is None:
+            return None
+        now = time.monotonic()
+        if now - self._asked >= THREADS_EVERY_S:
+            self._asked = now
+            with contextlib.suppress(Exception):  # a scheduler that does not answer: keep the last count
+                self._threads = sum(self.client.nthreads().values())
+        return self._threads
 
     def result(self, future: Any) -> Any:
         value = future.result()

@@ -197,10 +197,10 @@ def plot_sweep(marginals: dict, conditions, metrics=("success", "time_s", "effor
     return fig
 
 
-def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comparison: dict):
+def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comparison: dict, log=()):
     """A tune at a glance: each candidate's score in order with the best so far (left); the candidates over
-    the first two searched parameters, coloured by score, the best one ringed (right); the held-out
-    comparison with the default in the title."""
+    the first two searched parameters (``log``: on a log axis), coloured by score, the best one ringed
+    (right); the held-out comparison with the default in the title."""
     import matplotlib.pyplot as plt
 
     scale = 100.0 if objective == "success" else 1.0
@@ -226,8 +226,12 @@ def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comp
     b.set_xlabel(names[0], fontsize=9)
     b.set_ylabel(names[1] if len(names) > 1 else label, fontsize=9)
     b.set_xlim(*search[names[0]])
+    if names[0] in log:
+        b.set_xscale("log")
     if len(names) > 1:
         b.set_ylim(*search[names[1]])
+        if names[1] in log:
+            b.set_yscale("log")
         fig.colorbar(sc, ax=b, label=label)
     b.legend(fontsize=8, frameon=False)
     b.grid(alpha=0.3)

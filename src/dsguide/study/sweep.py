@@ -373,14 +373,16 @@ def batch_size(todo: int, workers: int) -> int:
     return max(1, min(MAX_BATCH, todo // (BATCHES_PER_WORKER * max(1, workers))))
 
 
-def apply_overrides(data: dict, overrides) -> dict:
-    """``data`` (a sweep file's tables) with ``"table.key=value"`` overrides applied (see :meth:`SweepConfig.load`)."""
+def apply_overrides(data: dict, overrides, tables: tuple[str, ...] = ("sweep", "grid")) -> dict:
+    """``data`` (a sweep file's tables) with ``"table.key=value"`` overrides applied (see :meth:`SweepConfig.load`);
+    ``tables`` are the ones the file may have (a tune's: sweep, search, tune)."""
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     for item in overrides:
         key, sep, text = str(item).partition("=")
         parts = key.strip().split(".")
-        if not sep or len(parts) < 2 or not all(parts) or parts[0] not in ("sweep", "grid"):
-            raise UserError(f"override {item!r}: expected sweep.KEY=VALUE or grid.PARAMETER=VALUE (e.g. grid.beta=[0.5,1])")
+        if not sep or len(parts) < 2 or not all(parts) or parts[0] not in tables:
+            example = "grid.beta=[0.5,1]" if "grid" in tables else "search.k_perp=[600,2000]"
+            raise UserError(f"override {item!r}: expected TABLE.KEY=VALUE with TABLE one of {', '.join(tables)} (e.g. {example})")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -536,7 +538,6 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
         return
     own = executor is None
     n_workers = workers or jobs
-    width = WINDOW_PER_WORKER * n_workers
     size = batch_size(len(todo), n_workers)
 
     def new_pool():
@@ -551,6 +552,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
         remote = Remote(ex)
         try:
             while pending or inflight:
+                width = WINDOW_PER_WORKER * max(n_workers, remote.threads() or 0)  # a cluster may grow
                 while pending and len(inflight) < width:
                     batch = pending.popleft()
                     inflight[remote.submit(_run_tasks, shared, batch)] = batch

@@ -85,7 +85,7 @@ class TuneConfig:
             raise UserError(f"{path}: not valid TOML: {exc}") from exc
         source = str(path)
         if overrides:
-            data = apply_overrides(data, overrides)
+            data = apply_overrides(data, overrides, ("sweep", "search", "tune"))
             source += f" (with {' '.join(overrides)})"
         return cls.from_dict(data, source, base=str(path.parent))
 
@@ -279,5 +279,13 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         "default": _score(at_default, config.objective),
         "difference": paired_difference(at_best, at_default, config.objective, sweep.seed),
         "default_is": "the study's VS: constant stiffness (k_along 250, k_perp 1800 N/m), no tunnel",
+        "metrics": {  # every metric on the same held-out trials: what the objective's gain costs elsewhere
+            m: {
+                "best": _score(at_best, m),
+                "default": _score(at_default, m),
+                "difference": paired_difference(at_best, at_default, m, sweep.seed),
+            }
+            for m in METRICS
+        },
     }
     return TuneResult(trials, best, comparison, {"journal": journal, "parameters": params_path})
