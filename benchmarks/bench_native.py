@@ -25,8 +25,8 @@ from dsguide.rt import HapticLoop
 from dsguide.scene import default_scene
 from dsguide.teleop import MasterDevice
 
-AUTHORS_CPP_TICK_US = 7.0
-"""The authors' C++ VSDS tick, measured on this machine in the issue's survey [us] (for the ratio)."""
+PEER_N = (20, 50, 200)
+"""Attractor counts at which the authors' tick is measured (``--peer-src``)."""
 GOALS = {"tick_N50_in_loop_us": 1.0, "python_call_us": 2.0}
 
 
@@ -49,6 +49,33 @@ def tick_times(ctrl_native: VSDS, ctrl_python: VSDS, x, v, quick: bool) -> dict:
     call = measure(lambda: ctrl_native.tick(0.0, x, v), repeat=7 if quick else 15, number=200 if quick else 2000)
     ref = measure(lambda: ctrl_python.tick(0.0, x, v), repeat=7 if quick else 15, number=50 if quick else 500)
     return {"in_loop_s": in_loop, "in_loop_cpu_s": in_loop_cpu, "python_call": call, "python_reference": ref}
+
+
+def authors_tick(peer_src: str | None, quick: bool) -> dict:
+    """The authors' per-tick code beside dsguide's on the same springs (benchmarks/_peer.py), or why not."""
+    if not peer_src:
+        print("the authors' C++ tick: not measured (pass --peer-src DIR, a checkout of their repository)")
+        return {"measured": False, "why": "no --peer-src"}
+    import tempfile
+
+    import _peer
+
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = _peer.build(Path(peer_src), Path(tmp))
+        rows = [_peer.measure(exe, straight_vsds(N, True), 2000 if quick else 20000, 5 if quick else 15) for N in PEER_N]
+    for r in rows:
+        same = "same numbers" if r["same_numbers"] else "DIFFERENT numbers (not comparable)"
+        print(
+            f"the authors' tick, N={r['N']:4d}: {r['peer_tick_us']:7.3f} us, dsguide {r['dsguide_tick_us']:6.3f} us in the same "
+            f"process: x {r['ratio_peer_to_dsguide']:.1f} ({same}: |dF| <= {r['max_force_diff_N']:.1e} N over "
+            f"{r['states_compared']} states)"
+        )
+    return {
+        "measured": all(r["same_numbers"] for r in rows),
+        "source": str(peer_src),
+        "rows": rows,
+        "tolerance_N": _peer.FORCE_TOLERANCE_N,
+    }
 
 
 def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
@@ -123,6 +150,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small run (the test suite's smoke test)")
     parser.add_argument("--seconds", type=float, default=None, help="seconds of each loop-lateness run (default 10, quick 1)")
+    parser.add_argument(
+        "--peer-src",
+        metavar="DIR",
+        help="a checkout of xhtsansiro/A_Dynamical-System-Approach-to-Shared-Control: "
+        "its per-tick VSDS code is built, checked equal and timed beside dsguide's (else: not measured)",
+    )
     args = parser.parse_args(argv)
     if backend() != "native":
         print("bench_native: the native core is not built (or DSGUIDE_BACKEND=python); nothing to measure", file=sys.stderr)
@@ -146,7 +179,6 @@ def main(argv=None) -> int:
         "native_python_call_us": t["python_call"]["median_s"] * 1e6,
         "python_reference_us": t["python_reference"]["median_s"] * 1e6,
         "ratio_reference_to_native": t["python_reference"]["median_s"] / t["in_loop_s"],
-        "ratio_authors_cpp_to_native": AUTHORS_CPP_TICK_US * 1e-6 / t["in_loop_s"],
     }
     results["jobs"].append(row)
     print(
@@ -164,6 +196,7 @@ def main(argv=None) -> int:
                         "python_reference_us": python_us})  # fmt: skip
         print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us (CPU {cpu_us:7.3f} us)   Python {python_us:7.1f} us")
     results["scaling"] = scaling
+    results["authors_tick"] = authors_tick(args.peer_src, args.quick)
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     lmds = []
     bandwidth = stream_bandwidth(args.quick)  # once per run: the floor of every M below
@@ -207,7 +240,11 @@ def main(argv=None) -> int:
         Ns = [r["N"] for r in scaling]
         ax.loglog(Ns, [r["native_in_loop_us"] for r in scaling], "o-", label="native core (in C++)")
         ax.loglog(Ns, [r["python_reference_us"] for r in scaling], "s-", label="Python reference")
-        ax.axhline(AUTHORS_CPP_TICK_US, color="0.5", ls="--", label="the authors' C++ tick (7 us)")
+        peer = results["authors_tick"]
+        if peer.get("measured"):
+            rows = peer["rows"]
+            ax.loglog([r["N"] for r in rows], [r["peer_tick_us"] for r in rows], "^--", color="0.4",
+                      label="the authors' C++ tick (measured in this run)")  # fmt: skip
         ax.set_xlabel("attractors N")
         ax.set_ylabel("VSDS tick [us]")
         ax.grid(alpha=0.3, which="both")
