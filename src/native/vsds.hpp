@@ -71,7 +71,7 @@ inline void check_vsds_config(const VSDSConfig& c) {
 
 class VSDSCore : public ControllerCore {
   public:
-    explicit VSDSCore(VSDSConfig cfg) : c_(checked(std::move(cfg))), logk_(c_.n_attractors), width_(c_.dim + c_.dim * c_.dim + 2) {}
+    explicit VSDSCore(VSDSConfig cfg) : c_(checked(std::move(cfg))), logk_(c_.n_attractors) {}
 
     void reset() override {
         latched_ = false;
@@ -88,7 +88,11 @@ class VSDSCore : public ControllerCore {
     void tick(double t, const double* x, const double* v, Command& cmd) override {
         const int n = c_.dim;
         if (input_fault(t, x, v, n, cmd)) return;
-        compute(x, v, cmd);
+        switch (n) {  // the dimension as a constant: the inner loops over n and W unroll
+            case 1: compute<1>(x, v, cmd); break;
+            case 2: compute<2>(x, v, cmd); break;
+            default: compute<3>(x, v, cmd); break;
+        }
         saturate(cmd, n, c_.max_force);
     }
 
@@ -98,8 +102,10 @@ class VSDSCore : public ControllerCore {
         return c;
     }
 
+    template <int n>
     void compute(const double* x, const double* v, Command& cmd) {
-        const int n = c_.dim, N = c_.n_attractors, W = width_;
+        constexpr int W = n + n * n + 2;
+        const int N = c_.n_attractors;
         double m = -INFINITY;
         for (int i = 0; i < N; ++i) {
             double s = 0.0;
@@ -119,7 +125,7 @@ class VSDSCore : public ControllerCore {
             cmd.k_perp = 0.0;
             return;
         }
-        double g[kMaxDim + kMaxDim * kMaxDim + 2] = {0};
+        double g[W] = {0};
         for (int i = 0; i < N; ++i) {
             double a = logk_[i] - m;
             if (a < kExpUnderflow) continue;  // exp(a) is exactly 0 there: the same sums, without the exp
@@ -128,14 +134,14 @@ class VSDSCore : public ControllerCore {
             for (int k = 0; k < W; ++k) g[k] += w * row[k];
         }
         double inv = 1.0 / g[W - 1];
-        double spring[kMaxDim];
+        double spring[n];
         for (int j = 0; j < n; ++j) {
             double s = 0.0;
             for (int k = 0; k < n; ++k) s += g[n + j * n + k] * x[k];
             spring[j] = (g[j] - s) * inv;
         }
         if (c_.terminal_on) {
-            double eg[kMaxDim], e2 = 0.0;
+            double eg[n], e2 = 0.0;
             for (int j = 0; j < n; ++j) {
                 eg[j] = c_.goal[j] - x[j];
                 e2 += eg[j] * eg[j];
@@ -174,7 +180,6 @@ class VSDSCore : public ControllerCore {
 
     VSDSConfig c_;
     std::vector<double> logk_;  // scratch, sized at configuration
-    int width_;
     bool latched_ = false;
     double spring_[kMaxDim] = {0, 0, 0};
     double damp_[kMaxDim] = {0, 0, 0};
