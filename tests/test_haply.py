@@ -334,3 +334,18 @@ def test_a_force_of_the_wrong_shape_and_a_malformed_address_are_one_line_errors(
         assert main(["teleop", "--device", f"haply:{url}", "--quiet"]) == 2
         err = capsys.readouterr().err
         assert what in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_device_that_never_answers_leaves_no_log_folder_behind(tmp_path, capsys):
+    """``dsguide teleop --device haply:URL`` with nothing listening: one line naming the address, exit 2, and the
+    log folder the command made for this run is gone again (nothing was logged); an existing one is kept."""
+    from dsguide.cli import main
+
+    url = "ws://127.0.0.1:9"
+    assert main(["teleop", "--device", f"haply:{url}", "--seconds", "1", "--log", str(tmp_path / "new"), "--quiet"]) == 2
+    assert f"nothing answers at {url}" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    assert main(["teleop", "--device", f"haply:{url}", "--seconds", "1", "--log", str(kept), "--quiet"]) == 2
+    assert kept.is_dir()

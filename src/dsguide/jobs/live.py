@@ -190,16 +190,28 @@ def teleop(
     allow_no_watchdog : bool
         Run a Force Dimension device whose firmware watchdog cannot be armed (refused by default).
     """
-    from ..devices import DeviceError, run_live, run_loop, run_native
-    from ..rt import native_ready
-
     if operator not in ("novice", "expert", "none"):
         raise UserError(f"unknown operator {operator!r}; expected novice, expert or none")
     if controller not in TELEOP_CONTROLLERS:
         raise UserError(f"unknown controller {controller!r}; expected one of {list(TELEOP_CONTROLLERS)}")
     scene = load_scene(scene_path)
     factory = _robot_factory(robot, scene)  # an unknown robot or an unreachable start fails here
+    created = not Path(log_dir).exists()
     log_dir = check_writable_dir(log_dir)
+    try:
+        return _teleop_run(scene, factory, log_dir, controller, device, operator, seconds, seed, robot, status, progress,
+                           allow_no_watchdog)  # fmt: skip
+    except BaseException:
+        if created and not any(log_dir.iterdir()):  # nothing was logged (the device never ran): leave no empty folder
+            log_dir.rmdir()
+        raise
+
+
+def _teleop_run(scene, factory, log_dir, controller, device, operator, seconds, seed, robot, status, progress,
+                allow_no_watchdog) -> JobResult:  # fmt: skip
+    from ..devices import DeviceError, run_live, run_loop, run_native
+    from ..rt import native_ready
+
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     with progress.stage("model and controller"), single_blas_thread():
