@@ -147,7 +147,7 @@ def stream_bandwidth(quick: bool) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--quick", action="store_true", help="a small run (the test suite's smoke test)")
     parser.add_argument("--seconds", type=float, default=None, help="seconds of each loop-lateness run (default 10, quick 1)")
     parser.add_argument(
@@ -157,6 +157,8 @@ def main(argv=None) -> int:
         "its per-tick VSDS code is built, checked equal and timed beside dsguide's (else: not measured)",
     )
     args = parser.parse_args(argv)
+    if args.peer_src and not Path(args.peer_src).expanduser().is_dir():
+        parser.error(f"--peer-src {args.peer_src}: no such folder (a checkout of the authors' repository is expected)")
     if backend() != "native":
         print("bench_native: the native core is not built (or DSGUIDE_BACKEND=python); nothing to measure", file=sys.stderr)
         return 1

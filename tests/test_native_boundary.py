@@ -46,10 +46,21 @@ def assert_sealed(name: str, part) -> None:
     for attr in names:
         assert hasattr(part, attr), f"{name}.NATIVE_COPIES names {attr!r}, which it does not have"
         value = getattr(part, attr)
-        with pytest.raises(AttributeError, match="copied into the native twin"):
+        with pytest.raises(AttributeError, match="is fixed once the"):
             setattr(part, attr, value)
         if isinstance(value, np.ndarray) and value.size:
             assert not value.flags.writeable, f"{name}.{attr} can be changed in place"
+            with pytest.raises(ValueError):  # nor made writeable again
+                value.flags.writeable = True
+    if names:
+        with pytest.raises(AttributeError, match="is fixed once the"):
+            delattr(part, names[0])
+    mapping = getattr(part, "mapping", None)
+    if mapping is not None:  # the frame it was built in cannot change under it either
+        with pytest.raises(AttributeError, match="cannot change"):
+            mapping.beta = 0.5
+        with pytest.raises(ValueError):
+            mapping.x_m0[0] = 1.0
 
 
 @pytest.mark.parametrize("native", [True, False])

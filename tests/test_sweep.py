@@ -273,7 +273,8 @@ def test_the_slurm_example_submits_one_core_one_thread_workers(capsys):
     spec = importlib.util.spec_from_file_location("slurm_sweep", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    argv = ["cfg.toml", "--print-job-script", "--queue", "short", "--account", "lab", "--walltime", "00:30:00"]
+    cfg = Path(__file__).resolve().parents[1] / "examples" / "sweeps" / "tunnel_stiffness.toml"
+    argv = [str(cfg), "--print-job-script", "--queue", "short", "--account", "lab", "--walltime", "00:30:00"]
     assert module.main([*argv, "--extra=--qos=low"]) == 0
     script = capsys.readouterr().out
     for line in ("#SBATCH -p short", "#SBATCH -A lab", "#SBATCH -t 00:30:00", "#SBATCH --qos=low", "#SBATCH --cpus-per-task=1"):
@@ -323,4 +324,4 @@ def test_key_value_overrides_change_the_file_and_are_checked_like_it(tmp_path, c
     assert len((out / "sweep.csv").read_text().splitlines()) == 1 + 2  # one grid point x 2 subjects x 1 trial
     capsys.readouterr()
     assert main(["sweep", str(cfg), "grid.k_perp=[800]", "--out", str(out), "--resume", "--quiet"]) == 2  # other settings
-    assert "cannot resume with other parameters (grid differ)" in capsys.readouterr().err
+    assert "cannot resume with other parameters (changed: grid)" in capsys.readouterr().err

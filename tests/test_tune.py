@@ -79,10 +79,19 @@ def test_a_tune_continues_from_its_journal_and_reruns_a_cut_off_candidate(tmp_pa
         assert done[t["number"]] == t
     assert len(again.trials) == 5 and cut.number not in done
     assert any(t["k_perp"] == cut.params["k_perp"] for t in again.trials if t["number"] > cut.number), "not rerun"
+    # a continued tune draws new candidates, not its first ones again (its sampler is seeded by the history too)
+    first_points = {(t["k_perp"], t["tunnel_threshold"]) for t in first.trials}
+    later = [
+        (t["k_perp"], t["tunnel_threshold"])
+        for t in again.trials
+        if t["number"] > cut.number and t["k_perp"] != cut.params["k_perp"]
+    ]
+    assert later and not first_points & set(later), "a continued tune repeated earlier candidates"
+    assert again.resumed == 3
     # the held-out comparison: best and default on the same new people; a resume with other settings is refused
     assert again.comparison["subjects"] == 2 and again.comparison["seed"] != config.sweep.seed
     other = TuneConfig.from_dict({**SMALL, "tune": {"holdout_subjects": 3}}, "t.toml")
-    with pytest.raises(UserError, match="holdout_subjects differ"):
+    with pytest.raises(UserError, match=r"changed: .*holdout_subjects"):
         run_tune(other, tmp_path, n_trials=6)
 
 

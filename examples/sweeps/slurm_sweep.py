@@ -15,6 +15,7 @@ ends (walltime, preemption) loses no finished task, and `--resume` continues aft
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 
 from dask_jobqueue import SLURMCluster
@@ -50,12 +51,22 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="dsguide-sweep", help="output folder")
     p.add_argument("--print-job-script", action="store_true", help="print the worker's batch script and exit")
     args = p.parse_args(argv)
+    from dsguide.study.sweep import SweepConfig
+    from dsguide.study.tune import TuneConfig
+
+    (TuneConfig if args.tune else SweepConfig).load(args.config)  # a bad file fails here, before any job is submitted
+    if not args.print_job_script and shutil.which("sbatch") is None:
+        p.error("no sbatch on this machine: run this on a SLURM login node (or --print-job-script to see the job)")
     with make_cluster(args) as cluster:
         if args.print_job_script:
             print(cluster.job_script())
             return 0
         cluster.scale(jobs=args.workers)
-        print(f"scheduler at {cluster.scheduler_address}; {args.workers} worker jobs submitted", flush=True)
+        print(
+            f"scheduler at {cluster.scheduler_address}; {args.workers} worker jobs asked of SLURM (squeue shows them); "
+            "the sweep starts on the first that runs",
+            flush=True,
+        )
         if args.tune:
             result = jobs.tune(args.config, args.out, n_trials=args.tune, scheduler=cluster.scheduler_address)
         else:

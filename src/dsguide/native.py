@@ -202,16 +202,30 @@ class Twinned:
             if d["_twin_building"] == 0:
                 for name in type(self).NATIVE_COPIES:
                     value = d.get(name)
-                    if isinstance(value, np.ndarray):
+                    if isinstance(value, np.ndarray):  # a read-only view of a read-only array: its flag cannot be set back
                         value.flags.writeable = False
+                        base = value.base
+                        if not (isinstance(base, np.ndarray) and base.base is None and not base.flags.writeable):
+                            own = value if base is None else value.copy()  # numpy's views point at the data's owner
+                            own.flags.writeable = False
+                            view = own.view()
+                            view.flags.writeable = False
+                            d[name] = view
                 d["_twin_sealed"] = True
 
     def __setattr__(self, name: str, value) -> None:
+        self._refuse_if_copied(name)
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        self._refuse_if_copied(name)
+        object.__delattr__(self, name)
+
+    def _refuse_if_copied(self, name: str) -> None:
         d = self.__dict__
         if name in type(self).NATIVE_COPIES and d.get("_twin_sealed") and not d.get("_twin_building"):
             who = type(self).__name__
             raise AttributeError(
-                f"{who}.{name} was copied into the native twin when the {who} was built; build a new {who} to change "
-                "it (an assignment would make the Python reference and the native core disagree)"
+                f"{who}.{name} is fixed once the {who} is built: its tick (and the native core's copy of it) was "
+                f"prepared from it; build a new {who} to change it"
             )
-        object.__setattr__(self, name, value)

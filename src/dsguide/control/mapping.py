@@ -45,10 +45,23 @@ class WorkspaceMapping:
         x_m0 = np.zeros_like(x_r0) if x_m0 is None else np.asarray(x_m0, dtype=float)
         if x_r0.ndim != 1 or x_r0.shape != x_m0.shape or not (np.isfinite(x_r0).all() and np.isfinite(x_m0).all()):
             raise UserError(f"WorkspaceMapping: x_r0 and x_m0 must be finite vectors of one shape, got {x_r0!r} and {x_m0!r}")
-        self.beta = beta
-        self.x_r0 = x_r0
-        self.x_m0 = x_m0
-        self.dim = x_r0.size
+        x_r0, x_m0 = x_r0.copy(), x_m0.copy()  # its own, read-only: a controller's tick copies the frame
+        x_r0.flags.writeable = x_m0.flags.writeable = False
+        set_ = object.__setattr__
+        set_(self, "beta", beta)
+        set_(self, "x_r0", x_r0)
+        set_(self, "x_m0", x_m0)
+        set_(self, "dim", x_r0.size)
+
+    def __setattr__(self, name, value) -> None:
+        raise AttributeError(f"a WorkspaceMapping cannot change (its {name} was copied by the controllers built on it); "
+                             "make another, e.g. mapping.anchored(x_m0=...) or WorkspaceMapping(beta, x_r0, x_m0)")  # fmt: skip
+
+    def __delattr__(self, name) -> None:
+        self.__setattr__(name, None)
+
+    def __reduce__(self):
+        return WorkspaceMapping, (self.beta, self.x_r0, self.x_m0)
 
     @classmethod
     def identity(cls, x0) -> WorkspaceMapping:

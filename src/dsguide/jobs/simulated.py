@@ -9,13 +9,14 @@ import time
 from .. import plot
 from .._progress import Progress
 from .._threads import single_blas_thread
+from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_new_outputs, check_writable_dir
 from ..study.paper import compare_with_paper
 from ..study.protocol import Population, n_trials, run_study
 from ..study.stats import analyze as analyze_tables
 from ._common import JobResult, _stats_report, _use_agg, _write_dicts, load_scene
 
-DASK_TIMEOUT_S = 30.0
+DASK_TIMEOUT_S = 10.0
 """How long ``--scheduler`` waits for the Dask scheduler to answer [s]."""
 
 
@@ -56,13 +57,13 @@ def study(
         Stages and counts on stderr (default: silent).
     """
     _use_agg()
+    client, executor, workers = _dask(scheduler)  # before the folder: a wrong address leaves nothing behind
     out = check_writable_dir(out)
     population = Population.resolve(population_path)
     total = n_trials(subjects, trials)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     t0 = time.perf_counter()
-    client, executor, workers = _dask(scheduler)
     where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
     try:
         with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
@@ -224,11 +225,11 @@ def sweep(
 
     _use_agg()
     config = SweepConfig.load(config_path, overrides)
+    client, executor, workers = _dask(scheduler)  # before the folder: a wrong address leaves nothing behind
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2
     n_tasks = len(config.tasks())
-    client, executor, workers = _dask(scheduler)
     where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
     t0 = time.perf_counter()
     try:
@@ -304,10 +305,10 @@ def tune(
 
     _use_agg()
     config = TuneConfig.load(config_path, overrides)
+    client, executor, workers = _dask(scheduler)  # before the folder: a wrong address leaves nothing behind
     out = check_writable_dir(out)
     progress = progress or Progress(0, quiet=True)
-    progress.total = 3
-    client, executor, workers = _dask(scheduler)
+    progress.total = 2
     where = f"the Dask cluster at {scheduler} ({workers} worker threads)" if scheduler else f"{jobs} process(es)"
     per = config.sweep.subjects * len(config.sweep.conditions) * config.sweep.trials
     t0 = time.perf_counter()
@@ -359,7 +360,11 @@ def tune(
             rows.append((f"  {m}", f"best {k[0] * e['best']:.3g}{k[1]} vs default {k[0] * e['default']:.3g}{k[1]}: "
                                    f"{k[0] * md['mean']:+.3g} [{k[0] * md['low']:+.3g}, {k[0] * md['high']:+.3g}]"))  # fmt: skip
     summary = {"wall_time_s": wall, "best": result.best, "held_out": c}
-    return JobResult([csv_path, best_path, fig_path, result.paths["journal"]], rows, summary)
+    notes = []
+    if result.resumed:
+        enough = f" (at least --trials {n_trials}; raise it to search further)" if result.resumed >= n_trials else ""
+        notes.append(f"continued the tune in {out}: {result.resumed} candidates had finished before{enough}")
+    return JobResult([csv_path, best_path, fig_path, result.paths["journal"]], rows, summary, notes)
 
 
 def _dask(scheduler: str | None):
@@ -375,4 +380,6 @@ def _dask(scheduler: str | None):
         client = Client(scheduler, timeout=DASK_TIMEOUT_S)
     except OSError as exc:
         raise OSError(f"no Dask scheduler reachable at {scheduler} ({exc})") from exc
+    except (ValueError, TypeError) as exc:  # not an address at all (http://..., a bare word)
+        raise UserError(f"--scheduler {scheduler!r} is not a Dask scheduler's address ({exc}); e.g. tcp://host:8786") from exc
     return client, client, max(1, sum(client.nthreads().values()))  # run_study/run_sweep drive the client's own futures

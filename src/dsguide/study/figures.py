@@ -228,6 +228,7 @@ def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comp
     b.set_xlim(*search[names[0]])
     if names[0] in log:
         b.set_xscale("log")
+        b.tick_params(axis="x", which="both", labelrotation=35, labelsize=7)
     if len(names) > 1:
         b.set_ylim(*search[names[1]])
         if names[1] in log:

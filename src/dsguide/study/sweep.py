@@ -486,7 +486,7 @@ def run_sweep(
         stored = read_json(cfg_path, "sweep parameters file")
         differ = [k for k in params if stored.get(k) != params[k]]
         if differ:
-            raise UserError(f"{out}: cannot resume with other parameters ({', '.join(differ)} differ); use another --out")
+            raise UserError(f"{out}: cannot resume with other parameters (changed: {', '.join(differ)}); use another --out")
     else:
         atomic_write_json(cfg_path, params, sort_keys=True)
     header = [*config.grid, *ROW_COLUMNS]

@@ -162,6 +162,8 @@ class TuneResult:
     best: dict
     comparison: dict
     paths: dict
+    resumed: int = 0
+    """Candidates that had finished before this run (a continued tune)."""
 
 
 def _tasks(config: SweepConfig, point: dict, subjects: int) -> list[SweepTask]:
@@ -228,7 +230,7 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         stored = read_json(params_path, "tune settings file")
         differ = [k for k in params if stored.get(k) != params[k]]
         if differ:
-            raise UserError(f"{out}: cannot continue with other settings ({', '.join(differ)} differ); use another --out")
+            raise UserError(f"{out}: cannot continue with other settings (changed: {', '.join(differ)}); use another --out")
     else:
         atomic_write_json(params_path, params, sort_keys=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -240,6 +242,8 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         sampler=optuna.samplers.TPESampler(seed=sweep.seed),
         load_if_exists=True,
     )
+    # seeded by the seed and the history: a continued tune draws new candidates, not its first ones again
+    study.sampler = optuna.samplers.TPESampler(seed=(sweep.seed + 1_000_003 * len(study.trials)) % 2**32)
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # cut off by an interruption: again
         study.enqueue_trial(t.params, skip_if_exists=False)
         storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
@@ -248,8 +252,9 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         model = learn(demos, attractor=scene.goal).model
     context = SweepContext(scene, model, population, sweep)
     done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    resumed = done
     if progress:
-        progress(done, n_trials)
+        progress(done, max(n_trials, done))
     while done < n_trials:
         trial = study.ask()
         point = {k: trial.suggest_float(k, lo, hi, log=k in config.log) for k, (lo, hi) in sorted(config.search.items())}
@@ -288,4 +293,4 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
             for m in METRICS
         },
     }
-    return TuneResult(trials, best, comparison, {"journal": journal, "parameters": params_path})
+    return TuneResult(trials, best, comparison, {"journal": journal, "parameters": params_path}, resumed)
