@@ -35,6 +35,11 @@ class WorkspaceMapping:
     [0.1, -0.1]
     """
 
+    beta: float
+    x_r0: np.ndarray
+    x_m0: np.ndarray
+    dim: int
+
     def __init__(self, beta: float = defaults.MAPPING_SCALE, x_r0=None, x_m0=None):
         beta = float(beta)
         if not (beta > 0 and math.isfinite(beta)):
