@@ -218,7 +218,16 @@ def test_a_stale_pose_stream_gives_zero_wrench_and_a_fault(graph):
         time.sleep(0.01)
     else:
         raise AssertionError("no stale fault on the state topic after the poses stopped")
-    w = g.wrenches[-1].wrench.force
+    # topics are delivered independently: a guided answer to one of the last poses may arrive after the fault's
+    # state or the first zero. What the node guarantees is in the stamps: the zero it repeats ten times a second
+    # is stamped after every answer, so the latest-stamped wrench is the zero.
+    k = len(g.wrenches)
+    assert wait_until(lambda: len(g.wrenches) >= k + 2, 20), "the zero wrench is not repeated while the poses are stale"
+
+    def stamp(m):
+        return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+    w = max(list(g.wrenches), key=stamp).wrench.force
     assert (w.x, w.y, w.z) == (0.0, 0.0, 0.0)
     # a fresh pose resumes the guidance (the trial was not ended by the gap)
     assert g.device.step()
