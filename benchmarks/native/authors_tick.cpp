@@ -18,17 +18,11 @@
 #include <fstream>
 #include <new>
 #include <string>
-#include <time.h>
 #include <vector>
 
 #include "simple_actions/MotionGeneration.h"
+#include "thread_cpu.hpp"
 #include "vsds.hpp"
-
-static double cpu_now() {
-    timespec ts{};
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 int main(int argc, char** argv) {
     if (argc < 4) {
@@ -156,7 +150,7 @@ int main(int argc, char** argv) {
     volatile double sink = 0.0;
     for (int b = 0; b < batches; ++b) {
         double acc = 0.0;
-        double c0 = cpu_now();
+        double c0 = thread_cpu_now();
         for (long r = 0; r < repeats; ++r) {  // the peer's tick: the tunnel check, then the force
             const double* xs = &states[static_cast<size_t>(r % S) * 2 * n];
             for (int j = 0; j < n; ++j) {
@@ -167,14 +161,14 @@ int main(int argc, char** argv) {
             Vec f = peer->GetControlForce_vsds(x, v, damping);
             acc += f(0);
         }
-        double peer_cpu = (cpu_now() - c0) / static_cast<double>(repeats);
-        c0 = cpu_now();
+        double peer_cpu = (thread_cpu_now() - c0) / static_cast<double>(repeats);
+        c0 = thread_cpu_now();
         for (long r = 0; r < repeats; ++r) {  // dsguide's tick: the closeness (tunnel) and the force in one
             const double* xs = &states[static_cast<size_t>(r % S) * 2 * n];
             ours.tick(1e-3 * static_cast<double>(r), xs, xs + n, cmd);
             acc += cmd.closeness + cmd.force[0];
         }
-        double ours_cpu = (cpu_now() - c0) / static_cast<double>(repeats);
+        double ours_cpu = (thread_cpu_now() - c0) / static_cast<double>(repeats);
         sink = sink + acc;
         std::printf("batch %.6e %.6e\n", peer_cpu, ours_cpu);
     }

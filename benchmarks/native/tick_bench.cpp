@@ -6,16 +6,10 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <time.h>
 #include <vector>
 
+#include "thread_cpu.hpp"
 #include "vsds.hpp"
-
-static double cpu_now() {
-    timespec ts{};
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 int main(int argc, char** argv) {
     if (argc < 4) {
@@ -63,7 +57,7 @@ int main(int argc, char** argv) {
     volatile double sink = 0.0;
     double xs[3];
     for (int b = 0; b < batches; ++b) {
-        double c0 = cpu_now();
+        double c0 = thread_cpu_now();
         auto w0 = std::chrono::steady_clock::now();
         double acc = 0.0;
         for (long r = 0; r < repeats; ++r) {
@@ -71,7 +65,7 @@ int main(int argc, char** argv) {
             core.tick(1e-3 * static_cast<double>(r), xs, v, cmd);
             acc += cmd.force[0];
         }
-        double cpu = (cpu_now() - c0) / static_cast<double>(repeats);
+        double cpu = (thread_cpu_now() - c0) / static_cast<double>(repeats);
         double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count() / static_cast<double>(repeats);
         sink = sink + acc;
         std::printf("%.6e %.6e\n", cpu, wall);

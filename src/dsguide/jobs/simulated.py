@@ -315,12 +315,9 @@ def tune(
     pool = None
     try:
         if executor is None and jobs > 1:  # one pool for every candidate (not one each)
-            import concurrent.futures as cf
-            import multiprocessing
+            from ..study.sweep import process_pool
 
-            from ..study.sweep import _worker_init
-
-            pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+            pool = process_pool(jobs)
             executor, workers = pool, jobs
         with progress.stage(f"{n_trials} candidates x {per} trials, then best and default on "
                             f"{config.holdout_subjects} new participants, on {where}"):  # fmt: skip

@@ -388,17 +388,25 @@ def study_parameters(subjects, trials, seed, scene_text, population) -> dict:
 
 
 def _check_parameters(out_dir: Path, params: dict, resume: bool) -> None:
-    path = out_dir / PARAMETERS_FILE
-    if not resume or not (out_dir / "trials.csv").exists():
+    keep_parameters(out_dir / PARAMETERS_FILE, params, resume and (out_dir / "trials.csv").exists(), "trials.csv", "study")
+
+
+def keep_parameters(path: Path, params: dict, resuming: bool, kept: str, run: str) -> None:
+    """Write a run's parameters to ``path``; when ``resuming`` (``kept``, its finished work, is there), refuse
+    parameters other than the stored ones, naming each with its old and new value. ``run`` names the run
+    ("study", "sweep", "tune") in the message."""
+    out = path.parent
+    if not resuming:
         atomic_write_json(path, params, sort_keys=True)
         return
     if not path.exists():
-        raise UserError(f"{out_dir}: trials.csv has no {PARAMETERS_FILE} beside it, so a resume cannot check its parameters")
-    stored = read_json(path, "study parameters file")
-    differ = [k for k in params if stored.get(k) != params[k]]
-    if differ:
-        details = "; ".join(f"{k}: {_short(stored.get(k))} in the study, {_short(params[k])} now" for k in differ)
-        raise UserError(f"{out_dir}: cannot resume with other parameters ({details}); use the study's or another --out")
+        raise UserError(f"{out}: {kept} has no {path.name} beside it, so a resume cannot check its parameters")
+    stored = read_json(path, f"{run} parameters file")
+    changed = [k for k in params if stored.get(k) != params[k]]
+    if changed:
+        details = "; ".join(f"{k}: {_short(stored.get(k))} in the {run}, {_short(params[k])} now" for k in changed)
+        raise UserError(f"{out}: cannot resume with other parameters (changed: {', '.join(changed)}): {details}; "
+                        f"use the {run}'s or another --out")  # fmt: skip
 
 
 def _short(value) -> str:

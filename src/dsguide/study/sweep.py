@@ -53,7 +53,7 @@ from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
 from ..errors import UserError
-from ..io import atomic_write_json, atomic_write_text, check_writable_dir, read_json, read_text
+from ..io import atomic_write_text, check_writable_dir, read_text
 from ..learning import learn
 from ..native import backend
 from ..scene import Scene, default_scene
@@ -64,7 +64,7 @@ from ..teleop.trial import run_trial
 from ._cache import ProcessCache
 from ._remote import Remote, Shared, resolve, sharing
 from .figures import wilson_interval
-from .protocol import POPULATION_RANGES, STUDY_PROFILE, Population
+from .protocol import POPULATION_RANGES, STUDY_PROFILE, Population, keep_parameters
 from .tables import CONDITIONS
 
 __all__ = [
@@ -151,17 +151,8 @@ class SweepConfig:
         TOML value (a bare word that is not one is a string), a ``grid`` value that is not a list becomes
         a one-value list, and ``grid.population.speed`` names a population parameter.
         """
-        path = Path(path)
-        text = read_text(path, "sweep file")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"{path}: not valid TOML: {exc}") from exc
-        source = str(path)
-        if overrides:
-            data = apply_overrides(data, overrides)
-            source += f" (with {' '.join(overrides)})"
-        return cls.from_dict(data, source, base=str(path.parent))
+        data, source = read_config(path, "sweep file", overrides)
+        return cls.from_dict(data, source, base=str(Path(path).parent))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<sweep>", base: str = ".") -> SweepConfig:
@@ -260,6 +251,13 @@ class SweepConfig:
     def resolve_path(self, value: str) -> Path:
         p = Path(value)
         return p if p.is_absolute() else Path(self.base) / p
+
+    def learn_model(self, scene: Scene) -> ModulatedDS:
+        """The model every participant is guided along: the built-in demonstration for the default scene, an
+        expert's demonstration of the scene otherwise (one BLAS thread)."""
+        with single_blas_thread():
+            demos = [expert_demonstration(scene)] if self.scene != "default" else None
+            return learn(demos, attractor=scene.goal).model
 
     def load_scene(self) -> tuple[Scene, str]:
         """The scene and its text (for the parameters file)."""
@@ -373,6 +371,27 @@ def batch_size(todo: int, workers: int) -> int:
     return max(1, min(MAX_BATCH, todo // (BATCHES_PER_WORKER * max(1, workers))))
 
 
+def read_config(path, what: str, overrides=(), tables: tuple[str, ...] = ("sweep", "grid")) -> tuple[dict, str]:
+    """A TOML config's tables with ``overrides`` applied, and the source its errors name (the path, with the
+    overrides). ``what`` names the file in errors ("sweep file")."""
+    path = Path(path)
+    text = read_text(path, what)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML: {exc}") from exc
+    source = str(path)
+    if overrides:
+        data = apply_overrides(data, overrides, tables)
+        source += f" (with {' '.join(overrides)})"
+    return data, source
+
+
+def process_pool(jobs: int) -> cf.ProcessPoolExecutor:
+    """dsguide's local worker processes: forked (they inherit a run's shared context), :func:`_worker_init`."""
+    return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+
+
 def apply_overrides(data: dict, overrides, tables: tuple[str, ...] = ("sweep", "grid")) -> dict:
     """``data`` (a sweep file's tables) with ``"table.key=value"`` overrides applied (see :meth:`SweepConfig.load`);
     ``tables`` are the ones the file may have (a tune's: sweep, search, tune)."""
@@ -480,15 +499,7 @@ def run_sweep(
     rows_path, cfg_path = out / ROWS_FILE, out / CONFIG_FILE
     if rows_path.exists() and not resume and _has_rows(rows_path):
         raise UserError(f"{rows_path} exists: pass --resume to continue that sweep, or choose another --out")
-    if resume and rows_path.exists():
-        if not cfg_path.exists():
-            raise UserError(f"{out}: {ROWS_FILE} has no {CONFIG_FILE} beside it; a resume cannot check its parameters")
-        stored = read_json(cfg_path, "sweep parameters file")
-        differ = [k for k in params if stored.get(k) != params[k]]
-        if differ:
-            raise UserError(f"{out}: cannot resume with other parameters (changed: {', '.join(differ)}); use another --out")
-    else:
-        atomic_write_json(cfg_path, params, sort_keys=True)
+    keep_parameters(cfg_path, params, resume and rows_path.exists(), ROWS_FILE, "sweep")
     header = [*config.grid, *ROW_COLUMNS]
     done = _read_rows(rows_path, header, config.trials) if resume else {}
     with rows_path.open("w", newline="") as fh:  # keep the finished tasks' rows only
@@ -504,10 +515,7 @@ def run_sweep(
         todo = todo[:max_tasks]
     count = len(done)
     if todo:
-        with single_blas_thread():
-            demos = [expert_demonstration(scene)] if config.scene != "default" else None
-            model = learn(demos, attractor=scene.goal).model
-        context = SweepContext(scene, model, population, config)
+        context = SweepContext(scene, config.learn_model(scene), population, config)
         with rows_path.open("a", newline="") as fh:
             writer = csv.writer(fh)
             for _, rows in _execute(context, todo, jobs, executor, workers):
@@ -541,7 +549,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
     size = batch_size(len(todo), n_workers)
 
     def new_pool():
-        return cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+        return process_pool(jobs)
 
     remote: Remote | None = None if own else Remote(executor)
     pending: deque[list[SweepTask]] = deque(todo[i : i + size] for i in range(0, len(todo), size))
@@ -549,7 +557,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
     tries: dict[int, int] = {}
     with sharing(context, context.token, remote) as shared:  # before the pool forks: its workers inherit it
         ex = executor or new_pool()
-        remote = Remote(ex)
+        remote = remote or Remote(ex)
         try:
             while pending or inflight:
                 width = WINDOW_PER_WORKER * max(n_workers, remote.threads() or 0)  # a cluster may grow

@@ -38,18 +38,15 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .._threads import single_blas_thread
 from ..errors import UserError
-from ..io import atomic_write_json, check_writable_dir, read_json, read_text
-from ..learning import learn
-from ..teleop.scenarios import expert_demonstration
-from .sweep import METRICS, SweepConfig, SweepContext, SweepTask, _execute, apply_overrides
+from ..io import check_writable_dir
+from .protocol import STUDY_PROFILE, keep_parameters
+from .sweep import METRICS, SweepConfig, SweepContext, SweepTask, _execute, read_config
 
 __all__ = ["OBJECTIVES", "TuneConfig", "TuneResult", "run_tune"]
 
@@ -61,6 +58,8 @@ BOOTSTRAP = 10_000
 """Resamples of the paired bootstrap over held-out participants."""
 HOLDOUT_SEED_OFFSET = 7919
 """The held-out participants' seed is the sweep's seed plus this (a different sample of people)."""
+SAMPLER_SEED_STRIDE = 1_000_003
+"""A continued tune's sampler is seeded with the seed plus this times the candidates so far (new draws)."""
 
 
 @dataclass(frozen=True)
@@ -77,17 +76,8 @@ class TuneConfig:
     @classmethod
     def load(cls, path, overrides=()) -> TuneConfig:
         """Read and check a tune file; ``overrides`` are ``table.key=value`` (``search.k_perp=[600, 2000]``)."""
-        path = Path(path)
-        text = read_text(path, "tune file")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"{path}: not valid TOML: {exc}") from exc
-        source = str(path)
-        if overrides:
-            data = apply_overrides(data, overrides, ("sweep", "search", "tune"))
-            source += f" (with {' '.join(overrides)})"
-        return cls.from_dict(data, source, base=str(path.parent))
+        data, source = read_config(path, "tune file", overrides, ("sweep", "search", "tune"))
+        return cls.from_dict(data, source, base=str(Path(path).parent))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<tune>", base: str = ".") -> TuneConfig:
@@ -224,15 +214,7 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
     population = sweep.load_population()
     params = config.parameters(scene_text, population)
     journal, params_path = out / JOURNAL_FILE, out / PARAMETERS_FILE
-    if journal.exists():
-        if not params_path.exists():
-            raise UserError(f"{out}: {JOURNAL_FILE} has no {PARAMETERS_FILE} beside it; a resume cannot check its settings")
-        stored = read_json(params_path, "tune settings file")
-        differ = [k for k in params if stored.get(k) != params[k]]
-        if differ:
-            raise UserError(f"{out}: cannot continue with other settings (changed: {', '.join(differ)}); use another --out")
-    else:
-        atomic_write_json(params_path, params, sort_keys=True)
+    keep_parameters(params_path, params, journal.exists(), JOURNAL_FILE, "tune")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = JournalStorage(JournalFileBackend(str(journal)))
     study = optuna.create_study(
@@ -243,13 +225,11 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         load_if_exists=True,
     )
     # seeded by the seed and the history: a continued tune draws new candidates, not its first ones again
-    study.sampler = optuna.samplers.TPESampler(seed=(sweep.seed + 1_000_003 * len(study.trials)) % 2**32)
+    study.sampler = optuna.samplers.TPESampler(seed=(sweep.seed + SAMPLER_SEED_STRIDE * len(study.trials)) % 2**32)
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):  # cut off by an interruption: again
         study.enqueue_trial(t.params, skip_if_exists=False)
         storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
-    with single_blas_thread():
-        demos = [expert_demonstration(scene)] if sweep.scene != "default" else None
-        model = learn(demos, attractor=scene.goal).model
+    model = sweep.learn_model(scene)
     context = SweepContext(scene, model, population, sweep)
     done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     resumed = done
@@ -283,7 +263,8 @@ def run_tune(config: TuneConfig, out, *, n_trials: int, jobs: int = 1, executor=
         "best": _score(at_best, config.objective),
         "default": _score(at_default, config.objective),
         "difference": paired_difference(at_best, at_default, config.objective, sweep.seed),
-        "default_is": "the study's VS: constant stiffness (k_along 250, k_perp 1800 N/m), no tunnel",
+        "default_is": f"the study's VS: constant stiffness (k_along {STUDY_PROFILE.k_along:g}, k_perp "
+        f"{STUDY_PROFILE.k_perp:g} N/m), no tunnel",
         "metrics": {  # every metric on the same held-out trials: what the objective's gain costs elsewhere
             m: {
                 "best": _score(at_best, m),
