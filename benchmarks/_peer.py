@@ -26,6 +26,8 @@ EXAMPLE = Path("Robot_Control/kuka-lwr-ros-examples/lwr_task_examples/lwr_simple
 """Where the authors' haptic-loop code is in their repository."""
 SOURCES = ("src/simple_actions/MotionGeneration.cpp", "src/simple_actions/utility.cpp")
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-DNDEBUG", "-w")
+CORE_FLAGS = ("-std=c++17", "-O3", "-ffp-contract=off")
+"""The native core's own compiler flags (CMakeLists.txt), for the harnesses timed as the core is built."""
 FORCE_TOLERANCE_N = 1e-9
 """The peer's force may differ from dsguide's by at most this [N] on every compared state (summation order)."""
 CLOSENESS_TOLERANCE = 1e-12
@@ -109,16 +111,25 @@ def write_config(ctrl, path: Path, seed: int = 0) -> int:
     return N
 
 
-def measure(exe: Path, ctrl, repeats: int, batches: int) -> dict:
-    """Check, then time: the peer's and dsguide's tick on ``ctrl``'s springs (thread CPU time, medians of batches)."""
+def run_harness(exe: Path, ctrl, repeats: int, batches: int) -> tuple[int, float, float, int, list[tuple[float, float]]]:
+    """Run a harness that reads :func:`write_config`'s format (authors_tick.cpp, floor_tick.cpp) on ``ctrl``'s springs.
+
+    Returns ``(N, max force difference [N], max closeness difference, states compared, batches)``, each
+    batch ``(other's, dsguide's)`` thread CPU time per tick [s].
+    """
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "vsds.txt"
         N = write_config(ctrl, cfg)
         out = subprocess.run([str(exe), str(cfg), str(repeats), str(batches)], capture_output=True, text=True, check=True)
     lines = out.stdout.split("\n")
     check = next(line.split() for line in lines if line.startswith("check"))
-    df, dw, compared = float(check[1]), float(check[2]), int(check[3])
     rows = [tuple(map(float, line.split()[1:])) for line in lines if line.startswith("batch")]
+    return N, float(check[1]), float(check[2]), int(check[3]), rows
+
+
+def measure(exe: Path, ctrl, repeats: int, batches: int) -> dict:
+    """Check, then time: the peer's and dsguide's tick on ``ctrl``'s springs (thread CPU time, medians of batches)."""
+    N, df, dw, compared, rows = run_harness(exe, ctrl, repeats, batches)
     peer, ours = statistics.median(r[0] for r in rows), statistics.median(r[1] for r in rows)
     ratios = [a / b for a, b in rows]
     return {

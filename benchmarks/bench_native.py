@@ -78,6 +78,55 @@ def authors_tick(peer_src: str | None, quick: bool) -> dict:
     }
 
 
+def eq10_floor(quick: bool) -> dict:
+    """dsguide's tick against a minimal eq. 10 loop (benchmarks/native/floor_tick.cpp), interleaved in one process.
+
+    Both are compiled here with the core's own flags (CMakeLists.txt), on the springs of straight paths of
+    :data:`PEER_N` attractors, terminal blend and tunnel off; the two must give the same forces to
+    ``_peer.FORCE_TOLERANCE_N``.
+    """
+    import shutil
+    import statistics
+    import subprocess
+    import tempfile
+
+    import _peer
+
+    cxx = shutil.which("c++") or shutil.which("g++")
+    if cxx is None:
+        print("the eq. 10 floor: not measured (no C++ compiler)")
+        return {"measured": False, "why": "no C++ compiler"}
+    root = Path(__file__).resolve().parents[1]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "floor_tick"
+        source = root / "benchmarks/native/floor_tick.cpp"
+        subprocess.run([cxx, *_peer.CORE_FLAGS, f"-I{root / 'src/native'}", str(source), "-o", str(exe)],
+                       check=True, capture_output=True, text=True)  # fmt: skip
+        repeats, n_batches = (2000, 5) if quick else (20000, 21)
+        for N in PEER_N:
+            n_att, df, dw, compared, batches = _peer.run_harness(exe, straight_vsds(N, True), repeats, n_batches)
+            ratios = [b / a for a, b in batches]
+            rows.append({
+                "N": n_att,
+                "floor_tick_us": statistics.median(a for a, _ in batches) * 1e6,
+                "dsguide_tick_us": statistics.median(b for _, b in batches) * 1e6,
+                "ratio_dsguide_to_floor": statistics.median(ratios),
+                "ratio_spread": [min(ratios), max(ratios)],
+                "max_force_diff_N": df,
+                "max_closeness_diff": dw,
+                "states_compared": compared,
+                "same_numbers": df <= _peer.FORCE_TOLERANCE_N and dw <= _peer.CLOSENESS_TOLERANCE,
+            })  # fmt: skip
+    for r in rows:
+        same = "same numbers" if r["same_numbers"] else "DIFFERENT numbers"
+        ns = f"{r['floor_tick_us'] * 1e3:6.0f} ns, dsguide {r['dsguide_tick_us'] * 1e3:6.0f} ns"
+        print(f"minimal eq. 10 loop, N={r['N']:4d}: {ns}: "
+              f"dsguide / floor {r['ratio_dsguide_to_floor']:.2f} [{r['ratio_spread'][0]:.2f}, {r['ratio_spread'][1]:.2f}] "
+              f"({same}: |dF| <= {r['max_force_diff_N']:.1e} N)")  # fmt: skip
+    return {"measured": all(r["same_numbers"] for r in rows), "flags": list(_peer.CORE_FLAGS), "rows": rows}
+
+
 def loop_lateness(vsds: VSDS, rate: float, seconds: float) -> dict:
     dev = MasterDevice(2, workspace=[0.5, 0.5])
     dev.reset(vsds.mapping.x_m0)
@@ -198,6 +247,7 @@ def main(argv=None) -> int:
                         "python_reference_us": python_us})  # fmt: skip
         print(f"  N={na.n_attractors:4d}  native {native_us:7.3f} us (CPU {cpu_us:7.3f} us)   Python {python_us:7.1f} us")
     results["scaling"] = scaling
+    results["eq10_floor"] = eq10_floor(args.quick)
     results["authors_tick"] = authors_tick(args.peer_src, args.quick)
     n50 = min(scaling, key=lambda r: abs(r["N"] - 50))
     lmds = []

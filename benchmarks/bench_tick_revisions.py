@@ -26,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
+from _peer import CORE_FLAGS
 from _timing import machine_info, save
 from dsguide import VSDS, LinearDS, Tunnel, WorkspaceMapping
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "2f5a3ce"
 """main before the real-time core's safety work (issue 19): the tick that evaluated every exp()."""
-FLAGS = ["-std=c++17", "-O3", "-ffp-contract=off"]  # the core's own (CMakeLists.txt)
 
 
 def straight_vsds(n_attractors: int) -> VSDS:
@@ -88,7 +88,7 @@ def build(include: Path, exe: Path) -> Path:
     shapes = "g_rows" in (include / "vsds.hpp").read_text()
     cmd = [
         cxx,
-        *FLAGS,
+        *CORE_FLAGS,
         f"-DDSGUIDE_CONFIG_SHAPES={int(shapes)}",
         f"-I{include}",
         str(ROOT / "benchmarks/native/tick_bench.cpp"),

@@ -127,6 +127,28 @@ def test_force_equals_an_independent_computation_of_eq_10(learned, mapping):
     assert checked >= 8, f"only {checked} of 12 states were comparable: the test would be vacuous"
 
 
+def test_the_tick_skips_only_negligible_kernels():
+    """The tick sums the kernels within exp(-46) of the largest (NEGLIGIBLE_LOG_WEIGHT); the batch reference
+    sums all of them. On a 400-attractor path, where most kernels are cut at every state, the two agree to
+    rounding (1e-12 N on forces of ~1-10 N)."""
+    from dsguide.control.vsds import NEGLIGIBLE_LOG_WEIGHT
+
+    goal = np.array([0.4, 0.1])
+    m = WorkspaceMapping(1 / 3, np.zeros(2), np.zeros(2))
+    ctrl = VSDS(LinearDS(goal), m, spacing=float(np.linalg.norm(goal)) / 400, tunnel=Tunnel(enabled=False))
+    assert ctrl.n_attractors >= 400
+    ctrl.reset(m.x_m0)
+    rng = np.random.default_rng(11)
+    cut = []
+    for i in rng.integers(20, ctrl.n_attractors - 20, 25):
+        x = ctrl.attractors[i] + rng.normal(0, 0.0005, 2)
+        logk = np.sum((ctrl.centers - x) ** 2, axis=1) * -0.5 / ctrl.widths**2
+        cut.append(int(np.sum(logk - logk.max() < NEGLIGIBLE_LOG_WEIGHT)))
+        ctrl.tick(0.0, x, np.zeros(2))
+        np.testing.assert_allclose(ctrl.spring_term, ctrl.spring_force(x), rtol=0, atol=1e-12)
+    assert min(cut) > 0.9 * ctrl.n_attractors, f"the cut must be exercised: only {min(cut)} kernels cut"
+
+
 def test_start_activation_reference_values(learned, mapping):
     ctrl = VSDS(learned.model, mapping, terminal=TerminalBlend(enabled=False), tunnel=Tunnel(enabled=False))
     ctrl.reset(X_M0)

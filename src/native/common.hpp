@@ -13,9 +13,11 @@ constexpr int kFaultInput = 1;      // control.base.FAULT_INPUT: non-finite time
 constexpr int kFaultOutput = 2;     // control.base.FAULT_OUTPUT: the computed force was non-finite
 constexpr int kFaultOverrun = 4;    // rt: the tick overran its budget; the force was zeroed
 constexpr int kFaultDevice = 8;     // rt: the device read was not finite; the force was zeroed
-// exp(x) rounds to exactly 0 in double precision for x < ln(2^-1075) = -745.1332...; below this bound
-// a kernel weight is 0 and its exp() can be skipped without changing a bit of the result.
-constexpr double kExpUnderflow = -745.2;
+// A kernel weight below exp(-46) = 1.05e-20 of the largest one (which is 1 after the log-space shift) is
+// negligible: 10,000 of them add less than half an ulp (1.1e-16) to the sum of weights, which is >= 1.
+// The VSDS tick skips them (control.vsds.NEGLIGIBLE_LOG_WEIGHT, the same cut in the Python reference):
+// along a path only the attractors within sqrt(92) ~ 9.6 kernel widths of the hand are summed.
+constexpr double kNegligibleLogWeight = -46.0;
 
 // What a controller tick returns (control.base.Command), plain data.
 struct Command {

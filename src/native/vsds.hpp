@@ -128,7 +128,7 @@ class VSDSCore : public ControllerCore {
         double g[W] = {0};
         for (int i = 0; i < N; ++i) {
             double a = logk_[i] - m;
-            if (a < kExpUnderflow) continue;  // exp(a) is exactly 0 there: the same sums, without the exp
+            if (a < kNegligibleLogWeight) continue;  // below 1e-20 of the largest weight (common.hpp)
             double w = std::exp(a);
             const double* row = &c_.G[static_cast<size_t>(i) * W];
             for (int k = 0; k < W; ++k) g[k] += w * row[k];

@@ -17,7 +17,13 @@ from .params import Damping, StartActivation, TerminalBlend, Tunnel
 from .path import reference_path
 from .stiffness import StiffnessProfile, VarianceStiffness
 
-__all__ = ["VSDS", "stiffness_matrices"]
+__all__ = ["NEGLIGIBLE_LOG_WEIGHT", "VSDS", "stiffness_matrices"]
+
+NEGLIGIBLE_LOG_WEIGHT = -46.0
+"""A tick sums only the kernels within ``exp(-46) = 1.05e-20`` of the largest (log-space weights above
+this). 10,000 of the others would add less than half an ulp to the sum of weights (>= 1), so the cut
+changes no result beyond rounding; it spares the exponentials of the attractors more than ~9.6 kernel
+widths away. The native tick makes the same cut (``kNegligibleLogWeight``)."""
 
 
 def stiffness_matrices(directions: np.ndarray, k_along, k_perp) -> np.ndarray:
@@ -376,6 +382,7 @@ class VSDS(Controller):
             cmd.active, cmd.k_perp = False, 0.0
             return
         logk -= m  # log-space normalisation: no 0/0 far from the path
+        logk[logk < NEGLIGIBLE_LOG_WEIGHT] = -math.inf  # the native tick skips them: the same sums
         g = (np.exp(logk, out=logk) @ self._G).tolist()
         # the rest is n-vector arithmetic: Python floats are cheaper than numpy calls here
         n = self.dim
