@@ -495,7 +495,8 @@ def test_native_impedance_controller_equals_the_python_one(learned):
         if k == 1000:
             t = math.nan
         ca, cb = a.tick(t, x, v).copy(), b.tick(t, x, v).copy()
-        np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-12)
+        # [N]: the two references are integrated by the core and by Python, ~1e-14 m apart (1800 N/m)
+        np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-10)
         assert (ca.active, ca.fault, ca.saturated, ca.k_perp) == (cb.active, cb.fault, cb.saturated, cb.k_perp)
 
 
@@ -725,3 +726,15 @@ def test_native_trial_falls_back_or_refuses_with_a_reason(learned):
     a = run_trial(scene, ctrl, Novice(), follower=Lagging(), seed=1)
     b = run_trial(scene, ctrl, Novice(), seed=1)
     assert np.array_equal(a.log.xm, b.log.xm)
+
+
+def test_the_open_loop_reference_integrated_in_the_core_equals_the_python_loop(learned):
+    """The impedance baseline's reference: the core's Euler loop (the LMDS twin) against the Python one, step for step."""
+    from dsguide.control.path import open_loop_reference
+
+    for x0 in (np.array([-0.45, 0.2]), np.array([-0.3, -0.1]), np.array([0.0, 0.15])):
+        kw = {"rate": 1000.0, "max_duration": 40.0, "tol": 0.001}
+        a, b = open_loop_reference(learned.model, x0, native=True, **kw), open_loop_reference(learned.model, x0, **kw)
+        assert a.shape == b.shape and a.shape[0] > 1000
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)  # [m]: the twin's 1e-12 m/s per step, over ~1e4 steps
+        assert np.linalg.norm(a[-1] - learned.model.attractor) <= 0.001 or a.shape[0] == 40001

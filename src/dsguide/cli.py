@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 from ._memory import keep_freed_memory
 from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
+from ._threads import usable_cpus
 from ._version import __version__
 from .errors import LogLostError, UserError
 from .native import backend
@@ -57,6 +58,9 @@ def _option(text: str, cast, ok, wanted: str):
     if not ok(value):
         raise argparse.ArgumentTypeError(f"must be {wanted}, got {text}")
     return value
+
+
+JOBS_HELP = "local worker processes (default: every CPU this process may use; the results do not depend on it)"
 
 
 def _positive_int(text: str) -> int:
@@ -151,7 +155,7 @@ def cmd_study(args) -> int:
         seed=args.seed,
         scene_path=args.scene,
         population_path=args.population,
-        jobs=args.jobs,
+        jobs=args.jobs or usable_cpus(),
         resume=args.resume,
         failed_time=args.failed_time,
         scheduler=args.scheduler,
@@ -182,7 +186,7 @@ def cmd_sweep(args) -> int:
     result = jobs.sweep(
         args.config,
         args.out,
-        jobs=args.jobs,
+        jobs=args.jobs or usable_cpus(),
         scheduler=args.scheduler,
         resume=args.resume,
         progress=Progress(0, quiet=args.quiet),
@@ -198,7 +202,7 @@ def cmd_tune(args) -> int:
         args.config,
         args.out,
         n_trials=args.trials,
-        jobs=args.jobs,
+        jobs=args.jobs or usable_cpus(),
         scheduler=args.scheduler,
         progress=Progress(0, quiet=args.quiet),
         overrides=args.overrides,
@@ -397,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the participant population: 'textbook' (default), 'calibrated' (fitted to the real study's free-mode "
         "trials) or a TOML file ([population] name = {mean, cv}; e.g. from dsguide calibrate)",
     )
-    p.add_argument("--jobs", type=_positive_int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
     p.add_argument(
         "--scheduler", help="address of a Dask scheduler (tcp://host:port) to run the trials on; needs dsguide[cluster]"
     )
@@ -478,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", metavar="table.key=value",
                    help="settings over the file's: sweep.subjects=4 grid.beta=[0.5,1] grid.population.speed=[0.8,1.2] "
                         "(TOML values; a grid value that is not a list is a one-value grid)")  # fmt: skip
-    p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
     p.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:port); needs dsguide[cluster]")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out (same parameters)")
     p.add_argument("--out", default="dsguide-sweep", help="output folder (default: dsguide-sweep/)")
@@ -490,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", metavar="table.key=value",
                    help="settings over the file's: search.k_perp=[600,2000] tune.objective='jerk' sweep.subjects=6")  # fmt: skip
     p.add_argument("--trials", type=_positive_int, default=40, help="finished candidates to reach (default 40)")
-    p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
     p.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:port); needs dsguide[cluster]")
     p.add_argument("--out", default="dsguide-tune", help="output folder, also the study's storage (default: dsguide-tune/)")
     quiet(p)

@@ -9,13 +9,25 @@ for the first sample. Tested against a hand-written MATLAB-style ``filtfilt``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import signal
 
 from . import defaults
 from .errors import UserError
 
-__all__ = ["matlab_padlen", "zero_phase_lowpass"]
+__all__ = ["butterworth", "matlab_padlen", "zero_phase_lowpass"]
+
+
+@functools.lru_cache(maxsize=32)
+def butterworth(order: int, cutoff: float, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """A digital Butterworth low-pass ``(b, a)`` (:func:`scipy.signal.butter`), designed once per order,
+    cut-off [Hz] and rate [Hz]: a study filters every trial's log four times with the same filter and
+    redesigned it each time (0.8 ms a design). The arrays are read-only (shared by every caller)."""
+    b, a = signal.butter(int(order), cutoff, fs=fs)
+    b.flags.writeable = a.flags.writeable = False
+    return b, a
 
 
 def matlab_padlen(order: int) -> int:
@@ -55,6 +67,6 @@ def zero_phase_lowpass(
         raise UserError(f"{who}: the filter order must be a positive integer, got {order!r}")
     if not 0 < cutoff < fs / 2:
         raise UserError(f"{who}: filter cut-off {cutoff:g} Hz must lie in (0, {fs / 2:g}) Hz (half the sample rate {fs:g} Hz)")
-    b, a = signal.butter(int(order), cutoff, fs=fs)
+    b, a = butterworth(int(order), float(cutoff), float(fs))
     pad = min(matlab_padlen(order), x.shape[0] - 1)
     return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=pad)

@@ -65,6 +65,26 @@ void models(nb::module_& m) {
             },
             "x"_a, "f_r(x) [m/s] for one point.")
         .def(
+            "open_loop",
+            [](dsguide::LMDSCore& c, In1 x0, double dt, long max_steps, In1 target, double tol) {
+                const size_t n = static_cast<size_t>(c.dim());
+                need(x0.shape(0) == n && target.shape(0) == n, "x0 and target must have the model's dimension");
+                need(dt > 0 && max_steps >= 0 && tol >= 0, "dt positive, max_steps and tol non-negative");
+                std::vector<double> out(x0.data(), x0.data() + n);
+                double x[kMaxDim], f[kMaxDim];
+                for (size_t j = 0; j < n; ++j) x[j] = x0.data()[j];
+                for (long k = 0; k < max_steps; ++k) {  // control.path.open_loop_reference's loop, step for step
+                    double e2 = 0.0;
+                    for (size_t j = 0; j < n; ++j) e2 += (x[j] - target.data()[j]) * (x[j] - target.data()[j]);
+                    if (e2 <= tol * tol) break;
+                    c.velocity(x, f);
+                    for (size_t j = 0; j < n; ++j) out.push_back(x[j] = x[j] + dt * f[j]);
+                }
+                return owned_array(std::move(out), {out.size() / n, n});
+            },
+            "x0"_a, "dt"_a, "max_steps"_a, "target"_a, "tol"_a,
+            "Euler steps of f_r from x0 until within tol of target or max_steps: the states, shape (K, n).")
+        .def(
             "variance",
             [](dsguide::LMDSCore& c, In1 x) {
                 need(x.shape(0) == static_cast<size_t>(c.dim()), "x must have the model's dimension");

@@ -201,7 +201,9 @@ class ImpedanceController(Controller):
         self.damping = damping
         self.mapping = mapping
         x_r0 = mapping.x_r0
-        self.reference_remote = open_loop_reference(ds, x_r0, rate=rate, max_duration=max_duration, tol=tolerance)
+        self.reference_remote = open_loop_reference(
+            ds, x_r0, rate=rate, max_duration=max_duration, tol=tolerance, native=self._core is not None
+        )
         vel = np.diff(self.reference_remote, axis=0)
         speed = np.linalg.norm(vel, axis=1)
         dirs = np.zeros_like(self.reference_remote)

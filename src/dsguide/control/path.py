@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import defaults
 from ..ds.integrate import ds_attractor, integrate, point_function
+from ..native import twin
 
 __all__ = ["open_loop_reference", "reference_path", "resample_by_arc_length"]
 
@@ -76,7 +77,9 @@ def reference_path(
     return resample_by_arc_length(curve, spacing), curve
 
 
-def open_loop_reference(ds: Callable, x0, *, rate: float, max_duration: float, tol: float, attractor=None) -> np.ndarray:
+def open_loop_reference(
+    ds: Callable, x0, *, rate: float, max_duration: float, tol: float, attractor=None, native: bool = False
+) -> np.ndarray:
     """A time-indexed reference integrated in open loop at ``rate`` (Euler, SPEC 10).
 
     Sample ``k`` is the state at ``t0 + k / rate``; the integration stops once the state
@@ -97,12 +100,22 @@ def open_loop_reference(ds: Callable, x0, *, rate: float, max_duration: float, t
         Stop within this distance of the attractor [m].
     attractor : array_like, shape (n,), optional
         Default ``ds.attractor``.
+    native : bool
+        Integrate in the core with the DS's native twin where it has one (a learned model): the
+        same Euler steps, equal to the Python loop within the twin's tolerance (1e-12 m/s per step).
 
     Returns
     -------
     ndarray, shape (K, n)
     """
     xstar = ds_attractor(ds, attractor, "open_loop_reference")
+    if native:
+        try:
+            fast = twin(ds)
+        except TypeError:  # a twin the core cannot build (a base DS it does not know)
+            fast = None
+        if fast is not None:  # the same Euler loop in the core
+            return fast.open_loop(np.asarray(x0, dtype=float), 1.0 / rate, int(max_duration * rate), xstar, float(tol))
     f = point_function(ds)
     dt = 1.0 / rate
     x = np.array(x0, dtype=float)

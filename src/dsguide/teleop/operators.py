@@ -36,13 +36,13 @@ of the tunnel and demonstrates their own collision-free path).
 from __future__ import annotations
 
 import bisect
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
 
+from ..filtering import butterworth
 from ..native import SNAPSHOT, native_core
 from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
@@ -57,15 +57,6 @@ EXIT_MARGIN = 0.7
 """An escaping operator aims this far below the tunnel threshold (a clear exit)."""
 YIELD_FORCE = 1.0
 """Guidance forces below this [N] are yielded to proportionally less (none in free mode)."""
-
-
-@functools.lru_cache(maxsize=16)
-def _noise_filter(cutoff: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """The motor noise's first-order Butterworth low-pass (designed once per cutoff and rate: a trial's reset
-    redesigned it every time, 0.5 ms of each simulated trial)."""
-    b, a = signal.butter(1, cutoff, fs=rate)
-    b.flags.writeable = a.flags.writeable = False
-    return b, a
 
 
 @dataclass
@@ -166,7 +157,7 @@ class Operator:
         self._s_int = 0.0
         self._seg = 0
         if h.noise > 0:
-            b, a = _noise_filter(min(h.noise_cutoff, 0.45 * rate), rate)
+            b, a = butterworth(1, float(min(h.noise_cutoff, 0.45 * rate)), float(rate))
             white = rng.standard_normal((n_ticks + 50, scene.dim))
             colored = signal.lfilter(b, a, white, axis=0)[49:]
             colored *= h.noise / max(float(colored.std()), 1e-12)
