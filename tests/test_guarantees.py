@@ -212,6 +212,27 @@ def test_onset_ignores_sensor_noise_before_the_motion():
     m = trial_metrics(log)
     assert np.linalg.norm(log.vr[:5], axis=1).max() > 1e-3  # a speed threshold would fire at once
     assert 0.3 <= m["onset_s"] <= 0.33  # 2 mm at 0.1 m/s after 0.3 s: 0.32 s, noise +-0.01 s
+    assert m["time_s"] == pytest.approx(t[-1], abs=1e-12)  # the execution time does not look at the noise at all
+
+
+def test_execution_times_are_the_authors_on_their_real_logs():
+    """The shipped real free-mode trials carry the authors' recorded execution times (trials.csv): dsguide's
+    time_s gives them within 50 ms on average (SPEC 14); onset-to-goal would be ~0.85 s shorter."""
+    import csv
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "real_study_free"
+    rows = [r for r in csv.DictReader((folder / "trials.csv").open()) if r["success"] == "1"]
+    assert len(rows) == 16
+    diff, movement = [], []
+    for r in rows:
+        m = trial_metrics(TrialLog.load(folder / "logs" / r["file"]))
+        assert m["success"]
+        diff.append(m["time_s"] - float(r["time_s"]))
+        movement.append(m["movement_time_s"] - float(r["time_s"]))
+    diff = np.abs(diff)
+    assert diff.mean() <= 0.05 and diff.max() <= 0.05  # measured: 18 ms mean, 36 ms largest (the 100 Hz logs' last sample)
+    assert np.mean(movement) < -0.5  # onset to goal leaves out the authors' reaction and start-up
 
 
 def test_failed_trial_jerk_uses_its_first_80_percent():

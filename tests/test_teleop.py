@@ -200,7 +200,8 @@ def test_trial_metrics_by_hand():
     m = trial_metrics(log)
     # onset: the first sample farther than 2 mm from the start, 0.1 t > 0.002 -> t = 0.021 s (1 ms samples)
     assert m["onset_s"] == pytest.approx(0.021, abs=1e-12)
-    assert m["success"] and m["time_s"] == pytest.approx(2.0 - 0.021, abs=1e-12)
+    assert m["success"] and m["time_s"] == pytest.approx(2.0, abs=1e-12)  # from the trial's start
+    assert m["movement_time_s"] == pytest.approx(2.0 - 0.021, abs=1e-12)  # from the onset
     assert m["effort"] == pytest.approx(4.0 * 2.0, rel=1e-3)
     assert m["opposition"] == pytest.approx(2.0 * 2.0, rel=1e-3)
     log.meta = {"outcome": "collision"}

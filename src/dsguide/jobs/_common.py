@@ -42,6 +42,7 @@ METRICS_COLUMNS = (
     "outcome",
     "onset_s",
     "time_s",
+    "movement_time_s",
     "jerk",
     "log_dimensionless_jerk",
     "effort",

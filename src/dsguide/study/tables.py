@@ -27,8 +27,8 @@ from .questionnaires import TLX_SCALES, score_tlx
 
 __all__ = ["CONDITIONS", "METRIC_RANGES", "TableError", "read_preferences", "read_questionnaires", "read_trials"]
 
-PROVENANCE = ("kind", "order", "seed", "outcome", "file", "onset_s")
-"""Optional non-metric columns (``dsguide study`` writes them): not analysed."""
+PROVENANCE = ("kind", "order", "seed", "outcome", "file", "onset_s", "movement_time_s")
+"""Optional columns (``dsguide study`` and ``dsguide metrics`` write them): not analysed."""
 CONDITIONS = ("VS", "FL", "OL", "FR")
 """The paper's conditions: VSDS, flow controller, open-loop impedance, free mode."""
 

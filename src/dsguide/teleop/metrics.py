@@ -7,7 +7,12 @@ Definitions (``docs/algorithms.md``, section 14):
   threshold on one-sample differences fires on sensor noise in real logs (within the
   first 20 ms) while the device moves its first millimetre after ~0.3 s; a distance
   is robust to noise below it.
-* **execution time** ``time_s``: onset to the goal (successful trials; NaN otherwise).
+* **execution time** ``time_s``: the trial's start (its first sample: the go signal) to the goal
+  (successful trials; NaN otherwise), as the reference implementation times a trial: its loop's
+  clock starts at "Starting the movement" and stops at the goal. On the real study's 16 successful
+  free-mode logs this gives the authors' recorded times within 18 ms on average (largest 36 ms); from
+  the motion onset it would be 0.85 s shorter. Sensor noise before the motion cannot move it.
+* **movement time** ``movement_time_s``: onset to the goal (the reaction and start-up excluded).
   Scenario summaries report the whole trial as ``duration_s`` instead.
 * **jerk**: zero-phase filter of the robot positions (SPEC 2, MATLAB padding),
   differentiate, filter again, up to the third derivative; RMS of the magnitude from
@@ -193,8 +198,9 @@ def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule
     -------
     dict
         ``success`` (bool), ``outcome`` (one of :data:`~dsguide.teleop.trial.OUTCOMES`),
-        ``onset_s`` (onset time from the log's start [s]), ``time_s`` (onset to the goal
-        [s]; NaN for a failed trial), ``jerk`` (RMS jerk of the robot [m/s^3]; first 80 %
+        ``onset_s`` (onset time from the log's start [s]), ``time_s`` (the log's start to the
+        goal [s]; NaN for a failed trial), ``movement_time_s`` (onset to the goal [s]; NaN for a
+        failed trial), ``jerk`` (RMS jerk of the robot [m/s^3]; first 80 %
         of a failed trial), ``log_dimensionless_jerk``, ``effort`` (``int |u_h|^2 dt``
         [N^2 s]) and ``opposition`` (``int max(0, -u_h . u_c) dt`` [N^2 s]).
 
@@ -233,7 +239,8 @@ def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule
         "success": success,
         "outcome": outcome,
         "onset_s": float(t[i0] - t[0]),
-        "time_s": float(t[-1] - t[i0]) if success else math.nan,
+        "time_s": float(t[-1] - t[0]) if success else math.nan,
+        "movement_time_s": float(t[-1] - t[i0]) if success else math.nan,
         "jerk": jerk,
         "log_dimensionless_jerk": ldj,
         "effort": effort,
