@@ -176,6 +176,7 @@ def cmd_calibrate(args) -> int:
         seed=args.seed,
         progress=Progress(0, quiet=args.quiet),
         overwrite=args.force,
+        jobs=args.jobs or usable_cpus(),
     )
     return _done("calibrate", result)
 
@@ -506,6 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=_positive_int, default=120, help="evaluations of the fit's objective (default 120)")
     p.add_argument("--subjects", type=_positive_int, default=40, help="simulated participants per evaluation (default 40)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated participants")
+    p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
     p.add_argument("--out", default="dsguide-calibration", help="output folder (default: dsguide-calibration/)")
     quiet(p)
     p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")

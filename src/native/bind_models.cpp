@@ -123,19 +123,30 @@ void models(nb::module_& m) {
     nb::class_<dsguide::OperatorCore>(m, "OperatorCore")
         .def(
             "__init__",
-            [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, double stiffness, double damping, double speed,
-               double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force) {
+            [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, In1 pace, double stiffness, double damping, double speed,
+               double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force, double cocontraction,
+               double cocontraction_time, double cocontraction_max, double stop_radius, double stop_dwell) {
                 const size_t K = plan.shape(0), n = plan.shape(1);
                 need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
                 need_len(s, K, "s");
                 need(noise.shape(1) == n && noise.shape(0) >= 1, "noise must have shape (T, n)");
                 need(stiffness > 0 && dt > 0 && delay_ticks >= 0 && yield_force > 0, "stiffness, dt and yield_force positive");
                 for (size_t i = 1; i < K; ++i) need(s.data()[i] >= s.data()[i - 1], "s must not decrease");
+                need(pace.shape(0) == noise.shape(0), "pace must have one entry per row of noise");
+                need(cocontraction >= 0 && cocontraction_time > 0 && cocontraction_max >= 1,
+                     "cocontraction >= 0, cocontraction_time > 0, cocontraction_max >= 1");
+                need(stop_radius >= 0 && stop_dwell > 0, "stop_radius >= 0 and stop_dwell > 0 (inf: never)");
                 dsguide::HandConfig c;
                 c.dim = static_cast<int>(n);
                 c.plan.assign(plan.data(), plan.data() + K * n);
                 c.s.assign(s.data(), s.data() + K);
                 c.noise.assign(noise.data(), noise.data() + noise.shape(0) * n);
+                c.pace.assign(pace.data(), pace.data() + pace.shape(0));
+                c.cocontraction = cocontraction;
+                c.cocontraction_time = cocontraction_time;
+                c.cocontraction_max = cocontraction_max;
+                c.stop_radius = stop_radius;
+                c.stop_dwell = stop_dwell;
                 c.stiffness = stiffness;
                 c.damping = damping;
                 c.speed = speed;
@@ -147,9 +158,11 @@ void models(nb::module_& m) {
                 c.yield_force = yield_force;
                 new (self) dsguide::OperatorCore(std::move(c));
             },
-            "plan"_a, "s"_a, "noise"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a, "yield_"_a,
-            "adapt_time"_a, "yield_force"_a)
+            "plan"_a, "s"_a, "noise"_a, "pace"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a,
+            "yield_"_a, "adapt_time"_a, "yield_force"_a, "cocontraction"_a, "cocontraction_time"_a, "cocontraction_max"_a,
+            "stop_radius"_a, "stop_dwell"_a)
         .def_prop_ro("dim", &dsguide::OperatorCore::dim)
+        .def_prop_ro("stopped", &dsguide::OperatorCore::stopped)
         .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)
         .def(
             "force",

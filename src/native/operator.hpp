@@ -16,9 +16,12 @@ struct HandConfig {
     std::vector<double> plan;   // (K, n) master-frame plan
     std::vector<double> s;      // (K,) arc length along the plan
     std::vector<double> noise;  // (T, n) motor noise per tick [N]
+    std::vector<double> pace;   // (T,) 1 where the intention advances, 0 before the start and in pauses
     double stiffness = 0, damping = 0, speed = 0, lead = 0, dt = 0;
     int delay_ticks = 0;
     double yield = 0, adapt_time = INFINITY, yield_force = 1.0;
+    double cocontraction = 0, cocontraction_time = 0.25, cocontraction_max = 4.0;  // co-contraction
+    double stop_radius = 0, stop_dwell = INFINITY;                                  // the stop rule (master side)
 };
 
 class OperatorCore {
@@ -30,6 +33,7 @@ class OperatorCore {
     }
 
     int dim() const { return c_.dim; }
+    bool stopped() const { return stopped_; }  // the operator has pressed stop (the stop rule)
     long capacity() const { return static_cast<long>(T_); }  // ticks the noise covers
     long ticks() const { return k_; }
 
@@ -51,21 +55,34 @@ class OperatorCore {
 
         const double s_seen = project(seen_x);
         double ramp = std::min(1.0, 0.2 + (length_ - s_int_) / (4 * c_.lead + 1e-12));
-        s_int_ = std::min(std::min(s_int_ + ramp * c_.speed * c_.dt, s_seen + c_.lead), length_);
+        const double step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
+        s_int_ = std::min(std::min(s_int_ + step, s_seen + c_.lead), length_);
         double target[kMaxDim];
         point(s_int_, target);
+        const double felt = std::sqrt(dot(felt_u, felt_u, n));
+        activation_ += c_.dt / c_.cocontraction_time * (felt - activation_);
+        const double g = std::min(1.0 + c_.cocontraction * activation_, c_.cocontraction_max);
+        const double stiffness = c_.stiffness * g, damping = c_.damping * g;
         double push = 0.0;
         for (int m = 0; m < n; ++m) push += felt_u[m] * (target[m] - x[m]);
         if (push < 0.0) opposed_ += c_.dt;
         double y = c_.yield;
         if (std::isfinite(c_.adapt_time) && opposed_ > 0.0) y = 1.0 - (1.0 - y) * std::exp(-opposed_ / c_.adapt_time);
         if (y != 0.0) {
-            double felt = std::sqrt(dot(felt_u, felt_u, n));
             y *= std::min(1.0, felt / c_.yield_force);
-            for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * (x[m] + felt_u[m] / c_.stiffness);
+            for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness);
+        }
+        const double* end = &c_.plan[static_cast<size_t>(K_ - 1) * n];
+        double e2 = 0.0;
+        for (int m = 0; m < n; ++m) e2 += (seen_x[m] - end[m]) * (seen_x[m] - end[m]);
+        if (s_int_ >= length_ && e2 < c_.stop_radius * c_.stop_radius) {
+            still_ += c_.dt;
+            if (still_ >= c_.stop_dwell) stopped_ = true;
+        } else {
+            still_ = 0.0;
         }
         const double* noise = &c_.noise[static_cast<size_t>(k) * n];
-        for (int m = 0; m < n; ++m) out[m] = c_.stiffness * (target[m] - x[m]) - c_.damping * v[m] + noise[m];
+        for (int m = 0; m < n; ++m) out[m] = stiffness * (target[m] - x[m]) - damping * v[m] + noise[m];
         return true;
     }
 
@@ -110,7 +127,8 @@ class OperatorCore {
     double length_ = 0.0;
     std::vector<double> hist_x_, hist_u_;
     long k_ = 0;
-    double opposed_ = 0.0, s_int_ = 0.0;
+    double opposed_ = 0.0, s_int_ = 0.0, activation_ = 0.0, still_ = 0.0;
+    bool stopped_ = false;
     int seg_ = 0;
 };
 

@@ -12,7 +12,7 @@
 
 namespace dsguide {
 
-enum TrialOutcome { kTimeout = 0, kGoal = 1, kCollision = 2 };
+enum TrialOutcome { kTimeout = 0, kGoal = 1, kCollision = 2, kStopped = 3 };
 
 struct TrialConfig {
     double inv_beta = 1.0;
@@ -81,6 +81,10 @@ inline TrialOut run_trial(const TrialConfig& c, ControllerCore& ctrl, DeviceCore
         for (int j = 0; j < n; ++j) e2 += (x_r[j] - c.goal[j]) * (x_r[j] - c.goal[j]);
         if (e2 <= c.goal_tol2) {
             out.outcome = kGoal;
+            break;
+        }
+        if (op.stopped()) {  // the operator pressed stop (the stop rule)
+            out.outcome = kStopped;
             break;
         }
         for (int j = 0; j < n; ++j) u_prev[j] = cmd.force[j];

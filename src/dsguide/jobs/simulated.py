@@ -119,6 +119,7 @@ def calibrate(
     seed: int = 0,
     progress: Progress | None = None,
     overwrite: bool = False,
+    jobs: int = 1,
 ) -> JobResult:
     """Fit the simulated novices to recorded free-mode trials: ``population.toml``, ``calibration.json``, a figure.
 
@@ -138,6 +139,8 @@ def calibrate(
     progress : Progress, optional
     overwrite : bool
         Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
+    jobs : int
+        Worker processes for the simulated participants (the result does not depend on it).
     """
     from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
     from ..study.calibration import calibrate as fit
@@ -151,9 +154,16 @@ def calibrate(
     with progress.stage(f"features of the recorded trials in {logdir}"):
         real = load_free_trials(logdir, scene)
     with progress.stage(f"fit ({budget} evaluations x {subjects} simulated participants x 3 trials)"):
-        with single_blas_thread():
-            result = fit(real, scene, budget=budget, subjects=subjects, seed=seed,
-                         progress=lambda d, n: progress.update(d, n, "evaluations"))  # fmt: skip
+        from ..study.sweep import process_pool
+
+        pool = process_pool(jobs) if jobs > 1 else None
+        try:
+            with single_blas_thread():
+                result = fit(real, scene, budget=budget, subjects=subjects, seed=seed, executor=pool,
+                             progress=lambda d, n: progress.update(d, n, "evaluations"))  # fmt: skip
+        finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
     with progress.stage("population file, figure"):
         pop_path = atomic_write_text(out / "population.toml", population_toml(result, str(logdir)))
         summary = {
@@ -165,6 +175,7 @@ def calibrate(
             "fit": result.fit,
             "settings": result.settings,
             "history": result.history,
+            "identifiability": result.identifiability,
             "real": result.real,
         }
         json_path = atomic_write_json(out / "calibration.json", summary)
@@ -173,6 +184,8 @@ def calibrate(
     rows = [("recorded trials", f"{len(real)} ({100 * result.fit['success']['real']:.0f} % successful)")]
     rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted_values(result.population).items()]
     rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
+    pinned = [k for k, v in result.identifiability.items() if v["pinned"]]
+    rows.append(("pinned by the data (profile)", f"{', '.join(pinned) or 'none'} of {len(result.identifiability)}"))
     for f in FEATURES:
         g = result.fit[f]
         if "ks_p" in g:
@@ -186,7 +199,7 @@ def calibrate(
     )
     notes = [
         f"use it: dsguide study --population {pop_path}",
-        f"fitted: {', '.join(FITTED)}; the response to guidance keeps its literature values",
+        f"fitted: {', '.join(FITTED)}; the response to guidance and the co-contraction keep their literature values",
     ]
     return JobResult([pop_path, json_path, fig_path], rows, summary, notes)
 

@@ -16,9 +16,13 @@ search over the bounds followed by Nelder-Mead from the best point. Goodness of 
 the two-sample Kolmogorov-Smirnov statistic and p-value, and quantile-quantile plots.
 
 Free mode identifies the hand's *plan and timing* — preferred speed and its spread between people,
-how much of the demonstrated detour they remember (corner cut, plan error), motor noise — but not
-how a person responds to a guidance force (``yield_``, its growth with ``adapt_time``), which never
-acts in free mode: those keep their literature values (``docs/study.md``).
+how much of the demonstrated detour they remember (corner cut, plan error), motor noise, the start
+latency (from the onset times), where they believe the goal is (from how far short the failed trials
+end), how long they wait at rest before they press stop (from the share of a failed trial spent at
+rest) and their pauses (from the share of a successful one) — but not how a person responds to a
+guidance force (``yield_``, its growth with ``adapt_time``, the co-contraction), which never acts in
+free mode: those keep their literature values (``docs/study.md``). :func:`identifiability` reports
+how sharply the objective pins each fitted parameter.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ __all__ = [
     "FITTED",
     "CalibrationResult",
     "calibrate",
+    "identifiability",
     "load_free_trials",
     "simulate_free",
     "trial_features",
@@ -58,12 +63,18 @@ SPEED_CUTOFF = 3.0
 """Low-pass cut-off [Hz] of the positions before the peak speed is taken (as the jerk filter)."""
 SUCCESS_SCALE = 0.1
 """A 10-point difference in success rate weighs as much as one real IQR of a feature."""
+REST_SPEED = 0.01
+"""A robot slower than this [m/s] (after the :data:`SPEED_CUTOFF` filter) is at rest (the rest shares)."""
 FEATURES = {
     "time_s": ("execution time [s]", "successful"),
     "path_length_m": ("robot path length [m]", "successful"),
     "deviation_m": ("mean distance from the demonstration [m]", "all"),
     "peak_speed_m_s": ("peak robot speed [m/s]", "all"),
     "log_dimensionless_jerk": ("log dimensionless jerk", "successful"),
+    "onset_s": ("trial start to motion onset [s]", "all"),
+    "rest_share": ("share of the movement at rest", "successful"),
+    "end_distance_m": ("distance from the goal at a failed trial's end [m]", "failed"),
+    "rest_share_failed": ("share of a failed trial's movement at rest", "failed"),
 }
 """Observable features: name -> (label, which trials have it)."""
 FITTED = {
@@ -73,8 +84,16 @@ FITTED = {
     "corner_cut": ("corner_cut", "mean", 0.0, 0.95, False),
     "plan_error": ("plan_error", "mean", 0.0, 0.08, False),
     "noise": ("noise", "mean", 0.02, 2.0, True),
+    "start_delay": ("start_delay", "mean", 0.05, 2.0, True),
+    "goal_error": ("goal_error", "mean", 0.0, 0.08, False),
+    "stop_dwell": ("stop_dwell", "mean", 0.2, 20.0, True),
+    "pause_rate": ("pause_rate", "mean", 0.0, 0.5, False),
 }
 """The fitted parameters and their search bounds."""
+FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3)}
+"""What a calibration starts from beyond the textbook population: the co-contraction (not identifiable
+in free mode, which has no guidance force) at its literature value, a doubling of the hand's stiffness
+at ~3 N of felt force (Gomi & Osu 1998; Franklin et al. 2003). [1/N], (mean, cv)."""
 
 
 # ---------------------------------------------------------------------------- features
@@ -85,7 +104,7 @@ def _resampled(log: TrialLog, rate: float) -> tuple[np.ndarray, np.ndarray]:
     return log.t[::step], log.xr[::step]
 
 
-def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | None = None) -> dict:
+def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | None = None, goal=None) -> dict:
     """The observable features of one trial (robot side, from motion onset, at :data:`FEATURE_RATE`).
 
     Parameters
@@ -95,6 +114,8 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
         The demonstrated path (dense), robot frame.
     success : bool, optional
         Default: ``log.meta["outcome"] == "goal"``.
+    goal : array_like, shape (n,), optional
+        The goal, robot frame (for ``end_distance_m``; NaN without it).
 
     Returns
     -------
@@ -104,6 +125,7 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     if success is None:
         success = log.meta.get("outcome") == "goal"
     t, x = _resampled(log, FEATURE_RATE)
+    t_start = float(t[0]) if len(t) else 0.0
     i0 = OnsetRule().index(x)
     t, x = t[i0:], x[i0:]
     out = {"success": bool(success)}
@@ -112,14 +134,19 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     dist, _ = cKDTree(demonstration).query(x)
     smooth = zero_phase_lowpass(x, FEATURE_RATE, SPEED_CUTOFF)
     speed = np.linalg.norm(np.diff(smooth, axis=0), axis=1) * FEATURE_RATE
+    rest = float(np.mean(speed < REST_SPEED))
     _, ldj = jerk_rms(t, x)
     nan = math.nan
     out.update(
-        time_s=float(t[-1] - t[0]) if success else nan,
+        time_s=float(t[-1] - t_start) if success else nan,  # from the trial's start (metrics.trial_metrics)
         path_length_m=float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) if success else nan,
         deviation_m=float(dist.mean()),
         peak_speed_m_s=float(speed.max()),
         log_dimensionless_jerk=float(ldj) if success else nan,
+        onset_s=float(t[0] - t_start),
+        rest_share=rest if success else nan,
+        end_distance_m=float(np.linalg.norm(x[-1] - goal)) if (not success and goal is not None) else nan,
+        rest_share_failed=nan if success else rest,
     )
     return out
 
@@ -174,7 +201,7 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
                     f"{path}: the trial started at {meta['start']}, {gap * 1e3:.0f} mm from the scene's start "
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
-        rows.append({"file": path.name, **trial_features(log, demo)})
+        rows.append({"file": path.name, **trial_features(log, demo, goal=scene.goal)})
     if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
         raise UserError(
             f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
@@ -184,22 +211,32 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------- simulation
-def simulate_free(population: Population, scene: Scene, *, subjects: int, trials: int, seed: int) -> list[dict]:
-    """Features of free-mode trials of ``subjects`` simulated novices, ``trials`` each (seeded: common random numbers)."""
+def simulate_free(population: Population, scene: Scene, *, subjects: int, trials: int, seed: int, executor=None) -> list[dict]:
+    """Features of free-mode trials of ``subjects`` simulated novices, ``trials`` each (seeded: common random numbers).
+
+    ``executor`` (a ``concurrent.futures`` executor) runs the participants in parallel; the rows are the
+    same, in the same order, as without it.
+    """
+    tasks = [(population, scene, s, trials, seed) for s in range(subjects)]
+    if executor is None:
+        parts = [_simulate_subject(*t) for t in tasks]
+    else:
+        parts = list(executor.map(_simulate_subject, *zip(*tasks, strict=True)))
+    return [row for part in parts for row in part]
+
+
+def _simulate_subject(population: Population, scene: Scene, s: int, trials: int, seed: int) -> list[dict]:
+    """One simulated participant's free-mode trials (:func:`simulate_free`)."""
     demo = dense_curve(scene.waypoints)
     start = scene.starts["default"]
     ctrl = FreeMode(scene.dim)
+    params = population.draw(np.random.default_rng([seed, s, 7]))
+    op = population.operator(params)
     rows = []
-    for s in range(subjects):
-        params = population.draw(np.random.default_rng([seed, s, 7]))
-        op = population.operator(params)
-        for k in range(trials):
-            res = run_trial(
-                scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False
-            )
-            rows.append(
-                {"subject": s, "trial": k + 1, "outcome": res.outcome, **trial_features(res.log, demo, success=res.success)}
-            )
+    for k in range(trials):
+        res = run_trial(scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False)
+        rows.append({"subject": s, "trial": k + 1, "outcome": res.outcome,
+                     **trial_features(res.log, demo, success=res.success, goal=scene.goal)})  # fmt: skip
     return rows
 
 
@@ -253,7 +290,7 @@ def _population(base: Population, u: np.ndarray) -> Population:
     """The population at normalised coordinates ``u`` in [0, 1]^k (:data:`FITTED` order)."""
     changes: dict = {}
     for ui, (field, part, lo, hi, log_scale) in zip(np.clip(u, 0.0, 1.0), FITTED.values(), strict=True):
-        value = math.exp(math.log(lo) + ui * (math.log(hi) - math.log(lo))) if log_scale else lo + ui * (hi - lo)
+        value = _unit_value(float(ui), lo, hi, log_scale)
         mean, cv = changes.get(field, getattr(base, field))
         changes[field] = (value, cv) if part == "mean" else (mean, value)
     return replace(base, **changes)
@@ -284,6 +321,8 @@ class CalibrationResult:
         :func:`goodness_of_fit` at the fit.
     settings : dict
         Budget, subjects, trials per subject, seed, wall time.
+    identifiability : dict
+        :func:`identifiability` at the fit.
     """
 
     population: Population
@@ -294,6 +333,7 @@ class CalibrationResult:
     simulated: list
     fit: dict
     settings: dict
+    identifiability: dict
 
 
 def calibrate(
@@ -306,6 +346,7 @@ def calibrate(
     trials: int = 3,
     seed: int = 0,
     progress=None,
+    executor=None,
 ) -> CalibrationResult:
     """Fit the novice population to recorded free-mode trials (module docstring).
 
@@ -325,6 +366,8 @@ def calibrate(
         Seeds the simulated participants (the same in every evaluation).
     progress : callable, optional
         Called with ``(done, budget)`` after each evaluation.
+    executor : concurrent.futures.Executor, optional
+        Runs each evaluation's participants in parallel (the same result as without it).
     """
     if not (isinstance(budget, int) and budget >= 2):
         raise UserError(f"calibrate: budget must be an integer >= 2, got {budget!r}")
@@ -333,14 +376,14 @@ def calibrate(
             raise UserError(f"calibrate: {name} must be a positive integer, got {value!r}")
     if not real:
         raise UserError("calibrate: no recorded trials")
-    base = start or Population()
+    base = start or replace(Population(), **FREE_MODE_BEHAVIOUR)
     t0 = time.perf_counter()
     history: list[float] = []
     best: dict = {"D": math.inf}
 
     def objective(u: np.ndarray) -> float:
         pop = _population(base, u)
-        sim = simulate_free(pop, scene, subjects=subjects, trials=trials, seed=seed)
+        sim = simulate_free(pop, scene, subjects=subjects, trials=trials, seed=seed, executor=executor)
         D, terms = distance(sim, real)
         history.append(D)
         if D < best["D"]:
@@ -363,6 +406,8 @@ def calibrate(
             options={"maxfev": left, "initial_simplex": _simplex(best["u"]), "xatol": 1e-3, "fatol": 1e-3},
         )
     population = _population(base, best["u"])
+    profile = identifiability(best["u"], best["D"], lambda u: distance(simulate_free(_population(base, u), scene,
+                              subjects=subjects, trials=trials, seed=seed, executor=executor), real)[0])  # fmt: skip
     return CalibrationResult(
         population=population,
         objective=best["D"],
@@ -379,7 +424,57 @@ def calibrate(
             "seed": seed,
             "wall_time_s": time.perf_counter() - t0,
         },
+        identifiability=profile,
     )
+
+
+IDENTIFIABILITY_STEP = 0.1
+"""The profile's step: a tenth of each fitted parameter's search range (normalised coordinates)."""
+PINNED_RISE = 0.1
+"""A parameter is *pinned* by the data when moving it one step either way raises D by more than 10 %."""
+
+
+def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFIABILITY_STEP) -> dict:
+    """How sharply the objective pins each fitted parameter: a profile through the fit.
+
+    For each parameter, ``D`` one ``step`` below and above the fit (the others held; clipped to the
+    bounds) and the curvature ``(D- + D+ - 2 D0) / step^2``. ``pinned`` is true when both neighbours
+    raise ``D`` by more than :data:`PINNED_RISE`; a flat profile means the free-mode data say little
+    about that parameter (its value is then the search's, not the data's).
+
+    Returns
+    -------
+    dict
+        name -> ``{"value", "lower", "upper", "D_lower", "D_upper", "rise_lower", "rise_upper",
+        "curvature", "pinned"}`` (``lower``/``upper`` in the parameter's units).
+    """
+    out = {}
+    for i, (name, (_field, _part, lo, hi, log_scale)) in enumerate(FITTED.items()):
+        D = []
+        values = []
+        for sign in (-1.0, 1.0):
+            u = np.array(u0, dtype=float)
+            u[i] = min(1.0, max(0.0, u[i] + sign * step))
+            D.append(float(objective(u)) if u[i] != u0[i] else D0)
+            values.append(_unit_value(u[i], lo, hi, log_scale))
+        rise = [(d - D0) / max(abs(D0), 1e-12) for d in D]
+        out[name] = {
+            "value": _unit_value(float(u0[i]), lo, hi, log_scale),
+            "lower": values[0],
+            "upper": values[1],
+            "D_lower": D[0],
+            "D_upper": D[1],
+            "rise_lower": rise[0],
+            "rise_upper": rise[1],
+            "curvature": (D[0] + D[1] - 2.0 * D0) / step**2,
+            "pinned": bool(min(rise) > PINNED_RISE),
+        }
+    return out
+
+
+def _unit_value(ui: float, lo: float, hi: float, log_scale: bool) -> float:
+    """A parameter's value at normalised coordinate ``ui`` of its search range."""
+    return math.exp(math.log(lo) + ui * (math.log(hi) - math.log(lo))) if log_scale else lo + ui * (hi - lo)
 
 
 def _simplex(u0: np.ndarray, step: float = 0.15) -> np.ndarray:
@@ -401,7 +496,13 @@ def population_toml(result: CalibrationResult, source: str) -> str:
         f"# Fitted: {', '.join(FITTED)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, success).",
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
-        "# The response to guidance (yield_) is not identifiable from free mode: literature values.",
+        "# Not identifiable from free mode (no guidance force acts there), literature values: the response to guidance",
+        "# (yield_, its growth) and the co-contraction (cocontraction, cocontraction_time). Pinned by the data (profile):",
+        "# "
+        + (", ".join(k for k, v in result.identifiability.items() if v["pinned"]) or "none")
+        + "; flat: "
+        + (", ".join(k for k, v in result.identifiability.items() if not v["pinned"]) or "none")
+        + ".",
         "",
         "[population]",
     ]

@@ -102,11 +102,20 @@ POPULATION_RANGES = {
     "yield_": (0.0, 1.0),
     "plan_error": (0.0, 0.3),
     "corner_cut": (0.0, 0.95),
+    "start_delay": (0.0, 10.0),
+    "pause_rate": (0.0, 5.0),
+    "pause_time": (0.01, 10.0),
+    "goal_error": (0.0, 0.3),
+    "cocontraction": (0.0, 5.0),
+    "cocontraction_time": (0.01, 5.0),
+    "stop_dwell": (0.05, math.inf),
 }
 """The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
 POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N",
-                    "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction"}  # fmt: skip
+                    "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction", "start_delay": "s",
+                    "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "cocontraction": "1/N",
+                    "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)"}  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
 
@@ -129,6 +138,14 @@ class Population:
     yield_: tuple[float, float] = (HandParameters.yield_, 0.3)
     plan_error: tuple[float, float] = (NOVICE_PLAN_ERROR, 0.3)
     corner_cut: tuple[float, float] = (NOVICE_CORNER_CUT, 0.2)
+    # the behaviours of teleop.operators that the textbook novice does not have (off: 0, or inf)
+    start_delay: tuple[float, float] = (HandParameters.start_delay, 0.3)
+    pause_rate: tuple[float, float] = (HandParameters.pause_rate, 0.3)
+    pause_time: tuple[float, float] = (HandParameters.pause_time, 0.3)
+    goal_error: tuple[float, float] = (0.0, 0.3)
+    cocontraction: tuple[float, float] = (HandParameters.cocontraction, 0.3)
+    cocontraction_time: tuple[float, float] = (HandParameters.cocontraction_time, 0.3)
+    stop_dwell: tuple[float, float] = (HandParameters.stop_dwell, 0.3)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -165,7 +182,8 @@ class Population:
                 value = v.get(key)
                 if value is None:
                     raise UserError(f"{where}: needs {key} = <number>")
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                endless = key == "mean" and value == math.inf and POPULATION_RANGES[k][1] == math.inf  # stop_dwell = inf
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) or endless):
                     got = str(value).lower() if isinstance(value, bool) else repr(value)  # as TOML spells it
                     raise UserError(f"{at(key)}: must be a finite number, got {got}")
             lo, hi = POPULATION_RANGES[k]
@@ -204,8 +222,11 @@ class Population:
         return out
 
     def operator(self, params: dict) -> Novice:
-        hand = HandParameters(**{k: params[k] for k in ("stiffness", "damping", "speed", "delay", "noise", "yield_")})
-        return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95))
+        names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
+                 "cocontraction", "cocontraction_time", "stop_dwell")  # fmt: skip
+        hand = HandParameters(**{k: params[k] for k in names})
+        return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
+                      goal_error=params["goal_error"])  # fmt: skip
 
 
 @dataclass(frozen=True)

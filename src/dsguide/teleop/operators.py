@@ -15,6 +15,28 @@ below ``YIELD_FORCE``) and grows toward 1 (time constant ``adapt_time``) for as 
 push against the guidance. ``n(t)`` is motor noise: Gaussian,
 low-pass filtered (1st-order, ``noise_cutoff``), standard deviation ``noise`` per axis.
 
+Three behaviours of real operators, each off by default (the textbook novice) and switched on by a
+population (``dsguide study --population calibrated``):
+
+* **start latency and pauses**: the intention does not advance before ``start_delay`` (the reaction
+  to the go signal and getting started: 0.3-1.4 s in the real study's free-mode logs) nor during
+  pauses, which start at random (a Poisson process, ``pause_rate`` per second of movement) and last
+  ``pause_time`` on average (exponential): the hesitations and corrections of a person unsure of the
+  path (intermittent control, Gawthrop, Loram, Lakie & Gollee 2011, Biol. Cybern. 104);
+* **co-contraction**: the hand stiffens and damps itself against a force it feels. Its stiffness and
+  damping are ``K_h g``, ``B_h g`` with ``g = min(1 + cocontraction * a, COCONTRACTION_MAX)`` and
+  ``a`` the felt force's magnitude low-passed with time constant ``cocontraction_time``: people
+  raise their arm's endpoint stiffness two- to four-fold by co-contracting (Gomi & Osu 1998,
+  J. Neurosci. 18) and learn to do so against forces that disturb them (Burdet, Osu, Franklin,
+  Milner & Kawato 2001, Nature 414); stiffness and viscosity rise together with activation (Tsuji
+  et al. 1995, here one factor);
+* **a stop rule**: the operator presses stop when they believe they have arrived — their intention
+  has reached the end of their plan and the device they see has stayed within :data:`STOP_RADIUS` of
+  that end for ``stop_dwell`` seconds. A novice who misremembers where the goal is
+  (``goal_error``) therefore stops short of it in free mode, as the real participants who failed
+  did (16-178 mm short, no wall touched), while a guidance that pulls to the goal can take them
+  there before they stop.
+
 Typical human values (the defaults below lie in these ranges):
 
 * hand/arm endpoint stiffness while holding a stylus: 100-1000 N/m (Mussa-Ivaldi, Hogan &
@@ -42,12 +64,23 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from ..errors import UserError
 from ..filtering import butterworth
 from ..native import SNAPSHOT, native_core
 from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
 
-__all__ = ["YIELD_FORCE", "Escaper", "Expert", "HandParameters", "Novice", "Operator", "waypoint_path"]
+__all__ = [
+    "COCONTRACTION_MAX",
+    "STOP_RADIUS",
+    "YIELD_FORCE",
+    "Escaper",
+    "Expert",
+    "HandParameters",
+    "Novice",
+    "Operator",
+    "waypoint_path",
+]
 
 NOVICE_PLAN_ERROR = 0.02
 """Scale of the random bend of a novice's remembered path [m] (robot side)."""
@@ -57,6 +90,12 @@ EXIT_MARGIN = 0.7
 """An escaping operator aims this far below the tunnel threshold (a clear exit)."""
 YIELD_FORCE = 1.0
 """Guidance forces below this [N] are yielded to proportionally less (none in free mode)."""
+STOP_RADIUS = 0.01
+"""The stop rule's "I am there": the device within this distance of where the operator means to end [m],
+robot side (the task's goal tolerance). A distance, not a speed: a hand's tremor keeps a device moving."""
+COCONTRACTION_MAX = 4.0
+"""The largest factor by which co-contraction raises the hand's stiffness and damping (Gomi & Osu
+1998 measured two- to four-fold rises of endpoint stiffness)."""
 
 
 @dataclass
@@ -84,6 +123,20 @@ class HandParameters:
     adapt_time : float
         While the operator pushes against the guidance, their yield grows toward 1 with this
         time constant [s] (they give in to a guidance they keep fighting); ``inf``: never.
+    start_delay : float
+        The intention starts to advance this long after the trial's start [s].
+    pause_rate : float
+        Pauses per second while the intention advances [1/s] (0: none).
+    pause_time : float
+        Mean length of a pause [s] (exponentially distributed).
+    cocontraction : float
+        Gain of the co-contraction: stiffness and damping rise by this factor per newton of felt
+        force [1/N] (0: a hand that never stiffens), at most :data:`COCONTRACTION_MAX`.
+    cocontraction_time : float
+        Time constant of the co-contraction's rise and fall [s].
+    stop_dwell : float
+        The operator presses stop after their intention has reached its end and the device has been
+        within :data:`STOP_RADIUS` of that end for this long [s]; ``inf``: never (the trial runs to an event).
     """
 
     stiffness: float = 250.0
@@ -95,6 +148,22 @@ class HandParameters:
     noise_cutoff: float = 2.0
     yield_: float = 0.5
     adapt_time: float = 3.0
+    start_delay: float = 0.0
+    pause_rate: float = 0.0
+    pause_time: float = 0.5
+    cocontraction: float = 0.0
+    cocontraction_time: float = 0.25
+    stop_dwell: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ("start_delay", "pause_rate", "cocontraction"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise UserError(f"HandParameters: {name} must be a finite number >= 0, got {value!r}")
+        for name in ("pause_time", "cocontraction_time", "stop_dwell"):
+            value = getattr(self, name)
+            if not (value > 0):  # stop_dwell may be inf (never stops)
+                raise UserError(f"HandParameters: {name} must be positive, got {value!r}")
 
 
 def waypoint_path(waypoints: np.ndarray, spacing: float = PATH_SAMPLE) -> np.ndarray:
@@ -118,7 +187,7 @@ class Operator:
     name = "operator"
 
     NATIVE_POLICY = SNAPSHOT
-    NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_speed", "_lead", "_dt", "_delay_ticks")
+    NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_pace", "_speed", "_lead", "_dt", "_delay_ticks", "_stop_radius")
     """What :meth:`native_twin` copies (after each :meth:`reset`)."""
 
     def __init__(self, hand: HandParameters | None = None):
@@ -156,6 +225,10 @@ class Operator:
         self._opposed = 0.0  # accumulated time spent pushing against the guidance [s]
         self._s_int = 0.0
         self._seg = 0
+        self._activation = 0.0  # the felt force, low-passed: drives the co-contraction [N]
+        self._still = 0.0  # how long the device has been at rest with the intention at its end [s]
+        self._stop_radius = mapping.beta * STOP_RADIUS  # master side [m]
+        self.stopped = False
         if h.noise > 0:
             b, a = butterworth(1, float(min(h.noise_cutoff, 0.45 * rate)), float(rate))
             white = rng.standard_normal((n_ticks + 50, scene.dim))
@@ -165,6 +238,25 @@ class Operator:
             colored = np.zeros((n_ticks + 2, scene.dim))
         self._noise_rows = np.ascontiguousarray(colored)
         self._extra_reset(rng)
+        self._pace = self._pace_rows(self._noise_rows.shape[0], rate, rng)
+
+    def _pace_rows(self, rows: int, rate: float, rng: np.random.Generator) -> np.ndarray:
+        """Per tick, whether the intention advances (1) or waits (0): the start latency, then pauses.
+
+        Pauses start as a Poisson process in moving time and last an exponential time; the draws come
+        after every other draw of the trial, and only when pauses are on (a textbook hand's stream of
+        random numbers is unchanged)."""
+        h = self.hand
+        pace = np.ones(rows)
+        k = min(rows, round(h.start_delay * rate))
+        pace[:k] = 0.0
+        if h.pause_rate > 0:
+            while k < rows:
+                k += round(rng.exponential(1.0 / h.pause_rate) * rate)  # moving ticks to the next pause
+                length = max(1, round(rng.exponential(h.pause_time) * rate))
+                pace[k : k + length] = 0.0
+                k += length
+        return np.ascontiguousarray(pace)
 
     def _extra_reset(self, rng) -> None:
         """Subclass hook."""
@@ -188,6 +280,7 @@ class Operator:
             self._plan,
             self._s,
             self._noise_rows,
+            self._pace,
             float(h.stiffness),
             float(h.damping),
             float(self._speed),
@@ -197,6 +290,11 @@ class Operator:
             float(h.yield_),
             float(h.adapt_time),
             YIELD_FORCE,
+            float(h.cocontraction),
+            float(h.cocontraction_time),
+            COCONTRACTION_MAX,
+            float(self._stop_radius),
+            float(h.stop_dwell),
         )
 
     def _project(self, x: list) -> float:
@@ -237,7 +335,7 @@ class Operator:
                 f"{self.name}: the trial has run longer than the {self._noise_rows.shape[0] - 1} ticks reset() prepared"
             )
         if self._lists is None:  # Python floats are cheaper than numpy per tick for 2-3 axes
-            self._lists = (self._plan.tolist(), self._s.tolist(), self._noise_rows.tolist())
+            self._lists = (self._plan.tolist(), self._s.tolist(), self._noise_rows.tolist(), self._pace.tolist())
         xs, us = x.tolist(), u_c.tolist()
         self._hist_x.append(xs)
         self._hist_u.append(us)
@@ -249,21 +347,35 @@ class Operator:
         h = self.hand
         n = len(x)
         s_seen = self._project(seen_x)
-        # the intention advances at the preferred speed (slowing near the ends), but waits for the device
+        # the intention advances at the preferred speed (slowing near the ends), but waits for the device,
+        # for the go signal and during pauses
         ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
-        self._s_int = min(self._s_int + ramp * self._speed * self._dt, s_seen + self._lead, self._length)
+        step = self._lists[3][k] * ramp * self._speed * self._dt
+        self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
         target = self._point(self._s_int)
+        felt = math.sqrt(sum(u * u for u in felt_u))
+        # co-contraction: stiffness and damping rise with the felt force (first order), capped
+        self._activation += self._dt / h.cocontraction_time * (felt - self._activation)
+        g = min(1.0 + h.cocontraction * self._activation, COCONTRACTION_MAX)
+        stiffness, damping = h.stiffness * g, h.damping * g
         if sum(felt_u[m] * (target[m] - x[m]) for m in range(n)) < 0.0:
             self._opposed += self._dt
         y = h.yield_
         if math.isfinite(h.adapt_time) and self._opposed > 0.0:
             y = 1.0 - (1.0 - y) * math.exp(-self._opposed / h.adapt_time)
         if y:
-            felt = math.sqrt(sum(u * u for u in felt_u))
             y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
-            target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / h.stiffness) for m in range(n)]
+            target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness) for m in range(n)]
+        # the stop rule: at the end of the plan, the device seen there for stop_dwell
+        end = self._lists[0][-1]
+        if self._s_int >= self._length and sum((seen_x[m] - end[m]) ** 2 for m in range(n)) < self._stop_radius**2:
+            self._still += self._dt
+            if self._still >= h.stop_dwell:
+                self.stopped = True
+        else:
+            self._still = 0.0
         noise = self._lists[2][k]
-        return [h.stiffness * (target[m] - x[m]) - h.damping * v[m] + noise[m] for m in range(n)]
+        return [stiffness * (target[m] - x[m]) - damping * v[m] + noise[m] for m in range(n)]
 
 
 class Expert(Operator):
@@ -314,6 +426,9 @@ class Novice(Operator):
         Largest share of the pull toward the straight line.
     speed_spread : (float, float)
         Range of the random speed factor.
+    goal_error : float
+        Scale of where they remember the goal [m] (robot side): the plan's end is moved by
+        ``N(0, goal_error^2)`` per axis, blended in over the plan's last third (0: the true goal).
     """
 
     name = "novice"
@@ -324,11 +439,15 @@ class Novice(Operator):
         plan_error: float = NOVICE_PLAN_ERROR,
         corner_cut: float = NOVICE_CORNER_CUT,
         speed_spread=(0.7, 1.3),
+        goal_error: float = 0.0,
     ):
         super().__init__(hand)
         self.plan_error = float(plan_error)
         self.corner_cut = float(corner_cut)
         self.speed_spread = speed_spread
+        if not (math.isfinite(goal_error) and goal_error >= 0):
+            raise UserError(f"Novice: goal_error must be a finite number of metres >= 0, got {goal_error!r}")
+        self.goal_error = float(goal_error)
 
     def make_plan(self, scene, start, rng, controller):
         shown = np.allclose(start, scene.waypoints[0])
@@ -340,6 +459,9 @@ class Novice(Operator):
         offset = np.zeros_like(path)
         for k in range(1, 4):
             offset += np.outer(np.sin(k * np.pi * u), rng.normal(0.0, self.plan_error / k, scene.dim))
+        if self.goal_error > 0:  # the goal as they remember it: drawn after the plan's other draws
+            w = np.clip((u - 2.0 / 3.0) * 3.0, 0.0, 1.0)
+            offset += np.outer(w * w * (3.0 - 2.0 * w), rng.normal(0.0, self.goal_error, scene.dim))  # smoothstep
         return path + offset
 
     def _extra_reset(self, rng):

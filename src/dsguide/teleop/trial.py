@@ -320,6 +320,9 @@ def run_trial(
         if sum((x_r[j] - goal[j]) ** 2 for j in range(n)) <= tol2:
             outcome = "goal"
             break
+        if getattr(operator, "stopped", False):  # the operator pressed stop (their stop rule)
+            outcome = "stopped"
+            break
         u_prev = u_c.copy()
         dev.step(uc, uh)
     result = _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
@@ -330,7 +333,7 @@ def run_trial(
     return result
 
 
-NATIVE_OUTCOMES = ("timeout", "goal", "collision")
+NATIVE_OUTCOMES = ("timeout", "goal", "collision", "stopped")
 """The native trial's outcome codes, in order."""
 
 
