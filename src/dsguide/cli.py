@@ -67,6 +67,18 @@ def _positive_int(text: str) -> int:
     return _option(text, int, lambda v: v >= 1, "a positive integer (1 or more)")
 
 
+def _counts(text: str) -> tuple[int, ...]:
+    """Comma-separated participant counts, each at least 2 (``6,12,24``)."""
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        values = ()
+    if not values or min(values) < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected participant counts of at least 2, comma-separated (e.g. 6,12,24)")
+    return values
+
+
 def _seconds(text: str) -> float:
     """A positive, finite number of seconds."""
     return _option(text, float, lambda v: 0 < v < float("inf"), "a positive, finite number of seconds")
@@ -160,8 +172,26 @@ def cmd_study(args) -> int:
         failed_time=args.failed_time,
         scheduler=args.scheduler,
         progress=Progress(0, quiet=args.quiet),
+        replicates=args.replicates,
     )
     return _done("study", result)
+
+
+def cmd_power(args) -> int:
+    from . import jobs  # imported when a command runs: --help and --version stay fast
+
+    result = jobs.power(
+        args.out,
+        subjects=args.subjects,
+        replicates=args.replicates,
+        trials=args.trials,
+        seed=args.seed,
+        population_path=args.population,
+        jobs=args.jobs or usable_cpus(),
+        resume=args.resume,
+        progress=Progress(0, quiet=args.quiet),
+    )
+    return _done("power", result)
 
 
 def cmd_calibrate(args) -> int:
@@ -408,9 +438,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--resume", action="store_true", help="continue an interrupted study in --out (same parameters)")
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
+    p.add_argument("--replicates", type=_positive_int, default=1,
+                   help="run the study this many times (seeds SEED, SEED+1, ...) and report how often each of the "
+                        "paper's statements holds, with a 95%% interval (default 1)")  # fmt: skip
     p.add_argument("--out", default="dsguide-study", help="output folder (default: dsguide-study/)")
     quiet(p)
     p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("power", help="how many participants a real study needs: simulated studies of several sizes")
+    p.add_argument("--subjects", type=_counts, default=(6, 12, 24), help="participant counts, comma-separated (default 6,12,24)")
+    p.add_argument("--replicates", type=_positive_int, default=20, help="simulated studies per count (default 20)")
+    p.add_argument("--trials", type=_positive_int, default=3, help="trials per condition (default 3)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the first study (the others: SEED+1, ...)")
+    p.add_argument("--population", default="calibrated", help="'calibrated' (default), 'textbook' or a population TOML file")
+    p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    p.add_argument("--out", default="dsguide-power", help="output folder (default: dsguide-power/)")
+    quiet(p)
+    p.set_defaults(func=cmd_power)
 
     p = sub.add_parser("teleop", help="the live loop: a device, a controller and the scene; records the trial log")
     p.add_argument("--device", default="sim",

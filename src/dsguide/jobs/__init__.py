@@ -45,7 +45,7 @@ from .environment import info
 from .figures import guidance_summary, motion_summary
 from .live import export, serve, teleop
 from .motion import demo, guidance, learn_files
-from .simulated import DASK_TIMEOUT_S, calibrate, study, sweep, tune
+from .simulated import DASK_TIMEOUT_S, calibrate, power, study, sweep, tune
 from .tables import analyze, metrics
 
 __all__ = [
@@ -70,6 +70,7 @@ __all__ = [
     "load_scene",
     "metrics",
     "motion_summary",
+    "power",
     "serve",
     "study",
     "sweep",

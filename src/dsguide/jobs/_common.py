@@ -156,7 +156,9 @@ def _robot_summary(results: dict) -> dict | None:
     }
 
 
-def _stats_report(stats: dict, out: Path, title: str, intro: str, paper: list | None = None) -> tuple[Path, list]:
+def _stats_report(
+    stats: dict, out: Path, title: str, intro: str, paper: list | None = None, replicates: dict | None = None
+) -> tuple[Path, list]:
     plot_study(stats, out / "study.png")
     conds = stats["conditions"]
     header = ("measure", *conds, "test")
@@ -177,15 +179,22 @@ def _stats_report(stats: dict, out: Path, title: str, intro: str, paper: list | 
     sections = []
     if paper:
         agree = sum(r["agrees"] for r in paper)
-        sections.append(
-            {
-                "heading": "Against the paper (Xue, Michel & Lee, section 3.4 and Fig. 7)",
-                "text": f"The simulation agrees with {agree} of the paper's {len(paper)} statements (success within 15 points; "
-                "the same significant pairs, in the same direction, at p < 0.05). The paper gives no means for time and jerk.",
-                "columns": ("statement", "paper", "simulation", "agrees"),
-                "table": [(r["measure"], r["paper"], r["simulation"], "yes" if r["agrees"] else "no") for r in paper],
-            }
+        text = (
+            f"The simulation agrees with {agree} of the paper's {len(paper)} statements (success within 15 points; "
+            "the same significant pairs, in the same direction, at p < 0.05). The paper gives no means for time and jerk."
         )
+        columns: tuple = ("statement", "paper", "simulation", "agrees")
+        table = [(r["measure"], r["paper"], r["simulation"], "yes" if r["agrees"] else "no") for r in paper]
+        if replicates:
+            by = {r["measure"]: r for r in replicates["statements"]}
+            R = len(replicates["seeds"])
+            text += (f" A simulated study is a sample too: the last column is how often each statement holds over {R} "
+                     f"replicates of the whole study (seeds {replicates['seeds'][0]}-{replicates['seeds'][-1]}), with a "
+                     "Wilson 95 % interval.")  # fmt: skip
+            columns = (*columns, f"agrees in {R} replicates")
+            table = [(*row, _share(by.get(row[0]))) for row in table]
+        sections.append({"heading": "Against the paper (Xue, Michel & Lee, section 3.4 and Fig. 7)", "text": text,
+                         "columns": columns, "table": table})  # fmt: skip
     report = write_report(
         out / "report.html",
         title,
@@ -212,7 +221,18 @@ def _stats_report(stats: dict, out: Path, title: str, intro: str, paper: list | 
     ]
     if paper:
         printed.append(("agrees with the paper", f"{sum(r['agrees'] for r in paper)} of {len(paper)} statements (report.html)"))
+        if replicates:
+            held = sum(r["share"] > 0.5 for r in replicates["statements"])
+            printed.append((f"over {len(replicates['seeds'])} replicates", f"{held} of {len(paper)} statements hold in most"))
     return report, printed
+
+
+def _share(row: dict | None) -> str:
+    """``k / R (share %, [low, high] %)`` of a replicated statement."""
+    if row is None:
+        return ""
+    lo, hi = row["interval"]
+    return f"{row['agrees']} / {row['replicates']} ({100 * row['share']:.0f} %, [{100 * lo:.0f}, {100 * hi:.0f}] %)"
 
 
 def _write_dicts(path: Path, rows: list[dict]) -> Path:

@@ -13,6 +13,7 @@ from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_new_outputs, check_writable_dir
 from ..study.paper import compare_with_paper
 from ..study.protocol import Population, n_trials, run_study
+from ..study.replicates import agreement
 from ..study.stats import analyze as analyze_tables
 from ._common import JobResult, _stats_report, _use_agg, _write_dicts, load_scene
 
@@ -33,6 +34,7 @@ def study(
     failed_time: str = "longest",
     scheduler: str | None = None,
     progress: Progress | None = None,
+    replicates: int = 1,
 ) -> JobResult:
     """The paper's user study with simulated participants: ``trials.csv``, ``stats.json``, ``report.html``.
 
@@ -55,16 +57,25 @@ def study(
         Address of a Dask scheduler: the blocks of trials run on its workers (extra ``cluster``).
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
+    replicates : int
+        Run the study this many times, with the seeds ``seed, seed + 1, ...`` (the others in
+        ``out/replicates/``), and report how often each of the paper's statements holds, with a 95 %
+        interval (:mod:`dsguide.study.replicates`). The paper's task only.
     """
+    if not (isinstance(replicates, int) and replicates >= 1):
+        raise UserError(f"study: replicates must be a positive integer, got {replicates!r}")
+    if replicates > 1 and scene_path is not None:
+        raise UserError("study: --replicates compares with the paper's statements, which are about the paper's task (no --scene)")
     _use_agg()
     client, executor, workers = _dask(scheduler)  # before the folder: a wrong address leaves nothing behind
     out = check_writable_dir(out)
     population = Population.resolve(population_path)
     total = n_trials(subjects, trials)
     progress = progress or Progress(0, quiet=True)
-    progress.total = 2
+    progress.total = 2 + (replicates > 1)
     t0 = time.perf_counter()
     where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
+    folders = [out] + [out / "replicates" / f"seed_{seed + r}" for r in range(1, replicates)]
     try:
         with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
             path = run_study(
@@ -79,6 +90,13 @@ def study(
                 progress=lambda done, n: progress.update(done, n, "trials"),
                 executor=executor,
             )
+        if replicates > 1:
+            with progress.stage(f"{replicates - 1} replicates with the seeds {seed + 1}..{seed + replicates - 1}"):
+                for r, folder in enumerate(folders[1:], start=1):
+                    folder.mkdir(parents=True, exist_ok=True)
+                    run_study(folder, subjects=subjects, trials=trials, seed=seed + r, population=population,
+                              jobs=workers or jobs, resume=resume, executor=executor)  # fmt: skip
+                    progress.update(r, replicates - 1, "replicates")
     finally:
         if client is not None:
             client.close()
@@ -96,6 +114,10 @@ def study(
         paper = compare_with_paper(stats) if scene_path is None else None  # the paper's task only
         if paper:
             stats["paper_comparison"] = paper
+        if replicates > 1:
+            others = [compare_with_paper(analyze_tables(f / "trials.csv", failed_time_rule=failed_time)) for f in folders[1:]]
+            seeds = [seed + r for r in range(replicates)]
+            stats["paper_replicates"] = {"seeds": seeds, "statements": agreement([paper, *others])}
         atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(
             stats,
@@ -105,8 +127,70 @@ def study(
             "familiarisation trial each; VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
             f"{failed_time} rule.",
             paper,
+            stats.get("paper_replicates"),
         )
     return JobResult([path, out / "stats.json", report], rows, stats)
+
+
+def power(
+    out,
+    *,
+    subjects=(6, 12, 24),
+    replicates: int = 20,
+    trials: int = 3,
+    seed: int = 0,
+    population_path=None,
+    jobs: int = 1,
+    resume: bool = False,
+    progress: Progress | None = None,
+) -> JobResult:
+    """How many participants a real study needs: ``power.csv``, ``power.json``, ``power.png``.
+
+    For each participant count, ``replicates`` simulated studies (seeds ``seed, seed + 1, ...``, each in
+    ``out/n<N>/seed_<S>/``, resumable); the power of each of the paper's pairwise statements is the share
+    of studies in which it holds (significant at 0.05 after Bonferroni, in the paper's direction), with a
+    Wilson 95 % interval. The headline is :data:`~dsguide.study.replicates.POWER_PAIR`.
+    """
+    from ..study.replicates import POWER_PAIR, power_rows
+
+    counts = sorted({int(n) for n in subjects})
+    if not counts or counts[0] < 2:
+        raise UserError(f"power: subjects must be participant counts of at least 2, got {list(subjects)!r}")
+    if not (isinstance(replicates, int) and replicates >= 2):
+        raise UserError(f"power: replicates must be an integer >= 2, got {replicates!r}")
+    _use_agg()
+    out = check_writable_dir(out)
+    population = Population.resolve(population_path)
+    progress = progress or Progress(0, quiet=True)
+    progress.total = len(counts) + 1
+    by_n: dict[int, list[list[dict]]] = {}
+    for n in counts:
+        with progress.stage(f"{replicates} studies of {n} participants ({n_trials(n, trials)} trials each)"):
+            by_n[n] = []
+            for r in range(replicates):
+                folder = out / f"n{n}" / f"seed_{seed + r}"
+                folder.mkdir(parents=True, exist_ok=True)
+                path = run_study(folder, subjects=n, trials=trials, seed=seed + r, population=population, jobs=jobs,
+                                 resume=resume or (folder / "trials.csv").exists())  # fmt: skip
+                by_n[n].append(compare_with_paper(analyze_tables(path)))
+                progress.update(r + 1, replicates, "studies")
+    with progress.stage("power per statement, figure"):
+        statements = [r["measure"] for r in by_n[counts[0]][0] if " vs " in r["measure"]]
+        table = {m: power_rows(by_n, m) for m in statements}
+        summary = {"population": str(population_path or "textbook"), "replicates": replicates, "trials": trials,
+                   "seed": seed, "headline": POWER_PAIR, "power": table}  # fmt: skip
+        json_path = atomic_write_json(out / "power.json", summary)
+        csv_rows = [{"statement": m, **{k: v for k, v in row.items() if k != "interval"}, "low": row["interval"][0],
+                     "high": row["interval"][1]} for m, rows_ in table.items() for row in rows_]  # fmt: skip
+        csv_path = _write_dicts(out / "power.csv", csv_rows)
+        from ..study.figures import plot_power
+
+        fig_path = out / "power.png"
+        plot.save_figure(plot_power(table, POWER_PAIR), fig_path, 130)
+    rows = [(f"{POWER_PAIR}, {r['subjects']} participants",
+             f"power {100 * r['power']:.0f} % [{100 * r['interval'][0]:.0f}, {100 * r['interval'][1]:.0f}] "
+             f"({r['significant']} of {r['replicates']} studies)") for r in table.get(POWER_PAIR, [])]  # fmt: skip
+    return JobResult([csv_path, json_path, fig_path], rows, summary)
 
 
 def calibrate(

@@ -9,7 +9,7 @@ import numpy as np
 from ..plot import save_figure
 from .stats import TENDENCY
 
-__all__ = ["WILSON_Z", "plot_calibration", "plot_study", "plot_sweep", "plot_tune", "wilson_interval"]
+__all__ = ["WILSON_Z", "plot_calibration", "plot_power", "plot_study", "plot_sweep", "plot_tune", "wilson_interval"]
 
 LABELS = {
     "success": "success rate [%]",
@@ -155,6 +155,31 @@ def plot_calibration(result):
     ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
+    return fig
+
+
+def plot_power(table: dict, headline: str):
+    """Power (share of simulated studies in which a statement holds) against the number of participants,
+    one line per pairwise statement of the paper, the headline bold; bands are Wilson 95 % intervals."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
+    for measure, rows in table.items():
+        n = np.array([r["subjects"] for r in rows], float)
+        p = 100 * np.array([r["power"] for r in rows], float)
+        lo = 100 * np.array([r["interval"][0] for r in rows], float)
+        hi = 100 * np.array([r["interval"][1] for r in rows], float)
+        bold = measure == headline
+        line = ax.plot(n, p, "o-", lw=2.2 if bold else 1.0, ms=5 if bold else 3, label=measure, alpha=1.0 if bold else 0.7)
+        if bold:
+            ax.fill_between(n, lo, hi, color=line[0].get_color(), alpha=0.2, lw=0)
+    ax.axhline(80, color="0.5", ls="--", lw=0.8)
+    ax.text(ax.get_xlim()[0], 81, " 80 %", fontsize=7, color="0.4", va="bottom")
+    ax.set_xlabel("participants")
+    ax.set_ylabel("power [%] (statement holds)")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
     return fig
 
 
