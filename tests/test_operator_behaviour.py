@@ -39,6 +39,12 @@ def test_the_intention_waits_for_the_go_signal():
     moved = np.linalg.norm(res.log.xr - res.log.xr[0], axis=1)
     assert moved[:750].max() < 1e-9  # a still, noiseless hand holds the device where it is until the go
     assert 0.75 < m["onset_s"] < 1.2
+    # signal-dependent noise: a noisy hand (0.3 N) whose noise vanishes at rest also holds still until the go
+    quiet = run_trial(SCENE, FreeMode(2), Novice(HandParameters(start_delay=0.75, noise_at_rest=0.0)), seed=1, record=False)
+    loud = run_trial(SCENE, FreeMode(2), Novice(HandParameters(start_delay=0.75)), seed=1, record=False)
+    assert np.linalg.norm(quiet.log.xr[:750] - quiet.log.xr[0], axis=1).max() < 1e-9
+    assert np.linalg.norm(loud.log.xr[:750] - loud.log.xr[0], axis=1).max() > 1e-4  # constant noise moves it
+    assert trial_metrics(quiet.log)["onset_s"] > 0.75 > trial_metrics(loud.log)["onset_s"]
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -143,8 +149,9 @@ def test_the_native_hand_behaves_as_the_python_one(learned, controller):
         results = []
         for native in (True, False):
             ctrl = FreeMode(2) if controller == "free" else VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
-            op = Novice(HandParameters(start_delay=0.6, pause_rate=0.4, pause_time=0.5, cocontraction=0.4, stop_dwell=0.8),
-                        goal_error=0.04)  # fmt: skip
+            hand = HandParameters(start_delay=0.6, pause_rate=0.4, pause_time=0.5, cocontraction=0.4, stop_dwell=0.8,
+                                  noise_at_rest=0.2)  # fmt: skip
+            op = Novice(hand, goal_error=0.04)
             results.append(run_trial(SCENE, ctrl, op, seed=seed, record=False, native=native))
         a, b = (r.log for r in results)
         assert results[0].outcome == results[1].outcome and len(a) == len(b)
@@ -168,7 +175,9 @@ def test_a_population_file_may_say_a_person_never_stops(tmp_path):
         Population.load(path)
 
 
-@pytest.mark.parametrize("bad", [{"start_delay": -1.0}, {"pause_time": 0.0}, {"cocontraction": math.nan}, {"stop_dwell": 0.0}])
+@pytest.mark.parametrize(
+    "bad", [{"start_delay": -1.0}, {"pause_time": 0.0}, {"cocontraction": math.nan}, {"stop_dwell": 0.0}, {"noise_at_rest": 1.5}]
+)
 def test_hand_parameters_refuse_what_no_hand_has(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         HandParameters(**bad)

@@ -207,6 +207,7 @@ def cmd_calibrate(args) -> int:
         progress=Progress(0, quiet=args.quiet),
         overwrite=args.force,
         jobs=args.jobs or usable_cpus(),
+        start_path=args.start,
     )
     return _done("calibrate", result)
 
@@ -552,6 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=_positive_int, default=120, help="evaluations of the fit's objective (default 120)")
     p.add_argument("--subjects", type=_positive_int, default=40, help="simulated participants per evaluation (default 40)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated participants")
+    p.add_argument("--start", help="a population to start from (name or TOML file): its values are the first candidate")
     p.add_argument("--jobs", type=_positive_int, default=None, help=JOBS_HELP)
     p.add_argument("--out", default="dsguide-calibration", help="output folder (default: dsguide-calibration/)")
     quiet(p)

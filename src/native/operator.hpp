@@ -22,6 +22,7 @@ struct HandConfig {
     double yield = 0, adapt_time = INFINITY, yield_force = 1.0;
     double cocontraction = 0, cocontraction_time = 0.25, cocontraction_max = 4.0;  // co-contraction
     double stop_radius = 0, stop_dwell = INFINITY;                                  // the stop rule (master side)
+    double noise_at_rest = 1.0;  // the noise's share when the intention does not move (signal-dependent noise)
 };
 
 class OperatorCore {
@@ -56,7 +57,10 @@ class OperatorCore {
         const double s_seen = project(seen_x);
         double ramp = std::min(1.0, 0.2 + (length_ - s_int_) / (4 * c_.lead + 1e-12));
         const double step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
+        const double before = s_int_;
         s_int_ = std::min(std::min(s_int_ + step, s_seen + c_.lead), length_);
+        const double full = c_.speed * c_.dt;
+        const double motion = full > 0.0 ? std::min(1.0, (s_int_ - before) / full) : 0.0;
         double target[kMaxDim];
         point(s_int_, target);
         const double felt = std::sqrt(dot(felt_u, felt_u, n));
@@ -82,7 +86,8 @@ class OperatorCore {
             still_ = 0.0;
         }
         const double* noise = &c_.noise[static_cast<size_t>(k) * n];
-        for (int m = 0; m < n; ++m) out[m] = stiffness * (target[m] - x[m]) - damping * v[m] + noise[m];
+        const double scale = c_.noise_at_rest + (1.0 - c_.noise_at_rest) * motion;
+        for (int m = 0; m < n; ++m) out[m] = stiffness * (target[m] - x[m]) - damping * v[m] + noise[m] * scale;
         return true;
     }
 

@@ -204,6 +204,7 @@ def calibrate(
     progress: Progress | None = None,
     overwrite: bool = False,
     jobs: int = 1,
+    start_path=None,
 ) -> JobResult:
     """Fit the simulated novices to recorded free-mode trials: ``population.toml``, ``calibration.json``, a figure.
 
@@ -225,6 +226,9 @@ def calibrate(
         Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     jobs : int
         Worker processes for the simulated participants (the result does not depend on it).
+    start_path : str or Path, optional
+        A population (name or TOML file) to start from: its unfitted fields are kept and its fitted values
+        are the search's first candidate (default: the textbook population with the literature co-contraction).
     """
     from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
     from ..study.calibration import calibrate as fit
@@ -243,7 +247,8 @@ def calibrate(
         pool = process_pool(jobs) if jobs > 1 else None
         try:
             with single_blas_thread():
-                result = fit(real, scene, budget=budget, subjects=subjects, seed=seed, executor=pool,
+                start = Population.resolve(start_path) if start_path is not None else None
+                result = fit(real, scene, budget=budget, subjects=subjects, seed=seed, executor=pool, start=start,
                              progress=lambda d, n: progress.update(d, n, "evaluations"))  # fmt: skip
         finally:
             if pool is not None:

@@ -88,6 +88,7 @@ FITTED = {
     "goal_error": ("goal_error", "mean", 0.0, 0.08, False),
     "stop_dwell": ("stop_dwell", "mean", 0.2, 20.0, True),
     "pause_rate": ("pause_rate", "mean", 0.0, 0.5, False),
+    "noise_at_rest": ("noise_at_rest", "mean", 0.0, 1.0, False),
 }
 """The fitted parameters and their search bounds."""
 FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3)}
@@ -296,6 +297,18 @@ def _population(base: Population, u: np.ndarray) -> Population:
     return replace(base, **changes)
 
 
+def _coordinates(population: Population) -> np.ndarray:
+    """The normalised coordinates in [0, 1]^k of a population's :data:`FITTED` values (clipped to the bounds)."""
+    u = []
+    for name, (_field, _part, lo, hi, log_scale) in FITTED.items():
+        v = min(max(fitted_values(population)[name], lo), hi)
+        if log_scale:
+            u.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
+        else:
+            u.append((v - lo) / (hi - lo))
+    return np.array(u)
+
+
 def fitted_values(population: Population) -> dict:
     """The :data:`FITTED` parameters of a population, by name."""
     return {name: getattr(population, field)[0 if part == "mean" else 1] for name, (field, part, *_) in FITTED.items()}
@@ -357,7 +370,8 @@ def calibrate(
     scene : Scene
         The task the trials were recorded on.
     start : Population, optional
-        The population whose :data:`FITTED` fields are fitted (default: the textbook one).
+        The population whose :data:`FITTED` fields are fitted, and the search's first candidate (default:
+        the textbook one with :data:`FREE_MODE_BEHAVIOUR`).
     budget : int
         Evaluations of the objective (half Latin-hypercube search, half Nelder-Mead); >= 2.
     subjects, trials : int
@@ -394,7 +408,8 @@ def calibrate(
 
     k = len(FITTED)
     n_search = max(1, budget // 2)
-    for u in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search):
+    objective(_coordinates(base))  # the starting population itself is a candidate (a warm start: --start)
+    for u in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search - 1):
         objective(u)
     left = budget - n_search
     if left > 0:

@@ -109,13 +109,15 @@ POPULATION_RANGES = {
     "cocontraction": (0.0, 5.0),
     "cocontraction_time": (0.01, 5.0),
     "stop_dwell": (0.05, math.inf),
+    "noise_at_rest": (0.0, 1.0),
 }
 """The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
 POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N",
                     "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction", "start_delay": "s",
                     "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "cocontraction": "1/N",
-                    "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)"}  # fmt: skip
+                    "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)",
+                    "noise_at_rest": "a fraction"}  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
 
@@ -127,7 +129,7 @@ class Population:
     The means are the :class:`~dsguide.teleop.operators.Novice` defaults (sources in
     :mod:`dsguide.teleop.operators`); the coefficients of variation are dsguide's choice,
     of the order reported between individuals for arm impedance (~30 %) and movement
-    speed and reaction time (~20 %). ``yield_`` is clipped to [0, 1].
+    speed and reaction time (~20 %). ``yield_`` and ``noise_at_rest`` are clipped to [0, 1].
     """
 
     stiffness: tuple[float, float] = (HandParameters.stiffness, 0.3)
@@ -146,6 +148,7 @@ class Population:
     cocontraction: tuple[float, float] = (HandParameters.cocontraction, 0.3)
     cocontraction_time: tuple[float, float] = (HandParameters.cocontraction_time, 0.3)
     stop_dwell: tuple[float, float] = (HandParameters.stop_dwell, 0.3)
+    noise_at_rest: tuple[float, float] = (HandParameters.noise_at_rest, 0.0)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -219,11 +222,12 @@ class Population:
             sigma = math.sqrt(math.log(1 + cv * cv))
             out[f.name] = mean * float(rng.lognormal(-0.5 * sigma * sigma, sigma)) if cv > 0 else mean
         out["yield_"] = min(max(out["yield_"], 0.0), 1.0)
+        out["noise_at_rest"] = min(max(out["noise_at_rest"], 0.0), 1.0)
         return out
 
     def operator(self, params: dict) -> Novice:
         names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
-                 "cocontraction", "cocontraction_time", "stop_dwell")  # fmt: skip
+                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest")  # fmt: skip
         hand = HandParameters(**{k: params[k] for k in names})
         return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
                       goal_error=params["goal_error"])  # fmt: skip

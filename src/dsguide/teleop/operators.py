@@ -118,6 +118,10 @@ class HandParameters:
         Motor noise, standard deviation per axis [N].
     noise_cutoff : float
         Cut-off of the motor-noise low-pass filter [Hz].
+    noise_at_rest : float
+        The motor noise's share left when the intention does not move (before the go, in pauses, at
+        the end; 1: constant noise). In between it scales with the intention's speed: signal-dependent
+        noise, which grows with the motor command (Harris & Wolpert 1998, Nature 394).
     yield_ : float
         Share of the felt guidance force the intention follows (0: ignore, 1: go with it).
     adapt_time : float
@@ -148,6 +152,7 @@ class HandParameters:
     noise_cutoff: float = 2.0
     yield_: float = 0.5
     adapt_time: float = 3.0
+    noise_at_rest: float = 1.0
     start_delay: float = 0.0
     pause_rate: float = 0.0
     pause_time: float = 0.5
@@ -156,6 +161,8 @@ class HandParameters:
     stop_dwell: float = math.inf
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.noise_at_rest <= 1.0):
+            raise UserError(f"HandParameters: noise_at_rest must lie in [0, 1] (a share), got {self.noise_at_rest!r}")
         for name in ("start_delay", "pause_rate", "cocontraction"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -295,6 +302,7 @@ class Operator:
             COCONTRACTION_MAX,
             float(self._stop_radius),
             float(h.stop_dwell),
+            float(h.noise_at_rest),
         )
 
     def _project(self, x: list) -> float:
@@ -351,7 +359,10 @@ class Operator:
         # for the go signal and during pauses
         ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
         step = self._lists[3][k] * ramp * self._speed * self._dt
+        before = self._s_int
         self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
+        full = self._speed * self._dt
+        motion = min(1.0, (self._s_int - before) / full) if full > 0.0 else 0.0  # the intention's speed, relative
         target = self._point(self._s_int)
         felt = math.sqrt(sum(u * u for u in felt_u))
         # co-contraction: stiffness and damping rise with the felt force (first order), capped
@@ -375,7 +386,8 @@ class Operator:
         else:
             self._still = 0.0
         noise = self._lists[2][k]
-        return [stiffness * (target[m] - x[m]) - damping * v[m] + noise[m] for m in range(n)]
+        scale = h.noise_at_rest + (1.0 - h.noise_at_rest) * motion  # signal-dependent noise (1 for a textbook hand)
+        return [stiffness * (target[m] - x[m]) - damping * v[m] + noise[m] * scale for m in range(n)]
 
 
 class Expert(Operator):
