@@ -18,6 +18,7 @@ from dsguide.scene import default_scene, dense_curve
 from dsguide.study.calibration import (
     FEATURES,
     FITTED,
+    _coordinates,
     _population,
     calibrate,
     distance,
@@ -52,23 +53,33 @@ def test_features_of_a_straight_constant_speed_motion(rate):
     assert f["success"]
     assert f["deviation_m"] == pytest.approx(0.01, rel=1e-3)  # distance to the nearest vertex of a 0.55 mm polyline
     assert f["path_length_m"] == pytest.approx(0.3, rel=0.01)
-    assert f["time_s"] == pytest.approx(3.0, rel=0.01)
+    assert f["time_s"] == pytest.approx(3.5, rel=0.01)  # from the go: 0.5 s at rest, then 3 s of motion
+    assert f["onset_s"] == pytest.approx(0.5 + 0.002 / 0.1, abs=1.5 / rate)  # 2 mm into the motion
+    assert f["rest_share"] < 0.02 and math.isnan(f["end_distance_m"]) and math.isnan(f["rest_share_failed"])
     assert f["peak_speed_m_s"] == pytest.approx(0.1, rel=0.02)  # the filter smooths the start's kink a little
 
 
 def test_features_do_not_depend_on_the_log_rate():
     a, b = trial_features(line_log(100.0, 0.08, 0.02), DEMO), trial_features(line_log(1000.0, 0.08, 0.02), DEMO)
     for k in FEATURES:
+        if math.isnan(a[k]):  # the failed trials' features of a successful one
+            assert math.isnan(b[k]), k
+            continue
         assert a[k] == pytest.approx(b[k], rel=0.01, abs=1e-9), k
 
 
-def test_a_failed_trial_has_only_the_features_of_all_trials():
+def test_a_trial_has_the_features_of_its_kind():
     log = line_log(100.0, 0.1, 0.0)
     log.meta = {"outcome": "stopped"}
-    f = trial_features(log, DEMO)
+    f = trial_features(log, DEMO, goal=np.array([0.5, 0.2]))
     assert not f["success"]
     for k, (_, which) in FEATURES.items():
         assert math.isnan(f[k]) == (which == "successful"), k
+    assert f["end_distance_m"] == pytest.approx(0.5 - 0.3, abs=1e-3)  # stopped at y = 0.3, the goal at 0.5
+    log.meta = {"outcome": "goal"}
+    f = trial_features(log, DEMO, goal=np.array([0.5, 0.2]))
+    for k, (_, which) in FEATURES.items():
+        assert math.isnan(f[k]) == (which == "failed"), k
 
 
 def test_objective_is_zero_against_itself_and_grows_with_a_shift():
@@ -96,7 +107,9 @@ def test_simulation_uses_common_random_numbers():
     a = simulate_free(Population(), scene, subjects=2, trials=2, seed=3)
     b = simulate_free(Population(), scene, subjects=2, trials=2, seed=3)
     assert a == b
-    slower = simulate_free(_population(Population(), np.array([0.0, 0.2, 0.5, 0.3, 0.3])), scene, subjects=2, trials=2, seed=3)
+    u = _coordinates(Population())
+    u[list(FITTED).index("speed")] = 0.0  # the slowest preferred speed of the search
+    slower = simulate_free(_population(Population(), u), scene, subjects=2, trials=2, seed=3)
     assert np.nanmean([r["peak_speed_m_s"] for r in slower]) < np.nanmean([r["peak_speed_m_s"] for r in a])
 
 
@@ -110,11 +123,15 @@ def test_calibration_recovers_a_known_population():
     scene = default_scene()
     truth = Population(speed=(0.05, 0.2))
     real = simulate_free(truth, scene, subjects=12, trials=3, seed=99)
-    result = calibrate(real, scene, budget=24, subjects=12, seed=0)
+    result = calibrate(real, scene, budget=16, subjects=12, seed=0, fit=("speed", "speed_cv"), start=Population())
     speed = fitted_values(result.population)["speed"]
     assert abs(math.log(speed / 0.05)) < abs(math.log(0.12 / 0.05)) / 2
     assert result.objective == min(result.history)
-    assert len(result.history) <= 24
+    assert len(result.history) <= 16
+    assert set(result.identifiability) == {"speed", "speed_cv"}
+    assert fitted_values(result.population)["corner_cut"] == Population().corner_cut[0]  # not fitted: kept
+    with pytest.raises(ValueError, match="fit must name some of"):
+        calibrate(real, scene, budget=4, fit=("sped",))
 
 
 def test_bad_log_folders_are_refused(tmp_path):

@@ -360,6 +360,7 @@ def calibrate(
     seed: int = 0,
     progress=None,
     executor=None,
+    fit=None,
 ) -> CalibrationResult:
     """Fit the novice population to recorded free-mode trials (module docstring).
 
@@ -382,6 +383,8 @@ def calibrate(
         Called with ``(done, budget)`` after each evaluation.
     executor : concurrent.futures.Executor, optional
         Runs each evaluation's participants in parallel (the same result as without it).
+    fit : sequence of str, optional
+        The :data:`FITTED` parameters to fit (default: all); the others keep the ``start`` population's values.
     """
     if not (isinstance(budget, int) and budget >= 2):
         raise UserError(f"calibrate: budget must be an integer >= 2, got {budget!r}")
@@ -391,6 +394,18 @@ def calibrate(
     if not real:
         raise UserError("calibrate: no recorded trials")
     base = start or replace(Population(), **FREE_MODE_BEHAVIOUR)
+    names = list(FITTED) if fit is None else list(fit)
+    unknown = [n for n in names if n not in FITTED]
+    if unknown or not names:
+        raise UserError(f"calibrate: fit must name some of {list(FITTED)}, got {list(names)!r}")
+    free = [list(FITTED).index(n) for n in names]
+    u_start = _coordinates(base)
+
+    def full(v) -> np.ndarray:
+        u = u_start.copy()
+        u[free] = v
+        return u
+
     t0 = time.perf_counter()
     history: list[float] = []
     best: dict = {"D": math.inf}
@@ -406,23 +421,23 @@ def calibrate(
             progress(min(len(history), budget), budget)
         return D
 
-    k = len(FITTED)
+    k = len(free)
     n_search = max(1, budget // 2)
-    objective(_coordinates(base))  # the starting population itself is a candidate (a warm start: --start)
-    for u in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search - 1):
-        objective(u)
+    objective(u_start)  # the starting population itself is a candidate (a warm start: --start)
+    for v in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search - 1):
+        objective(full(v))
     left = budget - n_search
     if left > 0:
         optimize.minimize(
-            objective,
-            best["u"],
+            lambda v: objective(full(v)),
+            best["u"][free],
             method="Nelder-Mead",
             bounds=[(0.0, 1.0)] * k,
-            options={"maxfev": left, "initial_simplex": _simplex(best["u"]), "xatol": 1e-3, "fatol": 1e-3},
+            options={"maxfev": left, "initial_simplex": _simplex(best["u"][free]), "xatol": 1e-3, "fatol": 1e-3},
         )
     population = _population(base, best["u"])
     profile = identifiability(best["u"], best["D"], lambda u: distance(simulate_free(_population(base, u), scene,
-                              subjects=subjects, trials=trials, seed=seed, executor=executor), real)[0])  # fmt: skip
+                              subjects=subjects, trials=trials, seed=seed, executor=executor), real)[0], names=names)  # fmt: skip
     return CalibrationResult(
         population=population,
         objective=best["D"],
@@ -449,11 +464,12 @@ PINNED_RISE = 0.1
 """A parameter is *pinned* by the data when moving it one step either way raises D by more than 10 %."""
 
 
-def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFIABILITY_STEP) -> dict:
+def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFIABILITY_STEP, names=None) -> dict:
     """How sharply the objective pins each fitted parameter: a profile through the fit.
 
     For each parameter, ``D`` one ``step`` below and above the fit (the others held; clipped to the
-    bounds) and the curvature ``(D- + D+ - 2 D0) / step^2``. ``pinned`` is true when both neighbours
+    bounds) and the curvature ``(D- + D+ - 2 D0) / step^2``; only the parameters in ``names`` (default
+    all of :data:`FITTED`). ``pinned`` is true when both neighbours
     raise ``D`` by more than :data:`PINNED_RISE`; a flat profile means the free-mode data say little
     about that parameter (its value is then the search's, not the data's).
 
@@ -465,6 +481,8 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
     """
     out = {}
     for i, (name, (_field, _part, lo, hi, log_scale)) in enumerate(FITTED.items()):
+        if names is not None and name not in names:  # not fitted: nothing to profile
+            continue
         D = []
         values = []
         for sign in (-1.0, 1.0):
@@ -508,7 +526,7 @@ def population_toml(result: CalibrationResult, source: str) -> str:
     lines = [
         "# A simulated-novice population calibrated by `dsguide calibrate` on recorded free-mode trials.",
         f"# Data: {source} ({len(result.real)} trials, success rate {result.fit['success']['real']:.2f}).",
-        f"# Fitted: {', '.join(FITTED)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, success).",
+        f"# Fitted: {', '.join(result.identifiability)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, success).",
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
         "# Not identifiable from free mode (no guidance force acts there), literature values: the response to guidance",
