@@ -76,13 +76,19 @@ class OperatorCore {
             y *= std::min(1.0, felt / c_.yield_force);
             for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness);
         }
-        const double* end = &c_.plan[static_cast<size_t>(K_ - 1) * n];
-        double e2 = 0.0;
-        for (int m = 0; m < n; ++m) e2 += (seen_x[m] - end[m]) * (seen_x[m] - end[m]);
-        if (s_int_ >= length_ && e2 < c_.stop_radius * c_.stop_radius) {
-            still_ += c_.dt;
-            if (still_ >= c_.stop_dwell) stopped_ = true;
+        if (s_int_ >= length_) {  // the stop rule: the device seen to stay put for stop_dwell
+            double e2 = 0.0;
+            for (int m = 0; m < n; ++m) e2 += (seen_x[m] - anchor_[m]) * (seen_x[m] - anchor_[m]);
+            if (anchored_ && e2 < c_.stop_radius * c_.stop_radius) {
+                still_ += c_.dt;
+                if (still_ >= c_.stop_dwell) stopped_ = true;
+            } else {
+                for (int m = 0; m < n; ++m) anchor_[m] = seen_x[m];
+                anchored_ = true;
+                still_ = 0.0;
+            }
         } else {
+            anchored_ = false;
             still_ = 0.0;
         }
         const double* noise = &c_.noise[static_cast<size_t>(k) * n];
@@ -133,7 +139,8 @@ class OperatorCore {
     std::vector<double> hist_x_, hist_u_;
     long k_ = 0;
     double opposed_ = 0.0, s_int_ = 0.0, activation_ = 0.0, still_ = 0.0;
-    bool stopped_ = false;
+    bool stopped_ = false, anchored_ = false;
+    double anchor_[kMaxDim] = {0, 0, 0};
     int seg_ = 0;
 };
 

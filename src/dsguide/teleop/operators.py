@@ -30,9 +30,9 @@ population (``dsguide study --population calibrated``):
   J. Neurosci. 18) and learn to do so against forces that disturb them (Burdet, Osu, Franklin,
   Milner & Kawato 2001, Nature 414); stiffness and viscosity rise together with activation (Tsuji
   et al. 1995, here one factor);
-* **a stop rule**: the operator presses stop when they believe they have arrived — their intention
-  has reached the end of their plan and the device they see has stayed within :data:`STOP_RADIUS` of
-  that end for ``stop_dwell`` seconds. A novice who misremembers where the goal is
+* **a stop rule**: the operator presses stop when their progress has stalled — their intention has
+  reached the end of their plan and the device they see has stayed within :data:`STOP_RADIUS` of
+  one place for ``stop_dwell`` seconds (arrived where they meant to, or stuck short of it). A novice who misremembers where the goal is
   (``goal_error``) therefore stops short of it in free mode, as the real participants who failed
   did (16-178 mm short, no wall touched), while a guidance that pulls to the goal can take them
   there before they stop.
@@ -91,7 +91,7 @@ EXIT_MARGIN = 0.7
 YIELD_FORCE = 1.0
 """Guidance forces below this [N] are yielded to proportionally less (none in free mode)."""
 STOP_RADIUS = 0.01
-"""The stop rule's "I am there": the device within this distance of where the operator means to end [m],
+"""The stop rule's "it does not move any more": the device stays within this distance of one place [m],
 robot side (the task's goal tolerance). A distance, not a speed: a hand's tremor keeps a device moving."""
 COCONTRACTION_MAX = 4.0
 """The largest factor by which co-contraction raises the hand's stiffness and damping (Gomi & Osu
@@ -139,8 +139,8 @@ class HandParameters:
     cocontraction_time : float
         Time constant of the co-contraction's rise and fall [s].
     stop_dwell : float
-        The operator presses stop after their intention has reached its end and the device has been
-        within :data:`STOP_RADIUS` of that end for this long [s]; ``inf``: never (the trial runs to an event).
+        The operator presses stop after their intention has reached its end and the device has stayed
+        within :data:`STOP_RADIUS` of one place for this long [s]; ``inf``: never (the trial runs to an event).
     """
 
     stiffness: float = 250.0
@@ -233,7 +233,8 @@ class Operator:
         self._s_int = 0.0
         self._seg = 0
         self._activation = 0.0  # the felt force, low-passed: drives the co-contraction [N]
-        self._still = 0.0  # how long the device has been at rest with the intention at its end [s]
+        self._still = 0.0  # how long the device has stayed put with the intention at its end [s]
+        self._anchor: list | None = None  # where the device was seen when it began to stay put
         self._stop_radius = mapping.beta * STOP_RADIUS  # master side [m]
         self.stopped = False
         if h.noise > 0:
@@ -377,14 +378,17 @@ class Operator:
         if y:
             y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
             target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness) for m in range(n)]
-        # the stop rule: at the end of the plan, the device seen there for stop_dwell
-        end = self._lists[0][-1]
-        if self._s_int >= self._length and sum((seen_x[m] - end[m]) ** 2 for m in range(n)) < self._stop_radius**2:
-            self._still += self._dt
-            if self._still >= h.stop_dwell:
-                self.stopped = True
+        # the stop rule: at the end of the plan, the device seen to stay put (within the radius) for stop_dwell
+        if self._s_int >= self._length:
+            a = self._anchor
+            if a is not None and sum((seen_x[m] - a[m]) ** 2 for m in range(n)) < self._stop_radius**2:
+                self._still += self._dt
+                if self._still >= h.stop_dwell:
+                    self.stopped = True
+            else:
+                self._anchor, self._still = list(seen_x), 0.0
         else:
-            self._still = 0.0
+            self._anchor, self._still = None, 0.0
         noise = self._lists[2][k]
         scale = h.noise_at_rest + (1.0 - h.noise_at_rest) * motion  # signal-dependent noise (1 for a textbook hand)
         return [stiffness * (target[m] - x[m]) - damping * v[m] + noise[m] * scale for m in range(n)]
