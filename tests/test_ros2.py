@@ -317,7 +317,7 @@ def test_a_start_without_a_device_is_refused(ros, tmp_path):
 
 def test_a_recorded_demonstration_teaches_a_new_model(graph):
     scene = default_scene()
-    from dsguide.teleop.operators import Expert
+    from dsguide.teleop.operators import Expert, trial_rng
     from dsguide.teleop.trial import centred_mapping
 
     start = scene.starts["default"]
@@ -326,7 +326,7 @@ def test_a_recorded_demonstration_teaches_a_new_model(graph):
     mapping = centred_mapping(scene, start, plan)
     dev = SimulatedDevice(scene, x0=mapping.x_m0)
     op.reset(scene, mapping, scene.device["rate"], int(scene.time_limit * scene.device["rate"]) + 2, None,
-             np.random.default_rng(1), start=start)  # fmt: skip
+             trial_rng(1), start=start)  # fmt: skip
     dev.attach(op)
     g = graph(device=dev, twist=True)
     before = g.node.model

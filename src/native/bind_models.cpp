@@ -125,7 +125,8 @@ void models(nb::module_& m) {
             "__init__",
             [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, In1 pace, double stiffness, double damping, double speed,
                double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force, double cocontraction,
-               double cocontraction_time, double cocontraction_max, double stop_radius, double stop_dwell, double noise_at_rest) {
+               double cocontraction_time, double cocontraction_max, double stop_radius, double stop_dwell, double noise_at_rest,
+               double carry) {
                 const size_t K = plan.shape(0), n = plan.shape(1);
                 need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
                 need_len(s, K, "s");
@@ -137,6 +138,7 @@ void models(nb::module_& m) {
                      "cocontraction >= 0, cocontraction_time > 0, cocontraction_max >= 1");
                 need(stop_radius >= 0 && stop_dwell > 0, "stop_radius >= 0 and stop_dwell > 0 (inf: never)");
                 need(noise_at_rest >= 0 && noise_at_rest <= 1, "noise_at_rest in [0, 1]");
+                need(carry >= 0 && carry <= 1, "carry (per tick) in [0, 1]");
                 dsguide::HandConfig c;
                 c.dim = static_cast<int>(n);
                 c.plan.assign(plan.data(), plan.data() + K * n);
@@ -149,6 +151,7 @@ void models(nb::module_& m) {
                 c.stop_radius = stop_radius;
                 c.stop_dwell = stop_dwell;
                 c.noise_at_rest = noise_at_rest;
+                c.carry = carry;
                 c.stiffness = stiffness;
                 c.damping = damping;
                 c.speed = speed;
@@ -162,7 +165,7 @@ void models(nb::module_& m) {
             },
             "plan"_a, "s"_a, "noise"_a, "pace"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a,
             "yield_"_a, "adapt_time"_a, "yield_force"_a, "cocontraction"_a, "cocontraction_time"_a, "cocontraction_max"_a,
-            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a)
+            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a, "carry"_a)
         .def_prop_ro("dim", &dsguide::OperatorCore::dim)
         .def_prop_ro("stopped", &dsguide::OperatorCore::stopped)
         .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)

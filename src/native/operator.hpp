@@ -16,13 +16,14 @@ struct HandConfig {
     std::vector<double> plan;   // (K, n) master-frame plan
     std::vector<double> s;      // (K,) arc length along the plan
     std::vector<double> noise;  // (T, n) motor noise per tick [N]
-    std::vector<double> pace;   // (T,) 1 where the intention advances, 0 before the start and in pauses
+    std::vector<double> pace;   // (T,) the intention's relative speed per tick: 0 before the start and in pauses
     double stiffness = 0, damping = 0, speed = 0, lead = 0, dt = 0;
     int delay_ticks = 0;
     double yield = 0, adapt_time = INFINITY, yield_force = 1.0;
     double cocontraction = 0, cocontraction_time = 0.25, cocontraction_max = 4.0;  // co-contraction
     double stop_radius = 0, stop_dwell = INFINITY;                                  // the stop rule (master side)
     double noise_at_rest = 1.0;  // the noise's share when the intention does not move (signal-dependent noise)
+    double carry = 0.0;          // carry dt / CARRY_TIME: the share per tick of the device's lead that the intention takes
 };
 
 class OperatorCore {
@@ -59,6 +60,7 @@ class OperatorCore {
         const double step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
         const double before = s_int_;
         s_int_ = std::min(std::min(s_int_ + step, s_seen + c_.lead), length_);
+        if (c_.carry != 0.0 && s_seen > s_int_) s_int_ += c_.carry * (std::min(s_seen, length_) - s_int_);  // first order
         const double full = c_.speed * c_.dt;
         const double motion = full > 0.0 ? std::min(1.0, (s_int_ - before) / full) : 0.0;
         double target[kMaxDim];

@@ -16,6 +16,7 @@ from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene
 from ..teleop.scenarios import scene_demonstrations
+from ..teleop.operators import trial_rng
 from ..teleop.trial import TrialLog, centred_mapping, controller_path
 from ._common import JobResult, _robot_factory, load_scene
 from .environment import _scheduler
@@ -47,7 +48,7 @@ def _teleop_device(spec: str, scene: Scene, controller, operator: str, seed: int
         dev = SimulatedDevice(scene, x0=mapping.x_m0)
         if op is not None:
             ticks = int(scene.time_limit * scene.device["rate"]) + 2
-            op.reset(scene, mapping, scene.device["rate"], ticks, controller, np.random.default_rng(seed), start=start)
+            op.reset(scene, mapping, scene.device["rate"], ticks, controller, trial_rng(seed), start=start)
             dev.attach(op)
         return dev
     if spec == "forcedimension":

@@ -280,12 +280,9 @@ def calibrate(
         if "ks_p" in g:
             rows.append((f"{f}: median recorded / simulated", f"{g['real_quartiles'][1]:.3g} / {g['sim_quartiles'][1]:.3g}  "
                          f"(KS D {g['ks_statistic']:.2f}, p {g['ks_p']:.2g})"))  # fmt: skip
-    rows.append(
-        (
-            "success recorded / simulated",
-            f"{100 * result.fit['success']['real']:.0f} % / {100 * result.fit['success']['sim']:.0f} %",
-        )
-    )
+    for rate, label in (("success", "success"), ("collision", "ended on a wall")):
+        g = result.fit[rate]
+        rows.append((f"{label} recorded / simulated", f"{100 * g['real']:.0f} % / {100 * g['sim']:.0f} %"))
     notes = [
         f"use it: dsguide study --population {pop_path}",
         f"fitted: {', '.join(FITTED)}; the response to guidance and the co-contraction keep their literature values",

@@ -6,11 +6,11 @@ robot's motion (:data:`FEATURES`, computed at the same 100 Hz rate for both); th
 parameters (:data:`FITTED`, a subset of :class:`~dsguide.study.protocol.Population`) are chosen to
 minimise
 
-    D(theta) = sum_f (W1(sim_f, real_f) / IQR(real_f))^2 + ((p_sim - p_real) / SUCCESS_SCALE)^2
+    D(theta) = sum_f (W1(sim_f, real_f) / IQR(real_f))^2 + sum_r ((r_sim - r_real) / SUCCESS_SCALE)^2
 
 where ``W1`` is the first Wasserstein distance between the empirical distributions of feature
 ``f`` (:func:`scipy.stats.wasserstein_distance`), scaled by the spread of the real values, and
-``p`` the success rate. The simulated trials use common random numbers (the same seeds in every
+``r`` the outcome rates (:data:`RATES`: success, and ending on a wall). The simulated trials use common random numbers (the same seeds in every
 evaluation), so ``D`` is a deterministic function of ``theta``; it is minimised by a Latin-hypercube
 search over the bounds followed by Nelder-Mead from the best point. Goodness of fit per feature:
 the two-sample Kolmogorov-Smirnov statistic and p-value, and quantile-quantile plots.
@@ -89,12 +89,15 @@ FITTED = {
     "stop_dwell": ("stop_dwell", "mean", 0.2, 20.0, True),
     "pause_rate": ("pause_rate", "mean", 0.0, 0.5, False),
     "noise_at_rest": ("noise_at_rest", "mean", 0.0, 1.0, False),
+    "submovement_time": ("submovement_time", "mean", 0.0, 2.0, False),
 }
 """The fitted parameters and their search bounds."""
-FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3)}
-"""What a calibration starts from beyond the textbook population: the co-contraction (not identifiable
-in free mode, which has no guidance force) at its literature value, a doubling of the hand's stiffness
-at ~3 N of felt force (Gomi & Osu 1998; Franklin et al. 2003). [1/N], (mean, cv)."""
+FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3), "carry": (1.0, 0.0)}
+"""What a calibration starts from beyond the textbook population, the responses to a guidance force
+that free mode (which has none) cannot show, at their literature values (mean, cv): the co-contraction,
+a doubling of the hand's stiffness at ~3 N of felt force [1/N] (Gomi & Osu 1998; Franklin et al. 2003),
+and being carried ahead along one's own path accepted, not corrected (the minimal intervention
+principle, Todorov & Jordan 2002)."""
 
 
 # ---------------------------------------------------------------------------- features
@@ -202,7 +205,7 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
                     f"{path}: the trial started at {meta['start']}, {gap * 1e3:.0f} mm from the scene's start "
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
-        rows.append({"file": path.name, **trial_features(log, demo, goal=scene.goal)})
+        rows.append({"file": path.name, "outcome": meta["outcome"], **trial_features(log, demo, goal=scene.goal)})
     if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
         raise UserError(
             f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
@@ -255,10 +258,21 @@ def distance(sim: list[dict], real: list[dict]) -> tuple[float, dict]:
             continue
         scale = max(float(np.subtract(*np.percentile(b, [75, 25]))), 1e-9)
         terms[f] = (stats.wasserstein_distance(a, b) / scale) ** 2 if a.size else 100.0
-    p_sim = float(np.mean([r["success"] for r in sim])) if sim else 0.0
-    p_real = float(np.mean([r["success"] for r in real]))
-    terms["success"] = ((p_sim - p_real) / SUCCESS_SCALE) ** 2
+    for name, rate in RATES.items():
+        terms[name] = ((rate(sim) - rate(real)) / SUCCESS_SCALE) ** 2
     return float(sum(terms.values())), terms
+
+
+def _rate(rows: list[dict], which) -> float:
+    return float(np.mean([which(r) for r in rows])) if rows else 0.0
+
+
+RATES = {
+    "success": lambda rows: _rate(rows, lambda r: r["success"]),
+    "collision": lambda rows: _rate(rows, lambda r: r.get("outcome") == "collision"),
+}
+"""The outcome rates the objective matches, each weighted as the success rate (:data:`SUCCESS_SCALE`):
+how often trials succeed, and how often they end on a wall (a failure that stopped short is the rest)."""
 
 
 def goodness_of_fit(sim: list[dict], real: list[dict]) -> dict:
@@ -277,12 +291,8 @@ def goodness_of_fit(sim: list[dict], real: list[dict]) -> dict:
                 ks_p=float(ks.pvalue),
             )
         out[f] = entry
-    out["success"] = {
-        "real": float(np.mean([r["success"] for r in real])),
-        "sim": float(np.mean([r["success"] for r in sim])) if sim else math.nan,
-        "n_real": len(real),
-        "n_sim": len(sim),
-    }
+    for name, rate in RATES.items():
+        out[name] = {"real": rate(real), "sim": rate(sim) if sim else math.nan, "n_real": len(real), "n_sim": len(sim)}
     return out
 
 

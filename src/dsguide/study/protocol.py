@@ -110,6 +110,8 @@ POPULATION_RANGES = {
     "cocontraction_time": (0.01, 5.0),
     "stop_dwell": (0.05, math.inf),
     "noise_at_rest": (0.0, 1.0),
+    "submovement_time": (0.0, 5.0),
+    "carry": (0.0, 1.0),
 }
 """The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
@@ -117,7 +119,7 @@ POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "del
                     "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction", "start_delay": "s",
                     "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "cocontraction": "1/N",
                     "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)",
-                    "noise_at_rest": "a fraction"}  # fmt: skip
+                    "noise_at_rest": "a fraction", "submovement_time": "s (0: a steady pace)", "carry": "a fraction"}  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
 
@@ -129,7 +131,7 @@ class Population:
     The means are the :class:`~dsguide.teleop.operators.Novice` defaults (sources in
     :mod:`dsguide.teleop.operators`); the coefficients of variation are dsguide's choice,
     of the order reported between individuals for arm impedance (~30 %) and movement
-    speed and reaction time (~20 %). ``yield_`` and ``noise_at_rest`` are clipped to [0, 1].
+    speed and reaction time (~20 %). ``yield_``, ``noise_at_rest`` and ``carry`` are clipped to [0, 1].
     """
 
     stiffness: tuple[float, float] = (HandParameters.stiffness, 0.3)
@@ -149,6 +151,8 @@ class Population:
     cocontraction_time: tuple[float, float] = (HandParameters.cocontraction_time, 0.3)
     stop_dwell: tuple[float, float] = (HandParameters.stop_dwell, 0.3)
     noise_at_rest: tuple[float, float] = (HandParameters.noise_at_rest, 0.0)
+    submovement_time: tuple[float, float] = (HandParameters.submovement_time, 0.3)
+    carry: tuple[float, float] = (HandParameters.carry, 0.0)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -222,12 +226,13 @@ class Population:
             sigma = math.sqrt(math.log(1 + cv * cv))
             out[f.name] = mean * float(rng.lognormal(-0.5 * sigma * sigma, sigma)) if cv > 0 else mean
         out["yield_"] = min(max(out["yield_"], 0.0), 1.0)
-        out["noise_at_rest"] = min(max(out["noise_at_rest"], 0.0), 1.0)
+        for share in ("noise_at_rest", "carry"):
+            out[share] = min(max(out[share], 0.0), 1.0)
         return out
 
     def operator(self, params: dict) -> Novice:
         names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
-                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest")  # fmt: skip
+                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry")  # fmt: skip
         hand = HandParameters(**{k: params[k] for k in names})
         return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
                       goal_error=params["goal_error"])  # fmt: skip

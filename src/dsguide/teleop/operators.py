@@ -71,6 +71,7 @@ from ..scene import PATH_SAMPLE, Scene, dense_curve
 from .planner import plan_path
 
 __all__ = [
+    "CARRY_TIME",
     "COCONTRACTION_MAX",
     "STOP_RADIUS",
     "YIELD_FORCE",
@@ -79,6 +80,8 @@ __all__ = [
     "HandParameters",
     "Novice",
     "Operator",
+    "PLAN_MARGIN",
+    "trial_rng",
     "waypoint_path",
 ]
 
@@ -93,9 +96,43 @@ YIELD_FORCE = 1.0
 STOP_RADIUS = 0.01
 """The stop rule's "it does not move any more": the device stays within this distance of one place [m],
 robot side (the task's goal tolerance). A distance, not a speed: a hand's tremor keeps a device moving."""
+CARRY_TIME = 0.3
+"""Time constant [s] with which a carried operator's intention catches up with the progress the device has
+made ahead of it (``HandParameters.carry``): a voluntary update, as slow as a reaction, not a reflex (an
+intention that jumped to the seen, delayed position would close a delayed position loop through the hand's
+spring, which a lightly damped hand cannot hold)."""
 COCONTRACTION_MAX = 4.0
 """The largest factor by which co-contraction raises the hand's stiffness and damping (Gomi & Osu
 1998 measured two- to four-fold rises of endpoint stiffness)."""
+
+
+PLAN_MARGIN = 0.005
+"""How far inside the device's end stops [m, master side] an operator keeps their plan: a person who
+knows the device does not plan a motion through its mechanical limit (where the handle would stop and
+their intention with it), they follow along it."""
+
+
+def trial_rng(seed: int) -> np.random.Generator:
+    """The operator's random numbers in the trial seeded ``seed`` (:func:`~dsguide.teleop.trial.run_trial`):
+    the plan is their first draw, so :meth:`Operator.preview_plan` sees the trial's plan."""
+    return np.random.default_rng(np.random.default_rng(seed).integers(2**63))
+
+
+def _within_reach(plan: np.ndarray, scene: Scene, mapping) -> np.ndarray:
+    """The master-side ``plan`` kept :data:`PLAN_MARGIN` inside the scene's device workspace (centred on
+    the origin, as :class:`~dsguide.teleop.device.MasterDevice` has it), the box widened to hold the
+    plan's start and the task's goal; repeated points after the clip dropped."""
+    half = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[: plan.shape[1]]
+    reach = np.maximum(half - PLAN_MARGIN, 0.5 * half)
+    goal = mapping.to_master(scene.goal)
+    lo = np.minimum.reduce([-reach, plan[0], goal])
+    hi = np.maximum.reduce([reach, plan[0], goal])
+    clipped = np.clip(plan, lo, hi)
+    if clipped is plan or np.array_equal(clipped, plan):
+        return plan
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(clipped, axis=0), axis=1) > 1e-12])
+    keep[-1] = True
+    return clipped[keep]
 
 
 @dataclass
@@ -141,6 +178,18 @@ class HandParameters:
     stop_dwell : float
         The operator presses stop after their intention has reached its end and the device has stayed
         within :data:`STOP_RADIUS` of one place for this long [s]; ``inf``: never (the trial runs to an event).
+    submovement_time : float
+        Duration of one submovement [s] (0: a steady pace). The intention advances in back-to-back
+        strokes, each with the minimum-jerk speed profile ``30 p^2 (1 - p)^2`` over its phase ``p``
+        (mean 1, peak 1.875; Flash & Hogan 1985, J. Neurosci. 5): slow and accurate movements are
+        made of submovements (Doeringer & Hogan 1998, Exp. Brain Res. 121; Novak, Miller & Houk
+        2002, Exp. Brain Res. 146), so the speed swings while the mean pace stays ``speed``.
+    carry : float
+        How much of the progress along their plan that the device makes ahead of their intention the
+        operator accepts (0: the intention keeps its own pace and pulls a device that runs ahead back
+        to it; 1: it catches up with the device). A person corrects the deviations that matter for the
+        task and lets the others be (the minimal intervention principle of optimal feedback control,
+        Todorov & Jordan 2002, Nat. Neurosci. 5): being carried ahead along one's own path is not an error.
     """
 
     stiffness: float = 250.0
@@ -159,11 +208,14 @@ class HandParameters:
     cocontraction: float = 0.0
     cocontraction_time: float = 0.25
     stop_dwell: float = math.inf
+    submovement_time: float = 0.0
+    carry: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.noise_at_rest <= 1.0):
-            raise UserError(f"HandParameters: noise_at_rest must lie in [0, 1] (a share), got {self.noise_at_rest!r}")
-        for name in ("start_delay", "pause_rate", "cocontraction"):
+        for name in ("noise_at_rest", "carry"):
+            if not (0.0 <= getattr(self, name) <= 1.0):
+                raise UserError(f"HandParameters: {name} must lie in [0, 1] (a share), got {getattr(self, name)!r}")
+        for name in ("start_delay", "pause_rate", "cocontraction", "submovement_time"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise UserError(f"HandParameters: {name} must be a finite number >= 0, got {value!r}")
@@ -207,15 +259,17 @@ class Operator:
         raise NotImplementedError
 
     def preview_plan(self, scene: Scene, start, seed: int = 0, controller=None) -> np.ndarray:
-        """The plan the operator would make (for centring the master workspace before a trial)."""
-        return self.make_plan(scene, np.asarray(start, dtype=float), np.random.default_rng(seed), controller)
+        """The plan the operator makes in the trial seeded ``seed`` (for centring the master workspace
+        before it): the same draws as :meth:`reset` with :func:`trial_rng` ``(seed)``, before the device's
+        limits shape it."""
+        return self.make_plan(scene, np.asarray(start, dtype=float), trial_rng(seed), controller)
 
     # --------------------------------------------------------------- trial
     def reset(self, scene: Scene, mapping, rate: float, n_ticks: int, controller, rng: np.random.Generator, start=None) -> None:
         start = mapping.x_r0 if start is None else np.asarray(start, dtype=float)
         self.scene, self.mapping, self.controller = scene, mapping, controller
-        self.plan_remote = self.make_plan(scene, start, rng, controller)
-        plan = mapping.to_master(self.plan_remote)
+        plan = _within_reach(mapping.to_master(self.make_plan(scene, start, rng, controller)), scene, mapping)
+        self.plan_remote = mapping.to_remote(plan)
         seg = np.linalg.norm(np.diff(plan, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
         self._plan, self._s = np.ascontiguousarray(plan, dtype=float), s
@@ -249,11 +303,12 @@ class Operator:
         self._pace = self._pace_rows(self._noise_rows.shape[0], rate, rng)
 
     def _pace_rows(self, rows: int, rate: float, rng: np.random.Generator) -> np.ndarray:
-        """Per tick, whether the intention advances (1) or waits (0): the start latency, then pauses.
+        """Per tick, the intention's speed relative to ``speed``: 0 before the start latency and in pauses,
+        else 1, or the submovements' speed profile (:class:`HandParameters` ``submovement_time``).
 
         Pauses start as a Poisson process in moving time and last an exponential time; the draws come
         after every other draw of the trial, and only when pauses are on (a textbook hand's stream of
-        random numbers is unchanged)."""
+        random numbers is unchanged). The submovements' phase runs in moving time (a pause holds it)."""
         h = self.hand
         pace = np.ones(rows)
         k = min(rows, round(h.start_delay * rate))
@@ -264,6 +319,10 @@ class Operator:
                 length = max(1, round(rng.exponential(h.pause_time) * rate))
                 pace[k : k + length] = 0.0
                 k += length
+        if h.submovement_time > 0:
+            moving = np.cumsum(pace) - pace  # moving ticks before each tick
+            p = np.mod(moving / (h.submovement_time * rate), 1.0)
+            pace *= 30.0 * p * p * (1.0 - p) ** 2
         return np.ascontiguousarray(pace)
 
     def _extra_reset(self, rng) -> None:
@@ -304,6 +363,7 @@ class Operator:
             float(self._stop_radius),
             float(h.stop_dwell),
             float(h.noise_at_rest),
+            float(h.carry) * self._dt / CARRY_TIME,
         )
 
     def _project(self, x: list) -> float:
@@ -362,6 +422,8 @@ class Operator:
         step = self._lists[3][k] * ramp * self._speed * self._dt
         before = self._s_int
         self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
+        if h.carry and s_seen > self._s_int:  # carried ahead along the plan: take the progress, first order
+            self._s_int += h.carry * self._dt / CARRY_TIME * (min(s_seen, self._length) - self._s_int)
         full = self._speed * self._dt
         motion = min(1.0, (self._s_int - before) / full) if full > 0.0 else 0.0  # the intention's speed, relative
         target = self._point(self._s_int)

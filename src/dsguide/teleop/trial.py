@@ -17,7 +17,7 @@ from ..native import native_core, twin
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
-from .operators import Operator
+from .operators import Operator, trial_rng
 
 __all__ = [
     "OUTCOMES",
@@ -173,8 +173,7 @@ def prepare_trial(scene: Scene, controller: Controller, operator, start, *, seed
     dev.reset(mapping.x_m0)
     controller.reset(mapping.x_m0, 0.0)
     if operator is not None:
-        person = np.random.default_rng(np.random.default_rng(seed).integers(2**63))
-        operator.reset(scene, mapping, rate, n_ticks, controller, person, start=start)
+        operator.reset(scene, mapping, rate, n_ticks, controller, trial_rng(seed), start=start)
     return mapping, dev
 
 
