@@ -94,6 +94,22 @@ def test_objective_is_zero_against_itself_and_grows_with_a_shift():
     assert distance(flipped, rows)[1]["success"] > 0
 
 
+def test_objective_weighs_trials_that_end_on_a_wall():
+    """Reference value: the recorded failures all stopped short; 12 of 40 simulated ones ending on a wall
+    (the same success) add ((12/40 - 0) / SUCCESS_SCALE)^2 = 9, and nothing else changes."""
+    from dsguide.study.calibration import SUCCESS_SCALE
+
+    rng = np.random.default_rng(1)
+    real = [{"success": bool(s), "outcome": "goal" if s else "stopped",
+             **{f: float(v) for f, v in zip(FEATURES, rng.normal(1, 0.2, len(FEATURES)), strict=True)}}
+            for s in rng.integers(0, 2, 40)]  # fmt: skip
+    failed = [i for i, r in enumerate(real) if not r["success"]][:12]
+    sim = [{**r, "outcome": "collision"} if i in failed else r for i, r in enumerate(real)]
+    D, terms = distance(sim, real)
+    assert terms["collision"] == pytest.approx((12 / 40 / SUCCESS_SCALE) ** 2, rel=1e-12) == pytest.approx(9.0)
+    assert D == pytest.approx(terms["collision"], rel=1e-12) and terms["success"] == 0.0
+
+
 def test_parameter_coordinates_span_the_bounds():
     base = Population()
     lo, hi = _population(base, np.zeros(len(FITTED))), _population(base, np.ones(len(FITTED)))

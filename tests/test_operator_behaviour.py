@@ -1,5 +1,6 @@
-"""The simulated person's behaviours beyond the textbook hand (teleop.operators): start latency and pauses,
-co-contraction, the stop rule with a misremembered goal; and what the calibration can say about them.
+"""The simulated person's behaviours beyond the textbook hand (teleop.operators): start latency, pauses and
+submovements, co-contraction, being carried along, the stop rule with a misremembered goal, a plan within the
+device's reach; and what the calibration can say about them.
 
 Reference values by hand, invariants over seeds, behavioural comparisons; both backends (the native hand
 is checked equal to the Python one with every behaviour on)."""
@@ -17,8 +18,8 @@ from dsguide.scene import default_scene
 from dsguide.study.calibration import identifiability
 from dsguide.study.protocol import Population
 from dsguide.teleop.metrics import trial_metrics
-from dsguide.teleop.operators import COCONTRACTION_MAX, STOP_RADIUS, HandParameters, Novice
-from dsguide.teleop.trial import run_trial
+from dsguide.teleop.operators import CARRY_TIME, COCONTRACTION_MAX, PLAN_MARGIN, STOP_RADIUS, HandParameters, Novice, trial_rng
+from dsguide.teleop.trial import centred_mapping, prepare_trial, run_trial
 
 SCENE = default_scene()
 
@@ -55,6 +56,30 @@ def test_pauses_take_their_expected_share_of_the_time(seed):
     op = Novice(HandParameters(pause_rate=lam, pause_time=tau))
     share = 1.0 - op._pace_rows(2_000_000, 1000.0, np.random.default_rng(seed)).mean()
     assert share == pytest.approx(lam * tau / (1 + lam * tau), rel=0.2)
+
+
+def test_submovements_keep_the_mean_pace_and_swing_the_speed():
+    """Reference values: back-to-back minimum-jerk strokes 30 p^2 (1 - p)^2 of 0.4 s at 1 kHz: zero at each
+    stroke's start, 1.875 at its middle, a mean of 1 over whole strokes (the discrete sum of the profile:
+    1 - 1/400^4, to 1e-9)."""
+    op = Novice(HandParameters(submovement_time=0.4))
+    pace = op._pace_rows(4000, 1000.0, np.random.default_rng(0))
+    assert pace[0] == pace[400] == pace[3600] == 0.0
+    assert pace[200] == pytest.approx(1.875, rel=1e-12) and pace.max() == pytest.approx(1.875, rel=1e-12)
+    assert pace.mean() == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_pause_holds_the_submovement_where_it_was(seed):
+    """Invariant: the strokes run in moving time; with the paused ticks taken out, the pace is the pause-free one."""
+    hand = dict(pause_rate=0.8, pause_time=0.4, start_delay=0.3)
+    paused = Novice(HandParameters(**hand))._pace_rows(20000, 1000.0, np.random.default_rng(seed))  # 0/1: where it moves
+    strokes = Novice(HandParameters(**hand, submovement_time=0.35))._pace_rows(20000, 1000.0, np.random.default_rng(seed))
+    steady = Novice(HandParameters(submovement_time=0.35))._pace_rows(20000, 1000.0, np.random.default_rng(seed))
+    moving = paused > 0
+    assert 0.1 < 1 - moving.mean() < 0.5  # the pauses and the latency take a real share of the time
+    assert np.all(strokes[~moving] == 0.0)
+    np.testing.assert_array_equal(strokes[moving], steady[: int(moving.sum())])
 
 
 def test_a_textbook_hand_has_none_of_the_behaviours():
@@ -105,6 +130,84 @@ def test_cocontraction_lowers_the_jerk_under_guidance(learned):
     np.testing.assert_array_equal(free[0.0], free[0.5])
 
 
+# ---------------------------------------------------------------- being carried along
+def test_a_carried_intention_catches_up_at_first_order():
+    """Reference values: a hand that has not started (pace 0) sees the device held 6 cm ahead along its plan
+    (robot side) and takes that progress with the time constant CARRY_TIME: after n ticks the gap is
+    (1 - dt / CARRY_TIME)^n of what it was; without carry it stays."""
+    for carry in (1.0, 0.5, 0.0):
+        op = Novice(HandParameters(noise=0.0, start_delay=100.0, carry=carry))
+        reset(op, n_ticks=3000)
+        j = int(np.searchsorted(op._s, 0.02))  # master side: 2 cm along the plan
+        ahead, s_seen = op._plan[j], op._s[j]
+        for k in range(600):
+            op.force(k * 1e-3, ahead, np.zeros(2), np.zeros(2))
+            expected = s_seen * (1.0 - (1.0 - carry * 1e-3 / CARRY_TIME) ** (k + 1))
+            assert op._s_int == pytest.approx(expected, rel=1e-9, abs=1e-15), (carry, k)
+
+
+@pytest.mark.slow  # 24 trials
+def test_carry_lets_the_guidance_help_and_leaves_free_mode_alone(learned):
+    """Behavioural: the same people with VSDS, carried (1) or keeping their own pace (0): carried, they fight
+    the guidance less (opposition work) and finish sooner; in free mode carry changes little (times within 5 %)."""
+    out = {}
+    for carry in (0.0, 1.0):
+        vs_opp, vs_time, fr_time = [], [], []
+        for seed in range(6):
+            vs = VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
+            m = trial_metrics(run_trial(SCENE, vs, Novice(HandParameters(carry=carry)), seed=seed, record=False).log)
+            vs_opp.append(m["opposition"])
+            vs_time.append(m["time_s"])
+            f = trial_metrics(run_trial(SCENE, FreeMode(2), Novice(HandParameters(carry=carry)), seed=seed, record=False).log)
+            fr_time.append(f["time_s"])
+        out[carry] = (np.mean(vs_opp), np.mean(vs_time), np.mean(fr_time))
+    assert out[1.0][0] < 0.7 * out[0.0][0] and out[1.0][1] < out[0.0][1], out
+    assert out[1.0][2] == pytest.approx(out[0.0][2], rel=0.05), out
+
+
+@pytest.mark.slow  # 24 trials
+def test_submovements_make_free_mode_jerkier_than_guidance(learned):
+    """Behavioural: strokes of 0.4 s raise the free-mode jerk several-fold; under VSDS, whose spring carries
+    the device along a smooth field, far less (the paper's people: guidance lowers the jerk)."""
+    jerk = {}
+    for D in (0.0, 0.4):
+        vs, fr = [], []
+        for seed in range(6):
+            hand = HandParameters(noise=0.1, submovement_time=D, carry=1.0, cocontraction=0.3)
+            ctrl = VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
+            vs.append(trial_metrics(run_trial(SCENE, ctrl, Novice(hand), seed=seed, record=False).log)["jerk"])
+            fr.append(trial_metrics(run_trial(SCENE, FreeMode(2), Novice(hand), seed=seed, record=False).log)["jerk"])
+        jerk[D] = (np.mean(vs), np.mean(fr))
+    assert jerk[0.4][1] > 2.0 * jerk[0.0][1], jerk
+    assert jerk[0.4][0] < 1.3 * jerk[0.0][0], jerk
+
+
+# ---------------------------------------------------------------- the plan
+@pytest.mark.parametrize("seed", range(6))
+def test_the_plan_stays_within_the_device_reach(seed):
+    """Invariant: however badly a novice remembers the path (8 cm bends), their plan keeps PLAN_MARGIN inside
+    the device's end stops, from the trial's start; and the plan the trial centres on is the trial's own."""
+    op = Novice(HandParameters(noise=0.0), plan_error=0.08, corner_cut=0.5, goal_error=0.05)
+    start = SCENE.starts["default"]
+    mapping, _ = prepare_trial(SCENE, FreeMode(2), op, start, seed=seed, rate=1000.0, n_ticks=10)
+    plan = mapping.to_master(op.plan_remote)
+    half = 0.5 * SCENE.device["workspace"]
+    goal = mapping.to_master(SCENE.goal)
+    lo = np.minimum(-(half - PLAN_MARGIN), np.minimum(plan[0], goal)) - 1e-12
+    hi = np.maximum(half - PLAN_MARGIN, np.maximum(plan[0], goal)) + 1e-12
+    assert np.all(plan >= lo) and np.all(plan <= hi)
+    np.testing.assert_allclose(op.plan_remote[0], start, atol=1e-12)
+    preview = op.preview_plan(SCENE, start, seed)
+    assert np.allclose(preview[0], op.plan_remote[0]) and centred_mapping(SCENE, start, preview).x_m0 == pytest.approx(mapping.x_m0)
+    textbook = Novice()
+    prepare_trial(SCENE, FreeMode(2), textbook, start, seed=seed, rate=1000.0, n_ticks=10)
+    shown = textbook.preview_plan(SCENE, start, seed)
+    # a textbook plan fits the device: nothing to clip, and the trial's plan is the previewed one (the same draws)
+    np.testing.assert_allclose(textbook.plan_remote, shown, rtol=0, atol=1e-12)
+    assert not np.allclose(shown, textbook.make_plan(SCENE, start, np.random.default_rng(seed), None))  # not any seed's
+    assert np.allclose(shown, textbook.make_plan(SCENE, start, trial_rng(seed), None))
+
+
 # ---------------------------------------------------------------- the stop rule
 def test_the_stop_rule_ends_a_free_trial_at_rest_at_the_misremembered_goal():
     """A noiseless novice who remembers the goal 6 cm off: in free mode they go there, come to rest, and
@@ -150,7 +253,7 @@ def test_the_native_hand_behaves_as_the_python_one(learned, controller):
         for native in (True, False):
             ctrl = FreeMode(2) if controller == "free" else VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
             hand = HandParameters(start_delay=0.6, pause_rate=0.4, pause_time=0.5, cocontraction=0.4, stop_dwell=0.8,
-                                  noise_at_rest=0.2)  # fmt: skip
+                                  noise_at_rest=0.2, submovement_time=0.4, carry=1.0)  # fmt: skip
             op = Novice(hand, goal_error=0.04)
             results.append(run_trial(SCENE, ctrl, op, seed=seed, record=False, native=native))
         a, b = (r.log for r in results)
@@ -176,7 +279,8 @@ def test_a_population_file_may_say_a_person_never_stops(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "bad", [{"start_delay": -1.0}, {"pause_time": 0.0}, {"cocontraction": math.nan}, {"stop_dwell": 0.0}, {"noise_at_rest": 1.5}]
+    "bad", [{"start_delay": -1.0}, {"pause_time": 0.0}, {"cocontraction": math.nan}, {"stop_dwell": 0.0}, {"noise_at_rest": 1.5},
+            {"carry": 1.5}, {"submovement_time": -0.1}]
 )
 def test_hand_parameters_refuse_what_no_hand_has(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
