@@ -94,6 +94,32 @@ def test_objective_is_zero_against_itself_and_grows_with_a_shift():
     assert distance(flipped, rows)[1]["success"] > 0
 
 
+@pytest.mark.parametrize("tau", [0.2, 0.72])
+def test_the_robot_lag_is_recovered_from_a_log(tau):
+    """Reference: a master moving along a curve at 100 Hz and a robot that trails its command (beta 1/3) with a
+    first-order lag of tau, plus a constant 2 cm offset and 1 mm of sensor noise: robot_lag finds tau to 3 %."""
+    from dsguide.study.calibration import robot_lag
+    from dsguide.teleop.trial import LaggedFollower
+
+    rate, beta = 100.0, 1.0 / 3.0
+    t = np.arange(0.0, 12.0, 1.0 / rate)
+    xm = 0.05 * np.column_stack([np.sin(0.6 * t), np.sin(1.1 * t + 0.3)])
+    cmd = (xm - xm[0]) / beta + np.array([0.1, 0.2])
+    robot = LaggedFollower(tau)
+    robot.reset(cmd[0])
+    xr = np.array([robot.step(c, 1.0 / rate) for c in cmd]) + np.array([0.0, 0.02])
+    xr += np.random.default_rng(0).normal(0.0, 0.001, xr.shape)
+    log = TrialLog.empty(2, t.size)
+    log.t, log.xm, log.xr = t, xm, xr
+    assert robot_lag(log, beta) == pytest.approx(tau, rel=0.03)
+
+
+def test_the_real_studys_robot_trails_by_about_0_7_s():
+    rows = load_free_trials(REAL, default_scene())
+    lags = np.array([r["robot_lag_s"] for r in rows])
+    assert np.all(np.isfinite(lags)) and 0.6 < np.median(lags) < 0.85, np.sort(lags)
+
+
 def test_objective_weighs_trials_that_end_on_a_wall():
     """Reference value: the recorded failures all stopped short; 12 of 40 simulated ones ending on a wall
     (the same success) add ((12/40 - 0) / SUCCESS_SCALE)^2 = 9, and nothing else changes."""

@@ -208,6 +208,39 @@ def test_the_plan_stays_within_the_device_reach(seed):
     assert np.allclose(shown, textbook.make_plan(SCENE, start, trial_rng(seed), None))
 
 
+# ---------------------------------------------------------------- a robot that lags
+def test_a_lagged_robot_closes_its_distance_exponentially():
+    """Reference: a constant command; after n ticks of dt the robot is exp(-n dt / tau) of the way from it."""
+    from dsguide.teleop.trial import LaggedFollower
+
+    robot = LaggedFollower(0.5)
+    robot.reset([0.0, 0.0])
+    for n in range(1, 2001):
+        x = robot.step(np.array([1.0, -2.0]), 1e-3)
+    np.testing.assert_allclose(x, np.array([1.0, -2.0]) * (1 - math.exp(-2000 * 1e-3 / 0.5)), rtol=1e-12)
+    with pytest.raises(ValueError, match="tau"):
+        LaggedFollower(0.0)
+
+
+@pytest.mark.parametrize("native", [False] + ([True] if backend() == "native" else []))
+def test_an_operator_who_watches_a_lagging_robot_waits_for_it(native):
+    """Behavioural: the same person drives an ideal robot and one trailing by 0.7 s. They steer by the robot
+    they see (their intention no more than a lead ahead of it), so they take longer; the robot's log shows
+    the lag (it is behind the mapped master), and the native loop gives the same trial as the Python one."""
+    from dsguide.teleop.trial import LaggedFollower
+
+    hand = HandParameters(noise=0.0)
+    ideal = run_trial(SCENE, FreeMode(2), Novice(hand), seed=2, record=False, native=native)
+    lagged = run_trial(SCENE, FreeMode(2), Novice(hand), seed=2, record=False, native=native, follower=LaggedFollower(0.7))
+    assert ideal.outcome == lagged.outcome == "goal"
+    assert lagged.duration > ideal.duration + 0.7
+    assert lagged.log.meta["robot"] == {"follower": "LaggedFollower", "tau_s": 0.7}
+    if native:
+        python = run_trial(SCENE, FreeMode(2), Novice(hand), seed=2, record=False, native=False, follower=LaggedFollower(0.7))
+        assert len(python.log) == len(lagged.log)
+        np.testing.assert_allclose(python.log.xr, lagged.log.xr, rtol=0, atol=1e-9)
+
+
 # ---------------------------------------------------------------- the stop rule
 def test_the_stop_rule_ends_a_free_trial_at_rest_at_the_misremembered_goal():
     """A noiseless novice who remembers the goal 6 cm off: in free mode they go there, come to rest, and

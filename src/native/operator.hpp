@@ -40,14 +40,16 @@ class OperatorCore {
     long ticks() const { return k_; }
 
     // The human force this tick [N] (Operator.force): x, v the device state, u_c the controller's
-    // force of the previous tick (felt with the reaction delay). Returns false past the noise's length.
-    bool force(const double* x, const double* v, const double* u_c, double* out) {
+    // force of the previous tick (felt with the reaction delay), seen where the operator sees the robot
+    // (master frame; nullptr: at x). Returns false past the noise's length.
+    bool force(const double* x, const double* v, const double* u_c, double* out, const double* seen = nullptr) {
         const int n = c_.dim;
         if (static_cast<size_t>(k_) >= T_) return false;
         double* hx = &hist_x_[static_cast<size_t>(k_) * n];
         double* hu = &hist_u_[static_cast<size_t>(k_) * n];
+        const double* looked = seen ? seen : x;
         for (int m = 0; m < n; ++m) {
-            hx[m] = x[m];
+            hx[m] = looked[m];
             hu[m] = u_c[m];
         }
         const long kd = std::max(k_ - static_cast<long>(c_.delay_ticks), 0L);

@@ -1,4 +1,4 @@
-// One simulated trial in the core (teleop.trial.run_trial's loop with the ideal follower): the
+// One simulated trial in the core (teleop.trial.run_trial's loop, ideal or lagging follower): the
 // operator's hand, the controller, the master device, the mapping to the robot, the collision and
 // goal checks, one log row per tick. The Python loop is the reference; the operations are the same.
 #pragma once
@@ -22,6 +22,7 @@ struct TrialConfig {
     double goal_tol2 = 0.0;
     double rate = 1000.0;
     long n_ticks = 0;                   // the time limit in ticks (rows: n_ticks + 1 at most)
+    double lag = 1.0;                   // the robot's first-order step toward its command per tick (1: ideal)
 };
 
 struct TrialOut {
@@ -40,8 +41,10 @@ inline TrialOut run_trial(const TrialConfig& c, ControllerCore& ctrl, DeviceCore
     const int n = dev.dim();
     const int w = trial_width(n);
     const double dt = 1.0 / c.rate;
-    double x[kMaxDim], v[kMaxDim], u_h[kMaxDim], u_prev[kMaxDim] = {0, 0, 0}, x_r[kMaxDim];
+    double x[kMaxDim], v[kMaxDim], u_h[kMaxDim], u_prev[kMaxDim] = {0, 0, 0}, x_r[kMaxDim], seen[kMaxDim];
     for (int j = 0; j < n; ++j) x_r[j] = c.x_r0[j];
+    const bool ideal = c.lag == 1.0;
+    const double beta = 1.0 / c.inv_beta;
     Command cmd;
     TrialOut out;
     long k = 0;
@@ -51,19 +54,22 @@ inline TrialOut run_trial(const TrialConfig& c, ControllerCore& ctrl, DeviceCore
             x[j] = dev.x()[j];
             v[j] = dev.v()[j];
         }
-        if (!op.force(x, v, u_prev, u_h)) break;  // cannot happen when the noise covers n_ticks + 1
+        if (!ideal)  // the operator watches the lagging robot (where it was last tick), in the master frame
+            for (int j = 0; j < n; ++j) seen[j] = beta * (x_r[j] - c.x_r0[j]) + c.x_m0[j];
+        if (!op.force(x, v, u_prev, u_h, ideal ? nullptr : seen)) break;  // cannot fail: the noise covers n_ticks + 1
         ctrl.tick(t, x, v, cmd);
         double* row = rows + static_cast<size_t>(k) * w;
         row[0] = t;
         for (int j = 0; j < n; ++j) {
             const double cmd_r = (x[j] - c.x_m0[j]) * c.inv_beta + c.x_r0[j];
+            const double new_r = ideal ? cmd_r : x_r[j] + c.lag * (cmd_r - x_r[j]);
             row[1 + j] = x[j];
             row[1 + n + j] = v[j];
-            row[1 + 2 * n + j] = cmd_r;
-            row[1 + 3 * n + j] = k ? (cmd_r - x_r[j]) * c.rate : 0.0;
+            row[1 + 2 * n + j] = new_r;
+            row[1 + 3 * n + j] = k ? (new_r - x_r[j]) * c.rate : 0.0;
             row[1 + 4 * n + j] = cmd.force[j];
             row[1 + 5 * n + j] = u_h[j];
-            x_r[j] = cmd_r;
+            x_r[j] = new_r;
         }
         row[w - 4] = cmd.active ? 1.0 : 0.0;
         row[w - 3] = cmd.closeness;

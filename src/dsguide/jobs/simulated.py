@@ -271,6 +271,7 @@ def calibrate(
         fig_path = out / "calibration.png"
         plot.save_figure(plot_calibration(result), fig_path, 130)
     rows = [("recorded trials", f"{len(real)} ({100 * result.fit['success']['real']:.0f} % successful)")]
+    rows.append(("robot lag (measured, median)", f"{result.settings['robot_lag_s']:.3g} s"))
     rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted_values(result.population).items()]
     rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
     pinned = [k for k, v in result.identifiability.items() if v["pinned"]]

@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, signal, stats
 from scipy.spatial import cKDTree
 
 from .. import __version__
@@ -81,15 +81,17 @@ FITTED = {
     # name: (field of Population, "mean" or "cv", lower, upper, log-scale search)
     "speed": ("speed", "mean", 0.02, 0.25, True),
     "speed_cv": ("speed", "cv", 0.05, 1.0, False),
-    "corner_cut": ("corner_cut", "mean", 0.0, 0.95, False),
+    "corner_cut": ("corner_cut", "mean", -0.8, 0.95, False),
     "plan_error": ("plan_error", "mean", 0.0, 0.08, False),
     "noise": ("noise", "mean", 0.02, 2.0, True),
     "start_delay": ("start_delay", "mean", 0.05, 2.0, True),
     "goal_error": ("goal_error", "mean", 0.0, 0.08, False),
+    "clearance": ("clearance", "mean", 0.0, 0.08, False),
     "stop_dwell": ("stop_dwell", "mean", 0.2, 20.0, True),
     "pause_rate": ("pause_rate", "mean", 0.0, 0.5, False),
     "noise_at_rest": ("noise_at_rest", "mean", 0.0, 1.0, False),
     "submovement_time": ("submovement_time", "mean", 0.0, 2.0, False),
+    "lead": ("lead", "mean", 0.01, 0.4, True),
 }
 """The fitted parameters and their search bounds."""
 FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3), "carry": (1.0, 0.0)}
@@ -155,6 +157,33 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     return out
 
 
+LAG_RANGE = (0.005, 3.0)
+"""The robot lags :func:`robot_lag` searches [s]."""
+
+
+def robot_lag(log: TrialLog, beta: float) -> float:
+    """How far the recorded robot trails its command: the time constant [s] of the first-order lag
+    (:class:`~dsguide.teleop.trial.LaggedFollower`) that best turns the command (the master mapped
+    to the robot frame, eq. 6, from the first sample) into the recorded robot path, least squares
+    after a constant offset; NaN for a log too short to tell.
+
+    The real study's arm trailed the master by ~0.5-0.8 s: every robot-side feature of a recorded
+    trial is seen through that lag, so the calibration simulates the same robot."""
+    if len(log) < 20:
+        return math.nan
+    dt = float(np.median(np.diff(log.t)))
+    cmd = log.xr[0] + (log.xm - log.xm[0]) / beta
+
+    def misfit(tau: float) -> float:
+        a = -math.expm1(-dt / tau)
+        lagged = signal.lfilter([a], [1.0, a - 1.0], cmd - cmd[0], axis=0) + cmd[0]
+        r = log.xr - lagged
+        return float(np.mean(np.sum((r - r.mean(0)) ** 2, axis=1)))
+
+    fit = optimize.minimize_scalar(misfit, bounds=LAG_RANGE, method="bounded", options={"xatol": 1e-3})
+    return float(fit.x)
+
+
 MIN_TRIALS = 5
 """Fewest free-mode trial logs ``dsguide calibrate`` fits (the fit matches distributions)."""
 START_TOLERANCE_M = 0.01
@@ -205,7 +234,8 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
                     f"{path}: the trial started at {meta['start']}, {gap * 1e3:.0f} mm from the scene's start "
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
-        rows.append({"file": path.name, "outcome": meta["outcome"], **trial_features(log, demo, goal=scene.goal)})
+        rows.append({"file": path.name, "outcome": meta["outcome"], "robot_lag_s": robot_lag(log, scene.beta),
+                     **trial_features(log, demo, goal=scene.goal)})  # fmt: skip
     if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
         raise UserError(
             f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
@@ -238,7 +268,8 @@ def _simulate_subject(population: Population, scene: Scene, s: int, trials: int,
     op = population.operator(params)
     rows = []
     for k in range(trials):
-        res = run_trial(scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False)
+        res = run_trial(scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False,
+                        follower=population.follower(params))  # fmt: skip
         rows.append({"subject": s, "trial": k + 1, "outcome": res.outcome,
                      **trial_features(res.log, demo, success=res.success, goal=scene.goal)})  # fmt: skip
     return rows
@@ -404,6 +435,9 @@ def calibrate(
     if not real:
         raise UserError("calibrate: no recorded trials")
     base = start or replace(Population(), **FREE_MODE_BEHAVIOUR)
+    lags = [r["robot_lag_s"] for r in real if math.isfinite(r.get("robot_lag_s", math.nan))]
+    if lags:  # the recorded robot's lag, measured (not searched): the simulated people drive the same robot
+        base = replace(base, robot_lag=(float(np.median(lags)), 0.0))
     names = list(FITTED) if fit is None else list(fit)
     unknown = [n for n in names if n not in FITTED]
     if unknown or not names:
@@ -463,6 +497,8 @@ def calibrate(
             "trials_per_subject": trials,
             "seed": seed,
             "wall_time_s": time.perf_counter() - t0,
+            "robot_lag_s": base.robot_lag[0],
+            "robot_lag_quartiles_s": np.percentile(lags, [25, 50, 75]).tolist() if lags else None,
         },
         identifiability=profile,
     )
@@ -540,7 +576,10 @@ def population_toml(result: CalibrationResult, source: str) -> str:
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
         "# Not identifiable from free mode (no guidance force acts there), literature values: the response to guidance",
-        "# (yield_, its growth) and the co-contraction (cocontraction, cocontraction_time). Pinned by the data (profile):",
+        "# (yield_, its growth), being carried (carry) and the co-contraction (cocontraction, cocontraction_time).",
+        f"# Measured, not searched: the recorded robot trails its command by a first-order lag, robot_lag = "
+        f"{pop.robot_lag[0]:.3g} s (median over the trials).",
+        "# Pinned by the data (profile):",
         "# "
         + (", ".join(k for k, v in result.identifiability.items() if v["pinned"]) or "none")
         + "; flat: "

@@ -49,7 +49,7 @@ from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from ..teleop.scenarios import scene_demonstrations
-from ..teleop.trial import run_trial
+from ..teleop.trial import LaggedFollower, run_trial
 from ._cache import ProcessCache
 from ._remote import Remote, Shared, resolve, sharing
 from .tables import CONDITIONS
@@ -101,11 +101,14 @@ POPULATION_RANGES = {
     "noise": (0.0, 10.0),
     "yield_": (0.0, 1.0),
     "plan_error": (0.0, 0.3),
-    "corner_cut": (0.0, 0.95),
+    "corner_cut": (-1.0, 0.95),
     "start_delay": (0.0, 10.0),
     "pause_rate": (0.0, 5.0),
     "pause_time": (0.01, 10.0),
     "goal_error": (0.0, 0.3),
+    "clearance": (0.0, 0.3),
+    "robot_lag": (0.0, 5.0),
+    "lead": (0.001, 1.0),
     "cocontraction": (0.0, 5.0),
     "cocontraction_time": (0.01, 5.0),
     "stop_dwell": (0.05, math.inf),
@@ -117,7 +120,7 @@ POPULATION_RANGES = {
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
 POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N",
                     "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction", "start_delay": "s",
-                    "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "cocontraction": "1/N",
+                    "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s (0: the ideal follower)", "lead": "m", "cocontraction": "1/N",
                     "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)",
                     "noise_at_rest": "a fraction", "submovement_time": "s (0: a steady pace)", "carry": "a fraction"}  # fmt: skip
 MAX_CV = 2.0
@@ -153,6 +156,10 @@ class Population:
     noise_at_rest: tuple[float, float] = (HandParameters.noise_at_rest, 0.0)
     submovement_time: tuple[float, float] = (HandParameters.submovement_time, 0.3)
     carry: tuple[float, float] = (HandParameters.carry, 0.0)
+    clearance: tuple[float, float] = (0.0, 0.3)
+    lead: tuple[float, float] = (HandParameters.lead, 0.0)
+    # the setup the people were recorded on: the robot's lag behind its command (0: the ideal follower)
+    robot_lag: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -230,12 +237,17 @@ class Population:
             out[share] = min(max(out[share], 0.0), 1.0)
         return out
 
+    def follower(self, params: dict):
+        """The robot the participant drives: a :class:`~dsguide.teleop.trial.LaggedFollower` with the
+        population's ``robot_lag`` [s] (the setup it was recorded on), or None (the ideal follower)."""
+        return LaggedFollower(params["robot_lag"]) if params["robot_lag"] > 0 else None
+
     def operator(self, params: dict) -> Novice:
         names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
-                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry")  # fmt: skip
+                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry", "lead")  # fmt: skip
         hand = HandParameters(**{k: params[k] for k in names})
         return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
-                      goal_error=params["goal_error"])  # fmt: skip
+                      goal_error=params["goal_error"], clearance=params["clearance"])  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -337,7 +349,8 @@ class StudyContext:
         params = self.population.draw(np.random.default_rng([self.seed, specs[0].subject, 1]))
         rows = []
         for spec in specs:
-            result = run_trial(self.scene, ctrl, self.population.operator(params), start=start, seed=spec.seed, record=False)
+            result = run_trial(self.scene, ctrl, self.population.operator(params), start=start, seed=spec.seed, record=False,
+                               follower=self.population.follower(params))  # fmt: skip
             m = trial_metrics(result.log)
             rows.append(
                 {

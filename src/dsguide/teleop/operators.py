@@ -81,6 +81,7 @@ __all__ = [
     "Novice",
     "Operator",
     "PLAN_MARGIN",
+    "keep_clear",
     "trial_rng",
     "waypoint_path",
 ]
@@ -396,8 +397,12 @@ class Operator:
         p, q = P[j - 1], P[j]
         return [(1 - a) * p[m] + a * q[m] for m in range(len(p))]
 
-    def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray) -> np.ndarray:
-        """The human force on the device this tick [N]."""
+    def force(self, t: float, x: np.ndarray, v: np.ndarray, u_c: np.ndarray, seen=None) -> np.ndarray:
+        """The human force on the device this tick [N].
+
+        ``seen``: where the operator sees the robot, mapped to the master frame (they steer by looking at the
+        robot; perceived with their reaction delay); default the device position ``x`` (a robot that is where it
+        is commanded, :class:`~dsguide.teleop.trial.IdealFollower`)."""
         k = self._k
         if k >= self._noise_rows.shape[0]:
             raise RuntimeError(
@@ -406,7 +411,7 @@ class Operator:
         if self._lists is None:  # Python floats are cheaper than numpy per tick for 2-3 axes
             self._lists = (self._plan.tolist(), self._s.tolist(), self._noise_rows.tolist(), self._pace.tolist())
         xs, us = x.tolist(), u_c.tolist()
-        self._hist_x.append(xs)
+        self._hist_x.append(xs if seen is None else list(seen))
         self._hist_u.append(us)
         kd = max(k - self._delay_ticks, 0)
         self._k = k + 1
@@ -507,6 +512,12 @@ class Novice(Operator):
     goal_error : float
         Scale of where they remember the goal [m] (robot side): the plan's end is moved by
         ``N(0, goal_error^2)`` per axis, blended in over the plan's last third (0: the true goal).
+    clearance : float
+        The margin they keep from the walls and obstacles they see [m] (robot side, beyond the
+        end-effector's radius): plan points closer than that to a collider are pushed away from it
+        (fading in over ``3 clearance`` from the start and the goal, which stay where they are).
+        People plan hand paths that stay clear of obstacles, farther than needed (Sabes & Jordan 1997,
+        J. Neurosci. 17); 0: none (the textbook novice).
     """
 
     name = "novice"
@@ -518,21 +529,24 @@ class Novice(Operator):
         corner_cut: float = NOVICE_CORNER_CUT,
         speed_spread=(0.7, 1.3),
         goal_error: float = 0.0,
+        clearance: float = 0.0,
     ):
         super().__init__(hand)
         self.plan_error = float(plan_error)
         self.corner_cut = float(corner_cut)
         self.speed_spread = speed_spread
-        if not (math.isfinite(goal_error) and goal_error >= 0):
-            raise UserError(f"Novice: goal_error must be a finite number of metres >= 0, got {goal_error!r}")
+        for name, value in (("goal_error", goal_error), ("clearance", clearance)):
+            if not (math.isfinite(value) and value >= 0):
+                raise UserError(f"Novice: {name} must be a finite number of metres >= 0, got {value!r}")
         self.goal_error = float(goal_error)
+        self.clearance = float(clearance)
 
     def make_plan(self, scene, start, rng, controller):
         shown = np.allclose(start, scene.waypoints[0])
         path = waypoint_path(scene.waypoints) if shown else plan_path(scene, start)
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         u = s / s[-1]
-        c = rng.uniform(0.0, self.corner_cut)
+        c = self.corner_cut * rng.random()  # U(0, corner_cut), the same draw as rng.uniform; < 0: a wider detour
         path = (1.0 - c) * path + c * (path[0] + np.outer(u, path[-1] - path[0]))
         offset = np.zeros_like(path)
         for k in range(1, 4):
@@ -540,10 +554,41 @@ class Novice(Operator):
         if self.goal_error > 0:  # the goal as they remember it: drawn after the plan's other draws
             w = np.clip((u - 2.0 / 3.0) * 3.0, 0.0, 1.0)
             offset += np.outer(w * w * (3.0 - 2.0 * w), rng.normal(0.0, self.goal_error, scene.dim))  # smoothstep
-        return path + offset
+        path = path + offset
+        return keep_clear(scene, path, self.clearance) if self.clearance > 0 else path
 
     def _extra_reset(self, rng):
         self._speed *= rng.uniform(*self.speed_spread)
+
+
+def keep_clear(scene: Scene, path: np.ndarray, clearance: float) -> np.ndarray:
+    """``path`` (robot frame) with every point closer than ``clearance`` to a collider (beyond the end-effector's
+    radius) pushed straight away from the collider's nearest point to that distance, box by box; the push
+    fades in linearly over ``3 clearance`` from both ends (the start and the goal stay put)."""
+    out = np.array(path, dtype=float)
+    ends = np.minimum(np.linalg.norm(out - out[0], axis=1), np.linalg.norm(out - out[-1], axis=1))
+    weight = np.clip(ends / (3.0 * clearance), 0.0, 1.0)
+    reach = clearance + scene.end_effector_radius
+    for box in scene.colliders:
+        nearest = np.clip(out, box.lo, box.hi)
+        away = out - nearest
+        d = np.linalg.norm(away, axis=1)
+        inside = d < 1e-12
+        if inside.any():  # through the nearest face
+            depth = np.minimum(out[inside] - box.lo, box.hi - out[inside])
+            axis = np.argmin(depth, axis=1)
+            sign = np.where(np.take_along_axis(out[inside] - box.lo, axis[:, None], 1)[:, 0]
+                            < np.take_along_axis(box.hi - out[inside], axis[:, None], 1)[:, 0], -1.0, 1.0)  # fmt: skip
+            away[inside] = 0.0
+            away[inside, axis] = sign
+            nearest[inside, axis] = np.where(sign < 0, box.lo[axis], box.hi[axis])
+            d[inside] = 1.0
+        push = (d < reach) & (weight > 0)
+        if push.any():
+            unit = away[push] / d[push, None]
+            target = nearest[push] + unit * reach
+            out[push] += weight[push, None] * (target - out[push])
+    return out
 
 
 class Escaper(Operator):

@@ -17,12 +17,13 @@ from ..native import native_core, twin
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
-from .operators import Operator, trial_rng
+from .operators import PLAN_MARGIN, Operator, trial_rng
 
 __all__ = [
     "OUTCOMES",
     "Follower",
     "IdealFollower",
+    "LaggedFollower",
     "TrialLog",
     "TrialResult",
     "centred_mapping",
@@ -77,6 +78,37 @@ class IdealFollower(Follower):
         return x_cmd
 
 
+class LaggedFollower(Follower):
+    """A robot that trails its command with a first-order lag: ``x_r += (1 - exp(-dt / tau)) (x_cmd - x_r)``.
+
+    What a remote arm under a soft Cartesian controller does (the paper's study: a simulated KUKA arm that
+    trailed the master by ~0.5-0.8 s, ``dsguide calibrate`` measures it). The operator watches this robot,
+    not their hand: they steer by what they see (:meth:`Operator.force` ``seen``).
+
+    Parameters
+    ----------
+    tau : float
+        Time constant [s], > 0.
+    """
+
+    def __init__(self, tau: float):
+        if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0):
+            raise UserError(f"LaggedFollower: tau must be a positive number of seconds, got {tau!r}")
+        self.tau = float(tau)
+        self._x = np.zeros(0)
+
+    def step_share(self, dt: float) -> float:
+        """The share of the distance to the command the robot covers in one tick of ``dt``."""
+        return -math.expm1(-dt / self.tau)
+
+    def reset(self, x_r0):
+        self._x = np.array(x_r0, dtype=float)
+
+    def step(self, x_cmd, dt):
+        self._x = self._x + self.step_share(dt) * (np.asarray(x_cmd, dtype=float) - self._x)
+        return self._x.copy()
+
+
 @dataclass
 class TrialResult:
     """Outcome of :func:`run_trial`.
@@ -122,7 +154,8 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
 
     The region is the bounding box of the start, the goal and the given robot-frame paths
     (the operator's plan, the controller's reference). Where it is larger than the device's
-    workspace (scaled by ``1 / beta``), the device's limits bite, as on real hardware.
+    workspace (scaled by ``1 / beta``), the device's limits bite, as on real hardware; the start
+    and the goal are kept :data:`~dsguide.teleop.operators.PLAN_MARGIN` inside them all the same.
 
     Parameters
     ----------
@@ -136,6 +169,11 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
     pts = [start[None], scene.goal[None]] + [np.asarray(p) for p in paths if p is not None]
     pts = np.vstack(pts)
     center_r = 0.5 * (pts.min(0) + pts.max(0))
+    # a region wider than the device: keep the start and the goal PLAN_MARGIN inside it all the same
+    reach = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[: start.size] / scene.beta - PLAN_MARGIN / scene.beta
+    ends = np.vstack([start, scene.goal])
+    lo, hi = ends.max(0) - reach, ends.min(0) + reach
+    center_r = np.where(lo <= hi, np.clip(center_r, lo, hi), center_r)
     return WorkspaceMapping(scene.beta, start, scene.beta * (start - center_r))
 
 
@@ -258,7 +296,8 @@ def run_trial(
     ideal = type(follower) is IdealFollower
     engine, collision = follower.engine_collisions, None
     tunnel = getattr(controller, "tunnel_enabled", False)
-    twins = _native_twins(scene, controller, operator, dev, ideal, rate, native)
+    lagged = type(follower) is LaggedFollower
+    twins = _native_twins(scene, controller, operator, dev, ideal or lagged, rate, native)
     if twins is not None:
         core, tick, hand, device, collider = twins
         rows, code, first_off, peak = core.run_trial(
@@ -273,10 +312,14 @@ def run_trial(
             scene.goal_tolerance,
             rate,
             n_ticks,
+            follower.step_share(1.0 / rate) if lagged else 1.0,
         )
         outcome = NATIVE_OUTCOMES[code]
         escaped_at, rec_from = (float(rows[first_off, 0]), first_off) if tunnel and first_off >= 0 else (None, None)
-        return _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record)
+        result = _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record)
+        if lagged:
+            result.log.meta["robot"] = {"follower": "LaggedFollower", "tau_s": follower.tau}
+        return result
     width = 1 + 6 * n + 4
     buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, k_perp, fault
     touches = scene.collision_check()
@@ -292,10 +335,13 @@ def run_trial(
     u_prev = np.zeros(n)
     xm, vm = dev.x_live, dev.v_live  # the device's state lists, updated in place by step()
     k = 0
+    beta = mapping.beta
     for k in range(n_ticks + 1):
         t = k * dt
         x, v = np.array(xm), np.array(vm)
-        u_h = operator.force(t, x, v, u_prev)
+        # the operator watches the robot (where it was last tick); the ideal one is where the device is
+        seen = None if ideal else [beta * (x_r[j] - xr0[j]) + xm0[j] for j in range(n)]
+        u_h = operator.force(t, x, v, u_prev, seen) if seen is not None else operator.force(t, x, v, u_prev)
         cmd = controller.tick(t, x, v)
         u_c = cmd.force
         cmd_r = [(xm[j] - xm0[j]) * inv_beta + xr0[j] for j in range(n)]
@@ -325,7 +371,9 @@ def run_trial(
         u_prev = u_c.copy()
         dev.step(uc, uh)
     result = _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
-    if not ideal:
+    if lagged:
+        result.log.meta["robot"] = {"follower": "LaggedFollower", "tau_s": follower.tau}
+    elif not ideal:
         result.log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
         if collision is not None:
             result.log.meta["collision"] = collision
@@ -338,6 +386,8 @@ NATIVE_OUTCOMES = ("timeout", "goal", "collision", "stopped")
 
 def _native_twins(scene, controller, operator, device, ideal: bool, rate: float, native: bool | None):
     """The native core and the twins of the trial's parts, or None (then the Python loop runs).
+
+    ``ideal``: the follower is one the core has (the ideal one or a :class:`LaggedFollower`).
 
     Call after the parts' reset. ``native=True`` raises when a part has no twin (and says which).
     """
@@ -353,7 +403,7 @@ def _native_twins(scene, controller, operator, device, ideal: bool, rate: float,
         if tick is None:
             missing = f"a native tick of the {type(controller).__name__}"
         elif not ideal:
-            missing = "the ideal follower"
+            missing = "the ideal follower or a lagged one"
         elif hand is None:
             missing = f"a native hand of the {type(operator).__name__} (it overrides the hand model)"
         elif collider is None:
