@@ -28,12 +28,14 @@ population = Population.resolve("calibrated")
 # the first simulated participant of seeds 0.. who stops short in free mode (a failure like the real ones)
 for subject in range(40):
     params = population.draw(np.random.default_rng([0, subject, 7]))
-    free = run_trial(scene, FreeMode(2), population.operator(params), seed=subject, record=False)
+    free = run_trial(
+        scene, FreeMode(2), population.operator(params), seed=subject, record=False, follower=population.follower(params)
+    )  # the robot of the real study: it lags (robot_lag)
     if free.outcome == "stopped":
         break
 model = learn(attractor=scene.goal).model
 vs = run_trial(scene, VSDS(model, scene.mapping(), tunnel=Tunnel(enabled=False)), population.operator(params), seed=subject,
-               record=False)  # fmt: skip
+               record=False, follower=population.follower(params))  # fmt: skip
 
 
 def speed(log) -> np.ndarray:
@@ -55,10 +57,10 @@ def cocontraction(log, hand) -> np.ndarray:
 
 
 real_dir = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
-real = TrialLog.load(real_dir / "P06_FR_3.csv") if (real_dir / "P06_FR_3.csv").exists() else None
+real = TrialLog.load(real_dir / "P09_FR_2.csv") if (real_dir / "P09_FR_2.csv").exists() else None
 
 fig, axes = plt.subplots(2, 2, figsize=(10, 6), constrained_layout=True, sharex="col")
-panels = [(real, "a real participant, free mode (P06, trial 3)"), (free.log, f"simulated participant {subject}, free mode")]
+panels = [(real, "a real participant, free mode (P09, trial 2)"), (free.log, f"simulated participant {subject}, free mode")]
 for ax, (log, title) in zip(axes[0], panels, strict=True):
     if log is None:
         ax.set_title(f"{title}: not in this installation", fontsize=9)

@@ -198,7 +198,9 @@ def test_the_plan_stays_within_the_device_reach(seed):
     assert np.all(plan >= lo) and np.all(plan <= hi)
     np.testing.assert_allclose(op.plan_remote[0], start, atol=1e-12)
     preview = op.preview_plan(SCENE, start, seed)
-    assert np.allclose(preview[0], op.plan_remote[0]) and centred_mapping(SCENE, start, preview).x_m0 == pytest.approx(mapping.x_m0)
+    assert np.allclose(preview[0], op.plan_remote[0]) and centred_mapping(SCENE, start, preview).x_m0 == pytest.approx(
+        mapping.x_m0
+    )
     textbook = Novice()
     prepare_trial(SCENE, FreeMode(2), textbook, start, seed=seed, rate=1000.0, n_ticks=10)
     shown = textbook.preview_plan(SCENE, start, seed)
@@ -215,7 +217,7 @@ def test_a_lagged_robot_closes_its_distance_exponentially():
 
     robot = LaggedFollower(0.5)
     robot.reset([0.0, 0.0])
-    for n in range(1, 2001):
+    for _ in range(2000):
         x = robot.step(np.array([1.0, -2.0]), 1e-3)
     np.testing.assert_allclose(x, np.array([1.0, -2.0]) * (1 - math.exp(-2000 * 1e-3 / 0.5)), rtol=1e-12)
     with pytest.raises(ValueError, match="tau"):
@@ -312,8 +314,16 @@ def test_a_population_file_may_say_a_person_never_stops(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "bad", [{"start_delay": -1.0}, {"pause_time": 0.0}, {"cocontraction": math.nan}, {"stop_dwell": 0.0}, {"noise_at_rest": 1.5},
-            {"carry": 1.5}, {"submovement_time": -0.1}]
+    "bad",
+    [
+        {"start_delay": -1.0},
+        {"pause_time": 0.0},
+        {"cocontraction": math.nan},
+        {"stop_dwell": 0.0},
+        {"noise_at_rest": 1.5},
+        {"carry": 1.5},
+        {"submovement_time": -0.1},
+    ],
 )
 def test_hand_parameters_refuse_what_no_hand_has(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):

@@ -15,8 +15,8 @@ from ..errors import LogLostError, UserError
 from ..io import check_writable_dir, unique_path
 from ..learning import learn
 from ..scene import Scene
-from ..teleop.scenarios import scene_demonstrations
 from ..teleop.operators import trial_rng
+from ..teleop.scenarios import scene_demonstrations
 from ..teleop.trial import TrialLog, centred_mapping, controller_path
 from ._common import JobResult, _robot_factory, load_scene
 from .environment import _scheduler

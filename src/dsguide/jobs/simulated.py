@@ -150,6 +150,27 @@ def power(
     ``out/n<N>/seed_<S>/``, resumable); the power of each of the paper's pairwise statements is the share
     of studies in which it holds (significant at 0.05 after Bonferroni, in the paper's direction), with a
     Wilson 95 % interval. The headline is :data:`~dsguide.study.replicates.POWER_PAIR`.
+
+    Parameters
+    ----------
+    out : path
+        Output folder (one study per count and seed below it; kept, so a rerun resumes).
+    subjects : iterable of int
+        Participant counts to try (each >= 2).
+    replicates : int
+        Simulated studies per count (>= 2).
+    trials, seed, population_path
+        As ``dsguide study``: trials per condition, the first seed, the population (name or TOML file).
+    jobs : int
+        Worker processes for each study.
+    resume : bool
+        Keep the studies already finished in ``out``.
+    progress : Progress, optional
+
+    Returns
+    -------
+    JobResult
+        ``power.csv`` (count, statement, power, interval), ``power.json`` and the figure ``power.png``.
     """
     from ..study.replicates import POWER_PAIR, power_rows
 

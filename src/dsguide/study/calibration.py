@@ -10,7 +10,8 @@ minimise
 
 where ``W1`` is the first Wasserstein distance between the empirical distributions of feature
 ``f`` (:func:`scipy.stats.wasserstein_distance`), scaled by the spread of the real values, and
-``r`` the outcome rates (:data:`RATES`: success, and ending on a wall). The simulated trials use common random numbers (the same seeds in every
+``r`` the outcome rates (:data:`RATES`: success, and ending on a wall).
+The simulated trials use common random numbers (the same seeds in every
 evaluation), so ``D`` is a deterministic function of ``theta``; it is minimised by a Latin-hypercube
 search over the bounds followed by Nelder-Mead from the best point. Goodness of fit per feature:
 the two-sample Kolmogorov-Smirnov statistic and p-value, and quantile-quantile plots.
@@ -21,8 +22,9 @@ latency (from the onset times), where they believe the goal is (from how far sho
 end), how long they wait at rest before they press stop (from the share of a failed trial spent at
 rest) and their pauses (from the share of a successful one) — but not how a person responds to a
 guidance force (``yield_``, its growth with ``adapt_time``, the co-contraction), which never acts in
-free mode: those keep their literature values (``docs/study.md``). :func:`identifiability` reports
-how sharply the objective pins each fitted parameter.
+free mode: those keep their literature values (``docs/study.md``). The recorded robot's lag behind its
+command is measured in the logs (:func:`robot_lag`) and simulated (``robot_lag``), not searched.
+:func:`identifiability` reports how sharply the objective pins each fitted parameter.
 """
 
 from __future__ import annotations
@@ -328,10 +330,13 @@ def goodness_of_fit(sim: list[dict], real: list[dict]) -> dict:
 
 
 # ---------------------------------------------------------------------------- fit
-def _population(base: Population, u: np.ndarray) -> Population:
-    """The population at normalised coordinates ``u`` in [0, 1]^k (:data:`FITTED` order)."""
+def _population(base: Population, u: np.ndarray, names=None) -> Population:
+    """The population at normalised coordinates ``u`` in [0, 1]^k (:data:`FITTED` order); with ``names``,
+    only those parameters move (the others keep ``base``'s values exactly, not their round trip)."""
     changes: dict = {}
-    for ui, (field, part, lo, hi, log_scale) in zip(np.clip(u, 0.0, 1.0), FITTED.values(), strict=True):
+    for name, ui, (field, part, lo, hi, log_scale) in zip(FITTED, np.clip(u, 0.0, 1.0), FITTED.values(), strict=True):
+        if names is not None and name not in names:
+            continue
         value = _unit_value(float(ui), lo, hi, log_scale)
         mean, cv = changes.get(field, getattr(base, field))
         changes[field] = (value, cv) if part == "mean" else (mean, value)
@@ -455,7 +460,7 @@ def calibrate(
     best: dict = {"D": math.inf}
 
     def objective(u: np.ndarray) -> float:
-        pop = _population(base, u)
+        pop = _population(base, u, names)
         sim = simulate_free(pop, scene, subjects=subjects, trials=trials, seed=seed, executor=executor)
         D, terms = distance(sim, real)
         history.append(D)
@@ -479,8 +484,8 @@ def calibrate(
             bounds=[(0.0, 1.0)] * k,
             options={"maxfev": left, "initial_simplex": _simplex(best["u"][free]), "xatol": 1e-3, "fatol": 1e-3},
         )
-    population = _population(base, best["u"])
-    profile = identifiability(best["u"], best["D"], lambda u: distance(simulate_free(_population(base, u), scene,
+    population = _population(base, best["u"], names)
+    profile = identifiability(best["u"], best["D"], lambda u: distance(simulate_free(_population(base, u, names), scene,
                               subjects=subjects, trials=trials, seed=seed, executor=executor), real)[0], names=names)  # fmt: skip
     return CalibrationResult(
         population=population,
@@ -572,7 +577,8 @@ def population_toml(result: CalibrationResult, source: str) -> str:
     lines = [
         "# A simulated-novice population calibrated by `dsguide calibrate` on recorded free-mode trials.",
         f"# Data: {source} ({len(result.real)} trials, success rate {result.fit['success']['real']:.2f}).",
-        f"# Fitted: {', '.join(result.identifiability)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, success).",
+        f"# Fitted: {', '.join(result.identifiability)} (minimum-distance fit of trial features: {', '.join(FEATURES)}, "
+        "and the outcome rates).",
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
         "# Not identifiable from free mode (no guidance force acts there), literature values: the response to guidance",

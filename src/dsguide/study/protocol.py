@@ -118,11 +118,13 @@ POPULATION_RANGES = {
 }
 """The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
-POPULATION_UNITS = {"stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N",
-                    "yield_": "a fraction", "plan_error": "m", "corner_cut": "a fraction", "start_delay": "s",
-                    "pause_rate": "1/s", "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s (0: the ideal follower)", "lead": "m", "cocontraction": "1/N",
-                    "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)",
-                    "noise_at_rest": "a fraction", "submovement_time": "s (0: a steady pace)", "carry": "a fraction"}  # fmt: skip
+POPULATION_UNITS = {
+    "stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N", "yield_": "a fraction",
+    "plan_error": "m", "corner_cut": "a fraction (< 0: a wider detour)", "start_delay": "s", "pause_rate": "1/s",
+    "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s (0: the ideal follower)", "lead": "m",
+    "cocontraction": "1/N", "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)", "noise_at_rest": "a fraction",
+    "submovement_time": "s (0: a steady pace)", "carry": "a fraction",
+}  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
 
@@ -244,7 +246,8 @@ class Population:
 
     def operator(self, params: dict) -> Novice:
         names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
-                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry", "lead")  # fmt: skip
+                 "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry",
+                 "lead")  # fmt: skip
         hand = HandParameters(**{k: params[k] for k in names})
         return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
                       goal_error=params["goal_error"], clearance=params["clearance"])  # fmt: skip

@@ -328,7 +328,9 @@ class SweepContext:
             seed = int(
                 np.random.SeedSequence([cfg.seed, task.subject, CONDITIONS.index(task.condition), trial]).generate_state(1)[0]
             )
-            result = run_trial(scene, ctrl, population.operator(params), seed=seed, record=False, follower=population.follower(params))
+            result = run_trial(
+                scene, ctrl, population.operator(params), seed=seed, record=False, follower=population.follower(params)
+            )
             m = trial_metrics(result.log)
             rows.append(
                 {

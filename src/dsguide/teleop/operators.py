@@ -6,23 +6,32 @@ Every operator couples to the device through a *hand impedance*: the force on th
 
 where ``x_int`` is the hand's intended position. The intention comes from the operator's
 own plan of the path (in the robot frame, mapped to the master), pursued at a preferred
-speed but never more than ``lead`` ahead of where the operator *perceives* the device
-(perception is delayed by ``delay``): the operator waits for the device and does not run
-on a clock. An operator who *yields* moves the intention along with the guidance force
-they feel: ``x_int <- (1 - y) x_int + y (x_m + u_c(t - delay) / K_h)`` — at ``y = 1`` the hand
-simply goes with the guidance — where ``y`` starts at ``yield_`` (scaled down for felt forces
-below ``YIELD_FORCE``) and grows toward 1 (time constant ``adapt_time``) for as long as they
-push against the guidance. ``n(t)`` is motor noise: Gaussian,
+speed but never more than ``lead`` ahead of where the operator *sees* the robot (perception is
+delayed by ``delay``; with the ideal follower the robot is where the device is, with a
+:class:`~dsguide.teleop.trial.LaggedFollower` it trails it): the operator waits for what they see
+and does not run on a clock. The plan is kept :data:`PLAN_MARGIN` inside the device's end stops.
+An operator who *yields* moves the intention along with the guidance force they feel,
+``x_int <- (1 - y) x_int + y (x_m + u_c(t - delay) / K_h)`` (at ``y = 1`` the hand simply goes with
+the guidance), where ``y`` starts at ``yield_`` (scaled down for felt forces below ``YIELD_FORCE``)
+and grows toward 1 (time constant ``adapt_time``) for as long as they push against the guidance.
+``n(t)`` is motor noise: Gaussian,
 low-pass filtered (1st-order, ``noise_cutoff``), standard deviation ``noise`` per axis.
 
-Three behaviours of real operators, each off by default (the textbook novice) and switched on by a
-population (``dsguide study --population calibrated``):
+Behaviours of real operators, each off by default (the textbook novice) and switched on by a
+population (``dsguide study --population calibrated``; ``docs/study.md`` has the table with the
+evidence for each):
 
 * **start latency and pauses**: the intention does not advance before ``start_delay`` (the reaction
   to the go signal and getting started: 0.3-1.4 s in the real study's free-mode logs) nor during
   pauses, which start at random (a Poisson process, ``pause_rate`` per second of movement) and last
   ``pause_time`` on average (exponential): the hesitations and corrections of a person unsure of the
   path (intermittent control, Gawthrop, Loram, Lakie & Gollee 2011, Biol. Cybern. 104);
+* **submovements**: the intention advances in back-to-back minimum-jerk strokes of
+  ``submovement_time`` (Doeringer & Hogan 1998; Novak, Miller & Houk 2002), its speed swinging
+  between 0 and 1.875 times the preferred one;
+* **being carried**: progress the device makes along the plan ahead of the intention is taken
+  (``carry``, first order with :data:`CARRY_TIME`), not pulled back (the minimal intervention
+  principle, Todorov & Jordan 2002);
 * **co-contraction**: the hand stiffens and damps itself against a force it feels. Its stiffness and
   damping are ``K_h g``, ``B_h g`` with ``g = min(1 + cocontraction * a, COCONTRACTION_MAX)`` and
   ``a`` the felt force's magnitude low-passed with time constant ``cocontraction_time``: people
@@ -31,8 +40,9 @@ population (``dsguide study --population calibrated``):
   Milner & Kawato 2001, Nature 414); stiffness and viscosity rise together with activation (Tsuji
   et al. 1995, here one factor);
 * **a stop rule**: the operator presses stop when their progress has stalled — their intention has
-  reached the end of their plan and the device they see has stayed within :data:`STOP_RADIUS` of
-  one place for ``stop_dwell`` seconds (arrived where they meant to, or stuck short of it). A novice who misremembers where the goal is
+  reached the end of their plan and what they see has stayed within :data:`STOP_RADIUS` of one place
+  for ``stop_dwell`` seconds (arrived where they meant to, or stuck short of it). A novice who
+  misremembers where the goal is
   (``goal_error``) therefore stops short of it in free mode, as the real participants who failed
   did (16-178 mm short, no wall touched), while a guidance that pulls to the goal can take them
   there before they stop.
@@ -73,6 +83,7 @@ from .planner import plan_path
 __all__ = [
     "CARRY_TIME",
     "COCONTRACTION_MAX",
+    "PLAN_MARGIN",
     "STOP_RADIUS",
     "YIELD_FORCE",
     "Escaper",
@@ -80,7 +91,6 @@ __all__ = [
     "HandParameters",
     "Novice",
     "Operator",
-    "PLAN_MARGIN",
     "keep_clear",
     "trial_rng",
     "waypoint_path",
