@@ -163,8 +163,10 @@ def plot_power(table: dict, headline: str):
     one line per pairwise statement of the paper, the headline bold; bands are Wilson 95 % intervals."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(8.0, 3.8), constrained_layout=True)
+    counts: set = set()
     for measure, rows in table.items():
+        counts.update(r["subjects"] for r in rows)
         n = np.array([r["subjects"] for r in rows], float)
         p = 100 * np.array([r["power"] for r in rows], float)
         lo = 100 * np.array([r["interval"][0] for r in rows], float)
@@ -176,10 +178,11 @@ def plot_power(table: dict, headline: str):
     ax.axhline(80, color="0.5", ls="--", lw=0.8)
     ax.text(ax.get_xlim()[0], 81, " 80 %", fontsize=7, color="0.4", va="bottom")
     ax.set_xlabel("participants")
+    ax.set_xticks(sorted(counts))
     ax.set_ylabel("power [%] (statement holds)")
     ax.set_ylim(0, 105)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    fig.legend(fontsize=7, loc="outside right center", frameon=False)
     return fig
 
 
