@@ -71,6 +71,9 @@ def test_power_command_writes_its_table_and_resumes(tmp_path):
     again = _dsguide(*args, "--resume", cwd=tmp_path)  # every study is complete: the same table
     assert again.returncode == 0, again.stderr
     assert (tmp_path / "p" / "power.csv").read_text() == before
+    refused = _dsguide(*args, cwd=tmp_path)  # without --resume, earlier studies are not silently reused
+    assert refused.returncode != 0 and "pass --resume" in refused.stderr
+    assert (tmp_path / "p" / "power.csv").read_text() == before
 
 
 @pytest.mark.parametrize("bad", ["1,6", "six", ""])

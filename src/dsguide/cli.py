@@ -377,7 +377,8 @@ RESUME_HINTS = {
     "analyze": "nothing is half-written; run the command again",
     "export": "no partial export was left behind; run the command again",
     "calibrate": "nothing is half-written; run the command again",
-    "power": "finished studies are in {out}/n<N>/seed_<S>/; run the same command with --resume to continue",
+    "power": "the studies finished so far are kept in {out}/n<count>/seed_<seed>/; run the same command with --resume "
+    "to continue",
     "teleop": "the loop stopped with zero force",
     "serve": "the server stopped; every recorded trial and answer is on disk",
     "ros2": "the node published a zero wrench and stopped; every finished trial is logged",

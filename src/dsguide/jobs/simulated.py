@@ -15,6 +15,7 @@ from ..study.paper import compare_with_paper
 from ..study.protocol import Population, n_trials, run_study
 from ..study.replicates import agreement
 from ..study.stats import analyze as analyze_tables
+from ..study.stats import require_statistics
 from ._common import JobResult, _stats_report, _use_agg, _write_dicts, load_scene
 
 DASK_TIMEOUT_S = 10.0
@@ -66,6 +67,7 @@ def study(
         raise UserError(f"study: replicates must be a positive integer, got {replicates!r}")
     if replicates > 1 and scene_path is not None:
         raise UserError("study: --replicates compares with the paper's statements, which are about the paper's task (no --scene)")
+    require_statistics()  # before the first trial, not after the last
     _use_agg()
     client, executor, workers = _dask(scheduler)  # before the folder: a wrong address leaves nothing behind
     out = check_writable_dir(out)
@@ -91,7 +93,9 @@ def study(
                 executor=executor,
             )
         if replicates > 1:
-            with progress.stage(f"{replicates - 1} replicates with the seeds {seed + 1}..{seed + replicates - 1}"):
+            more = replicates - 1
+            seeds = f"the seed {seed + 1}" if more == 1 else f"the seeds {seed + 1}..{seed + more}"
+            with progress.stage(f"{more} replicate{'s' if more > 1 else ''} with {seeds}"):
                 for r, folder in enumerate(folders[1:], start=1):
                     folder.mkdir(parents=True, exist_ok=True)
                     run_study(folder, subjects=subjects, trials=trials, seed=seed + r, population=population,
@@ -179,9 +183,14 @@ def power(
         raise UserError(f"power: subjects must be participant counts of at least 2, got {list(subjects)!r}")
     if not (isinstance(replicates, int) and replicates >= 2):
         raise UserError(f"power: replicates must be an integer >= 2, got {replicates!r}")
+    require_statistics()
     _use_agg()
     out = check_writable_dir(out)
     population = Population.resolve(population_path)
+    earlier = sorted(out.glob("n*/seed_*/trials.csv"))
+    if earlier and not resume:
+        raise UserError(f"{out}: {len(earlier)} earlier power studies are there (e.g. {earlier[0].parent}); pass --resume "
+                        "to continue them, or choose another --out")  # fmt: skip
     progress = progress or Progress(0, quiet=True)
     progress.total = len(counts) + 1
     by_n: dict[int, list[list[dict]]] = {}
@@ -192,7 +201,7 @@ def power(
                 folder = out / f"n{n}" / f"seed_{seed + r}"
                 folder.mkdir(parents=True, exist_ok=True)
                 path = run_study(folder, subjects=n, trials=trials, seed=seed + r, population=population, jobs=jobs,
-                                 resume=resume or (folder / "trials.csv").exists())  # fmt: skip
+                                 resume=resume)  # fmt: skip
                 by_n[n].append(compare_with_paper(analyze_tables(path)))
                 progress.update(r + 1, replicates, "studies")
     with progress.stage("power per statement, figure"):

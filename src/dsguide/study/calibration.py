@@ -581,8 +581,8 @@ def population_toml(result: CalibrationResult, source: str) -> str:
         "and the outcome rates).",
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
-        "# Not identifiable from free mode (no guidance force acts there), literature values: the response to guidance",
-        "# (yield_, its growth), being carried (carry) and the co-contraction (cocontraction, cocontraction_time).",
+        "# Literature values, not fitted: the response to guidance, which free mode cannot show (yield_, carry, cocontraction,",
+        "# cocontraction_time), and what it shows too weakly (stiffness, damping, delay, pause_time), with every cv not fitted.",
         f"# Measured, not searched: the recorded robot trails its command by a first-order lag, robot_lag = "
         f"{pop.robot_lag[0]:.3g} s (median over the trials).",
         "# Pinned by the data (profile):",

@@ -120,10 +120,10 @@ POPULATION_RANGES = {
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
 POPULATION_UNITS = {
     "stiffness": "N/m", "damping": "N s/m", "speed": "m/s", "delay": "s", "noise": "N", "yield_": "a fraction",
-    "plan_error": "m", "corner_cut": "a fraction (< 0: a wider detour)", "start_delay": "s", "pause_rate": "1/s",
-    "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s (0: the ideal follower)", "lead": "m",
-    "cocontraction": "1/N", "cocontraction_time": "s", "stop_dwell": "s (inf: never stops)", "noise_at_rest": "a fraction",
-    "submovement_time": "s (0: a steady pace)", "carry": "a fraction",
+    "plan_error": "m", "corner_cut": "a fraction; < 0: a wider detour", "start_delay": "s", "pause_rate": "1/s",
+    "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s; 0: the ideal follower", "lead": "m",
+    "cocontraction": "1/N", "cocontraction_time": "s", "stop_dwell": "s; inf: never stops", "noise_at_rest": "a fraction",
+    "submovement_time": "s; 0: a steady pace", "carry": "a fraction",
 }  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""

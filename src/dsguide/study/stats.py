@@ -34,11 +34,20 @@ implementation), or not at all (successful trials only)."""
 
 
 def _pingouin():
-    try:
-        import pingouin
-    except ImportError as exc:  # pragma: no cover - exercised without the extra
-        raise ImportError("the statistics need pingouin: pip install 'dsguide[study]'") from exc
+    require_statistics()
+    import pingouin
+
     return pingouin
+
+
+def require_statistics() -> None:
+    """Raise an ``ImportError`` that names the extra when the statistics' libraries (pandas, pingouin) are
+    missing: the study jobs call it before their first trial, not after the last."""
+    for module in ("pandas", "pingouin"):
+        try:
+            __import__(module)
+        except ImportError as exc:
+            raise ImportError(f"the statistics need {module}: pip install 'dsguide[study]'") from exc
 
 
 def _col(row, *names):
@@ -84,9 +93,9 @@ def analyze_metric(means: dict, conditions) -> dict:
 
     Subjects with a missing condition are left out (complete cases, as repeated measures need).
     """
+    pg = _pingouin()
     import pandas as pd  # the study extra, with pingouin
 
-    pg = _pingouin()
     conditions = list(conditions)
     complete = {s: v for s, v in means.items() if all(c in v and math.isfinite(v[c]) for c in conditions)}
     result = {
