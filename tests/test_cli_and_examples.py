@@ -91,6 +91,16 @@ def test_a_user_error_is_one_line_and_a_bug_shows_its_traceback(capsys, monkeypa
     assert "Traceback" in err and "internal error" in err and "This is a bug in dsguide" in err
 
 
+@pytest.mark.parametrize("device", ["haply", "forcedimension", "replay:trial.csv"])
+def test_a_simulated_operator_on_a_real_device_is_refused_not_ignored(capsys, tmp_path, device):
+    """--operator picks who holds the simulated master; on a real device or a replay it would do nothing."""
+    with pytest.raises(SystemExit) as exc:
+        main(["teleop", "--device", device, "--operator", "expert", "--log", str(tmp_path / "logs")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "--operator chooses who holds the simulated master" in err and device in err
+    assert not (tmp_path / "logs").exists()  # refused before anything ran
+
+
 def test_ros_arguments_belong_to_dsguide_ros2_and_a_missing_rclpy_is_one_clear_line(capsys, monkeypatch):
     with pytest.raises(SystemExit) as exc:
         main(["teleop", "--ros-args", "-p", "x:=1"])

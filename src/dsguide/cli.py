@@ -273,7 +273,7 @@ def cmd_teleop(args) -> int:
         scene_path=args.scene,
         log_dir=args.log,
         seconds=args.seconds,
-        operator=args.operator,
+        operator=args.operator or "novice",
         seed=args.seed,
         robot=args.robot,
         status=status,
@@ -466,8 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "haply:ws://HOST:PORT elsewhere), or replay:LOG (default sim)")  # fmt: skip
     p.add_argument("--controller", choices=list(TELEOP_CONTROLLERS), default="vsds", help="guidance (default vsds)")
     p.add_argument("--scene", help="a scene TOML file (default: the paper's task)")
-    p.add_argument("--operator", choices=["novice", "expert", "none"], default="novice",
-                   help="who holds the simulated master (default novice)")  # fmt: skip
+    p.add_argument("--operator", choices=["novice", "expert", "none"], default=None,
+                   help="who holds the simulated master, --device sim only (default novice)")  # fmt: skip
     p.add_argument("--seconds", type=_seconds, help="stop after this long (default: the goal, a collision, the end of a replay)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated operator")
     p.add_argument("--log", default="dsguide-teleop", help="folder for the trial log (default: dsguide-teleop/)")
@@ -617,6 +617,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if ros_args and args.command != "ros2":
         parser.error(f"--ros-args is for `dsguide ros2`, not `dsguide {args.command}`")
+    if args.command == "teleop" and args.operator is not None and args.device != "sim":
+        parser.error(f"--operator chooses who holds the simulated master (--device sim); with --device {args.device} "
+                     "a person or the replayed log moves the handle")  # fmt: skip
     args.ros_args = ros_args
     previous = _terminate_as_interrupt()
     keep_freed_memory()  # this process is dsguide's: freed trial arrays stay on the heap (dsguide._memory)
