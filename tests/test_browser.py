@@ -134,6 +134,12 @@ def test_a_force_dimension_device_in_the_hand_moves_the_robot_on_the_page(page, 
         page.click("#btn-start")
         page.wait_for_function("window.dsguide.state && window.dsguide.state.trial && window.dsguide.state.t > 0.5")
         start = np.asarray(page.evaluate("window.dsguide.scene.starts.default"))
+        # the device's force ramps up over its first moments and a loaded machine stretches them: wait for the motion
+        page.wait_for_function(
+            "(() => { const s = window.dsguide.state, a = window.dsguide.scene.starts.default;"
+            " return s && s.robot && Math.hypot(s.robot[0] - a[0], s.robot[1] - a[1]) > 1e-3; })()",
+            timeout=60_000,
+        )
         robot = np.asarray(page.evaluate("window.dsguide.state.robot"))
         assert np.linalg.norm(robot - start) > 1e-3 and 0.0 < page.evaluate("window.dsguide.state.force_norm") <= 10.0
         if "trial_end" not in events(page):

@@ -557,15 +557,35 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
     pending: deque[list[SweepTask]] = deque(todo[i : i + size] for i in range(0, len(todo), size))
     inflight: dict = {}
     tries: dict[int, int] = {}
+    restarts = 0
     with sharing(context, context.token, remote) as shared:  # before the pool forks: its workers inherit it
         ex = executor or new_pool()
         remote = remote or Remote(ex)
+
+        def restart() -> None:
+            """The own pool broke (a worker died): everything in flight goes again, on a new pool."""
+            nonlocal ex, remote
+            for g, u in inflight.items():
+                g.cancel()
+                pending.appendleft(u)
+            inflight.clear()
+            ex.shutdown(wait=False, cancel_futures=True)
+            ex = new_pool()
+            remote = Remote(ex)
+
         try:
             while pending or inflight:
                 width = WINDOW_PER_WORKER * max(n_workers, remote.threads() or 0)  # a cluster may grow
                 while pending and len(inflight) < width:
                     batch = pending.popleft()
-                    inflight[remote.submit(_run_tasks, shared, batch)] = batch
+                    try:
+                        inflight[remote.submit(_run_tasks, shared, batch)] = batch
+                    except cf.process.BrokenProcessPool:  # the worker died between two submissions: seen here first
+                        restarts += 1
+                        if not own or restarts > RETRIES * max(1, len(todo)):
+                            raise
+                        pending.appendleft(batch)
+                        restart()
                 for f in remote.wait_first(inflight):
                     batch = inflight.pop(f, None)
                     if batch is None:  # re-queued with the rest of a broken pool's batches
@@ -578,13 +598,7 @@ def _execute(context: SweepContext, todo: list[SweepTask], jobs: int, executor, 
                         tries[batch[0].index] = tries.get(batch[0].index, 0) + 1
                         pending.appendleft(batch)
                         if own and isinstance(exc, cf.process.BrokenProcessPool):
-                            for g, u in inflight.items():  # the pool is gone: everything in flight goes again
-                                g.cancel()
-                                pending.appendleft(u)
-                            inflight.clear()
-                            ex.shutdown(wait=False, cancel_futures=True)
-                            ex = new_pool()
-                            remote = Remote(ex)
+                            restart()  # the pool is gone: everything in flight goes again
                         continue
                     yield from zip(batch, results, strict=True)
         finally:
