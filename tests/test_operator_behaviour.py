@@ -55,7 +55,7 @@ def test_pauses_take_their_expected_share_of_the_time(seed):
     lam, tau = 0.5, 0.7
     op = Novice(HandParameters(pause_rate=lam, pause_time=tau))
     share = 1.0 - op._pace_rows(2_000_000, 1000.0, np.random.default_rng(seed)).mean()
-    assert share == pytest.approx(lam * tau / (1 + lam * tau), rel=0.2)
+    assert share == pytest.approx(lam * tau / (1 + lam * tau), rel=0.2, abs=0.0)
 
 
 def test_submovements_keep_the_mean_pace_and_swing_the_speed():
@@ -65,7 +65,7 @@ def test_submovements_keep_the_mean_pace_and_swing_the_speed():
     op = Novice(HandParameters(submovement_time=0.4))
     pace = op._pace_rows(4000, 1000.0, np.random.default_rng(0))
     assert pace[0] == pace[400] == pace[3600] == 0.0
-    assert pace[200] == pytest.approx(1.875, rel=1e-12) and pace.max() == pytest.approx(1.875, rel=1e-12)
+    assert pace[200] == pytest.approx(1.875, rel=1e-12, abs=0.0) and pace.max() == pytest.approx(1.875, rel=1e-12, abs=0.0)
     assert pace.mean() == pytest.approx(1.0, abs=1e-9)
 
 
@@ -105,12 +105,12 @@ def test_cocontraction_by_hand():
         a += dt / tau * (F - a)  # felt with the reaction delay: the force has been F since before the trial
         g = min(1.0 + c * a, COCONTRACTION_MAX)
         assert out[0] == pytest.approx(-K * g * d, rel=1e-12, abs=1e-15), k
-    assert g == pytest.approx(1 + c * F * (1 - math.exp(-1.5 / tau)), rel=1e-3)  # the closed form of the recurrence
+    assert g == pytest.approx(1 + c * F * (1 - math.exp(-1.5 / tau)), rel=1e-3, abs=0.0)  # the closed form of the recurrence
     op2 = Novice(HandParameters(stiffness=K, noise=0.0, yield_=0.0, adapt_time=math.inf, start_delay=100.0, cocontraction=5.0))
     reset(op2, n_ticks=3000)
     for k in range(3000):
         out = op2.force(k * dt, op2._plan[0] + np.array([d, 0.0]), np.zeros(2), u)
-    assert out[0] == pytest.approx(-K * COCONTRACTION_MAX * d, rel=1e-9)  # capped
+    assert out[0] == pytest.approx(-K * COCONTRACTION_MAX * d, rel=1e-9, abs=0.0)  # capped
 
 
 @pytest.mark.slow  # 24 trials: the Python backend's run of the suite leaves it to the native one
@@ -162,7 +162,7 @@ def test_carry_lets_the_guidance_help_and_leaves_free_mode_alone(learned):
             fr_time.append(f["time_s"])
         out[carry] = (np.mean(vs_opp), np.mean(vs_time), np.mean(fr_time))
     assert out[1.0][0] < 0.7 * out[0.0][0] and out[1.0][1] < out[0.0][1], out
-    assert out[1.0][2] == pytest.approx(out[0.0][2], rel=0.05), out
+    assert out[1.0][2] == pytest.approx(out[0.0][2], rel=0.05, abs=0.0), out
 
 
 @pytest.mark.slow  # 24 trials
@@ -208,6 +208,20 @@ def test_the_plan_stays_within_the_device_reach(seed):
     np.testing.assert_allclose(textbook.plan_remote, shown, rtol=0, atol=1e-12)
     assert not np.allclose(shown, textbook.make_plan(SCENE, start, np.random.default_rng(seed), None))  # not any seed's
     assert np.allclose(shown, textbook.make_plan(SCENE, start, trial_rng(seed), None))
+
+
+def test_keep_clear_pushes_a_plan_off_the_walls_it_sees():
+    """Reference: a straight plan along the ground 5 mm above it is pushed to clearance + end-effector radius
+    above it mid-way (the push fades in over 3 clearance from both ends, which stay put)."""
+    from dsguide.teleop.operators import keep_clear
+
+    ground = next(b for b in SCENE.colliders if b.kind == "ground")
+    z = ground.hi[1] + 0.005
+    path = np.column_stack([np.linspace(0.0, 0.2, 301), np.full(301, z)])  # clear of the left wall (y >= 0.295)
+    out = keep_clear(SCENE, path, 0.02)
+    np.testing.assert_array_equal(out[[0, -1]], path[[0, -1]])
+    assert out[150, 1] == pytest.approx(ground.hi[1] + 0.02 + SCENE.end_effector_radius, rel=0, abs=1e-12)
+    np.testing.assert_allclose(out[:, 0], path[:, 0], rtol=0, atol=1e-15)  # straight up, off a flat face
 
 
 # ---------------------------------------------------------------- a robot that lags
@@ -341,6 +355,6 @@ def test_identifiability_tells_a_pinned_parameter_from_a_flat_one():
 
     out = identifiability(u0, objective(u0), objective)
     names = list(FITTED)
-    assert out[names[0]]["pinned"] and out[names[0]]["curvature"] == pytest.approx(200.0, rel=1e-9)
+    assert out[names[0]]["pinned"] and out[names[0]]["curvature"] == pytest.approx(200.0, rel=1e-9, abs=0.0)
     assert not any(out[n]["pinned"] for n in names[1:])
     assert out[names[0]]["lower"] < out[names[0]]["value"] < out[names[0]]["upper"]

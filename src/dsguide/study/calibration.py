@@ -44,7 +44,7 @@ from ..errors import UserError
 from ..filtering import zero_phase_lowpass
 from ..scene import Scene, dense_curve
 from ..teleop.metrics import OnsetRule, jerk_rms
-from ..teleop.trial import TrialLog, run_trial
+from ..teleop.trial import LaggedFollower, TrialLog, run_trial
 from .protocol import Population
 
 __all__ = [
@@ -177,7 +177,7 @@ def robot_lag(log: TrialLog, beta: float) -> float:
     cmd = log.xr[0] + (log.xm - log.xm[0]) / beta
 
     def misfit(tau: float) -> float:
-        a = -math.expm1(-dt / tau)
+        a = LaggedFollower(tau).step_share(dt)
         lagged = signal.lfilter([a], [1.0, a - 1.0], cmd - cmd[0], axis=0) + cmd[0]
         r = log.xr - lagged
         return float(np.mean(np.sum((r - r.mean(0)) ** 2, axis=1)))
@@ -268,10 +268,11 @@ def _simulate_subject(population: Population, scene: Scene, s: int, trials: int,
     ctrl = FreeMode(scene.dim)
     params = population.draw(np.random.default_rng([seed, s, 7]))
     op = population.operator(params)
+    robot = population.follower(params)  # reset by every trial
     rows = []
     for k in range(trials):
         res = run_trial(scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False,
-                        follower=population.follower(params))  # fmt: skip
+                        follower=robot)  # fmt: skip
         rows.append({"subject": s, "trial": k + 1, "outcome": res.outcome,
                      **trial_features(res.log, demo, success=res.success, goal=scene.goal)})  # fmt: skip
     return rows
@@ -345,14 +346,8 @@ def _population(base: Population, u: np.ndarray, names=None) -> Population:
 
 def _coordinates(population: Population) -> np.ndarray:
     """The normalised coordinates in [0, 1]^k of a population's :data:`FITTED` values (clipped to the bounds)."""
-    u = []
-    for name, (_field, _part, lo, hi, log_scale) in FITTED.items():
-        v = min(max(fitted_values(population)[name], lo), hi)
-        if log_scale:
-            u.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
-        else:
-            u.append((v - lo) / (hi - lo))
-    return np.array(u)
+    values = fitted_values(population)
+    return np.array([_unit_coordinate(values[name], lo, hi, log_scale) for name, (_f, _p, lo, hi, log_scale) in FITTED.items()])
 
 
 def fitted_values(population: Population) -> dict:
@@ -459,10 +454,12 @@ def calibrate(
     history: list[float] = []
     best: dict = {"D": math.inf}
 
+    def evaluate(u: np.ndarray) -> tuple[float, dict, list]:
+        sim = simulate_free(_population(base, u, names), scene, subjects=subjects, trials=trials, seed=seed, executor=executor)
+        return (*distance(sim, real), sim)
+
     def objective(u: np.ndarray) -> float:
-        pop = _population(base, u, names)
-        sim = simulate_free(pop, scene, subjects=subjects, trials=trials, seed=seed, executor=executor)
-        D, terms = distance(sim, real)
+        D, terms, sim = evaluate(u)
         history.append(D)
         if D < best["D"]:
             best.update(D=D, u=np.clip(u, 0, 1), terms=terms, sim=sim)
@@ -485,8 +482,7 @@ def calibrate(
             options={"maxfev": left, "initial_simplex": _simplex(best["u"][free]), "xatol": 1e-3, "fatol": 1e-3},
         )
     population = _population(base, best["u"], names)
-    profile = identifiability(best["u"], best["D"], lambda u: distance(simulate_free(_population(base, u, names), scene,
-                              subjects=subjects, trials=trials, seed=seed, executor=executor), real)[0], names=names)  # fmt: skip
+    profile = identifiability(best["u"], best["D"], lambda u: evaluate(u)[0], names=names)
     return CalibrationResult(
         population=population,
         objective=best["D"],
@@ -559,6 +555,12 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
 def _unit_value(ui: float, lo: float, hi: float, log_scale: bool) -> float:
     """A parameter's value at normalised coordinate ``ui`` of its search range."""
     return math.exp(math.log(lo) + ui * (math.log(hi) - math.log(lo))) if log_scale else lo + ui * (hi - lo)
+
+
+def _unit_coordinate(value: float, lo: float, hi: float, log_scale: bool) -> float:
+    """The inverse of :func:`_unit_value`: a value's normalised coordinate in its search range (clipped to it)."""
+    v = min(max(value, lo), hi)
+    return (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)) if log_scale else (v - lo) / (hi - lo)
 
 
 def _simplex(u0: np.ndarray, step: float = 0.15) -> np.ndarray:

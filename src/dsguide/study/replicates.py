@@ -19,6 +19,14 @@ POWER_PAIR = "execution time: OL vs VS"
 """The statement the power analysis is about: the paper's weakest difference (p = 0.04), VS faster than OL."""
 
 
+def _held(comparisons: list[list[dict]], measure: str) -> tuple[int, int, float, float]:
+    """How many of ``comparisons`` (each a :func:`compare_with_paper` list) agree on ``measure``: k, their number
+    and the Wilson 95 % interval of the share."""
+    hits = [next((r["agrees"] for r in rows if r["measure"] == measure), False) for rows in comparisons]
+    k, n = int(sum(hits)), len(hits)
+    return (k, n, *wilson_interval(k, n))
+
+
 def agreement(comparisons: list[list[dict]]) -> list[dict]:
     """Per statement, over replicates (each a :func:`compare_with_paper` list): ``measure``, ``agrees`` (k),
     ``replicates`` (R), ``share`` and its Wilson 95 % ``interval``, in the statements' order."""
@@ -27,9 +35,7 @@ def agreement(comparisons: list[list[dict]]) -> list[dict]:
     order = [r["measure"] for r in comparisons[0]]
     out = []
     for measure in order:
-        hits = [next((r["agrees"] for r in rows if r["measure"] == measure), False) for rows in comparisons]
-        k, n = int(sum(hits)), len(hits)
-        lo, hi = wilson_interval(k, n)
+        k, n, lo, hi = _held(comparisons, measure)
         out.append({"measure": measure, "agrees": k, "replicates": n, "share": k / n, "interval": [lo, hi]})
     return out
 
@@ -39,8 +45,6 @@ def power_rows(by_subjects: dict[int, list[list[dict]]], statement: str = POWER_
     ``power`` and its Wilson 95 % ``interval``."""
     rows = []
     for n in sorted(by_subjects):
-        hits = [next((r["agrees"] for r in rows_ if r["measure"] == statement), False) for rows_ in by_subjects[n]]
-        k, R = int(sum(hits)), len(hits)
-        lo, hi = wilson_interval(k, R)
+        k, R, lo, hi = _held(by_subjects[n], statement)
         rows.append({"subjects": n, "significant": k, "replicates": R, "power": k / R if R else math.nan, "interval": [lo, hi]})
     return rows

@@ -91,6 +91,7 @@ __all__ = [
     "HandParameters",
     "Novice",
     "Operator",
+    "device_reach",
     "keep_clear",
     "trial_rng",
     "waypoint_path",
@@ -129,17 +130,24 @@ def trial_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.default_rng(seed).integers(2**63))
 
 
+def device_reach(scene: Scene, dim: int) -> np.ndarray:
+    """Half the extent per axis [m, master side] of the scene's device workspace (centred on the origin, as
+    :class:`~dsguide.teleop.device.MasterDevice` has it) that a plan may use: :data:`PLAN_MARGIN` inside
+    the end stops (at least half the workspace)."""
+    half = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[:dim]
+    return np.maximum(half - PLAN_MARGIN, 0.5 * half)
+
+
 def _within_reach(plan: np.ndarray, scene: Scene, mapping) -> np.ndarray:
     """The master-side ``plan`` kept :data:`PLAN_MARGIN` inside the scene's device workspace (centred on
     the origin, as :class:`~dsguide.teleop.device.MasterDevice` has it), the box widened to hold the
     plan's start and the task's goal; repeated points after the clip dropped."""
-    half = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[: plan.shape[1]]
-    reach = np.maximum(half - PLAN_MARGIN, 0.5 * half)
+    reach = device_reach(scene, plan.shape[1])
     goal = mapping.to_master(scene.goal)
     lo = np.minimum.reduce([-reach, plan[0], goal])
     hi = np.maximum.reduce([reach, plan[0], goal])
     clipped = np.clip(plan, lo, hi)
-    if clipped is plan or np.array_equal(clipped, plan):
+    if np.array_equal(clipped, plan):
         return plan
     keep = np.concatenate([[True], np.linalg.norm(np.diff(clipped, axis=0), axis=1) > 1e-12])
     keep[-1] = True
@@ -257,7 +265,8 @@ class Operator:
     name = "operator"
 
     NATIVE_POLICY = SNAPSHOT
-    NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_pace", "_speed", "_lead", "_dt", "_delay_ticks", "_stop_radius")
+    NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_pace", "_speed", "_lead", "_dt", "_delay_ticks", "_stop_radius",
+                     "_carry")  # fmt: skip
     """What :meth:`native_twin` copies (after each :meth:`reset`)."""
 
     def __init__(self, hand: HandParameters | None = None):
@@ -301,6 +310,7 @@ class Operator:
         self._still = 0.0  # how long the device has stayed put with the intention at its end [s]
         self._anchor: list | None = None  # where the device was seen when it began to stay put
         self._stop_radius = mapping.beta * STOP_RADIUS  # master side [m]
+        self._carry = h.carry * self._dt / CARRY_TIME  # the share of the device's lead taken per tick
         self.stopped = False
         if h.noise > 0:
             b, a = butterworth(1, float(min(h.noise_cutoff, 0.45 * rate)), float(rate))
@@ -374,7 +384,7 @@ class Operator:
             float(self._stop_radius),
             float(h.stop_dwell),
             float(h.noise_at_rest),
-            float(h.carry) * self._dt / CARRY_TIME,
+            float(self._carry),
         )
 
     def _project(self, x: list) -> float:
@@ -438,7 +448,7 @@ class Operator:
         before = self._s_int
         self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
         if h.carry and s_seen > self._s_int:  # carried ahead along the plan: take the progress, first order
-            self._s_int += h.carry * self._dt / CARRY_TIME * (min(s_seen, self._length) - self._s_int)
+            self._s_int += self._carry * (min(s_seen, self._length) - self._s_int)
         full = self._speed * self._dt
         motion = min(1.0, (self._s_int - before) / full) if full > 0.0 else 0.0  # the intention's speed, relative
         target = self._point(self._s_int)

@@ -17,7 +17,7 @@ from ..native import native_core, twin
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
-from .operators import PLAN_MARGIN, Operator, trial_rng
+from .operators import Operator, device_reach, trial_rng
 
 __all__ = [
     "OUTCOMES",
@@ -108,6 +108,9 @@ class LaggedFollower(Follower):
         self._x = self._x + self.step_share(dt) * (np.asarray(x_cmd, dtype=float) - self._x)
         return self._x.copy()
 
+    def stats(self) -> dict:
+        return {"tau_s": self.tau}
+
 
 @dataclass
 class TrialResult:
@@ -170,7 +173,7 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
     pts = np.vstack(pts)
     center_r = 0.5 * (pts.min(0) + pts.max(0))
     # a region wider than the device: keep the start and the goal PLAN_MARGIN inside it all the same
-    reach = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[: start.size] / scene.beta - PLAN_MARGIN / scene.beta
+    reach = device_reach(scene, start.size) / scene.beta
     ends = np.vstack([start, scene.goal])
     lo, hi = ends.max(0) - reach, ends.min(0) + reach
     center_r = np.where(lo <= hi, np.clip(center_r, lo, hi), center_r)
@@ -318,7 +321,7 @@ def run_trial(
         escaped_at, rec_from = (float(rows[first_off, 0]), first_off) if tunnel and first_off >= 0 else (None, None)
         result = _result(scene, controller, operator, start, seed, rate, rows, outcome, escaped_at, peak, rec_from, record)
         if lagged:
-            result.log.meta["robot"] = {"follower": "LaggedFollower", "tau_s": follower.tau}
+            result.log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
         return result
     width = 1 + 6 * n + 4
     buf = np.empty((n_ticks + 1, width))  # one row per tick: t, xm, vm, xr, vr, uc, uh, active, closeness, k_perp, fault
@@ -371,9 +374,7 @@ def run_trial(
         u_prev = u_c.copy()
         dev.step(uc, uh)
     result = _result(scene, controller, operator, start, seed, rate, buf[: k + 1], outcome, escaped_at, peak, rec_from, record)
-    if lagged:
-        result.log.meta["robot"] = {"follower": "LaggedFollower", "tau_s": follower.tau}
-    elif not ideal:
+    if not ideal:
         result.log.meta["robot"] = {"follower": type(follower).__name__, **follower.stats()}
         if collision is not None:
             result.log.meta["collision"] = collision
@@ -384,10 +385,10 @@ NATIVE_OUTCOMES = ("timeout", "goal", "collision", "stopped")
 """The native trial's outcome codes, in order."""
 
 
-def _native_twins(scene, controller, operator, device, ideal: bool, rate: float, native: bool | None):
+def _native_twins(scene, controller, operator, device, core_follower: bool, rate: float, native: bool | None):
     """The native core and the twins of the trial's parts, or None (then the Python loop runs).
 
-    ``ideal``: the follower is one the core has (the ideal one or a :class:`LaggedFollower`).
+    ``core_follower``: the follower is one the core has (the ideal one or a :class:`LaggedFollower`).
 
     Call after the parts' reset. ``native=True`` raises when a part has no twin (and says which).
     """
@@ -398,11 +399,11 @@ def _native_twins(scene, controller, operator, device, ideal: bool, rate: float,
     tick = hand = collider = None
     if core is not None:
         tick = twin(controller)
-        hand = twin(operator) if ideal else None
+        hand = twin(operator) if core_follower else None
         collider = twin(scene)
         if tick is None:
             missing = f"a native tick of the {type(controller).__name__}"
-        elif not ideal:
+        elif not core_follower:
             missing = "the ideal follower or a lagged one"
         elif hand is None:
             missing = f"a native hand of the {type(operator).__name__} (it overrides the hand model)"
