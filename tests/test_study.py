@@ -15,7 +15,7 @@ from scipy import stats as sps  # noqa: E402
 from dsguide.cli import main  # noqa: E402
 from dsguide.study import TableError, read_preferences, read_questionnaires, read_trials, run_study, schedule, score_tlx  # noqa: E402
 from dsguide.study.questionnaires import TLX_PAIRS  # noqa: E402
-from dsguide.study.stats import analyze, analyze_metric, mark, subject_means  # noqa: E402
+from dsguide.study.stats import EXACT_SIGNED_RANK_MAX_N, analyze, analyze_metric, mark, signed_rank_test, subject_means  # noqa: E402
 
 CONDS = ["VS", "FL", "OL", "FR"]
 
@@ -104,6 +104,59 @@ def test_non_normal_data_gives_friedman_and_wilcoxon(tmp_path):
     post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=False)
     assert [p["p"] for p in out["posthoc"]] == pytest.approx(post["p_corr"].tolist(), rel=1e-12)
     assert all(p["test"] == "wilcoxon" for p in out["posthoc"])
+
+
+def test_signed_rank_reference_values():
+    """By hand: d = (1, 2, -3) has R+ = 3 of 6; of the 8 sign patterns, R+ <= 3 in 5 (0, 1, 2, 3, 1+2),
+    R+ >= 3 in 5: p = min(1, 2 * 5/8) = 1. d = (1, 2, 3, 4, 5): W = 0, p = 2/32."""
+    assert signed_rank_test([1, 2, -3], [0, 0, 0]) == (3.0, 1.0)
+    assert signed_rank_test([1, 2, 3, 4, 5], [0] * 5) == (0.0, pytest.approx(2 / 32, abs=1e-15))
+    # ties share their mean rank: |d| = (1, 1, 2) -> ranks (1.5, 1.5, 3); R+ = 4.5, R- = 1.5; R+ >= 4.5 in
+    # 3 of the 8 patterns (4.5, 4.5, 6): p = 2 * 3/8
+    assert signed_rank_test([1, -1, 2], [0, 0, 0]) == (1.5, 0.75)
+    assert signed_rank_test([3, 3], [3, 3]) == (0.0, 1.0)  # no non-zero difference: no evidence
+
+
+def test_signed_rank_equals_scipy_with_and_without_ties():
+    """The p of scipy's default method at every size, with ties, zeros or neither: exact up to 13 pairs
+    (with ties, its permutation test enumerates the 2^n patterns), exact or asymptotic beyond."""
+    rng = np.random.default_rng(11)
+    for i in range(60):
+        n = int(rng.integers(4, 14)) if i < 40 else int(rng.integers(14, 60))
+        x = np.round(rng.normal(size=n), 1)  # one decimal: ties are common
+        y = np.round(rng.normal(size=n) + rng.normal(0.0, 0.7), 1 if i % 2 else 6)
+        if i % 5 == 0:
+            y[:2] = x[:2]  # zero differences, dropped
+        if np.all(x == y):
+            continue
+        ref = sps.wilcoxon(x, y)
+        w, p = signed_rank_test(x, y)
+        assert w == pytest.approx(float(ref.statistic), abs=1e-12)
+        assert p == pytest.approx(float(ref.pvalue), abs=1e-12)
+
+
+def test_signed_rank_invariants():
+    """Over seeded random samples: 0 <= p <= 1, 0 <= W <= n(n+1)/4, symmetric in the samples, unchanged by
+    a positive scale, the same on every call."""
+    rng = np.random.default_rng(12)
+    for _ in range(25):
+        n = int(rng.integers(3, EXACT_SIGNED_RANK_MAX_N + 6))
+        x = np.round(rng.normal(size=n), 1)
+        y = np.round(rng.normal(size=n), 1)
+        w, p = signed_rank_test(x, y)
+        assert 0.0 <= p <= 1.0 and 0.0 <= w <= n * (n + 1) / 4
+        assert signed_rank_test(y, x) == (w, p)
+        assert signed_rank_test(4.0 * x, 4.0 * y) == (w, p)  # a power-of-two scale keeps the ties exact
+        assert signed_rank_test(x, y) == (w, p)
+
+
+def test_signed_rank_separates_a_real_shift():
+    """Behaviour: 12 pairs shifted by a large effect are significant, a null sample mostly not."""
+    rng = np.random.default_rng(13)
+    x = rng.normal(size=12)
+    assert signed_rank_test(x + 3.0, x + rng.normal(0, 0.3, 12))[1] < 0.01
+    nulls = [signed_rank_test(rng.normal(size=12), rng.normal(size=12))[1] for _ in range(200)]
+    assert 0.01 <= np.mean(np.array(nulls) < 0.05) <= 0.10  # about alpha under the null (200 draws: +-0.03)
 
 
 def test_marks():

@@ -3,7 +3,8 @@
 Per metric: per-subject means per condition; Shapiro-Wilk per condition; if every condition
 is normal, a repeated-measures ANOVA with Mauchly's test (Greenhouse-Geisser corrected p
 where sphericity fails), else Friedman; Bonferroni-corrected pairwise post-hoc tests
-(paired t after the ANOVA, Wilcoxon after Friedman). alpha = 0.05; p < 0.1 is a tendency.
+(paired t after the ANOVA, Wilcoxon signed-rank after Friedman: :func:`signed_rank_test`, exact
+with ties too). alpha = 0.05; p < 0.1 is a tendency.
 Marks: ``**`` p < 0.01, ``*`` p < 0.05, ``+`` p < 0.1.
 
 pingouin is an optional extra (``pip install "dsguide[study]"``).
@@ -11,6 +12,7 @@ pingouin is an optional extra (``pip install "dsguide[study]"``).
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 from collections import defaultdict
@@ -21,7 +23,7 @@ from scipy import stats
 from ..errors import UserError
 from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
-__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "subject_means"]
+__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "signed_rank_test", "subject_means"]
 
 ALPHA = 0.05
 """Significance level."""
@@ -147,25 +149,76 @@ def analyze_metric(means: dict, conditions) -> dict:
             p=float(_col(fr, "p_unc", "p-unc")),
             corrected=False,
         )
-    post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=parametric)
-    pairs = []
-    for _, row in post.iterrows():
-        p_corr = float(_col(row, "p_corr", "p-corr"))
-        stat = float(row["T"]) if parametric else float(_col(row, "W_val", "W-val"))
-        pairs.append(
+    if parametric:
+        post = pg.pairwise_tests(df, dv="value", within="condition", subject="subject", padjust="bonf", parametric=True)
+        pairs = [
             {
                 "A": row["A"],
                 "B": row["B"],
-                "test": "paired t" if parametric else "wilcoxon",
-                "statistic": stat,
+                "test": "paired t",
+                "statistic": float(row["T"]),
                 "p_uncorrected": float(_col(row, "p_unc", "p-unc")),
-                "p": p_corr,
-                "mark": mark(p_corr),
+                "p": float(_col(row, "p_corr", "p-corr")),
             }
-        )
+            for _, row in post.iterrows()
+        ]
+    else:
+        pairs = _wilcoxon_posthoc(Y, conditions)
+    for pair in pairs:
+        pair["mark"] = mark(pair["p"])
     result["posthoc"] = pairs
     result["mark"] = mark(result["p"])
     return result
+
+
+EXACT_SIGNED_RANK_MAX_N = 13
+"""Up to this many pairs, a Wilcoxon signed-rank test of data with ties or zero differences enumerates all
+``2^n`` sign patterns (the exact distribution); without ties, or beyond, ``scipy.stats.wilcoxon`` decides
+(its exact distribution, or its normal approximation), as its default method does."""
+
+
+def signed_rank_test(x, y) -> tuple[float, float]:
+    """Two-sided Wilcoxon signed-rank test of the paired samples ``x`` and ``y``: ``(W, p)``.
+
+    Zero differences are dropped and tied absolute differences share their mean rank, as in
+    ``scipy.stats.wilcoxon``; ``W = min(R+, R-)``. With ``n <= EXACT_SIGNED_RANK_MAX_N``
+    pairs and ties or zeros, ``p`` is exact: the share of the ``2^n`` equally likely sign patterns whose ``R+``
+    is at least as far into either tail as the observed one (doubled, at most 1). That is the p that
+    ``scipy.stats.wilcoxon`` (>= 1.15) computes for tied data by its generic permutation test, one
+    statistic per pattern (about a second for 12 pairs); here it takes a millisecond. Otherwise scipy's
+    own p, as its default method chooses.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    d_all = x - y
+    d = d_all[d_all != 0.0]
+    n = d.size
+    if n == 0:
+        return 0.0, 1.0
+    ranks = stats.rankdata(np.abs(d))
+    tied = n < d_all.size or np.unique(ranks).size < n
+    if not tied or d_all.size > EXACT_SIGNED_RANK_MAX_N:  # scipy's exact distribution or its normal approximation
+        res = stats.wilcoxon(x, y)
+        return float(res.statistic), float(res.pvalue)
+    total = float(ranks.sum())
+    r_plus = float(ranks[d > 0].sum())
+    signs = (np.arange(2**n)[:, None] >> np.arange(n)) & 1  # every sign pattern, one per row
+    null = signs @ ranks  # R+ under each pattern
+    slack = 1e-9 * total  # sums of half ranks are exact in floating point; the slack only guards rounding
+    upper = np.count_nonzero(null >= r_plus - slack) / null.size
+    lower = np.count_nonzero(null <= r_plus + slack) / null.size
+    return min(r_plus, total - r_plus), min(1.0, 2.0 * min(upper, lower))
+
+
+def _wilcoxon_posthoc(Y: np.ndarray, conditions: list) -> list[dict]:
+    """Bonferroni-corrected pairwise signed-rank tests of the columns of ``Y`` (subjects x conditions), in
+    pingouin's order (pairs of the conditions sorted alphabetically)."""
+    col = {c: j for j, c in enumerate(conditions)}
+    pairs = list(itertools.combinations(sorted(conditions), 2))
+    out = []
+    for a, b in pairs:
+        w, p = signed_rank_test(Y[:, col[a]], Y[:, col[b]])
+        out.append({"A": a, "B": b, "test": "wilcoxon", "statistic": w, "p_uncorrected": p, "p": min(1.0, p * len(pairs))})
+    return out
 
 
 def analyze(
