@@ -18,7 +18,16 @@ from dsguide.scene import default_scene
 from dsguide.study.calibration import identifiability
 from dsguide.study.protocol import Population
 from dsguide.teleop.metrics import trial_metrics
-from dsguide.teleop.operators import CARRY_TIME, COCONTRACTION_MAX, PLAN_MARGIN, STOP_RADIUS, HandParameters, Novice, trial_rng
+from dsguide.teleop.operators import (
+    CARRY_TIME,
+    COCONTRACTION_MAX,
+    PLAN_MARGIN,
+    STOP_RADIUS,
+    YIELD_FORCE,
+    HandParameters,
+    Novice,
+    trial_rng,
+)
 from dsguide.teleop.trial import centred_mapping, prepare_trial, run_trial
 
 SCENE = default_scene()
@@ -130,19 +139,86 @@ def test_cocontraction_lowers_the_jerk_under_guidance(learned):
     np.testing.assert_array_equal(free[0.0], free[0.5])
 
 
+# ---------------------------------------------------------------- giving way to the guidance
+def test_yielding_by_hand():
+    """The hand held off its (unmoving) target by d, feeling a constant guidance force F: its pull toward the
+    target drops to (1 - y) K d, y = yield_ min(1, a / YIELD_FORCE) with a the felt force low-passed as for
+    co-contraction; with no force felt (free mode) it does not yield at all."""
+    K, tau, d, dt = 300.0, 0.2, 0.004, 1e-3
+    for y0, F in ((1.0, 3.0), (0.5, 3.0), (0.5, 0.4), (0.8, 0.0)):
+        op = Novice(HandParameters(stiffness=K, noise=0.0, yield_=y0, adapt_time=math.inf, start_delay=100.0,
+                                   cocontraction=0.0, cocontraction_time=tau))  # fmt: skip
+        reset(op, n_ticks=3000)
+        x = op._plan[0] + np.array([d, 0.0])
+        a = 0.0
+        for k in range(1200):
+            out = op.force(k * dt, x, np.zeros(2), np.array([0.0, F]))
+            a += dt / tau * (F - a)
+            y = y0 * min(1.0, a / YIELD_FORCE)
+            assert out[0] == pytest.approx(-(1.0 - y) * K * d, rel=1e-9, abs=1e-12), (y0, F, k)
+            assert out[1] == pytest.approx(0.0, abs=1e-12)
+        if F >= 3.0:
+            assert out[0] == pytest.approx(-(1.0 - y0) * K * d, rel=1e-9, abs=1e-12)  # a reaches YIELD_FORCE in ~0.1 s
+
+
+def test_a_yielding_hand_never_pushes_harder_than_one_that_does_not():
+    """Invariant over seeded random, spiky guidance forces: the yielding hand's force lies between the pull of
+    the hand that does not yield and zero (it gives way, it never echoes the force it felt a reaction delay
+    ago: a delayed copy of a stiff guidance spring rings), and it changes by at most what its low-passed
+    yield allows per tick."""
+    K, d = 300.0, np.array([0.003, -0.002])
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        u = rng.normal(0.0, 2.0, (1500, 2)) * (rng.random((1500, 1)) < 0.05) * 5.0  # 10 N spikes on 5 % of ticks
+        hands = [Novice(HandParameters(stiffness=K, noise=0.0, yield_=y, adapt_time=math.inf, start_delay=100.0))
+                 for y in (0.0, 0.7)]  # fmt: skip
+        for op in hands:
+            reset(op, n_ticks=2000, seed=seed)
+        x = hands[0]._plan[0] + d
+        prev = None
+        for k in range(1500):
+            stiff, soft = (op.force(k * 1e-3, x, np.zeros(2), u[k]) for op in hands)
+            assert np.all(np.abs(soft) <= np.abs(stiff) + 1e-12) and np.all(soft * stiff >= 0.0)
+            if prev is not None:  # |d y| <= yield_ dt / tau * |u - a| / YIELD_FORCE per tick (tau 0.25 s, |u - a| < 60 N)
+                assert np.linalg.norm(soft - prev) <= 0.7 * 1e-3 / 0.25 * 60.0 * K * np.linalg.norm(d) + 1e-12
+            prev = soft
+
+
+@pytest.mark.slow  # 24 trials
+def test_yielding_lowers_the_fight_with_the_guidance(learned):
+    """Behavioural: the same people behind a lagging arm (0.7 s), with VSDS and with the open-loop impedance
+    reference: the more they give way, the less work they do against the guidance (opposition, SPEC 14),
+    and they still reach the goal."""
+    from dsguide.study.protocol import build_controller
+    from dsguide.teleop.trial import LaggedFollower
+
+    for condition in ("VS", "OL"):
+        ctrl = build_controller(condition, learned.model, SCENE, SCENE.starts["default"])
+        opposition = {}
+        for y in (0.0, 0.9):
+            runs = [run_trial(SCENE, ctrl, Novice(HandParameters(yield_=y, carry=1.0)), seed=seed, record=False,
+                              follower=LaggedFollower(0.7)) for seed in range(6)]  # fmt: skip
+            assert all(r.outcome == "goal" for r in runs), (condition, y, [r.outcome for r in runs])
+            opposition[y] = np.mean([trial_metrics(r.log)["opposition"] for r in runs])
+        assert opposition[0.9] < 0.7 * opposition[0.0], (condition, opposition)
+
+
 # ---------------------------------------------------------------- being carried along
 def test_a_carried_intention_catches_up_at_first_order():
-    """Reference values: a hand that has not started (pace 0) sees the device held 6 cm ahead along its plan
+    """Reference values: a hand that has not started (pace 0) holds the device 6 cm ahead along its plan
     (robot side) and takes that progress with the time constant CARRY_TIME: after n ticks the gap is
-    (1 - dt / CARRY_TIME)^n of what it was; without carry it stays."""
-    for carry in (1.0, 0.5, 0.0):
-        op = Novice(HandParameters(noise=0.0, start_delay=100.0, carry=carry))
+    (1 - dt / CARRY_TIME)^n of what it was; without carry it stays. What carries the hand is the device it
+    holds, not the robot it sees: a robot seen still at the start (a lagging arm) changes nothing while the
+    intention stays within ``lead`` of it."""
+    for carry, robot_at_start in ((1.0, False), (0.5, False), (0.0, False), (1.0, True)):
+        op = Novice(HandParameters(noise=0.0, start_delay=100.0, carry=carry, lead=0.1))
         reset(op, n_ticks=3000)
-        j = int(np.searchsorted(op._s, 0.02))  # master side: 2 cm along the plan
-        ahead, s_seen = op._plan[j], op._s[j]
+        j = int(np.searchsorted(op._s, 0.02))  # master side: 2 cm along the plan, within lead (3.3 cm)
+        ahead, s_held = op._plan[j], op._s[j]
+        seen = op._plan[0] if robot_at_start else None
         for k in range(600):
-            op.force(k * 1e-3, ahead, np.zeros(2), np.zeros(2))
-            expected = s_seen * (1.0 - (1.0 - carry * 1e-3 / CARRY_TIME) ** (k + 1))
+            op.force(k * 1e-3, ahead, np.zeros(2), np.zeros(2), seen=seen)
+            expected = s_held * (1.0 - (1.0 - carry * 1e-3 / CARRY_TIME) ** (k + 1))
             assert op._s_int == pytest.approx(expected, rel=1e-9, abs=1e-15), (carry, k)
 
 

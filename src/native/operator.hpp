@@ -62,7 +62,10 @@ class OperatorCore {
         const double step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
         const double before = s_int_;
         s_int_ = std::min(std::min(s_int_ + step, s_seen + c_.lead), length_);
-        if (c_.carry != 0.0 && s_seen > s_int_) s_int_ += c_.carry * (std::min(s_seen, length_) - s_int_);  // first order
+        if (c_.carry != 0.0) {  // carried along by the device the hand holds: first order
+            const double s_held = project(x, 1);
+            if (s_held > s_int_) s_int_ += c_.carry * (std::min(s_held, length_) - s_int_);
+        }
         const double full = c_.speed * c_.dt;
         const double motion = full > 0.0 ? std::min(1.0, (s_int_ - before) / full) : 0.0;
         double target[kMaxDim];
@@ -76,9 +79,9 @@ class OperatorCore {
         if (push < 0.0) opposed_ += c_.dt;
         double y = c_.yield;
         if (std::isfinite(c_.adapt_time) && opposed_ > 0.0) y = 1.0 - (1.0 - y) * std::exp(-opposed_ / c_.adapt_time);
-        if (y != 0.0) {
-            y *= std::min(1.0, felt / c_.yield_force);
-            for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness);
+        if (y != 0.0) {  // give way: the pull toward the intention drops to (1 - y), with the low-passed felt force
+            y *= std::min(1.0, activation_ / c_.yield_force);
+            for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * x[m];
         }
         if (s_int_ >= length_) {  // the stop rule: the device seen to stay put for stop_dwell
             double e2 = 0.0;
@@ -109,14 +112,15 @@ class OperatorCore {
         return s;
     }
 
-    // Arc length of the plan point nearest to x: a local search from the last one (Operator._project).
-    double project(const double* x) {
-        int j = seg_;
+    // Arc length of the plan point nearest to x: a local search from the last one found with the same
+    // cursor (0: the robot seen, 1: the device held; Operator._project).
+    double project(const double* x, int cursor = 0) {
+        int j = seg_[cursor];
         const int last = K_ - 1;
         double best = d2(j, x);
         while (j < last && d2(j + 1, x) <= best) best = d2(++j, x);
         while (j > 0 && d2(j - 1, x) < best) best = d2(--j, x);
-        seg_ = j;
+        seg_[cursor] = j;
         return c_.s[static_cast<size_t>(j)];
     }
 
@@ -145,7 +149,7 @@ class OperatorCore {
     double opposed_ = 0.0, s_int_ = 0.0, activation_ = 0.0, still_ = 0.0;
     bool stopped_ = false, anchored_ = false;
     double anchor_[kMaxDim] = {0, 0, 0};
-    int seg_ = 0;
+    int seg_[2] = {0, 0};
 };
 
 }  // namespace dsguide

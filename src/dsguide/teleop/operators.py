@@ -10,10 +10,14 @@ speed but never more than ``lead`` ahead of where the operator *sees* the robot 
 delayed by ``delay``; with the ideal follower the robot is where the device is, with a
 :class:`~dsguide.teleop.trial.LaggedFollower` it trails it): the operator waits for what they see
 and does not run on a clock. The plan is kept :data:`PLAN_MARGIN` inside the device's end stops.
-An operator who *yields* moves the intention along with the guidance force they feel,
-``x_int <- (1 - y) x_int + y (x_m + u_c(t - delay) / K_h)`` (at ``y = 1`` the hand simply goes with
-the guidance), where ``y`` starts at ``yield_`` (scaled down for felt forces below ``YIELD_FORCE``)
-and grows toward 1 (time constant ``adapt_time``) for as long as they push against the guidance.
+An operator who *yields* gives way to the guidance: the hand's pull toward its own intention drops,
+``x_int <- (1 - y) x_int + y x_m`` (at ``y = 1`` the hand holds the device without steering it: the
+"relax task" of Abbink & Mulder 2009, people lowering their arm's admittance to let a haptic
+guidance lead), where ``y`` starts at ``yield_``, is scaled down while the felt guidance force,
+low-passed with ``cocontraction_time``, is below ``YIELD_FORCE`` (nothing to give way to in free
+mode), and grows toward 1 (time constant ``adapt_time``) for as long as they push against the
+guidance. The hand never re-emits the force it felt: a delayed copy of a stiff guidance spring
+would ring.
 ``n(t)`` is motor noise: Gaussian,
 low-pass filtered (1st-order, ``noise_cutoff``), standard deviation ``noise`` per axis.
 
@@ -29,9 +33,9 @@ evidence for each):
 * **submovements**: the intention advances in back-to-back minimum-jerk strokes of
   ``submovement_time`` (Doeringer & Hogan 1998; Novak, Miller & Houk 2002), its speed swinging
   between 0 and 1.875 times the preferred one;
-* **being carried**: progress the device makes along the plan ahead of the intention is taken
-  (``carry``, first order with :data:`CARRY_TIME`), not pulled back (the minimal intervention
-  principle, Todorov & Jordan 2002);
+* **being carried**: progress the device (where the hand holds it, not the robot seen) makes along
+  the plan ahead of the intention is taken (``carry``, first order with :data:`CARRY_TIME`), not
+  pulled back (the minimal intervention principle, Todorov & Jordan 2002);
 * **co-contraction**: the hand stiffens and damps itself against a force it feels. Its stiffness and
   damping are ``K_h g``, ``B_h g`` with ``g = min(1 + cocontraction * a, COCONTRACTION_MAX)`` and
   ``a`` the felt force's magnitude low-passed with time constant ``cocontraction_time``: people
@@ -179,7 +183,8 @@ class HandParameters:
         the end; 1: constant noise). In between it scales with the intention's speed: signal-dependent
         noise, which grows with the motor command (Harris & Wolpert 1998, Nature 394).
     yield_ : float
-        Share of the felt guidance force the intention follows (0: ignore, 1: go with it).
+        How far the hand gives way to a felt guidance: its pull toward its own intention drops to ``1 - y``
+        (0: steer as if unguided, 1: hold the device without steering; see the module docstring).
     adapt_time : float
         While the operator pushes against the guidance, their yield grows toward 1 with this
         time constant [s] (they give in to a guidance they keep fighting); ``inf``: never.
@@ -305,7 +310,7 @@ class Operator:
         self._k = 0
         self._opposed = 0.0  # accumulated time spent pushing against the guidance [s]
         self._s_int = 0.0
-        self._seg = 0
+        self._seg = [0, 0]  # the projections' search cursors: the robot seen, the device held
         self._activation = 0.0  # the felt force, low-passed: drives the co-contraction [N]
         self._still = 0.0  # how long the device has stayed put with the intention at its end [s]
         self._anchor: list | None = None  # where the device was seen when it began to stay put
@@ -387,9 +392,10 @@ class Operator:
             float(self._carry),
         )
 
-    def _project(self, x: list) -> float:
-        """Arc length of the plan point nearest to ``x``: a local search from the last one (plans are dense)."""
-        P, j = self._lists[0], self._seg
+    def _project(self, x: list, cursor: int = 0) -> float:
+        """Arc length of the plan point nearest to ``x``: a local search from the last one found with the same
+        ``cursor`` (0: where the robot is seen, 1: where the hand holds the device; plans are dense)."""
+        P, j = self._lists[0], self._seg[cursor]
         n = len(P) - 1
 
         def d2(i):
@@ -403,7 +409,7 @@ class Operator:
         while j > 0 and d2(j - 1) < best:
             j -= 1
             best = d2(j)
-        self._seg = j
+        self._seg[cursor] = j
         return self._lists[1][j]
 
     def _point(self, s: float) -> list:
@@ -447,8 +453,10 @@ class Operator:
         step = self._lists[3][k] * ramp * self._speed * self._dt
         before = self._s_int
         self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
-        if h.carry and s_seen > self._s_int:  # carried ahead along the plan: take the progress, first order
-            self._s_int += self._carry * (min(s_seen, self._length) - self._s_int)
+        if h.carry:  # carried ahead along the plan by the device the hand holds: take the progress, first order
+            s_held = self._project(x, 1)
+            if s_held > self._s_int:
+                self._s_int += self._carry * (min(s_held, self._length) - self._s_int)
         full = self._speed * self._dt
         motion = min(1.0, (self._s_int - before) / full) if full > 0.0 else 0.0  # the intention's speed, relative
         target = self._point(self._s_int)
@@ -462,9 +470,9 @@ class Operator:
         y = h.yield_
         if math.isfinite(h.adapt_time) and self._opposed > 0.0:
             y = 1.0 - (1.0 - y) * math.exp(-self._opposed / h.adapt_time)
-        if y:
-            y *= min(1.0, felt / YIELD_FORCE)  # nothing to yield to without guidance
-            target = [(1.0 - y) * target[m] + y * (x[m] + felt_u[m] / stiffness) for m in range(n)]
+        if y:  # give way: the hand's pull toward its own intention drops to (1 - y)
+            y *= min(1.0, self._activation / YIELD_FORCE)  # as much as the (low-passed) felt guidance; none without
+            target = [(1.0 - y) * target[m] + y * x[m] for m in range(n)]
         # the stop rule: at the end of the plan, the device seen to stay put (within the radius) for stop_dwell
         if self._s_int >= self._length:
             a = self._anchor
