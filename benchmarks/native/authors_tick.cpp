@@ -8,19 +8,17 @@
 // the tick reads (K, M, sigmascale, x_len, x_cen, x_rec, A, x0, th_begin) to dsguide's arrays instead
 // of running the constructor (which learns a model and drives a device).
 //
-// Input (whitespace-separated, written by the driver): n N; centers (N x n); widths (N); attractors
-// (N x n); K (N x n x n); k_perp (N); start (n); start_radius start_floor d_along d_perp blend_force
-// max_force; S; S states x (n) v (n).
+// Input: the task of bench_task.hpp (written by the driver).
 // Output, one line each: "check max_force_diff max_closeness_diff compared"; then per batch
 // "batch peer_cpu_s dsguide_cpu_s" (thread CPU time per tick, the two interleaved batch by batch).
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <new>
 #include <string>
 #include <vector>
 
 #include "simple_actions/MotionGeneration.h"
+#include "bench_task.hpp"
 #include "thread_cpu.hpp"
 #include "vsds.hpp"
 
@@ -29,68 +27,18 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "usage: authors_tick CONFIG REPEATS BATCHES\n");
         return 2;
     }
-    std::ifstream in(argv[1]);
-    int n = 0, N = 0;
-    in >> n >> N;
-    std::vector<double> centers(static_cast<size_t>(N) * n), widths(N), attractors(static_cast<size_t>(N) * n);
-    std::vector<double> K(static_cast<size_t>(N) * n * n), k_perp(N);
-    for (auto& v : centers) in >> v;
-    for (auto& v : widths) in >> v;
-    for (auto& v : attractors) in >> v;
-    for (auto& v : K) in >> v;
-    for (auto& v : k_perp) in >> v;
-    double start[3] = {0, 0, 0};
-    for (int j = 0; j < n; ++j) in >> start[j];
-    double start_radius, start_floor, d_along, d_perp, blend_force, max_force;
-    in >> start_radius >> start_floor >> d_along >> d_perp >> blend_force >> max_force;
-    int S = 0;
-    in >> S;
-    std::vector<double> states(static_cast<size_t>(S) * 2 * n);
-    for (auto& v : states) in >> v;
-    if (!in || n != 2 || N < 1 || S < 1) {
+    BenchTask t;
+    if (!read_bench_task(argv[1], t)) {
         std::fprintf(stderr, "authors_tick: cannot read %s (a 2-D task is needed: the peer's code is 2-D)\n", argv[1]);
         return 2;
     }
+    const int n = t.n, N = t.N, S = t.S;
+    const std::vector<double>&centers = t.centers, &widths = t.widths, &attractors = t.attractors, &K = t.K, &states = t.states;
+    const double* start = t.start;
+    const double start_radius = t.start_radius, d_along = t.d_along, d_perp = t.d_perp, blend_force = t.blend_force;
 
     // dsguide: the tick of the same springs, terminal blend and tunnel off (the peer's loop has neither)
-    dsguide::VSDSConfig c;
-    c.dim = n;
-    c.n_attractors = N;
-    const int W = n + n * n + 2;
-    c.centers = centers;
-    c.neg_half_inv_w2.resize(N);
-    c.G.resize(static_cast<size_t>(N) * W);
-    for (int i = 0; i < N; ++i) {
-        c.neg_half_inv_w2[i] = -0.5 / (widths[i] * widths[i]);
-        const double* Ki = &K[static_cast<size_t>(i) * n * n];
-        double* g = &c.G[static_cast<size_t>(i) * W];
-        for (int r = 0; r < n; ++r) {
-            g[r] = 0.0;
-            for (int k = 0; k < n; ++k) g[r] += Ki[r * n + k] * attractors[static_cast<size_t>(i) * n + k];
-        }
-        for (int k = 0; k < n * n; ++k) g[n + k] = Ki[k];
-        g[n + n * n] = k_perp[i];
-        g[n + n * n + 1] = 1.0;
-    }
-    c.g_rows = N;
-    c.g_cols = W;
-    c.start_len = c.goal_len = c.terminal_rows = c.terminal_cols = n;
-    for (int j = 0; j < n; ++j) {
-        c.start[j] = start[j];
-        c.goal[j] = attractors[static_cast<size_t>(N - 1) * n + j];
-    }
-    for (int k = 0; k < n * n; ++k) c.terminal_K[k] = K[static_cast<size_t>(N - 1) * n * n + k];
-    c.start_radius = start_radius;
-    c.start_floor = start_floor;
-    c.asin_term = std::asin(1.0 - start_floor);
-    c.neg_half_inv_t2 = -1.0;
-    c.terminal_on = 0;
-    c.d_along = d_along;
-    c.d_perp = d_perp;
-    c.blend_force = blend_force;
-    c.tunnel_on = 0;
-    c.threshold = 0.0;
-    c.max_force = max_force;
+    const dsguide::VSDSConfig c = bench_dsguide_config(t);
     dsguide::VSDSCore ours(c);
     ours.reset();
 

@@ -8,15 +8,15 @@
 // no terminal blend and no tunnel latch: what a tick that pushes on a hand adds to eq. 10 is what the
 // comparison measures.
 //
-// Input: the format of benchmarks/native/authors_tick.cpp (benchmarks/_peer.py writes it).
+// Input: the task of bench_task.hpp (benchmarks/_peer.py writes it).
 // Output, one line each: "check max_force_diff max_closeness_diff compared"; then per batch
 // "batch floor_cpu_s dsguide_cpu_s" (thread CPU time per tick, the two interleaved batch by batch).
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <string>
 #include <vector>
 
+#include "bench_task.hpp"
 #include "thread_cpu.hpp"
 #include "vsds.hpp"
 
@@ -64,73 +64,29 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "usage: floor_tick CONFIG REPEATS BATCHES\n");
         return 2;
     }
-    std::ifstream in(argv[1]);
-    int n = 0, N = 0;
-    in >> n >> N;
-    Floor fl;
-    fl.N = N;
-    fl.centers.resize(static_cast<size_t>(N) * n);
-    fl.attractors.resize(static_cast<size_t>(N) * n);
-    fl.K.resize(static_cast<size_t>(N) * n * n);
-    std::vector<double> widths(N), k_perp(N);
-    for (auto& v : fl.centers) in >> v;
-    for (auto& v : widths) in >> v;
-    for (auto& v : fl.attractors) in >> v;
-    for (auto& v : fl.K) in >> v;
-    for (auto& v : k_perp) in >> v;
-    for (int j = 0; j < n && j < 2; ++j) in >> fl.start[j];
-    double max_force = 0.0;
-    in >> fl.start_radius >> fl.start_floor >> fl.d_along >> fl.d_perp >> fl.blend_force >> max_force;
-    int S = 0;
-    in >> S;
-    std::vector<double> states(static_cast<size_t>(S) * 2 * n);
-    for (auto& v : states) in >> v;
-    if (!in || n != 2 || N < 1 || S < 1) {
+    BenchTask t;
+    if (!read_bench_task(argv[1], t)) {
         std::fprintf(stderr, "floor_tick: cannot read %s (a 2-D task is needed)\n", argv[1]);
         return 2;
     }
+    const int n = t.n, N = t.N, S = t.S;
+    const std::vector<double>& states = t.states;
+    Floor fl;
+    fl.N = N;
+    fl.centers = t.centers;
+    fl.attractors = t.attractors;
+    fl.K = t.K;
+    for (int j = 0; j < 2; ++j) fl.start[j] = t.start[j];
+    fl.start_radius = t.start_radius;
+    fl.start_floor = t.start_floor;
+    fl.d_along = t.d_along;
+    fl.d_perp = t.d_perp;
+    fl.blend_force = t.blend_force;
     fl.asin_term = std::asin(1.0 - fl.start_floor);
     fl.nh.resize(N);
-    for (int i = 0; i < N; ++i) fl.nh[i] = -0.5 / (widths[i] * widths[i]);
+    for (int i = 0; i < N; ++i) fl.nh[i] = -0.5 / (t.widths[i] * t.widths[i]);
 
-    // dsguide: the same springs, terminal blend and tunnel off (eq. 10 has neither), saturation far away
-    dsguide::VSDSConfig c;
-    c.dim = n;
-    c.n_attractors = N;
-    const int W = n + n * n + 2;
-    c.centers = fl.centers;
-    c.neg_half_inv_w2 = fl.nh;
-    c.G.resize(static_cast<size_t>(N) * W);
-    for (int i = 0; i < N; ++i) {
-        const double* Ki = &fl.K[static_cast<size_t>(i) * n * n];
-        double* g = &c.G[static_cast<size_t>(i) * W];
-        for (int r = 0; r < n; ++r) {
-            g[r] = 0.0;
-            for (int k = 0; k < n; ++k) g[r] += Ki[r * n + k] * fl.attractors[static_cast<size_t>(i) * n + k];
-        }
-        for (int k = 0; k < n * n; ++k) g[n + k] = Ki[k];
-        g[n + n * n] = k_perp[i];
-        g[n + n * n + 1] = 1.0;
-    }
-    c.g_rows = N;
-    c.g_cols = W;
-    c.start_len = c.goal_len = c.terminal_rows = c.terminal_cols = n;
-    for (int j = 0; j < n; ++j) {
-        c.start[j] = fl.start[j];
-        c.goal[j] = fl.attractors[static_cast<size_t>(N - 1) * n + j];
-    }
-    for (int k = 0; k < n * n; ++k) c.terminal_K[k] = fl.K[static_cast<size_t>(N - 1) * n * n + k];
-    c.start_radius = fl.start_radius;
-    c.start_floor = fl.start_floor;
-    c.asin_term = fl.asin_term;
-    c.neg_half_inv_t2 = -1.0;
-    c.terminal_on = 0;
-    c.d_along = fl.d_along;
-    c.d_perp = fl.d_perp;
-    c.blend_force = fl.blend_force;
-    c.tunnel_on = 0;
-    c.threshold = 0.0;
-    c.max_force = max_force;
+    const dsguide::VSDSConfig c = bench_dsguide_config(t);  // the same springs (bench_task.hpp)
     dsguide::VSDSCore ours(c);
     ours.reset();
 
