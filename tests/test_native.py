@@ -614,7 +614,8 @@ def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
     model = learned.model if dim == 2 else learned_3d[0]
     ctrl = VSDS(model, scene.mapping(), native=False)
     rng = np.random.default_rng(11 + dim)
-    hands = [HandParameters(), HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0), HandParameters(delay=0.0, yield_=1.0)]
+    hands = [HandParameters(), HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0), HandParameters(delay=0.0, yield_=1.0),
+             HandParameters(carry=1.0, cocontraction=0.4)]  # fmt: skip
     for k, hand in enumerate(hands):
         op = Novice(hand)
         twin = operator_twins(scene, ctrl, op, k, 3000)
@@ -626,6 +627,36 @@ def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
             a, b = op.force(tick * 1e-3, x, v, u), np.array(twin.force(x, v, u))
             worst = max(worst, float(np.abs(a - b).max()))
         assert worst == 0.0, f"hand {k}: native and Python forces differ by {worst:.3g} N"  # same operations: bitwise
+
+
+def test_native_hand_searches_the_plan_ahead_as_the_python_one():
+    """A U-shaped plan (master side) and a device, then a robot seen, crossing the inside of the U toward its far
+    leg: both hands search the plan ahead (RESCAN_RADIUS) at the same ticks and give the same forces, bitwise."""
+    from dsguide.teleop import Novice
+    from dsguide.teleop.operators import HandParameters
+
+    scene = default_scene()
+    ctrl = FreeMode(2)
+    op = Novice(HandParameters(carry=1.0, noise=0.0, start_delay=0.2))
+    op.reset(scene, scene.mapping(), 1000.0, 2000, ctrl, np.random.default_rng(0))
+    u = np.linspace(0.0, 0.06, 61)
+    x0 = op._plan[0]
+    plan = x0 + np.vstack([np.column_stack([0 * u, u]), np.column_stack([u[1:], 0 * u[1:] + 0.06]),
+                           np.column_stack([0 * u[1:] + 0.06, 0.06 - u[1:]])])  # fmt: skip
+    op._plan = plan
+    op._s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))])
+    op._length = float(op._s[-1])
+    twin = op.native_twin()
+    jumps, worst = 0, 0.0
+    for tick in range(1500):
+        x = x0 + np.array([0.055 * tick / 1500, 0.01])
+        seen = x0 + np.array([0.05 * tick / 1500, 0.005])
+        before = list(op._seg)
+        a = op.force(tick * 1e-3, x, np.zeros(2), np.zeros(2), seen=seen)
+        b = np.array(twin.force_seen(x, np.zeros(2), np.zeros(2), seen))
+        jumps += any(abs(p - q) > 5 for p, q in zip(op._seg, before, strict=True))
+        worst = max(worst, float(np.abs(a - b).max()))
+    assert jumps > 0 and worst == 0.0, (jumps, worst)
 
 
 def test_native_free_mode_equals_the_python_one():

@@ -126,7 +126,7 @@ void models(nb::module_& m) {
             [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, In1 pace, double stiffness, double damping, double speed,
                double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force, double cocontraction,
                double cocontraction_time, double cocontraction_max, double stop_radius, double stop_dwell, double noise_at_rest,
-               double carry) {
+               double carry, double rescan_radius) {
                 const size_t K = plan.shape(0), n = plan.shape(1);
                 need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
                 need_len(s, K, "s");
@@ -139,6 +139,7 @@ void models(nb::module_& m) {
                 need(stop_radius >= 0 && stop_dwell > 0, "stop_radius >= 0 and stop_dwell > 0 (inf: never)");
                 need(noise_at_rest >= 0 && noise_at_rest <= 1, "noise_at_rest in [0, 1]");
                 need(carry >= 0 && carry <= 1, "carry (per tick) in [0, 1]");
+                need(rescan_radius >= 0, "rescan_radius >= 0");
                 dsguide::HandConfig c;
                 c.dim = static_cast<int>(n);
                 c.plan.assign(plan.data(), plan.data() + K * n);
@@ -152,6 +153,7 @@ void models(nb::module_& m) {
                 c.stop_dwell = stop_dwell;
                 c.noise_at_rest = noise_at_rest;
                 c.carry = carry;
+                c.rescan2 = rescan_radius * rescan_radius;
                 c.stiffness = stiffness;
                 c.damping = damping;
                 c.speed = speed;
@@ -165,7 +167,7 @@ void models(nb::module_& m) {
             },
             "plan"_a, "s"_a, "noise"_a, "pace"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a,
             "yield_"_a, "adapt_time"_a, "yield_force"_a, "cocontraction"_a, "cocontraction_time"_a, "cocontraction_max"_a,
-            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a, "carry"_a)
+            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a, "carry"_a, "rescan_radius"_a)
         .def_prop_ro("dim", &dsguide::OperatorCore::dim)
         .def_prop_ro("stopped", &dsguide::OperatorCore::stopped)
         .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)
@@ -178,7 +180,18 @@ void models(nb::module_& m) {
                 need(o.force(x.data(), v.data(), u_c.data(), out), "the operator's motor noise is used up (a longer trial)");
                 return std::vector<double>(out, out + n);
             },
-            "x"_a, "v"_a, "u_c"_a, "The human force this tick [N] (u_c: the controller's force of the previous tick).");
+            "x"_a, "v"_a, "u_c"_a, "The human force this tick [N] (u_c: the controller's force of the previous tick).")
+        .def(
+            "force_seen",
+            [](dsguide::OperatorCore& o, In1 x, In1 v, In1 u_c, In1 seen) {
+                const size_t n = static_cast<size_t>(o.dim());
+                need(x.shape(0) == n && v.shape(0) == n && u_c.shape(0) == n && seen.shape(0) == n,
+                     "x, v, u_c and seen must have the operator's dimension");
+                double out[kMaxDim];
+                need(o.force(x.data(), v.data(), u_c.data(), out, seen.data()), "the operator's motor noise is used up (a longer trial)");
+                return std::vector<double>(out, out + n);
+            },
+            "x"_a, "v"_a, "u_c"_a, "seen"_a, "force, with the robot seen at seen (master frame; Operator.force's seen).");
 }
 
 }  // namespace dsguide::bind

@@ -24,6 +24,7 @@ struct HandConfig {
     double stop_radius = 0, stop_dwell = INFINITY;                                  // the stop rule (master side)
     double noise_at_rest = 1.0;  // the noise's share when the intention does not move (signal-dependent noise)
     double carry = 0.0;          // carry dt / CARRY_TIME: the share per tick of the device's lead that the intention takes
+    double rescan2 = INFINITY;   // (RESCAN_RADIUS beta)^2: off the plan by more, the plan ahead is searched too
 };
 
 class OperatorCore {
@@ -113,13 +114,26 @@ class OperatorCore {
     }
 
     // Arc length of the plan point nearest to x: a local search from the last one found with the same
-    // cursor (0: the robot seen, 1: the device held; Operator._project).
+    // cursor (0: the robot seen, 1: the device held; Operator._project); off the plan by more than the
+    // rescan radius, the nearest of the points ahead if nearer (RESCAN_RADIUS).
     double project(const double* x, int cursor = 0) {
         int j = seg_[cursor];
         const int last = K_ - 1;
         double best = d2(j, x);
         while (j < last && d2(j + 1, x) <= best) best = d2(++j, x);
         while (j > 0 && d2(j - 1, x) < best) best = d2(--j, x);
+        if (best > c_.rescan2 && j < last) {  // off the plan: the nearest of the points ahead, if nearer
+            int k_best = j + 1;
+            double ahead = d2(k_best, x);
+            for (int k = j + 2; k <= last; ++k) {
+                const double d = d2(k, x);
+                if (d < ahead) {
+                    ahead = d;
+                    k_best = k;
+                }
+            }
+            if (ahead < best) j = k_best;
+        }
         seg_[cursor] = j;
         return c_.s[static_cast<size_t>(j)];
     }

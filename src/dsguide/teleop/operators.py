@@ -88,6 +88,7 @@ __all__ = [
     "CARRY_TIME",
     "COCONTRACTION_MAX",
     "PLAN_MARGIN",
+    "RESCAN_RADIUS",
     "STOP_RADIUS",
     "YIELD_FORCE",
     "Escaper",
@@ -109,6 +110,11 @@ EXIT_MARGIN = 0.7
 """An escaping operator aims this far below the tunnel threshold (a clear exit)."""
 YIELD_FORCE = 1.0
 """Guidance forces below this [N] are yielded to proportionally less (none in free mode)."""
+RESCAN_RADIUS = 0.02
+"""Where the operator judges their progress along their plan: the nearest plan point, found by a local
+search from the last one; when that point is farther than this [m, robot side] (the robot or the device
+is off the plan, as when a guidance takes it along another path), the rest of the plan ahead is searched
+too, so a plan that bends away and back does not trap the judged progress behind (a detour's inside)."""
 STOP_RADIUS = 0.01
 """The stop rule's "it does not move any more": the device stays within this distance of one place [m],
 robot side (the task's goal tolerance). A distance, not a speed: a hand's tremor keeps a device moving."""
@@ -315,6 +321,7 @@ class Operator:
         self._still = 0.0  # how long the device has stayed put with the intention at its end [s]
         self._anchor: list | None = None  # where the device was seen when it began to stay put
         self._stop_radius = mapping.beta * STOP_RADIUS  # master side [m]
+        self._rescan2 = (mapping.beta * RESCAN_RADIUS) ** 2  # master side [m^2]
         self._carry = h.carry * self._dt / CARRY_TIME  # the share of the device's lead taken per tick
         self.stopped = False
         if h.noise > 0:
@@ -390,11 +397,13 @@ class Operator:
             float(h.stop_dwell),
             float(h.noise_at_rest),
             float(self._carry),
+            float(math.sqrt(self._rescan2)),
         )
 
     def _project(self, x: list, cursor: int = 0) -> float:
         """Arc length of the plan point nearest to ``x``: a local search from the last one found with the same
-        ``cursor`` (0: where the robot is seen, 1: where the hand holds the device; plans are dense)."""
+        ``cursor`` (0: where the robot is seen, 1: where the hand holds the device; plans are dense), and, when
+        that point is farther than :data:`RESCAN_RADIUS`, the nearest of the plan's points ahead if nearer."""
         P, j = self._lists[0], self._seg[cursor]
         n = len(P) - 1
 
@@ -409,6 +418,11 @@ class Operator:
         while j > 0 and d2(j - 1) < best:
             j -= 1
             best = d2(j)
+        if best > self._rescan2 and j < n:  # off the plan: look along the rest of it (numpy: the same sums)
+            ahead = ((self._plan[j + 1 :] - np.asarray(x)) ** 2).sum(axis=1)
+            k = int(np.argmin(ahead))
+            if ahead[k] < best:
+                j += 1 + k
         self._seg[cursor] = j
         return self._lists[1][j]
 
