@@ -298,3 +298,22 @@ def test_comparison_with_the_paper_counts_agreements():
     assert {"success rate VS", "highest success", "execution time: OL vs VS", "jerk: FR vs VS"} <= bad
     assert any(m.startswith("execution time: omnibus") for m in bad) and any(m.startswith("jerk: omnibus") for m in bad)
     assert "success rate OL" not in bad
+
+
+def test_a_statement_keeps_its_name_whichever_omnibus_test_ran():
+    """Replicates are matched by statement name: a seed whose times happen to pass the normality check (RM-ANOVA)
+    and one whose times do not (Friedman) make the same statement, counted in both when both agree."""
+    from dsguide.study.paper import PAPER, compare_with_paper
+    from dsguide.study.replicates import agreement
+
+    fs = frozenset
+    times, jerks = {"VS": 5.0, "OL": 8.0, "FL": 9.0, "FR": 10.0}, {"VS": 1.0, "OL": 1.1, "FL": 1.2, "FR": 2.0}
+    time_pairs = {fs(("FR", "VS")), fs(("OL", "VS")), fs(("FL", "VS"))}
+    jerk_pairs = {fs(("FR", "VS")), fs(("FR", "OL")), fs(("FL", "FR"))}
+    args = (PAPER["success_rate"], times, jerks, time_pairs, jerk_pairs)
+    friedman, anova = _stats(*args), _stats(*args)
+    anova["metrics"]["time_s"]["test"] = "rm_anova"
+    a, b = compare_with_paper(friedman), compare_with_paper(anova)
+    assert [r["measure"] for r in a] == [r["measure"] for r in b]
+    assert "rm_anova" in next(r["simulation"] for r in b if r["measure"] == "execution time: omnibus, fastest")
+    assert all(s["agrees"] == 2 for s in agreement([a, b]))

@@ -82,9 +82,9 @@ def compare_with_paper(stats: dict, alpha: float = 0.05) -> list[dict]:
         word = "fastest" if metric == "time_s" else "highest"
         rows.append(
             {
-                "measure": f"{label}: omnibus ({m['test']}), {word}",
+                "measure": f"{label}: omnibus, {word}",  # one name whichever test ran: replicates are matched by it
                 "paper": f"p = {paper['p']:.2g}, {expected}",
-                "simulation": f"p = {m['p']:.2g}, {extreme}",
+                "simulation": f"p = {m['p']:.2g} ({m['test']}), {extreme}",
                 "agrees": (m["p"] < alpha) == (paper["p"] < alpha) and extreme == expected,
             }
         )
