@@ -21,7 +21,6 @@ from dsguide.teleop.metrics import trial_metrics
 from dsguide.teleop.operators import (
     CARRY_TIME,
     COCONTRACTION_MAX,
-    PLAN_MARGIN,
     RESCAN_RADIUS,
     STOP_RADIUS,
     YIELD_FORCE,
@@ -29,6 +28,7 @@ from dsguide.teleop.operators import (
     Novice,
     trial_rng,
 )
+from dsguide.teleop.plans import PLAN_MARGIN
 from dsguide.teleop.trial import centred_mapping, prepare_trial, run_trial
 
 SCENE = default_scene()
@@ -311,7 +311,7 @@ def test_the_plan_stays_within_the_device_reach(seed):
 def test_keep_clear_pushes_a_plan_off_the_walls_it_sees():
     """Reference: a straight plan along the ground 5 mm above it is pushed to clearance + end-effector radius
     above it mid-way (the push fades in over 3 clearance from both ends, which stay put)."""
-    from dsguide.teleop.operators import keep_clear
+    from dsguide.teleop.plans import keep_clear
 
     ground = next(b for b in SCENE.colliders if b.kind == "ground")
     z = ground.hi[1] + 0.005

@@ -9,7 +9,7 @@ own plan of the path (in the robot frame, mapped to the master), pursued at a pr
 speed but never more than ``lead`` ahead of where the operator *sees* the robot (perception is
 delayed by ``delay``; with the ideal follower the robot is where the device is, with a
 :class:`~dsguide.teleop.trial.LaggedFollower` it trails it): the operator waits for what they see
-and does not run on a clock. The plan is kept :data:`PLAN_MARGIN` inside the device's end stops.
+and does not run on a clock. The plan is kept :data:`~dsguide.teleop.plans.PLAN_MARGIN` inside the device's end stops.
 An operator who *yields* gives way to the guidance: the hand's pull toward its own intention drops,
 ``x_int <- (1 - y) x_int + y x_m`` (at ``y = 1`` the hand holds the device without steering it: the
 "relax task" of Abbink & Mulder 2009, people lowering their arm's admittance to let a haptic
@@ -81,13 +81,13 @@ from scipy import signal
 from ..errors import UserError
 from ..filtering import butterworth
 from ..native import SNAPSHOT, native_core
-from ..scene import PATH_SAMPLE, Scene, dense_curve
+from ..scene import Scene
 from .planner import plan_path
+from .plans import keep_clear, waypoint_path, within_reach
 
 __all__ = [
     "CARRY_TIME",
     "COCONTRACTION_MAX",
-    "PLAN_MARGIN",
     "RESCAN_RADIUS",
     "STOP_RADIUS",
     "YIELD_FORCE",
@@ -96,10 +96,7 @@ __all__ = [
     "HandParameters",
     "Novice",
     "Operator",
-    "device_reach",
-    "keep_clear",
     "trial_rng",
-    "waypoint_path",
 ]
 
 NOVICE_PLAN_ERROR = 0.02
@@ -128,40 +125,10 @@ COCONTRACTION_MAX = 4.0
 1998 measured two- to four-fold rises of endpoint stiffness)."""
 
 
-PLAN_MARGIN = 0.005
-"""How far inside the device's end stops [m, master side] an operator keeps their plan: a person who
-knows the device does not plan a motion through its mechanical limit (where the handle would stop and
-their intention with it), they follow along it."""
-
-
 def trial_rng(seed: int) -> np.random.Generator:
     """The operator's random numbers in the trial seeded ``seed`` (:func:`~dsguide.teleop.trial.run_trial`):
     the plan is their first draw, so :meth:`Operator.preview_plan` sees the trial's plan."""
     return np.random.default_rng(np.random.default_rng(seed).integers(2**63))
-
-
-def device_reach(scene: Scene, dim: int) -> np.ndarray:
-    """Half the extent per axis [m, master side] of the scene's device workspace (centred on the origin, as
-    :class:`~dsguide.teleop.device.MasterDevice` has it) that a plan may use: :data:`PLAN_MARGIN` inside
-    the end stops (at least half the workspace)."""
-    half = 0.5 * np.asarray(scene.device["workspace"], dtype=float)[:dim]
-    return np.maximum(half - PLAN_MARGIN, 0.5 * half)
-
-
-def _within_reach(plan: np.ndarray, scene: Scene, mapping) -> np.ndarray:
-    """The master-side ``plan`` kept :data:`PLAN_MARGIN` inside the scene's device workspace (centred on
-    the origin, as :class:`~dsguide.teleop.device.MasterDevice` has it), the box widened to hold the
-    plan's start and the task's goal; repeated points after the clip dropped."""
-    reach = device_reach(scene, plan.shape[1])
-    goal = mapping.to_master(scene.goal)
-    lo = np.minimum.reduce([-reach, plan[0], goal])
-    hi = np.maximum.reduce([reach, plan[0], goal])
-    clipped = np.clip(plan, lo, hi)
-    if np.array_equal(clipped, plan):
-        return plan
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(clipped, axis=0), axis=1) > 1e-12])
-    keep[-1] = True
-    return clipped[keep]
 
 
 @dataclass
@@ -255,11 +222,6 @@ class HandParameters:
                 raise UserError(f"HandParameters: {name} must be positive, got {value!r}")
 
 
-def waypoint_path(waypoints: np.ndarray, spacing: float = PATH_SAMPLE) -> np.ndarray:
-    """A dense PCHIP curve through waypoints, chord-length parameterised (:func:`~dsguide.scene.dense_curve`)."""
-    return dense_curve(waypoints, spacing)
-
-
 class Operator:
     """Base class: a hand pursuing a plan (module docstring). Subclasses choose the plan and the hand.
 
@@ -299,7 +261,7 @@ class Operator:
     def reset(self, scene: Scene, mapping, rate: float, n_ticks: int, controller, rng: np.random.Generator, start=None) -> None:
         start = mapping.x_r0 if start is None else np.asarray(start, dtype=float)
         self.scene, self.mapping, self.controller = scene, mapping, controller
-        plan = _within_reach(mapping.to_master(self.make_plan(scene, start, rng, controller)), scene, mapping)
+        plan = within_reach(mapping.to_master(self.make_plan(scene, start, rng, controller)), scene, mapping)
         self.plan_remote = mapping.to_remote(plan)
         seg = np.linalg.norm(np.diff(plan, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -601,36 +563,6 @@ class Novice(Operator):
 
     def _extra_reset(self, rng):
         self._speed *= rng.uniform(*self.speed_spread)
-
-
-def keep_clear(scene: Scene, path: np.ndarray, clearance: float) -> np.ndarray:
-    """``path`` (robot frame) with every point closer than ``clearance`` to a collider (beyond the end-effector's
-    radius) pushed straight away from the collider's nearest point to that distance, box by box; the push
-    fades in linearly over ``3 clearance`` from both ends (the start and the goal stay put)."""
-    out = np.array(path, dtype=float)
-    ends = np.minimum(np.linalg.norm(out - out[0], axis=1), np.linalg.norm(out - out[-1], axis=1))
-    weight = np.clip(ends / (3.0 * clearance), 0.0, 1.0)
-    reach = clearance + scene.end_effector_radius
-    for box in scene.colliders:
-        nearest = np.clip(out, box.lo, box.hi)
-        away = out - nearest
-        d = np.linalg.norm(away, axis=1)
-        inside = d < 1e-12
-        if inside.any():  # through the nearest face
-            depth = np.minimum(out[inside] - box.lo, box.hi - out[inside])
-            axis = np.argmin(depth, axis=1)
-            sign = np.where(np.take_along_axis(out[inside] - box.lo, axis[:, None], 1)[:, 0]
-                            < np.take_along_axis(box.hi - out[inside], axis[:, None], 1)[:, 0], -1.0, 1.0)  # fmt: skip
-            away[inside] = 0.0
-            away[inside, axis] = sign
-            nearest[inside, axis] = np.where(sign < 0, box.lo[axis], box.hi[axis])
-            d[inside] = 1.0
-        push = (d < reach) & (weight > 0)
-        if push.any():
-            unit = away[push] / d[push, None]
-            target = nearest[push] + unit * reach
-            out[push] += weight[push, None] * (target - out[push])
-    return out
 
 
 class Escaper(Operator):

@@ -17,7 +17,8 @@ from ..native import native_core, twin
 from ..scene import Scene
 from .device import MasterDevice
 from .log import _FIELDS, OUTCOMES, TrialLog  # the log, re-exported here as before
-from .operators import Operator, device_reach, trial_rng
+from .operators import Operator, trial_rng
+from .plans import device_reach
 
 __all__ = [
     "OUTCOMES",
@@ -158,7 +159,7 @@ def centred_mapping(scene: Scene, start, *paths) -> WorkspaceMapping:
     The region is the bounding box of the start, the goal and the given robot-frame paths
     (the operator's plan, the controller's reference). Where it is larger than the device's
     workspace (scaled by ``1 / beta``), the device's limits bite, as on real hardware; the start
-    and the goal are kept :data:`~dsguide.teleop.operators.PLAN_MARGIN` inside them all the same.
+    and the goal are kept :data:`~dsguide.teleop.plans.PLAN_MARGIN` inside them all the same.
 
     Parameters
     ----------
