@@ -165,7 +165,13 @@ def test_calibration_recovers_a_known_population():
     scene = default_scene()
     truth = Population(speed=(0.05, 0.2))
     real = simulate_free(truth, scene, subjects=12, trials=3, seed=99)
-    result = calibrate(real, scene, budget=16, subjects=12, seed=0, fit=("speed", "speed_cv"), start=Population())
+    seen = []
+    result = calibrate(real, scene, budget=16, subjects=12, seed=0, fit=("speed", "speed_cv"), start=Population(),
+                       progress=lambda done, total: seen.append((done, total)))  # fmt: skip
+    # the progress counts the profile too (2 neighbours per fitted parameter) and ends complete
+    assert {t for _, t in seen} == {16 + 2 * 2} and seen[-1] == (20, 20)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    assert result.settings["profile_evaluations"] + len(result.history) <= 20
     speed = fitted_values(result.population)["speed"]
     assert abs(math.log(speed / 0.05)) < abs(math.log(0.12 / 0.05)) / 2
     assert result.objective == min(result.history)

@@ -76,8 +76,26 @@ def test_power_command_writes_its_table_and_resumes(tmp_path):
     assert (tmp_path / "p" / "power.csv").read_text() == before
 
 
-@pytest.mark.parametrize("bad", ["1,6", "six", ""])
+@pytest.mark.parametrize("bad", ["1,6", "2", "six", ""])
 def test_power_refuses_participant_counts_that_make_no_study(tmp_path, bad):
+    """Two participants run but cannot be tested (the statistics need 3): refused, not an empty table."""
     r = _dsguide("power", "--subjects", bad, "--out", "p", cwd=tmp_path)
-    assert r.returncode == 2 and "participant counts of at least 2" in r.stderr
+    assert r.returncode == 2 and "participant counts of at least 3" in r.stderr
     assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize("command", [("power", "--replicates", "1"), ("calibrate", "logs", "--budget", "1")])
+def test_counts_below_two_are_refused_as_arguments(tmp_path, command):
+    r = _dsguide(*command, "--out", "p", cwd=tmp_path)
+    assert r.returncode == 2 and f"argument {command[-2]}: must be at least 2, got 1" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("command", [("study", "--population", "nonexistent"), ("power", "--population", "nonexistent"),
+                                     ("calibrate", "no-such-folder")])  # fmt: skip
+def test_a_refused_command_leaves_no_empty_output_folder(tmp_path, command):
+    r = _dsguide(*command, "--out", "out", cwd=tmp_path)
+    assert r.returncode == 2 and "error:" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "kept").mkdir()  # a folder that was there before is the user's: it stays
+    r = _dsguide(*command, "--out", "kept", cwd=tmp_path)
+    assert r.returncode == 2 and (tmp_path / "kept").is_dir()

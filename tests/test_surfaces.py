@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from dsguide.cli import main
-from dsguide.io import atomic_write_bytes, atomic_write_text
+from dsguide.io import atomic_write_bytes, atomic_write_json, atomic_write_text, finite_json, nan_for_null
 
 
 def run_cli(argv, capsys) -> tuple[int, str]:
@@ -90,6 +90,32 @@ def test_atomic_writes_get_the_mode_the_umask_gives(tmp_path, umask):
     want = stat.S_IMODE(plain.stat().st_mode)
     assert want == 0o666 & ~umask
     assert stat.S_IMODE(a.stat().st_mode) == want and stat.S_IMODE(b.stat().st_mode) == want
+
+
+def _strict(text):
+    def refuse(name):
+        raise AssertionError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)  # NaN, Infinity: what JSON.parse in a browser refuses
+
+
+def test_json_results_hold_no_nan_a_strict_reader_refuses(tmp_path):
+    data = {"W": math.nan, "p": [1.0, float("inf"), -math.inf, np.float64("nan"), np.float64(0.25)], "n": 3, "s": "x",
+            "t": (math.nan, 2)}  # fmt: skip
+    out = _strict(atomic_write_json(tmp_path / "r.json", data).read_text())
+    assert out == {"W": None, "p": [1.0, None, None, None, 0.25], "n": 3, "s": "x", "t": [None, 2]}
+    assert finite_json(data)["p"][4] == 0.25 and finite_json("NaN") == "NaN"  # a string stays a string
+    back = nan_for_null(out["p"])
+    assert back[0] == 1.0 and all(math.isnan(v) for v in back[1:4]) and back[4] == 0.25
+
+
+def test_study_stats_json_is_strict_json(tmp_path, capsys):
+    """Free mode's opposition is 0 in every trial: its Shapiro-Wilk W is NaN, written as null."""
+    code, err = run_cli(["study", "--subjects", "3", "--trials", "1", "--jobs", "1", "--quiet", "--out", str(tmp_path / "s")],
+                        capsys)  # fmt: skip
+    assert code == 0, err
+    stats = _strict((tmp_path / "s" / "stats.json").read_text())
+    assert stats["metrics"]["opposition"]["normality"]["FR"]["W"] is None
 
 
 def test_sigterm_during_export_leaves_no_partial_file(tmp_path):
@@ -467,3 +493,12 @@ def test_every_command_says_what_an_interruption_left():
     sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
     missing = sorted(set(sub.choices) - set(RESUME_HINTS) - {"info"})
     assert not missing, f"Ctrl-C on {missing} would print 'interrupted; ' and nothing after it"
+
+
+def test_a_resume_with_another_population_names_what_differs(tmp_path, capsys):
+    args = ["study", "--subjects", "3", "--trials", "1", "--jobs", "1", "--quiet", "--out", str(tmp_path / "s")]
+    code, err = run_cli([*args, "--population", "textbook"], capsys)
+    assert code == 0, err
+    code, err = run_cli([*args, "--population", "calibrated", "--resume"], capsys)
+    assert code == 2 and "changed: population" in err
+    assert "population.carry [0.0, 0.0] in the study, [1.0, 0.0] now" in err and "(and " in err and "{" not in err, err

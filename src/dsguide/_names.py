@@ -6,7 +6,7 @@ modules that implement them (which the commands import when they run).
 
 from __future__ import annotations
 
-__all__ = ["APP_DEVICES", "LASA_METHODS", "LASA_SHAPES", "ROBOTS", "TELEOP_CONTROLLERS"]
+__all__ = ["APP_DEVICES", "LASA_METHODS", "LASA_SHAPES", "MIN_TEST_SUBJECTS", "ROBOTS", "TELEOP_CONTROLLERS"]
 
 ROBOTS = ("ideal", "mujoco")
 """The remote robots: the ideal follower and the MuJoCo KUKA LBR iiwa 14 (extra ``mujoco``)."""
@@ -46,3 +46,5 @@ LASA_SHAPES = (
     "Zshape",
 )
 """The 26 single-pattern LASA shapes (the four ``Multi_Models_*`` are left out: several patterns each)."""
+MIN_TEST_SUBJECTS = 3
+"""The fewest participants with every condition for which a study's tests run (:mod:`dsguide.study.stats`)."""

@@ -28,10 +28,11 @@ import signal
 import sys
 import threading
 import traceback
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ._memory import keep_freed_memory
-from ._names import LASA_METHODS, ROBOTS, TELEOP_CONTROLLERS
+from ._names import LASA_METHODS, MIN_TEST_SUBJECTS, ROBOTS, TELEOP_CONTROLLERS
 from ._progress import Progress
 from ._threads import usable_cpus
 from ._version import __version__
@@ -68,14 +69,16 @@ def _positive_int(text: str) -> int:
 
 
 def _counts(text: str) -> tuple[int, ...]:
-    """Comma-separated participant counts, each at least 2 (``6,12,24``)."""
+    """Comma-separated participant counts, each at least :data:`~dsguide._names.MIN_TEST_SUBJECTS`
+    (the tests need that many; ``6,12,24``)."""
     parts = [p.strip() for p in str(text).split(",") if p.strip()]
     try:
         values = tuple(int(p) for p in parts)
     except ValueError:
         values = ()
-    if not values or min(values) < 2:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected participant counts of at least 2, comma-separated (e.g. 6,12,24)")
+    if not values or min(values) < MIN_TEST_SUBJECTS:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected participant counts of at least {MIN_TEST_SUBJECTS} (the "
+                                         "tests need them), comma-separated (e.g. 6,12,24)")  # fmt: skip
     return values
 
 
@@ -366,7 +369,8 @@ def cmd_lasa(args) -> int:
 
 
 RESUME_HINTS = {
-    "study": "finished trials are in {out}/trials.csv; run the same command with --resume to continue",
+    "study": "finished trials are in {out}/trials.csv (with --replicates, and in {out}/replicates/seed_<seed>/); run the "
+    "same command with --resume to continue",
     "sweep": "finished tasks are in {out}/rows.csv; run the same command with --resume to continue",
     "tune": "finished candidates are in {out}/tune.journal; run the same command to continue (a cut-off one runs again)",
     "lasa": "finished shapes are in {out}/shapes/; run the same command with --resume to continue",
@@ -450,7 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("power", help="how many participants a real study needs: simulated studies of several sizes")
     p.add_argument("--subjects", type=_counts, default=(6, 12, 24), help="participant counts, comma-separated (default 6,12,24)")
-    p.add_argument("--replicates", type=_positive_int, default=20, help="simulated studies per count (default 20)")
+    p.add_argument("--replicates", type=_at_least_two, default=20, help="simulated studies per count (at least 2; default 20)")
     p.add_argument("--trials", type=_positive_int, default=3, help="trials per condition (default 3)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the first study (the others: SEED+1, ...)")
     p.add_argument("--population", default="calibrated", help="'calibrated' (default), 'textbook' or a population TOML file")
@@ -552,7 +556,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="fit the simulated novices to recorded free-mode trials (population.toml)")
     p.add_argument("logdir", help="folder of free-mode trial logs with outcomes (docs/study.md)")
     p.add_argument("--scene", help="the task the logs were recorded on (default: the paper's)")
-    p.add_argument("--budget", type=_positive_int, default=120, help="evaluations of the fit's objective (default 120)")
+    p.add_argument("--budget", type=_at_least_two, default=120, help="evaluations of the objective (at least 2; default 120)")
     p.add_argument("--subjects", type=_positive_int, default=40, help="simulated participants per evaluation (default 40)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the simulated participants")
     p.add_argument("--start", help="a population to start from (name or TOML file): its values are the first candidate")
@@ -623,13 +627,17 @@ def main(argv: list[str] | None = None) -> int:
     args.ros_args = ros_args
     previous = _terminate_as_interrupt()
     keep_freed_memory()  # this process is dsguide's: freed trial arrays stay on the heap (dsguide._memory)
+    out = getattr(args, "out", None)
+    new_out = Path(out) if isinstance(out, str | Path) and not os.path.lexists(out) else None
     try:
         return args.func(args)
     except KeyboardInterrupt:
+        _drop_if_empty(new_out)
         hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=getattr(args, "out", ""))
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except (UserError, OSError, ImportError, LogLostError) as exc:  # what was given, the machine, an extra: one line
+        _drop_if_empty(new_out)
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     except ValueError as exc:  # not a UserError: dsguide's own failure, shown whole
@@ -640,6 +648,17 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _drop_if_empty(folder: Path | None) -> None:
+    """Remove the output folder this run created if it is still empty: a refused or interrupted command that
+    wrote nothing leaves nothing behind (a folder with anything in it, finished work, is kept)."""
+    if folder is None:
+        return
+    try:
+        folder.rmdir()  # only an empty folder goes
+    except OSError:
+        pass
 
 
 def _terminate_as_interrupt():

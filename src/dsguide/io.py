@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -26,7 +27,9 @@ __all__ = [
     "atomic_write_text",
     "check_new_output",
     "check_writable_dir",
+    "finite_json",
     "is_number",
+    "nan_for_null",
     "parse_numeric_rows",
     "read_json",
     "read_text",
@@ -163,7 +166,8 @@ def read_json(path: str | Path, what: str = "JSON file"):
 
 
 def atomic_write_json(path: str | Path, data, *, sort_keys: bool = False) -> Path:
-    """Write ``data`` as indented JSON (with a final newline) atomically.
+    """Write ``data`` as indented JSON (with a final newline) atomically; a NaN or infinite number is written
+    as ``null`` (JSON has no NaN: a strict reader, a browser's ``JSON.parse``, refuses Python's ``NaN``).
 
     Parameters
     ----------
@@ -171,7 +175,30 @@ def atomic_write_json(path: str | Path, data, *, sort_keys: bool = False) -> Pat
     data : JSON-able
     sort_keys : bool
     """
-    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=sort_keys) + "\n")
+    text = json.dumps(finite_json(data), indent=2, sort_keys=sort_keys, allow_nan=False)
+    return atomic_write_text(path, text + "\n")
+
+
+def finite_json(data):
+    """``data`` with every NaN or infinite float (numpy's too) replaced by ``None``, in dicts, lists and tuples."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite_json(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [finite_json(v) for v in data]
+    return data
+
+
+def nan_for_null(data):
+    """The inverse of :func:`finite_json` for data that holds numbers only: ``None`` read back as NaN."""
+    if data is None:
+        return math.nan
+    if isinstance(data, dict):
+        return {k: nan_for_null(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [nan_for_null(v) for v in data]
+    return data
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

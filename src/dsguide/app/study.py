@@ -40,7 +40,7 @@ import numpy as np
 from .._version import __version__
 from ..ds.store import ModelFileError, load_model, model_digest, save_model
 from ..errors import UserError
-from ..io import atomic_write_json
+from ..io import atomic_write_json, finite_json
 from ..scene import Box, Scene
 from ..study.protocol import TRIAL_COLUMNS, TrialSpec, iter_schedule
 from ..study.questionnaires import TLX_PAIRS, TLX_SCALES, score_tlx
@@ -141,7 +141,7 @@ def _check_info(info: dict, info_path: Path, *, scene: Scene, trials: int, seed:
         want = (int(info["trials"]), int(info["seed"]), info["scene"])
     except (ValueError, KeyError, TypeError) as exc:
         raise _damaged(info_path, exc) from None
-    have = (int(trials), int(seed), json.loads(json.dumps(_scene_key(scene))))
+    have = (int(trials), int(seed), json.loads(json.dumps(finite_json(_scene_key(scene)))))  # as the file has it
     if want != have:
         what = [n for n, a, b in zip(("--trials", "--seed", "the scene"), want, have, strict=True) if a != b]
         raise StudyError(

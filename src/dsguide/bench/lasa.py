@@ -22,7 +22,7 @@ from ..ds import LinearDS, ModulatedDS, converges
 from ..ds.integrate import rk4_step
 from ..errors import UserError
 from ..gp import GaussianProcess
-from ..io import atomic_write_json, atomic_write_text, read_json
+from ..io import atomic_write_json, atomic_write_text, nan_for_null, read_json
 from ..plot import save_figure
 from .metrics import cosine_error, dtw_distance, frechet_distance, swept_error_area, velocity_rmse
 
@@ -296,7 +296,7 @@ def run_benchmark(
             stored = read_json(done, "LASA result file")
             if stored.get("protocol") != results["protocol"] or stored.get("methods") != list(methods):
                 raise UserError(f"{done}: computed with other methods or protocol; use another --out")
-            results["shapes"][shape] = stored["results"]
+            results["shapes"][shape] = nan_for_null(stored["results"])  # a NaN was written as null
         else:
             demos = load(shape)
             per = {}

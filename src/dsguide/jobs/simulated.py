@@ -7,6 +7,7 @@ import math
 import time
 
 from .. import plot
+from .._names import MIN_TEST_SUBJECTS
 from .._progress import Progress
 from .._threads import single_blas_thread
 from ..errors import UserError
@@ -179,8 +180,9 @@ def power(
     from ..study.replicates import POWER_PAIR, power_rows
 
     counts = sorted({int(n) for n in subjects})
-    if not counts or counts[0] < 2:
-        raise UserError(f"power: subjects must be participant counts of at least 2, got {list(subjects)!r}")
+    if not counts or counts[0] < MIN_TEST_SUBJECTS:
+        raise UserError(f"power: subjects must be participant counts of at least {MIN_TEST_SUBJECTS} (the tests need "
+                        f"them), got {list(subjects)!r}")  # fmt: skip
     if not (isinstance(replicates, int) and replicates >= 2):
         raise UserError(f"power: replicates must be an integer >= 2, got {replicates!r}")
     require_statistics()
@@ -271,7 +273,7 @@ def calibrate(
     progress.total = 3
     with progress.stage(f"features of the recorded trials in {logdir}"):
         real = load_free_trials(logdir, scene)
-    with progress.stage(f"fit ({budget} evaluations x {subjects} simulated participants x 3 trials)"):
+    with progress.stage(f"fit ({budget} evaluations x {subjects} simulated participants x 3 trials, then a profile)"):
         from ..study.sweep import process_pool
 
         pool = process_pool(jobs) if jobs > 1 else None

@@ -421,7 +421,8 @@ def calibrate(
     seed : int
         Seeds the simulated participants (the same in every evaluation).
     progress : callable, optional
-        Called with ``(done, budget)`` after each evaluation.
+        Called with ``(done, total)`` after each evaluation, ``total = budget + 2 k`` for ``k`` fitted
+        parameters: the fit, then the identifiability profile.
     executor : concurrent.futures.Executor, optional
         Runs each evaluation's participants in parallel (the same result as without it).
     fit : sequence of str, optional
@@ -458,16 +459,26 @@ def calibrate(
         sim = simulate_free(_population(base, u, names), scene, subjects=subjects, trials=trials, seed=seed, executor=executor)
         return (*distance(sim, real), sim)
 
+    k = len(free)
+    total = budget + 2 * k  # the fit, then the profile's two neighbours per fitted parameter
+
     def objective(u: np.ndarray) -> float:
         D, terms, sim = evaluate(u)
         history.append(D)
         if D < best["D"]:
             best.update(D=D, u=np.clip(u, 0, 1), terms=terms, sim=sim)
         if progress:
-            progress(min(len(history), budget), budget)
+            progress(min(len(history), budget), total)
         return D
 
-    k = len(free)
+    profiled = [0]
+
+    def profile_point(u: np.ndarray) -> float:
+        profiled[0] += 1
+        if progress:
+            progress(min(budget + profiled[0], total), total)
+        return evaluate(u)[0]
+
     n_search = max(1, budget // 2)
     objective(u_start)  # the starting population itself is a candidate (a warm start: --start)
     for v in stats.qmc.LatinHypercube(d=k, seed=seed).random(n_search - 1):
@@ -482,7 +493,9 @@ def calibrate(
             options={"maxfev": left, "initial_simplex": _simplex(best["u"][free]), "xatol": 1e-3, "fatol": 1e-3},
         )
     population = _population(base, best["u"], names)
-    profile = identifiability(best["u"], best["D"], lambda u: evaluate(u)[0], names=names)
+    profile = identifiability(best["u"], best["D"], profile_point, names=names)
+    if progress:
+        progress(total, total)  # a neighbour at a bound needs no evaluation
     return CalibrationResult(
         population=population,
         objective=best["D"],
@@ -494,6 +507,7 @@ def calibrate(
         settings={
             "budget": budget,
             "evaluations": len(history),
+            "profile_evaluations": profiled[0],
             "subjects": subjects,
             "trials_per_subject": trials,
             "seed": seed,

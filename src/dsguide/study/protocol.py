@@ -41,7 +41,7 @@ from .._threads import single_blas_thread
 from ..control import ConstantStiffness, Tunnel
 from ..ds import ModulatedDS
 from ..errors import UserError
-from ..io import atomic_write_json, check_writable_dir, read_json, read_text
+from ..io import atomic_write_json, check_writable_dir, finite_json, read_json, read_text
 from ..learning import learn
 from ..native import backend
 from ..scene import Scene, default_scene
@@ -448,11 +448,22 @@ def keep_parameters(path: Path, params: dict, resuming: bool, kept: str, run: st
     if not path.exists():
         raise UserError(f"{out}: {kept} has no {path.name} beside it, so a resume cannot check its parameters")
     stored = read_json(path, f"{run} parameters file")
-    changed = [k for k in params if stored.get(k) != params[k]]
+    written = finite_json(params)  # as the file has them: an infinite stop dwell is null there
+    changed = [k for k in params if stored.get(k) != written[k]]
     if changed:
-        details = "; ".join(f"{k}: {_short(stored.get(k))} in the {run}, {_short(params[k])} now" for k in changed)
+        details = "; ".join(_difference(k, stored.get(k), params[k], run) for k in changed)
         raise UserError(f"{out}: cannot resume with other parameters (changed: {', '.join(changed)}): {details}; "
                         f"use the {run}'s or another --out")  # fmt: skip
+
+
+def _difference(key: str, old, new, run: str, most: int = 3) -> str:
+    """``key``'s old and new value, for a table (a population) the entries that differ, at most ``most``."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        names = [k for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+        parts = [f"{key}.{k} {_short(old.get(k))} in the {run}, {_short(new.get(k))} now" for k in names[:most]]
+        more = f" (and {len(names) - most} more)" if len(names) > most else ""
+        return ", ".join(parts) + more
+    return f"{key}: {_short(old)} in the {run}, {_short(new)} now"
 
 
 def _short(value) -> str:

@@ -20,6 +20,7 @@ from collections import defaultdict
 import numpy as np
 from scipy import stats
 
+from .._names import MIN_TEST_SUBJECTS
 from ..errors import UserError
 from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
@@ -106,8 +107,8 @@ def analyze_metric(means: dict, conditions) -> dict:
         "means": {c: statistics.fmean(v[c] for v in complete.values()) if complete else math.nan for c in conditions},
         "sds": {c: statistics.stdev(v[c] for v in complete.values()) if len(complete) > 1 else math.nan for c in conditions},
     }
-    if len(complete) < 3:
-        result.update(test=None, reason=f"needs at least 3 complete subjects, got {len(complete)}")
+    if len(complete) < MIN_TEST_SUBJECTS:
+        result.update(test=None, reason=f"needs at least {MIN_TEST_SUBJECTS} complete subjects, got {len(complete)}")
         return result
     Y = np.array([[v[c] for c in conditions] for v in complete.values()])
     residual = Y - Y.mean(axis=1, keepdims=True) - Y.mean(axis=0, keepdims=True) + Y.mean()
