@@ -118,7 +118,7 @@ def test_round_trip(tmp_path, suffix, with_velocity):
         ("t,x0,x1,v0\n0,1,2,3\n", "velocity columns"),
         ("t,x0,x1,speed\n0,1,2,3\n", "unknown column"),
         ("t,x0,x1\n0,1,2\n1,2\n", "line 3: expected 3 values"),
-        ("t,x0,x1\n0,1,2\n1,abc,2\n", "line 3: not a number"),
+        ("t,x0,x1\n0,1,2\n1,abc,2\n", "line 3: column 'x0' is not a number: 'abc'"),
         ("t,x0,x1\n", "no samples"),
         ("t,x0,x1\n0,0,0\n0,1,1\n", "strictly increasing"),
     ],

@@ -79,6 +79,8 @@ def test_ctrl_c_during_study_then_resume(tmp_path, uninterrupted, jobs):
     )
     assert proc.returncode == 0, proc.stderr
     assert (out / "trials.csv").read_text() == uninterrupted
+    total = uninterrupted.count("\n") - 1
+    assert f"{kept.count(chr(10)) - 1} of {total} trials were already in {out} and kept" in proc.stdout, proc.stdout
 
 
 def test_kill_9_during_study_then_resume(tmp_path, uninterrupted):

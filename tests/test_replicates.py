@@ -67,13 +67,19 @@ def test_power_command_writes_its_table_and_resumes(tmp_path):
     rows = summary["power"][POWER_PAIR]
     assert [x["subjects"] for x in rows] == [3, 4] and all(x["replicates"] == 2 for x in rows)
     assert (tmp_path / "p" / "power.png").stat().st_size > 0
+    assert "resumed" not in r.stdout
     before = (tmp_path / "p" / "power.csv").read_text()
     again = _dsguide(*args, "--resume", cwd=tmp_path)  # every study is complete: the same table
     assert again.returncode == 0, again.stderr
     assert (tmp_path / "p" / "power.csv").read_text() == before
+    assert "4 of 4 studies were finished" in again.stdout  # a resume says what it kept
     refused = _dsguide(*args, cwd=tmp_path)  # without --resume, earlier studies are not silently reused
     assert refused.returncode != 0 and "pass --resume" in refused.stderr
     assert (tmp_path / "p" / "power.csv").read_text() == before
+    more = _dsguide(*args[:2], "3,5", *args[3:], "--resume", cwd=tmp_path)  # another count: only its studies run
+    assert more.returncode == 0, more.stderr
+    assert "2 of 4 studies were finished" in more.stdout
+    assert [x["subjects"] for x in json.loads((tmp_path / "p" / "power.json").read_text())["power"][POWER_PAIR]] == [3, 5]
 
 
 @pytest.mark.parametrize("bad", ["1,6", "2", "six", ""])
@@ -99,3 +105,12 @@ def test_a_refused_command_leaves_no_empty_output_folder(tmp_path, command):
     (tmp_path / "kept").mkdir()  # a folder that was there before is the user's: it stays
     r = _dsguide(*command, "--out", "kept", cwd=tmp_path)
     assert r.returncode == 2 and (tmp_path / "kept").is_dir()
+
+
+def test_the_power_figure_draws_its_headline_above_the_other_statements():
+    from dsguide.study.figures import plot_power
+
+    rows = lambda p: [{"subjects": n, "power": p, "interval": [0.0, 1.0]} for n in (6, 12)]  # noqa: E731
+    fig = plot_power({"time: FR vs VS": rows(0.5), POWER_PAIR: rows(0.5), "jerk: FR vs OL": rows(0.5)}, POWER_PAIR)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")}
+    assert lines[POWER_PAIR].get_zorder() > max(ln.get_zorder() for k, ln in lines.items() if k != POWER_PAIR)

@@ -502,3 +502,18 @@ def test_a_resume_with_another_population_names_what_differs(tmp_path, capsys):
     code, err = run_cli([*args, "--population", "calibrated", "--resume"], capsys)
     assert code == 2 and "changed: population" in err
     assert "population.carry [0.0, 0.0] in the study, [1.0, 0.0] now" in err and "(and " in err and "{" not in err, err
+
+
+def test_a_study_too_small_for_the_tests_prints_no_nan_and_a_closed_pipe_is_no_error(tmp_path):
+    argv = [sys.executable, "-m", "dsguide", "study", "--subjects", "1", "--trials", "1", "--jobs", "1", "--quiet"]
+    r = subprocess.run([*argv, "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "nan" not in r.stdout.lower(), r.stdout  # undefined means are a dash, one subject's SD is left out
+    assert "needs at least 3 complete subjects" in r.stdout
+    # | head: the reader closed the summary before it was printed; the results are written all the same
+    proc = subprocess.Popen([*argv, "--out", str(tmp_path / "b")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 0, err
+    assert "Broken pipe" not in err and "Traceback" not in err, err
+    assert (tmp_path / "b" / "stats.json").exists()

@@ -636,6 +636,9 @@ def main(argv: list[str] | None = None) -> int:
         hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=getattr(args, "out", ""))
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of the summary (| head) closed it: what was written stays, no message
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush does not fail again
+        return 0
     except (UserError, OSError, ImportError, LogLostError) as exc:  # what was given, the machine, an extra: one line
         _drop_if_empty(new_out)
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)

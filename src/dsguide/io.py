@@ -102,8 +102,8 @@ def parse_numeric_rows(rows: list[tuple[int, str]], header: list[str], source, f
         try:
             data[r] = [float(f) for f in fields]
         except ValueError:
-            bad = next(f for f in fields if not is_number(f))
-            raise UserError(f"{source}, line {lineno}: not a number: {bad.strip()!r}") from None
+            j = next(j for j, f in enumerate(fields) if not is_number(f))
+            raise UserError(f"{source}, line {lineno}: column '{header[j]}' is not a number: {fields[j].strip()!r}") from None
     cols = list(range(width)) if finite is None else [header.index(c) for c in finite]
     nonfinite = ~np.isfinite(data[:, cols])
     if nonfinite.any():
@@ -180,7 +180,18 @@ def atomic_write_json(path: str | Path, data, *, sort_keys: bool = False) -> Pat
 
 
 def finite_json(data):
-    """``data`` with every NaN or infinite float (numpy's too) replaced by ``None``, in dicts, lists and tuples."""
+    """``data`` with every NaN or infinite float (numpy's too) replaced by ``None``, in dicts, lists and tuples.
+
+    Parameters
+    ----------
+    data : object
+        A JSON-like value: numbers, strings, ``None``, and dicts, lists and tuples of them.
+
+    Returns
+    -------
+    object
+        The same structure (tuples as lists) that strict JSON (``allow_nan=False``, ``JSON.parse``) accepts.
+    """
     if isinstance(data, float):
         return data if math.isfinite(data) else None
     if isinstance(data, dict):
@@ -191,7 +202,18 @@ def finite_json(data):
 
 
 def nan_for_null(data):
-    """The inverse of :func:`finite_json` for data that holds numbers only: ``None`` read back as NaN."""
+    """The inverse of :func:`finite_json` for data that holds numbers only: ``None`` read back as NaN.
+
+    Parameters
+    ----------
+    data : object
+        Numbers and ``None``, alone or in dicts and lists (as :func:`finite_json` wrote them).
+
+    Returns
+    -------
+    object
+        The same structure with every ``None`` replaced by ``math.nan``.
+    """
     if data is None:
         return math.nan
     if isinstance(data, dict):

@@ -291,7 +291,7 @@ CLI_CASES = [
         {"logs/a.csv": log(BAD_LOG_ROWS)},
         ["metrics", "{dir}/logs", "--out", "{dir}/m.csv"],
         2,
-        r"a\.csv, line 13: not a number: 'abc'",
+        r"a\.csv, line 13: column '[a-z]+[01]' is not a number: 'abc'",
     ),
     (
         "log_nan_position",

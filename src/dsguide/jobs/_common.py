@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -156,6 +157,13 @@ def _robot_summary(results: dict) -> dict | None:
     }
 
 
+def _mean_sd(mean: float, sd: float) -> str:
+    """``mean (SD)``; a dash for what no complete subject defines, the SD left out for one subject."""
+    if not math.isfinite(mean):
+        return "-"
+    return f"{mean:.3g} ({sd:.2g})" if math.isfinite(sd) else f"{mean:.3g}"
+
+
 def _stats_report(
     stats: dict, out: Path, title: str, intro: str, paper: list | None = None, replicates: dict | None = None
 ) -> tuple[Path, list]:
@@ -171,7 +179,7 @@ def _stats_report(
     ]
     groups = list(stats["metrics"].items()) + list(stats.get("questionnaires", {}).items())
     for name, r in groups:
-        cells = [f"{r['means'][c]:.3g} ({r['sds'][c]:.2g})" if c in r["conditions"] else "" for c in conds]
+        cells = [_mean_sd(r["means"][c], r["sds"][c]) if c in r["conditions"] else "" for c in conds]
         test = f"{r['test']} p={r['p']:.3g}{r.get('mark', '')}" if r.get("test") else r.get("reason", "")
         rows.append((f"{name}: mean (SD)", *cells, test))
     if "preferences" in stats:

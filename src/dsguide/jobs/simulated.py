@@ -13,7 +13,7 @@ from .._threads import single_blas_thread
 from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_new_outputs, check_writable_dir
 from ..study.paper import compare_with_paper
-from ..study.protocol import Population, n_trials, run_study
+from ..study.protocol import Population, finished_trials, n_trials, run_study
 from ..study.replicates import agreement
 from ..study.stats import analyze as analyze_tables
 from ..study.stats import require_statistics
@@ -79,6 +79,7 @@ def study(
     t0 = time.perf_counter()
     where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
     folders = [out] + [out / "replicates" / f"seed_{seed + r}" for r in range(1, replicates)]
+    kept = sum(finished_trials(f) for f in folders) if resume else 0  # what the resume keeps (said at the end)
     try:
         with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
             path = run_study(
@@ -128,12 +129,15 @@ def study(
             stats,
             out,
             "dsguide study: simulated participants",
-            f"{subjects} simulated novices ({stats['population']} population), {trials} trials per condition after one "
+            f"{subjects} simulated novice{'s' * (subjects != 1)} ({stats['population']} population), {trials} "
+            f"trial{'s' * (trials != 1)} per condition after one "
             "familiarisation trial each; VS with the tunnel off and the same constant stiffness as OL. Failed trials' times: "
             f"{failed_time} rule.",
             paper,
             stats.get("paper_replicates"),
         )
+    if resume:
+        rows.append(("resumed", f"{kept} of {total * replicates} trials were already in {out} and kept"))
     return JobResult([path, out / "stats.json", report], rows, stats)
 
 
@@ -196,11 +200,13 @@ def power(
     progress = progress or Progress(0, quiet=True)
     progress.total = len(counts) + 1
     by_n: dict[int, list[list[dict]]] = {}
+    folders = {(n, r): out / f"n{n}" / f"seed_{seed + r}" for n in counts for r in range(replicates)}
+    kept = sum(finished_trials(f) == n_trials(n, trials) for (n, _), f in folders.items()) if resume else 0
     for n in counts:
         with progress.stage(f"{replicates} studies of {n} participants ({n_trials(n, trials)} trials each)"):
             by_n[n] = []
             for r in range(replicates):
-                folder = out / f"n{n}" / f"seed_{seed + r}"
+                folder = folders[n, r]
                 folder.mkdir(parents=True, exist_ok=True)
                 path = run_study(folder, subjects=n, trials=trials, seed=seed + r, population=population, jobs=jobs,
                                  resume=resume)  # fmt: skip
@@ -222,6 +228,8 @@ def power(
     rows = [(f"{POWER_PAIR}, {r['subjects']} participants",
              f"power {100 * r['power']:.0f} % [{100 * r['interval'][0]:.0f}, {100 * r['interval'][1]:.0f}] "
              f"({r['significant']} of {r['replicates']} studies)") for r in table.get(POWER_PAIR, [])]  # fmt: skip
+    if resume:
+        rows.append(("resumed", f"{kept} of {len(folders)} studies were finished in {out} and kept"))
     return JobResult([csv_path, json_path, fig_path], rows, summary)
 
 

@@ -172,9 +172,10 @@ def plot_power(table: dict, headline: str):
         lo = 100 * np.array([r["interval"][0] for r in rows], float)
         hi = 100 * np.array([r["interval"][1] for r in rows], float)
         bold = measure == headline
-        line = ax.plot(n, p, "o-", lw=2.2 if bold else 1.0, ms=5 if bold else 3, label=measure, alpha=1.0 if bold else 0.7)
+        line = ax.plot(n, p, "o-", lw=2.2 if bold else 1.0, ms=5 if bold else 3, label=measure, alpha=1.0 if bold else 0.7,
+                       zorder=3 if bold else 2)  # fmt: skip
         if bold:
-            ax.fill_between(n, lo, hi, color=line[0].get_color(), alpha=0.2, lw=0)
+            ax.fill_between(n, lo, hi, color=line[0].get_color(), alpha=0.2, lw=0, zorder=1)
     ax.axhline(80, color="0.5", ls="--", lw=0.8)
     ax.text(ax.get_xlim()[0], 81, " 80 %", fontsize=7, color="0.4", va="bottom")
     ax.set_xlabel("participants")

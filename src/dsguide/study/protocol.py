@@ -64,6 +64,7 @@ __all__ = [
     "TrialSpec",
     "blocks",
     "build_controller",
+    "finished_trials",
     "iter_schedule",
     "n_trials",
     "run_study",
@@ -406,6 +407,12 @@ def _read_done(path: Path) -> list[list[str]]:
     if tuple(rows[0]) != TRIAL_COLUMNS:
         raise UserError(f"{path}: not a dsguide study file (header {rows[0]}); use another --out or remove it")
     return [r for r in rows[1:] if len(r) == len(TRIAL_COLUMNS)]
+
+
+def finished_trials(out_dir) -> int:
+    """How many complete trial rows an earlier (interrupted or finished) study left in ``out_dir/trials.csv``
+    (what a resume keeps; 0 without the file)."""
+    return len(_read_done(Path(out_dir) / "trials.csv"))
 
 
 def blocks(plan) -> Iterator[list[TrialSpec]]:
