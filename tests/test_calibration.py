@@ -120,6 +120,54 @@ def test_the_real_studys_robot_trails_by_about_0_7_s():
     assert np.all(np.isfinite(lags)) and 0.6 < np.median(lags) < 0.85, np.sort(lags)
 
 
+def stall_log(rate: float, freeze: float, tau: float = 0.7, seconds: float = 6.0) -> TrialLog:
+    """A command moving at 50 mm/s (robot frame, beta 1/3) and a robot trailing it with a first-order lag of
+    ``tau`` that stays put from ``freeze`` on (inf: never)."""
+    from dsguide.teleop.trial import LaggedFollower
+
+    beta, t = 1.0 / 3.0, np.arange(0.0, seconds, 1.0 / rate)
+    cmd = np.column_stack([0.05 * t, np.full_like(t, 0.2)])
+    robot = LaggedFollower(tau)
+    robot.reset(cmd[0])
+    xr = np.empty_like(cmd)
+    for k, (tk, c) in enumerate(zip(t, cmd, strict=True)):
+        xr[k] = robot.step(c, 1.0 / rate) if tk < freeze else xr[k - 1]
+    log = TrialLog.empty(2, t.size)
+    log.t, log.xr, log.xm = t, xr, (cmd - cmd[0]) * beta
+    return log
+
+
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+def test_a_robot_that_stops_following_its_command_is_found_when_the_gap_opens(rate):
+    """Reference: lag 0.7 s behind a command at 50 mm/s, the robot trails it by 35 mm (> STALL_GAP) but moves at
+    50 mm/s: no stall. Frozen at 2 s it is still at once and already 30 mm or more behind (the lag's gap at 2 s:
+    0.05 (2 - 0.7 (1 - e^(-2/0.7))) = 66 mm): the stall starts at the first still sample, within one sample
+    at either rate."""
+    from dsguide.study.calibration import robot_stall
+
+    assert math.isnan(robot_stall(stall_log(rate, math.inf), 1.0 / 3.0))
+    assert robot_stall(stall_log(rate, 2.0), 1.0 / 3.0) == pytest.approx(2.0, abs=1.5 / rate)
+
+
+def test_a_robot_frozen_close_to_its_command_has_not_stalled_until_the_command_moves_away():
+    """Ideal follower (tau -> 0) frozen at 2 s: still at once, but the command is 30 mm away only 0.6 s later."""
+    from dsguide.study.calibration import robot_stall
+
+    assert robot_stall(stall_log(100.0, 2.0, tau=1e-3), 1.0 / 3.0) == pytest.approx(2.6, abs=0.015)
+
+
+def test_simulated_robots_never_stall_and_the_real_one_did_in_most_failures():
+    """Behaviour: the simulated robot (a lag) follows its command in every trial, successful or not; in the
+    real study's free-mode logs, 11 of the 14 failed trials and none of the 16 successful ones hold a stall
+    (measured: docs/study.md)."""
+    from dsguide.study.calibration import stall_counts
+
+    sim = simulate_free(Population.resolve("calibrated"), default_scene(), subjects=6, trials=3, seed=1)
+    counts = stall_counts(sim)
+    assert counts["failed"][0] == counts["successful"][0] == 0 and counts["failed"][1] > 0, counts
+    assert stall_counts(load_free_trials(REAL, default_scene())) == {"failed": [11, 14], "successful": [0, 16]}
+
+
 def test_objective_weighs_trials_that_end_on_a_wall():
     """Reference value: the recorded failures all stopped short; 12 of 40 simulated ones ending on a wall
     (the same success) add ((12/40 - 0) / SUCCESS_SCALE)^2 = 9, and nothing else changes."""
@@ -238,7 +286,7 @@ def test_calibrate_command_on_a_subset_of_the_real_study(tmp_path, capsys):
     out = tmp_path / "cal"
     assert main(["calibrate", str(subset), "--budget", "4", "--subjects", "4", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "KS D" in printed and "success recorded / simulated" in printed
+    assert "KS D" in printed and "success recorded / simulated" in printed and "robot stopped following" in printed
     pop = Population.load(out / "population.toml")
     assert pop.yield_ == Population().yield_
     assert (out / "calibration.png").read_bytes()[-8:-4] == b"IEND"

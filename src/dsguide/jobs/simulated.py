@@ -270,7 +270,7 @@ def calibrate(
         A population (name or TOML file) to start from: its unfitted fields are kept and its fitted values
         are the search's first candidate (default: the textbook population with the literature co-contraction).
     """
-    from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml
+    from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml, stall_counts
     from ..study.calibration import calibrate as fit
     from ..study.figures import plot_calibration
 
@@ -306,6 +306,7 @@ def calibrate(
             "history": result.history,
             "identifiability": result.identifiability,
             "real": result.real,
+            "robot_stalls": {"recorded": stall_counts(result.real), "simulated": stall_counts(result.simulated)},
         }
         json_path = atomic_write_json(out / "calibration.json", summary)
         fig_path = out / "calibration.png"
@@ -324,10 +325,18 @@ def calibrate(
     for rate, label in (("success", "success"), ("collision", "ended on a wall")):
         g = result.fit[rate]
         rows.append((f"{label} recorded / simulated", f"{100 * g['real']:.0f} % / {100 * g['sim']:.0f} %"))
+    stalls = summary["robot_stalls"]
+    rows.append(("robot stopped following its command", "  ".join(
+        f"{who}: {s['failed'][0]} of {s['failed'][1]} failed, {s['successful'][0]} of {s['successful'][1]} successful"
+        for who, s in stalls.items())))  # fmt: skip
     notes = [
         f"use it: dsguide study --population {pop_path}",
         f"fitted: {', '.join(FITTED)}; the response to guidance and the co-contraction keep their literature values",
     ]
+    if stalls["recorded"]["failed"][0] > stalls["simulated"]["failed"][0] * len(real) / max(1, len(result.simulated)):
+        notes.append(f"the recorded robot stopped following its command in {stalls['recorded']['failed'][0]} failed trials: the "
+                     "simulated one follows it (a lag), so the fit explains those failures by the person stopping "
+                     "(docs/study.md, 'robot stalls')")  # fmt: skip
     return JobResult([pop_path, json_path, fig_path], rows, summary, notes)
 
 

@@ -55,7 +55,10 @@ __all__ = [
     "calibrate",
     "identifiability",
     "load_free_trials",
+    "robot_lag",
+    "robot_stall",
     "simulate_free",
+    "stall_counts",
     "trial_features",
 ]
 
@@ -186,6 +189,49 @@ def robot_lag(log: TrialLog, beta: float) -> float:
     return float(fit.x)
 
 
+STALL_SPEED = 0.01
+"""A robot slower than this [m/s] is still (:func:`robot_stall`)."""
+STALL_GAP = 0.03
+"""A still robot farther than this from its command [m] ... (:func:`robot_stall`)"""
+STALL_HOLD = 0.5
+"""... for at least this long [s] has stopped following it. A first-order lag as slow as the slowest of the
+real logs (:func:`robot_lag`: 0.56-1.19 s) moves at ``STALL_GAP / 1.2`` = 25 mm/s at that distance: a lagging
+follower never stalls; the real study's arm did, in most failed free-mode trials (``docs/study.md``)."""
+
+
+def robot_stall(log: TrialLog, beta: float) -> float:
+    """When the robot stopped following its command: the start [s, from the first sample] of the first
+    stretch of :data:`STALL_HOLD` in which it moved slower than :data:`STALL_SPEED` with its command (the
+    master mapped to the robot frame, eq. 6, from the first sample) farther than :data:`STALL_GAP`; NaN if
+    it never did.
+
+    A robot that follows (ideally or with a first-order lag) moves toward a command that far away; one
+    that stays put has met something its command does not know about (a contact of the arm, a joint
+    limit, its controller's limits). Speeds are backward differences of the logged positions, so a log at
+    any rate gives the same answer to within a sample.
+    """
+    if len(log) < 3:
+        return math.nan
+    dt = float(np.median(np.diff(log.t)))
+    cmd = log.xr[0] + (log.xm - log.xm[0]) / beta
+    speed = np.linalg.norm(np.diff(log.xr, axis=0), axis=1) / np.diff(log.t)
+    stalled = (speed < STALL_SPEED) & (np.linalg.norm(log.xr[1:] - cmd[1:], axis=1) > STALL_GAP)
+    need = max(1, round(STALL_HOLD / dt))
+    run = np.convolve(stalled.astype(np.int64), np.ones(need, dtype=np.int64), mode="valid")  # stalled samples per window
+    full = np.flatnonzero(run == need)
+    return float(log.t[full[0] + 1] - log.t[0]) if full.size else math.nan
+
+
+def stall_counts(rows: list[dict]) -> dict:
+    """How many failed and successful trials of ``rows`` (rows of :func:`load_free_trials` or the simulation's)
+    have a :func:`robot_stall`: ``{"failed": [stalled, of], "successful": [stalled, of]}``."""
+    out = {}
+    for label, success in (("failed", False), ("successful", True)):
+        group = [r for r in rows if bool(r["success"]) == success]
+        out[label] = [sum(1 for r in group if math.isfinite(r.get("robot_stall_s", math.nan))), len(group)]
+    return out
+
+
 MIN_TRIALS = 5
 """Fewest free-mode trial logs ``dsguide calibrate`` fits (the fit matches distributions)."""
 START_TOLERANCE_M = 0.01
@@ -237,7 +283,7 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
                     f"{start.tolist()}: another task (pass its --scene)"
                 )
         rows.append({"file": path.name, "outcome": meta["outcome"], "robot_lag_s": robot_lag(log, scene.beta),
-                     **trial_features(log, demo, goal=scene.goal)})  # fmt: skip
+                     "robot_stall_s": robot_stall(log, scene.beta), **trial_features(log, demo, goal=scene.goal)})  # fmt: skip
     if len(rows) < MIN_TRIALS:  # after reading them: a malformed log is reported first, with its line
         raise UserError(
             f"{logdir}: {len(rows)} trial log(s); calibration needs at least {MIN_TRIALS} free-mode trials "
@@ -273,7 +319,7 @@ def _simulate_subject(population: Population, scene: Scene, s: int, trials: int,
     for k in range(trials):
         res = run_trial(scene, ctrl, op, start=start, seed=int(np.random.default_rng([seed, s, k]).integers(2**31)), record=False,
                         follower=robot)  # fmt: skip
-        rows.append({"subject": s, "trial": k + 1, "outcome": res.outcome,
+        rows.append({"subject": s, "trial": k + 1, "outcome": res.outcome, "robot_stall_s": robot_stall(res.log, scene.beta),
                      **trial_features(res.log, demo, success=res.success, goal=scene.goal)})  # fmt: skip
     return rows
 
