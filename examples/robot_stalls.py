@@ -1,8 +1,8 @@
 """Where the real study's robot stopped following its command, and what a stalling robot would do to the simulation.
 
-Run: ``python examples/robot_stalls.py`` from a clone (it reads the real free-mode logs shipped in
-``data/real_study_free``); prints the numbers of docs/study.md ("Robot stalls", and item 2 of the misses) and
-writes them to ``robot_stalls.json``:
+Run: ``python examples/robot_stalls.py [AUTHORS_CHECKOUT]`` from a clone (it reads the real free-mode logs
+shipped in ``data/real_study_free``); prints the numbers of docs/study.md ("Robot stalls", and item 2 of the
+misses) and writes them to ``robot_stalls.json``:
 
 1. each recorded trial's stall (:func:`dsguide.study.calibration.robot_stall`): when, where, how fast the
    robot was descending and how far its command was;
@@ -10,15 +10,24 @@ writes them to ``robot_stalls.json``:
    while the robot is within :data:`ZONE` of the goal, for p = 0 (a constant rate) to 3, with its
    log-likelihood;
 3. the robot-command distance of the calibrated simulated participants in that zone, per condition (the
-   study's seed 0), and the share of their trials such a hazard would stall.
+   study's seed 0), and the share of their trials such a hazard would stall;
+4. with a checkout of the authors' repository (``git clone
+   https://github.com/xhtsansiro/A_Dynamical-System-Approach-to-Shared-Control``; dsguide ships their free-mode
+   trials only), the same on all 120 real trials: the stalls per condition, failed and successful (the robot
+   against the command the authors logged, ``robot_desired``, at 100 Hz as the shipped logs), and the stalls
+   that free-mode hazard predicts from each real trial's robot-command distance. This is a check of a model
+   made on free mode against the guided trials, not a fit.
 """
 
 import json
 import math
+import re
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
 from dsguide.study.calibration import robot_stall
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
@@ -33,6 +42,9 @@ scene = default_scene()
 logs = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
 if not logs.is_dir():
     raise SystemExit(f"{logs}: not found; run this example from a clone of dsguide (the real logs ship with it)")
+if len(sys.argv) > 1 and not (Path(sys.argv[1]) / "Data_Analysis" / "01_Implementation" / "analyze_userstudy.m").is_file():
+    raise SystemExit(f"{sys.argv[1]}: not a checkout of the authors' repository (no Data_Analysis/01_Implementation/"
+                     "analyze_userstudy.m)")  # fmt: skip
 
 
 def command(log: TrialLog) -> np.ndarray:
@@ -103,5 +115,59 @@ for c, trials in by_condition.items():
     print(f"  {c}: success {100 * success.mean():3.0f} %, robot-command distance {1e3 * gap.mean():3.0f} mm, would stall "
           f"{100 * stall.mean():3.0f} %, success with stalls {100 * simulated[c]['success_with_stalls']:3.0f} %")  # fmt: skip
 
-Path("robot_stalls.json").write_text(json.dumps({"recorded": recorded, "hazards": hazards, "simulated": simulated}, indent=2))
+
+# 4. the authors' 120 real trials (optional): stalls per condition, and what the free-mode hazard predicts
+def authors_trials(root: Path):
+    """``(condition, success, log)`` of every trial in a checkout of the authors' repository."""
+    study = root / "Data_Analysis" / "01_Implementation"
+    script = (study / "analyze_userstudy.m").read_text()
+    names = re.findall(r"'(\w+)'", re.search(r"exp\.name = \{(.*?)\};", script).group(1))
+    flags = np.zeros((len(names), 4, 3), dtype=int)  # the authors' success flags: subject, condition, trial
+    for k, rows in re.findall(r"exp\.detailed\(:,:,(\d)\) = \[(.*?)\];", script):
+        flags[:, :, int(k) - 1] = [[int(v) for v in r.split(",")] for r in rows.split(";")]
+    for i, name in enumerate(names):
+        for j, (folder, label) in enumerate(zip(("no_controller", "impedance", "flow", "vsds"), ("FR", "OL", "FL", "VS"),
+                                                strict=True)):  # fmt: skip
+            for k in range(3):
+                base = study / "user_study" / f"{i + 1:02d}" / f"{name}_{folder}_{k + 1}_"
+                xr, xd = (np.loadtxt(f"{base}{what}.txt")[:, 1:3] for what in ("robot_real", "robot_desired"))
+                rows = min(len(xr), len(xd))
+                sane = np.all(np.abs(xr[:rows]) < 10.0, axis=1) & np.all(np.abs(xd[:rows]) < 10.0, axis=1)
+                if not sane.all():  # one logged row is corrupt (1e243 m): drop it
+                    print(f"  {base.name}*: corrupt sample(s) dropped, at {np.flatnonzero(~sane).tolist()}")
+                xr, xd = xr[:rows][sane], xd[:rows][sane]
+                rows = len(xr)
+                xr, xd = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (xr, xd))  # as shipped
+                log = TrialLog.empty(2, len(xr))
+                log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta  # command = xd
+                yield label, bool(flags[i, j, k]), log
+
+
+guided = {}
+if len(sys.argv) > 1:
+    c, p = hazards[best]["c"], best
+    print(f"the authors' trials in {sys.argv[1]}: stalls, and the free-mode hazard's prediction from each trial's distance")
+    for label, success, log in authors_trials(Path(sys.argv[1])):
+        onset = robot_stall(log, scene.beta)
+        gap = np.linalg.norm(log.xr - command(log), axis=1)
+        near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
+        end = len(log) if math.isnan(onset) else round(onset * 100.0) - round(BEFORE * 100.0)
+        g = gap[:end][near[:end]]
+        entry = guided.setdefault(label, {"trials": 0, "failed": [0, 0], "successful": [0, 0], "predicted": 0.0,
+                                          "mean_gap_mm": []})  # fmt: skip
+        entry["trials"] += 1
+        entry["successful" if success else "failed"][1] += 1
+        entry["successful" if success else "failed"][0] += int(not math.isnan(onset))
+        entry["predicted"] += 1.0 - math.exp(-c * float((g**p).sum()) / 100.0)
+        entry["mean_gap_mm"].append(1e3 * float(gap[near].mean()) if near.any() else math.nan)
+    for label, e in guided.items():
+        e["mean_gap_mm"] = float(np.nanmedian(e["mean_gap_mm"]))
+        stalls = e["failed"][0] + e["successful"][0]
+        print(f"  {label}: stalls in {e['failed'][0]} of {e['failed'][1]} failed and {e['successful'][0]} of "
+              f"{e['successful'][1]} successful trials ({100 * stalls / e['trials']:.0f} %), predicted "
+              f"{100 * e['predicted'] / e['trials']:.0f} %; robot-command distance near the goal "
+              f"{e['mean_gap_mm']:.0f} mm (median)")  # fmt: skip
+
+Path("robot_stalls.json").write_text(json.dumps({"recorded": recorded, "hazards": hazards, "simulated": simulated,
+                                                 "authors_trials": guided}, indent=2))  # fmt: skip
 print("wrote robot_stalls.json")

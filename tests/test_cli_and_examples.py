@@ -133,6 +133,7 @@ def test_info_names_the_backend_and_the_real_time_loop(capsys):
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_example_runs(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [str(path)])  # as `python examples/NAME.py`, not pytest's arguments
     runpy.run_path(str(path), run_name="__main__")
     if path.name == "user_study.py":  # run twice: it continues its own study instead of failing
         runpy.run_path(str(path), run_name="__main__")
