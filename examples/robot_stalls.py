@@ -2,7 +2,7 @@
 
 Run: ``python examples/robot_stalls.py [AUTHORS_CHECKOUT]`` from a clone (it reads the real free-mode logs
 shipped in ``data/real_study_free``); prints the numbers of docs/study.md ("Robot stalls", and item 2 of the
-misses) and writes them to ``robot_stalls.json``:
+misses) and writes them to ``robot_stalls.json`` in the current folder:
 
 1. each recorded trial's stall (:func:`dsguide.study.calibration.robot_stall`): when, where, how fast the
    robot was descending and how far its command was;
@@ -67,12 +67,14 @@ for path in sorted(logs.glob("*.csv")):
     if not math.isnan(onset):
         k = int(np.searchsorted(log.t - log.t[0], onset))
         before = max(0, k - round(BEFORE / dt))
-        row.update(robot_m=log.xr[k].round(3).tolist(), goal_distance_mm=1e3 * float(np.linalg.norm(log.xr[k] - scene.goal)),
+        row.update(robot_m=[round(float(v), 3) for v in log.xr[k]],
+                   goal_distance_mm=1e3 * float(np.linalg.norm(log.xr[k] - scene.goal)),
                    descent_mm_s=-1e3 * float(log.vr[before, -1]), command_gap_mm=1e3 * float(gap[k]))  # fmt: skip
         if near[k]:
             events.append(gap[before])
-        print(f"  {path.name:14s} {log.meta['outcome']:8s} {onset:5.1f} s, robot {row['robot_m']}, "
-              f"{row['goal_distance_mm']:3.0f} mm from the goal, descending at {row['descent_mm_s']:3.0f} mm/s, "
+        y, z = row["robot_m"]
+        print(f"  {path.name:14s} {log.meta['outcome']:8s} {onset:5.1f} s, robot ({y:.3f}, {z:.3f}), "
+              f"{row['goal_distance_mm']:3.0f} mm from the goal, descending at {max(row['descent_mm_s'], 0.0):3.0f} mm/s, "
               f"command {row['command_gap_mm']:3.0f} mm away")  # fmt: skip
     recorded.append(row)
 failed = [r for r in recorded if r["outcome"] != "goal"]
@@ -105,9 +107,11 @@ for block in blocks(schedule(12, 3, 0)):
         gap = np.linalg.norm(log.xr - command(log), axis=1)[np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE]
         dt = float(log.t[1] - log.t[0])
         stall = 1.0 - math.exp(-hazards[best]["c"] * float((gap**best).sum()) * dt)
-        by_condition.setdefault(spec.condition, []).append((result.success, float(gap.mean()) if gap.size else 0.0, stall))
+        if spec.kind == "main":  # as the study's statistics: the familiarisation trials are not counted
+            by_condition.setdefault(spec.condition, []).append((result.success, float(gap.mean()) if gap.size else 0.0, stall))
 simulated = {}
-print(f"calibrated simulated participants (seed 0), within {ZONE:g} m of the goal, hazard p = {best}:")
+print(f"calibrated simulated participants (the study's seed 0, its 36 main trials per condition), within {ZONE:g} m of the "
+      f"goal, hazard p = {best}:")  # fmt: skip
 for c, trials in by_condition.items():
     success, gap, stall = (np.array(v, dtype=float) for v in zip(*trials, strict=True))
     simulated[c] = {"success": success.mean(), "mean_gap_mm": 1e3 * gap.mean(), "would_stall": stall.mean(),

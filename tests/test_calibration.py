@@ -253,8 +253,13 @@ def test_bad_log_folders_are_refused(tmp_path):
 @pytest.mark.parametrize(
     "meta, rows, pattern",
     [
-        ({"outcome": "goal", "controller": "VSDS", "condition": "VS"}, None, r"x\.csv: a VSDS trial; calibration fits free-mode"),
-        ({"outcome": "goal", "condition": "OL"}, None, r"a OL trial; calibration fits free-mode trials only"),
+        (
+            {"outcome": "goal", "controller": "VSDS", "condition": "VS"},
+            None,
+            r"x\.csv: a guided trial \(controller 'VSDS', condition 'VS' in its meta line\); calibration fits free-mode",
+        ),
+        ({"outcome": "goal", "condition": "OL"}, None, r"a guided trial \(condition 'OL' in its meta line\); calibration fits"),
+        ({"outcome": "goal", "controller": "FreeMode", "condition": "VS"}, None, r"\(condition 'VS' in its meta line\)"),
         ({"outcome": "goal", "scene": "lower wall"}, None, r"a trial of the scene 'lower wall'"),
         ({"outcome": "goal", "start": [0.1, 0.05]}, None, r"the trial started at \[0\.1, 0\.05\], \d+ mm from the scene's start"),
         ({"outcome": "goal"}, 0, r"x\.csv: 0 samples: not a trial"),

@@ -114,3 +114,16 @@ def test_the_power_figure_draws_its_headline_above_the_other_statements():
     fig = plot_power({"time: FR vs VS": rows(0.5), POWER_PAIR: rows(0.5), "jerk: FR vs OL": rows(0.5)}, POWER_PAIR)
     lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")}
     assert lines[POWER_PAIR].get_zorder() > max(ln.get_zorder() for k, ln in lines.items() if k != POWER_PAIR)
+
+
+@pytest.mark.slow
+def test_a_power_resume_counts_the_trials_of_an_unfinished_study(tmp_path):
+    from dsguide.study.protocol import Population, run_study
+
+    folder = tmp_path / "p" / "n3" / "seed_0"
+    folder.mkdir(parents=True)
+    run_study(folder, subjects=3, trials=1, seed=0, population=Population.resolve("textbook"), max_trials=5)  # interrupted
+    r = _dsguide("power", "--subjects", "3", "--replicates", "2", "--trials", "1", "--population", "textbook", "--out", "p",
+                 "--resume", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "0 of 2 studies were finished in p and kept, and 5 trials of unfinished ones" in r.stdout, r.stdout

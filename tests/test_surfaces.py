@@ -517,3 +517,36 @@ def test_a_study_too_small_for_the_tests_prints_no_nan_and_a_closed_pipe_is_no_e
     assert proc.wait(timeout=300) == 0, err
     assert "Broken pipe" not in err and "Traceback" not in err, err
     assert (tmp_path / "b" / "stats.json").exists()
+    # 2>&1 | head: the reader of the progress closed it: the work goes on to the end, then a resume says so
+    proc = subprocess.Popen([*argv[:-1], "--out", str(tmp_path / "c")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            cwd=tmp_path)  # fmt: skip
+    proc.stderr.close()
+    out = proc.stdout.read().decode()
+    assert proc.wait(timeout=300) == 0, out
+    assert (tmp_path / "c" / "stats.json").exists() and (tmp_path / "c" / "report.html").exists()
+    r = subprocess.run([*argv, "--resume", "--out", str(tmp_path / "c")], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0 and "8 of 8 trials were already in" in r.stdout, r.stdout + r.stderr
+
+
+def test_a_resume_with_nothing_to_resume_says_so(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "dsguide", "study", "--subjects", "1", "--trials", "1", "--jobs", "1", "--resume",
+                        "--out", str(tmp_path / "typo")], capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "nothing to resume in" in r.stderr and "0 of 8 trials were already in" in r.stdout
+
+
+def test_an_interruption_before_anything_was_written_says_so_and_leaves_no_folder(tmp_path, capsys, monkeypatch):
+    import dsguide.jobs
+
+    def interrupted(out, **kwargs):  # the study made its folder, then was stopped before its first trial
+        os.makedirs(out, exist_ok=True)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dsguide.jobs, "study", interrupted)
+    code, err = run_cli(["study", "--out", str(tmp_path / "new")], capsys)
+    assert code == 130 and "interrupted; nothing was written" in err and "replicates" not in err, err
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "trials.csv").write_text("x\n")
+    code, err = run_cli(["study", "--replicates", "3", "--out", str(tmp_path / "old")], capsys)
+    assert code == 130 and "finished trials are in" in err and "replicates/seed_<seed>" in err, err

@@ -8,6 +8,8 @@ one line on a terminal and prints a line every 10 % into a log file.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import time
 from contextlib import contextmanager
@@ -44,9 +46,20 @@ class Progress:
         return self.stream or sys.stderr
 
     def _write(self, text: str) -> None:
-        if not self.quiet:
+        if self.quiet:
+            return
+        try:
             self._out.write(text)
             self._out.flush()
+        except (BrokenPipeError, ValueError):  # its reader went away (| head) or it was closed: the work goes on
+            self.quiet = True
+            if self.stream is None:  # later messages to stderr (notes, errors) must not fail either
+                with contextlib.suppress(OSError, ValueError):
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stderr.fileno())
+
+    def note(self, text: str) -> None:
+        """A line of its own between the stages (``text`` without a newline)."""
+        self._write(f"{text}\n")
 
     @property
     def _tty(self) -> bool:
@@ -64,7 +77,7 @@ class Progress:
         try:
             yield self
         except BaseException:
-            self._write("stopped\n")
+            self._write(("\n" if self._counting else "") + "stopped\n")
             raise
         if self._counting:
             self._write(f"\n{self._label}: done")

@@ -109,10 +109,14 @@ def _print_rows(rows) -> None:
 
 
 def _done(command: str, result: jobs.JobResult) -> int:
-    for note in result.notes:
-        print(f"dsguide {command}: note: {note}", file=sys.stderr)
-    print(f"dsguide {command}: wrote " + ", ".join(str(p) for p in result.outputs))
-    _print_rows(result.rows)
+    try:
+        for note in result.notes:
+            print(f"dsguide {command}: note: {note}", file=sys.stderr)
+        print(f"dsguide {command}: wrote " + ", ".join(str(p) for p in result.outputs))
+        _print_rows(result.rows)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the summary's reader (| head) closed it: every result is written, so no message
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush does not fail again
     return 0
 
 
@@ -369,8 +373,7 @@ def cmd_lasa(args) -> int:
 
 
 RESUME_HINTS = {
-    "study": "finished trials are in {out}/trials.csv (with --replicates, and in {out}/replicates/seed_<seed>/); run the "
-    "same command with --resume to continue",
+    "study": "finished trials are in {out}/trials.csv{replicates}; run the same command with --resume to continue",
     "sweep": "finished tasks are in {out}/rows.csv; run the same command with --resume to continue",
     "tune": "finished candidates are in {out}/tune.journal; run the same command to continue (a cut-off one runs again)",
     "lasa": "finished shapes are in {out}/shapes/; run the same command with --resume to continue",
@@ -632,13 +635,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        _drop_if_empty(new_out)
-        hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=getattr(args, "out", ""))
+        dropped = _drop_if_empty(new_out)
+        more = getattr(args, "replicates", 1)
+        replicates = f" and the replicates' in {getattr(args, 'out', '')}/replicates/seed_<seed>/" if more > 1 else ""
+        hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(
+            out=getattr(args, "out", ""), replicates=replicates
+        )
+        if dropped:  # it stopped before anything was written in the folder it made
+            hint = "nothing was written; run the command again"
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:  # the reader of the summary (| head) closed it: what was written stays, no message
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush does not fail again
-        return 0
     except (UserError, OSError, ImportError, LogLostError) as exc:  # what was given, the machine, an extra: one line
         _drop_if_empty(new_out)
         print(f"dsguide {args.command}: error: {exc}", file=sys.stderr)
@@ -653,15 +659,16 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _drop_if_empty(folder: Path | None) -> None:
+def _drop_if_empty(folder: Path | None) -> bool:
     """Remove the output folder this run created if it is still empty: a refused or interrupted command that
-    wrote nothing leaves nothing behind (a folder with anything in it, finished work, is kept)."""
+    wrote nothing leaves nothing behind (a folder with anything in it, finished work, is kept). True if it went."""
     if folder is None:
-        return
+        return False
     try:
         folder.rmdir()  # only an empty folder goes
     except OSError:
-        pass
+        return False
+    return True
 
 
 def _terminate_as_interrupt():

@@ -272,6 +272,8 @@ def check_writable_dir(path: str | Path) -> Path:
     path : str or Path
     """
     path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{path}: a file, not a folder; give --out a folder (new or existing)")
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=path, prefix=".dsguide-write-test-", delete=True)

@@ -361,6 +361,7 @@ CLI_CASES = [
     ),
     ("n_points_one", {}, ["demo", "--n-points", "1", "--out", "{dir}/o"], 2, r"argument --n-points: must be at least 2"),
     ("out_under_a_file", {"f": "x"}, ["demo", "--out", "{dir}/f/sub"], 2, r"cannot write to this output folder"),
+    ("out_is_a_file", {"f": "x"}, ["study", "--subjects", "3", "--out", "{dir}/f"], 2, r"f: a file, not a folder"),
     ("lasa_unknown_method", {}, ["lasa", "--methods", "lmds,foo", "--out", "{dir}/l"], 2, r"unknown method\(s\) \['foo'\]"),
     ("lasa_unknown_shape", {}, ["lasa", "--shapes", "Nope", "--out", "{dir}/l"], 2, r"unknown shape\(s\) \['Nope'\]"),
     (

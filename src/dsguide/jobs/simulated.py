@@ -81,7 +81,10 @@ def study(
     folders = [out] + [out / "replicates" / f"seed_{seed + r}" for r in range(1, replicates)]
     kept = sum(finished_trials(f) for f in folders) if resume else 0  # what the resume keeps (said at the end)
     try:
-        with progress.stage(f"{total} trials ({subjects} subjects x 4 conditions x (1 + {trials}) trials, {where})"):
+        if resume and not kept:
+            progress.note(f"nothing to resume in {out} (no trials there yet): a new study starts")
+        with progress.stage(f"{total} trials ({subjects} subject{'s' * (subjects != 1)} x 4 conditions x (1 + {trials}) "
+                            f"trials, {where})"):  # fmt: skip
             path = run_study(
                 out,
                 subjects=subjects,
@@ -201,7 +204,11 @@ def power(
     progress.total = len(counts) + 1
     by_n: dict[int, list[list[dict]]] = {}
     folders = {(n, r): out / f"n{n}" / f"seed_{seed + r}" for n in counts for r in range(replicates)}
-    kept = sum(finished_trials(f) == n_trials(n, trials) for (n, _), f in folders.items()) if resume else 0
+    done = {key: finished_trials(f) for key, f in folders.items()} if resume else {}
+    kept = sum(count == n_trials(key[0], trials) for key, count in done.items())
+    partial = sum(count for key, count in done.items() if 0 < count < n_trials(key[0], trials))
+    if resume and not any(done.values()):
+        progress.note(f"nothing to resume in {out} (no studies there yet): new studies start")
     for n in counts:
         with progress.stage(f"{replicates} studies of {n} participants ({n_trials(n, trials)} trials each)"):
             by_n[n] = []
@@ -229,7 +236,8 @@ def power(
              f"power {100 * r['power']:.0f} % [{100 * r['interval'][0]:.0f}, {100 * r['interval'][1]:.0f}] "
              f"({r['significant']} of {r['replicates']} studies)") for r in table.get(POWER_PAIR, [])]  # fmt: skip
     if resume:
-        rows.append(("resumed", f"{kept} of {len(folders)} studies were finished in {out} and kept"))
+        more = f", and {partial} trials of unfinished ones" if partial else ""
+        rows.append(("resumed", f"{kept} of {len(folders)} studies were finished in {out} and kept{more}"))
     return JobResult([csv_path, json_path, fig_path], rows, summary)
 
 

@@ -63,7 +63,9 @@ def metrics(
     progress.total = 1
     defaults_used = {"subject": 0, "trial": 0, "condition": 0}
     rows = []
-    with progress.stage(f"scoring {len(files)} trial logs" + (f" against {scene_path}" if scene_path else "")):
+    with progress.stage(
+        f"scoring {len(files)} trial log{'s' * (len(files) != 1)}" + (f" against {scene_path}" if scene_path else "")
+    ):
         for i, f in enumerate(files, start=1):
             log = TrialLog.load(f)
             try:

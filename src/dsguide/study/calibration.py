@@ -219,7 +219,7 @@ def robot_stall(log: TrialLog, beta: float) -> float:
     need = max(1, round(STALL_HOLD / dt))
     run = np.convolve(stalled.astype(np.int64), np.ones(need, dtype=np.int64), mode="valid")  # stalled samples per window
     full = np.flatnonzero(run == need)
-    return float(log.t[full[0] + 1] - log.t[0]) if full.size else math.nan
+    return round(float(log.t[full[0] + 1] - log.t[0]), 9) if full.size else math.nan  # no float noise in the files
 
 
 def stall_counts(rows: list[dict]) -> dict:
@@ -268,10 +268,12 @@ def load_free_trials(logdir, scene: Scene) -> list[dict]:
         if len(log) < 2:
             raise UserError(f"{path}: {len(log)} samples: not a trial (an empty log cannot be a success or a failure)")
         controller, condition = meta.get("controller"), meta.get("condition")
-        if (controller is not None and controller != "FreeMode") or (condition is not None and condition != "FR"):
+        guided = [f"{k} {v!r}" for k, v, free in (("controller", controller, "FreeMode"), ("condition", condition, "FR"))
+                  if v is not None and v != free]  # fmt: skip
+        if guided:
             raise UserError(
-                f"{path}: a {controller or condition} trial; calibration fits free-mode trials only (a guided trial "
-                "would fit the guidance as if it were the person)"
+                f"{path}: a guided trial ({', '.join(guided)} in its meta line); calibration fits free-mode trials only "
+                "(a guided trial would fit the guidance as if it were the person)"
             )
         if meta.get("scene") is not None and meta["scene"] != scene.name:
             raise UserError(f"{path}: a trial of the scene {meta['scene']!r}, not of {scene.name!r} (pass --scene)")

@@ -64,7 +64,7 @@ def _bars(ax, result: dict, label: str, scale: float = 1.0, errors=None):
         tick = 0.02 * span
         ax.plot([i, i, j, j], [level, level + tick, level + tick, level], color="black", lw=0.8)
         ax.text((i + j) / 2, level + 1.2 * tick, pair["mark"], ha="center", va="bottom", fontsize=9)
-        level += 0.09 * span
+        level += 0.15 * span  # room for the mark above the bracket before the next one
     test = result.get("test")
     if test:
         ax.set_title(f"{test.replace('_', ' ')}: p = {result['p']:.3g} {result.get('mark', '')}", fontsize=9)
