@@ -16,13 +16,16 @@ misses) and writes them to ``robot_stalls.json`` in the current folder:
    trials only), the same on all 120 real trials: the stalls per condition, failed and successful (the robot
    against the command the authors logged, ``robot_desired``, at 100 Hz as the shipped logs), and the stalls
    that free-mode hazard predicts from each real trial's robot-command distance. This is a check of a model
-   made on free mode against the guided trials, not a fit.
+   made on free mode against the guided trials, not a fit;
+5. where a successful trial's time goes, by the robot's distance from the goal, simulated (and recorded, with
+   the checkout): the simulated VS hand is faster than the real one only on the last 5-20 cm.
 """
 
 import json
 import math
 import re
 import sys
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +40,8 @@ ZONE = 0.2
 """The hazard acts while the robot is closer than this to the goal [m]."""
 BEFORE = 0.3
 """A stall's distance is read this long before it starts [s] (a stalled robot's distance grows by definition)."""
+BANDS = (0.0, 0.05, 0.10, 0.20, 0.30, math.inf)
+"""Distance-to-goal bands [m] of the pace comparison (part 5)."""
 
 scene = default_scene()
 logs = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
@@ -45,6 +50,13 @@ if not logs.is_dir():
 if len(sys.argv) > 1 and not (Path(sys.argv[1]) / "Data_Analysis" / "01_Implementation" / "analyze_userstudy.m").is_file():
     raise SystemExit(f"{sys.argv[1]}: not a checkout of the authors' repository (no Data_Analysis/01_Implementation/"
                      "analyze_userstudy.m)")  # fmt: skip
+
+
+def band_times(log: TrialLog) -> np.ndarray:
+    """Time [s] the robot spends in each of the :data:`BANDS` of distance from the goal."""
+    dt = float(np.median(np.diff(log.t)))
+    band = np.digitize(np.linalg.norm(log.xr - scene.goal, axis=1), BANDS) - 1
+    return np.bincount(band, minlength=len(BANDS) - 1)[: len(BANDS) - 1] * dt
 
 
 def command(log: TrialLog) -> np.ndarray:
@@ -97,6 +109,7 @@ best = max(hazards, key=lambda p: hazards[p]["log_likelihood"])
 population = Population.resolve("calibrated")
 context = StudyContext(scene, learn(scene_demonstrations(scene), attractor=scene.goal).model, population, 0)
 by_condition: dict = {}
+pace: dict = {"simulated": {}, "recorded": {}}  # part 5: band times of the successful trials
 for block in blocks(schedule(12, 3, 0)):
     controller = context.controller(block[0].condition)
     params = population.draw(np.random.default_rng([0, block[0].subject, 1]))
@@ -109,6 +122,8 @@ for block in blocks(schedule(12, 3, 0)):
         stall = 1.0 - math.exp(-hazards[best]["c"] * float((gap**best).sum()) * dt)
         if spec.kind == "main":  # as the study's statistics: the familiarisation trials are not counted
             by_condition.setdefault(spec.condition, []).append((result.success, float(gap.mean()) if gap.size else 0.0, stall))
+            if result.success:
+                pace["simulated"].setdefault(spec.condition, []).append(band_times(log))
 simulated = {}
 print(f"calibrated simulated participants (the study's seed 0, its 36 main trials per condition), within {ZONE:g} m of the "
       f"goal, hazard p = {best}:")  # fmt: skip
@@ -164,6 +179,8 @@ if len(sys.argv) > 1:
         entry["successful" if success else "failed"][0] += int(not math.isnan(onset))
         entry["predicted"] += 1.0 - math.exp(-c * float((g**p).sum()) / 100.0)
         entry["mean_gap_mm"].append(1e3 * float(gap[near].mean()) if near.any() else math.nan)
+        if success:
+            pace["recorded"].setdefault(label, []).append(band_times(log))
     for label, e in guided.items():
         e["mean_gap_mm"] = float(np.nanmedian(e["mean_gap_mm"]))
         stalls = e["failed"][0] + e["successful"][0]
@@ -172,6 +189,16 @@ if len(sys.argv) > 1:
               f"{100 * e['predicted'] / e['trials']:.0f} %; robot-command distance near the goal "
               f"{e['mean_gap_mm']:.0f} mm (median)")  # fmt: skip
 
-Path("robot_stalls.json").write_text(json.dumps({"recorded": recorded, "hazards": hazards, "simulated": simulated,
-                                                 "authors_trials": guided}, indent=2))  # fmt: skip
+# 5. where the time of a successful trial goes, by distance from the goal: recorded against simulated
+bands = [f"{100 * lo:.0f}-{100 * hi:.0f} cm" if math.isfinite(hi) else f"> {100 * lo:.0f} cm" for lo, hi in pairwise(BANDS)]
+paces = {who: {c: np.median(v, axis=0).tolist() for c, v in rows.items()} for who, rows in pace.items()}
+print(f"successful trials, median time [s] with the robot in each band of distance from the goal ({', '.join(bands)}):")
+for c in ("VS", "OL", "FL", "FR"):
+    for who, rows in paces.items():
+        if c in rows:
+            print(f"  {c} {who:9s} " + "  ".join(f"{v:5.2f}" for v in rows[c]))
+
+results = {"recorded": recorded, "hazards": hazards, "simulated": simulated, "authors_trials": guided, "pace_bands": bands,
+           "pace": paces}  # fmt: skip
+Path("robot_stalls.json").write_text(json.dumps(results, indent=2))
 print("wrote robot_stalls.json")
