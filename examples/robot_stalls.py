@@ -32,7 +32,7 @@ import numpy as np
 
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.calibration import robot_stall
+from dsguide.study.calibration import STALL_GAP, STALL_SPEED, robot_stall
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.teleop.trial import TrialLog, run_trial
 
@@ -82,12 +82,15 @@ for path in sorted(logs.glob("*.csv")):
         row.update(robot_m=[round(float(v), 3) for v in log.xr[k]],
                    goal_distance_mm=1e3 * float(np.linalg.norm(log.xr[k] - scene.goal)),
                    descent_mm_s=-1e3 * float(log.vr[before, -1]), command_gap_mm=1e3 * float(gap[k]))  # fmt: skip
+        speed = np.linalg.norm(np.diff(log.xr[k:], axis=0), axis=1) / dt  # as robot_stall measures it
+        row["still_share_after"] = float(np.mean((speed < STALL_SPEED) & (gap[k + 1 :] > STALL_GAP)))
         if near[k]:
             events.append(gap[before])
         y, z = row["robot_m"]
         print(f"  {path.name:14s} {log.meta['outcome']:8s} {onset:5.1f} s, robot ({y:.3f}, {z:.3f}), "
               f"{row['goal_distance_mm']:3.0f} mm from the goal, descending at {max(row['descent_mm_s'], 0.0):3.0f} mm/s, "
-              f"command {row['command_gap_mm']:3.0f} mm away")  # fmt: skip
+              f"command {row['command_gap_mm']:3.0f} mm away; stalled for {100 * row['still_share_after']:3.0f} % "
+              "of the rest")  # fmt: skip
     recorded.append(row)
 failed = [r for r in recorded if r["outcome"] != "goal"]
 succeeded = [r for r in recorded if r["outcome"] == "goal"]
