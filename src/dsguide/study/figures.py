@@ -123,9 +123,9 @@ def plot_calibration(result):
         ax = axes[0, j]
         if real.size and sim.size:
             bins = np.histogram_bin_edges(np.concatenate([real, sim]), bins=12)
-            ax.hist(sim, bins=bins, density=True, alpha=0.5, color="tab:blue", label=f"simulated (n={sim.size})")
-            ax.hist(real, bins=bins, density=True, histtype="step", lw=2, color="k", label=f"recorded (n={real.size})")
-        ax.set_title(label, fontsize=9)
+            ax.hist(sim, bins=bins, density=True, alpha=0.5, color="tab:blue", label="simulated")
+            ax.hist(real, bins=bins, density=True, histtype="step", lw=2, color="k", label="recorded")
+        ax.set_title(f"{label}\n(trials: {real.size} recorded, {sim.size} simulated)", fontsize=8)  # each panel its own n
         ax.tick_params(labelsize=8)
         ax = axes[1, j]
         if real.size and sim.size:
@@ -153,7 +153,7 @@ def plot_calibration(result):
     ax.set_xlabel("evaluation", fontsize=8)
     ax.set_title("objective D (best so far)", fontsize=9)
     ax.tick_params(labelsize=8)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    handles, labels = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), ([], []))
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
     return fig
 
@@ -221,7 +221,7 @@ def plot_sweep(marginals: dict, conditions, metrics=("success", "time_s", "effor
                 ax.set_ylim(0, 105)
             ax.tick_params(labelsize=8)
             ax.grid(alpha=0.3)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    handles, labels = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), ([], []))
     fig.legend(handles, labels, loc="outside lower center", ncol=len(conditions), fontsize=9, frameon=False)
     return fig
 
