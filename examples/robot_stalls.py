@@ -32,9 +32,9 @@ import numpy as np
 
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.calibration import STALL_GAP, STALL_SPEED, robot_stall
+from dsguide.study.calibration import commanded_path, robot_stall, stalled_samples
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
-from dsguide.teleop.trial import TrialLog, run_trial
+from dsguide.teleop.trial import TrialLog
 
 ZONE = 0.2
 """The hazard acts while the robot is closer than this to the goal [m]."""
@@ -59,17 +59,12 @@ def band_times(log: TrialLog) -> np.ndarray:
     return np.bincount(band, minlength=len(BANDS) - 1)[: len(BANDS) - 1] * dt
 
 
-def command(log: TrialLog) -> np.ndarray:
-    """The master mapped to the robot frame (eq. 6, from the first sample)."""
-    return log.xr[0] + (log.xm - log.xm[0]) / scene.beta
-
-
 # 1. the recorded stalls
 exposure, events, recorded = [], [], []
 print("recorded free-mode trials with a stall (onset from the trial's start):")
 for path in sorted(logs.glob("*.csv")):
     log = TrialLog.load(path)
-    cmd, dt = command(log), float(np.median(np.diff(log.t)))
+    cmd, dt = commanded_path(log, scene.beta), float(np.median(np.diff(log.t)))
     gap = np.linalg.norm(log.xr - cmd, axis=1)
     near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
     onset = robot_stall(log, scene.beta)
@@ -82,8 +77,7 @@ for path in sorted(logs.glob("*.csv")):
         row.update(robot_m=[round(float(v), 3) for v in log.xr[k]],
                    goal_distance_mm=1e3 * float(np.linalg.norm(log.xr[k] - scene.goal)),
                    descent_mm_s=-1e3 * float(log.vr[before, -1]), command_gap_mm=1e3 * float(gap[k]))  # fmt: skip
-        speed = np.linalg.norm(np.diff(log.xr[k:], axis=0), axis=1) / dt  # as robot_stall measures it
-        row["still_share_after"] = float(np.mean((speed < STALL_SPEED) & (gap[k + 1 :] > STALL_GAP)))
+        row["still_share_after"] = float(np.mean(stalled_samples(log, scene.beta)[k:]))  # sample k + 1 on
         if near[k]:
             events.append(gap[before])
         y, z = row["robot_m"]
@@ -114,13 +108,9 @@ context = StudyContext(scene, learn(scene_demonstrations(scene), attractor=scene
 by_condition: dict = {}
 pace: dict = {"simulated": {}, "recorded": {}}  # part 5: band times of the successful trials
 for block in blocks(schedule(12, 3, 0)):
-    controller = context.controller(block[0].condition)
-    params = population.draw(np.random.default_rng([0, block[0].subject, 1]))
-    for spec in block:
-        result = run_trial(scene, controller, population.operator(params), start=scene.starts["default"], seed=spec.seed,
-                           record=False, follower=population.follower(params))  # fmt: skip
+    for spec, result in context.trials(block):  # the study's trials, as `dsguide study` runs them
         log = result.log
-        gap = np.linalg.norm(log.xr - command(log), axis=1)[np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE]
+        gap = np.linalg.norm(log.xr - commanded_path(log, scene.beta), axis=1)[np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE]
         dt = float(log.t[1] - log.t[0])
         stall = 1.0 - math.exp(-hazards[best]["c"] * float((gap**best).sum()) * dt)
         if spec.kind == "main":  # as the study's statistics: the familiarisation trials are not counted
@@ -171,7 +161,7 @@ if len(sys.argv) > 1:
     print(f"the authors' trials in {sys.argv[1]}: stalls, and the free-mode hazard's prediction from each trial's distance")
     for label, success, log in authors_trials(Path(sys.argv[1])):
         onset = robot_stall(log, scene.beta)
-        gap = np.linalg.norm(log.xr - command(log), axis=1)
+        gap = np.linalg.norm(log.xr - commanded_path(log, scene.beta), axis=1)
         near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
         end = len(log) if math.isnan(onset) else round(onset * 100.0) - round(BEFORE * 100.0)
         g = gap[:end][near[:end]]

@@ -636,11 +636,8 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except KeyboardInterrupt:
         dropped = _drop_if_empty(new_out)
-        more = getattr(args, "replicates", 1)
-        replicates = f" and the replicates' in {getattr(args, 'out', '')}/replicates/seed_<seed>/" if more > 1 else ""
-        hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(
-            out=getattr(args, "out", ""), replicates=replicates
-        )
+        replicates = f" and the replicates' in {out}/replicates/seed_<seed>/" if getattr(args, "replicates", 1) > 1 else ""
+        hint = RESUME_HINTS.get(args.command, "nothing is half-written").format(out=out or "", replicates=replicates)
         if dropped:  # it stopped before anything was written in the folder it made
             hint = "nothing was written; run the command again"
         print(f"\ndsguide {args.command}: interrupted; {hint}", file=sys.stderr)

@@ -341,7 +341,8 @@ def calibrate(
         f"use it: dsguide study --population {pop_path}",
         f"fitted: {', '.join(FITTED)}; the response to guidance and the co-contraction keep their literature values",
     ]
-    if stalls["recorded"]["failed"][0] > stalls["simulated"]["failed"][0] * len(real) / max(1, len(result.simulated)):
+    share = {who: s["failed"][0] / max(1, s["failed"][1] + s["successful"][1]) for who, s in stalls.items()}  # of all trials
+    if share["recorded"] > share["simulated"]:
         notes.append(f"the recorded robot stopped following its command in {stalls['recorded']['failed'][0]} failed trials: the "
                      "simulated one follows it (a lag), so the fit explains those failures by the person stopping "
                      "(docs/study.md, 'robot stalls')")  # fmt: skip

@@ -53,12 +53,14 @@ __all__ = [
     "FITTED",
     "CalibrationResult",
     "calibrate",
+    "commanded_path",
     "identifiability",
     "load_free_trials",
     "robot_lag",
     "robot_stall",
     "simulate_free",
     "stall_counts",
+    "stalled_samples",
     "trial_features",
 ]
 
@@ -166,6 +168,12 @@ LAG_RANGE = (0.005, 3.0)
 """The robot lags :func:`robot_lag` searches [s]."""
 
 
+def commanded_path(log: TrialLog, beta: float) -> np.ndarray:
+    """Where the log's master commanded the robot: the master mapped to the robot frame (eq. 6), anchored at
+    the first sample (the robot's first position)."""
+    return log.xr[0] + (log.xm - log.xm[0]) / beta
+
+
 def robot_lag(log: TrialLog, beta: float) -> float:
     """How far the recorded robot trails its command: the time constant [s] of the first-order lag
     (:class:`~dsguide.teleop.trial.LaggedFollower`) that best turns the command (the master mapped
@@ -177,7 +185,7 @@ def robot_lag(log: TrialLog, beta: float) -> float:
     if len(log) < 20:
         return math.nan
     dt = float(np.median(np.diff(log.t)))
-    cmd = log.xr[0] + (log.xm - log.xm[0]) / beta
+    cmd = commanded_path(log, beta)
 
     def misfit(tau: float) -> float:
         a = LaggedFollower(tau).step_share(dt)
@@ -212,14 +220,18 @@ def robot_stall(log: TrialLog, beta: float) -> float:
     """
     if len(log) < 3:
         return math.nan
-    dt = float(np.median(np.diff(log.t)))
-    cmd = log.xr[0] + (log.xm - log.xm[0]) / beta
-    speed = np.linalg.norm(np.diff(log.xr, axis=0), axis=1) / np.diff(log.t)
-    stalled = (speed < STALL_SPEED) & (np.linalg.norm(log.xr[1:] - cmd[1:], axis=1) > STALL_GAP)
-    need = max(1, round(STALL_HOLD / dt))
-    run = np.convolve(stalled.astype(np.int64), np.ones(need, dtype=np.int64), mode="valid")  # stalled samples per window
-    full = np.flatnonzero(run == need)
+    need = max(1, round(STALL_HOLD / float(np.median(np.diff(log.t)))))
+    run = np.convolve(stalled_samples(log, beta).astype(np.int64), np.ones(need, dtype=np.int64), mode="valid")
+    full = np.flatnonzero(run == need)  # windows of STALL_HOLD stalled throughout
     return round(float(log.t[full[0] + 1] - log.t[0]), 9) if full.size else math.nan  # no float noise in the files
+
+
+def stalled_samples(log: TrialLog, beta: float) -> np.ndarray:
+    """Per sample after the first, whether the robot is still (slower than :data:`STALL_SPEED`, a backward
+    difference) with its command (:func:`commanded_path`) farther than :data:`STALL_GAP`; :func:`robot_stall`
+    is the first :data:`STALL_HOLD` of them in a row."""
+    speed = np.linalg.norm(np.diff(log.xr, axis=0), axis=1) / np.diff(log.t)
+    return (speed < STALL_SPEED) & (np.linalg.norm(log.xr[1:] - commanded_path(log, beta)[1:], axis=1) > STALL_GAP)
 
 
 def stall_counts(rows: list[dict]) -> dict:
@@ -519,12 +531,13 @@ def calibrate(
             progress(min(len(history), budget), total)
         return D
 
-    profiled = [0]
+    profiled = 0
 
     def profile_point(u: np.ndarray) -> float:
-        profiled[0] += 1
+        nonlocal profiled
+        profiled += 1
         if progress:
-            progress(min(budget + profiled[0], total), total)
+            progress(min(budget + profiled, total), total)
         return evaluate(u)[0]
 
     n_search = max(1, budget // 2)
@@ -555,7 +568,7 @@ def calibrate(
         settings={
             "budget": budget,
             "evaluations": len(history),
-            "profile_evaluations": profiled[0],
+            "profile_evaluations": profiled,
             "subjects": subjects,
             "trials_per_subject": trials,
             "seed": seed,

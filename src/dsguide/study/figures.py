@@ -72,6 +72,15 @@ def _bars(ax, result: dict, label: str, scale: float = 1.0, errors=None):
     ax.set_ylim(min(0.0, low - 0.05 * span), level + 0.05 * span)
 
 
+def _legend_entries(axes) -> tuple[list, list]:
+    """The handles and labels of the first of ``axes`` that has any (a panel without data has none)."""
+    for ax in axes:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            return handles, labels
+    return [], []
+
+
 def plot_study(stats: dict, path) -> None:
     """Write the figure: success rate, then every analysed metric and questionnaire."""
     import matplotlib.pyplot as plt
@@ -153,7 +162,7 @@ def plot_calibration(result):
     ax.set_xlabel("evaluation", fontsize=8)
     ax.set_title("objective D (best so far)", fontsize=9)
     ax.tick_params(labelsize=8)
-    handles, labels = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), ([], []))
+    handles, labels = _legend_entries(axes[0])
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
     return fig
 
@@ -221,7 +230,7 @@ def plot_sweep(marginals: dict, conditions, metrics=("success", "time_s", "effor
                 ax.set_ylim(0, 105)
             ax.tick_params(labelsize=8)
             ax.grid(alpha=0.3)
-    handles, labels = next((a.get_legend_handles_labels() for a in axes[0] if a.get_legend_handles_labels()[0]), ([], []))
+    handles, labels = _legend_entries(axes[0])
     fig.legend(handles, labels, loc="outside lower center", ncol=len(conditions), fontsize=9, frameon=False)
     return fig
 

@@ -49,7 +49,7 @@ from ..teleop.conditions import condition_controller
 from ..teleop.metrics import trial_metrics
 from ..teleop.operators import NOVICE_CORNER_CUT, NOVICE_PLAN_ERROR, HandParameters, Novice
 from ..teleop.scenarios import scene_demonstrations
-from ..teleop.trial import LaggedFollower, run_trial
+from ..teleop.trial import LaggedFollower, TrialResult, run_trial
 from ._cache import ProcessCache
 from ._remote import Remote, Shared, resolve, sharing
 from .tables import CONDITIONS
@@ -346,15 +346,20 @@ class StudyContext:
         build = lambda: build_controller(condition, self.model, self.scene, self.scene.starts["default"])  # noqa: E731
         return CONTROLLERS.get((self.token, condition), build)
 
-    def run_block(self, specs: list[TrialSpec]) -> list[dict]:
-        """Run consecutive trials of one subject and condition with one controller; rows in order."""
+    def trials(self, specs: list[TrialSpec]) -> Iterator[tuple[TrialSpec, TrialResult]]:
+        """Run consecutive trials of one subject and condition with one controller: each spec with its result
+        (the study's participant, seeds and robot; :meth:`run_block` keeps their metrics)."""
         start = self.scene.starts["default"]
         ctrl = self.controller(specs[0].condition)
         params = self.population.draw(np.random.default_rng([self.seed, specs[0].subject, 1]))
-        rows = []
         for spec in specs:
-            result = run_trial(self.scene, ctrl, self.population.operator(params), start=start, seed=spec.seed, record=False,
-                               follower=self.population.follower(params))  # fmt: skip
+            yield spec, run_trial(self.scene, ctrl, self.population.operator(params), start=start, seed=spec.seed,
+                                  record=False, follower=self.population.follower(params))  # fmt: skip
+
+    def run_block(self, specs: list[TrialSpec]) -> list[dict]:
+        """Run consecutive trials of one subject and condition with one controller; rows in order."""
+        rows = []
+        for spec, result in self.trials(specs):
             m = trial_metrics(result.log)
             rows.append(
                 {
