@@ -59,6 +59,16 @@ def test_features_of_a_straight_constant_speed_motion(rate):
     assert f["peak_speed_m_s"] == pytest.approx(0.1, rel=0.02)  # the filter smooths the start's kink a little
 
 
+@pytest.mark.parametrize("rate", [100.0, 1000.0])
+def test_the_approach_is_the_time_spent_5_to_20_cm_from_the_goal(rate):
+    """Reference value: at 0.1 m/s along +y toward a goal 0.35 m ahead, the robot is 5-20 cm from it for
+    y in (0.15, 0.30]: 1.5 s (to a sample at 100 Hz); without a goal, or in a failed trial, it is not defined."""
+    goal = np.array([0.35, 0.2])
+    assert trial_features(line_log(rate, 0.1, 0.0), DEMO, goal=goal)["approach_s"] == pytest.approx(1.5, abs=0.011)
+    assert math.isnan(trial_features(line_log(rate, 0.1, 0.0), DEMO)["approach_s"])
+    assert math.isnan(trial_features(line_log(rate, 0.1, 0.0), DEMO, goal=goal, success=False)["approach_s"])
+
+
 def test_features_do_not_depend_on_the_log_rate():
     a, b = trial_features(line_log(100.0, 0.08, 0.02), DEMO), trial_features(line_log(1000.0, 0.08, 0.02), DEMO)
     for k in FEATURES:

@@ -391,6 +391,66 @@ def test_guidance_takes_a_novice_who_misremembers_the_goal_there(learned):
     assert free >= 4 and vs <= free - 3, (free, vs)
 
 
+# ---------------------------------------------------------------- the homing phase
+def test_the_homing_intention_advances_at_its_own_pace_without_the_end_ramp():
+    """Reference values: with the robot seen at the plan's end (within homing_distance from the first tick), the
+    intention advances homing_pace * speed per second (robot side), not slowed toward the end; without a homing
+    phase the same hand's intention is slowed by the ramp toward the plan's end (``lead`` long)."""
+    out = {}
+    for homing, pace in ((0.0, 1.0), (10.0, 1.0), (10.0, 0.5)):
+        op = Novice(HandParameters(noise=0.0, homing_distance=homing, homing_pace=pace, lead=0.2))
+        reset(op, n_ticks=3000)
+        end = op._plan[-1]
+        for k in range(500):
+            op.force(k * 1e-3, end, np.zeros(2), np.zeros(2), seen=end)
+        out[homing, pace] = op._s_int
+    full = op._speed * 0.5  # 0.5 s at the preferred speed of this trial (a novice's varies), master side
+    assert out[10.0, 1.0] == pytest.approx(full, rel=1e-9)
+    assert out[10.0, 0.5] == pytest.approx(0.5 * full, rel=1e-9)
+    assert out[0.0, 1.0] < 0.99 * full  # the ramp: the plan is shorter than 4 lead
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_in_the_homing_phase_the_hand_steers_as_one_that_neither_yields_nor_is_carried(seed):
+    """Reference: from the first tick in its homing phase (homing_pace 1, a short lead: no end ramp this far from
+    the end), a hand that yields and is carried outside it pushes exactly as the same hand with yield_ = 0 and
+    carry = 0 and no homing phase, whatever the device does and the guidance pushes (seeded random inputs)."""
+    rng = np.random.default_rng(seed)
+    hands = [HandParameters(noise=0.0, yield_=0.8, carry=1.0, adapt_time=2.0, cocontraction=0.3, homing_distance=10.0,
+                            homing_pace=1.0, lead=1e-4),
+             HandParameters(noise=0.0, yield_=0.0, carry=0.0, adapt_time=math.inf, cocontraction=0.3, lead=1e-4)]  # fmt: skip
+    ops = [Novice(h) for h in hands]
+    for op in ops:
+        reset(op, n_ticks=3000, seed=seed)
+    end = ops[0]._plan[-1]
+    x = ops[0]._plan[0].copy()
+    for k in range(800):
+        x = x + rng.normal(0, 2e-4, 2)
+        v, u = rng.normal(0, 0.02, 2), rng.normal(0, 3.0, 2)
+        a, b = (op.force(k * 1e-3, x, v, u, seen=end) for op in ops)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert ops[0]._homing and ops[0]._s_int < 0.5 * ops[0]._length  # in the phase, far from the plan's end
+
+
+@pytest.mark.slow  # 12 trials
+def test_a_homing_phase_slows_the_guided_approach(learned):
+    """Behavioural: the same yielding, carried people with VSDS, with a homing phase over the last 20 cm at half
+    their speed or without one: with it the guidance no longer carries them down onto the target, so they spend
+    longer 5-20 cm from the goal (in every seed) and still reach it."""
+    from dsguide.study.calibration import trial_features
+
+    approach = {}
+    for homing in (0.0, 0.2):
+        approach[homing] = []
+        for seed in range(6):
+            hand = HandParameters(carry=1.0, homing_distance=homing, homing_pace=0.5)
+            vs = VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
+            res = run_trial(SCENE, vs, Novice(hand), seed=seed, record=False)
+            assert res.success, (homing, seed, res.outcome)
+            approach[homing].append(trial_features(res.log, SCENE.waypoints, goal=SCENE.goal)["approach_s"])
+    assert all(b > a for a, b in zip(approach[0.0], approach[0.2], strict=True)), approach
+
+
 # ---------------------------------------------------------------- the native hand
 @pytest.mark.skipif(backend() != "native", reason="the native hand is compared with the Python one")
 @pytest.mark.parametrize("controller", ["free", "vsds"])
@@ -400,7 +460,8 @@ def test_the_native_hand_behaves_as_the_python_one(learned, controller):
         for native in (True, False):
             ctrl = FreeMode(2) if controller == "free" else VSDS(learned.model, SCENE.mapping(), tunnel=Tunnel(enabled=False))
             hand = HandParameters(start_delay=0.6, pause_rate=0.4, pause_time=0.5, cocontraction=0.4, stop_dwell=0.8,
-                                  noise_at_rest=0.2, submovement_time=0.4, carry=1.0)  # fmt: skip
+                                  noise_at_rest=0.2, submovement_time=0.4, carry=1.0, homing_distance=0.1,
+                                  homing_pace=0.4)  # fmt: skip
             op = Novice(hand, goal_error=0.04, corner_cut=-0.5)  # a wide detour: VSDS takes the hand off its plan (the rescan)
             results.append(run_trial(SCENE, ctrl, op, seed=seed, record=False, native=native))
         a, b = (r.log for r in results)
@@ -435,6 +496,9 @@ def test_a_population_file_may_say_a_person_never_stops(tmp_path):
         {"noise_at_rest": 1.5},
         {"carry": 1.5},
         {"submovement_time": -0.1},
+        {"homing_distance": -0.1},
+        {"homing_pace": 0.0},
+        {"homing_pace": math.inf},
     ],
 )
 def test_hand_parameters_refuse_what_no_hand_has(bad):

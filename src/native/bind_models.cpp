@@ -126,7 +126,7 @@ void models(nb::module_& m) {
             [](dsguide::OperatorCore* self, In2 plan, In1 s, In2 noise, In1 pace, double stiffness, double damping, double speed,
                double lead, double dt, int delay_ticks, double yield, double adapt_time, double yield_force, double cocontraction,
                double cocontraction_time, double cocontraction_max, double stop_radius, double stop_dwell, double noise_at_rest,
-               double carry, double rescan_radius) {
+               double carry, double rescan_radius, double homing_radius, double homing_speed) {
                 const size_t K = plan.shape(0), n = plan.shape(1);
                 need(n >= 1 && n <= kMaxDim && K >= 1, "plan must have shape (K, n), K >= 1, n <= 3");
                 need_len(s, K, "s");
@@ -140,6 +140,8 @@ void models(nb::module_& m) {
                 need(noise_at_rest >= 0 && noise_at_rest <= 1, "noise_at_rest in [0, 1]");
                 need(carry >= 0 && carry <= 1, "carry (per tick) in [0, 1]");
                 need(rescan_radius >= 0, "rescan_radius >= 0");
+                need(homing_radius >= 0 && std::isfinite(homing_radius) && homing_speed >= 0 && std::isfinite(homing_speed),
+                     "homing_radius and homing_speed finite, >= 0");
                 dsguide::HandConfig c;
                 c.dim = static_cast<int>(n);
                 c.plan.assign(plan.data(), plan.data() + K * n);
@@ -154,6 +156,8 @@ void models(nb::module_& m) {
                 c.noise_at_rest = noise_at_rest;
                 c.carry = carry;
                 c.rescan2 = rescan_radius * rescan_radius;
+                c.homing2 = homing_radius * homing_radius;
+                c.homing_speed = homing_speed;
                 c.stiffness = stiffness;
                 c.damping = damping;
                 c.speed = speed;
@@ -167,7 +171,8 @@ void models(nb::module_& m) {
             },
             "plan"_a, "s"_a, "noise"_a, "pace"_a, "stiffness"_a, "damping"_a, "speed"_a, "lead"_a, "dt"_a, "delay_ticks"_a,
             "yield_"_a, "adapt_time"_a, "yield_force"_a, "cocontraction"_a, "cocontraction_time"_a, "cocontraction_max"_a,
-            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a, "carry"_a, "rescan_radius"_a)
+            "stop_radius"_a, "stop_dwell"_a, "noise_at_rest"_a, "carry"_a, "rescan_radius"_a, "homing_radius"_a = 0.0,
+            "homing_speed"_a = 0.0)
         .def_prop_ro("dim", &dsguide::OperatorCore::dim)
         .def_prop_ro("stopped", &dsguide::OperatorCore::stopped)
         .def_prop_ro("ticks", &dsguide::OperatorCore::ticks)

@@ -25,6 +25,8 @@ struct HandConfig {
     double noise_at_rest = 1.0;  // the noise's share when the intention does not move (signal-dependent noise)
     double carry = 0.0;          // carry dt / CARRY_TIME: the share per tick of the device's lead that the intention takes
     double rescan2 = INFINITY;   // (RESCAN_RADIUS beta)^2: off the plan by more, the plan ahead is searched too
+    double homing2 = 0.0;        // (homing_distance beta)^2: the robot seen closer to the plan's end starts the homing phase
+    double homing_speed = 0.0;   // the intention's speed in the homing phase (master side)
 };
 
 class OperatorCore {
@@ -59,11 +61,22 @@ class OperatorCore {
         const long k = k_++;
 
         const double s_seen = project(seen_x);
-        double ramp = std::min(1.0, 0.2 + (length_ - s_int_) / (4 * c_.lead + 1e-12));
-        const double step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
+        if (!homing_ && c_.homing2 > 0.0) {  // the robot seen close to the plan's end: the homing phase, to the end
+            const double* end = &c_.plan[static_cast<size_t>(K_ - 1) * n];
+            double e2 = 0.0;
+            for (int m = 0; m < n; ++m) e2 += (seen_x[m] - end[m]) * (seen_x[m] - end[m]);
+            homing_ = e2 < c_.homing2;
+        }
+        double step;
+        if (homing_) {
+            step = c_.pace[static_cast<size_t>(k)] * c_.homing_speed * c_.dt;
+        } else {
+            const double ramp = std::min(1.0, 0.2 + (length_ - s_int_) / (4 * c_.lead + 1e-12));
+            step = c_.pace[static_cast<size_t>(k)] * ramp * c_.speed * c_.dt;
+        }
         const double before = s_int_;
         s_int_ = std::min(std::min(s_int_ + step, s_seen + c_.lead), length_);
-        if (c_.carry != 0.0) {  // carried along by the device the hand holds: first order
+        if (c_.carry != 0.0 && !homing_) {  // carried along by the device the hand holds: first order
             const double s_held = project(x, 1);
             if (s_held > s_int_) s_int_ += c_.carry * (std::min(s_held, length_) - s_int_);
         }
@@ -80,6 +93,7 @@ class OperatorCore {
         if (push < 0.0) opposed_ += c_.dt;
         double y = c_.yield;
         if (std::isfinite(c_.adapt_time) && opposed_ > 0.0) y = 1.0 - (1.0 - y) * std::exp(-opposed_ / c_.adapt_time);
+        if (homing_) y = 0.0;  // the final approach is the person's own
         if (y != 0.0) {  // give way: the pull toward the intention drops to (1 - y), with the low-passed felt force
             y *= std::min(1.0, activation_ / c_.yield_force);
             for (int m = 0; m < n; ++m) target[m] = (1.0 - y) * target[m] + y * x[m];
@@ -161,7 +175,7 @@ class OperatorCore {
     std::vector<double> hist_x_, hist_u_;
     long k_ = 0;
     double opposed_ = 0.0, s_int_ = 0.0, activation_ = 0.0, still_ = 0.0;
-    bool stopped_ = false, anchored_ = false;
+    bool stopped_ = false, anchored_ = false, homing_ = false;
     double anchor_[kMaxDim] = {0, 0, 0};
     int seg_[2] = {0, 0};
 };

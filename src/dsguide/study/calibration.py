@@ -20,10 +20,12 @@ Free mode identifies the hand's *plan and timing* — preferred speed and its sp
 how much of the demonstrated detour they remember (corner cut, plan error), motor noise, the start
 latency (from the onset times), where they believe the goal is (from how far short the failed trials
 end), how long they wait at rest before they press stop (from the share of a failed trial spent at
-rest) and their pauses (from the share of a successful one) — but not how a person responds to a
-guidance force (``yield_``, its growth with ``adapt_time``, the co-contraction), which never acts in
-free mode: those keep their literature values (``docs/study.md``). The recorded robot's lag behind its
-command is measured in the logs (:func:`robot_lag`) and simulated (``robot_lag``), not searched.
+rest), their pauses (from the share of a successful one) and the pace and extent of their homing
+phase (from the time the robot spends descending onto the target) — but not how a person responds to
+a guidance force (``yield_``, its growth with ``adapt_time``, the co-contraction, that the homing phase
+gives way to none), which never acts in free mode: those keep their literature values (``docs/study.md``).
+The recorded robot's lag behind its command is measured in the logs (:func:`robot_lag`) and simulated
+(``robot_lag``), not searched.
 :func:`identifiability` reports how sharply the objective pins each fitted parameter.
 """
 
@@ -71,6 +73,9 @@ SPEED_CUTOFF = 3.0
 SUCCESS_SCALE = 0.1
 """A 10-point difference in success rate weighs as much as one real IQR of a feature."""
 REST_SPEED = 0.01
+APPROACH_BAND = (0.05, 0.20)
+"""``approach_s`` is the time the robot spends this far from the goal [m]: the descent onto the target, the
+final approach before the goal's tolerance (where the homing phase's pace shows)."""
 """A robot slower than this [m/s] (after the :data:`SPEED_CUTOFF` filter) is at rest (the rest shares)."""
 FEATURES = {
     "time_s": ("execution time [s]", "successful"),
@@ -80,6 +85,7 @@ FEATURES = {
     "log_dimensionless_jerk": ("log dimensionless jerk", "successful"),
     "onset_s": ("trial start to motion onset [s]", "all"),
     "rest_share": ("share of the movement at rest", "successful"),
+    "approach_s": ("time with the robot 5-20 cm from the goal [s]", "successful"),
     "end_distance_m": ("distance from the goal at a failed trial's end [m]", "failed"),
     "rest_share_failed": ("share of a failed trial's movement at rest", "failed"),
 }
@@ -99,6 +105,8 @@ FITTED = {
     "noise_at_rest": ("noise_at_rest", "mean", 0.0, 1.0, False),
     "submovement_time": ("submovement_time", "mean", 0.0, 2.0, False),
     "lead": ("lead", "mean", 0.01, 0.4, True),
+    "homing_distance": ("homing_distance", "mean", 0.0, 0.3, False),
+    "homing_pace": ("homing_pace", "mean", 0.15, 2.0, True),
 }
 """The fitted parameters and their search bounds."""
 FREE_MODE_BEHAVIOUR = {"cocontraction": (0.3, 0.3), "carry": (1.0, 0.0)}
@@ -150,6 +158,10 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     rest = float(np.mean(speed < REST_SPEED))
     _, ldj = jerk_rms(t, x)
     nan = math.nan
+    approach = nan
+    if success and goal is not None:
+        d = np.linalg.norm(x - np.asarray(goal, dtype=float), axis=1)
+        approach = float(np.count_nonzero((d >= APPROACH_BAND[0]) & (d < APPROACH_BAND[1]))) / FEATURE_RATE
     out.update(
         time_s=float(t[-1] - t_start) if success else nan,  # from the trial's start (metrics.trial_metrics)
         path_length_m=float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) if success else nan,
@@ -158,6 +170,7 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
         log_dimensionless_jerk=float(ldj) if success else nan,
         onset_s=float(t[0] - t_start),
         rest_share=rest if success else nan,
+        approach_s=approach,
         end_distance_m=float(np.linalg.norm(x[-1] - goal)) if (not success and goal is not None) else nan,
         rest_share_failed=nan if success else rest,
     )
@@ -659,7 +672,8 @@ def population_toml(result: CalibrationResult, source: str) -> str:
         f"# Objective D = {result.objective:.4g} after {result.settings['evaluations']} evaluations of "
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
         "# Literature values, not fitted: the response to guidance, which free mode cannot show (yield_, carry, cocontraction,",
-        "# cocontraction_time), and what it shows too weakly (stiffness, damping, delay, pause_time), with every cv not fitted.",
+        "# cocontraction_time; in the homing phase the hand gives way to no guidance), and what it shows too weakly (stiffness,",
+        "# damping, delay, pause_time), with every cv not fitted.",
         f"# Measured, not searched: the recorded robot trails its command by a first-order lag, robot_lag = "
         f"{pop.robot_lag[0]:.3g} s (median over the trials).",
         "# Pinned by the data (profile):",

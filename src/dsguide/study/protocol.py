@@ -116,6 +116,8 @@ POPULATION_RANGES = {
     "noise_at_rest": (0.0, 1.0),
     "submovement_time": (0.0, 5.0),
     "carry": (0.0, 1.0),
+    "homing_distance": (0.0, 0.5),
+    "homing_pace": (0.05, 3.0),
 }
 """The plausible range of each population mean (a human arm on a desktop haptic device; beyond it a
 file is a typo or a unit error): the limits are generous bounds around the literature values."""
@@ -125,6 +127,7 @@ POPULATION_UNITS = {
     "pause_time": "s", "goal_error": "m", "clearance": "m", "robot_lag": "s; 0: the ideal follower", "lead": "m",
     "cocontraction": "1/N", "cocontraction_time": "s", "stop_dwell": "s; inf: never stops", "noise_at_rest": "a fraction",
     "submovement_time": "s; 0: a steady pace", "carry": "a fraction",
+    "homing_distance": "m; 0: no homing phase", "homing_pace": "a share of speed",
 }  # fmt: skip
 MAX_CV = 2.0
 """The largest coefficient of variation a population may give (a log-normal spread of 200 %)."""
@@ -163,6 +166,9 @@ class Population:
     lead: tuple[float, float] = (HandParameters.lead, 0.0)
     # the setup the people were recorded on: the robot's lag behind its command (0: the ideal follower)
     robot_lag: tuple[float, float] = (0.0, 0.0)
+    # the homing phase (last: a population without it draws the same numbers as before it existed)
+    homing_distance: tuple[float, float] = (HandParameters.homing_distance, 0.3)
+    homing_pace: tuple[float, float] = (HandParameters.homing_pace, 0.3)
 
     @classmethod
     def load(cls, path) -> Population:
@@ -248,7 +254,7 @@ class Population:
     def operator(self, params: dict) -> Novice:
         names = ("stiffness", "damping", "speed", "delay", "noise", "yield_", "start_delay", "pause_rate", "pause_time",
                  "cocontraction", "cocontraction_time", "stop_dwell", "noise_at_rest", "submovement_time", "carry",
-                 "lead")  # fmt: skip
+                 "lead", "homing_distance", "homing_pace")  # fmt: skip
         hand = HandParameters(**{k: params[k] for k in names})
         return Novice(hand, plan_error=params["plan_error"], corner_cut=min(params["corner_cut"], 0.95),
                       goal_error=params["goal_error"], clearance=params["clearance"])  # fmt: skip

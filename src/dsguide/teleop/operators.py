@@ -43,6 +43,14 @@ evidence for each):
   J. Neurosci. 18) and learn to do so against forces that disturb them (Burdet, Osu, Franklin,
   Milner & Kawato 2001, Nature 414); stiffness and viscosity rise together with activation (Tsuji
   et al. 1995, here one factor);
+* **a homing phase**: once they see the robot within ``homing_distance`` of where their plan ends,
+  the operator makes the final approach themselves, at ``homing_pace`` times their own speed, neither giving way
+  to a guidance nor carried by it (both off from then on). Reaches end in a slower, visually guided
+  homing phase (the two-component model: Woodworth 1899; Elliott, Helsen & Chua 2001, Psychol.
+  Bull. 127), and what is task-relevant is controlled most tightly (Todorov & Jordan 2002): near the
+  target, the progress along the path is the task (where to stop). Free mode shows the pace and the
+  distance (the time spent near the goal); that a guidance is not given way to there is the
+  literature's part;
 * **a stop rule**: the operator presses stop when their progress has stalled — their intention has
   reached the end of their plan and what they see has stayed within :data:`STOP_RADIUS` of one place
   for ``stop_dwell`` seconds (arrived where they meant to, or stuck short of it). A novice who
@@ -187,6 +195,13 @@ class HandParameters:
         to it; 1: it catches up with the device). A person corrects the deviations that matter for the
         task and lets the others be (the minimal intervention principle of optimal feedback control,
         Todorov & Jordan 2002, Nat. Neurosci. 5): being carried ahead along one's own path is not an error.
+    homing_distance : float
+        The homing phase begins when the robot is seen this close to the end of the plan [m, robot side]
+        and lasts to the trial's end (0: none). In it the intention advances at ``homing_pace`` times the
+        preferred ``speed`` (not slowed toward the end), the hand does not yield to the guidance and is not
+        carried.
+    homing_pace : float
+        The intention's path speed in the homing phase relative to ``speed`` (a slow person homes slowly).
     """
 
     stiffness: float = 250.0
@@ -207,18 +222,20 @@ class HandParameters:
     stop_dwell: float = math.inf
     submovement_time: float = 0.0
     carry: float = 0.0
+    homing_distance: float = 0.0
+    homing_pace: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("noise_at_rest", "carry"):
             if not (0.0 <= getattr(self, name) <= 1.0):
                 raise UserError(f"HandParameters: {name} must lie in [0, 1] (a share), got {getattr(self, name)!r}")
-        for name in ("start_delay", "pause_rate", "cocontraction", "submovement_time"):
+        for name in ("start_delay", "pause_rate", "cocontraction", "submovement_time", "homing_distance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise UserError(f"HandParameters: {name} must be a finite number >= 0, got {value!r}")
-        for name in ("pause_time", "cocontraction_time", "stop_dwell"):
+        for name in ("pause_time", "cocontraction_time", "stop_dwell", "homing_pace"):
             value = getattr(self, name)
-            if not (value > 0):  # stop_dwell may be inf (never stops)
+            if not (value > 0) or (name == "homing_pace" and not math.isfinite(value)):  # stop_dwell may be inf
                 raise UserError(f"HandParameters: {name} must be positive, got {value!r}")
 
 
@@ -239,7 +256,7 @@ class Operator:
 
     NATIVE_POLICY = SNAPSHOT
     NATIVE_COPIES = ("hand", "_plan", "_s", "_noise_rows", "_pace", "_speed", "_lead", "_dt", "_delay_ticks", "_stop_radius",
-                     "_carry")  # fmt: skip
+                     "_carry", "_homing2", "_homing_speed")  # fmt: skip
     """What :meth:`native_twin` copies (after each :meth:`reset`)."""
 
     def __init__(self, hand: HandParameters | None = None):
@@ -285,6 +302,8 @@ class Operator:
         self._stop_radius = mapping.beta * STOP_RADIUS  # master side [m]
         self._rescan2 = (mapping.beta * RESCAN_RADIUS) ** 2  # master side [m^2]
         self._carry = h.carry * self._dt / CARRY_TIME  # the share of the device's lead taken per tick
+        self._homing2 = (mapping.beta * h.homing_distance) ** 2  # master side [m^2]; 0: no homing phase
+        self._homing = False  # in the homing phase (from the first tick the robot is seen within its distance)
         self.stopped = False
         if h.noise > 0:
             b, a = butterworth(1, float(min(h.noise_cutoff, 0.45 * rate)), float(rate))
@@ -295,6 +314,7 @@ class Operator:
             colored = np.zeros((n_ticks + 2, scene.dim))
         self._noise_rows = np.ascontiguousarray(colored)
         self._extra_reset(rng)
+        self._homing_speed = self._speed * h.homing_pace  # master side [m/s], of this trial's speed
         self._pace = self._pace_rows(self._noise_rows.shape[0], rate, rng)
 
     def _pace_rows(self, rows: int, rate: float, rng: np.random.Generator) -> np.ndarray:
@@ -360,6 +380,8 @@ class Operator:
             float(h.noise_at_rest),
             float(self._carry),
             float(math.sqrt(self._rescan2)),
+            float(math.sqrt(self._homing2)),
+            float(self._homing_speed),
         )
 
     def _project(self, x: list, cursor: int = 0) -> float:
@@ -423,13 +445,19 @@ class Operator:
         h = self.hand
         n = len(x)
         s_seen = self._project(seen_x)
-        # the intention advances at the preferred speed (slowing near the ends), but waits for the device,
-        # for the go signal and during pauses
-        ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
-        step = self._lists[3][k] * ramp * self._speed * self._dt
+        if not self._homing and self._homing2 > 0.0:  # the robot seen close to the plan's end: the homing phase
+            end = self._lists[0][-1]
+            self._homing = sum((seen_x[m] - end[m]) ** 2 for m in range(n)) < self._homing2
+        # the intention advances at the preferred speed (slowing near the ends; the homing speed in that phase),
+        # but waits for the device, for the go signal and during pauses
+        if self._homing:
+            step = self._lists[3][k] * self._homing_speed * self._dt
+        else:
+            ramp = min(1.0, 0.2 + (self._length - self._s_int) / (4 * self._lead + 1e-12))
+            step = self._lists[3][k] * ramp * self._speed * self._dt
         before = self._s_int
         self._s_int = min(self._s_int + step, s_seen + self._lead, self._length)
-        if h.carry:  # carried ahead along the plan by the device the hand holds: take the progress, first order
+        if h.carry and not self._homing:  # carried ahead along the plan by the device the hand holds: take the progress
             s_held = self._project(x, 1)
             if s_held > self._s_int:
                 self._s_int += self._carry * (min(s_held, self._length) - self._s_int)
@@ -446,6 +474,8 @@ class Operator:
         y = h.yield_
         if math.isfinite(h.adapt_time) and self._opposed > 0.0:
             y = 1.0 - (1.0 - y) * math.exp(-self._opposed / h.adapt_time)
+        if self._homing:  # the final approach is the person's own
+            y = 0.0
         if y:  # give way: the hand's pull toward its own intention drops to (1 - y)
             y *= min(1.0, self._activation / YIELD_FORCE)  # as much as the (low-passed) felt guidance; none without
             target = [(1.0 - y) * target[m] + y * x[m] for m in range(n)]
