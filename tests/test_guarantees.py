@@ -440,7 +440,7 @@ def test_scene_demonstration_duration_sets_the_experts_speed():
     from dsguide.teleop import expert_demonstration
 
     scene = default_scene()
-    slow = Scene.from_toml(_scene_text().replace("duration = 8.0", "duration = 16.0"))
+    slow = Scene.from_toml(_scene_text().replace("duration = 13.0", "duration = 26.0"))
     fast = expert_demonstration(scene)
     slower = expert_demonstration(slow)
     assert slower.duration > 1.5 * fast.duration

@@ -17,8 +17,10 @@ REPRODUCTION_BOUND_M = 0.015
 """The integral curve from a demonstration's start stays within this of the demonstration (both ways)."""
 VELOCITY_MEDIAN_REL = 0.03
 """Median relative velocity error on demonstration points where no clamp or cap binds."""
-VELOCITY_MAX_OF_PEAK = 0.10
-"""Largest velocity error there, as a share of the demonstration's peak speed."""
+VELOCITY_MAX_OF_BASE = 0.10
+"""Largest velocity error there, as a share of the linear DS's peak speed on those points: the GP's error in the
+speed scale ``1 + kappa`` multiplies the linear DS's speed, so the error does not shrink with a slower demonstration
+(the built-in one's start, accelerating from rest at a fifth of the linear DS's speed, is where it is largest)."""
 
 
 def single_point_model(x, v, attractor):
@@ -143,7 +145,7 @@ def test_learned_velocity_matches_the_demonstration(learned):
     assert free.sum() > 100
     err = np.linalg.norm(model(demo.positions[free]) - demo.velocities[free], axis=1)
     assert np.median(err / sv[free]) < VELOCITY_MEDIAN_REL
-    assert err.max() < VELOCITY_MAX_OF_PEAK * sv.max()
+    assert err.max() < VELOCITY_MAX_OF_BASE * sf[free].max()
 
 
 def test_integral_curve_follows_the_demonstration(learned):

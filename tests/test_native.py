@@ -615,7 +615,8 @@ def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
     ctrl = VSDS(model, scene.mapping(), native=False)
     rng = np.random.default_rng(11 + dim)
     hands = [HandParameters(), HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0), HandParameters(delay=0.0, yield_=1.0),
-             HandParameters(carry=1.0, cocontraction=0.4)]  # fmt: skip
+             HandParameters(carry=1.0, cocontraction=0.4),
+             HandParameters(carry=1.0, yield_=0.8, homing_distance=0.5, homing_pace=0.6)]  # the homing phase from the start
     for k, hand in enumerate(hands):
         op = Novice(hand)
         twin = operator_twins(scene, ctrl, op, k, 3000)
@@ -627,6 +628,7 @@ def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
             a, b = op.force(tick * 1e-3, x, v, u), np.array(twin.force(x, v, u))
             worst = max(worst, float(np.abs(a - b).max()))
         assert worst == 0.0, f"hand {k}: native and Python forces differ by {worst:.3g} N"  # same operations: bitwise
+        assert op._homing == (hand.homing_distance > 0)
 
 
 def test_native_hand_searches_the_plan_ahead_as_the_python_one():
