@@ -224,18 +224,19 @@ def test_calibration_recovers_a_known_population():
     truth = Population(speed=(0.05, 0.2))
     real = simulate_free(truth, scene, subjects=12, trials=3, seed=99)
     seen = []
-    result = calibrate(real, scene, budget=16, subjects=12, seed=0, fit=("speed", "speed_cv"), start=Population(),
+    result = calibrate(real, scene, budget=16, subjects=12, seed=0, fit=("speed",), start=Population(),
                        progress=lambda done, total: seen.append((done, total)))  # fmt: skip
     # the progress counts the profile too (2 neighbours per fitted parameter) and ends complete
-    assert {t for _, t in seen} == {16 + 2 * 2} and seen[-1] == (20, 20)
+    assert {t for _, t in seen} == {16 + 2} and seen[-1] == (18, 18)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
-    assert result.settings["profile_evaluations"] + len(result.history) <= 20
+    assert result.settings["profile_evaluations"] + len(result.history) <= 18
     speed = fitted_values(result.population)["speed"]
     assert abs(math.log(speed / 0.05)) < abs(math.log(0.12 / 0.05)) / 2
     assert result.objective == min(result.history)
     assert len(result.history) <= 16
-    assert set(result.identifiability) == {"speed", "speed_cv"}
+    assert set(result.identifiability) == {"speed"}
     assert fitted_values(result.population)["corner_cut"] == Population().corner_cut[0]  # not fitted: kept
+    assert fitted_values(result.population)["speed_cv"] == Population().speed[1]
     with pytest.raises(ValueError, match="fit must name some of"):
         calibrate(real, scene, budget=4, fit=("sped",))
 

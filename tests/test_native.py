@@ -614,9 +614,13 @@ def test_native_hand_equals_the_python_operator(learned, learned_3d, dim):
     model = learned.model if dim == 2 else learned_3d[0]
     ctrl = VSDS(model, scene.mapping(), native=False)
     rng = np.random.default_rng(11 + dim)
-    hands = [HandParameters(), HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0), HandParameters(delay=0.0, yield_=1.0),
-             HandParameters(carry=1.0, cocontraction=0.4),
-             HandParameters(carry=1.0, yield_=0.8, homing_distance=0.5, homing_pace=0.6)]  # the homing phase from the start
+    hands = [
+        HandParameters(),
+        HandParameters(yield_=0.0, adapt_time=math.inf, noise=0.0),
+        HandParameters(delay=0.0, yield_=1.0),
+        HandParameters(carry=1.0, cocontraction=0.4),
+        HandParameters(carry=1.0, yield_=0.8, homing_distance=0.5, homing_pace=0.6),
+    ]  # the homing phase from the start
     for k, hand in enumerate(hands):
         op = Novice(hand)
         twin = operator_twins(scene, ctrl, op, k, 3000)

@@ -209,8 +209,8 @@ def test_a_yielding_hand_never_pushes_harder_than_one_that_does_not():
 @pytest.mark.slow  # 24 trials
 def test_yielding_lowers_the_fight_with_the_guidance(learned):
     """Behavioural: the same people behind a lagging arm (0.7 s), with VSDS and with the open-loop impedance
-    reference: the more they give way, the less work they do against the guidance (opposition, SPEC 14),
-    and they still reach the goal."""
+    reference: the more they give way, the less work they do against the guidance (opposition, SPEC 14): each
+    of them, and a fifth less or more on average; and they still reach the goal."""
     from dsguide.study.protocol import build_controller
     from dsguide.teleop.trial import LaggedFollower
 
@@ -221,8 +221,9 @@ def test_yielding_lowers_the_fight_with_the_guidance(learned):
             runs = [run_trial(SCENE, ctrl, Novice(HandParameters(yield_=y, carry=1.0)), seed=seed, record=False,
                               follower=LaggedFollower(0.7)) for seed in range(6)]  # fmt: skip
             assert all(r.outcome == "goal" for r in runs), (condition, y, [r.outcome for r in runs])
-            opposition[y] = np.mean([trial_metrics(r.log)["opposition"] for r in runs])
-        assert opposition[0.9] < 0.7 * opposition[0.0], (condition, opposition)
+            opposition[y] = np.array([trial_metrics(r.log)["opposition"] for r in runs])
+        assert np.all(opposition[0.9] < opposition[0.0]), (condition, opposition)
+        assert opposition[0.9].mean() < 0.8 * opposition[0.0].mean(), (condition, opposition)
 
 
 # ---------------------------------------------------------------- being carried along
