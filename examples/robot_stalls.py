@@ -18,7 +18,7 @@ misses) and writes them to ``robot_stalls.json`` in the current folder:
    that free-mode hazard predicts from each real trial's robot-command distance. This is a check of a model
    made on free mode against the guided trials, not a fit;
 5. where a successful trial's time goes, by the robot's distance from the goal, simulated (and recorded, with
-   the checkout): the simulated VS hand is faster than the real one only on the last 5-20 cm.
+   the checkout): the simulated VS hand is slower than the real one within 20 cm of the goal (docs/study.md).
 """
 
 import json

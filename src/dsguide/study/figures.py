@@ -115,28 +115,39 @@ def plot_study(stats: dict, path) -> None:
 def plot_calibration(result):
     """The calibrated population against the recorded trials: histograms (top) and quantile-quantile plots (bottom).
 
-    One column per feature of :data:`~dsguide.study.calibration.FEATURES` plus the success
-    rate; each QQ panel names its Kolmogorov-Smirnov statistic and p-value (its goodness of fit).
+    One panel pair (histogram over its quantile-quantile plot) per feature of
+    :data:`~dsguide.study.calibration.FEATURES` plus the success rate and the search's progress, in two bands
+    of pairs; each QQ panel names its Kolmogorov-Smirnov statistic and p-value (its goodness of fit).
     """
     import matplotlib.pyplot as plt
 
     from .calibration import FEATURES
 
     feats = list(FEATURES)
-    fig, axes = plt.subplots(2, len(feats) + 1, figsize=(3.0 * (len(feats) + 1), 5.6), constrained_layout=True)
-    for j, f in enumerate(feats):
+    cols = (len(feats) + 2) // 2  # the features and the success rate, in two bands
+    fig, grid = plt.subplots(4, cols, figsize=(3.0 * cols, 11.0), constrained_layout=True)
+
+    def pair(k: int):
+        """The histogram and QQ axes of the k-th panel pair."""
+        band, j = divmod(k, cols)
+        return grid[2 * band, j], grid[2 * band + 1, j]
+
+    for k in range(len(feats) + 1, 2 * cols):  # no empty panels
+        for ax in pair(k):
+            ax.remove()
+    for k, f in enumerate(feats):
         label = FEATURES[f][0]
         real = np.array([r[f] for r in result.real], float)
         sim = np.array([r[f] for r in result.simulated], float)
         real, sim = real[np.isfinite(real)], sim[np.isfinite(sim)]
-        ax = axes[0, j]
+        ax, qq = pair(k)
         if real.size and sim.size:
             bins = np.histogram_bin_edges(np.concatenate([real, sim]), bins=12)
             ax.hist(sim, bins=bins, density=True, alpha=0.5, color="tab:blue", label="simulated")
             ax.hist(real, bins=bins, density=True, histtype="step", lw=2, color="k", label="recorded")
         ax.set_title(f"{label}\n(trials: {real.size} recorded, {sim.size} simulated)", fontsize=8)  # each panel its own n
         ax.tick_params(labelsize=8)
-        ax = axes[1, j]
+        ax = qq
         if real.size and sim.size:
             q = np.linspace(0.05, 0.95, 19)
             a, b = np.quantile(real, q), np.quantile(sim, q)
@@ -149,7 +160,7 @@ def plot_calibration(result):
         ax.set_ylabel("simulated quantiles", fontsize=8)
         ax.tick_params(labelsize=8)
     s = result.fit["success"]
-    ax = axes[0, -1]
+    ax, progress = pair(len(feats))
     ax.bar([0, 1], [100 * s["real"], 100 * s["sim"]], color=["0.3", "tab:blue"])
     for x, (k, n) in enumerate(((s["real"] * s["n_real"], s["n_real"]), (s["sim"] * s["n_sim"], s["n_sim"]))):
         lo, hi = wilson_interval(k, n)
@@ -157,12 +168,12 @@ def plot_calibration(result):
     ax.set_xticks([0, 1], ["recorded", "simulated"], fontsize=8)
     ax.set_ylim(0, 100)
     ax.set_title("success rate [%] (95 % Wilson)", fontsize=9)
-    ax = axes[1, -1]
+    ax = progress
     ax.semilogy(np.minimum.accumulate(result.history), color="tab:blue")
     ax.set_xlabel("evaluation", fontsize=8)
     ax.set_title("objective D (best so far)", fontsize=9)
     ax.tick_params(labelsize=8)
-    handles, labels = _legend_entries(axes[0])
+    handles, labels = _legend_entries(grid[0])
     fig.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=9, frameon=False)
     return fig
 
