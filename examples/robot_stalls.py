@@ -8,15 +8,15 @@ misses) and writes them to ``robot_stalls.json`` in the current folder:
    robot was descending and how far its command was;
 2. a stall hazard ``c d^p`` (``d`` the robot-command distance) fitted by maximum likelihood to those logs
    while the robot is within :data:`ZONE` of the goal, for p = 0 (a constant rate) to 3, with its
-   log-likelihood;
+   log-likelihood; and ``c x^p`` (p = 1, 2) for the other :data:`COVARIATES`;
 3. the robot-command distance of the calibrated simulated participants in that zone, per condition (the
    study's seed 0), and the share of their trials such a hazard would stall;
 4. with a checkout of the authors' repository (``git clone
    https://github.com/xhtsansiro/A_Dynamical-System-Approach-to-Shared-Control``; dsguide ships their free-mode
    trials only), the same on all 120 real trials: the stalls per condition, failed and successful (the robot
    against the command the authors logged, ``robot_desired``, at 100 Hz as the shipped logs), and the stalls
-   that free-mode hazard predicts from each real trial's robot-command distance. This is a check of a model
-   made on free mode against the guided trials, not a fit;
+   that free-mode hazard predicts from each real trial's robot-command distance, and what each of the other
+   covariates' hazards predicts. This is a check of models made on free mode against the guided trials, not a fit;
 5. where a successful trial's time goes, by the robot's distance from the goal, simulated (and recorded, with
    the checkout): the simulated VS hand is slower than the real one within 20 cm of the goal (docs/study.md).
 """
@@ -42,6 +42,11 @@ BEFORE = 0.3
 """A stall's distance is read this long before it starts [s] (a stalled robot's distance grows by definition)."""
 BANDS = (0.0, 0.05, 0.10, 0.20, 0.30, math.inf)
 """Distance-to-goal bands [m] of the pace comparison (part 5)."""
+COVARIATES = ("command speed", "command acceleration", "command jerk", "robot speed", "robot acceleration", "lateral offset")
+"""The other candidate covariates of a stall hazard (part 2): the command's and the robot's motion (differentiated
+after a :data:`MOTION_CUTOFF` zero-phase low-pass), and how far beside the goal the robot is (horizontally)."""
+MOTION_CUTOFF = 5.0
+"""Low-pass cut-off [Hz] of the positions before they are differentiated for the covariates."""
 
 scene = default_scene()
 logs = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
@@ -50,6 +55,20 @@ if not logs.is_dir():
 if len(sys.argv) > 1 and not (Path(sys.argv[1]) / "Data_Analysis" / "01_Implementation" / "analyze_userstudy.m").is_file():
     raise SystemExit(f"{sys.argv[1]}: not a checkout of the authors' repository (no Data_Analysis/01_Implementation/"
                      "analyze_userstudy.m)")  # fmt: skip
+
+
+def covariates(log: TrialLog) -> dict:
+    """Per sample, the :data:`COVARIATES` of a log."""
+    dt = float(np.median(np.diff(log.t)))
+    out = {}
+    for who, x in (("command", commanded_path(log, scene.beta)), ("robot", log.xr)):
+        v = np.gradient(zero_phase_lowpass(x, 1.0 / dt, MOTION_CUTOFF, 2), dt, axis=0)
+        a = np.gradient(v, dt, axis=0)
+        out[f"{who} speed"], out[f"{who} acceleration"] = np.linalg.norm(v, axis=1), np.linalg.norm(a, axis=1)
+        if who == "command":
+            out["command jerk"] = np.linalg.norm(np.gradient(a, dt, axis=0), axis=1)
+    out["lateral offset"] = np.abs(log.xr[:, 0] - scene.goal[0])
+    return out
 
 
 def band_times(log: TrialLog) -> np.ndarray:
@@ -61,6 +80,7 @@ def band_times(log: TrialLog) -> np.ndarray:
 
 # 1. the recorded stalls
 exposure, events, recorded = [], [], []
+other_exposure, other_events = [], []  # the same, for the other covariates
 print("recorded free-mode trials with a stall (onset from the trial's start):")
 for path in sorted(logs.glob("*.csv")):
     log = TrialLog.load(path)
@@ -70,6 +90,8 @@ for path in sorted(logs.glob("*.csv")):
     onset = robot_stall(log, scene.beta)
     end = len(log) if math.isnan(onset) else int(np.searchsorted(log.t - log.t[0], onset)) - round(BEFORE / dt)
     exposure.append((gap[:end][near[:end]], dt))
+    cov = covariates(log)
+    other_exposure.append(({name: v[:end][near[:end]] for name, v in cov.items()}, dt))
     row = {"file": path.name, "outcome": log.meta["outcome"], "stall_s": None if math.isnan(onset) else onset}
     if not math.isnan(onset):
         k = int(np.searchsorted(log.t - log.t[0], onset))
@@ -80,6 +102,7 @@ for path in sorted(logs.glob("*.csv")):
         row["still_share_after"] = float(np.mean(stalled_samples(log, scene.beta)[k:]))  # sample k + 1 on
         if near[k]:
             events.append(gap[before])
+            other_events.append({name: v[before] for name, v in cov.items()})
         y, z = row["robot_m"]
         print(f"  {path.name:14s} {log.meta['outcome']:8s} {onset:5.1f} s, robot ({y:.3f}, {z:.3f}), "
               f"{row['goal_distance_mm']:3.0f} mm from the goal, descending at {max(row['descent_mm_s'], 0.0):3.0f} mm/s, "
@@ -101,6 +124,15 @@ for p in range(4):
     hazards[p] = {"c": c, "log_likelihood": loglik}
     print(f"  p = {p}: c = {c:.4g}, log-likelihood {loglik:.2f}")
 best = max(hazards, key=lambda p: hazards[p]["log_likelihood"])
+other_hazards: dict = {}
+print("  other covariates x, hazard c x^p:")
+for name in COVARIATES:
+    for p in (1, 2):
+        integral = sum(float((x[name] ** p).sum()) * dt for x, dt in other_exposure)
+        c = len(other_events) / integral
+        loglik = sum(math.log(c * e[name] ** p) for e in other_events) - c * integral
+        other_hazards[f"{name}^{p}"] = {"covariate": name, "p": p, "c": c, "log_likelihood": loglik}
+        print(f"    {name}, p = {p}: log-likelihood {loglik:.2f}")
 
 # 3. the simulated participants' robot-command distance near the goal, and what the best hazard would stall
 population = Population.resolve("calibrated")
@@ -172,6 +204,11 @@ if len(sys.argv) > 1:
         entry["successful" if success else "failed"][0] += int(not math.isnan(onset))
         entry["predicted"] += 1.0 - math.exp(-c * float((g**p).sum()) / 100.0)
         entry["mean_gap_mm"].append(1e3 * float(gap[near].mean()) if near.any() else math.nan)
+        cov = covariates(log)
+        for key, h in other_hazards.items():
+            x = cov[h["covariate"]][:end][near[:end]]
+            entry.setdefault("predicted_by", {}).setdefault(key, 0.0)
+            entry["predicted_by"][key] += 1.0 - math.exp(-h["c"] * float((x ** h["p"]).sum()) / 100.0)
         if success:
             pace["recorded"].setdefault(label, []).append(band_times(log))
     for label, e in guided.items():
@@ -181,6 +218,11 @@ if len(sys.argv) > 1:
               f"{e['successful'][1]} successful trials ({100 * stalls / e['trials']:.0f} %), predicted "
               f"{100 * e['predicted'] / e['trials']:.0f} %; robot-command distance near the goal "
               f"{e['mean_gap_mm']:.0f} mm (median)")  # fmt: skip
+    print("  predicted stall shares FR / OL / FL / VS by the other covariates' free-mode hazards:")
+    for key, h in other_hazards.items():
+        share = {c: 100 * guided[c]["predicted_by"][key] / guided[c]["trials"] for c in ("FR", "OL", "FL", "VS")}
+        shares = " / ".join(f"{v:3.0f}" for v in share.values())
+        print(f"    {key:24s} {shares} %  (free-mode log-likelihood {h['log_likelihood']:.2f})")
 
 # 5. where the time of a successful trial goes, by distance from the goal: recorded against simulated
 bands = [f"{100 * lo:.0f}-{100 * hi:.0f} cm" if math.isfinite(hi) else f"> {100 * lo:.0f} cm" for lo, hi in pairwise(BANDS)]
@@ -191,7 +233,7 @@ for c in ("VS", "OL", "FL", "FR"):
         if c in rows:
             print(f"  {c} {who:9s} " + "  ".join(f"{v:5.2f}" for v in rows[c]))
 
-results = {"recorded": recorded, "hazards": hazards, "simulated": simulated, "authors_trials": guided, "pace_bands": bands,
-           "pace": paces}  # fmt: skip
+results = {"recorded": recorded, "hazards": hazards, "other_hazards": other_hazards, "simulated": simulated,
+           "authors_trials": guided, "pace_bands": bands, "pace": paces}  # fmt: skip
 Path("robot_stalls.json").write_text(json.dumps(results, indent=2))
 print("wrote robot_stalls.json")
