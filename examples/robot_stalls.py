@@ -4,7 +4,7 @@ Run: ``python examples/robot_stalls.py [AUTHORS_CHECKOUT]`` from a clone (it rea
 shipped in ``data/real_study_free``); prints the numbers of docs/study.md ("Robot stalls", and item 2 of the
 misses) and writes them to ``robot_stalls.json`` in the current folder:
 
-1. each recorded trial's stall (:func:`dsguide.study.calibration.robot_stall`): when, where, how fast the
+1. each recorded trial's stall (:func:`dsguide.study.recorded_robot.robot_stall`): when, where, how fast the
    robot was descending and how far its command was;
 2. a stall hazard ``c d^p`` (``d`` the robot-command distance) fitted by maximum likelihood to those logs
    while the robot is within :data:`ZONE` of the goal, for p = 0 (a constant rate) to 3, with its
@@ -32,7 +32,7 @@ import numpy as np
 
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.calibration import commanded_path, robot_stall, stalled_samples
+from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.teleop.trial import TrialLog
 

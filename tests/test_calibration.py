@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -239,6 +240,17 @@ def test_calibration_recovers_a_known_population():
     assert fitted_values(result.population)["speed_cv"] == Population().speed[1]
     with pytest.raises(ValueError, match="fit must name some of"):
         calibrate(real, scene, budget=4, fit=("sped",))
+
+
+def test_a_start_outside_the_search_ranges_is_named_with_where_the_search_starts():
+    from dsguide.study.calibration import FITTED, start_clipped
+
+    hi = FITTED["homing_pace"][3]
+    start = replace(Population(), homing_pace=(hi + 0.5, 0.3), homing_distance=(0.1, 0.3))
+    clipped = start_clipped(start)
+    assert clipped["homing_pace"] == (hi + 0.5, hi)
+    assert "homing_distance" not in clipped and "speed" not in clipped  # inside their ranges
+    assert clipped["stop_dwell"] == (math.inf, FITTED["stop_dwell"][3])  # the textbook hand never stops: the search's top
 
 
 def test_bad_log_folders_are_refused(tmp_path):

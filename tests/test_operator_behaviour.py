@@ -498,8 +498,19 @@ def test_a_population_file_may_say_a_person_never_stops(tmp_path):
         {"carry": 1.5},
         {"submovement_time": -0.1},
         {"homing_distance": -0.1},
+        {"homing_distance": math.nan},
         {"homing_pace": 0.0},
         {"homing_pace": math.inf},
+        {"homing_distance": "a"},
+        {"homing_pace": True},
+        {"stiffness": -1.0},
+        {"speed": 0.0},
+        {"delay": -1.0},
+        {"lead": -1.0},
+        {"noise": -1.0},
+        {"yield_": 2.0},
+        {"damping": math.nan},
+        {"adapt_time": 0.0},
     ],
 )
 def test_hand_parameters_refuse_what_no_hand_has(bad):
@@ -521,3 +532,22 @@ def test_identifiability_tells_a_pinned_parameter_from_a_flat_one():
     assert out[names[0]]["pinned"] and out[names[0]]["curvature"] == pytest.approx(200.0, rel=1e-9, abs=0.0)
     assert not any(out[n]["pinned"] for n in names[1:])
     assert out[names[0]]["lower"] < out[names[0]]["value"] < out[names[0]]["upper"]
+    assert out[names[0]]["shape"] == "pinned" and out[names[1]]["shape"] == "flat"
+    assert all(v["descent"] == 0.0 for v in out.values())  # at the minimum: no step lowers D
+
+
+def test_identifiability_tells_a_one_sided_profile_and_a_search_that_stopped_short():
+    """A synthetic objective steep above the fit in the first parameter (flat below) and still falling along the
+    second: the first is one-sided, and the second is reported with how much a step lowers D (10 %)."""
+    from dsguide.study.calibration import FITTED, short_of_minimum
+
+    u0 = np.full(len(FITTED), 0.5)
+
+    def objective(u):
+        return 1.0 + 100.0 * max(0.0, u[0] - 0.5) ** 2 - 1.0 * (u[1] - 0.5)
+
+    out = identifiability(u0, objective(u0), objective)
+    names = list(FITTED)
+    assert out[names[0]]["shape"] == "one-sided" and not out[names[0]]["pinned"]
+    assert out[names[1]]["descent"] == pytest.approx(0.1, rel=1e-9)
+    assert short_of_minimum(out) == {names[1]: pytest.approx(0.1, rel=1e-9)}

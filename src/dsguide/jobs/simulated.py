@@ -276,9 +276,18 @@ def calibrate(
         Worker processes for the simulated participants (the result does not depend on it).
     start_path : str or Path, optional
         A population (name or TOML file) to start from: its unfitted fields are kept and its fitted values
-        are the search's first candidate (default: the textbook population with the literature co-contraction).
+        are the search's first candidate, each clipped to its search range (a note says which were; default: the
+        textbook population with the literature co-contraction and carry).
     """
-    from ..study.calibration import FEATURES, FITTED, fitted_values, load_free_trials, population_toml, stall_counts
+    from ..study.calibration import (
+        FEATURES,
+        FITTED,
+        fitted_values,
+        load_free_trials,
+        population_toml,
+        short_of_minimum,
+        stall_counts,
+    )
     from ..study.calibration import calibrate as fit
     from ..study.figures import plot_calibration
 
@@ -325,6 +334,9 @@ def calibrate(
     rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
     pinned = [k for k, v in result.identifiability.items() if v["pinned"]]
     rows.append(("pinned by the data (profile)", f"{', '.join(pinned) or 'none'} of {len(result.identifiability)}"))
+    one_sided = [k for k, v in result.identifiability.items() if v["shape"] == "one-sided"]
+    if one_sided:
+        rows.append(("pinned on one side only", ", ".join(one_sided)))
     for f in FEATURES:
         g = result.fit[f]
         if "ks_p" in g:
@@ -341,6 +353,12 @@ def calibrate(
         f"use it: dsguide study --population {pop_path}",
         f"fitted: {', '.join(FITTED)}; the response to guidance and the co-contraction keep their literature values",
     ]
+    short = short_of_minimum(result.identifiability)
+    if short:
+        notes.append("the search stopped short of a minimum along " + ", ".join(f"{k} (D {-100 * v:.0f} % a step away)"
+                     for k, v in short.items()) + f": raise --budget, or continue with --start {pop_path}")  # fmt: skip
+    for name, (value, bound) in result.settings["start_clipped"].items():
+        notes.append(f"--start's {name} {value:.4g} lies outside its search range: the search started from {bound:.4g}")
     share = {who: s["failed"][0] / max(1, s["failed"][1] + s["successful"][1]) for who, s in stalls.items()}  # of all trials
     if share["recorded"] > share["simulated"]:
         notes.append(f"the recorded robot stopped following its command in {stalls['recorded']['failed'][0]} failed trials: the "

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize, signal, stats
+from scipy import optimize, stats
 from scipy.spatial import cKDTree
 
 from .. import __version__
@@ -46,8 +46,9 @@ from ..errors import UserError
 from ..filtering import zero_phase_lowpass
 from ..scene import Scene, dense_curve
 from ..teleop.metrics import OnsetRule, jerk_rms
-from ..teleop.trial import LaggedFollower, TrialLog, run_trial
+from ..teleop.trial import TrialLog, run_trial
 from .protocol import Population
+from .recorded_robot import commanded_path, robot_lag, robot_stall, stall_counts, stalled_samples
 
 __all__ = [
     "FEATURES",
@@ -60,9 +61,11 @@ __all__ = [
     "load_free_trials",
     "robot_lag",
     "robot_stall",
+    "short_of_minimum",
     "simulate_free",
     "stall_counts",
     "stalled_samples",
+    "start_clipped",
     "trial_features",
 ]
 
@@ -174,86 +177,6 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
         end_distance_m=float(np.linalg.norm(x[-1] - goal)) if (not success and goal is not None) else nan,
         rest_share_failed=nan if success else rest,
     )
-    return out
-
-
-LAG_RANGE = (0.005, 3.0)
-"""The robot lags :func:`robot_lag` searches [s]."""
-
-
-def commanded_path(log: TrialLog, beta: float) -> np.ndarray:
-    """Where the log's master commanded the robot: the master mapped to the robot frame (eq. 6), anchored at
-    the first sample (the robot's first position)."""
-    return log.xr[0] + (log.xm - log.xm[0]) / beta
-
-
-def robot_lag(log: TrialLog, beta: float) -> float:
-    """How far the recorded robot trails its command: the time constant [s] of the first-order lag
-    (:class:`~dsguide.teleop.trial.LaggedFollower`) that best turns the command (the master mapped
-    to the robot frame, eq. 6, from the first sample) into the recorded robot path, least squares
-    after a constant offset; NaN for a log too short to tell.
-
-    The real study's arm trailed the master by ~0.5-0.8 s: every robot-side feature of a recorded
-    trial is seen through that lag, so the calibration simulates the same robot."""
-    if len(log) < 20:
-        return math.nan
-    dt = float(np.median(np.diff(log.t)))
-    cmd = commanded_path(log, beta)
-
-    def misfit(tau: float) -> float:
-        a = LaggedFollower(tau).step_share(dt)
-        lagged = signal.lfilter([a], [1.0, a - 1.0], cmd - cmd[0], axis=0) + cmd[0]
-        r = log.xr - lagged
-        return float(np.mean(np.sum((r - r.mean(0)) ** 2, axis=1)))
-
-    fit = optimize.minimize_scalar(misfit, bounds=LAG_RANGE, method="bounded", options={"xatol": 1e-3})
-    return float(fit.x)
-
-
-STALL_SPEED = 0.01
-"""A robot slower than this [m/s] is still (:func:`robot_stall`)."""
-STALL_GAP = 0.03
-"""A still robot farther than this from its command [m] ... (:func:`robot_stall`)"""
-STALL_HOLD = 0.5
-"""... for at least this long [s] has stopped following it. A first-order lag as slow as the slowest of the
-real logs (:func:`robot_lag`: 0.56-1.19 s) moves at ``STALL_GAP / 1.2`` = 25 mm/s at that distance: a lagging
-follower never stalls; the real study's arm did, in most failed free-mode trials (``docs/study.md``)."""
-
-
-def robot_stall(log: TrialLog, beta: float) -> float:
-    """When the robot stopped following its command: the start [s, from the first sample] of the first
-    stretch of :data:`STALL_HOLD` in which it moved slower than :data:`STALL_SPEED` with its command (the
-    master mapped to the robot frame, eq. 6, from the first sample) farther than :data:`STALL_GAP`; NaN if
-    it never did.
-
-    A robot that follows (ideally or with a first-order lag) moves toward a command that far away; one
-    that stays put has met something its command does not know about (a contact of the arm, a joint
-    limit, its controller's limits). Speeds are backward differences of the logged positions, so a log at
-    any rate gives the same answer to within a sample.
-    """
-    if len(log) < 3:
-        return math.nan
-    need = max(1, round(STALL_HOLD / float(np.median(np.diff(log.t)))))
-    run = np.convolve(stalled_samples(log, beta).astype(np.int64), np.ones(need, dtype=np.int64), mode="valid")
-    full = np.flatnonzero(run == need)  # windows of STALL_HOLD stalled throughout
-    return round(float(log.t[full[0] + 1] - log.t[0]), 9) if full.size else math.nan  # no float noise in the files
-
-
-def stalled_samples(log: TrialLog, beta: float) -> np.ndarray:
-    """Per sample after the first, whether the robot is still (slower than :data:`STALL_SPEED`, a backward
-    difference) with its command (:func:`commanded_path`) farther than :data:`STALL_GAP`; :func:`robot_stall`
-    is the first :data:`STALL_HOLD` of them in a row."""
-    speed = np.linalg.norm(np.diff(log.xr, axis=0), axis=1) / np.diff(log.t)
-    return (speed < STALL_SPEED) & (np.linalg.norm(log.xr[1:] - commanded_path(log, beta)[1:], axis=1) > STALL_GAP)
-
-
-def stall_counts(rows: list[dict]) -> dict:
-    """How many failed and successful trials of ``rows`` (rows of :func:`load_free_trials` or the simulation's)
-    have a :func:`robot_stall`: ``{"failed": [stalled, of], "successful": [stalled, of]}``."""
-    out = {}
-    for label, success in (("failed", False), ("successful", True)):
-        group = [r for r in rows if bool(r["success"]) == success]
-        out[label] = [sum(1 for r in group if math.isfinite(r.get("robot_stall_s", math.nan))), len(group)]
     return out
 
 
@@ -517,7 +440,7 @@ def calibrate(
     if unknown or not names:
         raise UserError(f"calibrate: fit must name some of {list(FITTED)}, got {list(names)!r}")
     free = [list(FITTED).index(n) for n in names]
-    u_start = _coordinates(base)
+    u_start = _coordinates(base)  # a value outside its search range starts at the nearer bound (start_clipped)
 
     def full(v) -> np.ndarray:
         u = u_start.copy()
@@ -588,6 +511,7 @@ def calibrate(
             "wall_time_s": time.perf_counter() - t0,
             "robot_lag_s": base.robot_lag[0],
             "robot_lag_quartiles_s": np.percentile(lags, [25, 50, 75]).tolist() if lags else None,
+            "start_clipped": {k: v for k, v in start_clipped(base).items() if k in names},
         },
         identifiability=profile,
     )
@@ -596,7 +520,10 @@ def calibrate(
 IDENTIFIABILITY_STEP = 0.1
 """The profile's step: a tenth of each fitted parameter's search range (normalised coordinates)."""
 PINNED_RISE = 0.1
-"""A parameter is *pinned* by the data when moving it one step either way raises D by more than 10 %."""
+"""A parameter is *pinned* by the data when moving it one step either way raises D by more than 10 % (*one-sided*
+when one way does)."""
+DESCENT_FALL = 0.01
+"""A profile step that lowers D by more than this share says the search stopped short of a minimum there."""
 
 
 def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFIABILITY_STEP, names=None) -> dict:
@@ -605,14 +532,16 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
     For each parameter, ``D`` one ``step`` below and above the fit (the others held; clipped to the
     bounds) and the curvature ``(D- + D+ - 2 D0) / step^2``; only the parameters in ``names`` (default
     all of :data:`FITTED`). ``pinned`` is true when both neighbours
-    raise ``D`` by more than :data:`PINNED_RISE`; a flat profile means the free-mode data say little
-    about that parameter (its value is then the search's, not the data's).
+    raise ``D`` by more than :data:`PINNED_RISE`, ``shape`` is ``"pinned"``, ``"one-sided"`` (one neighbour
+    does) or ``"flat"``; a flat profile means the free-mode data say little about that parameter (its value is
+    then the search's, not the data's). ``descent`` is how much a neighbour lowers ``D`` (0 if none does):
+    above :data:`DESCENT_FALL`, the search stopped short of a minimum along that parameter.
 
     Returns
     -------
     dict
         name -> ``{"value", "lower", "upper", "D_lower", "D_upper", "rise_lower", "rise_upper",
-        "curvature", "pinned"}`` (``lower``/``upper`` in the parameter's units).
+        "curvature", "pinned", "shape", "descent"}`` (``lower``/``upper`` in the parameter's units).
     """
     out = {}
     for i, (name, (_field, _part, lo, hi, log_scale)) in enumerate(FITTED.items()):
@@ -636,7 +565,26 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
             "rise_upper": rise[1],
             "curvature": (D[0] + D[1] - 2.0 * D0) / step**2,
             "pinned": bool(min(rise) > PINNED_RISE),
+            "shape": "pinned" if min(rise) > PINNED_RISE else "one-sided" if max(rise) > PINNED_RISE else "flat",
+            "descent": max(0.0, -min(rise)),
         }
+    return out
+
+
+def short_of_minimum(profile: dict) -> dict:
+    """The parameters of an :func:`identifiability` profile along which a step lowers ``D`` by more than
+    :data:`DESCENT_FALL`: name -> the share it falls."""
+    return {k: v["descent"] for k, v in profile.items() if v.get("descent", 0.0) > DESCENT_FALL}
+
+
+def start_clipped(population: Population) -> dict:
+    """The :data:`FITTED` values of a start population outside their search ranges: name -> (value, where the
+    search starts: the nearer bound)."""
+    out = {}
+    for name, value in fitted_values(population).items():
+        _field, _part, lo, hi, _log = FITTED[name]
+        if not lo <= value <= hi:
+            out[name] = (value, min(max(value, lo), hi))
     return out
 
 
@@ -661,6 +609,16 @@ def _simplex(u0: np.ndarray, step: float = 0.15) -> np.ndarray:
     return np.array(pts)
 
 
+def _descent_lines(profile: dict) -> list[str]:
+    """The population file's header lines on the directions that still lower ``D`` (none when the search converged)."""
+    short = short_of_minimum(profile)
+    if not short:
+        return []
+    where = ", ".join(f"{k} (D {-100 * v:.1f} % a step away)" for k, v in short.items())
+    return [f"# Not at a minimum along: {where}.", "# That is the search's budget, not the data: a larger --budget, or this "
+            "file as --start, continues it."]  # fmt: skip
+
+
 def population_toml(result: CalibrationResult, source: str) -> str:
     """The fitted population as a ``[population]`` TOML file, with how it was fitted in its header."""
     pop = result.population
@@ -673,15 +631,17 @@ def population_toml(result: CalibrationResult, source: str) -> str:
         f"{result.settings['subjects']} x {result.settings['trials_per_subject']} simulated trials; dsguide {__version__}.",
         "# Literature values, not fitted: the response to guidance, which free mode cannot show (yield_, carry, cocontraction,",
         "# cocontraction_time; in the homing phase the hand gives way to no guidance), and what it shows too weakly (stiffness,",
-        "# damping, delay, pause_time), with every cv not fitted.",
+        "# damping, delay, pause_time), and the cv of every parameter whose cv is not fitted.",
         f"# Measured, not searched: the recorded robot trails its command by a first-order lag, robot_lag = "
         f"{pop.robot_lag[0]:.3g} s (median over the trials).",
         "# Pinned by the data (profile):",
         "# "
-        + (", ".join(k for k, v in result.identifiability.items() if v["pinned"]) or "none")
-        + "; flat: "
-        + (", ".join(k for k, v in result.identifiability.items() if not v["pinned"]) or "none")
+        + "; ".join(
+            f"{shape}: " + (", ".join(k for k, v in result.identifiability.items() if v["shape"] == shape) or "none")
+            for shape in ("pinned", "one-sided", "flat")
+        )
         + ".",
+        *_descent_lines(result.identifiability),
         "",
         "[population]",
     ]

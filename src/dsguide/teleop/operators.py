@@ -81,7 +81,8 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+import numbers
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy import signal
@@ -226,17 +227,28 @@ class HandParameters:
     homing_pace: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("noise_at_rest", "carry"):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise UserError(f"HandParameters: {f.name} must be a number, got {value!r}")
+            if math.isnan(value):
+                raise UserError(f"HandParameters: {f.name} must be a number, got nan")
+        for name in ("yield_", "noise_at_rest", "carry"):
             if not (0.0 <= getattr(self, name) <= 1.0):
                 raise UserError(f"HandParameters: {name} must lie in [0, 1] (a share), got {getattr(self, name)!r}")
-        for name in ("start_delay", "pause_rate", "cocontraction", "submovement_time", "homing_distance"):
+        for name in ("stiffness", "speed", "lead", "noise_cutoff", "pause_time", "cocontraction_time", "homing_pace"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise UserError(f"HandParameters: {name} must be a finite number > 0, got {value!r}")
+        for name in ("damping", "delay", "noise", "start_delay", "pause_rate", "cocontraction", "submovement_time",
+                     "homing_distance"):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise UserError(f"HandParameters: {name} must be a finite number >= 0, got {value!r}")
-        for name in ("pause_time", "cocontraction_time", "stop_dwell", "homing_pace"):
+        for name in ("adapt_time", "stop_dwell"):  # inf: never
             value = getattr(self, name)
-            if not (value > 0) or (name == "homing_pace" and not math.isfinite(value)):  # stop_dwell may be inf
-                raise UserError(f"HandParameters: {name} must be positive, got {value!r}")
+            if not (value > 0):
+                raise UserError(f"HandParameters: {name} must be positive (inf: never), got {value!r}")
 
 
 class Operator:
