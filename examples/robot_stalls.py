@@ -32,8 +32,8 @@ import numpy as np
 
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
+from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
 from dsguide.teleop.trial import TrialLog
 
 ZONE = 0.2
