@@ -512,14 +512,14 @@ def tune(
         fig = plot_tune(result.trials, config.search, config.objective, result.best, result.comparison, config.log)
         plot.save_figure(fig, fig_path, 130)
     c, d = result.comparison, result.comparison["difference"]
-    scale, unit = (100.0, " points") if config.objective == "success" else (1.0, "")
+    scale, unit, pct = (100.0, " points", " %") if config.objective == "success" else (1.0, "", "")
     params = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(result.best["params"].items()))
     rows = [
         ("candidates", f"{len(result.trials)} finished in {wall:.1f} s"),
-        ("best", f"{params}: {config.objective} {scale * result.best['value']:.1f} on the tuning participants"),
+        ("best", f"{params}: {config.objective} {scale * result.best['value']:.1f}{pct} on the tuning participants"),
         (
             "held out",
-            f"{c['subjects']} new participants: best {scale * c['best']:.1f}, default {scale * c['default']:.1f} "
+            f"{c['subjects']} new participants: best {scale * c['best']:.1f}{pct}, default {scale * c['default']:.1f}{pct} "
             f"({c['default_is']})",
         ),
         (

@@ -169,7 +169,10 @@ def plot_calibration(result):
     ax.set_ylim(0, 100)
     ax.set_title("success rate [%] (95 % Wilson)", fontsize=9)
     ax = progress
-    ax.semilogy(np.minimum.accumulate(result.history), color="tab:blue")
+    best = np.minimum.accumulate(result.history)
+    ax.plot(best, color="tab:blue")
+    if best[0] > 10 * best[-1] > 0:  # a cold start falls by decades; a warm one by percent, read better linear
+        ax.set_yscale("log")
     ax.set_xlabel("evaluation", fontsize=8)
     ax.set_title("objective D (best so far)", fontsize=9)
     ax.tick_params(labelsize=8)
