@@ -313,13 +313,27 @@ def test_calibrate_command_on_a_subset_of_the_real_study(tmp_path, capsys):
         shutil.copy(f, subset)
     out = tmp_path / "cal"
     assert main(["calibrate", str(subset), "--budget", "4", "--subjects", "4", "--out", str(out), "--quiet"]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
     assert "KS D" in printed and "success recorded / simulated" in printed and "robot stopped following" in printed
     pop = Population.load(out / "population.toml")
     assert pop.yield_ == Population().yield_
+    assert ("no homing phase" in captured.err) == (pop.homing_distance[0] == 0.0)  # a pace without a phase is named
     assert (out / "calibration.png").read_bytes()[-8:-4] == b"IEND"
     assert main(["study", "--population", str(out / "population.toml"), "--subjects", "2", "--trials", "1",
                  "--out", str(tmp_path / "st"), "--quiet"]) == 0  # fmt: skip
+
+
+def test_calibrate_says_when_the_fit_has_no_homing_phase(tmp_path, capsys):
+    """Two evaluations from the default start (no homing phase) keep it: the homing pace then does nothing, and
+    the notes say so."""
+    subset = tmp_path / "logs"
+    subset.mkdir()
+    for f in sorted(REAL.glob("*.csv"))[::5]:
+        shutil.copy(f, subset)
+    assert main(["calibrate", str(subset), "--budget", "2", "--subjects", "2", "--out", str(tmp_path / "cal"), "--quiet"]) == 0
+    assert Population.load(tmp_path / "cal" / "population.toml").homing_distance[0] == 0.0
+    assert "no homing phase, so the fitted homing_pace has no effect" in capsys.readouterr().err
 
 
 def test_the_builtin_calibrated_population_is_shipped_and_differs_from_the_textbook_one():

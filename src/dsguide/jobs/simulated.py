@@ -357,6 +357,9 @@ def calibrate(
     if short:
         notes.append("the search stopped short of a minimum along " + ", ".join(f"{k} (D {-100 * v:.0f} % a step away)"
                      for k, v in short.items()) + f": raise --budget, or continue with --start {pop_path}")  # fmt: skip
+    fitted = fitted_values(result.population)
+    if "homing_pace" in result.identifiability and fitted.get("homing_distance", 1.0) == 0.0:
+        notes.append("the fitted homing_distance is 0: no homing phase, so the fitted homing_pace has no effect")
     for name, (value, bound) in result.settings["start_clipped"].items():
         notes.append(f"--start's {name} {value:.4g} lies outside its search range: the search started from {bound:.4g}")
     share = {who: s["failed"][0] / max(1, s["failed"][1] + s["successful"][1]) for who, s in stalls.items()}  # of all trials
