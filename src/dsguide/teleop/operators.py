@@ -48,8 +48,8 @@ evidence for each):
   to a guidance nor carried by it (both off from then on). Reaches end in a slower, visually guided
   homing phase (the two-component model: Woodworth 1899; Elliott, Helsen & Chua 2001, Psychol.
   Bull. 127), and what is task-relevant is controlled most tightly (Todorov & Jordan 2002): near the
-  target, the progress along the path is the task (where to stop). Free mode shows the pace and the
-  distance (the time spent near the goal); that a guidance is not given way to there is the
+  target, the progress along the path is the task (where to stop). Free mode shows the pace (the
+  time spent near the goal), hardly the distance; that a guidance is not given way to there is the
   literature's part;
 * **a stop rule**: the operator presses stop when their progress has stalled — their intention has
   reached the end of their plan and what they see has stayed within :data:`STOP_RADIUS` of one place
