@@ -20,7 +20,7 @@ Free mode identifies the hand's *plan and timing* — preferred speed and its sp
 how much of the demonstrated detour they remember (corner cut, plan error), motor noise, the start
 latency (from the onset times), where they believe the goal is (from how far short the failed trials
 end), how long they wait at rest before they press stop (from the share of a failed trial spent at
-rest), their pauses (from the share of a successful one) and the pace and extent of their homing
+rest), their pauses (from the share of a successful one) and the pace (weakly, the extent) of their homing
 phase (from the time the robot spends descending onto the target) — but not how a person responds to
 a guidance force (``yield_``, its growth with ``adapt_time``, the co-contraction, that the homing phase
 gives way to none), which never acts in free mode: those keep their literature values (``docs/study.md``).
