@@ -32,6 +32,7 @@ import numpy as np
 
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
+from dsguide.study.calibration import time_in_bands
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
 from dsguide.teleop.trial import TrialLog
@@ -42,6 +43,8 @@ BEFORE = 0.3
 """A stall's distance is read this long before it starts [s] (a stalled robot's distance grows by definition)."""
 BANDS = (0.0, 0.05, 0.10, 0.20, 0.30, math.inf)
 """Distance-to-goal bands [m] of the pace comparison (part 5)."""
+DISTANCE = "command distance"
+"""The robot-command distance ``d``, the first covariate (part 2)."""
 COVARIATES = ("command speed", "command acceleration", "command jerk", "robot speed", "robot acceleration", "lateral offset")
 """The other candidate covariates of a stall hazard (part 2): the command's and the robot's motion (differentiated
 after a :data:`MOTION_CUTOFF` zero-phase low-pass), and how far beside the goal the robot is (horizontally)."""
@@ -58,10 +61,11 @@ if len(sys.argv) > 1 and not (Path(sys.argv[1]) / "Data_Analysis" / "01_Implemen
 
 
 def covariates(log: TrialLog) -> dict:
-    """Per sample, the :data:`COVARIATES` of a log."""
+    """Per sample, the :data:`DISTANCE` and the :data:`COVARIATES` of a log."""
     dt = float(np.median(np.diff(log.t)))
-    out = {}
-    for who, x in (("command", commanded_path(log, scene.beta)), ("robot", log.xr)):
+    cmd = commanded_path(log, scene.beta)
+    out = {DISTANCE: np.linalg.norm(log.xr - cmd, axis=1)}
+    for who, x in (("command", cmd), ("robot", log.xr)):
         v = np.gradient(zero_phase_lowpass(x, 1.0 / dt, MOTION_CUTOFF, 2), dt, axis=0)
         a = np.gradient(v, dt, axis=0)
         out[f"{who} speed"], out[f"{who} acceleration"] = np.linalg.norm(v, axis=1), np.linalg.norm(a, axis=1)
@@ -73,25 +77,26 @@ def covariates(log: TrialLog) -> dict:
 
 def band_times(log: TrialLog) -> np.ndarray:
     """Time [s] the robot spends in each of the :data:`BANDS` of distance from the goal."""
-    dt = float(np.median(np.diff(log.t)))
-    band = np.digitize(np.linalg.norm(log.xr - scene.goal, axis=1), BANDS) - 1
-    return np.bincount(band, minlength=len(BANDS) - 1)[: len(BANDS) - 1] * dt
+    return time_in_bands(log.xr, scene.goal, BANDS, 1.0 / float(np.median(np.diff(log.t))))
+
+
+def stall_chance(c: float, p: int, x: np.ndarray, dt: float) -> float:
+    """The chance that the hazard ``c x^p`` stalls a robot exposed to the covariate values ``x``, ``dt`` apart."""
+    return 1.0 - math.exp(-c * float((x**p).sum()) * dt)
 
 
 # 1. the recorded stalls
-exposure, events, recorded = [], [], []
-other_exposure, other_events = [], []  # the same, for the other covariates
+exposure, events, recorded = [], [], []  # per log: the covariates near the goal before a stall; per stall: their values
 print("recorded free-mode trials with a stall (onset from the trial's start):")
 for path in sorted(logs.glob("*.csv")):
     log = TrialLog.load(path)
-    cmd, dt = commanded_path(log, scene.beta), float(np.median(np.diff(log.t)))
-    gap = np.linalg.norm(log.xr - cmd, axis=1)
+    dt = float(np.median(np.diff(log.t)))
+    cov = covariates(log)
+    gap = cov[DISTANCE]
     near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
     onset = robot_stall(log, scene.beta)
     end = len(log) if math.isnan(onset) else int(np.searchsorted(log.t - log.t[0], onset)) - round(BEFORE / dt)
-    exposure.append((gap[:end][near[:end]], dt))
-    cov = covariates(log)
-    other_exposure.append(({name: v[:end][near[:end]] for name, v in cov.items()}, dt))
+    exposure.append(({name: v[:end][near[:end]] for name, v in cov.items()}, dt))
     row = {"file": path.name, "outcome": log.meta["outcome"], "stall_s": None if math.isnan(onset) else onset}
     if not math.isnan(onset):
         k = int(np.searchsorted(log.t - log.t[0], onset))
@@ -101,8 +106,7 @@ for path in sorted(logs.glob("*.csv")):
                    descent_mm_s=-1e3 * float(log.vr[before, -1]), command_gap_mm=1e3 * float(gap[k]))  # fmt: skip
         row["still_share_after"] = float(np.mean(stalled_samples(log, scene.beta)[k:]))  # sample k + 1 on
         if near[k]:
-            events.append(gap[before])
-            other_events.append({name: v[before] for name, v in cov.items()})
+            events.append({name: v[before] for name, v in cov.items()})
         y, z = row["robot_m"]
         print(f"  {path.name:14s} {log.meta['outcome']:8s} {onset:5.1f} s, robot ({y:.3f}, {z:.3f}), "
               f"{row['goal_distance_mm']:3.0f} mm from the goal, descending at {max(row['descent_mm_s'], 0.0):3.0f} mm/s, "
@@ -114,25 +118,27 @@ succeeded = [r for r in recorded if r["outcome"] == "goal"]
 print(f"  stalls: {sum(r['stall_s'] is not None for r in failed)} of {len(failed)} failed trials, "
       f"{sum(r['stall_s'] is not None for r in succeeded)} of {len(succeeded)} successful")  # fmt: skip
 
-# 2. the hazard c d^p, by maximum likelihood: c = events / integral of d^p over the exposure
+
+# 2. the hazard c x^p, by maximum likelihood: c = events / integral of x^p over the exposure
+def fit_hazard(name: str, p: int) -> dict:
+    """``c`` and the log-likelihood of the stall hazard ``c x^p`` of covariate ``name`` on the free-mode logs."""
+    integral = sum(float((x[name] ** p).sum()) * dt for x, dt in exposure)
+    c = len(events) / integral
+    return {"c": c, "log_likelihood": sum(math.log(c * e[name] ** p) for e in events) - c * integral}
+
+
 hazards = {}
 print(f"stall hazard c d^p while the robot is within {ZONE:g} m of the goal ({len(events)} stalls there):")
 for p in range(4):
-    integral = sum(float((g**p).sum()) * dt for g, dt in exposure)
-    c = len(events) / integral
-    loglik = sum(math.log(c * d**p) for d in events) - c * integral
-    hazards[p] = {"c": c, "log_likelihood": loglik}
-    print(f"  p = {p}: c = {c:.4g}, log-likelihood {loglik:.2f}")
+    hazards[p] = fit_hazard(DISTANCE, p)
+    print(f"  p = {p}: c = {hazards[p]['c']:.4g}, log-likelihood {hazards[p]['log_likelihood']:.2f}")
 best = max(hazards, key=lambda p: hazards[p]["log_likelihood"])
 other_hazards: dict = {}
 print("  other covariates x, hazard c x^p:")
 for name in COVARIATES:
     for p in (1, 2):
-        integral = sum(float((x[name] ** p).sum()) * dt for x, dt in other_exposure)
-        c = len(other_events) / integral
-        loglik = sum(math.log(c * e[name] ** p) for e in other_events) - c * integral
-        other_hazards[f"{name}^{p}"] = {"covariate": name, "p": p, "c": c, "log_likelihood": loglik}
-        print(f"    {name}, p = {p}: log-likelihood {loglik:.2f}")
+        other_hazards[f"{name}^{p}"] = {"covariate": name, "p": p, **fit_hazard(name, p)}
+        print(f"    {name}, p = {p}: log-likelihood {other_hazards[f'{name}^{p}']['log_likelihood']:.2f}")
 
 # 3. the simulated participants' robot-command distance near the goal, and what the best hazard would stall
 population = Population.resolve("calibrated")
@@ -144,7 +150,7 @@ for block in blocks(schedule(12, 3, 0)):
         log = result.log
         gap = np.linalg.norm(log.xr - commanded_path(log, scene.beta), axis=1)[np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE]
         dt = float(log.t[1] - log.t[0])
-        stall = 1.0 - math.exp(-hazards[best]["c"] * float((gap**best).sum()) * dt)
+        stall = stall_chance(hazards[best]["c"], best, gap, dt)
         if spec.kind == "main":  # as the study's statistics: the familiarisation trials are not counted
             by_condition.setdefault(spec.condition, []).append((result.success, float(gap.mean()) if gap.size else 0.0, stall))
             if result.success:
@@ -193,7 +199,8 @@ if len(sys.argv) > 1:
     print(f"the authors' trials in {sys.argv[1]}: stalls, and the free-mode hazard's prediction from each trial's distance")
     for label, success, log in authors_trials(Path(sys.argv[1])):
         onset = robot_stall(log, scene.beta)
-        gap = np.linalg.norm(log.xr - commanded_path(log, scene.beta), axis=1)
+        cov = covariates(log)
+        gap = cov[DISTANCE]
         near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
         end = len(log) if math.isnan(onset) else round(onset * 100.0) - round(BEFORE * 100.0)
         g = gap[:end][near[:end]]
@@ -202,13 +209,11 @@ if len(sys.argv) > 1:
         entry["trials"] += 1
         entry["successful" if success else "failed"][1] += 1
         entry["successful" if success else "failed"][0] += int(not math.isnan(onset))
-        entry["predicted"] += 1.0 - math.exp(-c * float((g**p).sum()) / 100.0)
+        entry["predicted"] += stall_chance(c, p, g, 0.01)  # the logs are at 100 Hz
         entry["mean_gap_mm"].append(1e3 * float(gap[near].mean()) if near.any() else math.nan)
-        cov = covariates(log)
         for key, h in other_hazards.items():
-            x = cov[h["covariate"]][:end][near[:end]]
             entry.setdefault("predicted_by", {}).setdefault(key, 0.0)
-            entry["predicted_by"][key] += 1.0 - math.exp(-h["c"] * float((x ** h["p"]).sum()) / 100.0)
+            entry["predicted_by"][key] += stall_chance(h["c"], h["p"], cov[h["covariate"]][:end][near[:end]], 0.01)
         if success:
             pace["recorded"].setdefault(label, []).append(band_times(log))
     for label, e in guided.items():

@@ -406,8 +406,8 @@ def test_the_homing_intention_advances_at_its_own_pace_without_the_end_ramp():
             op.force(k * 1e-3, end, np.zeros(2), np.zeros(2), seen=end)
         out[homing, pace] = op._s_int
     full = op._speed * 0.5  # 0.5 s at the preferred speed of this trial (a novice's varies), master side
-    assert out[10.0, 1.0] == pytest.approx(full, rel=1e-9)
-    assert out[10.0, 0.5] == pytest.approx(0.5 * full, rel=1e-9)
+    assert out[10.0, 1.0] == pytest.approx(full, rel=1e-9, abs=0.0)
+    assert out[10.0, 0.5] == pytest.approx(0.5 * full, rel=1e-9, abs=0.0)
     assert out[0.0, 1.0] < 0.99 * full  # the ramp: the plan is shorter than 4 lead
 
 
@@ -549,5 +549,5 @@ def test_identifiability_tells_a_one_sided_profile_and_a_search_that_stopped_sho
     out = identifiability(u0, objective(u0), objective)
     names = list(FITTED)
     assert out[names[0]]["shape"] == "one-sided" and not out[names[0]]["pinned"]
-    assert out[names[1]]["descent"] == pytest.approx(0.1, rel=1e-9)
-    assert short_of_minimum(out) == {names[1]: pytest.approx(0.1, rel=1e-9)}
+    assert out[names[1]]["descent"] == pytest.approx(0.1, rel=1e-9, abs=0.0)
+    assert short_of_minimum(out) == {names[1]: pytest.approx(0.1, rel=1e-9, abs=0.0)}

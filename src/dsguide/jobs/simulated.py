@@ -310,12 +310,13 @@ def calibrate(
         finally:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)
+    fitted = fitted_values(result.population)
     with progress.stage("population file, figure"):
         pop_path = atomic_write_text(out / "population.toml", population_toml(result, str(logdir)))
         summary = {
             "source": str(logdir),
             "scene": scene.name,
-            "fitted": fitted_values(result.population),
+            "fitted": fitted,
             "objective": result.objective,
             "terms": result.terms,
             "fit": result.fit,
@@ -330,7 +331,7 @@ def calibrate(
         plot.save_figure(plot_calibration(result), fig_path, 130)
     rows = [("recorded trials", f"{len(real)} ({100 * result.fit['success']['real']:.0f} % successful)")]
     rows.append(("robot lag (measured, median)", f"{result.settings['robot_lag_s']:.3g} s"))
-    rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted_values(result.population).items()]
+    rows += [(f"fitted {k}", f"{v:.4g}") for k, v in fitted.items()]
     rows.append(("objective D", f"{result.objective:.4g} ({result.settings['evaluations']} evaluations)"))
     pinned = [k for k, v in result.identifiability.items() if v["pinned"]]
     rows.append(("pinned by the data (profile)", f"{', '.join(pinned) or 'none'} of {len(result.identifiability)}"))
@@ -357,8 +358,7 @@ def calibrate(
     if short:
         notes.append("the search stopped short of a minimum along " + ", ".join(f"{k} (D {-100 * v:.0f} % a step away)"
                      for k, v in short.items()) + f": raise --budget, or continue with --start {pop_path}")  # fmt: skip
-    fitted = fitted_values(result.population)
-    if "homing_pace" in result.identifiability and fitted.get("homing_distance", 1.0) == 0.0:
+    if "homing_pace" in result.identifiability and fitted["homing_distance"] == 0.0:
         notes.append("the fitted homing_distance is 0: no homing phase, so the fitted homing_pace has no effect")
     for name, (value, bound) in result.settings["start_clipped"].items():
         notes.append(f"--start's {name} {value:.4g} lies outside its search range: the search started from {bound:.4g}")

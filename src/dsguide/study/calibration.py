@@ -66,6 +66,7 @@ __all__ = [
     "stall_counts",
     "stalled_samples",
     "start_clipped",
+    "time_in_bands",
     "trial_features",
 ]
 
@@ -161,10 +162,7 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
     rest = float(np.mean(speed < REST_SPEED))
     _, ldj = jerk_rms(t, x)
     nan = math.nan
-    approach = nan
-    if success and goal is not None:
-        d = np.linalg.norm(x - np.asarray(goal, dtype=float), axis=1)
-        approach = float(np.count_nonzero((d >= APPROACH_BAND[0]) & (d < APPROACH_BAND[1]))) / FEATURE_RATE
+    approach = float(time_in_bands(x, goal, APPROACH_BAND, FEATURE_RATE)[0]) if success and goal is not None else nan
     out.update(
         time_s=float(t[-1] - t_start) if success else nan,  # from the trial's start (metrics.trial_metrics)
         path_length_m=float(np.linalg.norm(np.diff(x, axis=0), axis=1).sum()) if success else nan,
@@ -178,6 +176,14 @@ def trial_features(log: TrialLog, demonstration: np.ndarray, *, success: bool | 
         rest_share_failed=nan if success else rest,
     )
     return out
+
+
+def time_in_bands(x: np.ndarray, goal, edges, rate: float) -> np.ndarray:
+    """Time [s] a path sampled at ``rate`` [Hz] spends in each band ``[edges[i], edges[i + 1])`` of distance from
+    ``goal`` (``edges`` ascending; samples outside them are not counted)."""
+    band = np.digitize(np.linalg.norm(np.asarray(x) - np.asarray(goal, dtype=float), axis=1), edges) - 1
+    n = len(edges) - 1
+    return np.bincount(band[(band >= 0) & (band < n)], minlength=n) / rate
 
 
 MIN_TRIALS = 5
@@ -555,6 +561,7 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
             D.append(float(objective(u)) if u[i] != u0[i] else D0)
             values.append(_unit_value(u[i], lo, hi, log_scale))
         rise = [(d - D0) / max(abs(D0), 1e-12) for d in D]
+        shape = "pinned" if min(rise) > PINNED_RISE else "one-sided" if max(rise) > PINNED_RISE else "flat"
         out[name] = {
             "value": _unit_value(float(u0[i]), lo, hi, log_scale),
             "lower": values[0],
@@ -564,8 +571,8 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
             "rise_lower": rise[0],
             "rise_upper": rise[1],
             "curvature": (D[0] + D[1] - 2.0 * D0) / step**2,
-            "pinned": bool(min(rise) > PINNED_RISE),
-            "shape": "pinned" if min(rise) > PINNED_RISE else "one-sided" if max(rise) > PINNED_RISE else "flat",
+            "pinned": shape == "pinned",
+            "shape": shape,
             "descent": max(0.0, -min(rise)),
         }
     return out
@@ -574,7 +581,7 @@ def identifiability(u0: np.ndarray, D0: float, objective, step: float = IDENTIFI
 def short_of_minimum(profile: dict) -> dict:
     """The parameters of an :func:`identifiability` profile along which a step lowers ``D`` by more than
     :data:`DESCENT_FALL`: name -> the share it falls."""
-    return {k: v["descent"] for k, v in profile.items() if v.get("descent", 0.0) > DESCENT_FALL}
+    return {k: v["descent"] for k, v in profile.items() if v["descent"] > DESCENT_FALL}
 
 
 def start_clipped(population: Population) -> dict:
