@@ -352,6 +352,10 @@ def cmd_analyze(args) -> int:
         questionnaires=args.questionnaires,
         preferences=args.preferences,
         failed_time=args.failed_time,
+        paper=args.paper,
+        bootstrap=args.bootstrap,
+        subjects=args.subjects,
+        seed=args.seed,
         progress=Progress(0, quiet=args.quiet),
         overwrite=args.force,
     )
@@ -583,6 +587,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--questionnaires", help="CSV: subject, condition, tlx (or sub-scales), q1, q2, q3")
     p.add_argument("--preferences", help="CSV: subject, preferred")
     p.add_argument("--failed-time", choices=["longest", "successful"], default="longest", help="time of failed trials (SPEC 14)")
+    p.add_argument("--paper", action="store_true", help="the table is of the paper's task: compare with its statements")
+    p.add_argument("--bootstrap", type=int, default=0, metavar="B", help="participant bootstrap: B draws (default 0: none)")
+    p.add_argument("--subjects", type=int, help="participants per bootstrap draw (default: the table's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap draws (default 0)")
     p.add_argument("--out", default="dsguide-analysis", help="output folder (default: dsguide-analysis/)")
     quiet(p)
     p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")

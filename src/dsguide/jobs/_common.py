@@ -18,6 +18,7 @@ from ..io import atomic_write_text, check_new_outputs, check_writable_dir
 from ..report import write_report
 from ..robots import ROBOTS, make_follower
 from ..scene import Scene, default_scene
+from ..study.bootstrap import describe as describe_bootstrap
 from ..study.figures import plot_study
 from ..teleop.scenarios import scene_demonstrations
 
@@ -165,7 +166,15 @@ def _mean_sd(mean: float, sd: float) -> str:
 
 
 def _stats_report(
-    stats: dict, out: Path, title: str, intro: str, paper: list | None = None, replicates: dict | None = None
+    stats: dict,
+    out: Path,
+    title: str,
+    intro: str,
+    paper: list | None = None,
+    replicates: dict | None = None,
+    *,
+    bootstrap: dict | None = None,
+    who: str = "simulation",
 ) -> tuple[Path, list]:
     plot_study(stats, out / "study.png")
     conds = stats["conditions"]
@@ -188,10 +197,11 @@ def _stats_report(
     if paper:
         agree = sum(r["agrees"] for r in paper)
         text = (
-            f"The simulation agrees with {agree} of the paper's {len(paper)} statements (success within 15 points; "
-            "the same significant pairs, in the same direction, at p < 0.05). The paper gives no means for time and jerk."
+            f"The {who} agree{'s' if who == 'simulation' else ''} with {agree} of the paper's {len(paper)} statements "
+            "(success within 15 points; the same significant pairs, in the same direction, at p < 0.05). The paper "
+            "gives no means for time and jerk."
         )
-        columns: tuple = ("statement", "paper", "simulation", "agrees")
+        columns: tuple = ("statement", "paper", who, "agrees")
         table = [(r["measure"], r["paper"], r["simulation"], "yes" if r["agrees"] else "no") for r in paper]
         if replicates:
             by = {r["measure"]: r for r in replicates["statements"]}
@@ -201,8 +211,30 @@ def _stats_report(
                      "Wilson 95 % interval.")  # fmt: skip
             columns = (*columns, f"agrees in {R} replicates")
             table = [(*row, _share(by.get(row[0]))) for row in table]
+        if bootstrap and "statements" in bootstrap:
+            by = {r["measure"]: r for r in bootstrap["statements"]}
+            lo, hi = bootstrap["agree_range_90"]
+            text += (f" The last column is how often each statement holds in {bootstrap['resamples']} draws of "
+                     f"{bootstrap['subjects']} of these {bootstrap['study_subjects']} participants with replacement "
+                     f"(the participant bootstrap, Wilson 95 % interval); a draw agrees with {bootstrap['agree_median']:.0f} "
+                     f"statements at the median, {lo:.0f}-{hi:.0f} in 90 % of the draws.")  # fmt: skip
+            columns = (*columns, f"holds in {bootstrap['resamples']} draws of {bootstrap['subjects']}")
+            table = [(*row, _share(by.get(row[0]))) for row in table]
         sections.append({"heading": "Against the paper (Xue, Michel & Lee, section 3.4 and Fig. 7)", "text": text,
                          "columns": columns, "table": table})  # fmt: skip
+    if bootstrap:
+        shares = [_share({**r, "agrees": r["significant"], "replicates": bootstrap["resamples"]}) for r in bootstrap["tests"]]
+        sections.append({
+            "heading": "Participant bootstrap",
+            "text": (f"{bootstrap['resamples']} draws of {bootstrap['subjects']} participants with replacement from the "
+                     f"{bootstrap['study_subjects']} here (seed {bootstrap['seed']}), each analysed as the table is: how often "
+                     "each test is significant (p < 0.05, Bonferroni-corrected pairs), with a Wilson 95 % interval. A draw "
+                     "repeats people, so it varies less than a new sample would: a share says how firm a finding of this "
+                     "study is, not the power of a new one (a difference the study does not find can still recur in a "
+                     "third of the draws)."),
+            "columns": ("metric", "test", "significant in"),
+            "table": [(r["metric"], r["test"], share) for r, share in zip(bootstrap["tests"], shares, strict=True)],
+        })  # fmt: skip
     report = write_report(
         out / "report.html",
         title,
@@ -232,11 +264,13 @@ def _stats_report(
         if replicates:
             held = sum(r["share"] > 0.5 for r in replicates["statements"])
             printed.append((f"over {len(replicates['seeds'])} replicates", f"{held} of {len(paper)} statements hold in most"))
+    if bootstrap:
+        printed.append(("participant bootstrap", describe_bootstrap(bootstrap) + " (report.html)"))
     return report, printed
 
 
 def _share(row: dict | None) -> str:
-    """``k / R (share %, [low, high] %)`` of a replicated statement."""
+    """``k / R (share %, [low, high] %)`` of a replicated statement (or a test over bootstrap draws)."""
     if row is None:
         return ""
     lo, hi = row["interval"]

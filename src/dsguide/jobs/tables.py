@@ -11,7 +11,10 @@ from .._progress import Progress
 from ..errors import UserError
 from ..io import atomic_write_json, atomic_write_text, check_new_output, check_new_outputs, check_writable_dir
 from ..scene import Scene
+from ..study.bootstrap import bootstrap as participant_bootstrap
+from ..study.paper import compare_with_paper
 from ..study.stats import analyze as analyze_tables
+from ..study.tables import read_trials
 from ..teleop.metrics import trial_metrics
 from ..teleop.trial import TrialLog
 from ._common import CONTROLLER_CONDITIONS, DEFAULT_SUBJECT, METRICS_COLUMNS, JobResult, _stats_report, _use_agg
@@ -117,6 +120,10 @@ def analyze(
     questionnaires=None,
     preferences=None,
     failed_time: str = "longest",
+    paper: bool = False,
+    bootstrap: int = 0,
+    subjects: int | None = None,
+    seed: int = 0,
     progress: Progress | None = None,
     overwrite: bool = False,
 ) -> JobResult:
@@ -131,20 +138,46 @@ def analyze(
     questionnaires, preferences : str or Path, optional
         The questionnaire and preference tables.
     failed_time : {"longest", "successful"}
+    paper : bool
+        The table is of the paper's task: compare it with the paper's statements (``paper_comparison``).
+    bootstrap : int
+        Draws of the participant bootstrap (:mod:`dsguide.study.bootstrap`; 0: none): how often each test
+        (and with ``paper`` each statement) holds with ``subjects`` participants like these.
+    subjects : int, optional
+        Participants per bootstrap draw (default: as many as the table has).
+    seed : int
+        Seed of the bootstrap's draws.
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     overwrite : bool
         Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
     _use_agg()
+    if subjects is not None and not bootstrap:
+        raise UserError("analyze: --subjects is the size of a bootstrap draw; give --bootstrap B as well")
     out = check_new_outputs(check_writable_dir(out), ("stats.json", "report.html"), overwrite)
     progress = progress or Progress(0, quiet=True)
-    progress.total = 2
+    progress.total = 2 + bool(bootstrap)
     with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):
         stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time)
+        comparison = None
+        if paper:
+            missing = [m for m in ("time_s", "jerk") if m not in stats["metrics"]] + [
+                c for c in ("VS", "OL", "FL", "FR") if c not in stats["conditions"]]  # fmt: skip
+            if missing:
+                raise UserError(f"analyze --paper: {trials_path} has no {', '.join(missing)}; the paper's statements are "
+                                "about its four conditions' success, execution time (time_s) and jerk")  # fmt: skip
+            comparison = stats["paper_comparison"] = compare_with_paper(stats)
+    if bootstrap:
+        trials, metrics = read_trials(trials_path)
+        n = subjects or stats["n_subjects"]
+        with progress.stage(f"participant bootstrap: {bootstrap} draws of {n} participants"):
+            stats["bootstrap"] = participant_bootstrap(trials, metrics, resamples=bootstrap, subjects=subjects, seed=seed,
+                                                       failed_time_rule=failed_time, paper=paper, progress=progress)  # fmt: skip
     with progress.stage("writing stats.json, the figure and the report"):
         atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(
-            stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {trials_path}."
-        )
+            stats, out, "dsguide analyze", f"{stats['n_subjects']} subjects, {stats['n_trials']} trials from {trials_path}.",
+            comparison, bootstrap=stats.get("bootstrap"), who="data",
+        )  # fmt: skip
     return JobResult([out / "stats.json", report], rows, stats)

@@ -24,7 +24,8 @@ from .._names import MIN_TEST_SUBJECTS
 from ..errors import UserError
 from .tables import CONDITIONS, TableError, read_preferences, read_questionnaires, read_trials
 
-__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "mark", "signed_rank_test", "subject_means"]
+__all__ = ["ALPHA", "FAILED_TIME_RULES", "TENDENCY", "analyze", "analyze_metric", "analyze_trials", "mark", "signed_rank_test",
+           "subject_means"]  # fmt: skip
 
 ALPHA = 0.05
 """Significance level."""
@@ -222,13 +223,11 @@ def _wilcoxon_posthoc(Y: np.ndarray, conditions: list) -> list[dict]:
     return out
 
 
-def analyze(
-    trials_path, questionnaires_path=None, preferences_path=None, *, failed_time_rule: str = "longest", conditions=CONDITIONS
-) -> dict:
-    """Run the whole pipeline on tidy CSV files; returns the ``stats.json`` content (schema in ``docs/study.md``)."""
-    trials, metrics = read_trials(trials_path, conditions)
+def analyze_trials(trials: list[dict], metrics, *, failed_time_rule: str = "longest", conditions=CONDITIONS) -> dict:
+    """The trials part of ``stats.json`` (success rates and every metric's tests) for rows as :func:`read_trials`
+    returns them: the pipeline :func:`analyze` runs, and :mod:`~dsguide.study.bootstrap` runs on resamples."""
     present = [c for c in conditions if any(r["condition"] == c for r in trials)]
-    subjects = sorted({r["subject"] for r in trials})
+    subjects = {r["subject"] for r in trials}
     out = {
         "conditions": present,
         "n_subjects": len(subjects),
@@ -247,6 +246,16 @@ def analyze(
         }
         for c in present
     }
+    out["metrics"] = {m: analyze_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
+    return out
+
+
+def analyze(
+    trials_path, questionnaires_path=None, preferences_path=None, *, failed_time_rule: str = "longest", conditions=CONDITIONS
+) -> dict:
+    """Run the whole pipeline on tidy CSV files; returns the ``stats.json`` content (schema in ``docs/study.md``)."""
+    trials, metrics = read_trials(trials_path, conditions)
+    subjects = sorted({r["subject"] for r in trials})
     q = prefs = None
     if questionnaires_path:  # every table is read and checked before any statistics
         q = read_questionnaires(questionnaires_path, conditions)
@@ -254,7 +263,10 @@ def analyze(
     if preferences_path:
         prefs = read_preferences(preferences_path, conditions)
         _same_subjects(prefs, subjects, preferences_path, trials_path)
-    out["metrics"] = {m: analyze_metric(subject_means(trials, m, failed_time_rule), present) for m in metrics}
+    if failed_time_rule not in FAILED_TIME_RULES:
+        raise UserError(f"failed_time_rule must be one of {FAILED_TIME_RULES}, got {failed_time_rule!r}")
+    out = analyze_trials(trials, metrics, failed_time_rule=failed_time_rule, conditions=conditions)
+    present = out["conditions"]
     if q is not None:
         qs = {"tlx": analyze_metric(_by_subject(q, "tlx"), present)}
         guided = [c for c in present if c != "FR"]  # GQ judges the guidance: free mode excluded
