@@ -23,15 +23,16 @@ misses) and writes them to ``robot_stalls.json`` in the current folder:
 
 import json
 import math
-import re
 import sys
 from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 
+from dsguide.errors import UserError
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
+from dsguide.study.authors import recorded_trials, study_folder
 from dsguide.study.calibration import time_in_bands
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
@@ -55,9 +56,11 @@ scene = default_scene()
 logs = Path(__file__).resolve().parents[1] / "data" / "real_study_free" / "logs"
 if not logs.is_dir():
     raise SystemExit(f"{logs}: not found; run this example from a clone of dsguide (the real logs ship with it)")
-if len(sys.argv) > 1 and not (Path(sys.argv[1]) / "Data_Analysis" / "01_Implementation" / "analyze_userstudy.m").is_file():
-    raise SystemExit(f"{sys.argv[1]}: not a checkout of the authors' repository (no Data_Analysis/01_Implementation/"
-                     "analyze_userstudy.m)")  # fmt: skip
+if len(sys.argv) > 1:
+    try:
+        study_folder(sys.argv[1])
+    except UserError as e:
+        raise SystemExit(f"robot_stalls: {e}") from None
 
 
 def covariates(log: TrialLog) -> dict:
@@ -168,29 +171,13 @@ for c, trials in by_condition.items():
 
 # 4. the authors' 120 real trials (optional): stalls per condition, and what the free-mode hazard predicts
 def authors_trials(root: Path):
-    """``(condition, success, log)`` of every trial in a checkout of the authors' repository."""
-    study = root / "Data_Analysis" / "01_Implementation"
-    script = (study / "analyze_userstudy.m").read_text()
-    names = re.findall(r"'(\w+)'", re.search(r"exp\.name = \{(.*?)\};", script).group(1))
-    flags = np.zeros((len(names), 4, 3), dtype=int)  # the authors' success flags: subject, condition, trial
-    for k, rows in re.findall(r"exp\.detailed\(:,:,(\d)\) = \[(.*?)\];", script):
-        flags[:, :, int(k) - 1] = [[int(v) for v in r.split(",")] for r in rows.split(";")]
-    for i, name in enumerate(names):
-        for j, (folder, label) in enumerate(zip(("no_controller", "impedance", "flow", "vsds"), ("FR", "OL", "FL", "VS"),
-                                                strict=True)):  # fmt: skip
-            for k in range(3):
-                base = study / "user_study" / f"{i + 1:02d}" / f"{name}_{folder}_{k + 1}_"
-                xr, xd = (np.loadtxt(f"{base}{what}.txt")[:, 1:3] for what in ("robot_real", "robot_desired"))
-                rows = min(len(xr), len(xd))
-                sane = np.all(np.abs(xr[:rows]) < 10.0, axis=1) & np.all(np.abs(xd[:rows]) < 10.0, axis=1)
-                if not sane.all():  # one logged row is corrupt (1e243 m): drop it
-                    print(f"  {base.name}*: corrupt sample(s) dropped, at {np.flatnonzero(~sane).tolist()}")
-                xr, xd = xr[:rows][sane], xd[:rows][sane]
-                rows = len(xr)
-                xr, xd = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (xr, xd))  # as shipped
-                log = TrialLog.empty(2, len(xr))
-                log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta  # command = xd
-                yield label, bool(flags[i, j, k]), log
+    """``(condition, success, log)`` of every trial in a checkout of the authors' repository, at 100 Hz as shipped."""
+    for tr in recorded_trials(root):
+        rows = len(tr.t)
+        xr, xd = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (tr.robot, tr.command))  # as shipped
+        log = TrialLog.empty(2, len(xr))
+        log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta  # command = xd
+        yield tr.condition, tr.success, log
 
 
 guided = {}
