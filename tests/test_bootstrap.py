@@ -159,3 +159,21 @@ def test_analyze_paper_needs_the_papers_conditions_and_metrics(tmp_path):
         w.writerows([r["subject"], r["condition"], r["trial"], int(r["success"]), r["time_s"]] for r in rows)
     r = _dsguide("analyze", str(path), "--paper", "--out", "a", cwd=tmp_path)
     assert r.returncode != 0 and "has no jerk" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_statement_figure_puts_each_series_marker_at_its_share_in_the_first_series_order():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from dsguide.study.figures import plot_statement_shares
+
+    def rows(shares):
+        return [{"measure": m, "share": s, "interval": [max(0.0, s - 0.1), min(1.0, s + 0.1)]} for m, s in shares.items()]
+
+    fig = plot_statement_shares({"real": rows({"a": 0.2, "b": 0.9}), "simulated": rows({"b": 0.5, "a": 1.0})})
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]  # the first series' order, top to bottom
+    real, simulated = (c.lines[0].get_data() for c in ax.containers)  # the markers of each errorbar series
+    assert list(real[0]) == pytest.approx([20.0, 90.0]) and list(simulated[0]) == pytest.approx([100.0, 50.0])
+    assert all(r < s for r, s in zip(real[1], simulated[1], strict=True))  # side by side within a statement's row
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["real", "simulated"]

@@ -296,3 +296,32 @@ def plot_tune(trials: list[dict], search: dict, objective: str, best: dict, comp
         fontsize=9,
     )
     return fig
+
+
+def plot_statement_shares(series: dict[str, list[dict]], title: str = ""):
+    """How often each of the paper's statements holds, one row per statement and one marker per series
+    (``{label: rows}``, each row as :func:`~dsguide.study.replicates.agreement` gives it: ``measure``, ``share``,
+    ``interval``), with its Wilson 95 % interval; the statements in the first series' order, top to bottom."""
+    import matplotlib.pyplot as plt
+
+    labels = list(series)
+    order = [r["measure"] for r in series[labels[0]]]
+    fig, ax = plt.subplots(figsize=(8.0, 0.32 * len(order) + 1.4), constrained_layout=True)
+    step = 0.6 / max(1, len(labels) - 1) if len(labels) > 1 else 0.0
+    for k, label in enumerate(labels):
+        by = {r["measure"]: r for r in series[label]}
+        y = np.array([i - 0.3 + k * step for i, m in enumerate(order) if m in by])
+        rows = [by[m] for m in order if m in by]
+        share = 100 * np.array([r["share"] for r in rows])
+        lo, hi = (100 * np.array([r["interval"][j] for r in rows]) for j in (0, 1))
+        ax.errorbar(share, y, xerr=[share - lo, hi - share], fmt="o", ms=4, capsize=2, lw=1, label=label)
+    ax.axvline(50, color="0.5", ls="--", lw=0.8)
+    ax.set_yticks(range(len(order)), order, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(-3, 103)
+    ax.set_xlabel("holds in [%] (Wilson 95 % interval)")
+    ax.grid(axis="x", alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.legend(fontsize=8, loc="outside lower center", ncols=len(labels), frameon=False)
+    return fig
