@@ -32,7 +32,7 @@ import numpy as np
 from dsguide.errors import UserError
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.authors import recorded_trials, study_folder
+from dsguide.study.authors import PLANE_X, recorded_trials, study_folder
 from dsguide.study.calibration import time_in_bands
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
@@ -49,6 +49,8 @@ DISTANCE = "command distance"
 COVARIATES = ("command speed", "command acceleration", "command jerk", "robot speed", "robot acceleration", "lateral offset")
 """The other candidate covariates of a stall hazard (part 2): the command's and the robot's motion (differentiated
 after a :data:`MOTION_CUTOFF` zero-phase low-pass), and how far beside the goal the robot is (horizontally)."""
+OFF_PLANE_MM = 10.0
+"""A robot this far from its task plane [mm] has been pushed out of it (part 4: the stalled arm is)."""
 MOTION_CUTOFF = 5.0
 """Low-pass cut-off [Hz] of the positions before they are differentiated for the covariates."""
 
@@ -171,21 +173,29 @@ for c, trials in by_condition.items():
 
 # 4. the authors' 120 real trials (optional): stalls per condition, and what the free-mode hazard predicts
 def authors_trials(root: Path):
-    """``(condition, success, log)`` of every trial in a checkout of the authors' repository, at 100 Hz as shipped."""
+    """``(condition, success, log, off_plane)`` of every trial in a checkout of the authors' repository, at 100 Hz as
+    shipped; ``off_plane`` is how far the robot is from the task plane its command keeps to [m]."""
     for tr in recorded_trials(root):
         rows = len(tr.t)
-        xr, xd = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (tr.robot, tr.command))  # as shipped
+        xr, xd, x = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (tr.robot, tr.command, tr.robot_x))
         log = TrialLog.empty(2, len(xr))
         log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta  # command = xd
-        yield tr.condition, tr.success, log
+        yield tr.condition, tr.success, log, np.abs(x - PLANE_X)
 
 
 guided = {}
 if len(sys.argv) > 1:
     c, p = hazards[best]["c"], best
     print(f"the authors' trials in {sys.argv[1]}: stalls, and the free-mode hazard's prediction from each trial's distance")
-    for label, success, log in authors_trials(Path(sys.argv[1])):
+    off_plane = {"stalled, after the onset": [], "stalled, before it": [], "successful, no stall": []}
+    for label, success, log, off in authors_trials(Path(sys.argv[1])):
         onset = robot_stall(log, scene.beta)
+        if not math.isnan(onset):
+            k = round(onset * 100.0)
+            off_plane["stalled, after the onset"].append(1e3 * float(off[k:].max()))
+            off_plane["stalled, before it"].append(1e3 * float(off[:k].max()))
+        elif success:
+            off_plane["successful, no stall"].append(1e3 * float(off.max()))
         cov = covariates(log)
         gap = cov[DISTANCE]
         near = np.linalg.norm(log.xr - scene.goal, axis=1) < ZONE
@@ -215,6 +225,11 @@ if len(sys.argv) > 1:
         share = {c: 100 * guided[c]["predicted_by"][key] / guided[c]["trials"] for c in ("FR", "OL", "FL", "VS")}
         shares = " / ".join(f"{v:3.0f}" for v in share.values())
         print(f"    {key:24s} {shares} %  (free-mode log-likelihood {h['log_likelihood']:.2f})")
+    print(f"  the robot's largest distance from the task plane (x = {PLANE_X} m, where its command keeps it) [mm]:")
+    for key, v in off_plane.items():
+        far = sum(d > OFF_PLANE_MM for d in v)
+        print(f"    {key:26s} median {np.median(v):5.1f}, {min(v):4.1f}-{max(v):4.1f}; "
+              f"beyond {OFF_PLANE_MM:.0f} mm in {far} of {len(v)}")  # fmt: skip
 
 # 5. where the time of a successful trial goes, by distance from the goal: recorded against simulated
 bands = [f"{100 * lo:.0f}-{100 * hi:.0f} cm" if math.isfinite(hi) else f"> {100 * lo:.0f} cm" for lo, hi in pairwise(BANDS)]
@@ -226,6 +241,7 @@ for c in ("VS", "OL", "FL", "FR"):
             print(f"  {c} {who:9s} " + "  ".join(f"{v:5.2f}" for v in rows[c]))
 
 results = {"recorded": recorded, "hazards": hazards, "other_hazards": other_hazards, "simulated": simulated,
-           "authors_trials": guided, "pace_bands": bands, "pace": paces}  # fmt: skip
+           "authors_trials": guided, "off_plane_mm": off_plane if len(sys.argv) > 1 else None, "pace_bands": bands,
+           "pace": paces}  # fmt: skip
 Path("robot_stalls.json").write_text(json.dumps(results, indent=2))
 print("wrote robot_stalls.json")

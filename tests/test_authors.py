@@ -57,7 +57,7 @@ def test_every_trial_is_read_with_its_flag_and_time(tmp_path):
         i, j, k = int(t.subject[1:]) - 1, [c for c, _ in FOLDERS].index(t.condition), t.trial - 1
         assert t.success == bool(FLAGS[i, j, k])
         assert math.isnan(t.time_s) if not t.success else t.time_s == 10.0 + 12 * i + 3 * j + k  # the misfiled one moved
-        assert t.robot.shape == t.command.shape == (len(t.t), 2)
+        assert t.robot.shape == t.command.shape == (len(t.t), 2) and np.all(t.robot_x == -0.42)
     bob_flow = next(t for t in trials if (t.subject, t.condition, t.trial) == ("P02", "FL", 1))
     assert len(bob_flow.t) == 2999 and np.all(np.abs(bob_flow.command) < 10)  # the corrupt sample dropped, in both
     assert bob_flow.t[1000] == pytest.approx(1001 / RATE)  # and its time is kept

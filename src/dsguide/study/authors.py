@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import UserError
 from ..teleop.metrics import FAILED_TRIAL_SHARE, MIN_JERK_SAMPLES, OnsetRule, jerk_rms
 
-__all__ = ["FOLDERS", "RATE", "RecordedTrial", "recorded_trials", "study_folder", "trials_table"]
+__all__ = ["FOLDERS", "PLANE_X", "RATE", "RecordedTrial", "recorded_trials", "study_folder", "trials_table"]
 
 FOLDERS = (("FR", "no_controller"), ("OL", "impedance"), ("FL", "flow"), ("VS", "vsds"))
 """dsguide's condition labels and the authors' file-name parts, in the order of their tables."""
@@ -37,6 +37,8 @@ RATE = 500.0
 """The recordings' rate [Hz] (the authors' control loop)."""
 TRIALS = 3
 """Trials per participant and condition."""
+PLANE_X = -0.419664
+"""The x [m] at which the authors' loop holds the robot's command (``Shared_control.cpp``): the task plane."""
 CORRUPT_M = 10.0
 """A sample with a coordinate this large [m] is corrupt (one of the authors' rows holds 1e243 m)."""
 
@@ -45,7 +47,8 @@ CORRUPT_M = 10.0
 class RecordedTrial:
     """One real trial: ``subject`` (``P01`` ... in the authors' order), ``condition``, ``trial`` (1-3), the
     authors' ``success`` flag and execution time ``time_s`` (NaN for a failed trial), ``t`` [s] and the
-    robot's ``robot`` and commanded ``command`` positions in the task plane (y, z) [m], shape (T, 2)."""
+    robot's ``robot`` and commanded ``command`` positions in the task plane (y, z) [m], shape (T, 2), and the
+    robot's coordinate across the plane ``robot_x`` [m], shape (T,) (its command holds it at :data:`PLANE_X`)."""
 
     subject: str
     condition: str
@@ -55,6 +58,7 @@ class RecordedTrial:
     t: np.ndarray
     robot: np.ndarray
     command: np.ndarray
+    robot_x: np.ndarray
 
 
 def study_folder(root) -> Path:
@@ -123,18 +127,18 @@ def recorded_trials(root) -> Iterator[RecordedTrial]:
                 sane = np.all(np.abs(xr) < CORRUPT_M, axis=1) & np.all(np.abs(xd) < CORRUPT_M, axis=1)
                 t = np.arange(rows)[sane] / RATE
                 yield RecordedTrial(f"P{i + 1:02d}", label, k + 1, bool(flags[i, j, k]), float(times[i, j, k]), t,
-                                    xr[sane], xd[sane])  # fmt: skip
+                                    xr[sane, 1:], xd[sane, 1:], xr[sane, 0])  # fmt: skip
 
 
 def _recording(path: Path) -> np.ndarray:
-    """The task-plane columns (y, z) of one recording."""
+    """The columns x, y, z of one recording (the task plane is y-z)."""
     try:
         data = np.loadtxt(path, ndmin=2)
     except (OSError, ValueError) as e:
         raise UserError(f"{path}: {e}") from None
     if data.shape[1] < 3 or len(data) < MIN_JERK_SAMPLES:
         raise UserError(f"{path}: {data.shape[0]} x {data.shape[1]} values; expected rows of x y z, at least {MIN_JERK_SAMPLES}")
-    return data[:, 1:3]
+    return data[:, :3]
 
 
 def trials_table(trials) -> list[dict]:
