@@ -79,7 +79,8 @@ def test_a_larger_draw_finds_a_moderate_effect_more_often():
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [({"resamples": 5}, "at least 10"), ({"resamples": 1.5e2}, "integer"),
-                                                 ({"resamples": 20, "subjects": 2}, "at least 3")])  # fmt: skip
+                                                 ({"resamples": 20, "subjects": 2}, "at least 3"),
+                                                 ({"resamples": 20, "seed": -1}, "non-negative")])  # fmt: skip
 def test_bootstrap_refuses_too_few_draws_or_participants(kwargs, message):
     with pytest.raises(UserError, match=message):
         bootstrap(_table(4, 0.0), ["jerk"], **kwargs)

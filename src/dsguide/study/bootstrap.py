@@ -94,6 +94,8 @@ def bootstrap(
     n = n_study if subjects is None else subjects
     if not (isinstance(n, int) and n >= 3):
         raise UserError(f"bootstrap: subjects must be an integer of at least 3 (what the paired tests need), got {n!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise UserError(f"bootstrap: seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     counts: dict[tuple[str, str], int] = defaultdict(int)
     comparisons = []
