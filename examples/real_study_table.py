@@ -10,9 +10,9 @@ condition: success, mean time of the successful trials, mean jerk of all, the su
 trials) is what ``docs/study.md`` quotes; ``dsguide analyze TABLE --paper`` scores a table against the paper.
 """
 
+import argparse
 import csv
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +20,15 @@ import numpy as np
 from dsguide.errors import UserError
 from dsguide.study.authors import FOLDERS, recorded_trials, trials_table
 
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("checkout", nargs="?", help="a checkout of the authors' repository (default: summarise the shipped table)")
+parser.add_argument("out", nargs="?", default="real_study_trials.csv", help="the table to write (default real_study_trials.csv)")
+args = parser.parse_args()
 shipped = Path(__file__).resolve().parents[1] / "data" / "real_study" / "trials.csv"
-if len(sys.argv) > 1:
-    out = Path(sys.argv[2] if len(sys.argv) > 2 else "real_study_trials.csv")
+if args.checkout:
+    out = Path(args.out)
     try:
-        rows = trials_table(recorded_trials(sys.argv[1]))
+        rows = trials_table(recorded_trials(args.checkout))
     except UserError as e:
         raise SystemExit(f"real_study_table: {e}") from None
     with out.open("w", newline="") as f:

@@ -10,7 +10,7 @@ against the paper*):
   as ``dsguide study --replicates R``).
 
 The defaults (3 seeds, 200 draws, about a minute) show the shape; docs/img/statements_real_vs_simulated.png is
-``--seeds 20 --draws 1000`` (about 8 minutes on 2 cores). Prints the three series' shares.
+``--seeds 20 --draws 1000`` (3-5 minutes on 2 cores). Prints the three series' shares.
 """
 
 import argparse

@@ -136,12 +136,15 @@ def test_analyze_scores_the_real_study_against_the_paper_with_a_bootstrap(tmp_pa
     assert "12 of 14 statements" in r.stdout and "participant bootstrap" in r.stdout
     html = (tmp_path / "a" / "report.html").read_text()
     assert "holds in 20 draws of 12" in html and "Participant bootstrap" in html and "The data agree with 12" in html
+    assert "significant here" in html and "simulation" not in html.split("Participant bootstrap")[0].split("Against the paper")[1]
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--subjects", "12"], "give --bootstrap"),
+        (["--seed", "3"], "give --bootstrap"),
+        (["--bootstrap", "20", "--seed", "-1"], "non-negative"),
         (["--bootstrap", "3"], "at least 10"),
         (["--bootstrap", "20", "--subjects", "1"], "at least 3"),
     ],
@@ -149,6 +152,17 @@ def test_analyze_scores_the_real_study_against_the_paper_with_a_bootstrap(tmp_pa
 def test_analyze_refuses_a_bootstrap_it_cannot_run(tmp_path, args, message):
     r = _dsguide("analyze", str(REAL), *args, "--out", "a", cwd=tmp_path)
     assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_bootstrap_of_too_few_participants_says_how_many_the_table_has(tmp_path):
+    rows = [r for r in _real() if r["subject"] in ("P01", "P02")]
+    path = tmp_path / "two.csv"
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    r = _dsguide("analyze", str(path), "--bootstrap", "20", "--out", "a", cwd=tmp_path)
+    assert r.returncode != 0 and "the table has 2 participant(s)" in r.stderr and not (tmp_path / "a" / "stats.json").exists()
 
 
 def test_analyze_paper_needs_the_papers_conditions_and_metrics(tmp_path):

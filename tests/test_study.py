@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -65,6 +66,45 @@ def test_normal_data_gives_rm_anova_equal_to_pingouin(tmp_path):
         a = df[df.condition == mine["A"]].sort_values("subject")["value"].to_numpy()
         b = df[df.condition == mine["B"]].sort_values("subject")["value"].to_numpy()
         assert mine["p"] == pytest.approx(min(1.0, 6 * sps.ttest_rel(a, b).pvalue), rel=1e-9)
+
+
+def test_two_conditions_are_a_paired_t_test_and_a_signed_rank_test(tmp_path):
+    # two conditions: the RM-ANOVA's F is the paired t squared and its p the t-test's, sphericity holds by itself,
+    # and the one post hoc pair has nothing to correct; a study of VSDS against free mode only is such a table
+    normal = {s: {c: v for c, v in per.items() if c in ("VS", "FR")} for s, per in normal_fixture().items()}
+    out = analyze(write_trials(tmp_path / "t.csv", normal))["metrics"]["time_s"]
+    a, b = (np.array([normal[s][c][0] for s in normal]) for c in ("FR", "VS"))
+    t = sps.ttest_rel(a, b)
+    assert out["test"] == "rm_anova" and out["sphericity"] == {"W": 1.0, "p": 1.0, "holds": True}
+    assert out["statistic"] == pytest.approx(t.statistic**2, rel=1e-9) and out["p"] == pytest.approx(t.pvalue, rel=1e-9)
+    assert [(r["A"], r["B"]) for r in out["posthoc"]] == [("FR", "VS")] and out["posthoc"][0]["p"] == pytest.approx(
+        t.pvalue, rel=1e-9
+    )
+    skewed = {s: {c: [v[0] + (50.0 if (s, c) == ("s0", "FR") else 0.0)] for c, v in per.items()} for s, per in normal.items()}
+    out = analyze(write_trials(tmp_path / "s.csv", skewed))["metrics"]["time_s"]
+    assert out["test"] == "friedman"
+    (pair,) = out["posthoc"]
+    assert (
+        pair["p"]
+        == pair["p_uncorrected"]
+        == signed_rank_test(*(np.array([skewed[s][c][0] for s in skewed]) for c in ("FR", "VS")))[1]
+    )
+
+
+def test_the_study_figure_hides_the_panels_it_does_not_use(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from unittest import mock
+
+    from dsguide.study import figures
+
+    real = Path(__file__).resolve().parents[1] / "data" / "real_study" / "trials.csv"
+    stats = analyze(real)  # success and three metrics: 4 panels in a 2 x 3 grid
+    with mock.patch.object(figures, "save_figure") as save:
+        figures.plot_study(stats, tmp_path / "study.png")
+    axes = save.call_args[0][0].axes
+    assert [ax.axison for ax in axes] == [True, True, True, True, False, False]
 
 
 def test_sphericity_violation_uses_the_greenhouse_geisser_p(tmp_path):

@@ -590,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper", action="store_true", help="the table is of the paper's task: compare with its statements")
     p.add_argument("--bootstrap", type=int, default=0, metavar="B", help="participant bootstrap: B draws (default 0: none)")
     p.add_argument("--subjects", type=int, help="participants per bootstrap draw (default: the table's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap draws (default 0)")
+    p.add_argument("--seed", type=int, help="seed of the bootstrap draws (default 0)")
     p.add_argument("--out", default="dsguide-analysis", help="output folder (default: dsguide-analysis/)")
     quiet(p)
     p.add_argument("--force", action="store_true", help="replace the results of an earlier run in the output folder")

@@ -19,6 +19,7 @@ from ..report import write_report
 from ..robots import ROBOTS, make_follower
 from ..scene import Scene, default_scene
 from ..study.bootstrap import describe as describe_bootstrap
+from ..study.bootstrap import significant_tests
 from ..study.figures import plot_study
 from ..teleop.scenarios import scene_demonstrations
 
@@ -224,16 +225,18 @@ def _stats_report(
                          "columns": columns, "table": table})  # fmt: skip
     if bootstrap:
         shares = [_share({**r, "agrees": r["significant"], "replicates": bootstrap["resamples"]}) for r in bootstrap["tests"]]
+        own = significant_tests(stats)
         sections.append({
             "heading": "Participant bootstrap",
             "text": (f"{bootstrap['resamples']} draws of {bootstrap['subjects']} participants with replacement from the "
                      f"{bootstrap['study_subjects']} here (seed {bootstrap['seed']}), each analysed as the table is: how often "
                      "each test is significant (p < 0.05, Bonferroni-corrected pairs), with a Wilson 95 % interval. A draw "
                      "repeats people, so it varies less than a new sample would: a share says how firm a finding of this "
-                     "study is, not the power of a new one (a difference the study does not find can still recur in a "
-                     "third of the draws)."),
-            "columns": ("metric", "test", "significant in"),
-            "table": [(r["metric"], r["test"], share) for r, share in zip(bootstrap["tests"], shares, strict=True)],
+                     "study is, not the power of a new one (a difference the study does not find can still recur in many "
+                     "draws). A participant without every condition is left out of a test, as in the study's own."),
+            "columns": ("metric", "test", "significant here", "significant in"),
+            "table": [(r["metric"], r["test"], {True: "yes", False: "no"}.get(own.get((r["metric"], r["test"])), "-"), share)
+                      for r, share in zip(bootstrap["tests"], shares, strict=True)],
         })  # fmt: skip
     report = write_report(
         out / "report.html",

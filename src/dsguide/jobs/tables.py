@@ -123,7 +123,7 @@ def analyze(
     paper: bool = False,
     bootstrap: int = 0,
     subjects: int | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     progress: Progress | None = None,
     overwrite: bool = False,
 ) -> JobResult:
@@ -145,16 +145,17 @@ def analyze(
         (and with ``paper`` each statement) holds with ``subjects`` participants like these.
     subjects : int, optional
         Participants per bootstrap draw (default: as many as the table has).
-    seed : int
-        Seed of the bootstrap's draws.
+    seed : int, optional
+        Seed of the bootstrap's draws (default 0).
     progress : Progress, optional
         Stages and counts on stderr (default: silent).
     overwrite : bool
         Replace the results of an earlier run in ``out`` (refused by default: ``--force``).
     """
     _use_agg()
-    if subjects is not None and not bootstrap:
-        raise UserError("analyze: --subjects is the size of a bootstrap draw; give --bootstrap B as well")
+    for name, given in (("--subjects", subjects), ("--seed", seed)):
+        if given is not None and not bootstrap:
+            raise UserError(f"analyze: {name} is a setting of the participant bootstrap; give --bootstrap B as well")
     out = check_new_outputs(check_writable_dir(out), ("stats.json", "report.html"), overwrite)
     progress = progress or Progress(0, quiet=True)
     progress.total = 2 + bool(bootstrap)
@@ -172,8 +173,10 @@ def analyze(
         trials, metrics = read_trials(trials_path)
         n = subjects or stats["n_subjects"]
         with progress.stage(f"participant bootstrap: {bootstrap} draws of {n} participants"):
-            stats["bootstrap"] = participant_bootstrap(trials, metrics, resamples=bootstrap, subjects=subjects, seed=seed,
-                                                       failed_time_rule=failed_time, paper=paper, progress=progress)  # fmt: skip
+            stats["bootstrap"] = participant_bootstrap(
+                trials, metrics, resamples=bootstrap, subjects=subjects, seed=0 if seed is None else seed,
+                failed_time_rule=failed_time, paper=paper, progress=progress,
+            )  # fmt: skip
     with progress.stage("writing stats.json, the figure and the report"):
         atomic_write_json(out / "stats.json", stats)
         report, rows = _stats_report(

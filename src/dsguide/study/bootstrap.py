@@ -24,7 +24,7 @@ from .paper import compare_with_paper
 from .replicates import agreement
 from .stats import ALPHA, analyze_trials
 
-__all__ = ["MIN_RESAMPLES", "bootstrap", "describe", "resample_subjects"]
+__all__ = ["MIN_RESAMPLES", "bootstrap", "describe", "resample_subjects", "significant_tests"]
 
 MIN_RESAMPLES = 10
 """Fewest draws :func:`bootstrap` accepts (a share of fewer says little)."""
@@ -41,7 +41,7 @@ def resample_subjects(trials: list[dict], n: int, rng: np.random.Generator) -> l
     return [{**r, "subject": f"{j}:{subjects[i]}"} for j, i in enumerate(drawn) for r in by_subject[subjects[i]]]
 
 
-def _significant(stats: dict, alpha: float) -> dict[tuple[str, str], bool]:
+def significant_tests(stats: dict, alpha: float = ALPHA) -> dict[tuple[str, str], bool]:
     """``{(metric, "omnibus" | "A vs B"): significant}`` of one analysis (a test that could not run: not significant)."""
     out = {}
     for metric, r in stats["metrics"].items():
@@ -89,11 +89,16 @@ def bootstrap(
         ``agree_counts`` (how many statements held in each draw).
     """
     if not (isinstance(resamples, int) and resamples >= MIN_RESAMPLES):
-        raise UserError(f"bootstrap: resamples must be an integer of at least {MIN_RESAMPLES}, got {resamples!r}")
+        raise UserError(f"bootstrap: the number of draws (--bootstrap) must be an integer of at least {MIN_RESAMPLES}, "
+                        f"got {resamples!r}")  # fmt: skip
     n_study = len({r["subject"] for r in trials})
+    if n_study < 3:
+        raise UserError(f"bootstrap: the table has {n_study} participant(s); drawing from them needs at least 3 (what the "
+                        "paired tests need)")  # fmt: skip
     n = n_study if subjects is None else subjects
     if not (isinstance(n, int) and n >= 3):
-        raise UserError(f"bootstrap: subjects must be an integer of at least 3 (what the paired tests need), got {n!r}")
+        raise UserError(f"bootstrap: participants per draw (--subjects) must be an integer of at least 3 (what the paired "
+                        f"tests need), got {n!r}")  # fmt: skip
     if not (isinstance(seed, int) and seed >= 0):
         raise UserError(f"bootstrap: seed must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
@@ -101,7 +106,7 @@ def bootstrap(
     comparisons = []
     for b in range(resamples):
         stats = analyze_trials(resample_subjects(trials, n, rng), metrics, failed_time_rule=failed_time_rule)
-        for key, hit in _significant(stats, ALPHA).items():
+        for key, hit in significant_tests(stats).items():
             counts[key] += hit
         if paper:
             comparisons.append(compare_with_paper(stats))

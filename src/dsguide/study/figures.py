@@ -102,8 +102,8 @@ def plot_study(stats: dict, path) -> None:
             }
             intervals = []
             for c in conds:
-                n, share = rates[c].get("n_trials", 0), rates[c]["share_of_trials"]
-                intervals.append(wilson_interval(share * n, n) if n else (share, share))
+                trials, share = rates[c].get("n_trials", 0), rates[c]["share_of_trials"]
+                intervals.append(wilson_interval(share * trials, trials) if trials else (share, share))
             _bars(ax, result, LABELS["success"] + " (95 % Wilson)", scale=100.0, errors=intervals)
         else:
             _bars(ax, result, LABELS.get(name, name))

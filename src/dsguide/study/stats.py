@@ -61,6 +61,14 @@ def _col(row, *names):
     raise KeyError(names)
 
 
+def _sphericity(aov, holds: bool) -> dict:
+    """Mauchly's test of an ``rm_anova`` row; two conditions have one difference, so sphericity holds by itself
+    (pingouin then reports no test: W = 1, p = 1)."""
+    if not any(k in aov for k in ("W_spher", "W-spher")):
+        return {"W": 1.0, "p": 1.0, "holds": True}
+    return {"W": float(_col(aov, "W_spher", "W-spher")), "p": float(_col(aov, "p_spher", "p-spher")), "holds": holds}
+
+
 def mark(p) -> str:
     """``**`` p < 0.01, ``*`` p < 0.05, ``+`` p < 0.1, else empty."""
     if p is None or not math.isfinite(p):
@@ -137,8 +145,8 @@ def analyze_metric(means: dict, conditions) -> dict:
             statistic=float(aov["F"]),
             df=[float(aov["ddof1"]), float(aov["ddof2"])],
             p_uncorrected=p_unc,
-            sphericity={"W": float(_col(aov, "W_spher", "W-spher")), "p": float(_col(aov, "p_spher", "p-spher")), "holds": spher},
-            epsilon_gg=float(aov["eps"]),
+            sphericity=_sphericity(aov, spher),
+            epsilon_gg=float(aov["eps"]) if "eps" in aov else 1.0,
             p=p_unc if spher else p_gg,
             corrected=not spher,
         )
@@ -160,7 +168,7 @@ def analyze_metric(means: dict, conditions) -> dict:
                 "test": "paired t",
                 "statistic": float(row["T"]),
                 "p_uncorrected": float(_col(row, "p_unc", "p-unc")),
-                "p": float(_col(row, "p_corr", "p-corr")),
+                "p": float(_col(row, "p_corr", "p-corr", "p_unc", "p-unc")),  # one pair: nothing to correct
             }
             for _, row in post.iterrows()
         ]
