@@ -9,7 +9,7 @@ against the paper*):
 - the calibrated and the textbook population: ``R`` simulated 12-participant studies each (the seeds 0 ... R-1,
   as ``dsguide study --replicates R``).
 
-The defaults (3 seeds, 200 draws, about a minute) show the shape; docs/img/statements_real_vs_simulated.png is
+The defaults (2 seeds, 100 draws, half a minute) show the shape; docs/img/statements_real_vs_simulated.png is
 ``--seeds 20 --draws 1000`` (3-5 minutes on 2 cores). Prints the three series' shares.
 """
 
@@ -24,8 +24,8 @@ from dsguide.study.figures import plot_statement_shares
 from dsguide.study.tables import read_trials
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--seeds", type=int, default=3, help="simulated studies per population (default 3)")
-parser.add_argument("--draws", type=int, default=200, help="bootstrap draws of the real people (default 200)")
+parser.add_argument("--seeds", type=int, default=2, help="simulated studies per population (default 2)")
+parser.add_argument("--draws", type=int, default=100, help="bootstrap draws of the real people (default 100)")
 parser.add_argument("--out", default="statements_real_vs_simulated.png", help="the figure (PNG)")
 args = parser.parse_args()
 if args.seeds < 2 or args.draws < 10:
