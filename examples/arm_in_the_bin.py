@@ -24,9 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from dsguide.errors import UserError
-from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.authors import PLANE_X, recorded_trials
+from dsguide.study.authors import PLANE_X, recorded_trials, shipped_log
 from dsguide.study.recorded_robot import robot_stall
 from dsguide.teleop.trial import TrialLog
 
@@ -66,15 +65,12 @@ def frames(q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The flange's geometric Jacobian (6 x 7) and position."""
-    R, p, axes, origins = np.eye(3), np.zeros(3), [], []
-    for (dz, axis), angle in zip(JOINTS, q, strict=True):
-        p = p + R @ np.array([0.0, 0.0, dz])
-        axes.append(R @ np.asarray(axis, dtype=float))
-        origins.append(p)
-        R = R @ _rotation(axis, angle)
-    linear = np.array([np.cross(a, p - o) for a, o in zip(axes, origins, strict=True)]).T
-    return np.vstack([linear, np.array(axes).T]), p
+    """The flange's geometric Jacobian (6 x 7) and position (a joint's axis is fixed in its own link's frame)."""
+    links = frames(q)
+    axes = [R @ np.asarray(axis, dtype=float) for (_, R), (_, axis) in zip(links, JOINTS, strict=True)]
+    flange = links[-1][0]
+    linear = np.array([np.cross(a, flange - p) for a, (p, _) in zip(axes, links, strict=True)]).T
+    return np.vstack([linear, np.array(axes).T]), flange
 
 
 def clearance(q: np.ndarray) -> dict[str, float]:
@@ -111,17 +107,14 @@ parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("checkout", nargs="?", help="a checkout of the authors' repository (default: the shipped free-mode logs)")
 args = parser.parse_args()
 scene = default_scene()
-start = jacobian(HOME)[1]
-if not np.allclose(start, [PLANE_X, -0.0468, 0.1508], atol=2e-3):
+start = frames(HOME)[-1][0]
+if not np.allclose(start, [PLANE_X, *scene.mapping().x_r0], atol=2e-3):
     raise SystemExit(f"the home configuration's flange is at {start}, not at the study's start")
 trials = []
 if args.checkout:
     try:
         for tr in recorded_trials(args.checkout):
-            n = len(tr.t)
-            xr, xd, x = (zero_phase_lowpass(v, 500.0, 20.0, 2)[n - 1 :: -5][::-1] for v in (tr.robot, tr.command, tr.robot_x))
-            log = TrialLog.empty(2, len(xr))
-            log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta
+            log, x = shipped_log(tr, scene.beta)
             trials.append((f"{tr.subject} {tr.condition} {tr.trial}", tr.success, log, x))
     except UserError as e:
         raise SystemExit(f"arm_in_the_bin: {e}") from None

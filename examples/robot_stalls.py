@@ -32,7 +32,7 @@ import numpy as np
 from dsguide.errors import UserError
 from dsguide.filtering import zero_phase_lowpass
 from dsguide.scene import default_scene
-from dsguide.study.authors import PLANE_X, recorded_trials, study_folder
+from dsguide.study.authors import PLANE_X, recorded_trials, shipped_log, study_folder
 from dsguide.study.calibration import time_in_bands
 from dsguide.study.protocol import Population, StudyContext, blocks, learn, scene_demonstrations, schedule
 from dsguide.study.recorded_robot import commanded_path, robot_stall, stalled_samples
@@ -176,10 +176,7 @@ def authors_trials(root: Path):
     """``(condition, success, log, off_plane)`` of every trial in a checkout of the authors' repository, at 100 Hz as
     shipped; ``off_plane`` is how far the robot is from the task plane its command keeps to [m]."""
     for tr in recorded_trials(root):
-        rows = len(tr.t)
-        xr, xd, x = (zero_phase_lowpass(v, 500.0, 20.0, 2)[rows - 1 :: -5][::-1] for v in (tr.robot, tr.command, tr.robot_x))
-        log = TrialLog.empty(2, len(xr))
-        log.t, log.xr, log.xm = np.arange(len(xr)) / 100.0, xr, (xd - xd[0]) * scene.beta  # command = xd
+        log, x = shipped_log(tr, scene.beta)
         yield tr.condition, tr.success, log, np.abs(x - PLANE_X)
 
 

@@ -60,7 +60,7 @@ def test_every_trial_is_read_with_its_flag_and_time(tmp_path):
         assert t.robot.shape == t.command.shape == (len(t.t), 2) and np.all(t.robot_x == -0.42)
     bob_flow = next(t for t in trials if (t.subject, t.condition, t.trial) == ("P02", "FL", 1))
     assert len(bob_flow.t) == 2999 and np.all(np.abs(bob_flow.command) < 10)  # the corrupt sample dropped, in both
-    assert bob_flow.t[1000] == pytest.approx(1001 / RATE)  # and its time is kept
+    assert bob_flow.t[1000] == pytest.approx(1001 / RATE, rel=1e-12, abs=0.0)  # and its time is kept
 
 
 def test_the_table_scores_the_jerk_from_the_onset_and_a_failed_trials_first_80_percent(tmp_path):

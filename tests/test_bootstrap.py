@@ -67,7 +67,7 @@ def test_a_strong_effect_holds_in_every_draw_and_the_pairs_without_one_in_fewer(
     assert all(by[p]["share"] < 0.75 for p in ("FL vs FR", "FL vs OL", "FR vs OL"))
     assert sum(by[p]["share"] for p in ("FL vs FR", "FL vs OL", "FR vs OL")) < 1.0
     for r in strong["tests"]:
-        assert 0.0 <= r["interval"][0] <= r["share"] <= r["interval"][1] <= 1.0 and r["significant"] == 20 * r["share"]
+        assert 0.0 <= r["interval"][0] <= r["share"] <= r["interval"][1] <= 1.0 and r["share"] == r["significant"] / 20
 
 
 def test_a_larger_draw_finds_a_moderate_effect_more_often():
@@ -113,9 +113,9 @@ def test_the_real_tables_jerk_is_the_authors_scripts():
     rows = _real()
     for c, value in authors.items():
         mine = np.mean([float(r["jerk_from_start"]) for r in rows if r["condition"] == c])
-        assert mine == pytest.approx(value, rel=5e-3)  # np.gradient against diff, 80 % against ceil(80 %)
+        assert mine == pytest.approx(value, rel=5e-3, abs=0.0)  # np.gradient against diff, 80 % against ceil(80 %)
         onset = np.mean([float(r["jerk"]) for r in rows if r["condition"] == c])
-        assert onset == pytest.approx(value, rel=0.05)  # from the motion onset: the rest before it left out
+        assert onset == pytest.approx(value, rel=0.05, abs=0.0)  # from the motion onset: the rest before it left out
 
 
 def _dsguide(*args, cwd):
@@ -189,6 +189,7 @@ def test_the_statement_figure_puts_each_series_marker_at_its_share_in_the_first_
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]  # the first series' order, top to bottom
     real, simulated = (c.lines[0].get_data() for c in ax.containers)  # the markers of each errorbar series
-    assert list(real[0]) == pytest.approx([20.0, 90.0]) and list(simulated[0]) == pytest.approx([100.0, 50.0])
+    assert list(real[0]) == pytest.approx([20.0, 90.0], rel=1e-12, abs=0.0)
+    assert list(simulated[0]) == pytest.approx([100.0, 50.0], rel=1e-12, abs=0.0)
     assert all(r < s for r, s in zip(real[1], simulated[1], strict=True))  # side by side within a statement's row
     assert [t.get_text() for t in fig.legends[0].get_texts()] == ["real", "simulated"]

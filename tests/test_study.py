@@ -76,10 +76,10 @@ def test_two_conditions_are_a_paired_t_test_and_a_signed_rank_test(tmp_path):
     a, b = (np.array([normal[s][c][0] for s in normal]) for c in ("FR", "VS"))
     t = sps.ttest_rel(a, b)
     assert out["test"] == "rm_anova" and out["sphericity"] == {"W": 1.0, "p": 1.0, "holds": True}
-    assert out["statistic"] == pytest.approx(t.statistic**2, rel=1e-9) and out["p"] == pytest.approx(t.pvalue, rel=1e-9)
-    assert [(r["A"], r["B"]) for r in out["posthoc"]] == [("FR", "VS")] and out["posthoc"][0]["p"] == pytest.approx(
-        t.pvalue, rel=1e-9
-    )
+    assert out["statistic"] == pytest.approx(t.statistic**2, rel=1e-9, abs=0.0)
+    assert out["p"] == pytest.approx(t.pvalue, rel=1e-9, abs=0.0)
+    (pair,) = out["posthoc"]
+    assert (pair["A"], pair["B"]) == ("FR", "VS") and pair["p"] == pytest.approx(t.pvalue, rel=1e-9, abs=0.0)
     skewed = {s: {c: [v[0] + (50.0 if (s, c) == ("s0", "FR") else 0.0)] for c, v in per.items()} for s, per in normal.items()}
     out = analyze(write_trials(tmp_path / "s.csv", skewed))["metrics"]["time_s"]
     assert out["test"] == "friedman"

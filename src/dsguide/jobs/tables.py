@@ -160,7 +160,8 @@ def analyze(
     progress = progress or Progress(0, quiet=True)
     progress.total = 2 + bool(bootstrap)
     with progress.stage("reading the tables and testing (normality, omnibus, post hoc)"):
-        stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time)
+        table = read_trials(trials_path)  # once: the bootstrap draws from the same rows
+        stats = analyze_tables(trials_path, questionnaires, preferences, failed_time_rule=failed_time, table=table)
         comparison = None
         if paper:
             missing = [m for m in ("time_s", "jerk") if m not in stats["metrics"]] + [
@@ -170,7 +171,7 @@ def analyze(
                                 "about its four conditions' success, execution time (time_s) and jerk")  # fmt: skip
             comparison = stats["paper_comparison"] = compare_with_paper(stats)
     if bootstrap:
-        trials, metrics = read_trials(trials_path)
+        trials, metrics = table
         n = subjects or stats["n_subjects"]
         with progress.stage(f"participant bootstrap: {bootstrap} draws of {n} participants"):
             stats["bootstrap"] = participant_bootstrap(

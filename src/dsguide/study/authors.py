@@ -27,9 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..teleop.metrics import FAILED_TRIAL_SHARE, MIN_JERK_SAMPLES, OnsetRule, jerk_rms
+from ..filtering import zero_phase_lowpass
+from ..teleop.metrics import MIN_JERK_SAMPLES, jerk_rms, jerk_span
+from ..teleop.trial import TrialLog
 
-__all__ = ["FOLDERS", "PLANE_X", "RATE", "RecordedTrial", "recorded_trials", "study_folder", "trials_table"]
+__all__ = ["FOLDERS", "PLANE_X", "RATE", "SHIPPED_RATE", "SHIPPED_SMOOTHING", "RecordedTrial", "recorded_trials", "shipped_log",
+           "study_folder", "trials_table"]  # fmt: skip
 
 FOLDERS = (("FR", "no_controller"), ("OL", "impedance"), ("FL", "flow"), ("VS", "vsds"))
 """dsguide's condition labels and the authors' file-name parts, in the order of their tables."""
@@ -141,15 +144,35 @@ def _recording(path: Path) -> np.ndarray:
     return data[:, :3]
 
 
+SHIPPED_RATE = 100.0
+"""The rate [Hz] of the shipped free-mode logs (``data/real_study_free``) and of :func:`shipped_log`."""
+SHIPPED_SMOOTHING = (20.0, 2)
+"""Cut-off [Hz] and order of the zero-phase Butterworth low-pass applied before decimating to :data:`SHIPPED_RATE`
+(the authors' robot state arrived only every 2-3 ticks: held samples)."""
+
+
+def shipped_log(trial: RecordedTrial, beta: float) -> tuple[TrialLog, np.ndarray]:
+    """A recorded trial as the shipped free-mode logs are converted: every signal smoothed
+    (:data:`SHIPPED_SMOOTHING`) and every 5th sample kept, counted back from the last; the log's master is the
+    command mapped back by the scaling ``beta`` (eq. 6, from the first sample). Returns the log (at
+    :data:`SHIPPED_RATE`) and the robot's x across the task plane at the same samples."""
+    n, step = len(trial.t), round(RATE / SHIPPED_RATE)
+    cutoff, order = SHIPPED_SMOOTHING
+    xr, xd, x = (
+        zero_phase_lowpass(v, RATE, cutoff, order)[n - 1 :: -step][::-1] for v in (trial.robot, trial.command, trial.robot_x)
+    )
+    log = TrialLog.empty(2, len(xr))
+    log.t, log.xr, log.xm = np.arange(len(xr)) / SHIPPED_RATE, xr, (xd - xd[0]) * beta
+    return log, x
+
+
 def trials_table(trials) -> list[dict]:
     """Rows of dsguide's trials table for :class:`RecordedTrial`\\ s: ``subject, condition, trial, success,
     time_s`` (the authors'), ``jerk`` (dsguide's robot jerk: from the motion onset, a failed trial's first
     80 %) and ``jerk_from_start`` (the authors' script's: from the first sample)."""
     rows = []
     for tr in trials:
-        T = len(tr.t)
-        end = T if tr.success else max(MIN_JERK_SAMPLES, int(FAILED_TRIAL_SHARE * T))
-        i0 = OnsetRule().index(tr.robot[:T])
+        i0, end = jerk_span(tr.robot, tr.success)
         rows.append({"subject": tr.subject, "condition": tr.condition, "trial": tr.trial, "success": int(tr.success),
                      "time_s": tr.time_s, "jerk": jerk_rms(tr.t[i0:end], tr.robot[i0:end])[0],
                      "jerk_from_start": jerk_rms(tr.t[:end], tr.robot[:end])[0]})  # fmt: skip

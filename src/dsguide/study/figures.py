@@ -307,7 +307,7 @@ def plot_statement_shares(series: dict[str, list[dict]], title: str = ""):
     labels = list(series)
     order = [r["measure"] for r in series[labels[0]]]
     fig, ax = plt.subplots(figsize=(8.0, 0.32 * len(order) + 1.4), constrained_layout=True)
-    step = 0.6 / max(1, len(labels) - 1) if len(labels) > 1 else 0.0
+    step = 0.6 / (len(labels) - 1) if len(labels) > 1 else 0.0
     for k, label in enumerate(labels):
         by = {r["measure"]: r for r in series[label]}
         y = np.array([i - 0.3 + k * step for i, m in enumerate(order) if m in by])

@@ -259,10 +259,17 @@ def analyze_trials(trials: list[dict], metrics, *, failed_time_rule: str = "long
 
 
 def analyze(
-    trials_path, questionnaires_path=None, preferences_path=None, *, failed_time_rule: str = "longest", conditions=CONDITIONS
+    trials_path,
+    questionnaires_path=None,
+    preferences_path=None,
+    *,
+    failed_time_rule: str = "longest",
+    conditions=CONDITIONS,
+    table: tuple[list[dict], list[str]] | None = None,
 ) -> dict:
-    """Run the whole pipeline on tidy CSV files; returns the ``stats.json`` content (schema in ``docs/study.md``)."""
-    trials, metrics = read_trials(trials_path, conditions)
+    """Run the whole pipeline on tidy CSV files; returns the ``stats.json`` content (schema in ``docs/study.md``).
+    ``table``: the trials as :func:`read_trials` already returned them from ``trials_path`` (not read again)."""
+    trials, metrics = table if table is not None else read_trials(trials_path, conditions)
     subjects = sorted({r["subject"] for r in trials})
     q = prefs = None
     if questionnaires_path:  # every table is read and checked before any statistics

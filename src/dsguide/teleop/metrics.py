@@ -39,6 +39,7 @@ __all__ = [
     "OnsetRule",
     "cut_at_outcome",
     "jerk_rms",
+    "jerk_span",
     "live_event",
     "scene_outcome",
     "trial_metrics",
@@ -182,6 +183,13 @@ def scene_outcome(log: TrialLog, scene: Scene) -> tuple[str, int]:
     return "stopped", len(log) - 1
 
 
+def jerk_span(positions: np.ndarray, success: bool, onset: OnsetRule = OnsetRule()) -> tuple[int, int]:
+    """The samples ``[start, end)`` a trial's jerk is computed over (SPEC 14): from the motion onset to the end,
+    a failed trial's first :data:`FAILED_TRIAL_SHARE` (at least :data:`MIN_JERK_SAMPLES`)."""
+    T = len(positions)
+    return onset.index(positions), T if success else max(MIN_JERK_SAMPLES, int(FAILED_TRIAL_SHARE * T))
+
+
 def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule = OnsetRule()) -> dict:
     """The SPEC 14 metrics of one trial.
 
@@ -228,8 +236,7 @@ def trial_metrics(log: TrialLog, *, scene: Scene | None = None, onset: OnsetRule
         T = len(log)
     success = outcome == "goal"
     t, xr = log.t[:T], log.xr[:T]
-    i0 = onset.index(xr)
-    end = T if success else max(MIN_JERK_SAMPLES, int(FAILED_TRIAL_SHARE * T))
+    i0, end = jerk_span(xr, success, onset)
     jerk, ldj = jerk_rms(t[i0:end], xr[i0:end])
     dt = float(np.median(np.diff(t))) if T > 1 else 0.0
     uh, uc = log.uh[:T], log.uc[:T]
